@@ -1,0 +1,65 @@
+"""The steering controller of section 3.1, with the camera-speed rule."""
+
+import math
+from dataclasses import dataclass
+
+from runtime_py.params import ControllerParams, RobotGeometry
+
+__all__ = ["WheelCommand", "steer"]
+
+
+@dataclass(frozen=True)
+class WheelCommand:
+    v: float
+    """Forward speed of the wheel-axis centre, m/s."""
+    omega: float
+    """Yaw rate, rad/s (positive turns left)."""
+    v_left: float
+    """Left wheel rim speed, m/s."""
+    v_right: float
+    """Right wheel rim speed, m/s."""
+
+
+def steer(
+    phi: float,
+    d: float,
+    v_target: float,
+    final_goal: bool,
+    ctl: ControllerParams,
+    geo: RobotGeometry,
+) -> WheelCommand:
+    """Drive toward the goal so that the camera moves at `v_target` (m/s).
+
+    - On the final goal, within hold_radius of it (by the estimate): hold still.
+    - |phi| >= pi/2, or the goal inside the tightest turning circle (radius
+      rho = v_target / max_turn_rate: reachable by an arc only if d > 2 rho |sin phi|; without this
+      rule the robot orbits a goal closer than rho): v = 0, turn toward the goal. The camera,
+      `camera_offset` ahead of the axis, then moves at a*|omega|, so |omega| = v_target / a
+      (capped at max_turn_rate).
+    - otherwise: omega_des = k*phi (capped), and (v_target, omega_des) are scaled together by
+      s = v_target / |(v_target, a*omega_des)|, so the camera speed |(v, a*omega)| is v_target.
+    Wheel speeds v -/+ omega*b/2 are scaled down together if one exceeds max_wheel_speed.
+    """
+    if not (math.isfinite(phi) and math.isfinite(d) and math.isfinite(v_target)):
+        raise ValueError(f"controller inputs must be finite: phi={phi!r} d={d!r} v={v_target!r}")
+    if v_target < 0.0:
+        raise ValueError(f"target velocity must be >= 0, got {v_target!r}")
+    a = geo.camera_offset
+    if final_goal and d <= ctl.hold_radius:
+        v = omega = 0.0
+    elif abs(phi) >= math.pi / 2 or d < 2.0 * (v_target / ctl.max_turn_rate) * abs(math.sin(phi)):
+        v = 0.0
+        rate = v_target / a if a > 0.0 else ctl.max_turn_rate
+        omega = math.copysign(min(ctl.max_turn_rate, rate), phi)
+    else:
+        omega_des = max(-ctl.max_turn_rate, min(ctl.max_turn_rate, ctl.k_heading * phi))
+        norm = math.hypot(v_target, a * omega_des)
+        s = v_target / norm if norm > 0.0 else 0.0
+        v, omega = s * v_target, s * omega_des
+    half = 0.5 * omega * geo.wheel_base
+    vl, vr = v - half, v + half
+    peak = max(abs(vl), abs(vr))
+    if peak > geo.max_wheel_speed:
+        k = geo.max_wheel_speed / peak
+        v, omega, vl, vr = v * k, omega * k, vl * k, vr * k
+    return WheelCommand(v=v, omega=omega, v_left=vl, v_right=vr)

@@ -1,0 +1,80 @@
+"""The onboard brain's per-tick loop: odometry predict -> camera update -> features -> policy ->
+controller -> wheel command. The same object runs in training, evaluation and (later) HIL."""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from runtime_py.controller import WheelCommand, steer
+from runtime_py.features import Features, compute_features
+from runtime_py.params import ControllerParams, FilterParams, RobotGeometry
+from runtime_py.policies import Policy
+from runtime_py.ukf import PoseUKF
+
+__all__ = ["NavOutput", "Navigator"]
+
+
+@dataclass(frozen=True)
+class NavOutput:
+    features: Features
+    v_target: float
+    command: WheelCommand
+    fused: int
+    """Landmarks fused this tick."""
+
+
+class Navigator:
+    """Pose estimate, waypoint tracking and velocity choice of one robot for one run.
+
+    `waypoints` are the goals after the start (world frame, m); `x0`, `P0` the initial belief.
+    """
+
+    def __init__(
+        self,
+        filt: FilterParams,
+        ctl: ControllerParams,
+        geo: RobotGeometry,
+        waypoints,
+        x0,
+        P0,
+        policy: Policy | None = None,
+    ):
+        self.ctl, self.geo, self.policy = ctl, geo, policy
+        self.ukf = PoseUKF(filt, geo.wheel_base, x0, P0)
+        self.waypoints = [tuple(map(float, w)) for w in waypoints]
+        if not self.waypoints:
+            raise ValueError("a navigator needs at least one waypoint")
+        self.goal_index = 0
+
+    @property
+    def goal(self) -> tuple[float, float]:
+        return self.waypoints[self.goal_index]
+
+    @property
+    def final_goal(self) -> bool:
+        return self.goal_index == len(self.waypoints) - 1
+
+    def observe(self, d_left: float, d_right: float, rows: np.ndarray) -> Features:
+        """Fuse one tick of sensor data and return the features for the current goal."""
+        self.ukf.predict(d_left, d_right)
+        self.ukf.update(rows)
+        x = self.ukf.x
+        while not self.final_goal:
+            gx, gy = self.goal
+            if math.hypot(gx - x[0], gy - x[1]) > self.ctl.waypoint_reach:
+                break
+            self.goal_index += 1
+        return compute_features(x, self.ukf.P, self.goal)
+
+    def command(self, f: Features, v_target: float) -> WheelCommand:
+        """Wheel command that drives toward the goal with the camera at v_target (m/s)."""
+        return steer(f.phi, f.d, v_target, self.final_goal, self.ctl, self.geo)
+
+    def step(self, d_left: float, d_right: float, rows: np.ndarray) -> NavOutput:
+        """One full tick with the navigator's own policy."""
+        if self.policy is None:
+            raise RuntimeError("Navigator.step needs a policy; use observe() and command()")
+        f = self.observe(d_left, d_right, rows)
+        v = self.policy(f)
+        return NavOutput(f, v, self.command(f, v), self.ukf.last_fused)

@@ -1,0 +1,65 @@
+"""Parameters of the onboard runtime (sections [filter], [controller], [policy], and the robot's
+geometry from [robot]). Each field's metadata gives its valid range; `trainer.config` checks it."""
+
+from dataclasses import dataclass, field
+
+__all__ = ["ControllerParams", "FilterParams", "PolicyParams", "RobotGeometry"]
+
+POS = {"min": 0.0, "min_open": True}
+NONNEG = {"min": 0.0}
+
+
+@dataclass(frozen=True)
+class FilterParams:
+    alpha: float = field(metadata={"min": 0.0, "min_open": True, "max": 1.0})
+    """Spread of the Merwe scaled sigma points."""
+    beta: float = field(metadata=NONNEG)
+    """Prior-distribution term of the sigma-point weights (2 is optimal for Gaussians)."""
+    kappa: float = field(metadata=NONNEG)
+    """Secondary scaling of the sigma points."""
+    wheel_noise_rel: float = field(metadata=NONNEG)
+    """Std of each wheel's travel per tick, relative to the travel."""
+    wheel_noise_abs: float = field(metadata=NONNEG)
+    """Additive std of each wheel's travel per tick, m."""
+    yaw_noise_per_m: float = field(metadata=NONNEG)
+    """Extra heading random walk, rad / sqrt(m of translation)."""
+    range_std: float = field(metadata=POS)
+    """Std of the range measurement, m."""
+    bearing_std: float = field(metadata=POS)
+    """Std of the bearing measurement, rad."""
+    max_observations: int = field(metadata={"min": 1, "max": 64})
+    """Landmarks fused per camera frame, nearest (by measured range) first."""
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    k_heading: float = field(metadata=POS)
+    """Turn-rate gain before the camera-speed scaling, 1/s: omega = k * phi."""
+    max_turn_rate: float = field(metadata=POS)
+    """rad/s"""
+    waypoint_reach: float = field(metadata=POS)
+    """The next waypoint becomes the goal when the estimate is this close, m."""
+    hold_radius: float = field(metadata=NONNEG)
+    """On the final waypoint the robot holds still when the estimate is this close, m."""
+
+
+@dataclass(frozen=True)
+class PolicyParams:
+    actions: tuple[float, ...] = field(metadata={"min": 0.0, "min_open": True})
+    """The action set A: target velocities of the camera, m/s."""
+    dual_low: float = field(metadata=POS)
+    """Dual-mode controller: velocity while the entropy is above its threshold, m/s."""
+    dual_high: float = field(metadata=POS)
+    """Dual-mode controller: velocity otherwise, m/s."""
+
+
+@dataclass(frozen=True)
+class RobotGeometry:
+    """What the onboard runtime knows of the robot (nominal values)."""
+
+    wheel_base: float = field(metadata=POS)
+    """m"""
+    camera_offset: float = field(metadata=NONNEG)
+    """Camera footprint centre ahead of the wheel axis, m."""
+    max_wheel_speed: float = field(metadata=POS)
+    """m/s at the rim"""

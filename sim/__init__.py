@@ -1,0 +1,19 @@
+"""The simulated world: physics, sensors and scenarios. Knows nothing of estimation or learning."""
+
+from sim.blur import detection_probability
+from sim.params import BlurParams, RobotParams, WorldParams
+from sim.scenario import Scenario, ScenarioError, load_scenario
+from sim.world import Observation, Readings, World
+
+__all__ = [
+    "BlurParams",
+    "Observation",
+    "Readings",
+    "RobotParams",
+    "Scenario",
+    "ScenarioError",
+    "World",
+    "WorldParams",
+    "detection_probability",
+    "load_scenario",
+]

@@ -1,0 +1,80 @@
+"""Parameters of the simulated world and robot (section [world], [blur], [robot] of the config).
+
+Each field's metadata gives its valid range; `trainer.config` checks it on load.
+Units: m, s, rad, kg unless the name says otherwise.
+"""
+
+from dataclasses import dataclass, field
+
+__all__ = ["BlurParams", "RobotParams", "WorldParams"]
+
+POS = {"min": 0.0, "min_open": True}  # strictly positive
+NONNEG = {"min": 0.0}
+
+
+@dataclass(frozen=True)
+class WorldParams:
+    dt: float = field(metadata=POS)
+    """Control and camera period, s."""
+    substeps: int = field(metadata={"min": 1, "max": 1000})
+    """Physics substeps per control period."""
+    landmark_density: float = field(metadata=POS)
+    """Floor landmarks per m^2, drawn uniformly over the mapped area every episode."""
+    yaw_error_deg_per_m: float = field(metadata={"min": 0.0, "max": 90.0})
+    """Systematic yaw error, degrees per metre of translation; its sign is random per episode."""
+    wheel_slip_rel: float = field(metadata=NONNEG)
+    """Std of each wheel's travel error per tick, relative to the travel."""
+    wheel_slip_abs: float = field(metadata=NONNEG)
+    """Additive std of each wheel's travel error per tick, m."""
+    range_std: float = field(metadata=NONNEG)
+    """Std of the measured landmark range, m."""
+    bearing_std: float = field(metadata=NONNEG)
+    """Std of the measured landmark bearing, rad."""
+    init_xy_std: float = field(metadata=NONNEG)
+    """Std of the true initial position around the nominal start, m."""
+    init_theta_std: float = field(metadata=NONNEG)
+    """Std of the true initial heading around the nominal start, rad."""
+    stop_distance: float = field(metadata=POS)
+    """The obstacle stop triggers when a wall is this close ahead of the robot's front, m."""
+    stop_hold_s: float = field(metadata=NONNEG)
+    """How long the reaction to an obstacle stop owns the motors, s."""
+    stop_backoff_speed: float = field(metadata=NONNEG)
+    """During that time the robot backs off straight at this speed, m/s."""
+    goal_threshold: float = field(metadata=POS)
+    """The episode succeeds when the true position is this close to the final waypoint, m."""
+    lost_margin: float = field(metadata=NONNEG)
+    """Outdoors: leaving the mapped area by more than this ends the episode, m."""
+
+
+@dataclass(frozen=True)
+class BlurParams:
+    """Eq. 13: p(z|v) = s1 * (1 - 1 / (1 + exp(-s2 v + s3))) + s4."""
+
+    s1: float = field(metadata=NONNEG)
+    s2: float = field(metadata=NONNEG)
+    s3: float = field(metadata={})
+    s4: float = field(metadata=NONNEG)
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    mass: float = field(metadata=POS)
+    """kg"""
+    length: float = field(metadata=POS)
+    """Body extent along x (forward), m; the wheel axis is at the body centre."""
+    width: float = field(metadata=POS)
+    """Body extent along y, m."""
+    wheel_base: float = field(metadata=POS)
+    """Distance between the two wheel contact points, m."""
+    wheel_radius: float = field(metadata=POS)
+    """Nominal wheel radius, m."""
+    max_wheel_speed: float = field(metadata=POS)
+    """Wheel rim speed limit, m/s."""
+    max_accel: float = field(metadata=POS)
+    """Wheel rim acceleration limit, m/s^2."""
+    camera_offset: float = field(metadata=NONNEG)
+    """Centre of the camera footprint ahead of the wheel axis, m."""
+    camera_depth: float = field(metadata=POS)
+    """Footprint extent along the robot's x axis, m."""
+    camera_width: float = field(metadata=POS)
+    """Footprint extent along the robot's y axis, m."""

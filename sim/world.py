@@ -1,0 +1,231 @@
+"""The simulated robot in its world: pymunk physics, wheel encoders, downward camera, obstacle stop.
+
+Frames: world frame (x, y, theta), robot frame with x forward from the wheel-axis centre, y left.
+One `World` is one episode. Per control tick the caller reads `sense()`, then calls `step()`.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from sim.blur import detection_probability
+from sim.landmarks import LandmarkMap, draw_landmarks
+from sim.params import BlurParams, RobotParams, WorldParams
+from sim.scenario import Scenario
+
+__all__ = ["Observation", "Readings", "World"]
+
+_WALL = 0b01
+_ROBOT = 0b10
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Camera detections of one frame: N rows of (map x, map y, range m, bearing rad, robot frame)."""
+
+    rows: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+
+@dataclass(frozen=True)
+class Readings:
+    """What the robot's sensors report at one control tick."""
+
+    t: float
+    """Simulated time, s."""
+    odometry: tuple[float, float]
+    """Left and right wheel travel since the previous tick, m (encoder count x nominal radius)."""
+    observation: Observation
+    stopped: bool
+    """The obstacle stop is blocking forward motion."""
+
+
+class World:
+    """A differential-drive robot in a pymunk space, for one episode drawn from `seed`.
+
+    The seed fixes, in this order from one stream: the landmarks, the sign of the systematic yaw
+    error and the true initial pose; so every policy evaluated with the same seed meets the same
+    world. Wheel slip and camera noise use two further streams spawned from the same seed.
+    """
+
+    def __init__(
+        self,
+        world: WorldParams,
+        blur: BlurParams,
+        robot: RobotParams,
+        scenario: Scenario,
+        seed: int,
+    ):
+        self.p, self.blur, self.robot, self.scenario = world, blur, robot, scenario
+        world_ss, motion_ss, camera_ss = np.random.SeedSequence(seed).spawn(3)
+        world_rng = np.random.default_rng(world_ss)
+        self._motion_rng = np.random.default_rng(motion_ss)
+        self._camera_rng = np.random.default_rng(camera_ss)
+
+        self.landmarks = LandmarkMap(
+            draw_landmarks(scenario.mapped, world.landmark_density, world_rng)
+        )
+        self.yaw_sign = 1.0 if world_rng.random() < 0.5 else -1.0
+        # A tyre effectively smaller on one side: reported straight travel turns the robot by
+        # yaw_sign * yaw_error per metre, and the translation itself is unbiased.
+        e = robot.wheel_base * math.radians(world.yaw_error_deg_per_m)
+        self.wheel_scale = (1.0 - self.yaw_sign * e / 2.0, 1.0 + self.yaw_sign * e / 2.0)
+        x0, y0, th0 = scenario.start
+        dx, dy, dth = world_rng.normal(
+            0.0, [world.init_xy_std, world.init_xy_std, world.init_theta_std]
+        )
+
+        self.space = pymunk.Space()
+        for a, b in scenario.walls:
+            seg = pymunk.Segment(self.space.static_body, a, b, 0.01)
+            seg.filter = pymunk.ShapeFilter(categories=_WALL)
+            self.space.add(seg)
+        moment = pymunk.moment_for_box(robot.mass, (robot.length, robot.width))
+        self.body = pymunk.Body(robot.mass, moment)
+        self.body.position = (x0 + dx, y0 + dy)
+        self.body.angle = th0 + dth
+        shape = pymunk.Poly.create_box(self.body, (robot.length, robot.width))
+        shape.filter = pymunk.ShapeFilter(categories=_ROBOT, mask=_WALL)
+        self.space.add(self.body, shape)
+
+        self.t = 0.0
+        self.wheel_speed = np.zeros(2)  # rim speed at the nominal radius, m/s (left, right)
+        self._odometry = (0.0, 0.0)
+        self._hold_left = 0.0
+        self._blocked_prev = False
+        self.stops = 0
+        self.distance_travelled = 0.0
+
+    # --- state -------------------------------------------------------------------------------
+    @property
+    def pose(self) -> np.ndarray:
+        """True pose (x, y, theta), world frame; theta wrapped to [-pi, pi)."""
+        x, y = self.body.position
+        th = (self.body.angle + math.pi) % (2.0 * math.pi) - math.pi
+        return np.array([x, y, th])
+
+    def body_velocity(self) -> tuple[float, float]:
+        """True forward speed v (m/s, robot frame) and yaw rate omega (rad/s)."""
+        vx, vy = self.body.velocity
+        th = self.body.angle
+        return vx * math.cos(th) + vy * math.sin(th), self.body.angular_velocity
+
+    def camera_speed(self) -> float:
+        """True speed of the camera footprint centre: |(v, a*omega)| in the robot frame, m/s."""
+        v, w = self.body_velocity()
+        return math.hypot(v, self.robot.camera_offset * w)
+
+    def at_goal(self) -> bool:
+        gx, gy = self.scenario.waypoints[-1]
+        x, y, _ = self.pose
+        return math.hypot(gx - x, gy - y) <= self.p.goal_threshold
+
+    def lost(self) -> bool:
+        """Outdoors only: the robot has left the mapped area by more than world.lost_margin."""
+        if not self.scenario.leaving_map_fails:
+            return False
+        x, y, _ = self.pose
+        return self.scenario.distance_outside_map(x, y) > self.p.lost_margin
+
+    # --- sensors -----------------------------------------------------------------------------
+    def sense(self) -> Readings:
+        """Encoder travel since the last tick and one camera frame taken now."""
+        return Readings(
+            t=self.t,
+            odometry=self._odometry,
+            observation=self._camera_frame(),
+            stopped=self._hold_left > 0.0,
+        )
+
+    def _camera_frame(self) -> Observation:
+        r = self.robot
+        x, y, th = self.pose
+        c, s = math.cos(th), math.sin(th)
+        half = math.hypot(r.camera_offset + r.camera_depth / 2, r.camera_width / 2)
+        idx = self.landmarks.in_box(x - half, y - half, x + half, y + half)
+        if len(idx) == 0:
+            return Observation(np.empty((0, 4)))
+        lm = self.landmarks.positions[idx]
+        dx, dy = lm[:, 0] - x, lm[:, 1] - y
+        fx, fy = c * dx + s * dy, -s * dx + c * dy  # robot frame
+        in_view = (np.abs(fx - r.camera_offset) <= r.camera_depth / 2) & (
+            np.abs(fy) <= r.camera_width / 2
+        )
+        lm, fx, fy = lm[in_view], fx[in_view], fy[in_view]
+        # fixed draws per landmark in view: one uniform, two normals, whatever the outcome
+        u = self._camera_rng.random(len(lm))
+        noise = self._camera_rng.normal(0.0, 1.0, size=(len(lm), 2))
+        detected = u < detection_probability(self.camera_speed(), self.blur)
+        rng_ = np.hypot(fx, fy) + self.p.range_std * noise[:, 0]
+        brg = np.arctan2(fy, fx) + self.p.bearing_std * noise[:, 1]
+        rows = np.column_stack([lm[:, 0], lm[:, 1], rng_, brg])[detected]
+        return Observation(rows[np.argsort(rows[:, 2], kind="stable")])
+
+    def forward_blocked(self) -> bool:
+        """Laser-like check: a wall within stop_distance of the front edge, and the heading has a
+        component toward it. Only motion toward a wall is blocked, so a robot that has turned
+        away from the wall it touched drives on.
+        """
+        r = self.robot
+        x, y, th = self.pose
+        c, s = math.cos(th), math.sin(th)
+        filt = pymunk.ShapeFilter(mask=_WALL)
+        hl, hw = r.length / 2, r.width / 2
+        for oy in (-hw, -hw / 2, 0.0, hw / 2, hw):
+            front = (x + c * hl - s * oy, y + s * hl + c * oy)
+            hit = self.space.point_query_nearest(front, self.p.stop_distance, filt)
+            if hit is None:
+                continue
+            gx, gy = hit.gradient  # points away from the wall
+            if -(c * gx + s * gy) > 0.0:
+                return True
+        return False
+
+    # --- actuation ---------------------------------------------------------------------------
+    def step(self, v_left: float, v_right: float) -> None:
+        """Advance one control period with the commanded wheel rim speeds (m/s, nominal radius)."""
+        if not (math.isfinite(v_left) and math.isfinite(v_right)):
+            raise ValueError(f"wheel command must be finite, got ({v_left!r}, {v_right!r})")
+        p, r = self.p, self.robot
+        cmd = np.clip([v_left, v_right], -r.max_wheel_speed, r.max_wheel_speed)
+
+        v_cmd = 0.5 * (cmd[0] + cmd[1])
+        blocked = self.forward_blocked()
+        if blocked and v_cmd > 0.0 and self._hold_left <= 0.0 and not self._blocked_prev:
+            self.stops += 1
+            self._hold_left = p.stop_hold_s
+        self._blocked_prev = blocked and v_cmd > 0.0
+        if self._hold_left > 0.0:
+            # the stop reaction owns the motors: back off straight, slowly
+            cmd = np.full(2, -p.stop_backoff_speed)
+        elif blocked and v_cmd > 0.0:
+            # toward a wall: forward motion removed, rotation kept
+            half_diff = 0.5 * (cmd[1] - cmd[0])
+            cmd = np.array([-half_diff, half_diff])
+        self._hold_left = max(0.0, self._hold_left - p.dt)
+
+        # wheel slip for this tick: relative and additive, per wheel
+        rel = self._motion_rng.normal(0.0, p.wheel_slip_rel, size=2)
+        add = self._motion_rng.normal(0.0, p.wheel_slip_abs, size=2)
+
+        h = p.dt / p.substeps
+        dv_max = r.max_accel * h
+        travel = np.zeros(2)
+        for _ in range(p.substeps):
+            self.wheel_speed += np.clip(cmd - self.wheel_speed, -dv_max, dv_max)
+            travel += self.wheel_speed * h
+            contact = self.wheel_speed * self.wheel_scale * (1.0 + rel) + add / p.dt
+            v = 0.5 * (contact[0] + contact[1])
+            w = (contact[1] - contact[0]) / r.wheel_base
+            th = self.body.angle
+            self.body.velocity = (v * math.cos(th), v * math.sin(th))
+            self.body.angular_velocity = w
+            before = self.body.position
+            self.space.step(h)
+            self.distance_travelled += (self.body.position - before).length
+        self._odometry = (float(travel[0]), float(travel[1]))
+        self.t += p.dt

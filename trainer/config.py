@@ -1,0 +1,162 @@
+"""Load and validate the one config file (TOML) into the parameter dataclasses of every part.
+
+Every key must be known, present and in range: a malformed config is refused with one line that
+names the file, the key and what is wrong; nothing falls back to a silent default.
+"""
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+
+from runtime_py.params import ControllerParams, FilterParams, PolicyParams, RobotGeometry
+from sim.params import BlurParams, RobotParams, WorldParams
+
+__all__ = ["DEFAULT_CONFIG", "Config", "ConfigError", "load_config"]
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "blurnav.toml"
+
+
+class ConfigError(ValueError):
+    """The config file is missing, malformed, or holds an unknown or out-of-range value."""
+
+
+@dataclass(frozen=True)
+class Config:
+    world: WorldParams
+    blur: BlurParams
+    robot: RobotParams
+    filter: FilterParams
+    controller: ControllerParams
+    policy: PolicyParams
+    extra: dict = dataclasses.field(default_factory=dict)
+    """Sections owned by later parts (e.g. [learning]), validated by their owners."""
+    source: str = ""
+
+    @property
+    def geometry(self) -> RobotGeometry:
+        r = self.robot
+        return RobotGeometry(r.wheel_base, r.camera_offset, r.max_wheel_speed)
+
+
+SECTIONS: dict[str, type] = {
+    "world": WorldParams,
+    "blur": BlurParams,
+    "robot": RobotParams,
+    "filter": FilterParams,
+    "controller": ControllerParams,
+    "policy": PolicyParams,
+}
+_OPTIONAL_SECTIONS: dict[str, type] = {}
+
+
+def register_section(name: str, cls: type) -> None:
+    """Let a later part (the learner, say) own an optional config section checked the same way."""
+    _OPTIONAL_SECTIONS[name] = cls
+
+
+def _check_number(value, f: dataclasses.Field, where: str, integer: bool):
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where}: must be a number, got {value!r}")
+    if integer and not isinstance(value, int):
+        raise ConfigError(f"{where}: must be an integer, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: must be finite, got {value!r}")
+    m = f.metadata
+    if "min" in m:
+        if m.get("min_open") and not value > m["min"]:
+            raise ConfigError(f"{where}: must be > {m['min']}, got {value!r}")
+        if not value >= m["min"]:
+            raise ConfigError(f"{where}: must be >= {m['min']}, got {value!r}")
+    if "max" in m and not value <= m["max"]:
+        raise ConfigError(f"{where}: must be <= {m['max']}, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def _convert(value, f: dataclasses.Field, hint, where: str):
+    origin = typing.get_origin(hint)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: must be true or false, got {value!r}")
+        return value
+    if hint is int or hint is float:
+        return _check_number(value, f, where, hint is int)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: must be a string, got {value!r}")
+        return value
+    if origin is tuple:
+        (item,) = {a for a in typing.get_args(hint) if a is not Ellipsis}
+        if not isinstance(value, list) or not value:
+            raise ConfigError(f"{where}: must be a non-empty list, got {value!r}")
+        return tuple(_check_number(v, f, f"{where}[{i}]", item is int) for i, v in enumerate(value))
+    if isinstance(hint, types.UnionType):
+        raise ConfigError(f"{where}: union types are not supported in configs")
+    raise ConfigError(f"{where}: unsupported field type {hint!r}")
+
+
+def build_section(cls: type, data, where: str):
+    """Build dataclass `cls` from a TOML table, refusing unknown, missing or out-of-range keys."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: must be a table")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    hints = typing.get_type_hints(cls)
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key {unknown[0]!r} (known: {', '.join(fields)})")
+    missing = [k for k in fields if k not in data]
+    if missing:
+        raise ConfigError(f"{where}: missing key {missing[0]!r}")
+    kwargs = {k: _convert(data[k], fields[k], hints[k], f"{where}.{k}") for k in fields}
+    return cls(**kwargs)
+
+
+def _parse_override(text: str):
+    key, sep, raw = text.partition("=")
+    if not sep or "." not in key:
+        raise ConfigError(f"override must look like section.key=value, got {text!r}")
+    section, _, name = key.strip().partition(".")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise ConfigError(f"override {text!r}: value is not a TOML value") from None
+    return section, name, value
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
+    """Load the config file (default configs/blurnav.toml) and apply `section.key=value` overrides."""
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from None
+    for text in overrides:
+        section, name, value = _parse_override(text)
+        if not isinstance(data.get(section), dict):
+            raise ConfigError(f"override {text!r}: no section [{section}] in {path}")
+        if name not in data[section]:
+            raise ConfigError(f"override {text!r}: unknown key {name!r} in [{section}]")
+        data[section][name] = value
+    known = set(SECTIONS) | set(_OPTIONAL_SECTIONS)
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ConfigError(f"{path}: unknown section [{unknown[0]}] (known: {', '.join(sorted(known))})")
+    built = {}
+    for name, cls in SECTIONS.items():
+        if name not in data:
+            raise ConfigError(f"{path}: missing section [{name}]")
+        built[name] = build_section(cls, data[name], f"{path} [{name}]")
+    extra = {
+        name: build_section(cls, data[name], f"{path} [{name}]")
+        for name, cls in _OPTIONAL_SECTIONS.items()
+        if name in data
+    }
+    cfg = Config(**built, extra=extra, source=str(path))
+    if max(cfg.policy.actions) > cfg.robot.max_wheel_speed:
+        raise ConfigError(f"{path} [policy].actions: {max(cfg.policy.actions)} m/s exceeds robot.max_wheel_speed")
+    return cfg

@@ -2,7 +2,7 @@
 
 from runtime_py.controller import WheelCommand, steer
 from runtime_py.features import Features, compute_features, pose_entropy, wrap_angle
-from runtime_py.navigator import NavOutput, Navigator
+from runtime_py.navigator import Navigator, NavOutput
 from runtime_py.params import ControllerParams, FilterParams, PolicyParams, RobotGeometry
 from runtime_py.policies import (
     ConstantPolicy,

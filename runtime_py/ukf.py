@@ -133,7 +133,9 @@ class PoseUKF:
     def process_noise(self, d_left: float, d_right: float) -> np.ndarray:
         """Q = J diag(var_l, var_r) J^T + yaw random walk; var_w = (rel |d_w|)^2 + abs^2."""
         p = self.params
-        var = np.array([(p.wheel_noise_rel * d) ** 2 + p.wheel_noise_abs**2 for d in (d_left, d_right)])
+        var = np.array(
+            [(p.wheel_noise_rel * d) ** 2 + p.wheel_noise_abs**2 for d in (d_left, d_right)]
+        )
         J = motion_jacobian(self.kf.x[2], d_left, d_right, self.wheel_base)
         Q = (J * var) @ J.T
         Q[2, 2] += p.yaw_noise_per_m**2 * abs(0.5 * (d_left + d_right))

@@ -1,4 +1,4 @@
-"""Floor landmarks: a uniform random field over the mapped area, with a grid index for view queries."""
+"""Floor landmarks: a uniform random field over the mapped area, grid-indexed for view queries."""
 
 import numpy as np
 

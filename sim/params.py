@@ -71,7 +71,9 @@ class RobotParams:
     max_wheel_speed: float = field(metadata=POS)
     """Wheel rim speed limit, m/s."""
     max_accel: float = field(metadata=POS)
-    """Wheel rim acceleration limit, m/s^2."""
+    """Translational acceleration limit, m/s^2."""
+    max_rot_accel: float = field(metadata=POS)
+    """Rotational acceleration limit, rad/s^2."""
     camera_offset: float = field(metadata=NONNEG)
     """Centre of the camera footprint ahead of the wheel axis, m."""
     camera_depth: float = field(metadata=POS)

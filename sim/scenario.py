@@ -98,14 +98,18 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     for seg in data["walls"]:
         if not isinstance(seg, list) or len(seg) != 2:
             raise ScenarioError(f"{where}: a wall must be [[x0, y0], [x1, y1]], got {seg!r}")
-        walls.append((_floats(seg[0], 2, "a wall end", where), _floats(seg[1], 2, "a wall end", where)))
+        walls.append(
+            (_floats(seg[0], 2, "a wall end", where), _floats(seg[1], 2, "a wall end", where))
+        )
     if not isinstance(data["mapped"], list) or not data["mapped"]:
         raise ScenarioError(f"{where}: mapped must be a non-empty list of rectangles")
     mapped = []
     for r in data["mapped"]:
         x0, y0, x1, y1 = _floats(r, 4, "a mapped rectangle", where)
         if not (x1 > x0 and y1 > y0):
-            raise ScenarioError(f"{where}: mapped rectangle {r!r} must have xmax > xmin, ymax > ymin")
+            raise ScenarioError(
+                f"{where}: mapped rectangle {r!r} must have xmax > xmin, ymax > ymin"
+            )
         mapped.append((x0, y0, x1, y1))
     return Scenario(
         name=data["name"],

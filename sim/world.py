@@ -23,7 +23,10 @@ _ROBOT = 0b10
 
 @dataclass(frozen=True)
 class Observation:
-    """Camera detections of one frame: N rows of (map x, map y, range m, bearing rad, robot frame)."""
+    """Detections of one camera frame: N rows of (map x, map y, range m, bearing rad).
+
+    Range and bearing are in the robot frame; rows are sorted nearest first.
+    """
 
     rows: np.ndarray
 
@@ -213,10 +216,18 @@ class World:
         add = self._motion_rng.normal(0.0, p.wheel_slip_abs, size=2)
 
         h = p.dt / p.substeps
-        dv_max = r.max_accel * h
+        dv_max, dw_max = r.max_accel * h, r.max_rot_accel * h
+        b = r.wheel_base
+        v_cmd, w_cmd = 0.5 * (cmd[0] + cmd[1]), (cmd[1] - cmd[0]) / b
         travel = np.zeros(2)
         for _ in range(p.substeps):
-            self.wheel_speed += np.clip(cmd - self.wheel_speed, -dv_max, dv_max)
+            # the drive limits translational and rotational acceleration separately (as a
+            # Pioneer's firmware does); limiting each wheel alone would distort the curvature
+            v_now = 0.5 * (self.wheel_speed[0] + self.wheel_speed[1])
+            w_now = (self.wheel_speed[1] - self.wheel_speed[0]) / b
+            v_now += min(dv_max, max(-dv_max, v_cmd - v_now))
+            w_now += min(dw_max, max(-dw_max, w_cmd - w_now))
+            self.wheel_speed = np.array([v_now - 0.5 * w_now * b, v_now + 0.5 * w_now * b])
             travel += self.wheel_speed * h
             contact = self.wheel_speed * self.wheel_scale * (1.0 + rel) + add / p.dt
             v = 0.5 * (contact[0] + contact[1])

@@ -126,8 +126,10 @@ def _parse_override(text: str):
     return section, name, value
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()) -> Config:
-    """Load the config file (default configs/blurnav.toml) and apply `section.key=value` overrides."""
+def load_config(
+    path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()
+) -> Config:
+    """Load the config (default configs/blurnav.toml), apply `section.key=value` overrides."""
     path = Path(path) if path is not None else DEFAULT_CONFIG
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
@@ -145,7 +147,9 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
     known = set(SECTIONS) | set(_OPTIONAL_SECTIONS)
     unknown = sorted(set(data) - known)
     if unknown:
-        raise ConfigError(f"{path}: unknown section [{unknown[0]}] (known: {', '.join(sorted(known))})")
+        raise ConfigError(
+            f"{path}: unknown section [{unknown[0]}] (known: {', '.join(sorted(known))})"
+        )
     built = {}
     for name, cls in SECTIONS.items():
         if name not in data:
@@ -158,5 +162,7 @@ def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str
     }
     cfg = Config(**built, extra=extra, source=str(path))
     if max(cfg.policy.actions) > cfg.robot.max_wheel_speed:
-        raise ConfigError(f"{path} [policy].actions: {max(cfg.policy.actions)} m/s exceeds robot.max_wheel_speed")
+        raise ConfigError(
+            f"{path} [policy].actions: {max(cfg.policy.actions)} m/s exceeds robot.max_wheel_speed"
+        )
     return cfg

@@ -1,0 +1,93 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from trainer.cli import main
+
+
+def _eval_json(capsys, *extra):
+    assert main(["eval", "--policy", "constant:0.7", "--episodes", "4", "--json", *extra]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_eval_json_fields_and_determinism(capsys):
+    a = _eval_json(capsys, "--seed", "5")
+    for key in ("success_rate", "time_mean_s", "time_ci95_s", "stops_mean", "episodes"):
+        assert key in a
+    assert a["episodes"] == 4
+    assert _eval_json(capsys, "--seed", "5") == a, "same seed, same JSON"
+    assert _eval_json(capsys, "--seed", "5", "--workers", "2") == a, "whatever the workers"
+    assert _eval_json(capsys, "--seed", "6") != a, "different seed, different worlds"
+
+
+def test_policies_share_worlds(cfg, hallway):
+    from runtime_py.policies import parse_policy
+    from trainer.episode import run_episode
+
+    a = run_episode(cfg, hallway, parse_policy("constant:0.3", cfg.policy), 11, record=True)
+    b = run_episode(cfg, hallway, parse_policy("dual:-9", cfg.policy), 11, record=True)
+    assert (a.trace["landmarks"] == b.trace["landmarks"]).all()
+    assert (a.trace["true"][0] == b.trace["true"][0]).all()
+
+
+def test_eval_plot_writes_png(tmp_path, capsys):
+    png = tmp_path / "ep.png"
+    assert main(["eval", "--policy", "dual:-10", "--episodes", "1", "--plot", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    "argv,msg",
+    [
+        (["eval", "--policy", "warp:9"], "unknown policy kind"),
+        (["eval", "--policy", "constant:1", "--scenario", "nowhere"], "scenario file not found"),
+        (["eval", "--policy", "constant:-1"], "positive number"),
+        (["eval", "--policy", "constant:1", "--set", "policy.actions=[-0.5]"], "must be > 0"),
+        (["eval", "--policy", "constant:1", "--set", "world.warp=1"], "unknown key"),
+        (["eval", "--policy", "constant:1", "--config", "/nonexistent.toml"], "not found"),
+    ],
+)
+def test_bad_input_is_one_line_and_nonzero(argv, msg):
+    p = subprocess.run(
+        [sys.executable, "-m", "trainer.cli", *argv], capture_output=True, text=True, timeout=120
+    )
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("blurnav: error:") and msg in lines[0], p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_unknown_config_key_in_file_via_cli(tmp_path):
+    from trainer.config import DEFAULT_CONFIG
+
+    bad = tmp_path / "c.toml"
+    bad.write_text(DEFAULT_CONFIG.read_text().replace("[robot]", "[robot]\nwarp = 9"))
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "trainer.cli",
+            "eval",
+            "--policy",
+            "constant:1",
+            "--config",
+            str(bad),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 2 and "unknown key 'warp'" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_sweep_writes_tables_and_charts(tmp_path, capsys):
+    out = tmp_path / "sw"
+    argv = ["sweep", "--episodes", "2", "--constants", "0.7,1.0", "--thresholds", "-10"]
+    assert main([*argv, "--out", str(out)]) == 0
+    for f in ("sweep.csv", "sweep.md", "sweep.json", "constant.png", "dual.png"):
+        assert (out / f).stat().st_size > 0
+    doc = json.loads((out / "sweep.json").read_text())
+    assert [r["policy"] for r in doc["rows"]] == ["constant:0.7", "constant:1", "dual:-10"]
+    assert "Best constant" in (out / "sweep.md").read_text()

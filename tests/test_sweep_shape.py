@@ -1,0 +1,20 @@
+"""The shape of Fig. 7a/7c on `hallway`, on fewer episodes than the README's 100-episode run."""
+
+import pytest
+
+from trainer.sweep import run_sweep
+
+
+@pytest.mark.slow
+def test_constant_and_dual_sweep_have_the_papers_shape(cfg, hallway):
+    res = run_sweep(
+        cfg, hallway, 20, 1000, (0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0), (-11.0, -10.0, -9.0), workers=2
+    )
+    by = {r.policy: r for r in res["rows"]}
+    t = [by[f"constant:{v:g}"].time_mean_s for v in (0.1, 0.2, 0.3, 0.4)]
+    assert t == sorted(t, reverse=True), "faster helps up to 0.4 m/s"
+    assert by["constant:0.4"].stops_mean < 0.2
+    for v in ("0.5", "0.7", "1"):
+        assert by[f"constant:{v}"].stops_mean >= 0.8, "robot gets lost and stopped"
+    assert res["best_constant"].policy != "constant:0.1"
+    assert res["dual_vs_constant"].significant and res["dual_vs_constant"].ratio < 1

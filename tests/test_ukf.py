@@ -1,0 +1,123 @@
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from runtime_py.features import wrap_angle
+from runtime_py.policies import ConstantPolicy
+from runtime_py.ukf import PoseUKF, SensorError, motion_jacobian, odometry_motion
+from trainer.config import load_config
+from trainer.episode import run_episode
+
+
+def test_motion_jacobian_matches_finite_differences():
+    rng = np.random.default_rng(0)
+    b = 0.33
+    for _ in range(20):
+        x = rng.normal(size=3)
+        dl, dr = rng.normal(0, 0.05, 2)
+        J = motion_jacobian(x[2], dl, dr, b)
+        eps = 1e-7
+        num = np.column_stack(
+            [
+                (odometry_motion(x, dl + eps, dr, b) - odometry_motion(x, dl - eps, dr, b))
+                / (2 * eps),
+                (odometry_motion(x, dl, dr + eps, b) - odometry_motion(x, dl, dr - eps, b))
+                / (2 * eps),
+            ]
+        )
+        assert np.allclose(J, num, atol=1e-6)
+
+
+def _ukf(cfg, x0=(0.0, 0.0, 0.0), P0=None):
+    P0 = np.diag([0.05**2, 0.05**2, 0.03**2]) if P0 is None else P0
+    return PoseUKF(cfg.filter, cfg.robot.wheel_base, x0, P0)
+
+
+def test_heading_mean_is_circular_across_pi(cfg):
+    f = _ukf(cfg, x0=(0.0, 0.0, math.pi - 0.01), P0=np.diag([1e-4, 1e-4, 0.05**2]))
+    for _ in range(5):
+        f.predict(0.01, 0.01)
+    assert abs(wrap_angle(f.x[2] - (math.pi - 0.01))) < 0.01
+    assert f.P[2, 2] < 0.01, "a linear mean across +-pi would blow up the heading variance"
+
+
+def test_update_pulls_toward_landmark_fix_and_shrinks_covariance(cfg):
+    f = _ukf(cfg)
+    f.predict(0.0, 0.0)
+    true = np.array([0.03, -0.02, 0.01])
+    lms = np.array([[0.4, 0.1], [0.3, -0.1], [0.45, 0.0], [0.35, 0.15]])
+    d = lms - true[:2]
+    rows = np.column_stack(
+        [lms, np.hypot(d[:, 0], d[:, 1]), np.arctan2(d[:, 1], d[:, 0]) - true[2]]
+    )
+    P_before = np.linalg.det(f.P)
+    for _ in range(10):
+        f.predict(0.0, 0.0)
+        assert f.update(rows) == 4
+    assert np.allclose(f.x, true, atol=5e-3)
+    assert np.linalg.det(f.P) < P_before
+    assert np.allclose(f.P, f.P.T)
+
+
+def test_observation_cap_keeps_nearest(cfg):
+    f = _ukf(cfg)
+    f.predict(0.0, 0.0)
+    rng = np.random.default_rng(2)
+    lms = rng.uniform(0.2, 0.5, size=(20, 2))
+    rows = np.column_stack([lms, np.hypot(lms[:, 0], lms[:, 1]), np.arctan2(lms[:, 1], lms[:, 0])])
+    assert f.update(rows) == cfg.filter.max_observations
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda f: f.predict(math.nan, 0.0),
+        lambda f: f.predict(0.0, math.inf),
+        lambda f: f.update(np.array([[1.0, 0.0, math.nan, 0.0]])),
+        lambda f: f.update(np.zeros((2, 3))),
+    ],
+)
+def test_bad_sensor_values_raise_a_clear_error(cfg, call):
+    f = _ukf(cfg)
+    f.predict(0.0, 0.0)
+    with pytest.raises(SensorError):
+        call(f)
+    assert np.all(np.isfinite(f.x)) and np.all(np.isfinite(f.P))
+
+
+def _nees_runs(cfg, hallway, v, runs, ticks, seed0):
+    out = []
+    for s in range(runs):
+        tr = run_episode(cfg, hallway, ConstantPolicy(v), seed0 + s, record=True).trace
+        e = tr["true"] - tr["est"]
+        e[:, 2] = (e[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        out.append(np.einsum("ti,tij,tj->t", e, np.linalg.inv(tr["P"]), e)[:ticks])
+    return np.array(out)
+
+
+def test_ukf_is_consistent_on_straight_slow_runs(hallway):
+    """Average NEES over M Monte-Carlo runs inside the 95 % chi-square band (3 dof) when the
+    simulator has only the noise the filter models (no systematic yaw error)."""
+    cfg = load_config(overrides=["world.yaw_error_deg_per_m=0"])
+    M = 25
+    nees = _nees_runs(cfg, hallway, 0.2, M, 150, 100)
+    anees = nees.mean(axis=0)
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 3 * M) / M
+    assert lo < anees.mean() < hi, (anees.mean(), lo, hi)
+    assert np.mean((anees > lo) & (anees < hi)) > 0.85
+
+
+def test_entropy_grows_faster_when_driving_fast(cfg, hallway):
+    """With the systematic error and blur: at 1.0 m/s no landmark is seen and h rises; at
+    0.2 m/s the camera keeps the robot localized."""
+    h = {}
+    for v in (0.2, 1.0):
+        tr = [
+            run_episode(cfg, hallway, ConstantPolicy(v), 300 + s, record=True).trace
+            for s in range(8)
+        ]
+        h[v] = np.mean([t["h"][40] - t["h"][10] for t in tr])  # from 1 s to 4 s
+    assert h[1.0] > 1.0, h
+    assert h[0.2] < 0.0, h

@@ -1,0 +1,132 @@
+import math
+
+import numpy as np
+import pytest
+
+from sim.blur import detection_probability
+from sim.landmarks import LandmarkMap, draw_landmarks
+from trainer.config import load_config
+from trainer.episode import make_world
+
+
+def _drive_straight(world, speed, ticks):
+    for _ in range(ticks):
+        world.step(speed, speed)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_systematic_yaw_error_is_5_deg_per_metre(hallway, seed):
+    cfg = load_config(overrides=["world.wheel_slip_rel=0", "world.wheel_slip_abs=0"])
+    w = make_world(cfg, hallway, seed)
+    th0, start = w.pose[2], w.pose[:2].copy()
+    reported = 0.0
+    for _ in range(30):  # 3 s at 0.5 m/s after the ramp: about 1.4 m
+        w.step(0.5, 0.5)
+        reported += 0.5 * sum(w.sense().odometry)
+    travelled = math.dist(start, w.pose[:2])
+    yaw = w.pose[2] - th0
+    # the odometry reports straight travel, the true motion turns by 5 deg per metre
+    assert w.sense().odometry[0] == pytest.approx(w.sense().odometry[1])
+    assert math.degrees(abs(yaw)) / reported == pytest.approx(5.0, rel=0.01)
+    assert math.copysign(1, yaw) == w.yaw_sign
+    assert travelled == pytest.approx(reported, rel=0.01)
+
+
+def test_yaw_error_sign_is_random_per_episode(cfg, hallway):
+    signs = {make_world(cfg, hallway, s).yaw_sign for s in range(20)}
+    assert signs == {-1.0, 1.0}
+
+
+def test_same_seed_same_world_other_seed_other_world(cfg, hallway):
+    a, b, c = (make_world(cfg, hallway, s) for s in (7, 7, 8))
+    assert np.array_equal(a.landmarks.positions, b.landmarks.positions)
+    assert np.array_equal(a.pose, b.pose) and a.yaw_sign == b.yaw_sign
+    assert len(a.landmarks) != len(c.landmarks) or not np.allclose(
+        a.landmarks.positions, c.landmarks.positions
+    )
+
+
+def test_landmark_density(hallway):
+    rng = np.random.default_rng(0)
+    area = 10.0 * 2.0
+    counts = [len(draw_landmarks(hallway.mapped, 40.0, rng)) for _ in range(50)]
+    # Poisson: mean 800, std of the mean over 50 draws 4
+    assert np.mean(counts) == pytest.approx(800, abs=16)
+    pts = draw_landmarks(((0, 0, 2, 2), (1, 0, 3, 2)), 50.0, rng)  # overlap counted once
+    assert len(pts) == pytest.approx(50 * 6, abs=4 * math.sqrt(300))
+    assert area  # the hallway's mapped area
+
+
+def test_grid_index_matches_brute_force():
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-3, 7, size=(2000, 2))
+    grid = LandmarkMap(pts, cell=0.5)
+    for _ in range(50):
+        x0, y0 = rng.uniform(-4, 7, 2)
+        x1, y1 = x0 + rng.uniform(0, 2), y0 + rng.uniform(0, 2)
+        got = set(grid.in_box(x0, y0, x1, y1).tolist())
+        inside = np.flatnonzero(
+            (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
+        )
+        assert set(inside.tolist()) <= got
+
+
+def _in_footprint(world):
+    r = world.robot
+    x, y, th = world.pose
+    d = world.landmarks.positions - [x, y]
+    fx = math.cos(th) * d[:, 0] + math.sin(th) * d[:, 1]
+    fy = -math.sin(th) * d[:, 0] + math.cos(th) * d[:, 1]
+    return int(
+        np.sum(
+            (np.abs(fx - r.camera_offset) <= r.camera_depth / 2)
+            & (np.abs(fy) <= r.camera_width / 2)
+        )
+    )
+
+
+@pytest.mark.parametrize("speed", [0.0, 0.2, 0.25, 0.3, 1.0])
+def test_camera_detects_with_eq13_at_true_speed(cfg, hallway, speed):
+    w = make_world(cfg, hallway, 3)
+    w.body.velocity = (speed * math.cos(w.pose[2]), speed * math.sin(w.pose[2]))
+    n_view = _in_footprint(w)
+    assert n_view > 0
+    frames = 400
+    seen = sum(len(w.sense().observation) for _ in range(frames))
+    p = detection_probability(speed, cfg.blur)
+    n = n_view * frames
+    assert seen / n == pytest.approx(p, abs=4 * math.sqrt(p * (1 - p) / n) + 1e-3)
+
+
+def test_observation_geometry_is_robot_frame(hallway):
+    cfg = load_config(overrides=["world.range_std=0", "world.bearing_std=0"])
+    w = make_world(cfg, hallway, 5)
+    x, y, th = w.pose
+    rows = w.sense().observation.rows
+    assert len(rows) > 0
+    for lx, ly, r, b in rows:
+        assert r == pytest.approx(math.hypot(lx - x, ly - y))
+        assert b == pytest.approx(math.atan2(ly - y, lx - x) - th)
+    assert np.all(np.diff(rows[:, 2]) >= 0), "nearest first"
+
+
+def test_obstacle_stop_blocks_forward_motion_and_counts(cfg, hallway):
+    w = make_world(cfg, hallway, 2)
+    w.body.angle = math.pi / 2  # face the wall at y = +1
+    for _ in range(40):
+        w.step(0.5, 0.5)
+    assert w.stops == 1
+    x, y, th = w.pose
+    front = y + cfg.robot.length / 2
+    assert front < 1.0, "never touches the wall"
+    # rotation stays allowed
+    th0 = w.pose[2]
+    for _ in range(10):
+        w.step(-0.2, 0.2)
+    assert abs(w.pose[2] - th0) > 0.1
+
+
+def test_step_rejects_non_finite_command(cfg, hallway):
+    w = make_world(cfg, hallway, 2)
+    with pytest.raises(ValueError, match="finite"):
+        w.step(math.nan, 0.0)

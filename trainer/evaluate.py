@@ -1,0 +1,108 @@
+"""Evaluate a policy on a scenario over N episodes; episode i uses seed S + i whatever the policy,
+so two policies are compared on the same worlds."""
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+from runtime_py.policies import parse_policy
+from sim.scenario import Scenario
+from trainer.config import Config
+from trainer.episode import EpisodeResult, run_episode
+from trainer.stats import mean_ci95
+
+__all__ = ["EvalSummary", "evaluate", "run_many", "scored_times", "summarize"]
+
+
+@dataclass(frozen=True)
+class EvalSummary:
+    policy: str
+    scenario: str
+    seed: int
+    episodes: int
+    success_rate: float
+    time_mean_s: float
+    """Mean time to goal; a failed episode counts at the scenario's timeout."""
+    time_ci95_s: float
+    """Half-width of the 95 % confidence interval of time_mean_s."""
+    stops_mean: float
+    """Obstacle stops per episode."""
+    timeouts: int
+    lost: int
+    times_s: tuple[float, ...]
+    """Per-episode scored times, in seed order (for t-tests)."""
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["times_s"] = list(self.times_s)
+        return d
+
+
+def scored_times(results: list[EpisodeResult], scenario: Scenario) -> np.ndarray:
+    """Time to goal per episode; failures count at the timeout, so a policy cannot look fast by
+    getting lost early."""
+    return np.array([r.time_s if r.success else scenario.timeout_s for r in results])
+
+
+def _run(cfg: Config, scenario: Scenario, spec: str, seed: int) -> EpisodeResult:
+    return run_episode(cfg, scenario, parse_policy(spec, cfg.policy), seed)
+
+
+def run_many(
+    cfg: Config,
+    scenario: Scenario,
+    spec: str,
+    seeds: list[int],
+    workers: int = 1,
+    progress: bool = False,
+    desc: str = "",
+) -> list[EpisodeResult]:
+    """Episodes for each seed, in seed order, on `workers` processes (same results for any
+    number of workers)."""
+    parse_policy(spec, cfg.policy)  # refuse a bad spec before starting workers
+    if workers <= 1:
+        it = (_run(cfg, scenario, spec, s) for s in seeds)
+    else:
+        it = Parallel(n_jobs=workers, return_as="generator")(
+            delayed(_run)(cfg, scenario, spec, s) for s in seeds
+        )
+    return list(tqdm(it, total=len(seeds), desc=desc or spec, disable=not progress, leave=False))
+
+
+def summarize(
+    spec: str, scenario: Scenario, seed: int, results: list[EpisodeResult]
+) -> EvalSummary:
+    times = scored_times(results, scenario)
+    mean, ci = mean_ci95(times)
+    return EvalSummary(
+        policy=spec,
+        scenario=scenario.name,
+        seed=seed,
+        episodes=len(results),
+        success_rate=float(np.mean([r.success for r in results])),
+        time_mean_s=round(mean, 6),
+        time_ci95_s=round(ci, 6),
+        stops_mean=float(np.mean([r.stops for r in results])),
+        timeouts=sum(r.outcome == "timeout" for r in results),
+        lost=sum(r.outcome == "lost" for r in results),
+        times_s=tuple(round(float(t), 6) for t in times),
+    )
+
+
+def evaluate(
+    cfg: Config,
+    scenario: Scenario,
+    spec: str,
+    episodes: int,
+    seed: int,
+    workers: int = 1,
+    progress: bool = False,
+) -> EvalSummary:
+    """Evaluate the policy `spec` over episodes with seeds seed, seed+1, ..., seed+episodes-1."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    seeds = list(range(seed, seed + episodes))
+    results = run_many(cfg, scenario, spec, seeds, workers, progress)
+    return summarize(spec, scenario, seed, results)

@@ -1,0 +1,78 @@
+"""Figures: one episode like the paper's Fig. 6, and sweep bar charts like Fig. 7."""
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Ellipse  # noqa: E402
+
+from sim.scenario import Scenario  # noqa: E402
+from trainer.episode import EpisodeResult  # noqa: E402
+
+__all__ = ["plot_bars", "plot_episode"]
+
+
+def _ellipse(x: np.ndarray, P: np.ndarray, n_std: float = 2.0) -> Ellipse:
+    vals, vecs = np.linalg.eigh(P[:2, :2])
+    vals = np.clip(vals, 0.0, None)
+    angle = np.degrees(np.arctan2(vecs[1, 1], vecs[0, 1]))
+    w, h = 2 * n_std * np.sqrt(vals[1]), 2 * n_std * np.sqrt(vals[0])
+    return Ellipse(x[:2], w, h, angle=angle, fill=False, color="tab:red", lw=0.6)
+
+
+def plot_episode(res: EpisodeResult, scenario: Scenario, path: str | Path, title: str = "") -> None:
+    """Trajectory (true, estimated with 2-sigma ellipses, landmarks) and d, h, v over time."""
+    tr = res.trace
+    if tr is None:
+        raise ValueError("plot_episode needs an episode run with record=True")
+    fig = plt.figure(figsize=(13, 5))
+    ax = fig.add_subplot(1, 2, 1)
+    lm = tr["landmarks"]
+    ax.scatter(lm[:, 0], lm[:, 1], s=1, c="0.75", label="landmarks")
+    for a, b in scenario.walls:
+        ax.plot([a[0], b[0]], [a[1], b[1]], "k-", lw=2)
+    ax.plot(tr["true"][:, 0], tr["true"][:, 1], "tab:blue", lw=1.5, label="true")
+    ax.plot(tr["est"][:, 0], tr["est"][:, 1], "tab:red", lw=1, ls="--", label="estimate")
+    step = max(1, len(tr["t"]) // 40)
+    for k in range(0, len(tr["t"]), step):
+        ax.add_patch(_ellipse(tr["est"][k], tr["P"][k]))
+    pts = np.array([scenario.start[:2], *scenario.waypoints])
+    ax.plot(pts[:, 0], pts[:, 1], "g*", ms=12, label="waypoints")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="upper right", fontsize=7)
+    ax.set_title(title or f"{scenario.name}, seed {res.seed}: {res.outcome} in {res.time_s:.1f} s")
+
+    ax1 = fig.add_subplot(1, 2, 2)
+    t = tr["t"]
+    ax1.plot(t, tr["d"], "tab:green", label="distance d [m]")
+    ax1.set_xlabel("time [s]")
+    ax1.set_ylabel("d [m], v_target [m/s x 10]")
+    ax1.step(t, 10 * tr["v"], "k", where="post", lw=1, label="v_target x 10 [m/s]")
+    ax2 = ax1.twinx()
+    ax2.plot(t, tr["h"], "tab:purple", label="entropy h")
+    ax2.set_ylabel("entropy h [nats]")
+    lines = ax1.get_legend_handles_labels()
+    lines2 = ax2.get_legend_handles_labels()
+    ax1.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="upper right", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_bars(labels, means, cis, path: str | Path, title: str, xlabel: str) -> None:
+    """Mean time to goal with 95 % confidence intervals, one bar per policy (Fig. 7 style)."""
+    fig, ax = plt.subplots(figsize=(max(6, 0.6 * len(labels)), 4))
+    x = np.arange(len(labels))
+    ax.bar(x, means, yerr=cis, capsize=3, color="tab:blue")
+    ax.set_xticks(x, labels, rotation=45, ha="right")
+    ax.set_ylabel("time to goal [s] (mean, 95 % CI)")
+    ax.set_xlabel(xlabel)
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

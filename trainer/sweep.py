@@ -1,0 +1,104 @@
+"""The constant-velocity sweep (Fig. 7a) and the dual-mode threshold sweep (Fig. 7c)."""
+
+import csv
+import json
+from pathlib import Path
+
+from sim.scenario import Scenario
+from trainer.config import Config
+from trainer.evaluate import EvalSummary, evaluate
+from trainer.plots import plot_bars
+from trainer.stats import welch
+
+__all__ = ["DEFAULT_CONSTANTS", "DEFAULT_THRESHOLDS", "run_sweep", "write_sweep"]
+
+DEFAULT_CONSTANTS = tuple(round(0.1 * k, 1) for k in range(1, 11))
+# Our entropy scale (nats) sits lower than the paper's, since our range noise is 1 cm: the
+# thresholds span the h seen in our runs (about -16 at rest to -6 after blind driving).
+DEFAULT_THRESHOLDS = tuple(float(h) for h in range(-14, -3))
+
+
+def run_sweep(
+    cfg: Config,
+    scenario: Scenario,
+    episodes: int,
+    seed: int,
+    constants=DEFAULT_CONSTANTS,
+    thresholds=DEFAULT_THRESHOLDS,
+    workers: int = 1,
+    progress: bool = False,
+) -> dict:
+    """Evaluate every constant and every dual-mode threshold on the same seeds."""
+    specs = [f"constant:{v:g}" for v in constants] + [f"dual:{h:g}" for h in thresholds]
+    rows: list[EvalSummary] = [
+        evaluate(cfg, scenario, s, episodes, seed, workers, progress) for s in specs
+    ]
+    const = [r for r in rows if r.policy.startswith("constant:")]
+    dual = [r for r in rows if r.policy.startswith("dual:")]
+    out: dict = {"scenario": scenario.name, "episodes": episodes, "seed": seed, "rows": rows}
+    if const:
+        out["best_constant"] = min(const, key=lambda r: r.time_mean_s)
+    if dual:
+        out["best_dual"] = min(dual, key=lambda r: r.time_mean_s)
+    if const and dual:
+        w = welch(out["best_dual"].times_s, out["best_constant"].times_s)
+        out["dual_vs_constant"] = w
+    return out
+
+
+def write_sweep(result: dict, out_dir: str | Path) -> list[Path]:
+    """Write sweep.csv, sweep.md, sweep.json and the two bar charts into out_dir."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows: list[EvalSummary] = result["rows"]
+    cols = ["policy", "episodes", "success_rate", "time_mean_s", "time_ci95_s", "stops_mean"]
+    cols += ["timeouts", "lost"]
+    with open(out / "sweep.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for r in rows:
+            w.writerow([getattr(r, c) for c in cols])
+    lines = [
+        f"# Sweep on `{result['scenario']}`: {result['episodes']} episodes per policy, seeds "
+        f"{result['seed']}..{result['seed'] + result['episodes'] - 1}",
+        "",
+        "| policy | success | time to goal [s] | 95 % CI [s] | stops / episode |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r.policy} | {r.success_rate:.0%} | {r.time_mean_s:.2f} | ± {r.time_ci95_s:.2f} "
+            f"| {r.stops_mean:.2f} |"
+        )
+    if "dual_vs_constant" in result:
+        bc, bd, wr = result["best_constant"], result["best_dual"], result["dual_vs_constant"]
+        lines += [
+            "",
+            f"Best constant: {bc.policy}, {bc.time_mean_s:.2f} ± {bc.time_ci95_s:.2f} s. "
+            f"Best dual-mode: {bd.policy}, {bd.time_mean_s:.2f} ± {bd.time_ci95_s:.2f} s. "
+            f"Ratio {wr.ratio:.3f}, Welch t = {wr.t:.2f}, p = {wr.p:.2g} "
+            f"({'significant' if wr.significant else 'not significant'} at 95 %).",
+        ]
+    (out / "sweep.md").write_text("\n".join(lines) + "\n")
+    doc = {k: (v.to_json() if isinstance(v, EvalSummary) else v) for k, v in result.items()}
+    doc["rows"] = [r.to_json() for r in rows]
+    if "dual_vs_constant" in result:
+        doc["dual_vs_constant"] = vars(result["dual_vs_constant"])
+    (out / "sweep.json").write_text(json.dumps(doc, indent=1) + "\n")
+    written = [out / "sweep.csv", out / "sweep.md", out / "sweep.json"]
+    for kind, fname, xlabel in (
+        ("constant:", "constant.png", "constant target velocity [m/s] (Fig. 7a)"),
+        ("dual:", "dual.png", "dual-mode entropy threshold h_thres (Fig. 7c)"),
+    ):
+        sel = [r for r in rows if r.policy.startswith(kind)]
+        if sel:
+            plot_bars(
+                [r.policy.split(":")[1] for r in sel],
+                [r.time_mean_s for r in sel],
+                [r.time_ci95_s for r in sel],
+                out / fname,
+                f"{result['scenario']}: {result['episodes']} episodes each",
+                xlabel,
+            )
+            written.append(out / fname)
+    return written

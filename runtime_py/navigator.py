@@ -39,8 +39,14 @@ class Navigator:
         x0,
         P0,
         policy: Policy | None = None,
+        decision_ticks: int = 1,
     ):
+        if decision_ticks < 1:
+            raise ValueError(f"decision_ticks must be >= 1, got {decision_ticks}")
         self.ctl, self.geo, self.policy = ctl, geo, policy
+        self.decision_ticks = decision_ticks
+        self.ticks = 0
+        self.v_target = 0.0
         self.ukf = PoseUKF(filt, geo.wheel_base, x0, P0)
         self.waypoints = [tuple(map(float, w)) for w in waypoints]
         if not self.waypoints:
@@ -72,9 +78,12 @@ class Navigator:
         return steer(f.phi, f.d, v_target, self.final_goal, self.ctl, self.geo)
 
     def step(self, d_left: float, d_right: float, rows: np.ndarray) -> NavOutput:
-        """One full tick with the navigator's own policy."""
+        """One full tick with the navigator's own policy, queried every `decision_ticks` ticks
+        (the target velocity is held in between)."""
         if self.policy is None:
             raise RuntimeError("Navigator.step needs a policy; use observe() and command()")
         f = self.observe(d_left, d_right, rows)
-        v = self.policy(f)
-        return NavOutput(f, v, self.command(f, v), self.ukf.last_fused)
+        if self.ticks % self.decision_ticks == 0:
+            self.v_target = self.policy(f)
+        self.ticks += 1
+        return NavOutput(f, self.v_target, self.command(f, self.v_target), self.ukf.last_fused)

@@ -47,6 +47,8 @@ class ControllerParams:
 class PolicyParams:
     actions: tuple[float, ...] = field(metadata={"min": 0.0, "min_open": True})
     """The action set A: target velocities of the camera, m/s."""
+    decision_period: float = field(metadata={"min": 0.0, "min_open": True})
+    """The policy re-chooses the target velocity this often, s (a multiple of world.dt)."""
     dual_low: float = field(metadata=POS)
     """Dual-mode controller: velocity while the entropy is above its threshold, m/s."""
     dual_high: float = field(metadata=POS)

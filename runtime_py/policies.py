@@ -1,7 +1,7 @@
 """Frozen velocity policies behind one interface: features -> target velocity (m/s).
 
-Specs (as on the command line): `constant:V`, `dual:H`. Later kinds register with
-`register_policy_kind` (the learned table and the cluster policy live in their own modules).
+Specs (as on the command line): `constant:V`, `dual:H`, `learned:PATH`. Further kinds register
+with `register_policy_kind`.
 """
 
 import math
@@ -79,6 +79,15 @@ register_policy_kind("constant", lambda arg, p: ConstantPolicy(_number(arg, "con
 register_policy_kind(
     "dual", lambda arg, p: DualModePolicy(_number(arg, "dual"), p.dual_low, p.dual_high)
 )
+
+
+def _learned(arg: str, p: PolicyParams) -> Policy:
+    from runtime_py.learned import LearnedPolicy  # imports this module: load on first use
+
+    return LearnedPolicy.load(arg)
+
+
+register_policy_kind("learned", _learned)
 
 
 def parse_policy(spec: str, params: PolicyParams) -> Policy:

@@ -2,13 +2,11 @@ import math
 
 import numpy as np
 import pytest
-from scipy import stats
 
 from runtime_py.features import wrap_angle
-from runtime_py.policies import ConstantPolicy
 from runtime_py.ukf import PoseUKF, SensorError, motion_jacobian, odometry_motion
 from trainer.config import load_config
-from trainer.episode import run_episode
+from trainer.consistency import entropy_rise, nees_band, nees_runs
 
 
 def test_motion_jacobian_matches_finite_differences():
@@ -87,24 +85,13 @@ def test_bad_sensor_values_raise_a_clear_error(cfg, call):
     assert np.all(np.isfinite(f.x)) and np.all(np.isfinite(f.P))
 
 
-def _nees_runs(cfg, hallway, v, runs, ticks, seed0):
-    out = []
-    for s in range(runs):
-        tr = run_episode(cfg, hallway, ConstantPolicy(v), seed0 + s, record=True).trace
-        e = tr["true"] - tr["est"]
-        e[:, 2] = (e[:, 2] + math.pi) % (2 * math.pi) - math.pi
-        out.append(np.einsum("ti,tij,tj->t", e, np.linalg.inv(tr["P"]), e)[:ticks])
-    return np.array(out)
-
-
 def test_ukf_is_consistent_on_straight_slow_runs(hallway):
     """Average NEES over M Monte-Carlo runs inside the 95 % chi-square band (3 dof) when the
     simulator has only the noise the filter models (no systematic yaw error)."""
     cfg = load_config(overrides=["world.yaw_error_deg_per_m=0"])
     M = 25
-    nees = _nees_runs(cfg, hallway, 0.2, M, 150, 100)
-    anees = nees.mean(axis=0)
-    lo, hi = stats.chi2.ppf([0.025, 0.975], 3 * M) / M
+    anees = nees_runs(cfg, hallway, 0.2, M, 150, 100).mean(axis=0)
+    lo, hi = nees_band(M)
     assert lo < anees.mean() < hi, (anees.mean(), lo, hi)
     assert np.mean((anees > lo) & (anees < hi)) > 0.85
 
@@ -112,12 +99,6 @@ def test_ukf_is_consistent_on_straight_slow_runs(hallway):
 def test_entropy_grows_faster_when_driving_fast(cfg, hallway):
     """With the systematic error and blur: at 1.0 m/s no landmark is seen and h rises; at
     0.2 m/s the camera keeps the robot localized."""
-    h = {}
-    for v in (0.2, 1.0):
-        tr = [
-            run_episode(cfg, hallway, ConstantPolicy(v), 300 + s, record=True).trace
-            for s in range(8)
-        ]
-        h[v] = np.mean([t["h"][40] - t["h"][10] for t in tr])  # from 1 s to 4 s
-    assert h[1.0] > 1.0, h
-    assert h[0.2] < 0.0, h
+    fast, slow = entropy_rise(cfg, hallway, 1.0, 8, 300), entropy_rise(cfg, hallway, 0.2, 8, 300)
+    assert fast > 1.0, fast
+    assert slow < 0.0, slow

@@ -6,7 +6,9 @@ features, policy, controller).
 """
 
 import argparse
+import tempfile
 import time
+from pathlib import Path
 
 from runtime_py.policies import parse_policy
 from sim.scenario import load_scenario
@@ -54,6 +56,7 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default=None)
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--train-episodes", type=int, default=500, help="the paper's 500")
     args = ap.parse_args(argv)
     cfg = load_config(args.config)
     scenario = load_scenario("hallway")
@@ -68,6 +71,21 @@ def main(argv=None) -> int:
             f"{r['runtime_us_per_tick']:>16.1f} {r['world_us_per_tick']:>14.1f}"
         )
     print("runtime = filterpy UKF predict + stacked update, features, policy, controller")
+    print()
+    from trainer.train import train
+
+    n = args.train_episodes
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        doc = train(cfg, scenario, n, args.seed, Path(d) / "p.json")
+        wall = time.perf_counter() - t0
+    decisions = sum(doc["curve"]["steps"])
+    ticks = decisions * cfg.decision_ticks
+    print(f"training (filterpy runtime): {n} episodes in {wall:.1f} s")
+    print(
+        f"  {n / wall:.2f} episodes/s, {decisions / wall:.0f} decisions/s, "
+        f"about {ticks / wall:.0f} control ticks/s"
+    )
     return 0
 
 

@@ -48,13 +48,32 @@ def _parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     ev = sub.add_parser("eval", help="evaluate a policy: time to goal, success, stops")
-    ev.add_argument("--policy", required=True, help="constant:V | dual:H")
+    ev.add_argument("--policy", required=True, help="constant:V | dual:H | learned:PATH")
     ev.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
     ev.add_argument("--episodes", type=_positive_int, default=100)
     ev.add_argument("--seed", type=int, default=1, help="episode i uses seed SEED+i")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--plot", metavar="PNG", help="draw the first episode like Fig. 6")
     _common(ev)
+
+    tr = sub.add_parser("train", help="learn a velocity policy with Sarsa(lambda)")
+    tr.add_argument("--scenario", default="hallway")
+    tr.add_argument(
+        "--episodes", type=_positive_int, default=None, help="default: learning.episodes"
+    )
+    tr.add_argument("--seed", type=int, default=1)
+    tr.add_argument("--out", required=True, help="policy artifact to write (JSON)")
+    tr.add_argument("--resume", action="store_true", help="continue from OUT.ckpt")
+    _common(tr)
+
+    rp = sub.add_parser("reproduce", help="the paper's experiments with K policies per cell")
+    rp.add_argument("--policies", type=_positive_int, default=50, help="K (the paper: 50)")
+    rp.add_argument("--episodes", type=_positive_int, default=None, help="learning episodes")
+    rp.add_argument("--eval-episodes", type=_positive_int, default=100)
+    rp.add_argument("--out", default="results/reproduce")
+    rp.add_argument("--config", default=None)
+    rp.add_argument("--workers", type=_positive_int, default=1)
+    rp.add_argument("--debug", action="store_true")
 
     sw = sub.add_parser("sweep", help="constant-velocity and dual-mode threshold sweeps")
     sw.add_argument("--scenario", default="hallway")
@@ -97,6 +116,46 @@ def _cmd_eval(args) -> int:
     return 0
 
 
+def _cmd_train(args) -> int:
+    from trainer.plots import plot_curve
+    from trainer.train import train
+
+    cfg = load_config(args.config, args.set)
+    scenario = load_scenario(args.scenario)
+    episodes = args.episodes if args.episodes is not None else cfg.learning.episodes
+    try:
+        doc = train(cfg, scenario, episodes, args.seed, args.out, args.resume, progress=True)
+    except KeyboardInterrupt:
+        print(f"blurnav: interrupted; resume with --resume (checkpoint {args.out}.ckpt)")
+        return 130
+    png = Path(args.out).with_suffix(".curve.png")
+    plot_curve(doc["curve"], png, f"{scenario.name}, seed {args.seed}")
+    c = doc["curve"]
+    last = c["time_s"][-50:]
+    print(
+        f"wrote {args.out} (sha256 {doc['sha256'][:12]}), learning curve {png}\n"
+        f"  {episodes} episodes, {sum(c['steps'])} decisions; mean time of the last "
+        f"{len(last)} episodes {sum(last) / len(last):.2f} s (with exploration)"
+    )
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from trainer.reproduce import reproduce, write_report
+
+    load_config(args.config)  # refuse a bad config before any job starts
+    res = reproduce(
+        args.config, args.policies, args.out, args.workers, args.episodes, args.eval_episodes
+    )
+    cmd = f"blurnav reproduce --policies {args.policies}"
+    if args.episodes:
+        cmd += f" --episodes {args.episodes}"
+    for p in write_report(res, args.out, cmd):
+        print(f"wrote {p}")
+    print(Path(args.out, "reproduce.md").read_text())
+    return 0
+
+
 def _cmd_sweep(args) -> int:
     from trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, run_sweep, write_sweep
 
@@ -118,7 +177,12 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
-COMMANDS = {"eval": _cmd_eval, "sweep": _cmd_sweep}
+COMMANDS = {
+    "eval": _cmd_eval,
+    "reproduce": _cmd_reproduce,
+    "sweep": _cmd_sweep,
+    "train": _cmd_train,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

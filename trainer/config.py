@@ -14,6 +14,7 @@ from pathlib import Path
 
 from runtime_py.params import ControllerParams, FilterParams, PolicyParams, RobotGeometry
 from sim.params import BlurParams, RobotParams, WorldParams
+from trainer.params import LearningParams
 
 __all__ = ["DEFAULT_CONFIG", "Config", "ConfigError", "load_config"]
 
@@ -32,9 +33,16 @@ class Config:
     filter: FilterParams
     controller: ControllerParams
     policy: PolicyParams
-    extra: dict = dataclasses.field(default_factory=dict)
-    """Sections owned by later parts (e.g. [learning]), validated by their owners."""
+    learning: LearningParams
     source: str = ""
+    """The file it was read from."""
+    raw: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
+    """The TOML tables after overrides, as loaded (stored in policy artifacts)."""
+
+    @property
+    def decision_ticks(self) -> int:
+        """Control ticks per policy decision."""
+        return round(self.policy.decision_period / self.world.dt)
 
     @property
     def geometry(self) -> RobotGeometry:
@@ -49,13 +57,8 @@ SECTIONS: dict[str, type] = {
     "filter": FilterParams,
     "controller": ControllerParams,
     "policy": PolicyParams,
+    "learning": LearningParams,
 }
-_OPTIONAL_SECTIONS: dict[str, type] = {}
-
-
-def register_section(name: str, cls: type) -> None:
-    """Let a later part (the learner, say) own an optional config section checked the same way."""
-    _OPTIONAL_SECTIONS[name] = cls
 
 
 def _check_number(value, f: dataclasses.Field, where: str, integer: bool):
@@ -111,7 +114,10 @@ def build_section(cls: type, data, where: str):
     if missing:
         raise ConfigError(f"{where}: missing key {missing[0]!r}")
     kwargs = {k: _convert(data[k], fields[k], hints[k], f"{where}.{k}") for k in fields}
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as e:
+        raise ConfigError(f"{where}: {e}") from None
 
 
 def _parse_override(text: str):
@@ -144,7 +150,7 @@ def load_config(
         if name not in data[section]:
             raise ConfigError(f"override {text!r}: unknown key {name!r} in [{section}]")
         data[section][name] = value
-    known = set(SECTIONS) | set(_OPTIONAL_SECTIONS)
+    known = set(SECTIONS)
     unknown = sorted(set(data) - known)
     if unknown:
         raise ConfigError(
@@ -155,12 +161,13 @@ def load_config(
         if name not in data:
             raise ConfigError(f"{path}: missing section [{name}]")
         built[name] = build_section(cls, data[name], f"{path} [{name}]")
-    extra = {
-        name: build_section(cls, data[name], f"{path} [{name}]")
-        for name, cls in _OPTIONAL_SECTIONS.items()
-        if name in data
-    }
-    cfg = Config(**built, extra=extra, source=str(path))
+    cfg = Config(**built, source=str(path), raw=data)
+    ratio = cfg.policy.decision_period / cfg.world.dt
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ConfigError(
+            f"{path} [policy].decision_period: {cfg.policy.decision_period} s is not a whole "
+            f"number of world.dt = {cfg.world.dt} s"
+        )
     if max(cfg.policy.actions) > cfg.robot.max_wheel_speed:
         raise ConfigError(
             f"{path} [policy].actions: {max(cfg.policy.actions)} m/s exceeds robot.max_wheel_speed"

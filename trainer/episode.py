@@ -38,7 +38,14 @@ def make_navigator(cfg: Config, scenario: Scenario, policy: Policy | None) -> Na
     w = cfg.world
     P0 = np.diag([w.init_xy_std**2, w.init_xy_std**2, w.init_theta_std**2])
     return Navigator(
-        cfg.filter, cfg.controller, cfg.geometry, scenario.waypoints, scenario.start, P0, policy
+        cfg.filter,
+        cfg.controller,
+        cfg.geometry,
+        scenario.waypoints,
+        scenario.start,
+        P0,
+        policy,
+        cfg.decision_ticks,
     )
 
 

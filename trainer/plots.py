@@ -12,7 +12,7 @@ from matplotlib.patches import Ellipse  # noqa: E402
 from sim.scenario import Scenario  # noqa: E402
 from trainer.episode import EpisodeResult  # noqa: E402
 
-__all__ = ["plot_bars", "plot_episode"]
+__all__ = ["plot_bars", "plot_curve", "plot_episode"]
 
 
 def _ellipse(x: np.ndarray, P: np.ndarray, n_std: float = 2.0) -> Ellipse:
@@ -73,6 +73,24 @@ def plot_bars(labels, means, cis, path: str | Path, title: str, xlabel: str) -> 
     ax.set_ylabel("time to goal [s] (mean, 95 % CI)")
     ax.set_xlabel(xlabel)
     ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_curve(curve: dict, path: str | Path, title: str, window: int = 25) -> None:
+    """Learning curve: time to goal and return per episode, with a moving average."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
+    for ax, key, label in ((axes[0], "time_s", "time to goal [s]"), (axes[1], "return", "return")):
+        y = np.asarray(curve[key], dtype=float)
+        ax.plot(y, ".", ms=2, color="0.6")
+        if len(y) >= window:
+            smooth = np.convolve(y, np.ones(window) / window, mode="valid")
+            ax.plot(np.arange(window - 1, len(y)), smooth, "tab:blue", label=f"mean of {window}")
+            ax.legend(fontsize=8)
+        ax.set_xlabel("learning episode")
+        ax.set_ylabel(label)
+    fig.suptitle(f"Sarsa(lambda) learning curve: {title}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

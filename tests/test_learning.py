@@ -1,0 +1,194 @@
+import json
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from runtime_py.learned import LearnedPolicy
+from runtime_py.policies import PolicyError, parse_policy
+from runtime_py.rbf import RBFGrid
+from trainer.config import ConfigError, load_config
+from trainer.env import ENV_ID, BlurNavEnv
+from trainer.sarsa import SarsaLambda, sarsa_update_loop
+from trainer.train import checkpoint_path, train
+
+
+def test_env_passes_gymnasium_checker_and_is_registered():
+    env = gym.make(ENV_ID)
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.action_space.n == 5
+
+
+def test_env_reset_is_reproducible_and_rewards_follow_eq11(cfg):
+    env = BlurNavEnv("hallway", cfg)
+
+    def rollout(seed):
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        for _ in range(12):
+            obs, r, term, trunc, info = env.step(4)
+            out.append((obs, r))
+            assert r == -cfg.policy.decision_period or (term and r == 100.0)
+        return out
+
+    a, b, c = rollout(3), rollout(3), rollout(4)
+    assert all(np.array_equal(x[0], y[0]) for x, y in zip(a[1:], b[1:], strict=True))
+    assert not all(np.array_equal(x[0], y[0]) for x, y in zip(a[1:], c[1:], strict=True))
+
+
+def test_env_terminates_at_goal_with_100(cfg):
+    env = BlurNavEnv("hallway_2m", cfg)
+    env.reset(seed=1)
+    total, steps = 0.0, 0
+    while True:
+        _, r, term, trunc, info = env.step(1)  # 0.2 m/s: never lost
+        total += r
+        steps += 1
+        if term or trunc:
+            break
+    assert term and info["at_goal"] and r == 100.0
+    assert total == pytest.approx(100.0 - cfg.policy.decision_period * (steps - 1))
+
+
+def test_rbf_features_are_normalized_and_periodic_in_phi():
+    g = RBFGrid((10, 6, 8), (0.0, 9.0), (-16.0, -6.0), 1.0)
+    f = g.features(3.0, 0.2, -10.0)
+    assert f.shape == (480,) and f.sum() == pytest.approx(1.0) and (f >= 0).all()
+    assert np.allclose(g.features(3.0, math.pi - 1e-9, -10.0), g.features(3.0, -math.pi, -10.0))
+    assert np.allclose(g.features(50.0, 0.0, -99.0), g.features(9.0, 0.0, -16.0)), "clipped"
+
+
+def test_vectorized_sarsa_update_equals_plain_loop(cfg):
+    grid = RBFGrid((4, 3, 3), (0.0, 9.0), (-16.0, -6.0), 1.0)
+    rng = np.random.default_rng(0)
+    learner = SarsaLambda(grid, 5, cfg.learning, weights=rng.normal(size=(5, grid.n_features)))
+    W = learner.W.tolist()
+    e = np.zeros((5, grid.n_features)).tolist()
+    L = cfg.learning
+    for t in range(40):
+        phi = grid.features(*rng.uniform([0, -3, -16], [9, 3, -6]))
+        phi2 = grid.features(*rng.uniform([0, -3, -16], [9, 3, -6]))
+        a, a2 = int(rng.integers(5)), int(rng.integers(5))
+        r = float(rng.normal())
+        a2 = None if t % 13 == 12 else a2  # some terminal transitions
+        d_fast = learner.update(phi, a, r, phi2, a2)
+        d_loop = sarsa_update_loop(W, e, phi, a, r, phi2, a2, L.alpha, L.gamma, L.lambda_)
+        assert d_fast == pytest.approx(d_loop, rel=1e-12, abs=1e-12)
+        if a2 is None:
+            learner.reset_traces()
+            e = np.zeros((5, grid.n_features)).tolist()
+    assert np.allclose(learner.W, np.array(W), rtol=1e-12, atol=1e-12)
+    assert np.allclose(learner.e, np.array(e), rtol=1e-12, atol=1e-12)
+
+
+def test_epsilon_greedy_explores_only_non_greedy_actions(cfg):
+    grid = RBFGrid((2, 2, 2), (0.0, 9.0), (-16.0, -6.0), 1.0)
+    learner = SarsaLambda(grid, 5, cfg.learning)
+    learner.W[2] += 1.0  # action 2 greedy everywhere
+    rng = np.random.default_rng(0)
+    phi = grid.features(1.0, 0.0, -10.0)
+    acts = np.array([learner.act(phi, rng, 0.1) for _ in range(20000)])
+    assert np.mean(acts != 2) == pytest.approx(0.1, abs=0.01)
+    assert set(acts[acts != 2]) == {0, 1, 3, 4}
+    assert all(learner.act(phi, rng, 0.0) == 2 for _ in range(100))
+
+
+def _small_cfg():
+    return load_config(overrides=["learning.checkpoint_every=2"])
+
+
+def test_training_writes_a_verifiable_artifact_and_is_reproducible(tmp_path, hallway):
+    cfg = _small_cfg()
+    a = train(cfg, hallway, 3, 7, tmp_path / "a.json")
+    b = train(cfg, hallway, 3, 7, tmp_path / "b.json")
+    assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
+    assert a["sha256"] == b["sha256"] and len(a["curve"]["time_s"]) == 3
+    for key in ("weights", "rbf", "config", "seed", "curve", "sha256", "package_version"):
+        assert key in a
+    pol = parse_policy(f"learned:{tmp_path / 'a.json'}", cfg.policy)
+    counts = cfg.learning.rbf_counts
+    assert isinstance(pol, LearnedPolicy)
+    assert pol.weights.shape == (5, counts[0] * counts[1] * counts[2])
+    assert not checkpoint_path(tmp_path / "a.json").exists(), "checkpoint removed when done"
+
+
+def test_resume_after_interruption_gives_the_uninterrupted_result(tmp_path, hallway):
+    cfg = _small_cfg()
+    ref = train(cfg, hallway, 5, 3, tmp_path / "ref.json")
+
+    def interrupt(k):
+        if k == 3:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "run.json"
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, hallway, 5, 3, out, on_episode=interrupt)
+    assert not out.exists() and checkpoint_path(out).exists()
+    assert json.loads(checkpoint_path(out).read_text())["next_episode"] == 3
+    resumed = train(cfg, hallway, 5, 3, out, resume=True)
+    assert resumed["weights"] == ref["weights"] and resumed["curve"] == ref["curve"]
+    assert resumed["sha256"] == ref["sha256"]
+
+
+def test_resume_refuses_another_runs_checkpoint(tmp_path, hallway):
+    cfg = _small_cfg()
+    out = tmp_path / "run.json"
+
+    def interrupt(k):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, hallway, 5, 3, out, on_episode=interrupt)
+    with pytest.raises(PolicyError, match="another run"):
+        train(cfg, hallway, 5, 4, out, resume=True)
+    with pytest.raises(PolicyError, match="no checkpoint"):
+        train(cfg, hallway, 5, 3, tmp_path / "other.json", resume=True)
+
+
+@pytest.fixture(scope="module")
+def artifact(tmp_path_factory, hallway):
+    p = tmp_path_factory.mktemp("art") / "p.json"
+    train(load_config(), hallway, 1, 1, p)
+    return p
+
+
+@pytest.mark.parametrize(
+    "damage,msg",
+    [
+        (lambda t: t[: len(t) // 2], "truncated or not JSON"),
+        (lambda t: t.replace('"format_version": 1', '"format_version": 99'), "format version 99"),
+        (lambda t: t.replace('"seed": 1', '"seed": 2'), "does not match its sha256"),
+        (lambda t: t.replace("blurnav-learned-policy", "blurnav-cluster-policy"), "expected"),
+        (lambda t: "[1, 2]", "not a blurnav policy file"),
+    ],
+)
+def test_damaged_artifacts_are_refused(tmp_path, artifact, cfg, damage, msg):
+    bad = tmp_path / "bad.json"
+    bad.write_text(damage(artifact.read_text()))
+    with pytest.raises(PolicyError, match=msg):
+        parse_policy(f"learned:{bad}", cfg.policy)
+
+
+def test_missing_artifact(cfg, tmp_path):
+    with pytest.raises(PolicyError, match="not found"):
+        parse_policy(f"learned:{tmp_path / 'none.json'}", cfg.policy)
+
+
+@pytest.mark.parametrize(
+    "override,msg",
+    [
+        ("learning.alpha=0", "alpha: must be > 0"),
+        ("learning.alpha=-0.1", "alpha: must be > 0"),
+        ("learning.lambda_=1.5", "lambda_: must be <= 1"),
+        ("learning.gamma=-0.1", "gamma: must be >= 0"),
+        ("learning.epsilon=2", "epsilon: must be <= 1"),
+        ("learning.d_range=[5.0, 1.0]", "high > low"),
+        ("learning.rbf_counts=[10, 6]", "3 entries"),
+        ("policy.decision_period=0.25", "whole number"),
+    ],
+)
+def test_out_of_range_hyperparameters_are_refused(override, msg):
+    with pytest.raises(ConfigError, match=msg):
+        load_config(overrides=[override])

@@ -1,0 +1,98 @@
+"""A Gymnasium environment over the simulator and the onboard runtime (the augmented MDP, sec. 3).
+
+Observation: (d, phi, h) from the UKF's most-likely pose and covariance, float32.
+Action: index into the action set A of target velocities (Discrete(5) for the paper's A), held
+for one decision period (policy.decision_period: several control ticks of world.dt, during which
+the UKF and the steering run every tick).
+Reward (eq. 11): +100 on the step that reaches the goal (the TRUE position within the goal
+threshold), -dt on every other step, with dt the decision period. `terminated` at the goal or
+when lost outdoors, `truncated` at the scenario timeout.
+`reset(seed=S)` draws the world of episode seed S, the same world `blurnav eval` uses for S.
+"""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sim.scenario import Scenario, load_scenario
+from trainer.config import Config, load_config
+from trainer.episode import make_navigator, make_world
+
+__all__ = ["ENV_ID", "BlurNavEnv", "register_env"]
+
+ENV_ID = "blurnav/Navigate-v0"
+GOAL_REWARD = 100.0
+
+
+class BlurNavEnv(gym.Env):
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "hallway",
+        config: Config | str | None = None,
+        overrides: tuple[str, ...] = (),
+    ):
+        self.cfg = config if isinstance(config, Config) else load_config(config, overrides)
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        self.actions = self.cfg.policy.actions
+        self.action_space = spaces.Discrete(len(self.actions))
+        # finite bounds far outside anything physical (a km away, e^1000 covariance ratios);
+        # observations are clipped into them
+        self.observation_space = spaces.Box(
+            low=np.array([0.0, -math.pi, -1000.0], dtype=np.float32),
+            high=np.array([1000.0, math.pi, 1000.0], dtype=np.float32),
+            dtype=np.float32,
+        )
+        self._max_ticks = math.ceil(self.scenario.timeout_s / self.cfg.world.dt)
+        self.world = None
+        self.nav = None
+
+    def _obs(self) -> np.ndarray:
+        f = self.features
+        obs = np.array([f.d, f.phi, f.h], dtype=np.float32)
+        return np.clip(obs, self.observation_space.low, self.observation_space.high)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        episode_seed = seed if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
+        self.episode_seed = episode_seed
+        self.world = make_world(self.cfg, self.scenario, episode_seed)
+        self.nav = make_navigator(self.cfg, self.scenario, None)
+        self.ticks = 0
+        r = self.world.sense()
+        self.features = self.nav.observe(r.odometry[0], r.odometry[1], r.observation.rows)
+        return self._obs(), {"episode_seed": episode_seed}
+
+    def step(self, action):
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not in {self.action_space}")
+        v = self.actions[int(action)]
+        at_goal = lost = False
+        for _ in range(self.cfg.decision_ticks):
+            cmd = self.nav.command(self.features, v)
+            self.world.step(cmd.v_left, cmd.v_right)
+            self.ticks += 1
+            at_goal, lost = self.world.at_goal(), self.world.lost()
+            if at_goal or lost or self.ticks >= self._max_ticks:
+                break
+            r = self.world.sense()
+            self.features = self.nav.observe(r.odometry[0], r.odometry[1], r.observation.rows)
+        reward = GOAL_REWARD if at_goal else -self.cfg.policy.decision_period
+        terminated = at_goal or lost
+        truncated = not terminated and self.ticks >= self._max_ticks
+        info = {"t": self.world.t, "stops": self.world.stops, "at_goal": at_goal, "lost": lost}
+        return self._obs(), reward, terminated, truncated, info
+
+
+def register_env() -> None:
+    """Register ENV_ID with Gymnasium (idempotent)."""
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="trainer.env:BlurNavEnv")
+
+
+register_env()

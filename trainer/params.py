@@ -1,0 +1,41 @@
+"""Hyperparameters of the learner (section [learning] of the config)."""
+
+from dataclasses import dataclass, field
+
+__all__ = ["LearningParams"]
+
+UNIT = {"min": 0.0, "max": 1.0}
+
+
+@dataclass(frozen=True)
+class LearningParams:
+    alpha: float = field(metadata={"min": 0.0, "min_open": True, "max": 1.0})
+    """Step size of Sarsa(lambda), per unit of normalized activation."""
+    gamma: float = field(metadata=UNIT)
+    """Discount factor per control tick."""
+    lambda_: float = field(metadata=UNIT)
+    """Trace decay."""
+    epsilon: float = field(metadata=UNIT)
+    """Exploration probability: a non-greedy action, uniformly, with probability epsilon."""
+    episodes: int = field(metadata={"min": 1})
+    """Learning episodes (the paper: 500)."""
+    rbf_counts: tuple[int, ...] = field(metadata={"min": 2, "max": 64})
+    """RBF centres along (d, phi, h)."""
+    d_range: tuple[float, ...] = field(metadata={})
+    """Discretization range of d, m."""
+    h_range: tuple[float, ...] = field(metadata={})
+    """Discretization range of h, nats."""
+    rbf_width: float = field(metadata={"min": 0.0, "min_open": True})
+    """Gaussian std in units of the grid spacing."""
+    initial_q: float = field(metadata={})
+    """Initial Q of every state and action."""
+    checkpoint_every: int = field(metadata={"min": 1})
+    """Episodes between training checkpoints."""
+
+    def __post_init__(self):
+        if len(self.rbf_counts) != 3:
+            raise ValueError(f"rbf_counts must have 3 entries (d, phi, h), got {self.rbf_counts}")
+        for name in ("d_range", "h_range"):
+            lo_hi = getattr(self, name)
+            if len(lo_hi) != 2 or not lo_hi[1] > lo_hi[0]:
+                raise ValueError(f"{name} must be [low, high] with high > low, got {list(lo_hi)}")

@@ -1,0 +1,91 @@
+"""Sarsa(lambda) on a linear RBF Q-function (sec. 3.2-3.4).
+
+Q(s, a) = W[a] . phi(s) with normalized RBF activations phi (sum 1).
+
+Traces: *replacing*, generalized to continuous features as e[a] <- max(gamma lambda e[a], phi(s))
+for the taken action a (the other actions' traces only decay). Why: the robot sits in nearly the
+same (d, phi, h) for many consecutive ticks (standing at a wall, driving slowly); accumulating
+traces would then sum to up to 1/(1 - gamma lambda) = 5.1 per feature and multiply the effective
+step size by that, which with alpha = 0.2 overshoots. Replacing traces keep every trace <= 1 and so
+the step per feature <= alpha; they were also the recommendation of the paper's era (Singh & Sutton
+1996; Sutton & Barto 1998, sec. 7.8).
+
+Exploration: epsilon-greedy; with probability epsilon a non-greedy action, uniformly (sec. 3.2);
+ties between greedy actions are broken at random.
+"""
+
+import numpy as np
+
+from runtime_py.rbf import RBFGrid
+from trainer.params import LearningParams
+
+__all__ = ["SarsaLambda", "sarsa_update_loop"]
+
+
+class SarsaLambda:
+    def __init__(self, grid: RBFGrid, n_actions: int, params: LearningParams, weights=None):
+        self.grid, self.n_actions, self.p = grid, n_actions, params
+        shape = (n_actions, grid.n_features)
+        if weights is None:
+            # activations sum to 1, so W = c everywhere means Q = c in every state
+            self.W = np.full(shape, params.initial_q)
+        else:
+            self.W = np.array(weights, dtype=float)
+        if self.W.shape != shape:
+            raise ValueError(f"weights have shape {self.W.shape}, expected {shape}")
+        self.e = np.zeros(shape)
+
+    def features(self, obs) -> np.ndarray:
+        return self.grid.features(float(obs[0]), float(obs[1]), float(obs[2]))
+
+    def act(self, phi: np.ndarray, rng: np.random.Generator, epsilon: float) -> int:
+        q = self.W @ phi
+        best = np.flatnonzero(q == q.max())
+        greedy = int(best[0]) if len(best) == 1 else int(rng.choice(best))
+        if epsilon > 0.0 and self.n_actions > 1 and rng.random() < epsilon:
+            others = [a for a in range(self.n_actions) if a != greedy]
+            return int(rng.choice(others))
+        return greedy
+
+    def reset_traces(self) -> None:
+        self.e[:] = 0.0
+
+    def update(self, phi, a: int, r: float, phi_next, a_next: int | None) -> float:
+        """One Sarsa(lambda) step for (s, a, r, s', a'); a_next None at a terminal s'.
+
+        e <- gamma lambda e;  e[a] <- max(e[a], phi)
+        delta = r + gamma Q(s', a') - Q(s, a)   (r - Q(s, a) at a terminal)
+        W <- W + alpha delta e
+        Returns delta.
+        """
+        p = self.p
+        self.e *= p.gamma * p.lambda_
+        np.maximum(self.e[a], phi, out=self.e[a])
+        delta = r - self.W[a] @ phi
+        if a_next is not None:
+            delta += p.gamma * (self.W[a_next] @ phi_next)
+        self.W += p.alpha * delta * self.e
+        return float(delta)
+
+
+def sarsa_update_loop(W, e, phi, a, r, phi_next, a_next, alpha, gamma, lam) -> float:
+    """The same update as SarsaLambda.update, one weight at a time: the obviously-right reference
+    the vectorized version is tested against. Updates W and e in place."""
+    n_actions, n = len(W), len(phi)
+    q_sa = 0.0
+    for j in range(n):
+        q_sa += W[a][j] * phi[j]
+    q_next = 0.0
+    if a_next is not None:
+        for j in range(n):
+            q_next += W[a_next][j] * phi_next[j]
+    for i in range(n_actions):
+        for j in range(n):
+            e[i][j] = gamma * lam * e[i][j]
+            if i == a and phi[j] > e[i][j]:
+                e[i][j] = phi[j]
+    delta = r + (gamma * q_next if a_next is not None else 0.0) - q_sa
+    for i in range(n_actions):
+        for j in range(n):
+            W[i][j] += alpha * delta * e[i][j]
+    return delta

@@ -1,0 +1,171 @@
+"""Training: Sarsa(lambda) episodes on the Gymnasium environment, checkpoints, the policy artifact.
+
+Episode k of a run with seed S draws its world from seed `episode_seed(S, k)` and its exploration
+from its own generator seeded by (S, k): an episode depends only on the weights at its start and on
+(S, k). So a run resumed from a checkpoint gives the same weights, bit for bit, as one that was
+never interrupted.
+"""
+
+import importlib.metadata
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from runtime_py.artifact import content_hash, load_artifact, write_artifact
+from runtime_py.learned import LEARNED_FORMAT, LEARNED_VERSION
+from runtime_py.policies import PolicyError
+from runtime_py.rbf import RBFGrid
+from sim.scenario import Scenario
+from trainer.config import Config
+from trainer.env import BlurNavEnv
+from trainer.sarsa import SarsaLambda
+
+__all__ = ["CHECKPOINT_FORMAT", "checkpoint_path", "episode_seed", "grid_of", "train"]
+
+CHECKPOINT_FORMAT = "blurnav-train-checkpoint"
+CHECKPOINT_VERSION = 1
+CURVE_KEYS = ("time_s", "return", "success", "steps", "stops")
+
+
+def episode_seed(seed: int, k: int) -> int:
+    """World seed of training episode k (a different stream from evaluation's seeds S + i)."""
+    return int(np.random.SeedSequence([seed, k]).generate_state(1)[0])
+
+
+def _explore_rng(seed: int, k: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([seed, k, 1]))
+
+
+def grid_of(cfg: Config) -> RBFGrid:
+    L = cfg.learning
+    return RBFGrid(tuple(L.rbf_counts), tuple(L.d_range), tuple(L.h_range), L.rbf_width)
+
+
+def checkpoint_path(out: str | Path) -> Path:
+    out = Path(out)
+    return out.with_name(out.name + ".ckpt")
+
+
+def _package_version() -> str:
+    try:
+        return importlib.metadata.version("blurnav")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def run_training_episode(env: BlurNavEnv, learner: SarsaLambda, seed: int, k: int, eps: float):
+    """One learning episode; returns (time_s, return, success, steps, stops)."""
+    obs, _ = env.reset(seed=episode_seed(seed, k))
+    rng = _explore_rng(seed, k)
+    learner.reset_traces()
+    phi = learner.features(obs)
+    a = learner.act(phi, rng, eps)
+    ret, steps = 0.0, 0
+    while True:
+        obs, r, terminated, truncated, info = env.step(a)
+        ret += r
+        steps += 1
+        if terminated:
+            learner.update(phi, a, r, phi, None)
+            break
+        phi_next = learner.features(obs)
+        a_next = learner.act(phi_next, rng, eps)
+        learner.update(phi, a, r, phi_next, a_next)  # truncation still bootstraps
+        if truncated:
+            break
+        phi, a = phi_next, a_next
+    return info["t"], ret, bool(info["at_goal"]), steps, info["stops"]
+
+
+def train(
+    cfg: Config,
+    scenario: Scenario,
+    episodes: int,
+    seed: int,
+    out: str | Path,
+    resume: bool = False,
+    progress: bool = False,
+    on_episode: Callable[[int], None] | None = None,
+) -> dict:
+    """Train a policy and write its artifact to `out`. Returns the artifact document.
+
+    A checkpoint `out.ckpt` is written every `learning.checkpoint_every` episodes and when the run
+    is interrupted (KeyboardInterrupt); `resume=True` continues from it. `on_episode(k)` is called
+    after episode k (tests use it to interrupt a run).
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    env = BlurNavEnv(scenario, cfg)
+    grid = grid_of(cfg)
+    learner = SarsaLambda(grid, len(cfg.policy.actions), cfg.learning)
+    run_id = {"seed": seed, "scenario": scenario.name, "config": content_hash(cfg.raw)}
+    curve: dict[str, list] = {k: [] for k in CURVE_KEYS}
+    start = 0
+    ckpt = checkpoint_path(out)
+    if resume:
+        if not ckpt.is_file():
+            raise PolicyError(f"--resume: no checkpoint at {ckpt}")
+        doc = load_artifact(ckpt, CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
+        if doc["run"] != run_id:
+            raise PolicyError(f"--resume: {ckpt} is of another run ({doc['run']}, not {run_id})")
+        learner.W = np.array(doc["weights"], dtype=float)
+        curve = {k: list(doc["curve"][k]) for k in CURVE_KEYS}
+        start = doc["next_episode"]
+        if start > episodes:
+            raise PolicyError(f"--resume: checkpoint is at episode {start}, beyond {episodes}")
+
+    def save_checkpoint(next_episode: int) -> None:
+        write_artifact(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "format_version": CHECKPOINT_VERSION,
+                "run": run_id,
+                "next_episode": next_episode,
+                "weights": learner.W.tolist(),
+                "curve": curve,
+            },
+            ckpt,
+        )
+
+    eps = cfg.learning.epsilon
+    bar = tqdm(total=episodes, initial=start, desc="train", disable=not progress, leave=False)
+    k = start
+    try:
+        while k < episodes:
+            t, ret, ok, steps, stops = run_training_episode(env, learner, seed, k, eps)
+            for key, v in zip(CURVE_KEYS, (t, ret, ok, steps, stops), strict=True):
+                curve[key].append(round(v, 9) if isinstance(v, float) else v)
+            k += 1
+            bar.update(1)
+            if k % cfg.learning.checkpoint_every == 0 and k < episodes:
+                save_checkpoint(k)
+            if on_episode is not None:
+                on_episode(k)
+    except KeyboardInterrupt:
+        save_checkpoint(k)
+        raise
+    finally:
+        bar.close()
+    artifact = {
+        "format": LEARNED_FORMAT,
+        "format_version": LEARNED_VERSION,
+        "package_version": _package_version(),
+        "scenario": scenario.name,
+        "seed": seed,
+        "episodes": episodes,
+        "actions": list(cfg.policy.actions),
+        "rbf": {
+            "counts": list(grid.counts),
+            "d_range": list(grid.d_range),
+            "h_range": list(grid.h_range),
+            "width": grid.width,
+        },
+        "weights": learner.W.tolist(),
+        "config": cfg.raw,
+        "curve": curve,
+    }
+    artifact["sha256"] = write_artifact(artifact, out)
+    ckpt.unlink(missing_ok=True)
+    return artifact

@@ -1,7 +1,7 @@
 """Frozen velocity policies behind one interface: features -> target velocity (m/s).
 
-Specs (as on the command line): `constant:V`, `dual:H`, `learned:PATH`. Further kinds register
-with `register_policy_kind`.
+Specs (as on the command line): `constant:V`, `dual:H`, `learned:PATH`, `clusters:PATH`. Further
+kinds register with `register_policy_kind`.
 """
 
 import math
@@ -87,7 +87,14 @@ def _learned(arg: str, p: PolicyParams) -> Policy:
     return LearnedPolicy.load(arg)
 
 
+def _clusters(arg: str, p: PolicyParams) -> Policy:
+    from runtime_py.clusters import ClusterPolicy
+
+    return ClusterPolicy.load(arg)
+
+
 register_policy_kind("learned", _learned)
+register_policy_kind("clusters", _clusters)
 
 
 def parse_policy(spec: str, params: PolicyParams) -> Policy:

@@ -48,7 +48,9 @@ def _parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     ev = sub.add_parser("eval", help="evaluate a policy: time to goal, success, stops")
-    ev.add_argument("--policy", required=True, help="constant:V | dual:H | learned:PATH")
+    ev.add_argument(
+        "--policy", required=True, help="constant:V | dual:H | learned:PATH | clusters:PATH"
+    )
     ev.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
     ev.add_argument("--episodes", type=_positive_int, default=100)
     ev.add_argument("--seed", type=int, default=1, help="episode i uses seed SEED+i")
@@ -65,6 +67,22 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", required=True, help="policy artifact to write (JSON)")
     tr.add_argument("--resume", action="store_true", help="continue from OUT.ckpt")
     _common(tr)
+
+    cp = sub.add_parser("compress", help="X-means compression of a learned policy + C header")
+    cp.add_argument("--policy", required=True, help="learned policy artifact (JSON)")
+    cp.add_argument("--scenario", default="hallway")
+    cp.add_argument("--episodes", type=_positive_int, default=100)
+    cp.add_argument("--seed", type=int, default=1)
+    cp.add_argument("--k-max", type=_positive_int, default=16)
+    cp.add_argument("--out", required=True, help="cluster policy to write (JSON)")
+    cp.add_argument("--header", default=None, help="C header to write")
+    cp.add_argument("--plot", default=None, help="Fig. 11/12-style plot (PNG)")
+    _common(cp)
+
+    hp = sub.add_parser("header", help="write the C header of a cluster policy")
+    hp.add_argument("--clusters", required=True, help="cluster policy (JSON)")
+    hp.add_argument("--out", required=True, help="C header to write")
+    hp.add_argument("--debug", action="store_true")
 
     rp = sub.add_parser("reproduce", help="the paper's experiments with K policies per cell")
     rp.add_argument("--policies", type=_positive_int, default=50, help="K (the paper: 50)")
@@ -140,6 +158,61 @@ def _cmd_train(args) -> int:
     return 0
 
 
+def _cmd_compress(args) -> int:
+    from runtime_py.learned import LearnedPolicy
+    from trainer.compress import compress, table_sizes
+
+    cfg = load_config(args.config, args.set)
+    scenario = load_scenario(args.scenario)
+    command = (
+        f"blurnav compress --policy {args.policy} --episodes {args.episodes} --seed {args.seed}"
+        f" --out {args.out}" + (f" --header {args.header}" if args.header else "")
+    )
+    doc = compress(
+        cfg,
+        scenario,
+        args.policy,
+        args.out,
+        args.header,
+        command,
+        args.episodes,
+        args.seed,
+        args.k_max,
+    )
+    k = len(doc["velocities"])
+    vel = ", ".join(f"{v:.3f}" for v in doc["velocities"])
+    print(f"wrote {args.out}" + (f" and {args.header}" if args.header else ""))
+    print(f"  {doc['samples']} samples from {args.episodes} greedy episodes -> {k} clusters")
+    print(f"  cluster velocities [m/s]: {vel}; samples per cluster: {doc['counts']}")
+    sizes = table_sizes(LearnedPolicy.load(args.policy), k)
+    print(
+        f"  sizes: full RBF weight table {sizes['rbf_weights']} B (float32), the paper's "
+        f"hand-reduced 120-entry table {sizes['hand_reduced_120']} B, cluster data "
+        f"{sizes['cluster_data']} B"
+    )
+    if args.plot:
+        from trainer.plots import plot_clusters
+
+        X, v, labels = doc["_samples"]
+        plot_clusters(X, v, labels, doc, args.plot)
+        print(f"  plot {args.plot}")
+    return 0
+
+
+def _cmd_header(args) -> int:
+    import json
+
+    from runtime_py.clusters import ClusterPolicy
+    from trainer.cgen import policy_header, write_header
+
+    ClusterPolicy.load(args.clusters)  # verifies format, version and hash
+    doc = json.loads(Path(args.clusters).read_text())
+    cmd = f"blurnav header --clusters {args.clusters} --out {args.out}"
+    write_header(policy_header(doc, cmd), args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from trainer.reproduce import reproduce, write_report
 
@@ -178,7 +251,9 @@ def _cmd_sweep(args) -> int:
 
 
 COMMANDS = {
+    "compress": _cmd_compress,
     "eval": _cmd_eval,
+    "header": _cmd_header,
     "reproduce": _cmd_reproduce,
     "sweep": _cmd_sweep,
     "train": _cmd_train,

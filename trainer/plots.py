@@ -12,7 +12,7 @@ from matplotlib.patches import Ellipse  # noqa: E402
 from sim.scenario import Scenario  # noqa: E402
 from trainer.episode import EpisodeResult  # noqa: E402
 
-__all__ = ["plot_bars", "plot_curve", "plot_episode"]
+__all__ = ["plot_bars", "plot_clusters", "plot_curve", "plot_episode"]
 
 
 def _ellipse(x: np.ndarray, P: np.ndarray, n_std: float = 2.0) -> Ellipse:
@@ -91,6 +91,28 @@ def plot_curve(curve: dict, path: str | Path, title: str, window: int = 25) -> N
         ax.set_xlabel("learning episode")
         ax.set_ylabel(label)
     fig.suptitle(f"Sarsa(lambda) learning curve: {title}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_clusters(X: np.ndarray, v: np.ndarray, labels: np.ndarray, doc: dict, path) -> None:
+    """Like Fig. 11/12: visited (d, phi, h) colored by v_target, and the clusters found."""
+    means = np.asarray(doc["means"]) / np.asarray(doc["scale"]) + np.asarray(doc["offset"])
+    fig = plt.figure(figsize=(12, 5))
+    for i, (title, c) in enumerate((("v_target [m/s]", v), ("cluster", labels))):
+        ax = fig.add_subplot(1, 2, i + 1, projection="3d")
+        sc = ax.scatter(X[:, 0], X[:, 1], X[:, 2], c=c, s=3, cmap="viridis" if i == 0 else "tab10")
+        if i == 1:
+            ax.scatter(means[:, 0], means[:, 1], means[:, 2], c="red", s=80, marker="X")
+            for m, vel in zip(means, doc["velocities"], strict=True):
+                ax.text(m[0], m[1], m[2], f" {vel:.2f} m/s", fontsize=8)
+        else:
+            fig.colorbar(sc, ax=ax, shrink=0.6, label=title)
+        ax.set_xlabel("d [m]")
+        ax.set_ylabel("phi [rad]")
+        ax.set_zlabel("h [nats]")
+        ax.set_title("visited states by " + title if i == 0 else f"{len(means)} X-means clusters")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -1,0 +1,16 @@
+/// CRC-32 (IEEE 802.3: reflected polynomial 0xEDB88320, init and final XOR 0xFFFFFFFF), the
+/// CRC of zlib.crc32. Bitwise, no table: 8 shifts per byte, no static memory.
+#ifndef NAV_CRC32_H
+#define NAV_CRC32_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+/// Continue a CRC-32 over `len` bytes; start with crc = 0. O(len).
+uint32_t nav_crc32_update(uint32_t crc, const uint8_t *data, size_t len);
+
+/// Continue a CRC-32 over the 4 bytes of a 32-bit word, least significant byte first
+/// (the byte order the generator uses, whatever the host's).
+uint32_t nav_crc32_u32(uint32_t crc, uint32_t word);
+
+#endif /* NAV_CRC32_H */

@@ -1,0 +1,19 @@
+/// Status codes of every public nav_ function, and their names.
+#ifndef NAV_STATUS_H
+#define NAV_STATUS_H
+
+/// Every public function returns one of these; NAV_OK is zero.
+typedef enum nav_status {
+    NAV_OK = 0,          ///< success
+    NAV_E_ARG = 1,       ///< a NULL pointer or an out-of-range argument
+    NAV_E_NONFINITE = 2, ///< an input was NaN or infinite; nothing was changed
+    NAV_E_CRC = 3,       ///< the policy data do not match their CRC-32
+    NAV_E_VERSION = 4,   ///< the policy data have another format version
+    NAV_E_NOT_READY = 5, ///< the object was not initialized successfully
+    NAV_STATUS_COUNT = 6 ///< number of codes (keep last)
+} nav_status_t;
+
+/// Name of a status code ("NAV_OK", ...), or "NAV_E_UNKNOWN". Constant time.
+const char *nav_status_name(nav_status_t status);
+
+#endif /* NAV_STATUS_H */

@@ -1,0 +1,98 @@
+#include "nav_policy.h"
+
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+#include "nav_crc32.h"
+
+#ifndef NAV_POLICY_DATA
+#define NAV_POLICY_DATA "nav_policy_data.h"
+#endif
+#include NAV_POLICY_DATA
+
+#if NAV_POLICY_CLUSTERS < 1 || NAV_POLICY_CLUSTERS > 64
+#error "NAV_POLICY_CLUSTERS must be in 1..64"
+#endif
+
+static uint32_t crc_floats(uint32_t crc, const float *x, size_t n)
+{
+    size_t i;
+    uint32_t w;
+    for (i = 0; i < n; ++i) {
+        memcpy(&w, &x[i], sizeof w);
+        crc = nav_crc32_u32(crc, w);
+    }
+    return crc;
+}
+
+uint32_t nav_policy_data_crc(uint32_t version, uint32_t count, const float *offset,
+                             const float *scale, const float *means, const float *velocity)
+{
+    uint32_t crc = nav_crc32_u32(0u, version);
+    crc = nav_crc32_u32(crc, count);
+    crc = crc_floats(crc, offset, 3u);
+    crc = crc_floats(crc, scale, 3u);
+    crc = crc_floats(crc, means, 3u * (size_t)count);
+    return crc_floats(crc, velocity, (size_t)count);
+}
+
+nav_status_t nav_policy_init(nav_policy_t *self)
+{
+    uint32_t crc;
+    if (self == NULL) {
+        return NAV_E_ARG;
+    }
+    self->ready = 0u;
+    self->rejected = 0u;
+    self->offset = nav_policy_offset;
+    self->scale = nav_policy_scale;
+    self->means = &nav_policy_means[0][0];
+    self->velocity = nav_policy_velocity;
+    self->count = NAV_POLICY_CLUSTERS;
+    if (NAV_POLICY_FORMAT_VERSION != NAV_POLICY_EXPECTED_VERSION) {
+        return NAV_E_VERSION;
+    }
+    crc = nav_policy_data_crc(NAV_POLICY_FORMAT_VERSION, self->count, self->offset, self->scale,
+                              self->means, self->velocity);
+    if (crc != (uint32_t)NAV_POLICY_CRC32) {
+        return NAV_E_CRC;
+    }
+    self->ready = 1u;
+    return NAV_OK;
+}
+
+nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, float *v_target)
+{
+    float n[3];
+    float best = 0.0f;
+    uint32_t j;
+    uint32_t arg = 0u;
+    if (self == NULL || v_target == NULL) {
+        return NAV_E_ARG;
+    }
+    if (self->ready != 1u) {
+        return NAV_E_NOT_READY;
+    }
+    if (!isfinite(d) || !isfinite(phi) || !isfinite(h)) {
+        self->rejected++;
+        return NAV_E_NONFINITE;
+    }
+    n[0] = (d - self->offset[0]) * self->scale[0];
+    n[1] = (phi - self->offset[1]) * self->scale[1];
+    n[2] = (h - self->offset[2]) * self->scale[2];
+    for (j = 0u; j < self->count; ++j) {
+        const float *m = &self->means[3u * j];
+        const float e0 = n[0] - m[0];
+        const float e1 = n[1] - m[1];
+        const float e2 = n[2] - m[2];
+        /* dist^2 = (e0^2 + e1^2) + e2^2, in this order (the Python policy sums the same way) */
+        const float dist = (e0 * e0 + e1 * e1) + e2 * e2;
+        if (j == 0u || dist < best) {
+            best = dist;
+            arg = j;
+        }
+    }
+    *v_target = self->velocity[arg];
+    return NAV_OK;
+}

@@ -1,0 +1,14 @@
+#include "nav_status.h"
+
+/* One entry per code, in the order of the enum: tests/test_c_policy.py checks they line up. */
+static const char *const nav_status_names[NAV_STATUS_COUNT] = {
+    "NAV_OK", "NAV_E_ARG", "NAV_E_NONFINITE", "NAV_E_CRC", "NAV_E_VERSION", "NAV_E_NOT_READY",
+};
+
+const char *nav_status_name(nav_status_t status)
+{
+    if ((int)status < 0 || (int)status >= (int)NAV_STATUS_COUNT) {
+        return "NAV_E_UNKNOWN";
+    }
+    return nav_status_names[status];
+}

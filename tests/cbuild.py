@@ -1,0 +1,72 @@
+"""Build runtime_c sources for tests: our C with the strict flags, then a cffi (API mode) module
+linking those objects. cffi's own wrapper is compiled with relaxed flags: it is not our code."""
+
+import hashlib
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import cffi
+
+ROOT = Path(__file__).resolve().parent.parent
+C_DIR = ROOT / "runtime_c"
+STRICT = [
+    "-std=c99",
+    "-Wall",
+    "-Wextra",
+    "-Wpedantic",
+    "-Wconversion",
+    "-Wdouble-promotion",
+    "-Werror",
+    "-ffp-contract=off",
+    "-O2",
+    "-fPIC",
+]
+
+POLICY_CDEF = """
+typedef enum nav_status { NAV_OK, NAV_E_ARG, NAV_E_NONFINITE, NAV_E_CRC, NAV_E_VERSION,
+                          NAV_E_NOT_READY, NAV_STATUS_COUNT, ... } nav_status_t;
+typedef struct nav_policy { uint32_t count; uint32_t ready; uint32_t rejected; ...; } nav_policy_t;
+nav_status_t nav_policy_init(nav_policy_t *self);
+nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, float *v_target);
+const char *nav_status_name(nav_status_t status);
+uint32_t nav_crc32_update(uint32_t crc, const uint8_t *data, size_t len);
+"""
+
+
+def compile_objects(sources, out_dir: Path, defines=(), flags=STRICT) -> list[Path]:
+    """gcc each source to an object with `flags`; raises CalledProcessError with gcc's output."""
+    objs = []
+    for src in sources:
+        obj = out_dir / (Path(src).stem + ".o")
+        cmd = ["gcc", *flags, f"-I{C_DIR / 'include'}", *defines, "-c", str(src), "-o", str(obj)]
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise subprocess.CalledProcessError(p.returncode, cmd, p.stdout, p.stderr)
+        objs.append(obj)
+    return objs
+
+
+def build_policy_module(header: Path, out_dir: Path):
+    """A cffi module of nav_policy + nav_crc32 + nav_status built against `header`."""
+    header = Path(header).resolve()
+    tag = hashlib.sha256(header.read_bytes() + str(header).encode()).hexdigest()[:12]
+    name = f"_nav_policy_{tag}"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    srcs = [C_DIR / "src" / f for f in ("nav_policy.c", "nav_crc32.c", "nav_status.c")]
+    objs = compile_objects(srcs, out_dir, [f'-DNAV_POLICY_DATA="{header}"'])
+    ffi = cffi.FFI()
+    ffi.cdef(POLICY_CDEF)
+    ffi.set_source(
+        name,
+        '#include "nav_policy.h"\n#include "nav_crc32.h"\n',
+        include_dirs=[str(C_DIR / "include")],
+        extra_objects=[str(o) for o in objs],
+    )
+    lib_path = ffi.compile(tmpdir=str(out_dir), verbose=False)
+    spec = importlib.util.spec_from_file_location(name, lib_path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod

@@ -1,0 +1,85 @@
+"""`make ablation`: the learner's open choices, measured side by side.
+
+Each variant trains policies on `hallway` from several seeds (500 episodes each) and evaluates
+each greedily on the same worlds. Variants differ only by config overrides:
+the policy decision period (0.1 s or 0.5 s), the RBF grid (10 x 6 x 8 or 10 x 3 x 4) and the
+initial Q (0 or the goal reward 100). Prints a table; writes results/ablation/ablation.md.
+"""
+
+import argparse
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+from sim.scenario import load_scenario
+from trainer.config import load_config
+from trainer.evaluate import evaluate
+from trainer.train import train
+
+__all__ = ["VARIANTS", "main"]
+
+VARIANTS = {
+    "chosen: 0.5 s, 10x3x4, Q0 = 100": (),
+    "decision 0.1 s": ("policy.decision_period=0.1",),
+    "grid 10x6x8": ("learning.rbf_counts=[10, 6, 8]",),
+    "Q0 = 0": ("learning.initial_q=0.0",),
+    "decision 0.1 s, grid 10x6x8, Q0 = 0": (
+        "policy.decision_period=0.1",
+        "learning.rbf_counts=[10, 6, 8]",
+        "learning.initial_q=0.0",
+    ),
+}
+
+
+def _job(name: str, overrides, seed: int, episodes: int, eval_episodes: int, out: Path) -> dict:
+    tag = hashlib.sha256(name.encode()).hexdigest()[:10]  # stable across processes
+    path = out / f"{tag}_{seed}.json"
+    result = path.with_suffix(".eval.json")
+    if result.is_file():
+        return json.loads(result.read_text())
+    cfg = load_config(None, overrides)
+    hallway = load_scenario("hallway")
+    train(cfg, hallway, episodes, seed, path)
+    s = evaluate(cfg, hallway, f"learned:{path}", eval_episodes, 1)
+    r = {"variant": name, "seed": seed, "time_mean_s": s.time_mean_s, "success": s.success_rate}
+    result.write_text(json.dumps(r))
+    return r
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m trainer.ablation")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--eval-episodes", type=int, default=60)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default="results/ablation")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(name, ov, seed) for name, ov in VARIANTS.items() for seed in range(1, args.seeds + 1)]
+    it = Parallel(n_jobs=args.workers, return_as="generator")(
+        delayed(_job)(n, ov, s, args.episodes, args.eval_episodes, out) for n, ov, s in jobs
+    )
+    rows = list(tqdm(it, total=len(jobs), desc="ablation"))
+    lines = [
+        f"`python -m trainer.ablation --seeds {args.seeds}`: hallway, {args.episodes} learning "
+        f"episodes per policy, each policy evaluated on seeds 1..{args.eval_episodes}.",
+        "",
+        "| variant | time to goal per seed [s] | mean [s] |",
+        "|---|---|---|",
+    ]
+    for name in VARIANTS:
+        t = [r["time_mean_s"] for r in rows if r["variant"] == name]
+        lines.append(f"| {name} | {', '.join(f'{x:.2f}' for x in t)} | {np.mean(t):.2f} |")
+    md = "\n".join(lines) + "\n"
+    (out / "ablation.md").write_text(md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

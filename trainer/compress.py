@@ -1,0 +1,103 @@
+"""Policy compression (sec. 4): run the greedy learned policy, label every visited state with its
+v_target, cluster (d, phi, h, v) with X-means, and keep the cluster means and mean velocities.
+
+Normalization: d, phi, h by their discretization ranges (those of the learned policy's RBF grid),
+v by the range of the action set, all into [0, 1]. The runtime looks up only (d, phi, h).
+One sample per policy decision (every policy.decision_period).
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from runtime_py.artifact import write_artifact
+from runtime_py.clusters import CLUSTER_FORMAT, CLUSTER_VERSION
+from runtime_py.learned import LearnedPolicy
+from runtime_py.policies import PolicyError
+from sim.scenario import Scenario
+from trainer.cgen import policy_header, write_header
+from trainer.config import Config
+from trainer.episode import run_episode
+from trainer.xmeans import xmeans
+
+__all__ = ["MIN_SAMPLES", "collect_samples", "compress", "table_sizes"]
+
+MIN_SAMPLES = 20
+
+
+def collect_samples(cfg: Config, scenario: Scenario, policy, episodes: int, seed: int):
+    """(d, phi, h) and v_target at every decision of `episodes` greedy episodes (seeds seed+i)."""
+    X, v = [], []
+    n = cfg.decision_ticks
+    for s in range(seed, seed + episodes):
+        tr = run_episode(cfg, scenario, policy, s, record=True).trace
+        X.append(np.column_stack([tr["d"], tr["phi"], tr["h"]])[::n])
+        v.append(tr["v"][::n])
+    if not X:
+        return np.empty((0, 3)), np.empty(0)
+    return np.concatenate(X), np.concatenate(v)
+
+
+def compress(
+    cfg: Config,
+    scenario: Scenario,
+    policy_path: str | Path,
+    out: str | Path,
+    header: str | Path | None,
+    command: str,
+    episodes: int = 100,
+    seed: int = 1,
+    k_max: int = 16,
+) -> dict:
+    """Compress a learned policy; write the cluster policy (JSON) and, if given, the C header."""
+    learned = LearnedPolicy.load(policy_path)  # refuses anything that is not a learned policy
+    source = json.loads(Path(policy_path).read_text())
+    X, v = collect_samples(cfg, scenario, learned, episodes, seed)
+    if len(X) < MIN_SAMPLES:
+        raise PolicyError(f"compress: {len(X)} samples, need at least {MIN_SAMPLES} to cluster")
+    g = learned.grid
+    offset = g.lows
+    scale = 1.0 / (g.highs - g.lows)
+    acts = np.array(learned.actions)
+    v_lo, v_span = acts.min(), max(acts.max() - acts.min(), 1e-9)
+    Z = np.column_stack([(X - offset) * scale, (v - v_lo) / v_span])
+    res = xmeans(Z, k_min=1, k_max=k_max, seed=seed)
+    keep = [j for j in range(len(res.centres)) if np.any(res.labels == j)]
+    means = np.array([Z[res.labels == j, :3].mean(axis=0) for j in keep], dtype=np.float32)
+    vel = np.array([v[res.labels == j].mean() for j in keep], dtype=np.float32)
+    counts = [int(np.sum(res.labels == j)) for j in keep]
+    doc = {
+        "format": CLUSTER_FORMAT,
+        "format_version": CLUSTER_VERSION,
+        "source_policy_sha256": source["sha256"],
+        "episodes": episodes,
+        "seed": seed,
+        "samples": len(X),
+        "bic": res.bic,
+        "offset": np.asarray(offset, dtype=np.float32).tolist(),
+        "scale": np.asarray(scale, dtype=np.float32).tolist(),
+        "means": means.tolist(),
+        "velocities": vel.tolist(),
+        "counts": counts,
+    }
+    if header is not None:
+        # refuse bad data or an unusable folder before writing anything
+        policy_header(dict(doc, sha256="-"), command)
+        Path(header).parent.mkdir(parents=True, exist_ok=True)
+    doc["sha256"] = write_artifact(doc, out)
+    if header is not None:
+        write_header(policy_header(doc, command), header)
+    doc["_samples"] = (X, v, res.labels)
+    return doc
+
+
+def table_sizes(learned: LearnedPolicy, clusters: int) -> dict:
+    """Bytes of the full RBF weight table (float32), the paper's hand-reduced 120-entry table
+    (one float32 velocity per entry) and the cluster header's data (float32 offset, scale,
+    means, velocities)."""
+    return {
+        "rbf_weights": 4 * learned.weights.size,
+        "hand_reduced_120": 4 * 10 * 3 * 4,
+        "cluster_data": 4 * (3 + 3 + 3 * clusters + clusters),
+    }

@@ -70,3 +70,50 @@ def build_policy_module(header: Path, out_dir: Path):
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
     return mod
+
+
+UKF_CDEF = """
+typedef enum nav_status { NAV_OK, NAV_E_ARG, NAV_E_NONFINITE, NAV_E_CRC, NAV_E_VERSION,
+                          NAV_E_NOT_READY, NAV_STATUS_COUNT, ... } nav_status_t;
+typedef struct nav_ukf_params {
+    REAL alpha, beta, kappa, wheel_noise_rel, wheel_noise_abs, yaw_noise_per_m;
+    REAL range_std, bearing_std, wheel_base;
+    uint32_t max_observations;
+} nav_ukf_params_t;
+typedef struct nav_obs { REAL lx, ly, range, bearing; } nav_obs_t;
+typedef struct nav_ukf {
+    REAL x[3]; REAL P[9];
+    uint32_t ready, last_fused, rejected_nonfinite, cholesky_failures;
+    ...;
+} nav_ukf_t;
+nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params, const REAL x0[3],
+                          const REAL P0[9]);
+nav_status_t nav_ukf_predict(nav_ukf_t *self, REAL d_left, REAL d_right);
+nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n);
+nav_status_t nav_ukf_entropy(const nav_ukf_t *self, REAL *h);
+"""
+
+
+def build_ukf_module(out_dir: Path, double: bool):
+    """A cffi module of nav_ukf built with the double (parity) or float (target) scalar."""
+    real = "double" if double else "float"
+    name = f"_nav_ukf_{real}"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    defines = ["-DNAV_REAL_DOUBLE"] if double else []
+    srcs = [C_DIR / "src" / f for f in ("nav_ukf.c", "nav_status.c")]
+    objs = compile_objects(srcs, out_dir, defines)
+    ffi = cffi.FFI()
+    ffi.cdef(UKF_CDEF.replace("REAL", real))
+    ffi.set_source(
+        name,
+        '#include "nav_ukf.h"\n',
+        include_dirs=[str(C_DIR / "include")],
+        define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
+        extra_objects=[str(o) for o in objs],
+    )
+    lib_path = ffi.compile(tmpdir=str(out_dir), verbose=False)
+    spec = importlib.util.spec_from_file_location(name, lib_path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod

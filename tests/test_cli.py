@@ -91,3 +91,28 @@ def test_sweep_writes_tables_and_charts(tmp_path, capsys):
     doc = json.loads((out / "sweep.json").read_text())
     assert [r["policy"] for r in doc["rows"]] == ["constant:0.7", "constant:1", "dual:-10"]
     assert "Best constant" in (out / "sweep.md").read_text()
+
+
+def test_compare_prints_ratio_and_welch(tmp_path, capsys):
+    for seed, name in ((1, "a"), (1, "b")):
+        assert (
+            main(
+                [
+                    "eval",
+                    "--policy",
+                    "constant:0.7",
+                    "--episodes",
+                    "3",
+                    "--seed",
+                    str(seed),
+                    "--json",
+                ]
+            )
+            == 0
+        )
+        (tmp_path / f"{name}.json").write_text(capsys.readouterr().out)
+    assert main(["compare", str(tmp_path / "a.json"), str(tmp_path / "b.json")]) == 0
+    out = capsys.readouterr().out
+    assert "ratio 1.000" in out and "not significant" in out
+    (tmp_path / "bad.json").write_text("{")
+    assert main(["compare", str(tmp_path / "bad.json"), str(tmp_path / "b.json")]) == 2

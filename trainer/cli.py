@@ -84,6 +84,12 @@ def _parser() -> argparse.ArgumentParser:
     hp.add_argument("--out", required=True, help="C header to write")
     hp.add_argument("--debug", action="store_true")
 
+    cm = sub.add_parser("compare", help="ratio and Welch t-test of two `eval --json` outputs")
+    cm.add_argument("a", help="eval JSON of policy A")
+    cm.add_argument("b", help="eval JSON of policy B (or a sweep.json: its best constant/dual)")
+    cm.add_argument("--pick", choices=["best_constant", "best_dual"], default=None)
+    cm.add_argument("--debug", action="store_true")
+
     rp = sub.add_parser("reproduce", help="the paper's experiments with K policies per cell")
     rp.add_argument("--policies", type=_positive_int, default=50, help="K (the paper: 50)")
     rp.add_argument("--episodes", type=_positive_int, default=None, help="learning episodes")
@@ -213,6 +219,35 @@ def _cmd_header(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    import json
+
+    from trainer.stats import welch
+
+    def read(path, pick=None):
+        try:
+            doc = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: not JSON ({e})") from None
+        if pick is not None:
+            if pick not in doc:
+                raise ValueError(f"{path}: no {pick!r} (is it a sweep.json?)")
+            doc = doc[pick]
+        if "times_s" not in doc:
+            raise ValueError(f"{path}: no per-episode times (use `blurnav eval --json`)")
+        return doc
+
+    a, b = read(args.a), read(args.b, args.pick)
+    w = welch(a["times_s"], b["times_s"])
+    print(
+        f"{a['policy']}: {a['time_mean_s']:.2f} ± {a['time_ci95_s']:.2f} s; "
+        f"{b['policy']}: {b['time_mean_s']:.2f} ± {b['time_ci95_s']:.2f} s\n"
+        f"ratio {w.ratio:.3f}, Welch t = {w.t:.2f}, p = {w.p:.2g}: "
+        f"{'significant' if w.significant else 'not significant'} at 95 %"
+    )
+    return 0
+
+
 def _cmd_reproduce(args) -> int:
     from trainer.reproduce import reproduce, write_report
 
@@ -251,6 +286,7 @@ def _cmd_sweep(args) -> int:
 
 
 COMMANDS = {
+    "compare": _cmd_compare,
     "compress": _cmd_compress,
     "eval": _cmd_eval,
     "header": _cmd_header,

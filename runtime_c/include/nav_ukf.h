@@ -1,0 +1,75 @@
+/// Pose UKF on (x, y, theta): odometry predict, one stacked range-bearing update per camera
+/// frame. The same algorithm, step for step, as runtime_py/ukf.py on filterpy (Merwe scaled
+/// sigma points, circular means of theta and the bearings, wrapped residuals, P symmetrized).
+/// No heap, no recursion; all memory is in the caller-owned nav_ukf_t.
+#ifndef NAV_UKF_H
+#define NAV_UKF_H
+
+#include <stdint.h>
+
+#include "nav_real.h"
+#include "nav_status.h"
+
+/// Landmarks fused per camera frame, nearest first (runtime_py: filter.max_observations).
+#ifndef NAV_MAX_OBS
+#define NAV_MAX_OBS 8
+#endif
+#if NAV_MAX_OBS < 1 || NAV_MAX_OBS > 16
+#error "NAV_MAX_OBS must be in 1..16"
+#endif
+
+#define NAV_UKF_N 3                       ///< state dimension
+#define NAV_UKF_SIGMAS (2 * NAV_UKF_N + 1) ///< sigma points
+#define NAV_UKF_ZMAX (2 * NAV_MAX_OBS)     ///< largest stacked measurement
+
+/// Filter parameters (the [filter] section of configs/blurnav.toml, plus the wheel base).
+typedef struct nav_ukf_params {
+    nav_real_t alpha, beta, kappa;            ///< Merwe scaled sigma points
+    nav_real_t wheel_noise_rel;               ///< std of wheel travel per tick, relative
+    nav_real_t wheel_noise_abs;               ///< additive std of wheel travel per tick, m
+    nav_real_t yaw_noise_per_m;               ///< heading random walk, rad / sqrt(m)
+    nav_real_t range_std, bearing_std;        ///< measurement noise, m and rad
+    nav_real_t wheel_base;                    ///< m
+    uint32_t max_observations;                ///< 1..NAV_MAX_OBS
+} nav_ukf_params_t;
+
+/// One landmark observation: map position (m, world frame), range (m) and bearing (rad, robot
+/// frame) measured from the wheel-axis centre.
+typedef struct nav_obs {
+    nav_real_t lx, ly, range, bearing;
+} nav_obs_t;
+
+/// Caller-owned filter state. x and P are the estimate; the rest is working memory and counters.
+typedef struct nav_ukf {
+    nav_real_t x[NAV_UKF_N];              ///< x (m), y (m), theta (rad, wrapped to [-pi, pi))
+    nav_real_t P[NAV_UKF_N * NAV_UKF_N];  ///< covariance, row-major
+    nav_ukf_params_t p;
+    nav_real_t lambda;                    ///< alpha^2 (n + kappa) - n
+    nav_real_t Wm[NAV_UKF_SIGMAS], Wc[NAV_UKF_SIGMAS];
+    nav_real_t sigmas_f[NAV_UKF_SIGMAS][NAV_UKF_N]; ///< prior sigma points, as offsets from x
+    uint32_t ready;                       ///< 1 after a successful init
+    uint32_t last_fused;                  ///< landmarks fused by the last update
+    uint32_t rejected_nonfinite;          ///< inputs refused for NaN/Inf (fault counter)
+    uint32_t cholesky_failures;           ///< factorizations that failed (fault counter)
+} nav_ukf_t;
+
+/// Initialize with parameters and the initial belief (x0, P0 row-major). Checks every argument.
+/// Returns NAV_OK, NAV_E_ARG or NAV_E_NONFINITE. Cost: one sigma-point generation.
+nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
+                          const nav_real_t x0[NAV_UKF_N], const nav_real_t P0[NAV_UKF_N * NAV_UKF_N]);
+
+/// Predict with one tick of wheel travel (m, left and right). Q = J diag(var_l, var_r) J^T plus
+/// the yaw random walk, var_w = (rel |d_w|)^2 + abs^2. Non-finite travel: NAV_E_NONFINITE,
+/// counted, state unchanged. Cost: 7 motion evaluations, two 3x3 Cholesky factorizations.
+nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right);
+
+/// Fuse one camera frame of n observations (any order; the nearest max_observations by measured
+/// range are used). n = 0 is a no-op. A non-finite value anywhere: NAV_E_NONFINITE, counted, state
+/// unchanged. Cost: O(7 * (2k)^2 + (2k)^3 / 3) for k fused landmarks.
+nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n);
+
+/// Differential entropy of the pose, eq. 9: 1/2 ln((2 pi e)^3 det P), nats, via Cholesky.
+/// Returns NAV_E_ARG if P is not positive definite.
+nav_status_t nav_ukf_entropy(const nav_ukf_t *self, nav_real_t *h);
+
+#endif /* NAV_UKF_H */

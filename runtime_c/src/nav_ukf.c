@@ -1,0 +1,415 @@
+#include "nav_ukf.h"
+
+#include <stddef.h>
+
+#define N NAV_UKF_N
+#define NS NAV_UKF_SIGMAS
+#define ZMAX NAV_UKF_ZMAX
+
+static int all_finite(const nav_real_t *v, size_t n)
+{
+    size_t i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(v[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Upper Cholesky factor U of the m x m matrix A (row-major, stride m), A = U^T U, reading only
+ * the upper triangle of A, as LAPACK potrf('U') and scipy.linalg.cholesky do. Returns 0 when A
+ * is not positive definite. */
+static int cholesky_upper(const nav_real_t *A, nav_real_t *U, size_t m)
+{
+    size_t i, j, k;
+    for (i = 0; i < m * m; ++i) {
+        U[i] = NAV_R(0.0);
+    }
+    for (j = 0; j < m; ++j) {
+        nav_real_t s = A[j * m + j];
+        for (k = 0; k < j; ++k) {
+            s -= U[k * m + j] * U[k * m + j];
+        }
+        if (!(s > NAV_R(0.0))) {
+            return 0;
+        }
+        U[j * m + j] = nav_sqrt(s);
+        for (i = j + 1; i < m; ++i) {
+            nav_real_t t = A[j * m + i];
+            for (k = 0; k < j; ++k) {
+                t -= U[k * m + j] * U[k * m + i];
+            }
+            U[j * m + i] = t / U[j * m + j];
+        }
+    }
+    return 1;
+}
+
+/* Merwe scaled sigma points of (x, P) as OFFSETS from x: 0, +U[k], -U[k] with
+ * U = chol((lambda + n) P), the heading offset wrapped. filterpy keeps absolute points x +- U[k];
+ * offsets are the same filter, but in float they keep the precision that absolute world
+ * coordinates (metres) lose against millimetre spreads. */
+static int sigma_offsets(const nav_ukf_t *self, const nav_real_t *P, nav_real_t out[NS][N])
+{
+    nav_real_t A[N * N], U[N * N];
+    size_t i, k;
+    for (i = 0; i < N * N; ++i) {
+        A[i] = (self->lambda + (nav_real_t)N) * P[i];
+    }
+    if (!cholesky_upper(A, U, N)) {
+        return 0;
+    }
+    for (i = 0; i < N; ++i) {
+        out[0][i] = NAV_R(0.0);
+    }
+    for (k = 0; k < N; ++k) {
+        for (i = 0; i < N; ++i) {
+            out[k + 1][i] = U[k * N + i];
+            out[N + k + 1][i] = -U[k * N + i];
+        }
+        out[k + 1][2] = nav_wrap(out[k + 1][2]);
+        out[N + k + 1][2] = nav_wrap(out[N + k + 1][2]);
+    }
+    return 1;
+}
+
+
+static void symmetrize(nav_real_t *P)
+{
+    size_t i, j;
+    for (i = 0; i < N; ++i) {
+        for (j = i + 1; j < N; ++j) {
+            const nav_real_t s = NAV_R(0.5) * (P[i * N + j] + P[j * N + i]);
+            P[i * N + j] = s;
+            P[j * N + i] = s;
+        }
+    }
+}
+
+nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
+                          const nav_real_t x0[NAV_UKF_N], const nav_real_t P0[NAV_UKF_N * NAV_UKF_N])
+{
+    size_t i;
+    nav_real_t c;
+    if (self == NULL || params == NULL || x0 == NULL || P0 == NULL) {
+        return NAV_E_ARG;
+    }
+    self->ready = 0u;
+    self->last_fused = 0u;
+    self->rejected_nonfinite = 0u;
+    self->cholesky_failures = 0u;
+    if (!all_finite(x0, N) || !all_finite(P0, N * N) || !all_finite(&params->alpha, 1) ||
+        !all_finite(&params->beta, 1) || !all_finite(&params->kappa, 1)) {
+        return NAV_E_NONFINITE;
+    }
+    if (!(params->alpha > NAV_R(0.0)) || !(params->wheel_base > NAV_R(0.0)) ||
+        !(params->range_std > NAV_R(0.0)) || !(params->bearing_std > NAV_R(0.0)) ||
+        params->wheel_noise_rel < NAV_R(0.0) || params->wheel_noise_abs < NAV_R(0.0) ||
+        params->yaw_noise_per_m < NAV_R(0.0) || params->max_observations < 1u ||
+        params->max_observations > (uint32_t)NAV_MAX_OBS) {
+        return NAV_E_ARG;
+    }
+    self->p = *params;
+    self->lambda = params->alpha * params->alpha * ((nav_real_t)N + params->kappa) - (nav_real_t)N;
+    if (!(self->lambda + (nav_real_t)N > NAV_R(0.0))) {
+        return NAV_E_ARG;
+    }
+    /* Wm = Wc = 1 / (2 (n + lambda)); Wm0 = lambda / (n + lambda); Wc0 = Wm0 + 1 - alpha^2 + beta */
+    c = NAV_R(0.5) / ((nav_real_t)N + self->lambda);
+    for (i = 0; i < NS; ++i) {
+        self->Wm[i] = c;
+        self->Wc[i] = c;
+    }
+    self->Wm[0] = self->lambda / ((nav_real_t)N + self->lambda);
+    self->Wc[0] = self->Wm[0] + NAV_R(1.0) - params->alpha * params->alpha + params->beta;
+    for (i = 0; i < N; ++i) {
+        self->x[i] = x0[i];
+    }
+    for (i = 0; i < N * N; ++i) {
+        self->P[i] = P0[i];
+    }
+    if (!sigma_offsets(self, self->P, self->sigmas_f)) {
+        self->cholesky_failures++;
+        return NAV_E_ARG;
+    }
+    self->ready = 1u;
+    return NAV_OK;
+}
+
+nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right)
+{
+    nav_real_t sig[NS][N], f[NS][N], x[N], P[N * N], Q[N * N], J[N][2], var[2];
+    nav_real_t ss, cs, ds, dth, m, c, s, k;
+    size_t i, a, b2;
+    const nav_real_t b = self != NULL ? self->p.wheel_base : NAV_R(1.0);
+    if (self == NULL) {
+        return NAV_E_ARG;
+    }
+    if (self->ready != 1u) {
+        return NAV_E_NOT_READY;
+    }
+    if (!isfinite(d_left) || !isfinite(d_right)) {
+        self->rejected_nonfinite++;
+        return NAV_E_NONFINITE;
+    }
+    /* Q = J diag(var_l, var_r) J^T (+ yaw random walk), J = d(x', y', th') / d(dl, dr) at x */
+    var[0] = self->p.wheel_noise_rel * nav_fabs(d_left);
+    var[0] = var[0] * var[0] + self->p.wheel_noise_abs * self->p.wheel_noise_abs;
+    var[1] = self->p.wheel_noise_rel * nav_fabs(d_right);
+    var[1] = var[1] * var[1] + self->p.wheel_noise_abs * self->p.wheel_noise_abs;
+    ds = NAV_R(0.5) * (d_left + d_right);
+    dth = (d_right - d_left) / b;
+    m = self->x[2] + NAV_R(0.5) * dth;
+    c = nav_cos(m);
+    s = nav_sin(m);
+    k = ds / (NAV_R(2.0) * b);
+    J[0][0] = NAV_R(0.5) * c + k * s;
+    J[0][1] = NAV_R(0.5) * c - k * s;
+    J[1][0] = NAV_R(0.5) * s - k * c;
+    J[1][1] = NAV_R(0.5) * s + k * c;
+    J[2][0] = NAV_R(-1.0) / b;
+    J[2][1] = NAV_R(1.0) / b;
+    for (a = 0; a < N; ++a) {
+        for (b2 = 0; b2 < N; ++b2) {
+            Q[a * N + b2] = J[a][0] * var[0] * J[b2][0] + J[a][1] * var[1] * J[b2][1];
+        }
+    }
+    Q[8] += self->p.yaw_noise_per_m * self->p.yaw_noise_per_m * nav_fabs(ds);
+
+    if (!sigma_offsets(self, self->P, sig)) {
+        self->cholesky_failures++;
+        return NAV_E_ARG;
+    }
+    /* Odometry motion, midpoint rule, of the mean: x' = x + ds cos(m), y' = y + ds sin(m),
+     * th' = wrap(th + dth), m = th + dth/2. Of a sigma point x + o, as an offset from that:
+     * e = (o_x + ds (cos(m + o_th) - cos m), o_y + ds (sin(m + o_th) - sin m), o_th), with the
+     * differences of cos and sin written as products, exact for small o_th. */
+    for (i = 0; i < NS; ++i) {
+        const nav_real_t half = NAV_R(0.5) * sig[i][2];
+        const nav_real_t sh = nav_sin(half);
+        f[i][0] = sig[i][0] - NAV_R(2.0) * ds * nav_sin(m + half) * sh;
+        f[i][1] = sig[i][1] + NAV_R(2.0) * ds * nav_cos(m + half) * sh;
+        f[i][2] = sig[i][2];
+    }
+    /* prior mean: weighted mean of the offsets in x, y; circular mean of the heading offsets */
+    x[0] = x[1] = NAV_R(0.0);
+    ss = cs = NAV_R(0.0);
+    for (i = 0; i < NS; ++i) {
+        x[0] += self->Wm[i] * f[i][0];
+        x[1] += self->Wm[i] * f[i][1];
+        ss += self->Wm[i] * nav_sin(f[i][2]);
+        cs += self->Wm[i] * nav_cos(f[i][2]);
+    }
+    x[2] = nav_atan2(ss, cs);
+    /* P = sum_i Wc_i r_i r_i^T + Q, r_i = e_i - mean offset, heading wrapped */
+    for (a = 0; a < N * N; ++a) {
+        P[a] = NAV_R(0.0);
+    }
+    for (i = 0; i < NS; ++i) {
+        nav_real_t r[N];
+        r[0] = f[i][0] - x[0];
+        r[1] = f[i][1] - x[1];
+        r[2] = nav_wrap(f[i][2] - x[2]);
+        for (a = 0; a < N; ++a) {
+            for (b2 = 0; b2 < N; ++b2) {
+                P[a * N + b2] += self->Wc[i] * r[a] * r[b2];
+            }
+        }
+    }
+    for (a = 0; a < N * N; ++a) {
+        P[a] += Q[a];
+    }
+    /* the mean itself: the motion of x plus the mean offset */
+    x[0] += self->x[0] + ds * c;
+    x[1] += self->x[1] + ds * s;
+    x[2] = nav_wrap(nav_wrap(self->x[2] + dth) + x[2]);
+    /* the prior's sigma points, from P before symmetrization (as filterpy) */
+    if (!sigma_offsets(self, P, self->sigmas_f)) {
+        self->cholesky_failures++;
+        return NAV_E_ARG;
+    }
+    for (a = 0; a < N; ++a) {
+        self->x[a] = x[a];
+    }
+    for (a = 0; a < N * N; ++a) {
+        self->P[a] = P[a];
+    }
+    symmetrize(self->P);
+    return NAV_OK;
+}
+
+nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
+{
+    uint32_t idx[NAV_MAX_OBS];
+    uint32_t used = 0u, i, j;
+    size_t zd, a, b, c;
+    nav_real_t h[NS][ZMAX], zp[ZMAX], S[ZMAX * ZMAX], U[ZMAX * ZMAX], Pxz[N * ZMAX];
+    nav_real_t K[N * ZMAX], W[N * ZMAX], y[ZMAX], z[ZMAX], dx[N];
+    if (self == NULL || (obs == NULL && n > 0u)) {
+        return NAV_E_ARG;
+    }
+    if (self->ready != 1u) {
+        return NAV_E_NOT_READY;
+    }
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(obs[i].lx) || !isfinite(obs[i].ly) || !isfinite(obs[i].range) ||
+            !isfinite(obs[i].bearing)) {
+            self->rejected_nonfinite++;
+            return NAV_E_NONFINITE;
+        }
+    }
+    self->last_fused = 0u;
+    if (n == 0u) {
+        return NAV_OK;
+    }
+    /* the nearest max_observations by measured range, ties in input order (a stable sort) */
+    for (i = 0; i < n; ++i) {
+        uint32_t pos = used;
+        if (used == self->p.max_observations && !(obs[i].range < obs[idx[used - 1u]].range)) {
+            continue;
+        }
+        while (pos > 0u && obs[i].range < obs[idx[pos - 1u]].range) {
+            if (pos < self->p.max_observations) {
+                idx[pos] = idx[pos - 1u];
+            }
+            pos--;
+        }
+        if (pos < self->p.max_observations) {
+            idx[pos] = i;
+        }
+        if (used < self->p.max_observations) {
+            used++;
+        }
+    }
+    zd = 2u * (size_t)used;
+    for (j = 0; j < used; ++j) {
+        z[2u * j] = obs[idx[j]].range;
+        z[2u * j + 1u] = obs[idx[j]].bearing;
+    }
+    /* measurement sigma points: range and wrapped bearing of each landmark from each sigma
+     * point x + o, with the landmark taken relative to x first (small numbers) */
+    for (i = 0; i < NS; ++i) {
+        for (j = 0; j < used; ++j) {
+            const nav_real_t ex = (obs[idx[j]].lx - self->x[0]) - self->sigmas_f[i][0];
+            const nav_real_t ey = (obs[idx[j]].ly - self->x[1]) - self->sigmas_f[i][1];
+            h[i][2u * j] = nav_hypot(ex, ey);
+            h[i][2u * j + 1u] =
+                nav_wrap(nav_atan2(ey, ex) - nav_wrap(self->x[2] + self->sigmas_f[i][2]));
+        }
+    }
+    /* predicted measurement: weighted mean of ranges, circular mean of bearings */
+    for (a = 0; a < zd; a += 2u) {
+        nav_real_t m = NAV_R(0.0), ss = NAV_R(0.0), cs = NAV_R(0.0);
+        for (i = 0; i < NS; ++i) {
+            m += self->Wm[i] * h[i][a];
+            ss += self->Wm[i] * nav_sin(h[i][a + 1u]);
+            cs += self->Wm[i] * nav_cos(h[i][a + 1u]);
+        }
+        zp[a] = m;
+        zp[a + 1u] = nav_atan2(ss, cs);
+    }
+    /* S = sum Wc dz dz^T + R, Pxz = sum Wc dx dz^T */
+    for (a = 0; a < zd * zd; ++a) {
+        S[a] = NAV_R(0.0);
+    }
+    for (a = 0; a < N * zd; ++a) {
+        Pxz[a] = NAV_R(0.0);
+    }
+    for (i = 0; i < NS; ++i) {
+        nav_real_t dz[ZMAX];
+        for (a = 0; a < zd; ++a) {
+            dz[a] = h[i][a] - zp[a];
+            if (a % 2u == 1u) {
+                dz[a] = nav_wrap(dz[a]);
+            }
+        }
+        for (a = 0; a < zd; ++a) {
+            for (b = 0; b < zd; ++b) {
+                S[a * zd + b] += self->Wc[i] * dz[a] * dz[b];
+            }
+        }
+        dx[0] = self->sigmas_f[i][0];
+        dx[1] = self->sigmas_f[i][1];
+        dx[2] = self->sigmas_f[i][2];
+        for (a = 0; a < N; ++a) {
+            for (b = 0; b < zd; ++b) {
+                Pxz[a * zd + b] += self->Wc[i] * dx[a] * dz[b];
+            }
+        }
+    }
+    for (a = 0; a < zd; a += 2u) {
+        S[a * zd + a] += self->p.range_std * self->p.range_std;
+        S[(a + 1u) * zd + a + 1u] += self->p.bearing_std * self->p.bearing_std;
+    }
+    /* K = Pxz S^-1: solve S K^T = Pxz^T with S = U^T U, through W = Pxz U^-1 */
+    if (!cholesky_upper(S, U, zd)) {
+        self->cholesky_failures++;
+        return NAV_E_ARG;
+    }
+    for (a = 0; a < N; ++a) {
+        nav_real_t *w = &W[a * zd];
+        for (b = 0; b < zd; ++b) { /* U^T w = Pxz[a] */
+            nav_real_t t = Pxz[a * zd + b];
+            for (c = 0; c < b; ++c) {
+                t -= U[c * zd + b] * w[c];
+            }
+            w[b] = t / U[b * zd + b];
+        }
+        for (b = zd; b-- > 0u;) { /* U k = w */
+            nav_real_t t = w[b];
+            for (c = b + 1u; c < zd; ++c) {
+                t -= U[b * zd + c] * K[a * zd + c];
+            }
+            K[a * zd + b] = t / U[b * zd + b];
+        }
+    }
+    /* x = x (+) K y, y = residual(z, zp); P = P - K S K^T = P - W W^T (fewer roundings: the
+     * float build loses less to the cancellation of a strong update) */
+    for (a = 0; a < zd; ++a) {
+        y[a] = z[a] - zp[a];
+        if (a % 2u == 1u) {
+            y[a] = nav_wrap(y[a]);
+        }
+    }
+    for (a = 0; a < N; ++a) {
+        nav_real_t t = NAV_R(0.0);
+        for (b = 0; b < zd; ++b) {
+            t += K[a * zd + b] * y[b];
+        }
+        dx[a] = t;
+    }
+    for (a = 0; a < N; ++a) {
+        for (b = 0; b < N; ++b) {
+            nav_real_t t = NAV_R(0.0);
+            for (c = 0; c < zd; ++c) {
+                t += W[a * zd + c] * W[b * zd + c];
+            }
+            self->P[a * N + b] -= t;
+        }
+    }
+    self->x[0] += dx[0];
+    self->x[1] += dx[1];
+    self->x[2] = nav_wrap(self->x[2] + dx[2]);
+    symmetrize(self->P);
+    self->last_fused = used;
+    return NAV_OK;
+}
+
+nav_status_t nav_ukf_entropy(const nav_ukf_t *self, nav_real_t *h)
+{
+    nav_real_t U[N * N], logdet = NAV_R(0.0);
+    size_t i;
+    if (self == NULL || h == NULL) {
+        return NAV_E_ARG;
+    }
+    if (!cholesky_upper(self->P, U, N)) {
+        return NAV_E_ARG;
+    }
+    for (i = 0; i < N; ++i) {
+        logdet += NAV_R(2.0) * nav_log(U[i * N + i]);
+    }
+    /* eq. 9: h = 1/2 ln((2 pi e)^3 det P) */
+    *h = NAV_R(0.5) * ((nav_real_t)N * nav_log(NAV_R(2.0) * NAV_PI * NAV_R(2.718281828459045)) + logdet);
+    return NAV_OK;
+}

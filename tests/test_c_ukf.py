@@ -1,0 +1,121 @@
+"""The C UKF against the filterpy one (runtime_py.ukf) on recorded simulator traces."""
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cbuild import build_ukf_module
+from runtime_py.features import pose_entropy
+from runtime_py.ukf import PoseUKF
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+
+DATA = Path(__file__).resolve().parent / "data"
+TRACES = ["trace_hallway_dual.json", "trace_hallway_fast.json"]
+
+
+@pytest.fixture(scope="module")
+def c_double(tmp_path_factory):
+    return build_ukf_module(tmp_path_factory.mktemp("ukf_d"), double=True)
+
+
+@pytest.fixture(scope="module")
+def c_float(tmp_path_factory):
+    return build_ukf_module(tmp_path_factory.mktemp("ukf_f"), double=False)
+
+
+def _c_filter(mod, cfg, x0, P0):
+    f = cfg.filter
+    p = mod.ffi.new(
+        "nav_ukf_params_t *",
+        dict(
+            alpha=f.alpha,
+            beta=f.beta,
+            kappa=f.kappa,
+            wheel_noise_rel=f.wheel_noise_rel,
+            wheel_noise_abs=f.wheel_noise_abs,
+            yaw_noise_per_m=f.yaw_noise_per_m,
+            range_std=f.range_std,
+            bearing_std=f.bearing_std,
+            wheel_base=cfg.robot.wheel_base,
+            max_observations=f.max_observations,
+        ),
+    )
+    u = mod.ffi.new("nav_ukf_t *")
+    assert mod.lib.nav_ukf_init(u, p, list(x0), list(np.ravel(P0))) == mod.lib.NAV_OK
+    return u
+
+
+def _replay(mod, cfg, trace):
+    """Per tick: (x, P, h) of the C filter and of filterpy."""
+    py = PoseUKF(cfg.filter, cfg.robot.wheel_base, trace["x0"], trace["P0"])
+    c = _c_filter(mod, cfg, trace["x0"], trace["P0"])
+    h = mod.ffi.new("float *" if "float" in mod.__name__ else "double *")
+    out = []
+    for tick in trace["ticks"]:
+        dl, dr = tick["odometry"]
+        rows = np.array(tick["rows"]).reshape(-1, 4)
+        py.predict(dl, dr)
+        py.update(rows)
+        assert mod.lib.nav_ukf_predict(c, dl, dr) == mod.lib.NAV_OK
+        obs = mod.ffi.new("nav_obs_t[]", [tuple(r) for r in rows] or 1)
+        assert mod.lib.nav_ukf_update(c, obs, len(rows)) == mod.lib.NAV_OK
+        assert c.last_fused == py.last_fused
+        assert mod.lib.nav_ukf_entropy(c, h) == mod.lib.NAV_OK
+        out.append(
+            (
+                np.array(list(c.x)),
+                np.array(list(c.P)).reshape(3, 3),
+                h[0],
+                py.x.copy(),
+                py.P.copy(),
+                pose_entropy(py.P),
+            )
+        )
+    return out
+
+
+def _rel(a, b):
+    return np.linalg.norm(np.asarray(a) - np.asarray(b)) / max(np.linalg.norm(b), 1e-300)
+
+
+@pytest.mark.parametrize("name", TRACES)
+def test_double_build_matches_filterpy_to_1e9(c_double, cfg, name):
+    trace = json.loads((DATA / name).read_text())
+    worst = [0.0, 0.0, 0.0]
+    for cx, cP, ch, px, pP, ph in _replay(c_double, cfg, trace):
+        dx = cx - px
+        dx[2] = (dx[2] + math.pi) % (2 * math.pi) - math.pi
+        worst = [
+            max(worst[0], np.linalg.norm(dx) / np.linalg.norm(px)),
+            max(worst[1], _rel(cP, pP)),
+            max(worst[2], abs(ch - ph) / abs(ph)),
+        ]
+    assert max(worst) < 1e-9, worst
+
+
+@pytest.mark.parametrize("name", TRACES)
+def test_float_build_matches_filterpy_to_1e4(c_float, cfg, name):
+    trace = json.loads((DATA / name).read_text())
+    for cx, cP, ch, px, pP, ph in _replay(c_float, cfg, trace):
+        dx = cx - px
+        dx[2] = (dx[2] + math.pi) % (2 * math.pi) - math.pi
+        assert np.linalg.norm(dx) / np.linalg.norm(px) < 1e-4
+        assert _rel(cP, pP) < 1e-4
+        assert abs(ch - ph) / abs(ph) < 1e-4
+
+
+def test_non_finite_inputs_are_rejected_counted_and_change_nothing(c_double, cfg):
+    trace = json.loads((DATA / TRACES[0]).read_text())
+    c = _c_filter(c_double, cfg, trace["x0"], trace["P0"])
+    x, P = list(c.x), list(c.P)
+    lib = c_double.lib
+    assert lib.nav_ukf_predict(c, math.nan, 0.0) == lib.NAV_E_NONFINITE
+    obs = c_double.ffi.new("nav_obs_t[]", [(1.0, 0.0, math.inf, 0.0)])
+    assert lib.nav_ukf_update(c, obs, 1) == lib.NAV_E_NONFINITE
+    assert c.rejected_nonfinite == 2 and list(c.x) == x and list(c.P) == P
+    assert lib.nav_ukf_predict(c_double.ffi.NULL, 0.0, 0.0) == lib.NAV_E_ARG

@@ -7,8 +7,8 @@ import shutil
 
 import numpy as np
 import pytest
-from cbuild import build_policy_module, compile_objects
 
+from runtime_py.cbuild import build_policy_module, compile_objects
 from runtime_py.clusters import ClusterPolicy
 from trainer.cgen import policy_crc32, policy_header
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cbuild import build_ukf_module
+from runtime_py.cbuild import build_ukf_module
 from runtime_py.features import pose_entropy
 from runtime_py.ukf import PoseUKF
 

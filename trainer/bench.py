@@ -10,12 +10,102 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from runtime_py.policies import parse_policy
 from sim.scenario import load_scenario
 from trainer.config import load_config
 from trainer.episode import make_navigator, make_world
 
-__all__ = ["bench_loop", "main"]
+__all__ = ["bench_loop", "bench_step", "main"]
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _step_inputs(k: int):
+    """Odometry and 5 landmarks ahead of a robot driving along x (the same as bench_ukf.c)."""
+    x = 1.0 + 0.01005 * k
+    lms = np.array([[x + 0.25 + 0.05 * j, 0.04 * (j - 2)] for j in range(5)])
+    d = lms - [x, 0.0]
+    rows = np.column_stack([lms, np.hypot(d[:, 0], d[:, 1]), np.arctan2(d[:, 1], d[:, 0])])
+    return rows
+
+
+def bench_step(cfg, steps: int = 2000) -> dict:
+    """Nanoseconds per runtime step (predict + update with 5 landmarks + entropy + policy lookup):
+    filterpy, the C core through cffi (double and float builds), and C alone."""
+    import shutil
+    import subprocess
+
+    from runtime_py.cbuild import build_policy_module, build_ukf_module
+    from runtime_py.clusters import ClusterPolicy
+    from runtime_py.features import pose_entropy
+    from runtime_py.ukf import PoseUKF
+
+    fixture_json = ROOT / "tests" / "data" / "clusters_fixture.json"
+    fixture_h = ROOT / "runtime_c" / "fixtures" / "nav_policy_data.h"
+    pol = ClusterPolicy.load(fixture_json)
+    x0, P0 = [1.0, 0.0, 0.0], np.diag([0.05**2, 0.05**2, 0.035**2])
+    inputs = [_step_inputs(k) for k in range(steps)]
+    out = {}
+    f = PoseUKF(cfg.filter, cfg.robot.wheel_base, x0, P0)
+    t0 = time.perf_counter()
+    for rows in inputs:
+        f.predict(0.01, 0.0101)
+        f.update(rows)
+        h = pose_entropy(f.P)
+        pol.nearest(5.0, 0.0, h)
+    out["filterpy"] = 1e9 * (time.perf_counter() - t0) / steps
+    if shutil.which("gcc") is None:
+        return out
+    with tempfile.TemporaryDirectory() as d:
+        for double in (True, False):
+            mod = build_ukf_module(Path(d) / f"u{double}", double)
+            pmod = build_policy_module(fixture_h, Path(d) / f"p{double}")
+            ffi, lib = mod.ffi, mod.lib
+            fp = cfg.filter
+            params = ffi.new(
+                "nav_ukf_params_t *",
+                dict(
+                    alpha=fp.alpha,
+                    beta=fp.beta,
+                    kappa=fp.kappa,
+                    wheel_noise_rel=fp.wheel_noise_rel,
+                    wheel_noise_abs=fp.wheel_noise_abs,
+                    yaw_noise_per_m=fp.yaw_noise_per_m,
+                    range_std=fp.range_std,
+                    bearing_std=fp.bearing_std,
+                    wheel_base=cfg.robot.wheel_base,
+                    max_observations=fp.max_observations,
+                ),
+            )
+            u = ffi.new("nav_ukf_t *")
+            lib.nav_ukf_init(u, params, x0, list(P0.ravel()))
+            p = pmod.ffi.new("nav_policy_t *")
+            pmod.lib.nav_policy_init(p)
+            hv = ffi.new("double *" if double else "float *")
+            v = pmod.ffi.new("float *")
+            obs = [ffi.new("nav_obs_t[]", [tuple(r) for r in rows]) for rows in inputs]
+            t0 = time.perf_counter()
+            for o in obs:
+                lib.nav_ukf_predict(u, 0.01, 0.0101)
+                lib.nav_ukf_update(u, o, 5)
+                lib.nav_ukf_entropy(u, hv)
+                pmod.lib.nav_policy_lookup(p, 5.0, 0.0, hv[0], v)
+            out[f"C via cffi ({'double' if double else 'float'})"] = (
+                1e9 * (time.perf_counter() - t0) / steps
+            )
+        for double in (True, False):
+            exe = Path(d) / f"bench_{double}"
+            cmd = ["gcc", "-std=c99", "-O2", f"-I{ROOT / 'runtime_c' / 'include'}"]
+            cmd += ["-DNAV_REAL_DOUBLE"] if double else []
+            cmd += [f'-DNAV_POLICY_DATA="{fixture_h}"', str(ROOT / "runtime_c/bench/bench_ukf.c")]
+            cmd += [str(s) for s in sorted((ROOT / "runtime_c" / "src").glob("*.c"))]
+            cmd += ["-lm", "-o", str(exe)]
+            subprocess.run(cmd, check=True)
+            ns = float(subprocess.run([str(exe)], capture_output=True, text=True).stdout.split()[0])
+            out[f"C alone ({'double' if double else 'float'})"] = ns
+    return out
 
 
 def bench_loop(cfg, scenario, spec: str, episodes: int, seed: int) -> dict:
@@ -71,6 +161,12 @@ def main(argv=None) -> int:
             f"{r['runtime_us_per_tick']:>16.1f} {r['world_us_per_tick']:>14.1f}"
         )
     print("runtime = filterpy UKF predict + stacked update, features, policy, controller")
+    print()
+    steps = bench_step(cfg)
+    base = steps["filterpy"]
+    print("runtime step (UKF predict + update with 5 landmarks + entropy + policy lookup):")
+    for name, ns in steps.items():
+        print(f"  {name:<22} {ns / 1000:9.2f} us/step   filterpy / this = {base / ns:7.1f}")
     print()
     from trainer.train import train
 

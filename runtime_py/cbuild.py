@@ -1,5 +1,6 @@
-"""Build runtime_c sources for tests: our C with the strict flags, then a cffi (API mode) module
-linking those objects. cffi's own wrapper is compiled with relaxed flags: it is not our code."""
+"""Build runtime_c in place for the tests and benchmarks: our C with the strict flags, then a
+cffi (API mode) module linking those objects. cffi's own wrapper is compiled with relaxed flags:
+it is not our code. (Issue D replaces this with an extension that pip builds.)"""
 
 import hashlib
 import importlib.util
@@ -10,6 +11,7 @@ from pathlib import Path
 import cffi
 
 ROOT = Path(__file__).resolve().parent.parent
+__all__ = ["build_policy_module", "build_ukf_module", "compile_objects"]
 C_DIR = ROOT / "runtime_c"
 STRICT = [
     "-std=c99",

@@ -1,0 +1,17 @@
+import json
+
+from trainer.reproduce import reproduce, report
+
+
+def test_tables_are_the_same_on_one_and_two_workers_and_resume_recomputes_nothing(tmp_path):
+    kw = dict(train_episodes=1, eval_episodes=2, constants=(1.0,), thresholds=(-10.0,))
+    a = reproduce(None, 2, tmp_path / "a", workers=1, **kw)
+    b = reproduce(None, 2, tmp_path / "b", workers=2, **kw)
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    # a finished run reruns from its files: same tables, no file rewritten
+    stamp = {p: p.stat().st_mtime_ns for p in (tmp_path / "a").rglob("*.json")}
+    again = reproduce(None, 2, tmp_path / "a", workers=1, **kw)
+    assert json.dumps(again, sort_keys=True) == json.dumps(a, sort_keys=True)
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "a").rglob("*.json")} == stamp
+    md = report(a, "blurnav reproduce (test)")
+    assert "Table 1" in md and "Table 2" in md and "Fig. 7b" in md

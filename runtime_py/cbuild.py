@@ -79,13 +79,13 @@ typedef enum nav_status { NAV_OK, NAV_E_ARG, NAV_E_NONFINITE, NAV_E_CRC, NAV_E_V
                           NAV_E_NOT_READY, NAV_STATUS_COUNT, ... } nav_status_t;
 typedef struct nav_ukf_params {
     REAL alpha, beta, kappa, wheel_noise_rel, wheel_noise_abs, yaw_noise_per_m;
-    REAL range_std, bearing_std, wheel_base;
+    REAL range_std, bearing_std, wheel_base, gate_chi2;
     uint32_t max_observations;
 } nav_ukf_params_t;
 typedef struct nav_obs { REAL lx, ly, range, bearing; } nav_obs_t;
 typedef struct nav_ukf {
     REAL x[3]; REAL P[9];
-    uint32_t ready, last_fused, rejected_nonfinite, cholesky_failures;
+    uint32_t ready, last_fused, rejected_nonfinite, cholesky_failures, rejected_gate;
     ...;
 } nav_ukf_t;
 nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params, const REAL x0[3],

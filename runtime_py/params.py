@@ -27,8 +27,10 @@ class FilterParams:
     """Std of the range measurement, m."""
     bearing_std: float = field(metadata=POS)
     """Std of the bearing measurement, rad."""
-    max_observations: int = field(metadata={"min": 1, "max": 64})
+    max_observations: int = field(metadata={"min": 1, "max": 16})
     """Landmarks fused per camera frame, nearest (by measured range) first."""
+    gate_chi2: float = field(metadata=NONNEG)
+    """Mahalanobis gate per landmark (chi-square, 2 dof); 0 disables it."""
 
 
 @dataclass(frozen=True)

@@ -118,6 +118,8 @@ class PoseUKF:
         self.kf.x = np.array(x0, dtype=float)
         self.kf.P = np.array(P0, dtype=float)
         self.last_fused = 0
+        self.rejected_gate = 0
+        """Landmarks refused by the Mahalanobis gate (fault counter)."""
 
     @property
     def x(self) -> np.ndarray:
@@ -149,10 +151,32 @@ class PoseUKF:
         self.kf.predict(d_left=d_left, d_right=d_right)
         self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
 
+    def gate(self, rows: np.ndarray) -> np.ndarray:
+        """Which landmarks pass the gate: y_j^T S_j^-1 y_j <= gate_chi2, with y_j the innovation
+        of landmark j and S_j its own 2x2 innovation covariance (from the prior sigma points,
+        plus R). Each landmark is judged alone, so one outlier cannot hide behind the others."""
+        p = self.params
+        sig_h = np.array([_hx(s, rows[:, :2]) for s in self.kf.sigmas_f])
+        zp = _mean_z(sig_h, self.kf.Wm)
+        dz = np.array([_residual_z(h, zp) for h in sig_h])
+        z = np.empty(2 * len(rows))
+        z[0::2], z[1::2] = rows[:, 2], rows[:, 3]
+        y = _residual_z(z, zp)
+        keep = np.empty(len(rows), dtype=bool)
+        for j in range(len(rows)):
+            d = dz[:, 2 * j : 2 * j + 2]
+            S = (d.T * self.kf.Wc) @ d + np.diag([p.range_std**2, p.bearing_std**2])
+            yj = y[2 * j : 2 * j + 2]
+            det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+            d2 = (S[1, 1] * yj[0] ** 2 - 2.0 * S[0, 1] * yj[0] * yj[1] + S[0, 0] * yj[1] ** 2) / det
+            keep[j] = d2 <= p.gate_chi2
+        return keep
+
     def update(self, rows: np.ndarray) -> int:
         """Fuse one camera frame: rows of (map x, map y, range, bearing). Returns how many fused.
 
-        At most `max_observations` landmarks, the nearest by measured range first.
+        At most `max_observations` landmarks, the nearest by measured range first; then, if
+        gate_chi2 > 0, those failing the Mahalanobis gate are dropped and counted.
         """
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or (len(rows) and rows.shape[1] != 4):
@@ -163,6 +187,13 @@ class PoseUKF:
             self.last_fused = 0
             return 0
         rows = rows[np.argsort(rows[:, 2], kind="stable")[: self.params.max_observations]]
+        if self.params.gate_chi2 > 0.0:
+            keep = self.gate(rows)
+            self.rejected_gate += int(np.sum(~keep))
+            rows = rows[keep]
+            if len(rows) == 0:
+                self.last_fused = 0
+                return 0
         n = len(rows)
         z = np.empty(2 * n)
         z[0::2], z[1::2] = rows[:, 2], rows[:, 3]

@@ -11,6 +11,7 @@ import pytest
 from runtime_py.cbuild import build_ukf_module
 from runtime_py.features import pose_entropy
 from runtime_py.ukf import PoseUKF
+from trainer.config import load_config
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 
@@ -42,6 +43,7 @@ def _c_filter(mod, cfg, x0, P0):
             range_std=f.range_std,
             bearing_std=f.bearing_std,
             wheel_base=cfg.robot.wheel_base,
+            gate_chi2=f.gate_chi2,
             max_observations=f.max_observations,
         ),
     )
@@ -119,3 +121,44 @@ def test_non_finite_inputs_are_rejected_counted_and_change_nothing(c_double, cfg
     assert lib.nav_ukf_update(c, obs, 1) == lib.NAV_E_NONFINITE
     assert c.rejected_nonfinite == 2 and list(c.x) == x and list(c.P) == P
     assert lib.nav_ukf_predict(c_double.ffi.NULL, 0.0, 0.0) == lib.NAV_E_ARG
+
+
+GATED = load_config(overrides=["filter.gate_chi2=13.82"])
+
+
+@pytest.mark.parametrize("name", TRACES)
+def test_gated_double_build_matches_gated_python(c_double, name):
+    """With the gate on, both runtimes refuse the same landmarks and stay equal to 1e-9."""
+    trace = json.loads((DATA / name).read_text())
+    py = PoseUKF(GATED.filter, GATED.robot.wheel_base, trace["x0"], trace["P0"])
+    c = _c_filter(c_double, GATED, trace["x0"], trace["P0"])
+    for tick in trace["ticks"]:
+        rows = np.array(tick["rows"]).reshape(-1, 4)
+        py.predict(*tick["odometry"])
+        py.update(rows)
+        c_double.lib.nav_ukf_predict(c, *tick["odometry"])
+        c_double.lib.nav_ukf_update(
+            c, c_double.ffi.new("nav_obs_t[]", [tuple(r) for r in rows] or 1), len(rows)
+        )
+        assert c.last_fused == py.last_fused and c.rejected_gate == py.rejected_gate
+        assert _rel(list(c.P), py.P.ravel()) < 1e-9
+        assert np.allclose(list(c.x), py.x, rtol=1e-9, atol=1e-12)
+
+
+def test_an_observation_10_sigma_off_is_rejected_and_changes_nothing(c_double):
+    cfg = GATED
+    c = _c_filter(c_double, cfg, [1.0, 0.0, 0.0], np.diag([1e-4, 1e-4, 1e-4]))
+    lib = c_double.lib
+    lib.nav_ukf_predict(c, 0.0, 0.0)
+    x, P = list(c.x), list(c.P)
+    # a landmark 0.3 m ahead whose measured range is 10 sigma of the innovation too long
+    s = math.sqrt(2e-4 + cfg.filter.range_std**2)
+    obs = c_double.ffi.new("nav_obs_t[]", [(1.3, 0.0, 0.3 + 10 * s, 0.0)])
+    assert lib.nav_ukf_update(c, obs, 1) == lib.NAV_OK
+    assert c.rejected_gate == 1 and c.last_fused == 0
+    assert list(c.x) == x and list(c.P) == P
+    py = PoseUKF(cfg.filter, cfg.robot.wheel_base, [1.0, 0.0, 0.0], np.diag([1e-4, 1e-4, 1e-4]))
+    py.predict(0.0, 0.0)
+    x_py = py.x.copy()
+    assert py.update(np.array([[1.3, 0.0, 0.3 + 10 * s, 0.0]])) == 0 and py.rejected_gate == 1
+    assert np.array_equal(py.x, x_py)

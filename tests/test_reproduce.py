@@ -1,6 +1,6 @@
 import json
 
-from trainer.reproduce import reproduce, report
+from trainer.reproduce import report, reproduce
 
 
 def test_tables_are_the_same_on_one_and_two_workers_and_resume_recomputes_nothing(tmp_path):

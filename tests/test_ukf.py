@@ -102,3 +102,22 @@ def test_entropy_grows_faster_when_driving_fast(cfg, hallway):
     fast, slow = entropy_rise(cfg, hallway, 1.0, 8, 300), entropy_rise(cfg, hallway, 0.2, 8, 300)
     assert fast > 1.0, fast
     assert slow < 0.0, slow
+
+
+@pytest.mark.parametrize("name", ["dual", "fast"])
+def test_replayed_trace_matches_the_kept_state_log(cfg, name):
+    """Change indication (PX4-style): the kept CSV is the filter's output on the kept sensor log;
+    regenerate it with `python -m trainer.record --replay tests/data/trace_hallway_NAME.json
+    --states tests/data/replay_hallway_NAME.csv` when a change is intended."""
+    import json
+    from pathlib import Path
+
+    from trainer.record import replay
+
+    data = Path(__file__).parent / "data"
+    got = np.array(
+        replay(cfg, json.loads((data / f"trace_hallway_{name}.json").read_text()))["states"]
+    )
+    kept = np.loadtxt(data / f"replay_hallway_{name}.csv", delimiter=",", skiprows=1)
+    assert got.shape == kept.shape
+    assert np.allclose(got, kept, rtol=1e-12, atol=1e-15)

@@ -76,6 +76,7 @@ def bench_step(cfg, steps: int = 2000) -> dict:
                     range_std=fp.range_std,
                     bearing_std=fp.bearing_std,
                     wheel_base=cfg.robot.wheel_base,
+                    gate_chi2=fp.gate_chi2,
                     max_observations=fp.max_observations,
                 ),
             )

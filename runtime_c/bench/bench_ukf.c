@@ -12,7 +12,7 @@ int main(void)
     nav_ukf_t ukf;
     nav_policy_t pol;
     nav_ukf_params_t p = {NAV_R(1.0),  NAV_R(2.0),  NAV_R(0.0),  NAV_R(0.01), NAV_R(0.0002),
-                          NAV_R(0.0),  NAV_R(0.01), NAV_R(0.02), NAV_R(0.33), 8u};
+                          NAV_R(0.0),  NAV_R(0.01), NAV_R(0.02), NAV_R(0.33), NAV_R(0.0), 8u};
     const nav_real_t x0[3] = {NAV_R(1.0), NAV_R(0.0), NAV_R(0.0)};
     const nav_real_t P0[9] = {NAV_R(0.0025), 0, 0, 0, NAV_R(0.0025), 0, 0, 0, NAV_R(0.001225)};
     nav_obs_t obs[5];

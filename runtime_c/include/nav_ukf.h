@@ -30,6 +30,7 @@ typedef struct nav_ukf_params {
     nav_real_t yaw_noise_per_m;               ///< heading random walk, rad / sqrt(m)
     nav_real_t range_std, bearing_std;        ///< measurement noise, m and rad
     nav_real_t wheel_base;                    ///< m
+    nav_real_t gate_chi2;                     ///< per-landmark Mahalanobis gate (2 dof); 0 = off
     uint32_t max_observations;                ///< 1..NAV_MAX_OBS
 } nav_ukf_params_t;
 
@@ -51,6 +52,7 @@ typedef struct nav_ukf {
     uint32_t last_fused;                  ///< landmarks fused by the last update
     uint32_t rejected_nonfinite;          ///< inputs refused for NaN/Inf (fault counter)
     uint32_t cholesky_failures;           ///< factorizations that failed (fault counter)
+    uint32_t rejected_gate;               ///< landmarks refused by the gate (fault counter)
 } nav_ukf_t;
 
 /// Initialize with parameters and the initial belief (x0, P0 row-major). Checks every argument.
@@ -64,7 +66,8 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
 nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right);
 
 /// Fuse one camera frame of n observations (any order; the nearest max_observations by measured
-/// range are used). n = 0 is a no-op. A non-finite value anywhere: NAV_E_NONFINITE, counted, state
+/// range are used, then, if gate_chi2 > 0, each is dropped and counted whose own Mahalanobis
+/// distance y^T S_j^-1 y exceeds gate_chi2). n = 0 is a no-op. A non-finite value anywhere: NAV_E_NONFINITE, counted, state
 /// unchanged. Cost: O(7 * (2k)^2 + (2k)^3 / 3) for k fused landmarks.
 nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n);
 

@@ -99,6 +99,7 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
     self->last_fused = 0u;
     self->rejected_nonfinite = 0u;
     self->cholesky_failures = 0u;
+    self->rejected_gate = 0u;
     if (!all_finite(x0, N) || !all_finite(P0, N * N) || !all_finite(&params->alpha, 1) ||
         !all_finite(&params->beta, 1) || !all_finite(&params->kappa, 1)) {
         return NAV_E_NONFINITE;
@@ -106,7 +107,8 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
     if (!(params->alpha > NAV_R(0.0)) || !(params->wheel_base > NAV_R(0.0)) ||
         !(params->range_std > NAV_R(0.0)) || !(params->bearing_std > NAV_R(0.0)) ||
         params->wheel_noise_rel < NAV_R(0.0) || params->wheel_noise_abs < NAV_R(0.0) ||
-        params->yaw_noise_per_m < NAV_R(0.0) || params->max_observations < 1u ||
+        params->yaw_noise_per_m < NAV_R(0.0) || !(params->gate_chi2 >= NAV_R(0.0)) ||
+        params->max_observations < 1u ||
         params->max_observations > (uint32_t)NAV_MAX_OBS) {
         return NAV_E_ARG;
     }
@@ -308,6 +310,47 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
         }
         zp[a] = m;
         zp[a + 1u] = nav_atan2(ss, cs);
+    }
+    /* the gate: landmark j alone, d2 = y_j^T S_j^-1 y_j with S_j its 2x2 block of S */
+    if (self->p.gate_chi2 > NAV_R(0.0)) {
+        uint32_t kept = 0u;
+        for (j = 0; j < used; ++j) {
+            const size_t r = 2u * (size_t)j;
+            nav_real_t s00 = self->p.range_std * self->p.range_std, s01 = NAV_R(0.0);
+            nav_real_t s11 = self->p.bearing_std * self->p.bearing_std, y0, y1, det, d2;
+            for (i = 0; i < NS; ++i) {
+                const nav_real_t e0 = h[i][r] - zp[r];
+                const nav_real_t e1 = nav_wrap(h[i][r + 1u] - zp[r + 1u]);
+                s00 += self->Wc[i] * e0 * e0;
+                s01 += self->Wc[i] * e0 * e1;
+                s11 += self->Wc[i] * e1 * e1;
+            }
+            y0 = z[r] - zp[r];
+            y1 = nav_wrap(z[r + 1u] - zp[r + 1u]);
+            det = s00 * s11 - s01 * s01;
+            d2 = (s11 * y0 * y0 - NAV_R(2.0) * s01 * y0 * y1 + s00 * y1 * y1) / det;
+            if (!(d2 <= self->p.gate_chi2)) {
+                self->rejected_gate++;
+                continue;
+            }
+            if (kept != j) { /* compact the kept landmark into slot `kept` */
+                const size_t q = 2u * (size_t)kept;
+                for (i = 0; i < NS; ++i) {
+                    h[i][q] = h[i][r];
+                    h[i][q + 1u] = h[i][r + 1u];
+                }
+                zp[q] = zp[r];
+                zp[q + 1u] = zp[r + 1u];
+                z[q] = z[r];
+                z[q + 1u] = z[r + 1u];
+            }
+            kept++;
+        }
+        used = kept;
+        zd = 2u * (size_t)used;
+        if (used == 0u) {
+            return NAV_OK;
+        }
     }
     /* S = sum Wc dz dz^T + R, Pxz = sum Wc dx dz^T */
     for (a = 0; a < zd * zd; ++a) {

@@ -93,22 +93,29 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params, const
 nav_status_t nav_ukf_predict(nav_ukf_t *self, REAL d_left, REAL d_right);
 nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n);
 nav_status_t nav_ukf_entropy(const nav_ukf_t *self, REAL *h);
+typedef struct nav_controller_params {
+    REAL k_heading, max_turn_rate, hold_radius, wheel_base, camera_offset, max_wheel_speed;
+} nav_controller_params_t;
+typedef struct nav_wheel_cmd { REAL v, omega, v_left, v_right; } nav_wheel_cmd_t;
+nav_status_t nav_steer(const nav_controller_params_t *p, REAL phi, REAL d, REAL v_target,
+                       int final_goal, nav_wheel_cmd_t *out);
 """
 
 
 def build_ukf_module(out_dir: Path, double: bool):
-    """A cffi module of nav_ukf built with the double (parity) or float (target) scalar."""
+    """A cffi module of nav_ukf and nav_controller built with the double (parity) or float
+    (target) scalar."""
     real = "double" if double else "float"
     name = f"_nav_ukf_{real}"
     out_dir.mkdir(parents=True, exist_ok=True)
     defines = ["-DNAV_REAL_DOUBLE"] if double else []
-    srcs = [C_DIR / "src" / f for f in ("nav_ukf.c", "nav_status.c")]
+    srcs = [C_DIR / "src" / f for f in ("nav_ukf.c", "nav_controller.c", "nav_status.c")]
     objs = compile_objects(srcs, out_dir, defines)
     ffi = cffi.FFI()
     ffi.cdef(UKF_CDEF.replace("REAL", real))
     ffi.set_source(
         name,
-        '#include "nav_ukf.h"\n',
+        '#include "nav_ukf.h"\n#include "nav_controller.h"\n',
         include_dirs=[str(C_DIR / "include")],
         define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
         extra_objects=[str(o) for o in objs],

@@ -16,6 +16,7 @@ typedef double nav_real_t;
 #define nav_fabs fabs
 #define nav_fmod fmod
 #define nav_hypot hypot
+#define nav_copysign copysign
 #else
 typedef float nav_real_t;
 #define NAV_R(x) (x##f)
@@ -27,6 +28,7 @@ typedef float nav_real_t;
 #define nav_fabs fabsf
 #define nav_fmod fmodf
 #define nav_hypot hypotf
+#define nav_copysign copysignf
 #endif
 
 #define NAV_PI NAV_R(3.14159265358979323846)

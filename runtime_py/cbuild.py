@@ -28,7 +28,7 @@ STRICT = [
 
 POLICY_CDEF = """
 typedef enum nav_status { NAV_OK, NAV_E_ARG, NAV_E_NONFINITE, NAV_E_CRC, NAV_E_VERSION,
-                          NAV_E_NOT_READY, NAV_STATUS_COUNT, ... } nav_status_t;
+                          NAV_E_NOT_READY, NAV_E_NUMERIC, NAV_E_RANGE, NAV_STATUS_COUNT, ... } nav_status_t;
 typedef struct nav_policy { uint32_t count; uint32_t ready; uint32_t rejected; ...; } nav_policy_t;
 nav_status_t nav_policy_init(nav_policy_t *self);
 nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, float *v_target);
@@ -76,7 +76,7 @@ def build_policy_module(header: Path, out_dir: Path):
 
 UKF_CDEF = """
 typedef enum nav_status { NAV_OK, NAV_E_ARG, NAV_E_NONFINITE, NAV_E_CRC, NAV_E_VERSION,
-                          NAV_E_NOT_READY, NAV_STATUS_COUNT, ... } nav_status_t;
+                          NAV_E_NOT_READY, NAV_E_NUMERIC, NAV_E_RANGE, NAV_STATUS_COUNT, ... } nav_status_t;
 typedef struct nav_ukf_params {
     REAL alpha, beta, kappa, wheel_noise_rel, wheel_noise_abs, yaw_noise_per_m;
     REAL range_std, bearing_std, wheel_base, gate_chi2;
@@ -85,7 +85,8 @@ typedef struct nav_ukf_params {
 typedef struct nav_obs { REAL lx, ly, range, bearing; } nav_obs_t;
 typedef struct nav_ukf {
     REAL x[3]; REAL P[9];
-    uint32_t ready, last_fused, rejected_nonfinite, cholesky_failures, rejected_gate;
+    uint32_t ready, last_fused, rejected_nonfinite, rejected_range, cholesky_failures;
+    uint32_t rejected_gate, repairs, rejected_numeric;
     ...;
 } nav_ukf_t;
 nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params, const REAL x0[3],

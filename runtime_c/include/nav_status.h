@@ -10,7 +10,9 @@ typedef enum nav_status {
     NAV_E_CRC = 3,       ///< the policy data do not match their CRC-32
     NAV_E_VERSION = 4,   ///< the policy data have another format version
     NAV_E_NOT_READY = 5, ///< the object was not initialized successfully
-    NAV_STATUS_COUNT = 6 ///< number of codes (keep last)
+    NAV_E_NUMERIC = 6,   ///< a step gave a non-finite or unrepairable result; state restored
+    NAV_E_RANGE = 7,     ///< an input outside its physical range; nothing was changed
+    NAV_STATUS_COUNT = 8 ///< number of codes (keep last)
 } nav_status_t;
 
 /// Name of a status code ("NAV_OK", ...), or "NAV_E_UNKNOWN". Constant time.

@@ -18,6 +18,18 @@
 #error "NAV_MAX_OBS must be in 1..16"
 #endif
 
+/// Physical limits of the inputs; beyond them an input is refused (NAV_E_RANGE), since a finite
+/// but absurd value (a 1e30 m wheel tick) would leave x and P finite and meaningless.
+#ifndef NAV_MAX_TRAVEL
+#define NAV_MAX_TRAVEL 1.0 ///< m of wheel travel per tick (10 m/s at 10 Hz)
+#endif
+#ifndef NAV_MAX_COORD
+#define NAV_MAX_COORD 1.0e5 ///< m, |landmark map coordinate|
+#endif
+#ifndef NAV_MAX_RANGE
+#define NAV_MAX_RANGE 100.0 ///< m, measured landmark range
+#endif
+
 #define NAV_UKF_N 3                       ///< state dimension
 #define NAV_UKF_SIGMAS (2 * NAV_UKF_N + 1) ///< sigma points
 #define NAV_UKF_ZMAX (2 * NAV_MAX_OBS)     ///< largest stacked measurement
@@ -51,8 +63,11 @@ typedef struct nav_ukf {
     uint32_t ready;                       ///< 1 after a successful init
     uint32_t last_fused;                  ///< landmarks fused by the last update
     uint32_t rejected_nonfinite;          ///< inputs refused for NaN/Inf (fault counter)
+    uint32_t rejected_range;              ///< inputs refused beyond the NAV_MAX_ limits
     uint32_t cholesky_failures;           ///< factorizations that failed (fault counter)
     uint32_t rejected_gate;               ///< landmarks refused by the gate (fault counter)
+    uint32_t repairs;                     ///< covariances repaired (fault counter)
+    uint32_t rejected_numeric;            ///< steps undone for a non-finite result (fault counter)
 } nav_ukf_t;
 
 /// Initialize with parameters and the initial belief (x0, P0 row-major). Checks every argument.
@@ -62,14 +77,24 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
 
 /// Predict with one tick of wheel travel (m, left and right). Q = J diag(var_l, var_r) J^T plus
 /// the yaw random walk, var_w = (rel |d_w|)^2 + abs^2. Non-finite travel: NAV_E_NONFINITE,
-/// counted, state unchanged. Cost: 7 motion evaluations, two 3x3 Cholesky factorizations.
+/// beyond NAV_MAX_TRAVEL: NAV_E_RANGE; both counted, state unchanged. Cost: 7 motion evaluations, two 3x3 Cholesky factorizations.
 nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right);
 
 /// Fuse one camera frame of n observations (any order; the nearest max_observations by measured
 /// range are used, then, if gate_chi2 > 0, each is dropped and counted whose own Mahalanobis
 /// distance y^T S_j^-1 y exceeds gate_chi2). n = 0 is a no-op. A non-finite value anywhere: NAV_E_NONFINITE, counted, state
-/// unchanged. Cost: O(7 * (2k)^2 + (2k)^3 / 3) for k fused landmarks.
+/// unchanged; a map coordinate beyond NAV_MAX_COORD or a range outside [0, NAV_MAX_RANGE]:
+/// NAV_E_RANGE, counted, state unchanged. Cost: O(7 (2k)^2 + (2k)^3 / 3) for k fused landmarks.
 nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n);
+
+/// Numerical health (after every predict and update, as PX4's estimator guards its covariance):
+/// P is symmetrized; if x or P is not finite the step is undone (state restored) and counted in
+/// rejected_numeric, NAV_E_NUMERIC returned; if P is finite but not positive definite it is
+/// repaired: variances floored at NAV_VAR_FLOOR, each correlation clamped to |rho| <= 0.999,
+/// counted in repairs; if it is still not positive definite the step is undone as above.
+#ifndef NAV_VAR_FLOOR
+#define NAV_VAR_FLOOR 1e-12
+#endif
 
 /// Differential entropy of the pose, eq. 9: 1/2 ln((2 pi e)^3 det P), nats, via Cholesky.
 /// Returns NAV_E_ARG if P is not positive definite.

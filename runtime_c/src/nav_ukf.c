@@ -50,7 +50,7 @@ static int cholesky_upper(const nav_real_t *A, nav_real_t *U, size_t m)
  * U = chol((lambda + n) P), the heading offset wrapped. filterpy keeps absolute points x +- U[k];
  * offsets are the same filter, but in float they keep the precision that absolute world
  * coordinates (metres) lose against millimetre spreads. */
-static int sigma_offsets(const nav_ukf_t *self, const nav_real_t *P, nav_real_t out[NS][N])
+static int sigma_offsets(const nav_ukf_t *self, const nav_real_t *P, nav_real_t (*out)[N])
 {
     nav_real_t A[N * N], U[N * N];
     size_t i, k;
@@ -75,6 +75,64 @@ static int sigma_offsets(const nav_ukf_t *self, const nav_real_t *P, nav_real_t 
 }
 
 
+static int positive_definite(const nav_real_t *P)
+{
+    nav_real_t U[N * N];
+    return all_finite(P, N * N) && cholesky_upper(P, U, N);
+}
+
+/* The repair rule of nav_ukf.h: floor the variances, clamp the correlations. */
+static void repair(nav_real_t *P)
+{
+    size_t i, j;
+    const nav_real_t floor_v = (nav_real_t)NAV_VAR_FLOOR;
+    for (i = 0; i < N; ++i) {
+        if (!(P[i * N + i] >= floor_v)) {
+            P[i * N + i] = floor_v;
+        }
+    }
+    for (i = 0; i < N; ++i) {
+        for (j = i + 1; j < N; ++j) {
+            const nav_real_t lim = NAV_R(0.999) * nav_sqrt(P[i * N + i] * P[j * N + j]);
+            nav_real_t c = P[i * N + j];
+            c = c > lim ? lim : (c < -lim ? -lim : c);
+            P[i * N + j] = c;
+            P[j * N + i] = c;
+        }
+    }
+}
+
+/* After a step: check the state; repair P or undo the step (see nav_ukf.h). */
+static nav_status_t guard(nav_ukf_t *self, const nav_ukf_t *before)
+{
+    if (!all_finite(self->x, N) || !all_finite(self->P, N * N) ||
+        !all_finite(&self->sigmas_f[0][0], NS * N)) {
+        const uint32_t rejected = self->rejected_numeric + 1u;
+        const uint32_t repairs = self->repairs;
+        const uint32_t chol = self->cholesky_failures;
+        *self = *before;
+        self->rejected_numeric = rejected;
+        self->repairs = repairs;
+        self->cholesky_failures = chol;
+        return NAV_E_NUMERIC;
+    }
+    if (!positive_definite(self->P)) {
+        repair(self->P);
+        self->repairs++;
+        if (!positive_definite(self->P) || !sigma_offsets(self, self->P, self->sigmas_f)) {
+            const uint32_t rejected = self->rejected_numeric + 1u;
+            const uint32_t repairs = self->repairs;
+            const uint32_t chol = self->cholesky_failures;
+            *self = *before;
+            self->rejected_numeric = rejected;
+            self->repairs = repairs;
+            self->cholesky_failures = chol;
+            return NAV_E_NUMERIC;
+        }
+    }
+    return NAV_OK;
+}
+
 static void symmetrize(nav_real_t *P)
 {
     size_t i, j;
@@ -98,8 +156,11 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
     self->ready = 0u;
     self->last_fused = 0u;
     self->rejected_nonfinite = 0u;
+    self->rejected_range = 0u;
     self->cholesky_failures = 0u;
     self->rejected_gate = 0u;
+    self->repairs = 0u;
+    self->rejected_numeric = 0u;
     if (!all_finite(x0, N) || !all_finite(P0, N * N) || !all_finite(&params->alpha, 1) ||
         !all_finite(&params->beta, 1) || !all_finite(&params->kappa, 1)) {
         return NAV_E_NONFINITE;
@@ -143,6 +204,7 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
 {
     nav_real_t sig[NS][N], f[NS][N], x[N], P[N * N], Q[N * N], J[N][2], var[2];
     nav_real_t ss, cs, ds, dth, m, c, s, k;
+    nav_ukf_t before;
     size_t i, a, b2;
     const nav_real_t b = self != NULL ? self->p.wheel_base : NAV_R(1.0);
     if (self == NULL) {
@@ -155,6 +217,11 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
         self->rejected_nonfinite++;
         return NAV_E_NONFINITE;
     }
+    if (nav_fabs(d_left) > (nav_real_t)NAV_MAX_TRAVEL || nav_fabs(d_right) > (nav_real_t)NAV_MAX_TRAVEL) {
+        self->rejected_range++;
+        return NAV_E_RANGE;
+    }
+    before = *self;
     /* Q = J diag(var_l, var_r) J^T (+ yaw random walk), J = d(x', y', th') / d(dl, dr) at x */
     var[0] = self->p.wheel_noise_rel * nav_fabs(d_left);
     var[0] = var[0] * var[0] + self->p.wheel_noise_abs * self->p.wheel_noise_abs;
@@ -181,7 +248,7 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
 
     if (!sigma_offsets(self, self->P, sig)) {
         self->cholesky_failures++;
-        return NAV_E_ARG;
+        return NAV_E_NUMERIC;
     }
     /* Odometry motion, midpoint rule, of the mean: x' = x + ds cos(m), y' = y + ds sin(m),
      * th' = wrap(th + dth), m = th + dth/2. Of a sigma point x + o, as an offset from that:
@@ -227,9 +294,13 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
     x[1] += self->x[1] + ds * s;
     x[2] = nav_wrap(nav_wrap(self->x[2] + dth) + x[2]);
     /* the prior's sigma points, from P before symmetrization (as filterpy) */
-    if (!sigma_offsets(self, P, self->sigmas_f)) {
-        self->cholesky_failures++;
-        return NAV_E_ARG;
+    if (!all_finite(P, N * N) || !sigma_offsets(self, P, self->sigmas_f)) {
+        const uint32_t chol = self->cholesky_failures + 1u;
+        const uint32_t rejected = self->rejected_numeric + 1u;
+        *self = before;
+        self->cholesky_failures = chol;
+        self->rejected_numeric = rejected;
+        return NAV_E_NUMERIC;
     }
     for (a = 0; a < N; ++a) {
         self->x[a] = x[a];
@@ -238,7 +309,7 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
         self->P[a] = P[a];
     }
     symmetrize(self->P);
-    return NAV_OK;
+    return guard(self, &before);
 }
 
 nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
@@ -248,6 +319,7 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
     size_t zd, a, b, c;
     nav_real_t h[NS][ZMAX], zp[ZMAX], S[ZMAX * ZMAX], U[ZMAX * ZMAX], Pxz[N * ZMAX];
     nav_real_t K[N * ZMAX], W[N * ZMAX], y[ZMAX], z[ZMAX], dx[N];
+    nav_ukf_t before;
     if (self == NULL || (obs == NULL && n > 0u)) {
         return NAV_E_ARG;
     }
@@ -261,10 +333,19 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
             return NAV_E_NONFINITE;
         }
     }
+    for (i = 0; i < n; ++i) {
+        if (nav_fabs(obs[i].lx) > (nav_real_t)NAV_MAX_COORD ||
+            nav_fabs(obs[i].ly) > (nav_real_t)NAV_MAX_COORD || obs[i].range < NAV_R(0.0) ||
+            obs[i].range > (nav_real_t)NAV_MAX_RANGE) {
+            self->rejected_range++;
+            return NAV_E_RANGE;
+        }
+    }
     self->last_fused = 0u;
     if (n == 0u) {
         return NAV_OK;
     }
+    before = *self;
     /* the nearest max_observations by measured range, ties in input order (a stable sort) */
     for (i = 0; i < n; ++i) {
         uint32_t pos = used;
@@ -388,7 +469,8 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
     /* K = Pxz S^-1: solve S K^T = Pxz^T with S = U^T U, through W = Pxz U^-1 */
     if (!cholesky_upper(S, U, zd)) {
         self->cholesky_failures++;
-        return NAV_E_ARG;
+        self->rejected_numeric++;
+        return NAV_E_NUMERIC;
     }
     for (a = 0; a < N; ++a) {
         nav_real_t *w = &W[a * zd];
@@ -436,7 +518,9 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
     self->x[2] = nav_wrap(self->x[2] + dx[2]);
     symmetrize(self->P);
     self->last_fused = used;
-    return NAV_OK;
+    /* the posterior's sigma points: update regenerates none (filterpy neither), but the guard
+     * must see the new P factor */
+    return guard(self, &before);
 }
 
 nav_status_t nav_ukf_entropy(const nav_ukf_t *self, nav_real_t *h)

@@ -26,15 +26,23 @@ STRICT = [
     "-fPIC",
 ]
 
-POLICY_CDEF = """
-typedef enum nav_status { NAV_OK, NAV_E_ARG, NAV_E_NONFINITE, NAV_E_CRC, NAV_E_VERSION,
-                          NAV_E_NOT_READY, NAV_E_NUMERIC, NAV_E_RANGE, NAV_STATUS_COUNT, ... } nav_status_t;
+STATUS_CDEF = """
+typedef enum nav_status {
+    NAV_OK, NAV_E_ARG, NAV_E_NONFINITE, NAV_E_CRC, NAV_E_VERSION, NAV_E_NOT_READY, NAV_E_NUMERIC,
+    NAV_E_RANGE, NAV_STATUS_COUNT, ...
+} nav_status_t;
+"""
+
+POLICY_CDEF = (
+    STATUS_CDEF
+    + """
 typedef struct nav_policy { uint32_t count; uint32_t ready; uint32_t rejected; ...; } nav_policy_t;
 nav_status_t nav_policy_init(nav_policy_t *self);
 nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, float *v_target);
 const char *nav_status_name(nav_status_t status);
 uint32_t nav_crc32_update(uint32_t crc, const uint8_t *data, size_t len);
 """
+)
 
 
 def compile_objects(sources, out_dir: Path, defines=(), flags=STRICT) -> list[Path]:
@@ -74,9 +82,9 @@ def build_policy_module(header: Path, out_dir: Path):
     return mod
 
 
-UKF_CDEF = """
-typedef enum nav_status { NAV_OK, NAV_E_ARG, NAV_E_NONFINITE, NAV_E_CRC, NAV_E_VERSION,
-                          NAV_E_NOT_READY, NAV_E_NUMERIC, NAV_E_RANGE, NAV_STATUS_COUNT, ... } nav_status_t;
+UKF_CDEF = (
+    STATUS_CDEF
+    + """
 typedef struct nav_ukf_params {
     REAL alpha, beta, kappa, wheel_noise_rel, wheel_noise_abs, yaw_noise_per_m;
     REAL range_std, bearing_std, wheel_base, gate_chi2;
@@ -101,6 +109,7 @@ typedef struct nav_wheel_cmd { REAL v, omega, v_left, v_right; } nav_wheel_cmd_t
 nav_status_t nav_steer(const nav_controller_params_t *p, REAL phi, REAL d, REAL v_target,
                        int final_goal, nav_wheel_cmd_t *out);
 """
+)
 
 
 def build_ukf_module(out_dir: Path, double: bool):

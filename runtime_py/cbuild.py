@@ -31,6 +31,7 @@ typedef enum nav_status {
     NAV_OK, NAV_E_ARG, NAV_E_NONFINITE, NAV_E_CRC, NAV_E_VERSION, NAV_E_NOT_READY, NAV_E_NUMERIC,
     NAV_E_RANGE, NAV_STATUS_COUNT, ...
 } nav_status_t;
+const char *nav_status_name(nav_status_t status);
 """
 
 POLICY_CDEF = (
@@ -39,7 +40,6 @@ POLICY_CDEF = (
 typedef struct nav_policy { uint32_t count; uint32_t ready; uint32_t rejected; ...; } nav_policy_t;
 nav_status_t nav_policy_init(nav_policy_t *self);
 nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, float *v_target);
-const char *nav_status_name(nav_status_t status);
 uint32_t nav_crc32_update(uint32_t crc, const uint8_t *data, size_t len);
 """
 )

@@ -28,6 +28,7 @@ class Navigator:
     """Pose estimate, waypoint tracking and velocity choice of one robot for one run.
 
     `waypoints` are the goals after the start (world frame, m); `x0`, `P0` the initial belief.
+    `runtime="c"` runs the UKF and the controller on the C core (runtime_py.c_core).
     """
 
     def __init__(
@@ -40,14 +41,24 @@ class Navigator:
         P0,
         policy: Policy | None = None,
         decision_ticks: int = 1,
+        runtime: str = "py",
     ):
         if decision_ticks < 1:
             raise ValueError(f"decision_ticks must be >= 1, got {decision_ticks}")
+        if runtime not in ("py", "c"):
+            raise ValueError(f"runtime must be 'py' or 'c', got {runtime!r}")
         self.ctl, self.geo, self.policy = ctl, geo, policy
         self.decision_ticks = decision_ticks
         self.ticks = 0
         self.v_target = 0.0
-        self.ukf = PoseUKF(filt, geo.wheel_base, x0, P0)
+        if runtime == "c":
+            from runtime_py.c_core import CPoseUKF, c_steer
+
+            self.ukf = CPoseUKF(filt, geo.wheel_base, x0, P0)
+            self._steer = c_steer
+        else:
+            self.ukf = PoseUKF(filt, geo.wheel_base, x0, P0)
+            self._steer = steer
         self.waypoints = [tuple(map(float, w)) for w in waypoints]
         if not self.waypoints:
             raise ValueError("a navigator needs at least one waypoint")
@@ -75,7 +86,7 @@ class Navigator:
 
     def command(self, f: Features, v_target: float) -> WheelCommand:
         """Wheel command that drives toward the goal with the camera at v_target (m/s)."""
-        return steer(f.phi, f.d, v_target, self.final_goal, self.ctl, self.geo)
+        return self._steer(f.phi, f.d, v_target, self.final_goal, self.ctl, self.geo)
 
     def step(self, d_left: float, d_right: float, rows: np.ndarray) -> NavOutput:
         """One full tick with the navigator's own policy, queried every `decision_ticks` ticks

@@ -183,6 +183,18 @@ def main(argv=None) -> int:
         f"  {n / wall:.2f} episodes/s, {decisions / wall:.0f} decisions/s, "
         f"about {ticks / wall:.0f} control ticks/s"
     )
+    from runtime_py.c_core import c_module
+
+    c_module(True)  # build outside the timing
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        doc_c = train(cfg, scenario, n, args.seed, Path(d) / "p.json", runtime="c")
+        wall_c = time.perf_counter() - t0
+    same = doc_c["curve"] == doc["curve"]
+    print(
+        f"training (C core, --runtime c): {n} episodes in {wall_c:.1f} s: "
+        f"{wall / wall_c:.2f}x the filterpy path; same learning curve: {same}"
+    )
     return 0
 
 

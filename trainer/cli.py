@@ -40,6 +40,12 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="override one config value (repeatable), e.g. --set world.landmark_density=10",
     )
     p.add_argument("--workers", type=_positive_int, default=1, help="local processes (joblib)")
+    p.add_argument(
+        "--runtime",
+        choices=["py", "c"],
+        default="py",
+        help="onboard runtime: filterpy (py) or the C core through cffi (c)",
+    )
     p.add_argument("--debug", action="store_true", help="show tracebacks")
 
 
@@ -120,7 +126,14 @@ def _cmd_eval(args) -> int:
     scenario = load_scenario(args.scenario)
     parse_policy(args.policy, cfg.policy)
     s = evaluate(
-        cfg, scenario, args.policy, args.episodes, args.seed, args.workers, progress=not args.json
+        cfg,
+        scenario,
+        args.policy,
+        args.episodes,
+        args.seed,
+        args.workers,
+        progress=not args.json,
+        runtime=args.runtime,
     )
     if args.plot:
         res = run_episode(cfg, scenario, parse_policy(args.policy, cfg.policy), args.seed, True)
@@ -148,7 +161,16 @@ def _cmd_train(args) -> int:
     scenario = load_scenario(args.scenario)
     episodes = args.episodes if args.episodes is not None else cfg.learning.episodes
     try:
-        doc = train(cfg, scenario, episodes, args.seed, args.out, args.resume, progress=True)
+        doc = train(
+            cfg,
+            scenario,
+            episodes,
+            args.seed,
+            args.out,
+            args.resume,
+            progress=True,
+            runtime=args.runtime,
+        )
     except KeyboardInterrupt:
         print(f"blurnav: interrupted; resume with --resume (checkpoint {args.out}.ckpt)")
         return 130

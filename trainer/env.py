@@ -34,6 +34,7 @@ class BlurNavEnv(gym.Env):
         scenario: str | Scenario = "hallway",
         config: Config | str | None = None,
         overrides: tuple[str, ...] = (),
+        runtime: str = "py",
     ):
         self.cfg = config if isinstance(config, Config) else load_config(config, overrides)
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -47,6 +48,7 @@ class BlurNavEnv(gym.Env):
             dtype=np.float32,
         )
         self._max_ticks = math.ceil(self.scenario.timeout_s / self.cfg.world.dt)
+        self.runtime = runtime
         self.world = None
         self.nav = None
 
@@ -60,7 +62,7 @@ class BlurNavEnv(gym.Env):
         episode_seed = seed if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
         self.episode_seed = episode_seed
         self.world = make_world(self.cfg, self.scenario, episode_seed)
-        self.nav = make_navigator(self.cfg, self.scenario, None)
+        self.nav = make_navigator(self.cfg, self.scenario, None, self.runtime)
         self.ticks = 0
         r = self.world.sense()
         self.features = self.nav.observe(r.odometry[0], r.odometry[1], r.observation.rows)

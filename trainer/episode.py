@@ -32,7 +32,9 @@ def make_world(cfg: Config, scenario: Scenario, seed: int) -> World:
     return World(cfg.world, cfg.blur, cfg.robot, scenario, seed)
 
 
-def make_navigator(cfg: Config, scenario: Scenario, policy: Policy | None) -> Navigator:
+def make_navigator(
+    cfg: Config, scenario: Scenario, policy: Policy | None, runtime: str = "py"
+) -> Navigator:
     """The onboard runtime for a scenario: its belief starts at the nominal start pose with the
     covariance of the true initial-pose spread."""
     w = cfg.world
@@ -46,15 +48,21 @@ def make_navigator(cfg: Config, scenario: Scenario, policy: Policy | None) -> Na
         P0,
         policy,
         cfg.decision_ticks,
+        runtime,
     )
 
 
 def run_episode(
-    cfg: Config, scenario: Scenario, policy: Policy, seed: int, record: bool = False
+    cfg: Config,
+    scenario: Scenario,
+    policy: Policy,
+    seed: int,
+    record: bool = False,
+    runtime: str = "py",
 ) -> EpisodeResult:
     """Run `policy` on the world drawn from `seed` until the goal, the timeout or getting lost."""
     world = make_world(cfg, scenario, seed)
-    nav = make_navigator(cfg, scenario, policy)
+    nav = make_navigator(cfg, scenario, policy, runtime)
     trace: dict[str, list] | None = None
     if record:
         trace = {k: [] for k in ("t", "true", "est", "P", "d", "phi", "h", "v", "fused", "goal")}

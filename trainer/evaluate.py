@@ -46,8 +46,8 @@ def scored_times(results: list[EpisodeResult], scenario: Scenario) -> np.ndarray
     return np.array([r.time_s if r.success else scenario.timeout_s for r in results])
 
 
-def _run(cfg: Config, scenario: Scenario, spec: str, seed: int) -> EpisodeResult:
-    return run_episode(cfg, scenario, parse_policy(spec, cfg.policy), seed)
+def _run(cfg: Config, scenario: Scenario, spec: str, seed: int, runtime: str) -> EpisodeResult:
+    return run_episode(cfg, scenario, parse_policy(spec, cfg.policy), seed, runtime=runtime)
 
 
 def run_many(
@@ -58,15 +58,16 @@ def run_many(
     workers: int = 1,
     progress: bool = False,
     desc: str = "",
+    runtime: str = "py",
 ) -> list[EpisodeResult]:
     """Episodes for each seed, in seed order, on `workers` processes (same results for any
     number of workers)."""
     parse_policy(spec, cfg.policy)  # refuse a bad spec before starting workers
     if workers <= 1:
-        it = (_run(cfg, scenario, spec, s) for s in seeds)
+        it = (_run(cfg, scenario, spec, s, runtime) for s in seeds)
     else:
         it = Parallel(n_jobs=workers, return_as="generator")(
-            delayed(_run)(cfg, scenario, spec, s) for s in seeds
+            delayed(_run)(cfg, scenario, spec, s, runtime) for s in seeds
         )
     return list(tqdm(it, total=len(seeds), desc=desc or spec, disable=not progress, leave=False))
 
@@ -99,10 +100,11 @@ def evaluate(
     seed: int,
     workers: int = 1,
     progress: bool = False,
+    runtime: str = "py",
 ) -> EvalSummary:
     """Evaluate the policy `spec` over episodes with seeds seed, seed+1, ..., seed+episodes-1."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     seeds = list(range(seed, seed + episodes))
-    results = run_many(cfg, scenario, spec, seeds, workers, progress)
+    results = run_many(cfg, scenario, spec, seeds, workers, progress, runtime=runtime)
     return summarize(spec, scenario, seed, results)

@@ -88,6 +88,7 @@ def train(
     resume: bool = False,
     progress: bool = False,
     on_episode: Callable[[int], None] | None = None,
+    runtime: str = "py",
 ) -> dict:
     """Train a policy and write its artifact to `out`. Returns the artifact document.
 
@@ -97,10 +98,15 @@ def train(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    env = BlurNavEnv(scenario, cfg)
+    env = BlurNavEnv(scenario, cfg, runtime=runtime)
     grid = grid_of(cfg)
     learner = SarsaLambda(grid, len(cfg.policy.actions), cfg.learning)
-    run_id = {"seed": seed, "scenario": scenario.name, "config": content_hash(cfg.raw)}
+    run_id = {
+        "seed": seed,
+        "scenario": scenario.name,
+        "config": content_hash(cfg.raw),
+        "runtime": runtime,
+    }
     curve: dict[str, list] = {k: [] for k in CURVE_KEYS}
     start = 0
     ckpt = checkpoint_path(out)
@@ -155,6 +161,7 @@ def train(
         "scenario": scenario.name,
         "seed": seed,
         "episodes": episodes,
+        "runtime": runtime,
         "actions": list(cfg.policy.actions),
         "rbf": {
             "counts": list(grid.counts),

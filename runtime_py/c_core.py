@@ -1,0 +1,131 @@
+"""The C core (runtime_c) behind the pure-Python runtime's interfaces: `CPoseUKF` is a drop-in
+for `PoseUKF`, `c_steer` for `steer`. Selected with `Navigator(..., runtime="c")`, i.e.
+`blurnav eval --runtime c` / `blurnav train --runtime c`.
+
+The cffi module is built on first use into build/cffi/ (keyed by the hash of the C sources), with
+the double scalar by default: the parity build, whose results match the Python runtime to 1e-9.
+"""
+
+import hashlib
+import math
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from runtime_py.cbuild import C_DIR, ROOT, build_ukf_module
+from runtime_py.controller import WheelCommand
+from runtime_py.params import ControllerParams, FilterParams, RobotGeometry
+from runtime_py.ukf import SensorError
+
+__all__ = ["CPoseUKF", "c_module", "c_steer"]
+
+
+@cache
+def c_module(double: bool = True):
+    """The cffi module of the C core, built once per source version."""
+    h = hashlib.sha256()
+    for p in sorted((C_DIR / "src").glob("*.c")) + sorted((C_DIR / "include").glob("*.h")):
+        h.update(p.read_bytes())
+    h.update((Path(__file__).parent / "cbuild.py").read_bytes())
+    out = ROOT / "build" / "cffi" / f"{h.hexdigest()[:12]}_{'d' if double else 'f'}"
+    return build_ukf_module(out, double)
+
+
+class CPoseUKF:
+    """PoseUKF's interface on the C filter (nav_ukf.c)."""
+
+    def __init__(self, params: FilterParams, wheel_base: float, x0, P0, double: bool = True):
+        self._m = c_module(double)
+        ffi, lib = self._m.ffi, self._m.lib
+        self.params = params
+        p = ffi.new(
+            "nav_ukf_params_t *",
+            dict(
+                alpha=params.alpha,
+                beta=params.beta,
+                kappa=params.kappa,
+                wheel_noise_rel=params.wheel_noise_rel,
+                wheel_noise_abs=params.wheel_noise_abs,
+                yaw_noise_per_m=params.yaw_noise_per_m,
+                range_std=params.range_std,
+                bearing_std=params.bearing_std,
+                wheel_base=wheel_base,
+                gate_chi2=params.gate_chi2,
+                max_observations=params.max_observations,
+            ),
+        )
+        self._u = ffi.new("nav_ukf_t *")
+        status = lib.nav_ukf_init(self._u, p, list(map(float, x0)), list(np.ravel(P0)))
+        if status != lib.NAV_OK:
+            raise ValueError(f"nav_ukf_init: {ffi.string(lib.nav_status_name(status)).decode()}")
+
+    @property
+    def x(self) -> np.ndarray:
+        return np.array(list(self._u.x))
+
+    @property
+    def P(self) -> np.ndarray:
+        return np.array(list(self._u.P)).reshape(3, 3)
+
+    @property
+    def last_fused(self) -> int:
+        return int(self._u.last_fused)
+
+    @property
+    def rejected_gate(self) -> int:
+        return int(self._u.rejected_gate)
+
+    def _check(self, status, what):
+        lib = self._m.lib
+        if status != lib.NAV_OK:
+            name = self._m.ffi.string(lib.nav_status_name(status)).decode()
+            raise SensorError(f"{what} refused by the C filter: {name}")
+
+    def predict(self, d_left: float, d_right: float) -> None:
+        self._check(self._m.lib.nav_ukf_predict(self._u, d_left, d_right), "odometry")
+
+    def update(self, rows: np.ndarray) -> int:
+        rows = np.asarray(rows, dtype=float)
+        if rows.ndim != 2 or (len(rows) and rows.shape[1] != 4):
+            raise SensorError(f"observation rows must be (N, 4), got shape {rows.shape}")
+        obs = self._m.ffi.new("nav_obs_t[]", [tuple(r) for r in rows] or 1)
+        self._check(self._m.lib.nav_ukf_update(self._u, obs, len(rows)), "observation")
+        return self.last_fused
+
+
+@cache
+def _controller_params(ctl: ControllerParams, geo: RobotGeometry):
+    """The C controller's parameter and output structs, made once per (ctl, geo)."""
+    m = c_module(True)
+    p = m.ffi.new(
+        "nav_controller_params_t *",
+        dict(
+            k_heading=ctl.k_heading,
+            max_turn_rate=ctl.max_turn_rate,
+            hold_radius=ctl.hold_radius,
+            wheel_base=geo.wheel_base,
+            camera_offset=geo.camera_offset,
+            max_wheel_speed=geo.max_wheel_speed,
+        ),
+    )
+    return p, m.ffi.new("nav_wheel_cmd_t *")
+
+
+def c_steer(
+    phi: float,
+    d: float,
+    v_target: float,
+    final_goal: bool,
+    ctl: ControllerParams,
+    geo: RobotGeometry,
+) -> WheelCommand:
+    """steer() on the C controller (nav_controller.c)."""
+    m = c_module(True)
+    p, out = _controller_params(ctl, geo)
+    status = m.lib.nav_steer(p, phi, d, v_target, int(final_goal), out)
+    if status != m.lib.NAV_OK:
+        if not (math.isfinite(phi) and math.isfinite(d) and math.isfinite(v_target)):
+            raise ValueError(f"controller inputs must be finite: phi={phi!r} d={d!r}")
+        raise ValueError(f"nav_steer: {m.ffi.string(m.lib.nav_status_name(status)).decode()}")
+    return WheelCommand(v=out.v, omega=out.omega, v_left=out.v_left, v_right=out.v_right)

@@ -15,7 +15,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c clean
+.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean
 
 $(STAMP): requirements.txt pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -60,6 +60,15 @@ ablation: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)
+
+# The C filter's property test, 10^6 random steps with hostile inputs, float and double builds
+c-prop:
+	@mkdir -p build
+	for def in "" -DNAV_REAL_DOUBLE; do \
+	  $(CC) -std=c99 -O2 $$def -Iruntime_c/include runtime_c/tests/prop_ukf.c \
+	    runtime_c/src/nav_ukf.c runtime_c/src/nav_status.c -lm -o build/prop_ukf && \
+	  echo "$${def:-float}: $$(build/prop_ukf 1000000 1)" || exit 1; \
+	done
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -9,14 +9,13 @@ import numpy as np
 import pytest
 
 from runtime_py.cbuild import build_ukf_module
-from runtime_py.features import pose_entropy
 from runtime_py.ukf import PoseUKF
 from trainer.config import load_config
+from trainer.parity import TRACES, c_filter, worst_differences
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 
 DATA = Path(__file__).resolve().parent / "data"
-TRACES = ["trace_hallway_dual.json", "trace_hallway_fast.json"]
 
 
 @pytest.fixture(scope="module")
@@ -30,55 +29,7 @@ def c_float(tmp_path_factory):
 
 
 def _c_filter(mod, cfg, x0, P0):
-    f = cfg.filter
-    p = mod.ffi.new(
-        "nav_ukf_params_t *",
-        dict(
-            alpha=f.alpha,
-            beta=f.beta,
-            kappa=f.kappa,
-            wheel_noise_rel=f.wheel_noise_rel,
-            wheel_noise_abs=f.wheel_noise_abs,
-            yaw_noise_per_m=f.yaw_noise_per_m,
-            range_std=f.range_std,
-            bearing_std=f.bearing_std,
-            wheel_base=cfg.robot.wheel_base,
-            gate_chi2=f.gate_chi2,
-            max_observations=f.max_observations,
-        ),
-    )
-    u = mod.ffi.new("nav_ukf_t *")
-    assert mod.lib.nav_ukf_init(u, p, list(x0), list(np.ravel(P0))) == mod.lib.NAV_OK
-    return u
-
-
-def _replay(mod, cfg, trace):
-    """Per tick: (x, P, h) of the C filter and of filterpy."""
-    py = PoseUKF(cfg.filter, cfg.robot.wheel_base, trace["x0"], trace["P0"])
-    c = _c_filter(mod, cfg, trace["x0"], trace["P0"])
-    h = mod.ffi.new("float *" if "float" in mod.__name__ else "double *")
-    out = []
-    for tick in trace["ticks"]:
-        dl, dr = tick["odometry"]
-        rows = np.array(tick["rows"]).reshape(-1, 4)
-        py.predict(dl, dr)
-        py.update(rows)
-        assert mod.lib.nav_ukf_predict(c, dl, dr) == mod.lib.NAV_OK
-        obs = mod.ffi.new("nav_obs_t[]", [tuple(r) for r in rows] or 1)
-        assert mod.lib.nav_ukf_update(c, obs, len(rows)) == mod.lib.NAV_OK
-        assert c.last_fused == py.last_fused
-        assert mod.lib.nav_ukf_entropy(c, h) == mod.lib.NAV_OK
-        out.append(
-            (
-                np.array(list(c.x)),
-                np.array(list(c.P)).reshape(3, 3),
-                h[0],
-                py.x.copy(),
-                py.P.copy(),
-                pose_entropy(py.P),
-            )
-        )
-    return out
+    return c_filter(mod, cfg, x0, P0)
 
 
 def _rel(a, b):
@@ -87,28 +38,14 @@ def _rel(a, b):
 
 @pytest.mark.parametrize("name", TRACES)
 def test_double_build_matches_filterpy_to_1e9(c_double, cfg, name):
-    trace = json.loads((DATA / name).read_text())
-    worst = [0.0, 0.0, 0.0]
-    for cx, cP, ch, px, pP, ph in _replay(c_double, cfg, trace):
-        dx = cx - px
-        dx[2] = (dx[2] + math.pi) % (2 * math.pi) - math.pi
-        worst = [
-            max(worst[0], np.linalg.norm(dx) / np.linalg.norm(px)),
-            max(worst[1], _rel(cP, pP)),
-            max(worst[2], abs(ch - ph) / abs(ph)),
-        ]
-    assert max(worst) < 1e-9, worst
+    w = worst_differences(c_double, cfg, json.loads((DATA / name).read_text()))
+    assert w["fused_equal"] and max(w["x"], w["P"], w["h"]) < 1e-9, w
 
 
 @pytest.mark.parametrize("name", TRACES)
 def test_float_build_matches_filterpy_to_1e4(c_float, cfg, name):
-    trace = json.loads((DATA / name).read_text())
-    for cx, cP, ch, px, pP, ph in _replay(c_float, cfg, trace):
-        dx = cx - px
-        dx[2] = (dx[2] + math.pi) % (2 * math.pi) - math.pi
-        assert np.linalg.norm(dx) / np.linalg.norm(px) < 1e-4
-        assert _rel(cP, pP) < 1e-4
-        assert abs(ch - ph) / abs(ph) < 1e-4
+    w = worst_differences(c_float, cfg, json.loads((DATA / name).read_text()))
+    assert w["fused_equal"] and max(w["x"], w["P"], w["h"]) < 1e-4, w
 
 
 def test_non_finite_inputs_are_rejected_counted_and_change_nothing(c_double, cfg):

@@ -18,7 +18,7 @@ from runtime_py.controller import WheelCommand
 from runtime_py.params import ControllerParams, FilterParams, RobotGeometry
 from runtime_py.ukf import SensorError
 
-__all__ = ["CPoseUKF", "c_module", "c_steer"]
+__all__ = ["CPoseUKF", "c_module", "c_steer", "controller_params", "ukf_params"]
 
 
 @cache
@@ -32,6 +32,41 @@ def c_module(double: bool = True):
     return build_ukf_module(out, double)
 
 
+def ukf_params(mod, params: FilterParams, wheel_base: float):
+    """A nav_ukf_params_t of the cffi module `mod` from the [filter] config and the wheel base."""
+    return mod.ffi.new(
+        "nav_ukf_params_t *",
+        dict(
+            alpha=params.alpha,
+            beta=params.beta,
+            kappa=params.kappa,
+            wheel_noise_rel=params.wheel_noise_rel,
+            wheel_noise_abs=params.wheel_noise_abs,
+            yaw_noise_per_m=params.yaw_noise_per_m,
+            range_std=params.range_std,
+            bearing_std=params.bearing_std,
+            wheel_base=wheel_base,
+            gate_chi2=params.gate_chi2,
+            max_observations=params.max_observations,
+        ),
+    )
+
+
+def controller_params(mod, ctl: ControllerParams, geo: RobotGeometry):
+    """A nav_controller_params_t of the cffi module `mod` from the config."""
+    return mod.ffi.new(
+        "nav_controller_params_t *",
+        dict(
+            k_heading=ctl.k_heading,
+            max_turn_rate=ctl.max_turn_rate,
+            hold_radius=ctl.hold_radius,
+            wheel_base=geo.wheel_base,
+            camera_offset=geo.camera_offset,
+            max_wheel_speed=geo.max_wheel_speed,
+        ),
+    )
+
+
 class CPoseUKF:
     """PoseUKF's interface on the C filter (nav_ukf.c)."""
 
@@ -39,22 +74,7 @@ class CPoseUKF:
         self._m = c_module(double)
         ffi, lib = self._m.ffi, self._m.lib
         self.params = params
-        p = ffi.new(
-            "nav_ukf_params_t *",
-            dict(
-                alpha=params.alpha,
-                beta=params.beta,
-                kappa=params.kappa,
-                wheel_noise_rel=params.wheel_noise_rel,
-                wheel_noise_abs=params.wheel_noise_abs,
-                yaw_noise_per_m=params.yaw_noise_per_m,
-                range_std=params.range_std,
-                bearing_std=params.bearing_std,
-                wheel_base=wheel_base,
-                gate_chi2=params.gate_chi2,
-                max_observations=params.max_observations,
-            ),
-        )
+        p = ukf_params(self._m, params, wheel_base)
         self._u = ffi.new("nav_ukf_t *")
         status = lib.nav_ukf_init(self._u, p, list(map(float, x0)), list(np.ravel(P0)))
         if status != lib.NAV_OK:
@@ -98,18 +118,7 @@ class CPoseUKF:
 def _controller_params(ctl: ControllerParams, geo: RobotGeometry):
     """The C controller's parameter and output structs, made once per (ctl, geo)."""
     m = c_module(True)
-    p = m.ffi.new(
-        "nav_controller_params_t *",
-        dict(
-            k_heading=ctl.k_heading,
-            max_turn_rate=ctl.max_turn_rate,
-            hold_radius=ctl.hold_radius,
-            wheel_base=geo.wheel_base,
-            camera_offset=geo.camera_offset,
-            max_wheel_speed=geo.max_wheel_speed,
-        ),
-    )
-    return p, m.ffi.new("nav_wheel_cmd_t *")
+    return controller_params(m, ctl, geo), m.ffi.new("nav_wheel_cmd_t *")
 
 
 def c_steer(

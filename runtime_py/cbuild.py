@@ -58,6 +58,15 @@ def compile_objects(sources, out_dir: Path, defines=(), flags=STRICT) -> list[Pa
     return objs
 
 
+def _compile_and_load(ffi, name: str, out_dir: Path):
+    lib_path = ffi.compile(tmpdir=str(out_dir), verbose=False)
+    spec = importlib.util.spec_from_file_location(name, lib_path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def build_policy_module(header: Path, out_dir: Path):
     """A cffi module of nav_policy + nav_crc32 + nav_status built against `header`."""
     header = Path(header).resolve()
@@ -74,12 +83,7 @@ def build_policy_module(header: Path, out_dir: Path):
         include_dirs=[str(C_DIR / "include")],
         extra_objects=[str(o) for o in objs],
     )
-    lib_path = ffi.compile(tmpdir=str(out_dir), verbose=False)
-    spec = importlib.util.spec_from_file_location(name, lib_path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return _compile_and_load(ffi, name, out_dir)
 
 
 UKF_CDEF = (
@@ -130,9 +134,4 @@ def build_ukf_module(out_dir: Path, double: bool):
         define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
         extra_objects=[str(o) for o in objs],
     )
-    lib_path = ffi.compile(tmpdir=str(out_dir), verbose=False)
-    spec = importlib.util.spec_from_file_location(name, lib_path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+    return _compile_and_load(ffi, name, out_dir)

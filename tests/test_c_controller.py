@@ -6,6 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
+from runtime_py.c_core import controller_params
 from runtime_py.cbuild import build_ukf_module
 from runtime_py.controller import steer
 
@@ -18,18 +19,7 @@ def mod(tmp_path_factory):
 
 
 def _params(mod, cfg):
-    c, r = cfg.controller, cfg.robot
-    return mod.ffi.new(
-        "nav_controller_params_t *",
-        dict(
-            k_heading=c.k_heading,
-            max_turn_rate=c.max_turn_rate,
-            hold_radius=c.hold_radius,
-            wheel_base=r.wheel_base,
-            camera_offset=r.camera_offset,
-            max_wheel_speed=r.max_wheel_speed,
-        ),
-    )
+    return controller_params(mod, cfg.controller, cfg.geometry)
 
 
 def test_c_steer_equals_python_on_a_grid(mod, cfg):

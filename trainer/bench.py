@@ -37,6 +37,7 @@ def bench_step(cfg, steps: int = 2000) -> dict:
     import shutil
     import subprocess
 
+    from runtime_py.c_core import ukf_params
     from runtime_py.cbuild import build_policy_module, build_ukf_module
     from runtime_py.clusters import ClusterPolicy
     from runtime_py.features import pose_entropy
@@ -63,23 +64,7 @@ def bench_step(cfg, steps: int = 2000) -> dict:
             mod = build_ukf_module(Path(d) / f"u{double}", double)
             pmod = build_policy_module(fixture_h, Path(d) / f"p{double}")
             ffi, lib = mod.ffi, mod.lib
-            fp = cfg.filter
-            params = ffi.new(
-                "nav_ukf_params_t *",
-                dict(
-                    alpha=fp.alpha,
-                    beta=fp.beta,
-                    kappa=fp.kappa,
-                    wheel_noise_rel=fp.wheel_noise_rel,
-                    wheel_noise_abs=fp.wheel_noise_abs,
-                    yaw_noise_per_m=fp.yaw_noise_per_m,
-                    range_std=fp.range_std,
-                    bearing_std=fp.bearing_std,
-                    wheel_base=cfg.robot.wheel_base,
-                    gate_chi2=fp.gate_chi2,
-                    max_observations=fp.max_observations,
-                ),
-            )
+            params = ukf_params(mod, cfg.filter, cfg.robot.wheel_base)
             u = ffi.new("nav_ukf_t *")
             lib.nav_ukf_init(u, params, x0, list(P0.ravel()))
             p = pmod.ffi.new("nav_policy_t *")

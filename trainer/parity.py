@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from runtime_py.c_core import ukf_params
 from runtime_py.features import pose_entropy
 from runtime_py.ukf import PoseUKF
 
@@ -22,23 +23,7 @@ TRACES = ["trace_hallway_dual.json", "trace_hallway_fast.json"]
 
 def c_filter(mod, cfg, x0, P0):
     """A nav_ukf_t of the cffi module `mod`, initialized from the config."""
-    f = cfg.filter
-    p = mod.ffi.new(
-        "nav_ukf_params_t *",
-        dict(
-            alpha=f.alpha,
-            beta=f.beta,
-            kappa=f.kappa,
-            wheel_noise_rel=f.wheel_noise_rel,
-            wheel_noise_abs=f.wheel_noise_abs,
-            yaw_noise_per_m=f.yaw_noise_per_m,
-            range_std=f.range_std,
-            bearing_std=f.bearing_std,
-            wheel_base=cfg.robot.wheel_base,
-            gate_chi2=f.gate_chi2,
-            max_observations=f.max_observations,
-        ),
-    )
+    p = ukf_params(mod, cfg.filter, cfg.robot.wheel_base)
     u = mod.ffi.new("nav_ukf_t *")
     if mod.lib.nav_ukf_init(u, p, list(x0), list(np.ravel(P0))) != mod.lib.NAV_OK:
         raise ValueError("nav_ukf_init failed")

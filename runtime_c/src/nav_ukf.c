@@ -102,32 +102,33 @@ static void repair(nav_real_t *P)
     }
 }
 
+/* Undo a step: the state as it was before, the fault counters as they are now (they only grow),
+ * the undo itself counted. */
+static nav_status_t undo(nav_ukf_t *self, const nav_ukf_t *before)
+{
+    nav_ukf_t now = *self;
+    *self = *before;
+    self->rejected_nonfinite = now.rejected_nonfinite;
+    self->rejected_range = now.rejected_range;
+    self->cholesky_failures = now.cholesky_failures;
+    self->rejected_gate = now.rejected_gate;
+    self->repairs = now.repairs;
+    self->rejected_numeric = now.rejected_numeric + 1u;
+    return NAV_E_NUMERIC;
+}
+
 /* After a step: check the state; repair P or undo the step (see nav_ukf.h). */
 static nav_status_t guard(nav_ukf_t *self, const nav_ukf_t *before)
 {
     if (!all_finite(self->x, N) || !all_finite(self->P, N * N) ||
         !all_finite(&self->sigmas_f[0][0], NS * N)) {
-        const uint32_t rejected = self->rejected_numeric + 1u;
-        const uint32_t repairs = self->repairs;
-        const uint32_t chol = self->cholesky_failures;
-        *self = *before;
-        self->rejected_numeric = rejected;
-        self->repairs = repairs;
-        self->cholesky_failures = chol;
-        return NAV_E_NUMERIC;
+        return undo(self, before);
     }
     if (!positive_definite(self->P)) {
         repair(self->P);
         self->repairs++;
         if (!positive_definite(self->P) || !sigma_offsets(self, self->P, self->sigmas_f)) {
-            const uint32_t rejected = self->rejected_numeric + 1u;
-            const uint32_t repairs = self->repairs;
-            const uint32_t chol = self->cholesky_failures;
-            *self = *before;
-            self->rejected_numeric = rejected;
-            self->repairs = repairs;
-            self->cholesky_failures = chol;
-            return NAV_E_NUMERIC;
+            return undo(self, before);
         }
     }
     return NAV_OK;
@@ -295,12 +296,8 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
     x[2] = nav_wrap(nav_wrap(self->x[2] + dth) + x[2]);
     /* the prior's sigma points, from P before symmetrization (as filterpy) */
     if (!all_finite(P, N * N) || !sigma_offsets(self, P, self->sigmas_f)) {
-        const uint32_t chol = self->cholesky_failures + 1u;
-        const uint32_t rejected = self->rejected_numeric + 1u;
-        *self = before;
-        self->cholesky_failures = chol;
-        self->rejected_numeric = rejected;
-        return NAV_E_NUMERIC;
+        self->cholesky_failures++;
+        return undo(self, &before);
     }
     for (a = 0; a < N; ++a) {
         self->x[a] = x[a];

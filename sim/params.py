@@ -44,6 +44,8 @@ class WorldParams:
     """The episode succeeds when the true position is this close to the final waypoint, m."""
     lost_margin: float = field(metadata=NONNEG)
     """Outdoors: leaving the mapped area by more than this ends the episode, m."""
+    mismatch_rate: float = field(metadata={"min": 0.0, "max": 1.0})
+    """Fraction of detections reported with a wrong map position (a wrong descriptor match)."""
 
 
 @dataclass(frozen=True)

@@ -166,6 +166,11 @@ class World:
         rng_ = np.hypot(fx, fy) + self.p.range_std * noise[:, 0]
         brg = np.arctan2(fy, fx) + self.p.bearing_std * noise[:, 1]
         rows = np.column_stack([lm[:, 0], lm[:, 1], rng_, brg])[detected]
+        if self.p.mismatch_rate > 0.0 and len(rows):
+            # a wrong data association: the map position of another, random landmark
+            wrong = self._camera_rng.random(len(rows)) < self.p.mismatch_rate
+            other = self._camera_rng.integers(0, len(self.landmarks), size=len(rows))
+            rows[wrong, :2] = self.landmarks.positions[other[wrong]]
         return Observation(rows[np.argsort(rows[:, 2], kind="stable")])
 
     def forward_blocked(self) -> bool:

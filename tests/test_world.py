@@ -130,3 +130,15 @@ def test_step_rejects_non_finite_command(cfg, hallway):
     w = make_world(cfg, hallway, 2)
     with pytest.raises(ValueError, match="finite"):
         w.step(math.nan, 0.0)
+
+
+def test_mismatch_rate_attaches_wrong_map_positions(hallway):
+    cfg = load_config(overrides=["world.mismatch_rate=0.5"])
+    w = make_world(cfg, hallway, 4)
+    x, y, th = w.pose
+    wrong = total = 0
+    for _ in range(200):
+        for lx, ly, r, _b in w.sense().observation.rows:
+            total += 1
+            wrong += abs(math.hypot(lx - x, ly - y) - r) > 0.1
+    assert total > 100 and wrong / total == pytest.approx(0.5, abs=0.1)

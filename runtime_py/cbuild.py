@@ -11,7 +11,7 @@ from pathlib import Path
 import cffi
 
 ROOT = Path(__file__).resolve().parent.parent
-__all__ = ["build_policy_module", "build_ukf_module", "compile_objects"]
+__all__ = ["build_policy_module", "build_runtime_module", "build_ukf_module", "compile_objects"]
 C_DIR = ROOT / "runtime_c"
 STRICT = [
     "-std=c99",
@@ -130,6 +130,52 @@ def build_ukf_module(out_dir: Path, double: bool):
     ffi.set_source(
         name,
         '#include "nav_ukf.h"\n#include "nav_controller.h"\n',
+        include_dirs=[str(C_DIR / "include")],
+        define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
+        extra_objects=[str(o) for o in objs],
+    )
+    return _compile_and_load(ffi, name, out_dir)
+
+
+RUNTIME_CDEF = """
+typedef struct nav_runtime_params {
+    nav_ukf_params_t ukf;
+    nav_controller_params_t controller;
+    REAL waypoint_reach;
+    uint32_t decision_ticks;
+} nav_runtime_params_t;
+typedef struct nav_runtime {
+    nav_ukf_t ukf;
+    uint32_t n_waypoints, goal_index, ticks;
+    REAL d, phi, h;
+    float v_target;
+    uint32_t ready;
+    ...;
+} nav_runtime_t;
+nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *params,
+                              const REAL (*waypoints)[2], uint32_t n_waypoints,
+                              const REAL x0[3], const REAL P0[9]);
+nav_status_t nav_runtime_step(nav_runtime_t *self, REAL d_left, REAL d_right,
+                              const nav_obs_t *obs, uint32_t n_obs, nav_wheel_cmd_t *cmd);
+"""
+
+
+def build_runtime_module(header: Path, out_dir: Path, double: bool = True):
+    """A cffi module of the whole runtime (nav_runtime and everything it uses) against the
+    policy `header`."""
+    header = Path(header).resolve()
+    real = "double" if double else "float"
+    tag = hashlib.sha256(header.read_bytes() + str(header).encode()).hexdigest()[:12]
+    name = f"_nav_runtime_{real}_{tag}"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    defines = [f'-DNAV_POLICY_DATA="{header}"'] + (["-DNAV_REAL_DOUBLE"] if double else [])
+    srcs = sorted((C_DIR / "src").glob("*.c"))
+    objs = compile_objects(srcs, out_dir, defines)
+    ffi = cffi.FFI()
+    ffi.cdef((UKF_CDEF + RUNTIME_CDEF).replace("REAL", real))
+    ffi.set_source(
+        name,
+        '#include "nav_runtime.h"\n',
         include_dirs=[str(C_DIR / "include")],
         define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
         extra_objects=[str(o) for o in objs],

@@ -1,0 +1,54 @@
+/// The onboard loop of one tick, as runtime_py.Navigator.step: odometry predict, camera update,
+/// waypoint switching, features (d, phi, h), policy lookup (every decision_ticks ticks, held in
+/// between), controller. All memory in the caller-owned nav_runtime_t.
+#ifndef NAV_RUNTIME_H
+#define NAV_RUNTIME_H
+
+#include <stdint.h>
+
+#include "nav_controller.h"
+#include "nav_policy.h"
+#include "nav_ukf.h"
+
+#ifndef NAV_MAX_WAYPOINTS
+#define NAV_MAX_WAYPOINTS 8
+#endif
+#if NAV_MAX_WAYPOINTS < 1 || NAV_MAX_WAYPOINTS > 64
+#error "NAV_MAX_WAYPOINTS must be in 1..64"
+#endif
+
+/// Everything the runtime is configured with (configs/blurnav.toml).
+typedef struct nav_runtime_params {
+    nav_ukf_params_t ukf;
+    nav_controller_params_t controller;
+    nav_real_t waypoint_reach; ///< m: the next waypoint becomes the goal this close (estimate)
+    uint32_t decision_ticks;   ///< ticks per policy decision, >= 1
+} nav_runtime_params_t;
+
+/// Caller-owned runtime state.
+typedef struct nav_runtime {
+    nav_ukf_t ukf;
+    nav_policy_t policy;
+    nav_runtime_params_t p;
+    nav_real_t waypoints[NAV_MAX_WAYPOINTS][2]; ///< world frame, m; the last is the destination
+    uint32_t n_waypoints;
+    uint32_t goal_index;
+    uint32_t ticks;
+    nav_real_t d, phi, h;  ///< features of the last tick (eqs. 7-9)
+    float v_target;        ///< m/s, held between decisions
+    uint32_t ready;
+} nav_runtime_t;
+
+/// Initialize: the policy data (CRC and version checked), the filter, the waypoints (1..max).
+/// Returns the first failing status of nav_policy_init / nav_ukf_init, or NAV_E_ARG.
+nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *params,
+                              const nav_real_t (*waypoints)[2], uint32_t n_waypoints,
+                              const nav_real_t x0[3], const nav_real_t P0[9]);
+
+/// One tick: wheel travel (m) and n camera observations in, wheel command out. A refused
+/// sensor input (NaN, out of range) is returned as its status with nothing changed and *cmd
+/// untouched: the caller decides (a robot would stop). Cost: one predict and update, one lookup.
+nav_status_t nav_runtime_step(nav_runtime_t *self, nav_real_t d_left, nav_real_t d_right,
+                              const nav_obs_t *obs, uint32_t n_obs, nav_wheel_cmd_t *cmd);
+
+#endif /* NAV_RUNTIME_H */

@@ -1,0 +1,91 @@
+#include "nav_runtime.h"
+
+#include <stddef.h>
+
+nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *params,
+                              const nav_real_t (*waypoints)[2], uint32_t n_waypoints,
+                              const nav_real_t x0[3], const nav_real_t P0[9])
+{
+    nav_status_t st;
+    uint32_t i;
+    if (self == NULL || params == NULL || waypoints == NULL || n_waypoints < 1u ||
+        n_waypoints > (uint32_t)NAV_MAX_WAYPOINTS || params->decision_ticks < 1u ||
+        !(params->waypoint_reach > NAV_R(0.0))) {
+        return NAV_E_ARG;
+    }
+    self->ready = 0u;
+    st = nav_policy_init(&self->policy);
+    if (st != NAV_OK) {
+        return st;
+    }
+    st = nav_ukf_init(&self->ukf, &params->ukf, x0, P0);
+    if (st != NAV_OK) {
+        return st;
+    }
+    for (i = 0; i < n_waypoints; ++i) {
+        if (!isfinite(waypoints[i][0]) || !isfinite(waypoints[i][1])) {
+            return NAV_E_NONFINITE;
+        }
+        self->waypoints[i][0] = waypoints[i][0];
+        self->waypoints[i][1] = waypoints[i][1];
+    }
+    self->p = *params;
+    self->n_waypoints = n_waypoints;
+    self->goal_index = 0u;
+    self->ticks = 0u;
+    self->v_target = 0.0f;
+    self->d = self->phi = self->h = NAV_R(0.0);
+    self->ready = 1u;
+    return NAV_OK;
+}
+
+nav_status_t nav_runtime_step(nav_runtime_t *self, nav_real_t d_left, nav_real_t d_right,
+                              const nav_obs_t *obs, uint32_t n_obs, nav_wheel_cmd_t *cmd)
+{
+    nav_status_t st;
+    nav_real_t gx, gy;
+    const nav_real_t *x;
+    int final_goal;
+    if (self == NULL || cmd == NULL) {
+        return NAV_E_ARG;
+    }
+    if (self->ready != 1u) {
+        return NAV_E_NOT_READY;
+    }
+    st = nav_ukf_predict(&self->ukf, d_left, d_right);
+    if (st != NAV_OK) {
+        return st;
+    }
+    st = nav_ukf_update(&self->ukf, obs, n_obs);
+    if (st != NAV_OK) {
+        return st;
+    }
+    x = self->ukf.x;
+    /* waypoint switching on the estimate */
+    while (self->goal_index + 1u < self->n_waypoints &&
+           nav_hypot(self->waypoints[self->goal_index][0] - x[0],
+                     self->waypoints[self->goal_index][1] - x[1]) <= self->p.waypoint_reach) {
+        self->goal_index++;
+    }
+    final_goal = self->goal_index + 1u == self->n_waypoints;
+    gx = self->waypoints[self->goal_index][0];
+    gy = self->waypoints[self->goal_index][1];
+    /* features, eqs. 7-9 */
+    self->d = nav_hypot(gx - x[0], gy - x[1]);
+    self->phi = nav_wrap(nav_atan2(gy - x[1], gx - x[0]) - x[2]);
+    st = nav_ukf_entropy(&self->ukf, &self->h);
+    if (st != NAV_OK) {
+        return st;
+    }
+    if (self->ticks % self->p.decision_ticks == 0u) {
+        float v;
+        st = nav_policy_lookup(&self->policy, (float)self->d, (float)self->phi, (float)self->h, &v);
+        if (st != NAV_OK) {
+            return st;
+        }
+        self->v_target = v;
+    }
+    self->ticks++;
+    return nav_steer(&self->p.controller, self->phi, self->d, (nav_real_t)self->v_target,
+                     final_goal, cmd);
+}

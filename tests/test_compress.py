@@ -64,12 +64,13 @@ def learned(tmp_path_factory, hallway):
 
 def test_compress_writes_policy_and_header_and_the_policy_runs(tmp_path, learned, cfg, hallway):
     out, header = tmp_path / "c.json", tmp_path / "h" / "nav_policy_data.h"
-    doc = compress(cfg, hallway, learned, out, header, "blurnav compress (test)", episodes=3)
+    doc, (X, v, labels) = compress(cfg, hallway, learned, out, header, "blurnav compress", 3)
+    assert len(X) == len(v) == len(labels) == doc["samples"]
     pol = parse_policy(f"clusters:{out}", cfg.policy)
     assert isinstance(pol, ClusterPolicy) and len(pol.velocities) == len(doc["counts"])
     assert sum(doc["counts"]) == doc["samples"]
     assert "DO NOT EDIT" in header.read_text() and doc["sha256"] in header.read_text()
-    again = compress(cfg, hallway, learned, tmp_path / "d.json", tmp_path / "h2.h", "x", 3)
+    again, _ = compress(cfg, hallway, learned, tmp_path / "d.json", tmp_path / "h2.h", "x", 3)
     assert again["means"] == doc["means"], "same inputs, same clusters"
 
 

@@ -196,7 +196,7 @@ def _cmd_compress(args) -> int:
         f"blurnav compress --policy {args.policy} --episodes {args.episodes} --seed {args.seed}"
         f" --out {args.out}" + (f" --header {args.header}" if args.header else "")
     )
-    doc = compress(
+    doc, samples = compress(
         cfg,
         scenario,
         args.policy,
@@ -221,8 +221,7 @@ def _cmd_compress(args) -> int:
     if args.plot:
         from trainer.plots import plot_clusters
 
-        X, v, labels = doc["_samples"]
-        plot_clusters(X, v, labels, doc, args.plot)
+        plot_clusters(*samples, doc, args.plot)
         print(f"  plot {args.plot}")
     return 0
 

@@ -49,8 +49,12 @@ def compress(
     episodes: int = 100,
     seed: int = 1,
     k_max: int = 16,
-) -> dict:
-    """Compress a learned policy; write the cluster policy (JSON) and, if given, the C header."""
+) -> tuple[dict, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Compress a learned policy; write the cluster policy (JSON) and, if given, the C header.
+
+    Returns the cluster-policy document and the samples behind it: states (n x 3), their
+    v_target (n) and cluster labels (n), for plots.
+    """
     learned = LearnedPolicy.load(policy_path)  # refuses anything that is not a learned policy
     source = json.loads(Path(policy_path).read_text())
     X, v = collect_samples(cfg, scenario, learned, episodes, seed)
@@ -88,8 +92,7 @@ def compress(
     doc["sha256"] = write_artifact(doc, out)
     if header is not None:
         write_header(policy_header(doc, command), header)
-    doc["_samples"] = (X, v, res.labels)
-    return doc
+    return doc, (X, v, res.labels)
 
 
 def table_sizes(learned: LearnedPolicy, clusters: int) -> dict:

@@ -68,8 +68,6 @@ class RobotParams:
     """Body extent along y, m."""
     wheel_base: float = field(metadata=POS)
     """Distance between the two wheel contact points, m."""
-    wheel_radius: float = field(metadata=POS)
-    """Nominal wheel radius, m."""
     max_wheel_speed: float = field(metadata=POS)
     """Wheel rim speed limit, m/s."""
     max_accel: float = field(metadata=POS)

@@ -41,7 +41,8 @@ class Readings:
     t: float
     """Simulated time, s."""
     odometry: tuple[float, float]
-    """Left and right wheel travel since the previous tick, m (encoder count x nominal radius)."""
+    """Left and right wheel travel since the previous tick, m (rim travel at the nominal size;
+    the encoders' count-to-metre scale is folded in)."""
     observation: Observation
     stopped: bool
     """The obstacle stop is blocking forward motion."""

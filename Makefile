@@ -15,9 +15,10 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean
+.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results
 
-$(STAMP): requirements.txt pyproject.toml
+# The install builds the C core extension (setup.py), so it reruns when the C sources change.
+$(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q -r requirements.txt
 	$(BIN)/python -m pip install -q --no-deps --no-build-isolation -e .
@@ -39,15 +40,39 @@ compress: $(STAMP)
 	$(BIN)/blurnav compress --policy $(POLICY_OUT) --episodes 100 --seed $(SEED) \
 	  --out $(CLUSTERS_OUT) --header $(NAV_POLICY_HEADER) --plot results/clusters.png
 
+# The controller's CAN pack/unpack code, generated from the DBC (never edited by hand)
+CODEC_DIR := runtime_c/generated
+CODEC_ARGS := --database-name nav_can --use-float --use-round --node NAV
+$(CODEC_DIR)/nav_can.c: protocol/blurnav.dbc $(STAMP)
+	@mkdir -p $(CODEC_DIR)
+	$(BIN)/cantools generate_c_source $(CODEC_ARGS) -o $(CODEC_DIR) $<
+
 # Host build of the C runtime against $(NAV_POLICY_HEADER) -> build/libnav.a
 runtime-c: build/libnav.a
 
-build/libnav.a: $(C_OBJ)
+build/libnav.a: $(C_OBJ) build/runtime_c/nav_can.o
 	ar rcs $@ $^
 
-build/runtime_c/%.o: runtime_c/src/%.c $(wildcard runtime_c/include/*.h) $(NAV_POLICY_HEADER)
+build/runtime_c/nav_can.o: $(CODEC_DIR)/nav_can.c
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS_STRICT) -Iruntime_c/include -DNAV_POLICY_DATA='"$(abspath $(NAV_POLICY_HEADER))"' -c $< -o $@
+	$(CC) $(CFLAGS_STRICT) -c $< -o $@
+
+build/runtime_c/%.o: runtime_c/src/%.c $(wildcard runtime_c/include/*.h) $(NAV_POLICY_HEADER) $(CODEC_DIR)/nav_can.c
+	@mkdir -p $(dir $@)
+	$(CC) $(CFLAGS_STRICT) -Iruntime_c/include -I$(CODEC_DIR) -DNAV_POLICY_DATA='"$(abspath $(NAV_POLICY_HEADER))"' -c $< -o $@
+
+# Every main-job output the README quotes, regenerated in order (about 15 min on 2 cores);
+# `make reproduce` and `make ablation` are separate (longer).
+results: $(STAMP)
+	$(MAKE) sweep train
+	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --episodes 100 --seed $(SEED) --workers 2 \
+	  --json --plot results/learned_episode.png > results/eval_learned.json
+	$(MAKE) compress
+	$(BIN)/blurnav eval --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed $(SEED) --workers 2 \
+	  --json > results/eval_clusters.json
+	$(BIN)/python -m trainer.consistency > results/consistency.txt
+	$(BIN)/python -m trainer.parity > results/parity.txt
+	$(MAKE) -s bench > results/bench.txt
 
 sweep: $(STAMP)
 	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) --out results/sweep_hallway

@@ -2,34 +2,46 @@
 for `PoseUKF`, `c_steer` for `steer`. Selected with `Navigator(..., runtime="c")`, i.e.
 `blurnav eval --runtime c` / `blurnav train --runtime c`.
 
-The cffi module is built on first use into build/cffi/ (keyed by the hash of the C sources), with
-the double scalar by default: the parity build, whose results match the Python runtime to 1e-9.
+The C core is the extension pip builds with blurnav (`setup.py`; `make venv` runs the install):
+`runtime_py._nav_core_d` (double scalar, the default: the parity build, whose results match the
+Python runtime to 1e-9) and `runtime_py._nav_core_f` (float, as on the target). An extension
+built from other C sources than runtime_c/ holds now is refused with the command that rebuilds it.
 """
 
-import hashlib
+import importlib
 import math
 from functools import cache
-from pathlib import Path
 
 import numpy as np
 
-from runtime_py.cbuild import C_DIR, ROOT, build_ukf_module
+from runtime_py.cbuild import CORE_MODULES, core_source_hash
 from runtime_py.controller import WheelCommand
 from runtime_py.params import ControllerParams, FilterParams, RobotGeometry
 from runtime_py.ukf import SensorError
 
-__all__ = ["CPoseUKF", "c_module", "c_steer", "controller_params", "ukf_params"]
+__all__ = ["CCoreError", "CPoseUKF", "c_module", "c_steer", "controller_params", "ukf_params"]
+
+
+class CCoreError(RuntimeError):
+    """The C core extension is missing or was built from other sources."""
 
 
 @cache
 def c_module(double: bool = True):
-    """The cffi module of the C core, built once per source version."""
-    h = hashlib.sha256()
-    for p in sorted((C_DIR / "src").glob("*.c")) + sorted((C_DIR / "include").glob("*.h")):
-        h.update(p.read_bytes())
-    h.update((Path(__file__).parent / "cbuild.py").read_bytes())
-    out = ROOT / "build" / "cffi" / f"{h.hexdigest()[:12]}_{'d' if double else 'f'}"
-    return build_ukf_module(out, double)
+    """The pip-built cffi module of the C core, checked against the sources in runtime_c/."""
+    name = next(n for n, d in CORE_MODULES.items() if d == double)
+    rebuild = "rebuild it with `make venv` (pip install --no-build-isolation -e .)"
+    try:
+        mod = importlib.import_module(name)
+    except ImportError as e:
+        raise CCoreError(f"the C core extension {name} is not built ({e}); {rebuild}") from None
+    built = mod.ffi.string(mod.lib.nav_core_source_hash()).decode()
+    if built != core_source_hash():
+        raise CCoreError(
+            f"the C core extension {name} was built from other sources than runtime_c/ holds now "
+            f"(built {built}, sources {core_source_hash()}); {rebuild}"
+        )
+    return mod
 
 
 def ukf_params(mod, params: FilterParams, wheel_base: float):

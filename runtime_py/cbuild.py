@@ -1,9 +1,22 @@
-"""Build runtime_c in place for the tests and benchmarks: our C with the strict flags, then a
-cffi (API mode) module linking those objects. cffi's own wrapper is compiled with relaxed flags:
-it is not our code. (Issue D replaces this with an extension that pip builds.)"""
+"""cffi (API mode) builds of runtime_c: our C compiled with the strict flags, then a cffi module
+linking those objects. cffi's own wrapper is compiled with relaxed flags: it is not our code.
+
+Two ways in:
+- The C core (UKF, controller, status; no policy data) is an extension that pip builds with
+  blurnav (`setup.py` -> `core_ffi_double`, `core_ffi_float` here): `runtime_py._nav_core_d` and
+  `runtime_py._nav_core_f`. `make venv` runs that install; `runtime_py.c_core` loads it and
+  refuses a stale one.
+- Modules that embed a policy header (the lookup, the whole tick) depend on a file chosen at run
+  time, so they are compiled against it on demand (`build_policy_module`,
+  `build_runtime_module`), as are the tests' scratch builds of the core.
+
+This file is also executed on its own by cffi's setuptools hook, so it imports nothing of
+blurnav.
+"""
 
 import hashlib
 import importlib.util
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +24,19 @@ from pathlib import Path
 import cffi
 
 ROOT = Path(__file__).resolve().parent.parent
-__all__ = ["build_policy_module", "build_runtime_module", "build_ukf_module", "compile_objects"]
+__all__ = [
+    "CORE_MODULES",
+    "CORE_SOURCES",
+    "build_policy_module",
+    "build_runtime_module",
+    "build_ukf_module",
+    "can_codec",
+    "compile_objects",
+    "core_ffi_double",
+    "core_ffi_float",
+    "core_source_hash",
+    "real_defines",
+]
 C_DIR = ROOT / "runtime_c"
 STRICT = [
     "-std=c99",
@@ -45,12 +70,38 @@ uint32_t nav_crc32_update(uint32_t crc, const uint8_t *data, size_t len);
 )
 
 
-def compile_objects(sources, out_dir: Path, defines=(), flags=STRICT) -> list[Path]:
+DBC = ROOT / "protocol" / "blurnav.dbc"
+CODEC_ARGS = ["--database-name", "nav_can", "--use-float", "--use-round", "--node", "NAV"]
+
+
+def can_codec(out_dir: Path | None = None) -> Path:
+    """The controller's C pack/unpack code, generated from protocol/blurnav.dbc by cantools
+    (`cantools generate_c_source`, CODEC_ARGS) into `out_dir` (default build/can/<DBC hash>/);
+    returns the directory holding nav_can.c and nav_can.h."""
+    if out_dir is None:
+        tag = hashlib.sha256(DBC.read_bytes() + " ".join(CODEC_ARGS).encode()).hexdigest()[:12]
+        out_dir = ROOT / "build" / "can" / tag
+    out_dir = Path(out_dir)
+    if not (out_dir / "nav_can.c").exists() or not (out_dir / "nav_can.h").exists():
+        import tempfile
+
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+            cmd = [sys.executable, "-m", "cantools", "generate_c_source", *CODEC_ARGS]
+            cmd += ["-o", tmp, str(DBC)]
+            subprocess.run(cmd, check=True, capture_output=True, text=True)
+            for f in ("nav_can.h", "nav_can.c"):  # header first: a present .c means both are
+                os.replace(Path(tmp) / f, out_dir / f)
+    return out_dir
+
+
+def compile_objects(sources, out_dir: Path, defines=(), flags=STRICT, includes=()) -> list[Path]:
     """gcc each source to an object with `flags`; raises CalledProcessError with gcc's output."""
     objs = []
+    inc = [f"-I{C_DIR / 'include'}", *(f"-I{d}" for d in includes)]
     for src in sources:
         obj = out_dir / (Path(src).stem + ".o")
-        cmd = ["gcc", *flags, f"-I{C_DIR / 'include'}", *defines, "-c", str(src), "-o", str(obj)]
+        cmd = ["gcc", *flags, *inc, *defines, "-c", str(src), "-o", str(obj)]
         p = subprocess.run(cmd, capture_output=True, text=True)
         if p.returncode != 0:
             raise subprocess.CalledProcessError(p.returncode, cmd, p.stdout, p.stderr)
@@ -58,13 +109,36 @@ def compile_objects(sources, out_dir: Path, defines=(), flags=STRICT) -> list[Pa
     return objs
 
 
-def _compile_and_load(ffi, name: str, out_dir: Path):
-    lib_path = ffi.compile(tmpdir=str(out_dir), verbose=False)
+def _load(name: str, lib_path: Path):
     spec = importlib.util.spec_from_file_location(name, lib_path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
     return mod
+
+
+def _compile_and_load(ffi, name: str, out_dir: Path):
+    lib_path = ffi.compile(tmpdir=str(out_dir), verbose=False)
+    return _load(name, Path(lib_path))
+
+
+def _cached(name: str, out_dir: Path, build):
+    """Load module `name` from out_dir if built there, else build(tmp_dir) -> FFI in a private
+    temporary folder and move the extension in atomically: parallel workers may race."""
+    import tempfile
+
+    if name in sys.modules:
+        return sys.modules[name]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    found = sorted(out_dir.glob(f"{name}.*.so"))
+    if found:
+        return _load(name, found[0])
+    with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+        ffi = build(Path(tmp))
+        built = Path(ffi.compile(tmpdir=tmp, verbose=False))
+        final = out_dir / built.name
+        os.replace(built, final)
+    return _load(name, final)
 
 
 def build_policy_module(header: Path, out_dir: Path):
@@ -116,25 +190,57 @@ nav_status_t nav_steer(const nav_controller_params_t *p, REAL phi, REAL d, REAL 
 )
 
 
-def build_ukf_module(out_dir: Path, double: bool):
-    """A cffi module of nav_ukf and nav_controller built with the double (parity) or float
-    (target) scalar."""
+CORE_SOURCES = [C_DIR / "src" / f for f in ("nav_ukf.c", "nav_controller.c", "nav_status.c")]
+# pip-built extension name -> double scalar?
+CORE_MODULES = {"runtime_py._nav_core_d": True, "runtime_py._nav_core_f": False}
+
+
+def real_defines(double: bool) -> list[str]:
+    return ["-DNAV_REAL_DOUBLE"] if double else []
+
+
+def core_source_hash() -> str:
+    """Hash of everything the C core extension is built from; compiled into it so a stale build
+    is detected at import."""
+    h = hashlib.sha256()
+    for p in sorted((C_DIR / "src").glob("*.c")) + sorted((C_DIR / "include").glob("*.h")):
+        h.update(p.read_bytes())
+    h.update(Path(__file__).resolve().read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _ukf_ffi(name: str, double: bool, extra_objects=()) -> cffi.FFI:
     real = "double" if double else "float"
-    name = f"_nav_ukf_{real}"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    defines = ["-DNAV_REAL_DOUBLE"] if double else []
-    srcs = [C_DIR / "src" / f for f in ("nav_ukf.c", "nav_controller.c", "nav_status.c")]
-    objs = compile_objects(srcs, out_dir, defines)
     ffi = cffi.FFI()
-    ffi.cdef(UKF_CDEF.replace("REAL", real))
+    ffi.cdef(UKF_CDEF.replace("REAL", real) + "const char *nav_core_source_hash(void);\n")
     ffi.set_source(
         name,
-        '#include "nav_ukf.h"\n#include "nav_controller.h"\n',
+        '#include "nav_ukf.h"\n#include "nav_controller.h"\n'
+        f'static const char *nav_core_source_hash(void) {{ return "{core_source_hash()}"; }}\n',
         include_dirs=[str(C_DIR / "include")],
         define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
-        extra_objects=[str(o) for o in objs],
+        extra_objects=[str(o) for o in extra_objects],
     )
-    return _compile_and_load(ffi, name, out_dir)
+    return ffi
+
+
+def core_ffi_double() -> cffi.FFI:
+    """The pip-built double (parity) core; setup.py's build_ext adds the strict objects."""
+    return _ukf_ffi("runtime_py._nav_core_d", True)
+
+
+def core_ffi_float() -> cffi.FFI:
+    """The pip-built float (target) core."""
+    return _ukf_ffi("runtime_py._nav_core_f", False)
+
+
+def build_ukf_module(out_dir: Path, double: bool):
+    """A scratch cffi module of nav_ukf and nav_controller in `out_dir`, built with the double
+    (parity) or float (target) scalar."""
+    name = f"_nav_ukf_{'double' if double else 'float'}"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    objs = compile_objects(CORE_SOURCES, out_dir, real_defines(double))
+    return _compile_and_load(_ukf_ffi(name, double, objs), name, out_dir)
 
 
 RUNTIME_CDEF = """
@@ -160,24 +266,62 @@ nav_status_t nav_runtime_step(nav_runtime_t *self, REAL d_left, REAL d_right,
 """
 
 
+NODE_CDEF = """
+typedef struct nav_can_frame { uint32_t id; uint8_t len; uint8_t data[8]; } nav_can_frame_t;
+typedef struct nav_node_params {
+    nav_runtime_params_t runtime;
+    REAL P0[9];
+    uint8_t max_delta_counter;
+    uint32_t feedback_timeout_ticks;
+    uint32_t feedback_recover_ticks;
+} nav_node_params_t;
+typedef struct nav_node_counters {
+    uint32_t rx_frames, unknown_id, wrong_length, bad_crc, repeated, wrong_seq, out_of_range;
+    uint32_t obs_frames_dropped, feedback_faults, runtime_refused, late_frames;
+} nav_node_counters_t;
+typedef struct nav_node {
+    nav_runtime_t rt;
+    uint32_t mode, policy_status;
+    uint32_t missing_ticks;
+    nav_wheel_cmd_t cmd;
+    nav_node_counters_t counters;
+    ...;
+} nav_node_t;
+nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
+nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame);
+nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[4], uint32_t *n_out);
+uint8_t nav_crc8_update(uint8_t crc, const uint8_t *data, size_t len);
+nav_status_t nav_e2e_crc(uint16_t data_id, const uint8_t frame[8], uint8_t *crc);
+"""
+
+
 def build_runtime_module(header: Path, out_dir: Path, double: bool = True):
-    """A cffi module of the whole runtime (nav_runtime and everything it uses) against the
-    policy `header`."""
+    """A cffi module of the whole runtime (nav_runtime, the CAN controller node nav_node and
+    everything they use, with the generated CAN codec) against the policy `header`."""
     header = Path(header).resolve()
     real = "double" if double else "float"
-    tag = hashlib.sha256(header.read_bytes() + str(header).encode()).hexdigest()[:12]
+    codec = can_codec()
+    tag = hashlib.sha256(
+        header.read_bytes()
+        + str(header).encode()
+        + (codec / "nav_can.c").read_bytes()
+        + core_source_hash().encode()
+    ).hexdigest()[:12]
     name = f"_nav_runtime_{real}_{tag}"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    defines = [f'-DNAV_POLICY_DATA="{header}"'] + (["-DNAV_REAL_DOUBLE"] if double else [])
-    srcs = sorted((C_DIR / "src").glob("*.c"))
-    objs = compile_objects(srcs, out_dir, defines)
-    ffi = cffi.FFI()
-    ffi.cdef((UKF_CDEF + RUNTIME_CDEF).replace("REAL", real))
-    ffi.set_source(
-        name,
-        '#include "nav_runtime.h"\n',
-        include_dirs=[str(C_DIR / "include")],
-        define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
-        extra_objects=[str(o) for o in objs],
-    )
-    return _compile_and_load(ffi, name, out_dir)
+    defines = [f'-DNAV_POLICY_DATA="{header}"'] + real_defines(double)
+    srcs = sorted((C_DIR / "src").glob("*.c")) + [codec / "nav_can.c"]
+
+    def build(tmp: Path) -> cffi.FFI:
+        objs = compile_objects(srcs, tmp, defines, includes=[codec])
+        ffi = cffi.FFI()
+        ffi.cdef((UKF_CDEF + RUNTIME_CDEF + NODE_CDEF).replace("REAL", real))
+        ffi.set_source(
+            name,
+            '#include "nav_runtime.h"\n#include "nav_node.h"\n',
+            include_dirs=[str(C_DIR / "include")],
+            define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
+            extra_objects=[str(o) for o in objs],
+        )
+        return ffi
+
+    return _cached(name, Path(out_dir), build)

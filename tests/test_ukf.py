@@ -88,7 +88,7 @@ def test_bad_sensor_values_raise_a_clear_error(cfg, call):
 def test_ukf_is_consistent_on_straight_slow_runs(hallway):
     """Average NEES over M Monte-Carlo runs inside the 95 % chi-square band (3 dof) when the
     simulator has only the noise the filter models (no systematic yaw error)."""
-    cfg = load_config(overrides=["world.yaw_error_deg_per_m=0"])
+    cfg = load_config(overrides=["world.yaw_error_deg_per_m=0", "filter.yaw_noise_per_m=0"])
     M = 25
     anees = nees_runs(cfg, hallway, 0.2, M, 150, 100).mean(axis=0)
     lo, hi = nees_band(M)

@@ -64,6 +64,20 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--plot", metavar="PNG", help="draw the first episode like Fig. 6")
     _common(ev)
 
+    hl = sub.add_parser("hil", help="hardware-in-the-loop: the C runtime as a CAN node")
+    hl.add_argument("--policy", required=True, help="clusters:PATH")
+    hl.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
+    hl.add_argument("--episodes", type=_positive_int, default=100)
+    hl.add_argument("--seed", type=int, default=1, help="episode i uses seed SEED+i")
+    hl.add_argument(
+        "--interface", default="virtual", help="python-can interface (virtual, socketcan)"
+    )
+    hl.add_argument("--channel", default=None, help="bus channel (socketcan: vcan0)")
+    hl.add_argument("--loss", type=float, default=0.0, help="random frame loss on every node")
+    hl.add_argument("--log", metavar="FILE", help="write the bus traffic (.asc or .blf)")
+    hl.add_argument("--json", action="store_true", help="print one JSON object")
+    _common(hl)
+
     tr = sub.add_parser("train", help="learn a velocity policy with Sarsa(lambda)")
     tr.add_argument("--scenario", default="hallway")
     tr.add_argument(
@@ -114,6 +128,67 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default="results/sweep", help="output folder")
     _common(sw)
     return ap
+
+
+def _cmd_hil(args) -> int:
+    from joblib import Parallel, delayed
+    from tqdm import tqdm
+
+    from trainer.evaluate import summarize
+    from trainer.hil import header_for, run_hil_episode
+
+    if not args.policy.startswith("clusters:"):
+        raise ValueError(
+            f"hil runs the C runtime with a cluster policy: clusters:PATH, got {args.policy!r}"
+        )
+    if args.interface != "virtual" and args.workers > 1:
+        raise ValueError("one kernel CAN bus carries one run at a time: use --workers 1")
+    if args.log and args.episodes != 1:
+        raise ValueError("--log records one run: use it with --episodes 1")
+    cfg = load_config(args.config, args.set)
+    scenario = load_scenario(args.scenario)
+    header = header_for(args.policy.split(":", 1)[1])
+    faults = (
+        {n: {"loss": args.loss} for n in ("sync", "motor_l", "motor_r", "camera", "mission", "nav")}
+        if args.loss
+        else None
+    )
+    seeds = [args.seed + i for i in range(args.episodes)]
+    run = delayed(run_hil_episode)
+    jobs = (
+        run(cfg, scenario, header, s, args.interface, args.channel, faults, args.log) for s in seeds
+    )
+    results = list(
+        tqdm(
+            Parallel(n_jobs=args.workers, return_as="generator")(jobs),
+            total=len(seeds),
+            desc="hil",
+            disable=args.json,
+        )
+    )
+    s = summarize(args.policy, scenario, args.seed, results)
+    frames = sum(r.frames for r in results) / sum(r.ticks for r in results)
+    doc = s.to_json() | {
+        "runtime": "hil-c",
+        "interface": args.interface,
+        "loss": args.loss,
+        "frames_per_tick": round(frames, 3),
+        "controller_faults": {
+            k: sum(r.controller[k] for r in results) for k in results[0].controller
+        },
+    }
+    if args.json:
+        print(json.dumps(doc))
+    else:
+        print(
+            f"{s.policy} on {s.scenario} over CAN ({args.interface}), {s.episodes} episodes "
+            f"(seeds {s.seed}..):\n"
+            f"  success rate     {s.success_rate:.1%}\n"
+            f"  time to goal     {s.time_mean_s:.2f} ± {s.time_ci95_s:.2f} s (95 % CI)\n"
+            f"  frames / tick    {frames:.2f}\n"
+            f"  controller       {doc['controller_faults']}"
+        )
+    return 0
 
 
 def _cmd_eval(args) -> int:
@@ -311,6 +386,7 @@ COMMANDS = {
     "compress": _cmd_compress,
     "eval": _cmd_eval,
     "header": _cmd_header,
+    "hil": _cmd_hil,
     "reproduce": _cmd_reproduce,
     "sweep": _cmd_sweep,
     "train": _cmd_train,

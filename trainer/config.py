@@ -12,7 +12,13 @@ import typing
 from dataclasses import dataclass
 from pathlib import Path
 
-from runtime_py.params import ControllerParams, FilterParams, PolicyParams, RobotGeometry
+from runtime_py.params import (
+    CanParams,
+    ControllerParams,
+    FilterParams,
+    PolicyParams,
+    RobotGeometry,
+)
 from sim.params import BlurParams, RobotParams, WorldParams
 from trainer.params import LearningParams
 
@@ -34,6 +40,7 @@ class Config:
     controller: ControllerParams
     policy: PolicyParams
     learning: LearningParams
+    can: CanParams
     source: str = ""
     """The file it was read from."""
     raw: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
@@ -58,6 +65,7 @@ SECTIONS: dict[str, type] = {
     "controller": ControllerParams,
     "policy": PolicyParams,
     "learning": LearningParams,
+    "can": CanParams,
 }
 
 

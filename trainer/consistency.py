@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=25)
     args = ap.parse_args(argv)
     hallway = load_scenario("hallway")
-    no_bias = load_config(overrides=["world.yaw_error_deg_per_m=0"])
+    no_bias = load_config(overrides=["world.yaw_error_deg_per_m=0", "filter.yaw_noise_per_m=0"])
     lo, hi = nees_band(args.runs)
     print(f"UKF consistency on hallway, {args.runs} runs, no systematic yaw error:")
     for v in (0.1, 0.2, 0.3):

@@ -1,0 +1,103 @@
+/// The controller node: nav_runtime behind the CAN protocol of protocol/blurnav.dbc. It sees
+/// nothing but frames: wheel feedback, camera observations, the mission and SYNC in; wheel
+/// commands and its status out. One control tick per sync window (nav_node_tick, called by the
+/// node's timer at the end of the window that follows each SYNC). All memory caller-owned.
+#ifndef NAV_NODE_H
+#define NAV_NODE_H
+
+#include <stdint.h>
+
+#include "nav_e2e.h"
+#include "nav_runtime.h"
+
+/// One classic CAN frame.
+typedef struct nav_can_frame {
+    uint32_t id;     ///< 11-bit identifier
+    uint8_t len;     ///< data length, 0..8
+    uint8_t data[8];
+} nav_can_frame_t;
+
+#define NAV_NODE_MAX_TX 4u ///< frames nav_node_tick emits: two commands, pose, status
+
+/// Operating mode, as sent in NAV_STATUS.Mode.
+typedef enum nav_node_mode {
+    NAV_MODE_WAIT_MISSION = 0, ///< no complete mission yet: commands zero, disabled
+    NAV_MODE_RUN = 1,          ///< driving
+    NAV_MODE_FEEDBACK_LOST = 2,///< wheel feedback missing: commands zero until it returns
+    NAV_MODE_REFUSED = 3       ///< the policy data failed their check: never drives
+} nav_node_mode_t;
+
+typedef struct nav_node_params {
+    nav_runtime_params_t runtime;
+    nav_real_t P0[9];                  ///< initial pose covariance (the mission gives the mean)
+    uint8_t max_delta_counter;         ///< E2E: accepted alive-counter step, 1..14
+    uint32_t feedback_timeout_ticks;   ///< ticks without fresh feedback of a wheel -> fault
+    uint32_t feedback_recover_ticks;   ///< ticks of fresh feedback of both wheels to re-enable
+} nav_node_params_t;
+
+/// Fault counters, each incremented once per refused frame or event.
+typedef struct nav_node_counters {
+    uint32_t rx_frames;         ///< every frame passed to nav_node_rx
+    uint32_t unknown_id;
+    uint32_t wrong_length;
+    uint32_t bad_crc;
+    uint32_t repeated;          ///< E2E counter repeated (a repeat or a replay)
+    uint32_t wrong_seq;         ///< E2E counter jumped beyond max_delta_counter
+    uint32_t out_of_range;      ///< a signal outside its DBC range
+    uint32_t obs_frames_dropped;///< camera frames not received whole
+    uint32_t feedback_faults;   ///< entries into NAV_MODE_FEEDBACK_LOST
+    uint32_t runtime_refused;   ///< ticks whose sensor data nav_runtime_step refused
+    uint32_t late_frames;       ///< feedback of an older tick than the last SYNC
+} nav_node_counters_t;
+
+typedef struct nav_node {
+    nav_runtime_t rt;
+    nav_node_params_t p;
+    uint32_t mode;
+    uint32_t policy_status;     ///< nav_status_t of the start-up policy check
+    /* mission */
+    nav_real_t start[3];
+    uint32_t have_start;
+    nav_real_t wp[NAV_MAX_WAYPOINTS][2];
+    uint32_t wp_mask;           ///< bit i: waypoint i received
+    uint32_t wp_last;           ///< index of the destination + 1; 0 while unknown
+    /* wheels: 0 left, 1 right */
+    nav_e2e_rx_t fb_rx[2];
+    int32_t pos_raw[2];         ///< last reported rim position, DBC raw units (1e-5 m)
+    int32_t used_raw[2];        ///< position already integrated by the filter
+    uint32_t pos_valid[2];
+    uint32_t fresh[2];          ///< fresh feedback since the last tick
+    uint32_t missing_ticks;
+    uint32_t recover_ticks;
+    /* camera */
+    nav_obs_t obs_buf[NAV_MAX_OBS];
+    uint32_t obs_seq;           ///< Seq of the frame being collected, 16 = none
+    uint32_t obs_mask;
+    nav_obs_t obs_ready[NAV_MAX_OBS];
+    uint32_t n_obs_ready;
+    /* out */
+    nav_e2e_tx_t cmd_tx[2];
+    uint32_t sync_tick;         ///< Tick of the last SYNC
+    uint32_t synced;
+    nav_wheel_cmd_t cmd;        ///< last command sent
+    nav_node_counters_t counters;
+    uint32_t ready;
+} nav_node_t;
+
+/// Check the policy data (mode REFUSED if they fail) and reset everything; the node then waits
+/// for MISSION_START and the waypoints.
+nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
+
+/// Take one received frame. Returns NAV_OK when the frame was used; a refused frame returns
+/// NAV_E_RANGE (unknown ID, wrong length, a signal out of range), NAV_E_CRC (bad CRC, repeated
+/// or out-of-sequence counter) and increments its counter. Never changes the pose estimate:
+/// that happens in nav_node_tick.
+nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame);
+
+/// End of the sync window: one runtime step on what arrived (or zero commands while waiting,
+/// refused or without feedback), then the frames to send in out[0..*n_out-1]:
+/// MOTOR_CMD_L, MOTOR_CMD_R, NAV_POSE, NAV_STATUS.
+nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX],
+                           uint32_t *n_out);
+
+#endif /* NAV_NODE_H */

@@ -1,0 +1,138 @@
+/* The controller node on a Linux SocketCAN interface: nav_node over a raw CAN socket.
+ *
+ *   nav_socketcan IFNAME [WINDOW_MS]
+ *
+ * Frames from the bus go to nav_node_rx; WINDOW_MS (default 20) after each SYNC the sync window
+ * ends and nav_node_tick's frames are written back. The parameters are the defaults of
+ * configs/blurnav.toml (the host HIL passes the config itself). Exit 2 on a usage error, 1 on a
+ * socket error. Built by the tests wherever linux/can.h exists; run it where the kernel has CAN. */
+#include <errno.h>
+#include <linux/can.h>
+#include <linux/can/raw.h>
+#include <net/if.h>
+#include <poll.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/ioctl.h>
+#include <sys/socket.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "nav_node.h"
+
+static nav_node_t node; /* the program's one node; the runtime itself keeps no globals */
+
+static void defaults(nav_node_params_t *p)
+{
+    memset(p, 0, sizeof(*p));
+    p->runtime.ukf.alpha = 1.0;
+    p->runtime.ukf.beta = 2.0;
+    p->runtime.ukf.kappa = 0.0;
+    p->runtime.ukf.wheel_noise_rel = 0.01;
+    p->runtime.ukf.wheel_noise_abs = 0.0002;
+    p->runtime.ukf.yaw_noise_per_m = 0.1;
+    p->runtime.ukf.range_std = 0.01;
+    p->runtime.ukf.bearing_std = 0.02;
+    p->runtime.ukf.wheel_base = 0.33;
+    p->runtime.ukf.gate_chi2 = 13.82;
+    p->runtime.ukf.max_observations = 8u;
+    p->runtime.controller.k_heading = 2.0;
+    p->runtime.controller.max_turn_rate = 1.5;
+    p->runtime.controller.hold_radius = 0.05;
+    p->runtime.controller.wheel_base = 0.33;
+    p->runtime.controller.camera_offset = 0.35;
+    p->runtime.controller.max_wheel_speed = 1.2;
+    p->runtime.waypoint_reach = 0.3;
+    p->runtime.decision_ticks = 5u;
+    p->P0[0] = p->P0[4] = 0.05 * 0.05;
+    p->P0[8] = 0.035 * 0.035;
+    p->max_delta_counter = 3u;
+    p->feedback_timeout_ticks = 3u;
+    p->feedback_recover_ticks = 2u;
+}
+
+static long now_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec * 1000L + ts.tv_nsec / 1000000L;
+}
+
+int main(int argc, char **argv)
+{
+    nav_node_params_t params;
+    struct sockaddr_can addr;
+    struct ifreq ifr;
+    long window_ms = 20, deadline = -1;
+    int s;
+    if (argc < 2 || argc > 3 || strlen(argv[1]) >= IFNAMSIZ) {
+        fprintf(stderr, "usage: %s IFNAME [WINDOW_MS]\n", argv[0]);
+        return 2;
+    }
+    if (argc == 3) {
+        window_ms = strtol(argv[2], NULL, 10);
+        if (window_ms < 1 || window_ms > 1000) {
+            fprintf(stderr, "usage: %s IFNAME [WINDOW_MS in 1..1000]\n", argv[0]);
+            return 2;
+        }
+    }
+    defaults(&params);
+    if (nav_node_init(&node, &params) != NAV_OK) {
+        fprintf(stderr, "nav_node_init failed\n");
+        return 1;
+    }
+    s = socket(PF_CAN, SOCK_RAW, CAN_RAW);
+    if (s < 0) {
+        fprintf(stderr, "socket(PF_CAN): %s\n", strerror(errno));
+        return 1;
+    }
+    memset(&ifr, 0, sizeof(ifr));
+    memcpy(ifr.ifr_name, argv[1], strlen(argv[1]));
+    if (ioctl(s, SIOCGIFINDEX, &ifr) < 0) {
+        fprintf(stderr, "%s: %s\n", argv[1], strerror(errno));
+        return 1;
+    }
+    memset(&addr, 0, sizeof(addr));
+    addr.can_family = AF_CAN;
+    addr.can_ifindex = ifr.ifr_ifindex;
+    if (bind(s, (struct sockaddr *)&addr, sizeof(addr)) < 0) {
+        fprintf(stderr, "bind: %s\n", strerror(errno));
+        return 1;
+    }
+    for (;;) {
+        struct pollfd pfd = {s, POLLIN, 0};
+        long wait = deadline < 0 ? 1000 : deadline - now_ms();
+        int r = poll(&pfd, 1, wait < 0 ? 0 : (int)wait);
+        if (r > 0) {
+            struct can_frame cf;
+            nav_can_frame_t f;
+            if (read(s, &cf, sizeof(cf)) != (ssize_t)sizeof(cf)) {
+                continue;
+            }
+            f.id = (cf.can_id & CAN_EFF_FLAG) ? 0xFFFFFFFFu : (cf.can_id & CAN_SFF_MASK);
+            f.len = cf.can_dlc;
+            memcpy(f.data, cf.data, sizeof(f.data));
+            (void)nav_node_rx(&node, &f);
+            if (f.id == 0x80u) {
+                deadline = now_ms() + window_ms;
+            }
+        }
+        if (deadline >= 0 && now_ms() >= deadline) {
+            nav_can_frame_t out[NAV_NODE_MAX_TX];
+            uint32_t n = 0u, i;
+            deadline = -1;
+            (void)nav_node_tick(&node, out, &n);
+            for (i = 0u; i < n; i++) {
+                struct can_frame cf;
+                memset(&cf, 0, sizeof(cf));
+                cf.can_id = out[i].id;
+                cf.can_dlc = out[i].len;
+                memcpy(cf.data, out[i].data, out[i].len);
+                if (write(s, &cf, sizeof(cf)) != (ssize_t)sizeof(cf)) {
+                    fprintf(stderr, "write: %s\n", strerror(errno));
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,373 @@
+#include "nav_node.h"
+
+#include <stddef.h>
+#include <string.h>
+
+#include "nav_can.h" /* generated from protocol/blurnav.dbc by cantools at build time */
+
+#define POS_SCALE NAV_R(1.0e-5) /* m per raw unit of WHEEL_FB_x.Position */
+#define NO_SEQ 16u
+
+static nav_status_t refuse_range(nav_node_t *self)
+{
+    self->counters.out_of_range++;
+    return NAV_E_RANGE;
+}
+
+static void reset_mission_and_links(nav_node_t *self)
+{
+    uint32_t i;
+    self->have_start = 0u;
+    self->wp_mask = 0u;
+    self->wp_last = 0u;
+    for (i = 0u; i < 2u; i++) {
+        (void)nav_e2e_rx_init(&self->fb_rx[i], self->p.max_delta_counter);
+        (void)nav_e2e_tx_init(&self->cmd_tx[i]);
+        self->pos_raw[i] = 0;
+        self->used_raw[i] = 0;
+        self->pos_valid[i] = 0u;
+        self->fresh[i] = 0u;
+    }
+    self->missing_ticks = 0u;
+    self->recover_ticks = 0u;
+    self->obs_seq = NO_SEQ;
+    self->obs_mask = 0u;
+    self->n_obs_ready = 0u;
+    self->sync_tick = 0u;
+    self->synced = 0u;
+    self->cmd.v = self->cmd.omega = self->cmd.v_left = self->cmd.v_right = NAV_R(0.0);
+}
+
+nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params)
+{
+    nav_policy_t check;
+    if (self == NULL || params == NULL || params->max_delta_counter < 1u ||
+        params->max_delta_counter > 14u || params->feedback_timeout_ticks < 1u ||
+        params->feedback_recover_ticks < 1u) {
+        return NAV_E_ARG;
+    }
+    (void)memset(self, 0, sizeof(*self));
+    self->p = *params;
+    reset_mission_and_links(self);
+    self->policy_status = (uint32_t)nav_policy_init(&check);
+    self->mode = self->policy_status == (uint32_t)NAV_OK ? (uint32_t)NAV_MODE_WAIT_MISSION
+                                                          : (uint32_t)NAV_MODE_REFUSED;
+    self->ready = 1u;
+    return NAV_OK;
+}
+
+static nav_status_t check_e2e(nav_node_t *self, nav_e2e_rx_t *rx, const nav_can_frame_t *f)
+{
+    nav_e2e_result_t r = NAV_E2E_OK;
+    (void)nav_e2e_check(rx, (uint16_t)f->id, f->data, f->len, &r);
+    switch (r) {
+    case NAV_E2E_OK:
+        return NAV_OK;
+    case NAV_E2E_WRONG_LENGTH:
+        self->counters.wrong_length++;
+        return NAV_E_RANGE;
+    case NAV_E2E_BAD_CRC:
+        self->counters.bad_crc++;
+        return NAV_E_CRC;
+    case NAV_E2E_REPEATED:
+        self->counters.repeated++;
+        return NAV_E_CRC;
+    default:
+        self->counters.wrong_seq++;
+        return NAV_E_CRC;
+    }
+}
+
+static nav_status_t rx_feedback(nav_node_t *self, uint32_t wheel, const nav_can_frame_t *f)
+{
+    struct nav_can_wheel_fb_l_t m; /* the left and right layouts are the same */
+    nav_status_t st = check_e2e(self, &self->fb_rx[wheel], f);
+    if (st != NAV_OK) {
+        return st;
+    }
+    if (nav_can_wheel_fb_l_unpack(&m, f->data, f->len) != 0 ||
+        !nav_can_wheel_fb_l_position_is_in_range(m.position)) {
+        return refuse_range(self);
+    }
+    if (self->synced != 0u && m.tick != (uint16_t)self->sync_tick) {
+        self->counters.late_frames++; /* still used: the position is cumulative */
+    }
+    self->pos_raw[wheel] = m.position;
+    if (self->pos_valid[wheel] == 0u) {
+        self->used_raw[wheel] = m.position; /* the first report is the reference */
+        self->pos_valid[wheel] = 1u;
+    }
+    self->fresh[wheel] = 1u;
+    return NAV_OK;
+}
+
+static nav_status_t rx_obs(nav_node_t *self, const nav_can_frame_t *f)
+{
+    struct nav_can_cam_obs_t m;
+    nav_obs_t *o;
+    if (f->len != NAV_CAN_CAM_OBS_LENGTH) {
+        self->counters.wrong_length++;
+        return NAV_E_RANGE;
+    }
+    (void)nav_can_cam_obs_unpack(&m, f->data, f->len);
+    if (!nav_can_cam_obs_map_x_is_in_range(m.map_x) || !nav_can_cam_obs_map_y_is_in_range(m.map_y) ||
+        !nav_can_cam_obs_range_is_in_range(m.range) ||
+        !nav_can_cam_obs_bearing_is_in_range(m.bearing) || !nav_can_cam_obs_index_is_in_range(m.index)) {
+        return refuse_range(self);
+    }
+    if ((uint32_t)m.seq != self->obs_seq) {
+        if (self->obs_seq != NO_SEQ) {
+            self->counters.obs_frames_dropped++; /* its end marker never came */
+        }
+        self->obs_seq = m.seq;
+        self->obs_mask = 0u;
+    }
+    o = &self->obs_buf[m.index];
+    o->lx = (nav_real_t)nav_can_cam_obs_map_x_decode(m.map_x);
+    o->ly = (nav_real_t)nav_can_cam_obs_map_y_decode(m.map_y);
+    o->range = (nav_real_t)nav_can_cam_obs_range_decode(m.range);
+    o->bearing = (nav_real_t)nav_can_cam_obs_bearing_decode(m.bearing);
+    self->obs_mask |= 1u << m.index;
+    return NAV_OK;
+}
+
+static nav_status_t rx_frame_end(nav_node_t *self, const nav_can_frame_t *f)
+{
+    struct nav_can_cam_frame_end_t m;
+    uint32_t want, i;
+    if (f->len != NAV_CAN_CAM_FRAME_END_LENGTH) {
+        self->counters.wrong_length++;
+        return NAV_E_RANGE;
+    }
+    (void)nav_can_cam_frame_end_unpack(&m, f->data, f->len);
+    if (!nav_can_cam_frame_end_count_is_in_range(m.count)) {
+        return refuse_range(self);
+    }
+    want = (1u << m.count) - 1u;
+    if (m.count == 0u) {
+        self->n_obs_ready = 0u; /* a frame without landmarks */
+    } else if ((uint32_t)m.seq == self->obs_seq && self->obs_mask == want) {
+        for (i = 0u; i < m.count; i++) {
+            self->obs_ready[i] = self->obs_buf[i];
+        }
+        self->n_obs_ready = m.count;
+    } else {
+        self->counters.obs_frames_dropped++;
+        self->n_obs_ready = 0u;
+    }
+    self->obs_seq = NO_SEQ;
+    self->obs_mask = 0u;
+    return NAV_OK;
+}
+
+static nav_status_t try_start(nav_node_t *self)
+{
+    nav_status_t st;
+    uint32_t n = self->wp_last;
+    if (self->mode != (uint32_t)NAV_MODE_WAIT_MISSION || self->have_start == 0u || n == 0u ||
+        self->wp_mask != ((1u << n) - 1u)) {
+        return NAV_OK;
+    }
+    st = nav_runtime_init(&self->rt, &self->p.runtime, (const nav_real_t(*)[2])self->wp, n,
+                          self->start, self->p.P0);
+    if (st != NAV_OK) {
+        self->mode = (uint32_t)NAV_MODE_REFUSED;
+        return st;
+    }
+    self->mode = (uint32_t)NAV_MODE_RUN;
+    return NAV_OK;
+}
+
+static nav_status_t rx_mission(nav_node_t *self, const nav_can_frame_t *f)
+{
+    if (f->len != 8u) {
+        self->counters.wrong_length++;
+        return NAV_E_RANGE;
+    }
+    if (self->mode != (uint32_t)NAV_MODE_WAIT_MISSION) {
+        return NAV_OK; /* repeats of the mission while driving are ignored */
+    }
+    if (f->id == NAV_CAN_MISSION_START_FRAME_ID) {
+        struct nav_can_mission_start_t m;
+        (void)nav_can_mission_start_unpack(&m, f->data, f->len);
+        if (!nav_can_mission_start_x_is_in_range(m.x) || !nav_can_mission_start_y_is_in_range(m.y) ||
+            !nav_can_mission_start_theta_is_in_range(m.theta)) {
+            return refuse_range(self);
+        }
+        self->start[0] = (nav_real_t)nav_can_mission_start_x_decode(m.x);
+        self->start[1] = (nav_real_t)nav_can_mission_start_y_decode(m.y);
+        self->start[2] = (nav_real_t)nav_can_mission_start_theta_decode(m.theta);
+        self->have_start = 1u;
+    } else {
+        struct nav_can_waypoint_t m;
+        (void)nav_can_waypoint_unpack(&m, f->data, f->len);
+        if (!nav_can_waypoint_x_is_in_range(m.x) || !nav_can_waypoint_y_is_in_range(m.y) ||
+            !nav_can_waypoint_index_is_in_range(m.index) ||
+            (uint32_t)m.index >= (uint32_t)NAV_MAX_WAYPOINTS) {
+            return refuse_range(self);
+        }
+        self->wp[m.index][0] = (nav_real_t)nav_can_waypoint_x_decode(m.x);
+        self->wp[m.index][1] = (nav_real_t)nav_can_waypoint_y_decode(m.y);
+        self->wp_mask |= 1u << m.index;
+        if (m.last != 0u) {
+            self->wp_last = (uint32_t)m.index + 1u;
+            self->wp_mask &= (1u << self->wp_last) - 1u;
+        }
+    }
+    (void)try_start(self);
+    return NAV_OK;
+}
+
+nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame)
+{
+    if (self == NULL || frame == NULL) {
+        return NAV_E_ARG;
+    }
+    if (self->ready != 1u) {
+        return NAV_E_NOT_READY;
+    }
+    self->counters.rx_frames++;
+    if (frame->len > 8u) {
+        self->counters.wrong_length++;
+        return NAV_E_RANGE;
+    }
+    switch (frame->id) {
+    case NAV_CAN_SYNC_FRAME_ID: {
+        struct nav_can_sync_t m;
+        if (frame->len != NAV_CAN_SYNC_LENGTH) {
+            self->counters.wrong_length++;
+            return NAV_E_RANGE;
+        }
+        (void)nav_can_sync_unpack(&m, frame->data, frame->len);
+        self->sync_tick = m.tick;
+        self->synced = 1u;
+        return NAV_OK;
+    }
+    case NAV_CAN_WHEEL_FB_L_FRAME_ID:
+        return rx_feedback(self, 0u, frame);
+    case NAV_CAN_WHEEL_FB_R_FRAME_ID:
+        return rx_feedback(self, 1u, frame);
+    case NAV_CAN_CAM_OBS_FRAME_ID:
+        return rx_obs(self, frame);
+    case NAV_CAN_CAM_FRAME_END_FRAME_ID:
+        return rx_frame_end(self, frame);
+    case NAV_CAN_MISSION_START_FRAME_ID:
+    case NAV_CAN_WAYPOINT_FRAME_ID:
+        return rx_mission(self, frame);
+    default:
+        self->counters.unknown_id++;
+        return NAV_E_RANGE;
+    }
+}
+
+static uint8_t sat8(uint32_t n)
+{
+    return n > 255u ? (uint8_t)255u : (uint8_t)n;
+}
+
+static void pack_command(nav_node_t *self, uint32_t wheel, nav_real_t speed, int enable,
+                         nav_can_frame_t *out)
+{
+    struct nav_can_motor_cmd_l_t m; /* the left and right layouts are the same */
+    float s = (float)speed;
+    (void)nav_can_motor_cmd_l_init(&m);
+    if (!nav_can_motor_cmd_l_wheel_speed_is_in_phys_range(s)) {
+        s = 0.0f; /* the controller caps at max_wheel_speed; anything else is a fault: stop */
+        enable = 0;
+    }
+    m.enable = enable != 0 ? 1u : 0u;
+    m.wheel_speed = nav_can_motor_cmd_l_wheel_speed_encode(enable != 0 ? s : 0.0f);
+    m.tick = (uint16_t)self->sync_tick;
+    out->id = wheel == 0u ? NAV_CAN_MOTOR_CMD_L_FRAME_ID : NAV_CAN_MOTOR_CMD_R_FRAME_ID;
+    out->len = NAV_CAN_MOTOR_CMD_L_LENGTH;
+    (void)nav_can_motor_cmd_l_pack(out->data, &m, sizeof(out->data));
+    (void)nav_e2e_protect(&self->cmd_tx[wheel], (uint16_t)out->id, out->data);
+}
+
+static void update_feedback_health(nav_node_t *self)
+{
+    int both = self->fresh[0] != 0u && self->fresh[1] != 0u;
+    self->fresh[0] = self->fresh[1] = 0u;
+    if (both) {
+        self->missing_ticks = 0u;
+    } else {
+        self->missing_ticks++;
+    }
+    if (self->mode == (uint32_t)NAV_MODE_RUN &&
+        self->missing_ticks >= self->p.feedback_timeout_ticks) {
+        self->mode = (uint32_t)NAV_MODE_FEEDBACK_LOST;
+        self->counters.feedback_faults++;
+        self->recover_ticks = 0u;
+    } else if (self->mode == (uint32_t)NAV_MODE_FEEDBACK_LOST) {
+        self->recover_ticks = both ? self->recover_ticks + 1u : 0u;
+        if (self->recover_ticks >= self->p.feedback_recover_ticks) {
+            self->mode = (uint32_t)NAV_MODE_RUN;
+        }
+    }
+}
+
+nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX],
+                           uint32_t *n_out)
+{
+    int drive = 0;
+    struct nav_can_nav_pose_t pose;
+    struct nav_can_nav_status_t status;
+    if (self == NULL || out == NULL || n_out == NULL) {
+        return NAV_E_ARG;
+    }
+    if (self->ready != 1u) {
+        return NAV_E_NOT_READY;
+    }
+    update_feedback_health(self);
+    if (self->mode == (uint32_t)NAV_MODE_RUN || self->mode == (uint32_t)NAV_MODE_FEEDBACK_LOST) {
+        /* integrate all travel reported so far: nothing is lost with a dropped frame */
+        nav_real_t dl = (nav_real_t)((int64_t)self->pos_raw[0] - self->used_raw[0]) * POS_SCALE;
+        nav_real_t dr = (nav_real_t)((int64_t)self->pos_raw[1] - self->used_raw[1]) * POS_SCALE;
+        nav_wheel_cmd_t cmd;
+        nav_status_t st = nav_runtime_step(&self->rt, dl, dr, self->obs_ready, self->n_obs_ready, &cmd);
+        self->used_raw[0] = self->pos_raw[0];
+        self->used_raw[1] = self->pos_raw[1];
+        if (st == NAV_OK) {
+            self->cmd = cmd;
+            drive = self->mode == (uint32_t)NAV_MODE_RUN;
+        } else {
+            self->counters.runtime_refused++;
+        }
+    }
+    self->n_obs_ready = 0u;
+    if (!drive) {
+        self->cmd.v = self->cmd.omega = self->cmd.v_left = self->cmd.v_right = NAV_R(0.0);
+    }
+    pack_command(self, 0u, self->cmd.v_left, drive, &out[0]);
+    pack_command(self, 1u, self->cmd.v_right, drive, &out[1]);
+
+    (void)nav_can_nav_pose_init(&pose);
+    if (self->mode == (uint32_t)NAV_MODE_RUN || self->mode == (uint32_t)NAV_MODE_FEEDBACK_LOST) {
+        float x = (float)self->rt.ukf.x[0], y = (float)self->rt.ukf.x[1];
+        float th = (float)self->rt.ukf.x[2], h = (float)self->rt.h;
+        pose.x = nav_can_nav_pose_x_is_in_phys_range(x) ? nav_can_nav_pose_x_encode(x) : 0;
+        pose.y = nav_can_nav_pose_y_is_in_phys_range(y) ? nav_can_nav_pose_y_encode(y) : 0;
+        pose.theta = nav_can_nav_pose_theta_is_in_phys_range(th) ? nav_can_nav_pose_theta_encode(th) : 0;
+        pose.entropy = nav_can_nav_pose_entropy_is_in_phys_range(h) ? nav_can_nav_pose_entropy_encode(h) : 0;
+    }
+    out[2].id = NAV_CAN_NAV_POSE_FRAME_ID;
+    out[2].len = NAV_CAN_NAV_POSE_LENGTH;
+    (void)nav_can_nav_pose_pack(out[2].data, &pose, sizeof(out[2].data));
+
+    (void)nav_can_nav_status_init(&status);
+    status.mode = (uint8_t)self->mode;
+    status.goal_index = (uint8_t)(self->rt.goal_index & 0x0Fu);
+    status.v_target = nav_can_nav_status_v_target_encode(drive ? self->rt.v_target : 0.0f);
+    status.rx_crc_errors = sat8(self->counters.bad_crc);
+    status.rx_seq_errors = sat8(self->counters.repeated + self->counters.wrong_seq);
+    status.rx_rejected = sat8(self->counters.unknown_id + self->counters.wrong_length +
+                              self->counters.out_of_range);
+    status.obs_frames_dropped = sat8(self->counters.obs_frames_dropped);
+    status.feedback_faults = sat8(self->counters.feedback_faults);
+    status.tick = (uint8_t)(self->sync_tick & 0xFFu);
+    out[3].id = NAV_CAN_NAV_STATUS_FRAME_ID;
+    out[3].len = NAV_CAN_NAV_STATUS_LENGTH;
+    (void)nav_can_nav_status_pack(out[3].data, &status, sizeof(out[3].data));
+    *n_out = NAV_NODE_MAX_TX;
+    return NAV_OK;
+}

@@ -1,0 +1,112 @@
+"""The controller node on python-can: the C runtime (runtime_c/src/nav_node.c through cffi) that
+sees nothing but frames. `poll()` hands every received frame to nav_node_rx; `tick()` (the end of
+the sync window, the node's timer) runs nav_node_tick and sends what it returns."""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+import numpy as np
+
+from runtime_py.c_core import controller_params, ukf_params
+from runtime_py.cbuild import ROOT, build_runtime_module
+
+__all__ = ["MODES", "CanControllerNode", "node_module"]
+
+MODES = {0: "wait_mission", 1: "run", 2: "feedback_lost", 3: "refused"}
+
+
+def node_module(header: Path, double: bool = True):
+    """The cffi module of the whole C runtime built against the policy `header` (cached in
+    build/cffi/ by the header's and the sources' hash)."""
+    return build_runtime_module(Path(header), ROOT / "build" / "cffi" / "node", double)
+
+
+@dataclass(frozen=True)
+class NodeCounters:
+    rx_frames: int
+    unknown_id: int
+    wrong_length: int
+    bad_crc: int
+    repeated: int
+    wrong_seq: int
+    out_of_range: int
+    obs_frames_dropped: int
+    feedback_faults: int
+    runtime_refused: int
+    late_frames: int
+
+
+class CanControllerNode:
+    """nav_node on a python-can bus. `cfg` is a trainer Config (filter, controller, robot, world,
+    policy and can sections); `header` the generated policy header it is built with."""
+
+    def __init__(self, bus: can.BusABC, cfg, header: Path, double: bool = True):
+        self.bus = bus
+        self.m = node_module(header, double)
+        ffi, lib = self.m.ffi, self.m.lib
+        p = ffi.new("nav_node_params_t *")
+        p.runtime.ukf = ukf_params(self.m, cfg.filter, cfg.robot.wheel_base)[0]
+        p.runtime.controller = controller_params(self.m, cfg.controller, cfg.geometry)[0]
+        p.runtime.waypoint_reach = cfg.controller.waypoint_reach
+        p.runtime.decision_ticks = cfg.decision_ticks
+        w = cfg.world
+        P0 = np.diag([w.init_xy_std**2, w.init_xy_std**2, w.init_theta_std**2])
+        p.P0 = list(np.ravel(P0))
+        p.max_delta_counter = cfg.can.max_delta_counter
+        p.feedback_timeout_ticks = cfg.can.feedback_timeout_ticks
+        p.feedback_recover_ticks = cfg.can.feedback_recover_ticks
+        self._node = ffi.new("nav_node_t *")
+        status = lib.nav_node_init(self._node, p)
+        if status != lib.NAV_OK:
+            raise ValueError(f"nav_node_init: {ffi.string(lib.nav_status_name(status)).decode()}")
+        self._frame = ffi.new("nav_can_frame_t *")
+        self._out = ffi.new("nav_can_frame_t[4]")
+        self._n = ffi.new("uint32_t *")
+        self.sent: list[can.Message] = []
+
+    def receive(self, msg: can.Message) -> int:
+        """Hand one frame to the C node; returns its nav_status_t (0 = used)."""
+        f = self._frame
+        f.id = msg.arbitration_id if not msg.is_extended_id else 0xFFFFFFFF
+        f.len = min(len(msg.data), 255)
+        f.data = bytes(msg.data[:8]).ljust(8, b"\0")
+        return int(self.m.lib.nav_node_rx(self._node, f))
+
+    def poll(self) -> int:
+        """Take every frame waiting on the bus; returns how many."""
+        n = 0
+        while (msg := self.bus.recv(timeout=0)) is not None:
+            self.receive(msg)
+            n += 1
+        return n
+
+    def tick(self) -> list[can.Message]:
+        """End of the sync window: one runtime step, then send the commands and the status."""
+        lib = self.m.lib
+        status = lib.nav_node_tick(self._node, self._out, self._n)
+        if status != lib.NAV_OK:
+            raise RuntimeError(f"nav_node_tick: {status}")
+        out = []
+        for i in range(self._n[0]):
+            f = self._out[i]
+            msg = can.Message(
+                arbitration_id=f.id, data=bytes(f.data)[: f.len], is_extended_id=False
+            )
+            self.bus.send(msg)
+            out.append(msg)
+        self.sent = out
+        return out
+
+    @property
+    def mode(self) -> str:
+        return MODES.get(int(self._node.mode), f"mode {int(self._node.mode)}")
+
+    @property
+    def estimate(self) -> np.ndarray:
+        return np.array(list(self._node.rt.ukf.x))
+
+    @property
+    def counters(self) -> NodeCounters:
+        c = self._node.counters
+        return NodeCounters(**{k: int(getattr(c, k)) for k in NodeCounters.__dataclass_fields__})

@@ -1,0 +1,171 @@
+"""The simulated robot's CAN devices for hardware-in-the-loop runs, on python-can: two motor
+drivers with wheel encoders, the camera front-end, the mission (waypoint) source and the SYNC
+master. They speak protocol/blurnav.dbc through runtime_py.can_protocol.
+
+Each node reads its bus in `poll()`; the HIL scheduler (trainer.hil) calls the nodes in a fixed
+order each tick, so a run is lock-step and deterministic on the virtual bus.
+"""
+
+import math
+
+import can
+import numpy as np
+
+from runtime_py.can_protocol import Codec, E2EReceiver, E2ESender, FrameError, RxCounters
+from runtime_py.params import CanParams
+
+__all__ = ["CameraNode", "MissionNode", "MotorDriverNode", "SyncMaster"]
+
+MAX_OBS_PER_FRAME = 8
+"""CAM_OBS.Index is 0..7: the camera front-end sends the 8 nearest landmarks of a frame (the
+filter fuses at most filter.max_observations of them, nearest first)."""
+
+
+class _Node:
+    def __init__(self, bus: can.BusABC):
+        self.bus, self.codec, self.refused = bus, Codec(), RxCounters()
+
+    def poll(self) -> int:
+        n = 0
+        while (msg := self.bus.recv(timeout=0)) is not None:
+            n += 1
+            self.on_message(msg)
+        return n
+
+    def on_message(self, msg: can.Message) -> None:
+        pass
+
+    def send(self, name: str, signals: dict, sender: E2ESender | None = None) -> bool:
+        """Send one frame; a value that does not fit its signal is not sent (counted)."""
+        try:
+            self.bus.send(self.codec.encode(name, signals, sender))
+            return True
+        except FrameError as e:
+            self.refused.add(e.reason)
+            return False
+
+
+class SyncMaster(_Node):
+    """Sends SYNC with the tick counter."""
+
+    def sync(self, tick: int) -> None:
+        self.send("SYNC", {"Tick": tick & 0xFFFF})
+
+
+class MotorDriverNode(_Node):
+    """One wheel's motor driver: takes MOTOR_CMD_x (E2E-checked) and answers each SYNC with the
+    wheel's cumulative rim travel in WHEEL_FB_x. Its watchdog brakes the wheel to zero when the
+    last valid command is `watchdog_s` old; only valid commands feed it (a status frame or a
+    refused command does not)."""
+
+    def __init__(self, bus: can.BusABC, side: str, params: CanParams, dt: float):
+        super().__init__(bus)
+        if side not in ("L", "R"):
+            raise ValueError(f"side must be 'L' or 'R', got {side!r}")
+        self.side, self.params, self.dt = side, params, dt
+        self.cmd_name, self.fb_name = f"MOTOR_CMD_{side}", f"WHEEL_FB_{side}"
+        self.rx = {self.cmd_name: E2EReceiver(params.max_delta_counter)}
+        self.tx = E2ESender()
+        self.position = 0.0  # m of rim travel, as the encoder counts it
+        self.speed_cmd = 0.0
+        self.enabled = False
+        self.last_valid: float | None = None  # sim time of the last valid command
+        self.now = 0.0
+        self.tick = 0
+
+    def on_message(self, msg: can.Message) -> None:
+        if msg.arbitration_id == 0x80:
+            try:
+                _, sig = self.codec.decode(msg)
+            except FrameError as e:
+                self.refused.add(e.reason)
+                return
+            self.tick = int(sig["Tick"])
+            self.send(
+                self.fb_name,
+                {"Braking": int(self.braking), "Position": self.position, "Tick": self.tick},
+                self.tx,
+            )
+            return
+        if msg.arbitration_id != self.codec.message(self.cmd_name).frame_id:
+            return  # not for this node
+        try:
+            _, sig = self.codec.decode(msg, self.rx)
+        except FrameError as e:
+            self.refused.add(e.reason)
+            return
+        self.speed_cmd, self.enabled = float(sig["WheelSpeed"]), bool(sig["Enable"])
+        self.last_valid = self.now
+
+    @property
+    def braking(self) -> bool:
+        """The watchdog has expired (or no valid command ever came)."""
+        return (
+            self.last_valid is None or self.now - self.last_valid >= self.params.watchdog_s - 1e-9
+        )
+
+    def wheel_speed(self) -> float:
+        """The rim speed the driver applies for the next tick, m/s."""
+        return 0.0 if self.braking or not self.enabled else self.speed_cmd
+
+    def advance(self, travel: float, now: float) -> None:
+        """The encoder counts `travel` m (the world's odometry of the tick); the clock is `now`."""
+        self.position += travel
+        self.now = now
+
+
+class CameraNode(_Node):
+    """The camera front-end: on each SYNC, the landmarks of the current frame (CAM_OBS, nearest
+    first) and CAM_FRAME_END with their count."""
+
+    def __init__(self, bus: can.BusABC):
+        super().__init__(bus)
+        self.rows = np.empty((0, 4))
+        self.seq = 0
+
+    def set_frame(self, rows: np.ndarray) -> None:
+        self.rows = np.asarray(rows, dtype=float)[:MAX_OBS_PER_FRAME]
+
+    def on_message(self, msg: can.Message) -> None:
+        if msg.arbitration_id != 0x80:
+            return
+        try:
+            _, sig = self.codec.decode(msg)
+        except FrameError as e:
+            self.refused.add(e.reason)
+            return
+        n = 0
+        for lx, ly, r, b in self.rows:
+            sent = self.send(
+                "CAM_OBS",
+                {"MapX": lx, "MapY": ly, "Range": r, "Bearing": b, "Seq": self.seq, "Index": n},
+            )
+            n += sent
+        self.send("CAM_FRAME_END", {"Seq": self.seq, "Count": n, "Tick": sig["Tick"]})
+        self.seq = (self.seq + 1) & 0x0F
+
+
+class MissionNode(_Node):
+    """The waypoint source: sends MISSION_START and the WAYPOINTs on each SYNC until the
+    controller's NAV_STATUS reports that it drives (Mode != 0)."""
+
+    def __init__(self, bus: can.BusABC, start, waypoints):
+        super().__init__(bus)
+        self.start, self.waypoints = tuple(map(float, start)), [tuple(w) for w in waypoints]
+        self.acknowledged = False
+
+    def on_message(self, msg: can.Message) -> None:
+        if msg.arbitration_id == 0x402:
+            try:
+                _, sig = self.codec.decode(msg)
+            except FrameError as e:
+                self.refused.add(e.reason)
+                return
+            self.acknowledged = int(sig["Mode"]) != 0
+        elif msg.arbitration_id == 0x80 and not self.acknowledged:
+            x, y, th = self.start
+            th = math.remainder(th, 2 * math.pi)
+            self.send("MISSION_START", {"X": x, "Y": y, "Theta": th})
+            for i, (wx, wy) in enumerate(self.waypoints):
+                last = int(i == len(self.waypoints) - 1)
+                self.send("WAYPOINT", {"X": wx, "Y": wy, "Index": i, "Last": last})

@@ -1,0 +1,286 @@
+"""Issue E: the CAN protocol, its E2E protection, the C controller node and the HIL runs."""
+
+import math
+import shutil
+import subprocess
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+from crccheck.crc import Crc8SaeJ1850
+
+from runtime_py.can_node import CanControllerNode, node_module
+from runtime_py.can_protocol import (
+    Codec,
+    E2EReceiver,
+    E2ESender,
+    FrameError,
+    crc8_j1850,
+    e2e_crc,
+)
+from runtime_py.cbuild import C_DIR, STRICT, can_codec, compile_objects
+from runtime_py.clusters import ClusterPolicy
+from sim.scenario import load_scenario
+from trainer.episode import run_episode
+from trainer.hil import header_for, run_hil_episode
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+ROOT = Path(__file__).resolve().parent.parent
+FIXTURE = ROOT / "tests" / "data" / "clusters_fixture.json"
+
+
+@pytest.fixture(scope="module")
+def header():
+    return header_for(FIXTURE)
+
+
+@pytest.fixture(scope="module")
+def mod(header):
+    return node_module(header, double=True)
+
+
+@pytest.fixture(scope="module")
+def hallway():
+    return load_scenario("hallway")
+
+
+def test_crc8_is_sae_j1850_and_c_matches_python(mod):
+    assert crc8_j1850(b"123456789") ^ 0xFF == Crc8SaeJ1850.calc(b"123456789") == 0x4B
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        frame = bytes(rng.integers(0, 256, 8, dtype=np.uint8))
+        data_id = int(rng.integers(0, 0x800))
+        out = mod.ffi.new("uint8_t *")
+        assert mod.lib.nav_e2e_crc(data_id, frame, out) == 0
+        assert out[0] == e2e_crc(data_id, frame)
+
+
+def test_codec_refuses_nan_out_of_range_unknown_and_short_frames():
+    c = Codec()
+    with pytest.raises(FrameError) as e:
+        c.encode("CAM_OBS", dict(MapX=math.nan, MapY=0, Range=0.3, Bearing=0, Seq=0, Index=0))
+    assert e.value.reason == "nonfinite"
+    with pytest.raises(FrameError) as e:
+        c.encode("CAM_OBS", dict(MapX=40.0, MapY=0, Range=0.3, Bearing=0, Seq=0, Index=0))
+    assert e.value.reason == "out_of_range"
+    with pytest.raises(FrameError) as e:
+        c.decode(can.Message(arbitration_id=0x7FF, data=bytes(8), is_extended_id=False))
+    assert e.value.reason == "unknown_id"
+    with pytest.raises(FrameError) as e:
+        c.decode(can.Message(arbitration_id=0x201, data=bytes(7), is_extended_id=False))
+    assert e.value.reason == "wrong_length"
+    with pytest.raises(FrameError) as e:  # raw range 4095 mm beyond the DBC's 4 m
+        c.decode(
+            can.Message(arbitration_id=0x201, data=bytes(4) + b"\xff\x0f\0\0", is_extended_id=False)
+        )
+    assert e.value.reason == "out_of_range"
+
+
+def test_every_single_bit_flip_of_a_command_frame_is_rejected_by_the_crc():
+    c, tx = Codec(), E2ESender()
+    good = c.encode("MOTOR_CMD_L", dict(Enable=1, WheelSpeed=0.731, Tick=42), tx)
+    rejected = 0
+    for bit in range(64):
+        data = bytearray(good.data)
+        data[bit // 8] ^= 1 << (bit % 8)
+        rx = E2EReceiver(3)
+        with pytest.raises(FrameError) as e:
+            c.decode(
+                can.Message(arbitration_id=0x101, data=bytes(data), is_extended_id=False),
+                {"MOTOR_CMD_L": rx},
+            )
+        assert e.value.reason == "bad_crc"
+        rejected += 1
+    assert rejected == 64
+
+
+def test_alive_counter_rejects_repeats_and_jumps_and_resyncs():
+    c, tx, rx = Codec(), E2ESender(), {"WHEEL_FB_L": E2EReceiver(3)}
+    frames = [
+        c.encode("WHEEL_FB_L", dict(Braking=0, Position=0.01 * i, Tick=i), tx) for i in range(12)
+    ]
+    c.decode(frames[0], rx)
+    with pytest.raises(FrameError, match="repeated"):
+        c.decode(frames[0], rx)  # a replay of the same frame
+    c.decode(frames[3], rx)  # two lost: within the tolerance
+    with pytest.raises(FrameError, match="wrong_seq"):
+        c.decode(frames[8], rx)  # four lost
+    c.decode(frames[9], rx)  # resynced on the jump
+
+
+def _node(mod, cfg):
+    class _NoBus:
+        def send(self, msg, timeout=None):
+            pass
+
+        def recv(self, timeout=None):
+            return None
+
+    return CanControllerNode(_NoBus(), cfg, header_for(FIXTURE), double=True)
+
+
+def test_c_node_counts_refused_frames_by_reason(mod, cfg):
+    node = _node(mod, cfg)
+    c, tx = Codec(), E2ESender()
+    fb = c.encode("WHEEL_FB_L", dict(Braking=0, Position=1.0, Tick=0), tx)
+    assert node.receive(fb) == 0
+    assert node.receive(fb) != 0  # replayed
+    bad = bytearray(c.encode("WHEEL_FB_L", dict(Braking=0, Position=1.1, Tick=1), tx).data)
+    bad[5] ^= 0x10
+    assert (
+        node.receive(can.Message(arbitration_id=0x181, data=bytes(bad), is_extended_id=False)) != 0
+    )
+    assert node.receive(can.Message(arbitration_id=0x7AB, data=bytes(8), is_extended_id=False)) != 0
+    assert node.receive(can.Message(arbitration_id=0x201, data=bytes(3), is_extended_id=False)) != 0
+    # range raw 0xFFF (4.095 m) beyond the DBC's 4 m; bearing raw beyond pi
+    assert (
+        node.receive(
+            can.Message(arbitration_id=0x201, data=bytes(4) + b"\xff\x0f\0\0", is_extended_id=False)
+        )
+        != 0
+    )
+    k = node.counters
+    assert (k.repeated, k.bad_crc, k.unknown_id, k.wrong_length, k.out_of_range) == (1, 1, 1, 1, 1)
+    assert node.mode == "wait_mission"
+    out = node.tick()  # no mission yet: zero, disabled commands
+    _, sig = Codec().decode(out[0], {"MOTOR_CMD_L": E2EReceiver(3)})
+    assert sig["Enable"] == 0 and sig["WheelSpeed"] == 0
+
+
+def test_hil_episode_reaches_the_goal_like_eval_and_logs_replay(cfg, hallway, header, tmp_path):
+    log = tmp_path / "run.asc"
+    r = run_hil_episode(cfg, hallway, header, 1, log_path=log)
+    e = run_episode(cfg, hallway, ClusterPolicy.load(FIXTURE), 1)
+    assert r.success and e.success
+    assert abs(r.time_s - e.time_s) / e.time_s < 0.1, (r.time_s, e.time_s)
+    assert sum(r.controller[k] for k in ("bad_crc", "repeated", "wrong_seq")) == 0
+    # replay: the logged inputs of the controller give the logged commands again
+    frames = list(can.LogReader(str(log)))
+    assert len(frames) == r.frames
+    sent, replayed = [], []
+    node = _node(None, cfg)
+    for m in frames:
+        if m.arbitration_id in (0x101, 0x102, 0x401, 0x402):
+            if m.arbitration_id == 0x101:  # the controller's sync window ended here
+                replayed += [bytes(x.data) for x in node.tick()]
+            sent.append(bytes(m.data))
+        else:
+            node.receive(m)
+    assert replayed == sent
+
+
+@pytest.mark.parametrize("kind", ["loss", "delay"])
+def test_hil_reaches_the_goal_with_lost_or_delayed_frames(cfg, hallway, header, kind):
+    nodes = ("sync", "motor_l", "motor_r", "camera", "mission", "nav")
+    faults = {n: {kind: 0.1} for n in nodes}
+    r = run_hil_episode(cfg, hallway, header, 3, faults=faults)
+    assert r.success, r
+    c = r.controller
+    if kind == "loss":
+        assert c["obs_frames_dropped"] > 0 and c["wrong_seq"] + c["feedback_faults"] >= 0
+
+
+def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, header):
+    seen = {}
+
+    def cut(k, nodes):
+        if k == 60:
+            nodes["nav"].bus.silent = True
+            seen["last"] = nodes["world"].t
+        if (
+            "last" in seen
+            and "brake" not in seen
+            and all(m.braking for m in (nodes["motor_l"], nodes["motor_r"]))
+        ):
+            seen["brake"] = nodes["world"].t
+
+    r = run_hil_episode(cfg, hallway, header, 2, faults={"nav": {}}, on_tick=cut)
+    assert not r.success
+    # both times are read after a world step: the last valid command came in tick 60, and the
+    # drivers brake from the tick its age reaches the watchdog period, not earlier or later
+    assert seen["brake"] - seen["last"] == pytest.approx(cfg.can.watchdog_s)
+
+
+def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway, header):
+    log = {}
+
+    def cut(k, nodes):
+        for n in ("motor_l", "motor_r"):
+            nodes[n].bus.silent = 39 <= k < 49  # set after tick k: no feedback in 40..49
+        nav = nodes["nav"]
+        _, sig = Codec().decode(nav.sent[0])
+        log[k] = (nav.mode, sig["WheelSpeed"], sig["Enable"])
+
+    faults = {"motor_l": {}, "motor_r": {}}
+    r = run_hil_episode(cfg, hallway, header, 4, faults=faults, on_tick=cut)
+    T = cfg.can.feedback_timeout_ticks
+    # feedback of tick 40 is missing: the fault stands at tick 40 + T - 1, command zero
+    assert log[40 + T - 2][0] == "run"
+    assert log[40 + T - 1] == ("feedback_lost", 0.0, 0)
+    assert all(log[k][0] == "feedback_lost" for k in range(40 + T - 1, 50))
+    R = cfg.can.feedback_recover_ticks
+    # the first frame of each wheel after the gap jumps the alive counter: refused, resynced;
+    # then R ticks of fresh feedback re-enable the drive
+    assert log[50 + R - 1][0] == "feedback_lost" and log[50 + R][0] == "run"
+    assert r.controller["wrong_seq"] == 2
+    assert r.controller["feedback_faults"] == 1 and r.success
+
+
+def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway, header):
+    """A stuck transmitter repeats every 7th command frame; the motor drivers refuse them."""
+    state = {"n": 0, "prev": None}
+
+    def replay(msg):
+        state["n"] += 1
+        if msg.arbitration_id == 0x101 and state["n"] % 7 == 0 and state["prev"] is not None:
+            return state["prev"]
+        if msg.arbitration_id == 0x101:
+            state["prev"] = msg
+        return msg
+
+    r = run_hil_episode(cfg, hallway, header, 5, faults={"nav": {"mutate": replay}})
+    assert r.refused["repeated"] > 0 and r.success
+
+
+def test_generated_codec_and_socketcan_program_compile_strictly(tmp_path):
+    codec = can_codec(tmp_path / "codec")
+    compile_objects([codec / "nav_can.c"], tmp_path, flags=STRICT)
+    src = C_DIR / "linux" / "nav_socketcan.c"
+    fixture = C_DIR / "fixtures" / "nav_policy_data.h"
+    cmd = [
+        "gcc",
+        "-std=c99",
+        "-D_DEFAULT_SOURCE",
+        "-Wall",
+        "-Wextra",
+        "-Werror",
+        "-O2",
+        f"-I{C_DIR / 'include'}",
+        f"-I{codec}",
+        f'-DNAV_POLICY_DATA="{fixture}"',
+        str(src),
+        *map(str, sorted((C_DIR / "src").glob("*.c"))),
+        str(codec / "nav_can.c"),
+        "-lm",
+        "-o",
+        str(tmp_path / "nav_socketcan"),
+    ]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    p = subprocess.run([str(tmp_path / "nav_socketcan")], capture_output=True, text=True)
+    assert p.returncode == 2 and "usage" in p.stderr
+
+
+def _have_vcan() -> bool:
+    return Path("/sys/class/net/vcan0").exists()
+
+
+@pytest.mark.skipif(
+    not _have_vcan(),
+    reason="no vcan0: this kernel has no SocketCAN "
+    "(modprobe vcan; ip link add vcan0 type vcan; ip link set up vcan0)",
+)
+def test_hil_on_socketcan(cfg, hallway, header):
+    r = run_hil_episode(cfg, hallway, header, 1, interface="socketcan", channel="vcan0")
+    assert r.success

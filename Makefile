@@ -15,7 +15,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results
+.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -74,6 +74,12 @@ results: $(STAMP)
 	$(BIN)/python -m trainer.parity > results/parity.txt
 	$(MAKE) -s bench > results/bench.txt
 
+# The cluster policy as a CAN node in the loop (issue E), 100 episodes -> results/hil_clusters.json
+hil: $(STAMP)
+	$(BIN)/blurnav hil --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed $(SEED) --workers 2 \
+	  --json > results/hil_clusters.json
+	$(BIN)/blurnav compare results/hil_clusters.json results/eval_clusters.json
+
 sweep: $(STAMP)
 	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) --out results/sweep_hallway
 
@@ -85,6 +91,13 @@ ablation: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)
+
+# Cortex-M4F firmware (issue F): cross-build and memory budget; its tests on QEMU's MPS2-AN386
+firmware: $(STAMP)
+	$(BIN)/python -m trainer.firmware build
+
+firmware-test: $(STAMP)
+	$(BIN)/python -m trainer.firmware test
 
 # The C filter's property test, 10^6 random steps with hostile inputs, float and double builds
 c-prop:

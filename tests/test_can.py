@@ -284,3 +284,37 @@ def _have_vcan() -> bool:
 def test_hil_on_socketcan(cfg, hallway, header):
     r = run_hil_episode(cfg, hallway, header, 1, interface="socketcan", channel="vcan0")
     assert r.success
+
+
+def test_fuzz_c_frame_decoders_with_asan_and_ubsan(tmp_path):
+    """10^6 random, E2E-valid-but-random and bit-flipped frames per seed into nav_node_rx, with
+    the sync window ending every 16 inputs; any sanitizer finding aborts with exit != 0."""
+    codec = can_codec()
+    fixture = C_DIR / "fixtures" / "nav_policy_data.h"
+    exe = tmp_path / "fuzz_node"
+    cmd = [
+        "gcc",
+        "-std=c99",
+        "-O1",
+        "-g",
+        "-fsanitize=address,undefined",
+        "-fno-sanitize-recover=all",
+        f"-I{C_DIR / 'include'}",
+        f"-I{codec}",
+        f'-DNAV_POLICY_DATA="{fixture}"',
+        str(C_DIR / "tests" / "fuzz_node.c"),
+        *map(str, sorted((C_DIR / "src").glob("*.c"))),
+        str(codec / "nav_can.c"),
+        "-lm",
+        "-o",
+        str(exe),
+    ]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    for seed in (1, 2, 3):
+        p = subprocess.run(
+            [str(exe), "1000000", str(seed)], capture_output=True, text=True, timeout=300
+        )
+        assert p.returncode == 0, p.stderr
+        assert p.stdout.startswith("inputs 1000000 "), p.stdout
+        assert "runtime error" not in p.stderr and "AddressSanitizer" not in p.stderr

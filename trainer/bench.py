@@ -180,7 +180,32 @@ def main(argv=None) -> int:
         f"training (C core, --runtime c): {n} episodes in {wall_c:.1f} s: "
         f"{wall / wall_c:.2f}x the filterpy path; same learning curve: {same}"
     )
+    print()
+    bench_hil(cfg, scenario, args.seed)
     return 0
+
+
+def bench_hil(cfg, scenario, seed: int, episodes: int = 5) -> None:
+    """HIL control ticks per second on the virtual bus, and the bus load per tick."""
+    from trainer.hil import header_for, run_hil_episode
+
+    fixture = Path(__file__).resolve().parent.parent / "tests" / "data" / "clusters_fixture.json"
+    header = header_for(fixture)
+    run_hil_episode(cfg, scenario, header, seed)  # builds the module outside the timing
+    rs = [run_hil_episode(cfg, scenario, header, seed + i) for i in range(episodes)]
+    ticks = sum(r.ticks for r in rs)
+    wall = sum(r.wall_s for r in rs)
+    frames, bits = sum(r.frames for r in rs) / ticks, sum(r.bits for r in rs) / ticks
+    stuffed = sum(r.bits_stuffed for r in rs) / ticks
+    rate = 1.0 / cfg.world.dt
+    load, load_st = 100 * bits * rate / cfg.can.bitrate, 100 * stuffed * rate / cfg.can.bitrate
+    print(f"HIL on the virtual bus ({episodes} hallway episodes, {fixture.name}):")
+    print(f"  {ticks / wall:.0f} control ticks/s ({ticks} ticks in {wall:.1f} s)")
+    print(
+        f"  bus load: {frames:.2f} frames/tick, {bits:.0f} bits/tick ({stuffed:.0f} with worst-case"
+        f" stuffing); at {rate:g} ticks/s on {cfg.can.bitrate / 1000:g} kbit/s: "
+        f"{load:.2f} % ({load_st:.2f} %)"
+    )
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ static const char *const nav_status_names[NAV_STATUS_COUNT] = {
 
 const char *nav_status_name(nav_status_t status)
 {
-    if ((int)status < 0 || (int)status >= (int)NAV_STATUS_COUNT) {
+    if ((unsigned)status >= (unsigned)NAV_STATUS_COUNT) { /* also negative values */
         return "NAV_E_UNKNOWN";
     }
     return nav_status_names[status];

@@ -1,0 +1,125 @@
+/* Random and mutational fuzzing of the controller node's frame decoders (nav_node_rx over the
+ * generated CAN codec and nav_e2e), for a build with ASan and UBSan:
+ *
+ *   fuzz_node N SEED   ->  prints "inputs N accepted A refused R ticks T", exit 0
+ *
+ * Inputs: random IDs (a known one 3 times in 4) with random lengths 0..15 and bytes; valid
+ * E2E-protected feedback with random payloads; mutations (bit flips) of valid frames; a mission
+ * now and then so the node also runs. Every 16 inputs the sync window ends (nav_node_tick);
+ * its commands must stay finite and within the DBC range. Exit 1 on a violated invariant. */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "nav_node.h"
+
+static uint64_t rng_state;
+static uint32_t next32(void)
+{
+    rng_state ^= rng_state << 13;
+    rng_state ^= rng_state >> 7;
+    rng_state ^= rng_state << 17;
+    return (uint32_t)(rng_state >> 16);
+}
+
+static const uint32_t ids[] = {0x80u, 0x101u, 0x102u, 0x181u, 0x182u, 0x201u,
+                               0x202u, 0x301u, 0x302u, 0x401u, 0x402u};
+
+static nav_node_t node;
+
+int main(int argc, char **argv)
+{
+    nav_node_params_t p;
+    nav_e2e_tx_t tx[2];
+    unsigned long n, i, accepted = 0, refused = 0, ticks = 0;
+    if (argc != 3) {
+        fprintf(stderr, "usage: %s N SEED\n", argv[0]);
+        return 2;
+    }
+    n = strtoul(argv[1], NULL, 10);
+    rng_state = 0x9E3779B97F4A7C15ull ^ strtoull(argv[2], NULL, 10);
+    memset(&p, 0, sizeof(p));
+    p.runtime.ukf.alpha = 1.0f;
+    p.runtime.ukf.beta = 2.0f;
+    p.runtime.ukf.wheel_noise_rel = 0.01f;
+    p.runtime.ukf.wheel_noise_abs = 0.0002f;
+    p.runtime.ukf.yaw_noise_per_m = 0.1f;
+    p.runtime.ukf.range_std = 0.01f;
+    p.runtime.ukf.bearing_std = 0.02f;
+    p.runtime.ukf.wheel_base = 0.33f;
+    p.runtime.ukf.gate_chi2 = 13.82f;
+    p.runtime.ukf.max_observations = 8u;
+    p.runtime.controller.k_heading = 2.0f;
+    p.runtime.controller.max_turn_rate = 1.5f;
+    p.runtime.controller.hold_radius = 0.05f;
+    p.runtime.controller.wheel_base = 0.33f;
+    p.runtime.controller.camera_offset = 0.35f;
+    p.runtime.controller.max_wheel_speed = 1.2f;
+    p.runtime.waypoint_reach = 0.3f;
+    p.runtime.decision_ticks = 5u;
+    p.P0[0] = p.P0[4] = 0.0025f;
+    p.P0[8] = 0.0012f;
+    p.max_delta_counter = 3u;
+    p.feedback_timeout_ticks = 3u;
+    p.feedback_recover_ticks = 2u;
+    if (nav_node_init(&node, &p) != NAV_OK) {
+        return 1;
+    }
+    (void)nav_e2e_tx_init(&tx[0]);
+    (void)nav_e2e_tx_init(&tx[1]);
+    for (i = 0; i < n; i++) {
+        nav_can_frame_t f;
+        uint32_t r = next32(), k;
+        memset(&f, 0, sizeof(f));
+        for (k = 0; k < 8u; k++) {
+            f.data[k] = (uint8_t)next32();
+        }
+        switch (r & 3u) {
+        case 0u: /* anything */
+            f.id = (r & 0x30u) ? ids[(r >> 8) % (sizeof(ids) / sizeof(ids[0]))] : (next32() & 0x7FFu);
+            f.len = (uint8_t)(next32() % 16u);
+            break;
+        case 1u: { /* valid feedback, random payload, sometimes one bit flipped */
+            uint32_t w = (r >> 4) & 1u;
+            f.id = w ? 0x182u : 0x181u;
+            f.len = 8u;
+            (void)nav_e2e_protect(&tx[w], (uint16_t)f.id, f.data);
+            if ((r & 0xC0u) == 0u) {
+                f.data[(r >> 8) & 7u] ^= (uint8_t)(1u << ((r >> 12) & 7u));
+            }
+            break;
+        }
+        case 2u: /* mission and camera frames of the right length */
+            f.id = ids[5u + ((r >> 8) % 4u)];
+            f.len = 8u;
+            break;
+        default: /* SYNC */
+            f.id = 0x80u;
+            f.len = (uint8_t)((r & 0x100u) ? 2u : (next32() % 9u));
+            break;
+        }
+        if (nav_node_rx(&node, &f) == NAV_OK) {
+            accepted++;
+        } else {
+            refused++;
+        }
+        if ((i & 15u) == 15u) {
+            nav_can_frame_t out[NAV_NODE_MAX_TX];
+            uint32_t n_out = 0u;
+            if (nav_node_tick(&node, out, &n_out) != NAV_OK || n_out != NAV_NODE_MAX_TX) {
+                fprintf(stderr, "tick failed at input %lu\n", i);
+                return 1;
+            }
+            if (!isfinite(node.cmd.v_left) || !isfinite(node.cmd.v_right) ||
+                fabs((double)node.cmd.v_left) > 2.0 || fabs((double)node.cmd.v_right) > 2.0) {
+                fprintf(stderr, "bad command at input %lu\n", i);
+                return 1;
+            }
+            ticks++;
+        }
+    }
+    printf("inputs %lu accepted %lu refused %lu ticks %lu mode %u runtime_refused %u\n", n, accepted,
+           refused, ticks, (unsigned)node.mode, (unsigned)node.counters.runtime_refused);
+    return 0;
+}

@@ -15,7 +15,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test
+.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -91,6 +91,22 @@ ablation: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)
+
+# Issue D: the main policy under 10 % landmark mismatches, with the default gate and without it
+robustness: $(STAMP)
+	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --episodes 100 --seed $(SEED) --workers 2 \
+	  --set world.mismatch_rate=0.1 --json > results/robustness_gate.json
+	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --episodes 100 --seed $(SEED) --workers 2 \
+	  --set world.mismatch_rate=0.1 --set filter.gate_chi2=0 --json > results/robustness_nogate.json
+	$(BIN)/blurnav compare results/robustness_gate.json results/robustness_nogate.json
+
+# Issue E: the C frame decoders fuzzed under ASan + UBSan, 10^7 inputs
+fuzz: $(STAMP) $(CODEC_DIR)/nav_can.c
+	@mkdir -p build
+	$(CC) -std=c99 -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -Iruntime_c/include \
+	  -I$(CODEC_DIR) -DNAV_POLICY_DATA='"$(abspath runtime_c/fixtures/nav_policy_data.h)"' \
+	  runtime_c/tests/fuzz_node.c runtime_c/src/*.c $(CODEC_DIR)/nav_can.c -lm -o build/fuzz_node
+	build/fuzz_node 10000000 7
 
 # Cortex-M4F firmware (issue F): cross-build and memory budget; its tests on QEMU's MPS2-AN386
 firmware: $(STAMP)

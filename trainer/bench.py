@@ -81,13 +81,16 @@ def bench_step(cfg, steps: int = 2000) -> dict:
             out[f"C via cffi ({'double' if double else 'float'})"] = (
                 1e9 * (time.perf_counter() - t0) / steps
             )
+        from runtime_py.cbuild import can_codec
+
+        codec = can_codec()
         for double in (True, False):
             exe = Path(d) / f"bench_{double}"
-            cmd = ["gcc", "-std=c99", "-O2", f"-I{ROOT / 'runtime_c' / 'include'}"]
+            cmd = ["gcc", "-std=c99", "-O2", f"-I{ROOT / 'runtime_c' / 'include'}", f"-I{codec}"]
             cmd += ["-DNAV_REAL_DOUBLE"] if double else []
             cmd += [f'-DNAV_POLICY_DATA="{fixture_h}"', str(ROOT / "runtime_c/bench/bench_ukf.c")]
             cmd += [str(s) for s in sorted((ROOT / "runtime_c" / "src").glob("*.c"))]
-            cmd += ["-lm", "-o", str(exe)]
+            cmd += [str(codec / "nav_can.c"), "-lm", "-o", str(exe)]
             subprocess.run(cmd, check=True)
             ns = float(subprocess.run([str(exe)], capture_output=True, text=True).stdout.split()[0])
             out[f"C alone ({'double' if double else 'float'})"] = ns

@@ -292,12 +292,14 @@ def run_firmware_tests(elf: Path, timeout: int = 600) -> dict:
         str(elf),
     ]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    rows, tests, bench = [], [], None
+    rows, tests, bench, sizes = [], [], None, ""
     for line in p.stdout.splitlines():
         if line.startswith("T "):
             rows.append(line.split()[1:])
         elif line.startswith("test "):
             tests.append(line)
+        elif line.startswith("state sizes:"):
+            sizes = line
         elif line.startswith("bench "):
             b = line.split()
             bench = (int(b[2]), int(b[4]))
@@ -308,6 +310,7 @@ def run_firmware_tests(elf: Path, timeout: int = 600) -> dict:
         "rows": rows,
         "tests": tests,
         "bench": bench,
+        "sizes": sizes,
     }
 
 
@@ -415,6 +418,7 @@ def main(argv=None) -> int:
     if args.what == "build":
         return 0
     r = run_firmware_tests(b["elf"])
+    print(f"{r['sizes']} B (caller-owned; a firmware holds one nav_node_t in .bss)")
     print("\n".join(r["tests"]))
     cmp = compare(r["rows"], host_reference())
     print(

@@ -52,6 +52,16 @@ typedef struct nav_obs {
     nav_real_t lx, ly, range, bearing;
 } nav_obs_t;
 
+/// Scratch memory of one stacked update, kept in the state so that the update needs little
+/// stack (an MCU's stack is the scarcest memory); its contents mean nothing between calls.
+typedef struct nav_ukf_work {
+    nav_real_t h[NAV_UKF_SIGMAS][NAV_UKF_ZMAX]; ///< measurement sigma points
+    nav_real_t S[NAV_UKF_ZMAX * NAV_UKF_ZMAX];  ///< innovation covariance, then its Cholesky factor
+    nav_real_t Pxz[NAV_UKF_N * NAV_UKF_ZMAX];   ///< cross covariance
+    nav_real_t K[NAV_UKF_N * NAV_UKF_ZMAX];     ///< gain
+    nav_real_t W[NAV_UKF_N * NAV_UKF_ZMAX];     ///< Pxz U^-1
+} nav_ukf_work_t;
+
 /// Caller-owned filter state. x and P are the estimate; the rest is working memory and counters.
 typedef struct nav_ukf {
     nav_real_t x[NAV_UKF_N];              ///< x (m), y (m), theta (rad, wrapped to [-pi, pi))
@@ -68,6 +78,7 @@ typedef struct nav_ukf {
     uint32_t rejected_gate;               ///< landmarks refused by the gate (fault counter)
     uint32_t repairs;                     ///< covariances repaired (fault counter)
     uint32_t rejected_numeric;            ///< steps undone for a non-finite result (fault counter)
+    nav_ukf_work_t work;                  ///< scratch of nav_ukf_update
 } nav_ukf_t;
 
 /// Initialize with parameters and the initial belief (x0, P0 row-major). Checks every argument.

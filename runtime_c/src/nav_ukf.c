@@ -1,6 +1,7 @@
 #include "nav_ukf.h"
 
 #include <stddef.h>
+#include <string.h>
 
 #define N NAV_UKF_N
 #define NS NAV_UKF_SIGMAS
@@ -19,12 +20,15 @@ static int all_finite(const nav_real_t *v, size_t n)
 
 /* Upper Cholesky factor U of the m x m matrix A (row-major, stride m), A = U^T U, reading only
  * the upper triangle of A, as LAPACK potrf('U') and scipy.linalg.cholesky do. Returns 0 when A
- * is not positive definite. */
+ * is not positive definite. U may be A (in place): each upper element of A is read just before
+ * the same element of U is written, and the lower triangle of A is never read. */
 static int cholesky_upper(const nav_real_t *A, nav_real_t *U, size_t m)
 {
     size_t i, j, k;
-    for (i = 0; i < m * m; ++i) {
-        U[i] = NAV_R(0.0);
+    for (i = 1; i < m; ++i) {
+        for (j = 0; j < i; ++j) {
+            U[i * m + j] = NAV_R(0.0);
+        }
     }
     for (j = 0; j < m; ++j) {
         nav_real_t s = A[j * m + j];
@@ -102,23 +106,34 @@ static void repair(nav_real_t *P)
     }
 }
 
-/* Undo a step: the state as it was before, the fault counters as they are now (they only grow),
- * the undo itself counted. */
-static nav_status_t undo(nav_ukf_t *self, const nav_ukf_t *before)
+/* What a step may change and an undo restores: the estimate and the prior sigma points. */
+typedef struct saved {
+    nav_real_t x[N], P[N * N], sigmas_f[NS][N];
+    uint32_t last_fused;
+} saved_t;
+
+static void save(const nav_ukf_t *self, saved_t *s)
 {
-    nav_ukf_t now = *self;
-    *self = *before;
-    self->rejected_nonfinite = now.rejected_nonfinite;
-    self->rejected_range = now.rejected_range;
-    self->cholesky_failures = now.cholesky_failures;
-    self->rejected_gate = now.rejected_gate;
-    self->repairs = now.repairs;
-    self->rejected_numeric = now.rejected_numeric + 1u;
+    (void)memcpy(s->x, self->x, sizeof(s->x));
+    (void)memcpy(s->P, self->P, sizeof(s->P));
+    (void)memcpy(s->sigmas_f, self->sigmas_f, sizeof(s->sigmas_f));
+    s->last_fused = self->last_fused;
+}
+
+/* Undo a step: the estimate as it was before, the fault counters as they are now (they only
+ * grow), the undo itself counted. */
+static nav_status_t undo(nav_ukf_t *self, const saved_t *before)
+{
+    (void)memcpy(self->x, before->x, sizeof(self->x));
+    (void)memcpy(self->P, before->P, sizeof(self->P));
+    (void)memcpy(self->sigmas_f, before->sigmas_f, sizeof(self->sigmas_f));
+    self->last_fused = before->last_fused;
+    self->rejected_numeric++;
     return NAV_E_NUMERIC;
 }
 
 /* After a step: check the state; repair P or undo the step (see nav_ukf.h). */
-static nav_status_t guard(nav_ukf_t *self, const nav_ukf_t *before)
+static nav_status_t guard(nav_ukf_t *self, const saved_t *before)
 {
     if (!all_finite(self->x, N) || !all_finite(self->P, N * N) ||
         !all_finite(&self->sigmas_f[0][0], NS * N)) {
@@ -205,7 +220,7 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
 {
     nav_real_t sig[NS][N], f[NS][N], x[N], P[N * N], Q[N * N], J[N][2], var[2];
     nav_real_t ss, cs, ds, dth, m, c, s, k;
-    nav_ukf_t before;
+    saved_t before;
     size_t i, a, b2;
     const nav_real_t b = self != NULL ? self->p.wheel_base : NAV_R(1.0);
     if (self == NULL) {
@@ -222,7 +237,7 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
         self->rejected_range++;
         return NAV_E_RANGE;
     }
-    before = *self;
+    save(self, &before);
     /* Q = J diag(var_l, var_r) J^T (+ yaw random walk), J = d(x', y', th') / d(dl, dr) at x */
     var[0] = self->p.wheel_noise_rel * nav_fabs(d_left);
     var[0] = var[0] * var[0] + self->p.wheel_noise_abs * self->p.wheel_noise_abs;
@@ -314,15 +329,21 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
     uint32_t idx[NAV_MAX_OBS];
     uint32_t used = 0u, i, j;
     size_t zd, a, b, c;
-    nav_real_t h[NS][ZMAX], zp[ZMAX], S[ZMAX * ZMAX], U[ZMAX * ZMAX], Pxz[N * ZMAX];
-    nav_real_t K[N * ZMAX], W[N * ZMAX], y[ZMAX], z[ZMAX], dx[N];
-    nav_ukf_t before;
+    nav_real_t zp[ZMAX], y[ZMAX], z[ZMAX], dx[N];
+    nav_real_t(*h)[ZMAX], *S, *U, *Pxz, *K, *W;
+    saved_t before;
     if (self == NULL || (obs == NULL && n > 0u)) {
         return NAV_E_ARG;
     }
     if (self->ready != 1u) {
         return NAV_E_NOT_READY;
     }
+    h = self->work.h;
+    S = self->work.S;
+    U = self->work.S;
+    Pxz = self->work.Pxz;
+    K = self->work.K;
+    W = self->work.W;
     for (i = 0; i < n; ++i) {
         if (!isfinite(obs[i].lx) || !isfinite(obs[i].ly) || !isfinite(obs[i].range) ||
             !isfinite(obs[i].bearing)) {
@@ -342,7 +363,7 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
     if (n == 0u) {
         return NAV_OK;
     }
-    before = *self;
+    save(self, &before);
     /* the nearest max_observations by measured range, ties in input order (a stable sort) */
     for (i = 0; i < n; ++i) {
         uint32_t pos = used;
@@ -464,7 +485,7 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
         S[(a + 1u) * zd + a + 1u] += self->p.bearing_std * self->p.bearing_std;
     }
     /* K = Pxz S^-1: solve S K^T = Pxz^T with S = U^T U, through W = Pxz U^-1 */
-    if (!cholesky_upper(S, U, zd)) {
+    if (!cholesky_upper(S, U, zd)) { /* U is S: factored in place */
         self->cholesky_failures++;
         self->rejected_numeric++;
         return NAV_E_NUMERIC;

@@ -13,6 +13,7 @@
 
 #include "fw_traces.h"
 #include "nav_e2e.h"
+#include "nav_node.h"
 #include "nav_runtime.h"
 
 int prop_main(int argc, char **argv);
@@ -63,6 +64,9 @@ int main(void)
     uint8_t crc;
     static const uint8_t check[9] = {'1', '2', '3', '4', '5', '6', '7', '8', '9'};
     printf("blurnav firmware tests on the Cortex-M4F\n");
+    printf("state sizes: nav_node_t %lu nav_runtime_t %lu nav_ukf_t %lu\n",
+           (unsigned long)sizeof(nav_node_t), (unsigned long)sizeof(nav_runtime_t),
+           (unsigned long)sizeof(nav_ukf_t));
     i = (uint32_t)prop_main(3, argv);
     printf("test prop_ukf: %s\n", i == 0u ? "ok" : "FAIL");
     failed += i != 0u;

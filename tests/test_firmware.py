@@ -29,3 +29,11 @@ def test_memory_report_counts_the_runtime_objects(built):
     assert set(rep["flash"]) >= {"nav_ukf", "nav_node", "nav_policy", "nav_can"}
     assert rep["stack"] > 0 and rep["stack_chain"][0] in ("nav_node_tick", "nav_node_rx")
     assert 0 < rep["policy_rodata"] <= 256
+
+
+def test_closed_loop_episode_with_the_firmware_as_the_controller(built):
+    """SLCAN over the emulated UART: the firmware drives the simulated robot to the goal, with
+    the outcome and time of the in-process C runtime (float) on the same seed."""
+    loop = firmware.closed_loop(built["node_elf"])
+    assert loop["firmware"]["outcome"] == loop["host"]["outcome"] == "goal", loop
+    assert loop["firmware"]["time_s"] == pytest.approx(loop["host"]["time_s"], abs=0.5), loop

@@ -96,6 +96,14 @@ def trace_header(cfg) -> str:
         f"{g.camera_offset!r}f, {g.max_wheel_speed!r}f}},",
         f"  {c.waypoint_reach!r}f, {cfg.decision_ticks}u}};",
     ]
+    w, k = cfg.world, cfg.can
+    P0 = [w.init_xy_std**2, 0, 0, 0, w.init_xy_std**2, 0, 0, 0, w.init_theta_std**2]
+    lines += [
+        f"#define FW_P0 {{{_c_array(P0)}}}",
+        f"#define FW_MAX_DELTA_COUNTER {k.max_delta_counter}u",
+        f"#define FW_FEEDBACK_TIMEOUT_TICKS {k.feedback_timeout_ticks}u",
+        f"#define FW_FEEDBACK_RECOVER_TICKS {k.feedback_recover_ticks}u",
+    ]
     ticks, obs, traces = [], [], []
     for name in TRACES:
         t = json.loads((ROOT / "tests" / "data" / name).read_text())
@@ -188,6 +196,42 @@ def build_firmware(cfg=None, prop_steps: int = 20000) -> dict:
             ]
         )
         harness.append(o)
+    node_objs = [OUT / "h_startup.o", OUT / "n_fw_node.o"]  # the board's startup, strict C
+    _run(
+        [
+            "arm-none-eabi-gcc",
+            *CPU,
+            *CFLAGS,
+            *inc,
+            *defs,
+            "-c",
+            BOARD / "fw_node.c",
+            "-o",
+            node_objs[1],
+        ]
+    )
+    node_elf = OUT / "blurnav_fw_node.elf"
+    _run(
+        [
+            "arm-none-eabi-gcc",
+            *CPU,
+            "-nostartfiles",
+            "-T",
+            BOARD / "mps2_an386.ld",
+            "--specs=nano.specs",
+            "-Wl,--gc-sections",
+            *node_objs,
+            *objs,
+            "-Wl,--start-group",
+            "-lc_nano",
+            "-lrdimon_nano",
+            "-lm",
+            "-lgcc",
+            "-Wl,--end-group",
+            "-o",
+            node_elf,
+        ]
+    )
     elf = OUT / "blurnav_fw_test.elf"
     _run(
         [
@@ -210,7 +254,7 @@ def build_firmware(cfg=None, prop_steps: int = 20000) -> dict:
             elf,
         ]
     )
-    return {"objects": objs, "elf": elf}
+    return {"objects": objs, "elf": elf, "node_elf": node_elf}
 
 
 def _sections(obj: Path) -> dict[str, int]:
@@ -366,6 +410,33 @@ def host_reference(cfg=None) -> dict[str, list]:
     return out
 
 
+def closed_loop(node_elf: Path, seed: int = 1, cfg=None) -> dict:
+    """One hallway HIL episode with the firmware as the controller, and the same seed with the C
+    runtime in process (float build, the fixture policy both): outcomes, times, and how many of
+    the controller's frames are byte-identical tick by tick."""
+    from sim.scenario import load_scenario
+    from trainer.hil import run_hil_episode
+
+    cfg = cfg or load_config()
+    sc = load_scenario("hallway")
+    out = {}
+    for name, kw in (("firmware", {"firmware": node_elf}), ("host", {"double": False})):
+        sent: list[bytes] = []
+        r = run_hil_episode(
+            cfg,
+            sc,
+            FIXTURE_H,
+            seed,
+            **kw,
+            on_tick=lambda k, n, s=sent: s.extend(bytes(m.data) for m in n["nav"].sent),
+        )
+        out[name] = {"outcome": r.outcome, "time_s": r.time_s, "ticks": r.ticks, "sent": sent}
+    a, b = out["firmware"].pop("sent"), out["host"].pop("sent")
+    out["frames"] = max(len(a), len(b))
+    out["same_frames"] = sum(x == y for x, y in zip(a, b, strict=False))
+    return out
+
+
 def _f(h: str) -> float:
     return struct.unpack("<f", struct.pack("<I", int(h, 16)))[0]
 
@@ -433,7 +504,16 @@ def main(argv=None) -> int:
             f"{INSNS_PER_SYSTICK} under -icount shift=0, {steps} steps), "
             f"{insns / CLOCK_HZ * 1e6:.1f} us at 168 MHz and 1 instruction per cycle"
         )
+    loop = closed_loop(b["node_elf"])
+    fw, host = loop["firmware"], loop["host"]
+    print(
+        "closed loop on hallway, seed 1 (SLCAN over QEMU's UART): "
+        f"firmware {fw['outcome']} in {fw['time_s']:.1f} s; "
+        f"in-process C float {host['outcome']} in {host['time_s']:.1f} s; "
+        f"identical controller frames {loop['same_frames']} of {loop['frames']}"
+    )
     ok = r["returncode"] == 0 and cmp["worst_rel"] < 1e-4 and cmp["discrete_mismatches"] == 0
+    ok = ok and loop["firmware"]["outcome"] == loop["host"]["outcome"] == "goal"
     print("firmware-test:", "PASS" if ok else f"FAIL (exit {r['returncode']})")
     return 0 if ok else 1
 

@@ -93,6 +93,107 @@ class FaultyBus:
         self.bus.shutdown()
 
 
+class FirmwareController:
+    """The controller node as firmware on QEMU's MPS2-AN386: the image's UART0 speaks SLCAN on a
+    loopback TCP port, and python-can's `slcan` interface bridges it to the HIL bus. Same
+    interface as CanControllerNode (poll, tick, sent, mode); the fault counters come from the
+    node's NAV_STATUS frames. The firmware closes its sync window at the camera's CAM_FRAME_END,
+    so the bridge passes each tick's frames with that marker last."""
+
+    def __init__(self, bus: can.BusABC, elf: Path, timeout_s: float = 30.0):
+        import socket
+        import subprocess
+
+        from runtime_py.can_protocol import Codec
+
+        self.bus, self.codec, self.timeout_s = bus, Codec(), timeout_s
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        cmd = [
+            "qemu-system-arm",
+            "-M",
+            "mps2-an386",
+            "-display",
+            "none",
+            "-monitor",
+            "none",
+            "-semihosting-config",
+            "enable=on,target=native",
+            "-serial",
+            f"tcp:127.0.0.1:{port},server=on,wait=on",
+            "-kernel",
+            str(elf),
+        ]
+        self.qemu = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                self.link = can.Bus(
+                    interface="slcan",
+                    channel=f"socket://127.0.0.1:{port}",
+                    bitrate=500000,
+                    sleep_after_open=0,
+                )
+                break
+            except can.CanError:
+                if time.monotonic() > deadline or self.qemu.poll() is not None:
+                    self.qemu.kill()
+                    raise RuntimeError(f"QEMU's UART on port {port} never answered") from None
+                time.sleep(0.05)
+        self.pending: list[can.Message] = []
+        self.sent: list[can.Message] = []
+        self.status: dict = {"Mode": 0}
+
+    def poll(self) -> int:
+        n = 0
+        while (msg := self.bus.recv(timeout=0)) is not None:
+            self.pending.append(msg)
+            n += 1
+        return n
+
+    def tick(self) -> list[can.Message]:
+        frames = [m for m in self.pending if m.arbitration_id != 0x202]
+        ends = [m for m in self.pending if m.arbitration_id == 0x202]
+        self.pending = []
+        if not ends:
+            raise RuntimeError("the firmware closes its sync window at CAM_FRAME_END; none came")
+        for m in frames + ends:
+            self.link.send(m)
+        out: list[can.Message] = []
+        deadline = time.monotonic() + self.timeout_s
+        while len(out) < 4:
+            m = self.link.recv(timeout=0.5)
+            if m is not None:
+                out.append(m)
+            elif time.monotonic() > deadline or self.qemu.poll() is not None:
+                raise RuntimeError("the firmware did not answer the sync window")
+        for m in out:
+            self.bus.send(m)
+        self.sent = out
+        _, self.status = self.codec.decode(out[3])
+        return out
+
+    @property
+    def mode(self) -> str:
+        from runtime_py.can_node import MODES
+
+        return MODES.get(int(self.status["Mode"]), str(self.status["Mode"]))
+
+    @property
+    def counters(self):
+        return {k: int(v) for k, v in self.status.items() if k.startswith(("Rx", "Obs", "Feed"))}
+
+    def close(self) -> int:
+        """Close the link (the firmware then exits); returns QEMU's exit code."""
+        self.link.shutdown()
+        try:
+            return self.qemu.wait(timeout=self.timeout_s)
+        except Exception:
+            self.qemu.kill()
+            raise
+
+
 @dataclass
 class HilResult:
     seed: int
@@ -155,11 +256,14 @@ def run_hil_episode(
     log_path: str | Path | None = None,
     on_tick=None,
     double: bool = True,
+    firmware: Path | None = None,
 ) -> HilResult:
     """One episode with the C controller node on a CAN bus. `faults` maps a node name
     ('nav', 'motor_l', 'motor_r', 'camera', 'mission', 'sync') to FaultyBus keyword arguments;
     the fault draws come from their own stream of `seed`. `on_tick(k, nodes)` is called after
-    each tick (tests use it to cut a link or inspect the nodes)."""
+    each tick (tests use it to cut a link or inspect the nodes). With `firmware` (an ELF of
+    trainer.firmware), the controller is that image on the emulated MCU instead of the C
+    runtime in process."""
     wall0 = time.perf_counter()
     if channel is None:
         channel = f"blurnav-hil-{uuid.uuid4().hex}" if interface == "virtual" else "vcan0"
@@ -181,7 +285,10 @@ def run_hil_episode(
     ]
     camera = CameraNode(buses["camera"])
     mission = MissionNode(buses["mission"], scenario.start, scenario.waypoints)
-    nav = CanControllerNode(buses["nav"], cfg, header, double)
+    if firmware is not None:
+        nav = FirmwareController(buses["nav"], Path(firmware))
+    else:
+        nav = CanControllerNode(buses["nav"], cfg, header, double)
     devices = [*motors, camera, mission]
     nodes = {
         "sync": sync,
@@ -244,6 +351,10 @@ def run_hil_episode(
                 outcome = "lost"
                 break
     finally:
+        if firmware is not None:
+            code = nav.close()
+            if code != 0:
+                raise RuntimeError(f"the firmware exited with {code}")
         for b in buses.values():
             b.shutdown()
         if log is not None:
@@ -262,7 +373,7 @@ def run_hil_episode(
         frames=rec.frames,
         bits=rec.bits,
         bits_stuffed=rec.bits_stuffed,
-        controller=vars(nav.counters),
+        controller=nav.counters if firmware is not None else vars(nav.counters),
         refused=refused,
         braking_ticks=braking,
         wall_s=time.perf_counter() - wall0,

@@ -49,6 +49,17 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--debug", action="store_true", help="show tracebacks")
 
 
+def _backend_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--backend",
+        choices=["joblib", "dask"],
+        default="joblib",
+        help="where the jobs run: local processes (joblib) or dask.distributed "
+        "(a LocalCluster of --workers processes unless --scheduler is given)",
+    )
+    p.add_argument("--scheduler", default=None, help="dask scheduler address, tcp://HOST:PORT")
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="blurnav", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -117,6 +128,10 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", default="results/reproduce")
     rp.add_argument("--config", default=None)
     rp.add_argument("--workers", type=_positive_int, default=1)
+    rp.add_argument(
+        "--runtime", choices=["py", "c"], default="py", help="onboard runtime of every job"
+    )
+    _backend_args(rp)
     rp.add_argument("--debug", action="store_true")
 
     sw = sub.add_parser("sweep", help="constant-velocity and dual-mode threshold sweeps")
@@ -127,6 +142,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--thresholds", type=_floats, default=None, help="e.g. -12,-10,-8")
     sw.add_argument("--out", default="results/sweep", help="output folder")
     _common(sw)
+    _backend_args(sw)
     return ap
 
 
@@ -345,12 +361,23 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
+    import time
+
+    from trainer.jobs import Backend
     from trainer.reproduce import reproduce, write_report
 
     load_config(args.config)  # refuse a bad config before any job starts
+    t0 = time.perf_counter()
     res = reproduce(
-        args.config, args.policies, args.out, args.workers, args.episodes, args.eval_episodes
+        args.config,
+        args.policies,
+        args.out,
+        Backend.from_args(args),
+        args.episodes,
+        args.eval_episodes,
+        runtime=args.runtime,
     )
+    print(f"reproduce: {time.perf_counter() - t0:.0f} s wall time", file=sys.stderr)
     cmd = f"blurnav reproduce --policies {args.policies}"
     if args.episodes:
         cmd += f" --episodes {args.episodes}"
@@ -361,6 +388,7 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
+    from trainer.jobs import Backend
     from trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, run_sweep, write_sweep
 
     cfg = load_config(args.config, args.set)
@@ -374,6 +402,7 @@ def _cmd_sweep(args) -> int:
         args.thresholds if args.thresholds is not None else DEFAULT_THRESHOLDS,
         args.workers,
         progress=True,
+        backend=Backend.from_args(args),
     )
     for p in write_sweep(result, args.out):
         print(f"wrote {p}")

@@ -1,8 +1,11 @@
 """`blurnav reproduce`: the experiments of section 5 with K independently learned policies per cell.
 
-Jobs are independent and idempotent: a trained policy is a file named by its cell and index, an
-evaluation is a JSON file named by its policy and test cell; a job whose file exists (and loads)
-is not run again, so an interrupted reproduction resumes where it stopped. Jobs run over local
+Jobs are independent and idempotent, and cached by the hash of their inputs: a trained policy is a
+file named by its cell, index and the hash of (config after the cell's overrides, scenario,
+episodes, seed); an evaluation is a JSON file named by its policy (whose name carries that hash),
+test cell and the hash of its own inputs. A job whose file exists (and loads) is not run again,
+so an interrupted reproduction resumes where it stopped, and a changed config recomputes
+exactly the jobs it touches. Jobs run over local
 processes with joblib; every result depends only on its seeds, never on the number of workers.
 
 Cells (world overrides, scenario): the learning environment `hallway` (40 /m^2, 8 m); the
@@ -15,13 +18,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from joblib import Parallel, delayed
-from tqdm import tqdm
 
 from runtime_py.policies import PolicyError
 from sim.scenario import load_scenario
 from trainer.config import load_config
 from trainer.evaluate import evaluate
+from trainer.jobs import Backend, run_jobs
 from trainer.stats import mean_ci95, welch
 
 __all__ = ["CELLS", "PAPER", "report", "reproduce", "write_report"]
@@ -66,11 +68,21 @@ PAPER = {
 EVAL_SEED = 1  # evaluation episodes use seeds 1..episodes, the same worlds for every policy
 
 
+def _inputs_hash(config_path, cell: str, *extra) -> str:
+    """12 hex digits of SHA-256 over everything a job's result depends on."""
+    import hashlib
+
+    c = CELLS[cell]
+    cfg = load_config(config_path, c.overrides)
+    doc = {"config": cfg.raw, "scenario": repr(load_scenario(c.scenario)), "extra": extra}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
 def _train_seed(cell: str, k: int) -> int:
     return 1000 * (LEARN_CELLS.index(cell) + 1) + k
 
 
-def _train_job(config_path, cell: str, k: int, episodes: int, out: Path) -> str:
+def _train_job(config_path, cell: str, k: int, episodes: int, out: Path, runtime="py") -> str:
     from trainer.train import train
 
     if out.is_file():
@@ -83,11 +95,11 @@ def _train_job(config_path, cell: str, k: int, episodes: int, out: Path) -> str:
             out.unlink()  # a damaged file from an interrupted write: train again
     c = CELLS[cell]
     cfg = load_config(config_path, c.overrides)
-    train(cfg, load_scenario(c.scenario), episodes, _train_seed(cell, k), out)
+    train(cfg, load_scenario(c.scenario), episodes, _train_seed(cell, k), out, runtime=runtime)
     return str(out)
 
 
-def _eval_job(config_path, spec: str, cell: str, episodes: int, out: Path) -> dict:
+def _eval_job(config_path, spec: str, cell: str, episodes: int, out: Path, runtime="py") -> dict:
     if out.is_file():
         try:
             return json.loads(out.read_text())
@@ -95,19 +107,17 @@ def _eval_job(config_path, spec: str, cell: str, episodes: int, out: Path) -> di
             out.unlink()
     c = CELLS[cell]
     cfg = load_config(config_path, c.overrides)
-    s = evaluate(cfg, load_scenario(c.scenario), spec, episodes, EVAL_SEED).to_json()
+    s = evaluate(cfg, load_scenario(c.scenario), spec, episodes, EVAL_SEED, runtime=runtime)
+    s = s.to_json()
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(s))
     tmp.replace(out)
     return s
 
 
-def _run(jobs, workers: int, desc: str):
-    if workers <= 1:
-        it = (fn(*args) for fn, args in jobs)
-    else:
-        it = Parallel(n_jobs=workers, return_as="generator")(delayed(fn)(*a) for fn, a in jobs)
-    return list(tqdm(it, total=len(jobs), desc=desc, leave=False))
+def _run(jobs, workers, desc: str):
+    backend = workers if isinstance(workers, Backend) else Backend("joblib", workers)
+    return run_jobs(jobs, backend, desc)
 
 
 def _pooled(summaries: list[dict]) -> dict:
@@ -128,13 +138,15 @@ def reproduce(
     config_path,
     policies: int,
     out_dir: str | Path,
-    workers: int = 1,
+    workers: "int | Backend" = 1,
     train_episodes: int | None = None,
     eval_episodes: int = 100,
     constants=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0),
     thresholds=tuple(float(h) for h in range(-14, -3)),
+    runtime: str = "py",
 ) -> dict:
-    """Train K policies per learning cell, evaluate them and the baselines, return the tables."""
+    """Train K policies per learning cell, evaluate them and the baselines, return the tables.
+    `workers`: a number of local processes, or a Backend (joblib or dask)."""
     if policies < 2:
         raise ValueError(
             f"reproduce needs at least 2 policies per cell for its t-tests, got {policies}"
@@ -145,11 +157,14 @@ def reproduce(
     cfg = load_config(config_path)
     episodes = train_episodes or cfg.learning.episodes
 
+    th = {c: _inputs_hash(config_path, c, "train", episodes) for c in LEARN_CELLS}
     paths = {
-        (c, k): out / "policies" / f"{c}_{k:03d}.json" for c in LEARN_CELLS for k in range(policies)
+        (c, k): out / "policies" / f"{c}_{k:03d}-{th[c]}.json"
+        for c in LEARN_CELLS
+        for k in range(policies)
     }
     _run(
-        [(_train_job, (config_path, c, k, episodes, p)) for (c, k), p in paths.items()],
+        [(_train_job, (config_path, c, k, episodes, p, runtime)) for (c, k), p in paths.items()],
         workers,
         "train",
     )
@@ -168,9 +183,20 @@ def reproduce(
             evals.append((f"constant{v:g}@{cell}", f"constant:{v:g}", cell))
     for h in thresholds:
         evals.append((f"dual{h:g}@hallway", f"dual:{h:g}", "hallway"))
+    eh = {c: _inputs_hash(config_path, c, "eval", eval_episodes, EVAL_SEED) for c in CELLS}
+
+    def eval_file(key: str, spec: str, cell: str) -> Path:
+        name = (
+            Path(spec.split(":", 1)[1]).stem if spec.startswith("learned:") else key.split("@")[0]
+        )
+        return out / "evals" / f"{name}@{cell}-{eh[cell]}.json"
+
     results = _run(
         [
-            (_eval_job, (config_path, spec, cell, eval_episodes, out / "evals" / f"{key}.json"))
+            (
+                _eval_job,
+                (config_path, spec, cell, eval_episodes, eval_file(key, spec, cell), runtime),
+            )
             for key, spec, cell in evals
         ],
         workers,

@@ -7,6 +7,7 @@ from pathlib import Path
 from sim.scenario import Scenario
 from trainer.config import Config
 from trainer.evaluate import EvalSummary, evaluate
+from trainer.jobs import Backend, run_jobs
 from trainer.plots import plot_bars
 from trainer.stats import welch
 
@@ -27,12 +28,17 @@ def run_sweep(
     thresholds=DEFAULT_THRESHOLDS,
     workers: int = 1,
     progress: bool = False,
+    backend: Backend | None = None,
 ) -> dict:
-    """Evaluate every constant and every dual-mode threshold on the same seeds."""
+    """Evaluate every constant and every dual-mode threshold on the same seeds. Locally the
+    episodes of each policy spread over `workers` processes; with a dask `backend` each policy
+    is one job on the cluster. The numbers are the same either way."""
     specs = [f"constant:{v:g}" for v in constants] + [f"dual:{h:g}" for h in thresholds]
-    rows: list[EvalSummary] = [
-        evaluate(cfg, scenario, s, episodes, seed, workers, progress) for s in specs
-    ]
+    if backend is not None and backend.kind == "dask":
+        jobs = [(evaluate, (cfg, scenario, s, episodes, seed)) for s in specs]
+        rows: list[EvalSummary] = run_jobs(jobs, backend, "sweep", progress)
+    else:
+        rows = [evaluate(cfg, scenario, s, episodes, seed, workers, progress) for s in specs]
     const = [r for r in rows if r.policy.startswith("constant:")]
     dual = [r for r in rows if r.policy.startswith("dual:")]
     out: dict = {"scenario": scenario.name, "episodes": episodes, "seed": seed, "rows": rows}

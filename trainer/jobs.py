@@ -1,0 +1,87 @@
+"""Where independent jobs run: local processes with joblib, or a dask.distributed cluster (an
+existing scheduler, or a LocalCluster started for the run).
+
+A job is (function, args): a module-level function whose result depends only on its arguments,
+and which is idempotent (it writes its result under a name that hashes its inputs and returns the
+file's content when it exists): so a job that a dying worker loses is simply run again, by Dask's
+scheduler on another worker, and the final table equals the serial one. The output folder must be
+on storage every worker sees (a LocalCluster's workers share this machine's).
+"""
+
+from dataclasses import dataclass
+
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+__all__ = ["Backend", "run_jobs"]
+
+
+@dataclass(frozen=True)
+class Backend:
+    kind: str = "joblib"
+    """'joblib' (local processes) or 'dask'."""
+    workers: int = 1
+    """joblib: processes; dask without a scheduler: LocalCluster worker processes."""
+    scheduler: str | None = None
+    """dask: address of a running scheduler, tcp://HOST:PORT."""
+
+    def __post_init__(self):
+        if self.kind not in ("joblib", "dask"):
+            raise ValueError(f"backend must be 'joblib' or 'dask', got {self.kind!r}")
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {self.workers}")
+        if self.scheduler is not None and self.kind != "dask":
+            raise ValueError("--scheduler needs the dask backend")
+
+    @classmethod
+    def from_args(cls, args) -> "Backend":
+        scheduler = getattr(args, "scheduler", None)
+        kind = "dask" if scheduler else getattr(args, "backend", "joblib")
+        return cls(kind, args.workers, scheduler)
+
+
+def run_jobs(jobs: list, backend: Backend, desc: str, progress: bool = True) -> list:
+    """Results of `jobs` in job order; one progress bar for all of them (done / total, time
+    left)."""
+    bar = tqdm(total=len(jobs), desc=desc, disable=not progress, leave=False, smoothing=0.1)
+    try:
+        if backend.kind == "dask":
+            return _run_dask(jobs, backend, bar)
+        if backend.workers <= 1:
+            it = (fn(*args) for fn, args in jobs)
+        else:
+            it = Parallel(n_jobs=backend.workers, return_as="generator")(
+                delayed(fn)(*a) for fn, a in jobs
+            )
+        out = []
+        for r in it:
+            out.append(r)
+            bar.update()
+        return out
+    finally:
+        bar.close()
+
+
+def _run_dask(jobs: list, backend: Backend, bar) -> list:
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if backend.scheduler:
+        client = Client(backend.scheduler)
+    else:
+        cluster = LocalCluster(
+            n_workers=backend.workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+        )
+        client = Client(cluster)
+    try:
+        futures = [client.submit(fn, *args, pure=False) for fn, args in jobs]
+        for _ in as_completed(futures):
+            bar.update()
+        return [f.result() for f in futures]
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

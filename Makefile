@@ -15,7 +15,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz
+.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -107,6 +107,12 @@ fuzz: $(STAMP) $(CODEC_DIR)/nav_can.c
 	  -I$(CODEC_DIR) -DNAV_POLICY_DATA='"$(abspath runtime_c/fixtures/nav_policy_data.h)"' \
 	  runtime_c/tests/fuzz_node.c runtime_c/src/*.c $(CODEC_DIR)/nav_can.c -lm -o build/fuzz_node
 	build/fuzz_node 10000000 7
+
+# Issue G: DQN against Sarsa(lambda) on the same environment (CPU torch, pinned in
+# requirements-deep.txt; not part of make test)
+deep: $(STAMP)
+	$(BIN)/python -m pip install -q -r requirements-deep.txt
+	$(BIN)/python -m trainer.deep --sarsa $(POLICY_OUT) --out results/deep
 
 # Cortex-M4F firmware (issue F): cross-build and memory budget; its tests on QEMU's MPS2-AN386
 firmware: $(STAMP)

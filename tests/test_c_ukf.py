@@ -99,3 +99,70 @@ def test_an_observation_10_sigma_off_is_rejected_and_changes_nothing(c_double):
     x_py = py.x.copy()
     assert py.update(np.array([[1.3, 0.0, 0.3 + 10 * s, 0.0]])) == 0 and py.rejected_gate == 1
     assert np.array_equal(py.x, x_py)
+
+
+def _kf_step(cfg, x, P, dl, dr, rows, b):
+    """A plain (extended) Kalman filter step with the Jacobians at the mean: exact for a linear
+    model, so it is the reference where the models are linear over the sigma-point spread."""
+    f = cfg.filter
+    ds, dth = 0.5 * (dl + dr), (dr - dl) / b
+    m = x[2] + 0.5 * dth
+    F = np.array([[1, 0, -ds * math.sin(m)], [0, 1, ds * math.cos(m)], [0, 0, 1]])
+    k = ds / (2 * b)
+    J = np.array(
+        [
+            [0.5 * math.cos(m) + k * math.sin(m), 0.5 * math.cos(m) - k * math.sin(m)],
+            [0.5 * math.sin(m) - k * math.cos(m), 0.5 * math.sin(m) + k * math.cos(m)],
+            [-1 / b, 1 / b],
+        ]
+    )
+    var = [(f.wheel_noise_rel * abs(d)) ** 2 + f.wheel_noise_abs**2 for d in (dl, dr)]
+    Q = J @ np.diag(var) @ J.T
+    Q[2, 2] += f.yaw_noise_per_m**2 * abs(ds)
+    x = np.array([x[0] + ds * math.cos(m), x[1] + ds * math.sin(m), x[2] + dth])
+    P = F @ P @ F.T + Q
+    H, y, R = [], [], []
+    for lx, ly, r, brg in rows:
+        dx, dy = lx - x[0], ly - x[1]
+        q = dx * dx + dy * dy
+        H += [[-dx / math.sqrt(q), -dy / math.sqrt(q), 0], [dy / q, -dx / q, -1]]
+        pred_b = math.atan2(dy, dx) - x[2]
+        y += [r - math.sqrt(q), (brg - pred_b + math.pi) % (2 * math.pi) - math.pi]
+        R += [f.range_std**2, f.bearing_std**2]
+    H, y = np.array(H), np.array(y)
+    S = H @ P @ H.T + np.diag(R)
+    K = P @ H.T @ np.linalg.inv(S)
+    return x + K @ y, (np.eye(3) - K @ H) @ P
+
+
+def test_ukf_equals_a_kalman_filter_where_the_models_are_linear():
+    """A near-linear case: a belief of 1e-4 m and 1e-6 rad, wheel noise scaled down so that it
+    stays that tight, landmarks 0.3 m away: the models' curvature over the sigma-point spread
+    is ~1e-7 of the quantities, and there the C UKF (double) equals the Kalman filter."""
+    from runtime_py.c_core import CPoseUKF
+
+    tight = ["filter.wheel_noise_rel=1e-4", "filter.wheel_noise_abs=1e-6"]
+    cfg = load_config(overrides=["filter.gate_chi2=0", "filter.yaw_noise_per_m=1e-5", *tight])
+    b = cfg.robot.wheel_base
+    x = np.array([1.0, 0.5, 0.3])
+    P = np.diag([1e-8, 1e-8, 1e-12])
+    ukf = CPoseUKF(cfg.filter, b, x, P)
+    worst = 0.0
+    for k in range(20):
+        dl, dr = 0.01 + 1e-4 * k, 0.012
+        xp = x + 0.3 * np.array([math.cos(x[2]), math.sin(x[2]), 0.0])
+        rows = np.array(
+            [
+                [xp[0] + 0.3 * math.cos(x[2] + a), xp[1] + 0.3 * math.sin(x[2] + a), 0.0, 0.0]
+                for a in (-0.4, 0.1, 0.5)
+            ]
+        )
+        for row in rows:  # the true range and bearing from the KF's predicted pose, noiseless
+            dx, dy = row[0] - x[0], row[1] - x[1]
+            row[2], row[3] = math.hypot(dx, dy) + 1e-4, math.atan2(dy, dx) - x[2] - 1e-4
+        x, P = _kf_step(cfg, x, P, dl, dr, rows, b)
+        ukf.predict(dl, dr)
+        ukf.update(rows)
+        worst = max(worst, _rel(ukf.x, x), _rel(ukf.P, P))
+    print(f"UKF vs Kalman filter, worst relative difference in x and P: {worst:.1e}")
+    assert worst < 1e-7, worst

@@ -293,7 +293,8 @@ def _worst_stack(objs: list[Path]) -> tuple[int, list[str]]:
         memo[f] = (frames.get(f, 0) + best[0], [f, *best[1]])
         return memo[f]
 
-    return max((depth(f) for f in frames), key=lambda t: t[0])
+    worst, chain = max((depth(f) for f in frames), key=lambda t: t[0])
+    return worst, [c.rsplit(":", 1)[-1] for c in chain]  # "path/file.c:static_fn" -> "static_fn"
 
 
 def memory_report(objs: list[Path]) -> dict:

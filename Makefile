@@ -15,7 +15,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep
+.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -113,6 +113,19 @@ fuzz: $(STAMP) $(CODEC_DIR)/nav_can.c
 deep: $(STAMP)
 	$(BIN)/python -m pip install -q -r requirements-deep.txt
 	$(BIN)/python -m trainer.deep --sarsa $(POLICY_OUT) --out results/deep
+
+# Issue G: the same small reproduction on 1 and 2 joblib workers and on a 2-worker dask
+# LocalCluster: wall times and the hash of each table (equal) -> results/scaling.txt
+SCALE_ARGS := --policies 2 --episodes 50 --eval-episodes 10 --runtime c
+scaling: $(STAMP)
+	rm -rf build/scaling && : > results/scaling.txt
+	for mode in "--workers 1" "--workers 2" "--backend dask --workers 2"; do \
+	  d=build/scaling/$$(echo $$mode | tr -d ' -'); \
+	  $(BIN)/blurnav reproduce $(SCALE_ARGS) --out $$d $$mode 2>&1 >/dev/null \
+	    | grep -a "wall time" | sed "s|^|$$mode: |" >> results/scaling.txt; \
+	  sha256sum $$d/reproduce.json >> results/scaling.txt; \
+	done
+	cat results/scaling.txt
 
 # Cortex-M4F firmware (issue F): cross-build and memory budget; its tests on QEMU's MPS2-AN386
 firmware: $(STAMP)

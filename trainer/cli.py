@@ -104,7 +104,13 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--scenario", default="hallway")
     cp.add_argument("--episodes", type=_positive_int, default=100)
     cp.add_argument("--seed", type=int, default=1)
-    cp.add_argument("--k-max", type=_positive_int, default=16)
+    cp.add_argument(
+        "--k-max",
+        type=_positive_int,
+        default=12,
+        help="most clusters (default 12: 12 x 16 B + 24 B = 216 B of policy data, inside the "
+        "MCU budget of 256 B; X-means here always reaches k_max)",
+    )
     cp.add_argument("--out", required=True, help="cluster policy to write (JSON)")
     cp.add_argument("--header", default=None, help="C header to write")
     cp.add_argument("--plot", default=None, help="Fig. 11/12-style plot (PNG)")

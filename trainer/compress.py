@@ -48,7 +48,7 @@ def compress(
     command: str,
     episodes: int = 100,
     seed: int = 1,
-    k_max: int = 16,
+    k_max: int = 12,
 ) -> tuple[dict, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Compress a learned policy; write the cluster policy (JSON) and, if given, the C header.
 

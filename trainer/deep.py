@@ -62,7 +62,11 @@ def main(argv=None) -> int:
     ap.add_argument("--sarsa", default="results/policy_hallway.json")
     ap.add_argument("--out", default="results/deep")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--clusters", default="results/policy_hallway.clusters.json")
     ap.add_argument("--multiples", default="1,10", help="budgets in units of the Sarsa steps")
+    ap.add_argument(
+        "--report-only", action="store_true", help="rebuild deep.md from the saved DQN results"
+    )
     args = ap.parse_args(argv)
     cfg = load_config()
     scenario = load_scenario("hallway")
@@ -73,6 +77,11 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
     rows = []
+    if args.report_only:
+        for mult in (int(m) for m in args.multiples.split(",")):
+            rows.append(json.loads((out / f"dqn_x{mult}.json").read_text()))
+        write_report(args.sarsa, args.clusters, out, rows, budget)
+        return 0
     for mult in (int(m) for m in args.multiples.split(",")):
         env = gym.wrappers.TransformObservation(
             BlurNavEnv(scenario, cfg, runtime="c"),
@@ -104,16 +113,27 @@ def main(argv=None) -> int:
             f"{s['time_ci95_s']:.2f} s, success {s['success_rate']:.0%}",
             flush=True,
         )
-    lp = LearnedPolicy.load(args.sarsa)
-    base = summarize(
-        lp.spec, scenario, 1, [run_episode(cfg, scenario, lp, s) for s in range(1, 101)]
-    ).to_json()
+    write_report(args.sarsa, args.clusters, out, rows, budget)
+    return 0
+
+
+def write_report(sarsa_path, clusters_path, out: Path, rows: list[dict], budget: int) -> None:
+    """deep.md: the DQN runs beside the Sarsa(lambda) policy (evaluated here on seeds 1..100)
+    and the size of its cluster header (policy data: 16 B per cluster + 24 B)."""
+    from runtime_py.clusters import ClusterPolicy
+
+    cfg = load_config()
+    scenario = load_scenario("hallway")
+    lp = LearnedPolicy.load(sarsa_path)
+    res = [run_episode(cfg, scenario, lp, s) for s in range(1, 101)]
+    base = summarize(lp.spec, scenario, 1, res).to_json()
+    k = len(ClusterPolicy.load(clusters_path).velocities)
     lines = [
         "| learner | env steps | train wall [s] | time to goal [s] | success | on the MCU |",
         "|---|---|---|---|---|---|",
-        f"| Sarsa(λ) + RBF (main policy) | {budget} | see `make bench` | "
-        f"{base['time_mean_s']:.2f} ± {base['time_ci95_s']:.2f} | "
-        f"{base['success_rate']:.0%} | cluster header: 280 B, 16 nearest-mean distances |",
+        f"| Sarsa(λ) + RBF (main policy) | {budget} | `make bench` | "
+        f"{base['time_mean_s']:.2f} ± {base['time_ci95_s']:.2f} | {base['success_rate']:.0%} | "
+        f"cluster header: {16 * k + 24} B ({k} clusters), nearest-mean lookup |",
     ]
     for s in rows:
         m = s["mcu"]
@@ -124,7 +144,6 @@ def main(argv=None) -> int:
         )
     (out / "deep.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
-    return 0
 
 
 if __name__ == "__main__":

@@ -310,12 +310,31 @@ def memory_report(objs: list[Path]) -> dict:
     ram = total((".data", ".bss"))
     stack, chain = _worst_stack(objs)
     policy = sum(v for k, v in per["nav_policy"].items() if k.startswith(".rodata"))
+    main_policy = None
+    main_h = ROOT / "runtime_c" / "generated" / "nav_policy_data.h"
+    if main_h.exists():  # the main job's header (make compress), compiled the same way
+        o = OUT / "nav_policy_main.o"
+        _run(
+            [
+                "arm-none-eabi-gcc",
+                *CPU,
+                *CFLAGS,
+                f"-I{C_DIR / 'include'}",
+                f'-DNAV_POLICY_DATA="{main_h}"',
+                "-c",
+                C_DIR / "src" / "nav_policy.c",
+                "-o",
+                o,
+            ]
+        )
+        main_policy = sum(v for k, v in _sections(o).items() if k.startswith(".rodata"))
     return {
         "flash": flash,
         "ram": ram,
         "stack": stack,
         "stack_chain": chain,
         "policy_rodata": policy,
+        "main_policy_rodata": main_policy,
     }
 
 
@@ -487,6 +506,11 @@ def main(argv=None) -> int:
         f"  policy data (nav_policy .rodata, fixture header): {rep['policy_rodata']} B "
         "(target <= 256)"
     )
+    if rep["main_policy_rodata"] is not None:
+        print(
+            f"  policy data of the main policy (runtime_c/generated/nav_policy_data.h): "
+            f"{rep['main_policy_rodata']} B (target <= 256)"
+        )
     if args.what == "build":
         return 0
     r = run_firmware_tests(b["elf"])

@@ -284,7 +284,7 @@ def _worst_stack(objs: list[Path]) -> tuple[int, list[str]]:
         if f in memo:
             return memo[f]
         best = (0, [])
-        for g in edges.get(f, ()):
+        for g in sorted(edges.get(f, ())):
             if g in seen:
                 continue
             d = depth(g, (*seen, f))
@@ -293,7 +293,7 @@ def _worst_stack(objs: list[Path]) -> tuple[int, list[str]]:
         memo[f] = (frames.get(f, 0) + best[0], [f, *best[1]])
         return memo[f]
 
-    worst, chain = max((depth(f) for f in frames), key=lambda t: t[0])
+    worst, chain = max((depth(f) for f in sorted(frames)), key=lambda t: t[0])
     return worst, [c.rsplit(":", 1)[-1] for c in chain]  # "path/file.c:static_fn" -> "static_fn"
 
 

@@ -19,7 +19,15 @@ from runtime_py.controller import WheelCommand
 from runtime_py.params import ControllerParams, FilterParams, RobotGeometry
 from runtime_py.ukf import SensorError
 
-__all__ = ["CCoreError", "CPoseUKF", "c_module", "c_steer", "controller_params", "ukf_params"]
+__all__ = [
+    "CCoreError",
+    "CPoseUKF",
+    "c_module",
+    "c_steer",
+    "controller_params",
+    "runtime_params",
+    "ukf_params",
+]
 
 
 class CCoreError(RuntimeError):
@@ -77,6 +85,17 @@ def controller_params(mod, ctl: ControllerParams, geo: RobotGeometry):
             max_wheel_speed=geo.max_wheel_speed,
         ),
     )
+
+
+def runtime_params(mod, cfg):
+    """A nav_runtime_params_t of the cffi module `mod` from a config with the sections filter,
+    controller and robot (trainer.config.Config)."""
+    p = mod.ffi.new("nav_runtime_params_t *")
+    p.ukf = ukf_params(mod, cfg.filter, cfg.robot.wheel_base)[0]
+    p.controller = controller_params(mod, cfg.controller, cfg.geometry)[0]
+    p.waypoint_reach = cfg.controller.waypoint_reach
+    p.decision_ticks = cfg.decision_ticks
+    return p
 
 
 class CPoseUKF:

@@ -8,7 +8,7 @@ from pathlib import Path
 import can
 import numpy as np
 
-from runtime_py.c_core import controller_params, ukf_params
+from runtime_py.c_core import runtime_params
 from runtime_py.cbuild import ROOT, build_runtime_module
 
 __all__ = ["MODES", "CanControllerNode", "node_module"]
@@ -46,10 +46,7 @@ class CanControllerNode:
         self.m = node_module(header, double)
         ffi, lib = self.m.ffi, self.m.lib
         p = ffi.new("nav_node_params_t *")
-        p.runtime.ukf = ukf_params(self.m, cfg.filter, cfg.robot.wheel_base)[0]
-        p.runtime.controller = controller_params(self.m, cfg.controller, cfg.geometry)[0]
-        p.runtime.waypoint_reach = cfg.controller.waypoint_reach
-        p.runtime.decision_ticks = cfg.decision_ticks
+        p.runtime = runtime_params(self.m, cfg)[0]
         w = cfg.world
         P0 = np.diag([w.init_xy_std**2, w.init_xy_std**2, w.init_theta_std**2])
         p.P0 = list(np.ravel(P0))

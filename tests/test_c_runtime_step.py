@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime_py.c_core import controller_params, ukf_params
+from runtime_py.c_core import runtime_params
 from runtime_py.cbuild import build_runtime_module
 from runtime_py.clusters import ClusterPolicy
 from sim.scenario import load_scenario
@@ -29,11 +29,7 @@ def mod(tmp_path_factory):
 
 def _c_runtime(mod, cfg, scenario, trace):
     ffi, lib = mod.ffi, mod.lib
-    p = ffi.new("nav_runtime_params_t *")
-    p.ukf = ukf_params(mod, cfg.filter, cfg.robot.wheel_base)[0]
-    p.controller = controller_params(mod, cfg.controller, cfg.geometry)[0]
-    p.waypoint_reach = cfg.controller.waypoint_reach
-    p.decision_ticks = cfg.decision_ticks
+    p = runtime_params(mod, cfg)
     rt = ffi.new("nav_runtime_t *")
     wps = ffi.new("double[][2]", [list(w) for w in scenario.waypoints])
     status = lib.nav_runtime_init(

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime_py.cbuild import C_DIR, ROOT, build_runtime_module, can_codec
+from runtime_py.cbuild import C_DIR, ROOT, STRICT, build_runtime_module, can_codec
 from trainer.config import load_config
 
 __all__ = ["INSTALL_HINT", "build_firmware", "memory_report", "run_firmware_tests", "toolchain"]
@@ -29,19 +29,8 @@ OUT = ROOT / "build" / "firmware"
 FIXTURE_H = C_DIR / "fixtures" / "nav_policy_data.h"
 TRACES = ["trace_hallway_dual.json", "trace_hallway_fast.json"]
 CPU = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]
-CFLAGS = [
-    "-std=c99",
-    "-Wall",
-    "-Wextra",
-    "-Wpedantic",
-    "-Wconversion",
-    "-Wdouble-promotion",
-    "-Werror",
-    "-O2",
-    "-ffp-contract=off",
-    "-ffunction-sections",
-    "-fdata-sections",
-]
+# the host build's strict flags (runtime_py.cbuild.STRICT), without -fPIC, with dead-code sections
+CFLAGS = [f for f in STRICT if f != "-fPIC"] + ["-ffunction-sections", "-fdata-sections"]
 INSTALL_HINT = (
     "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm "
     "(.ci/run installs them)"
@@ -65,6 +54,29 @@ def _run(cmd, **kw):
     if p.returncode != 0:
         raise RuntimeError(f"{cmd[0]} failed ({p.returncode}):\n{p.stderr}{p.stdout}")
     return p
+
+
+def _link(objs: list[Path], elf: Path) -> Path:
+    """An image for the board: our startup (no crt0), newlib-nano with semihosting, libm."""
+    libs = ["-lc_nano", "-lrdimon_nano", "-lm", "-lgcc"]
+    _run(
+        [
+            "arm-none-eabi-gcc",
+            *CPU,
+            "-nostartfiles",
+            "-T",
+            BOARD / "mps2_an386.ld",
+            "--specs=nano.specs",
+            "-Wl,--gc-sections",
+            *objs,
+            "-Wl,--start-group",
+            *libs,
+            "-Wl,--end-group",
+            "-o",
+            elf,
+        ]
+    )
+    return elf
 
 
 def _runtime_sources(codec: Path) -> list[Path]:
@@ -210,50 +222,8 @@ def build_firmware(cfg=None, prop_steps: int = 20000) -> dict:
             node_objs[1],
         ]
     )
-    node_elf = OUT / "blurnav_fw_node.elf"
-    _run(
-        [
-            "arm-none-eabi-gcc",
-            *CPU,
-            "-nostartfiles",
-            "-T",
-            BOARD / "mps2_an386.ld",
-            "--specs=nano.specs",
-            "-Wl,--gc-sections",
-            *node_objs,
-            *objs,
-            "-Wl,--start-group",
-            "-lc_nano",
-            "-lrdimon_nano",
-            "-lm",
-            "-lgcc",
-            "-Wl,--end-group",
-            "-o",
-            node_elf,
-        ]
-    )
-    elf = OUT / "blurnav_fw_test.elf"
-    _run(
-        [
-            "arm-none-eabi-gcc",
-            *CPU,
-            "-nostartfiles",
-            "-T",
-            BOARD / "mps2_an386.ld",
-            "--specs=nano.specs",
-            "-Wl,--gc-sections",
-            *harness,
-            *objs,
-            "-Wl,--start-group",
-            "-lc_nano",
-            "-lrdimon_nano",
-            "-lm",
-            "-lgcc",
-            "-Wl,--end-group",
-            "-o",
-            elf,
-        ]
-    )
+    node_elf = _link([*node_objs, *objs], OUT / "blurnav_fw_node.elf")
+    elf = _link([*harness, *objs], OUT / "blurnav_fw_test.elf")
     return {"objects": objs, "elf": elf, "node_elf": node_elf}
 
 
@@ -382,7 +352,7 @@ def host_reference(cfg=None) -> dict[str, list]:
     """The same traces through the host float build (cffi), per tick: status, x, h, P00,
     v_target, v_left, v_right, goal."""
     cfg = cfg or load_config()
-    from runtime_py.c_core import controller_params, ukf_params
+    from runtime_py.c_core import runtime_params
 
     m = build_runtime_module(FIXTURE_H, ROOT / "build" / "cffi" / "node", double=False)
     ffi, lib = m.ffi, m.lib
@@ -392,11 +362,7 @@ def host_reference(cfg=None) -> dict[str, list]:
         from sim.scenario import load_scenario
 
         sc = load_scenario(t["scenario"])
-        p = ffi.new("nav_runtime_params_t *")
-        p.ukf = ukf_params(m, cfg.filter, cfg.robot.wheel_base)[0]
-        p.controller = controller_params(m, cfg.controller, cfg.geometry)[0]
-        p.waypoint_reach = cfg.controller.waypoint_reach
-        p.decision_ticks = cfg.decision_ticks
+        p = runtime_params(m, cfg)
         rt = ffi.new("nav_runtime_t *")
         f32 = lambda a: [float(np.float32(v)) for v in a]  # noqa: E731 - the target's inputs
         wps = ffi.new("float[][2]", [f32(w) for w in sc.waypoints])

@@ -246,6 +246,10 @@ def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway,
 def test_generated_codec_and_socketcan_program_compile_strictly(tmp_path):
     codec = can_codec(tmp_path / "codec")
     compile_objects([codec / "nav_can.c"], tmp_path, flags=STRICT)
+    from trainer.config import load_config
+    from trainer.firmware import params_header
+
+    (tmp_path / "nav_params.h").write_text(params_header(load_config()))
     src = C_DIR / "linux" / "nav_socketcan.c"
     fixture = C_DIR / "fixtures" / "nav_policy_data.h"
     cmd = [
@@ -258,6 +262,7 @@ def test_generated_codec_and_socketcan_program_compile_strictly(tmp_path):
         "-O2",
         f"-I{C_DIR / 'include'}",
         f"-I{codec}",
+        f"-I{tmp_path}",
         f'-DNAV_POLICY_DATA="{fixture}"',
         str(src),
         *map(str, sorted((C_DIR / "src").glob("*.c"))),

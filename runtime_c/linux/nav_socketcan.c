@@ -3,8 +3,8 @@
  *   nav_socketcan IFNAME [WINDOW_MS]
  *
  * Frames from the bus go to nav_node_rx; WINDOW_MS (default 20) after each SYNC the sync window
- * ends and nav_node_tick's frames are written back. The parameters are the defaults of
- * configs/blurnav.toml (the host HIL passes the config itself). Exit 2 on a usage error, 1 on a
+ * ends and nav_node_tick's frames are written back. The parameters come from nav_params.h,
+ * generated from configs/blurnav.toml by trainer.firmware.params_header. Exit 2 on a usage error, 1 on a
  * socket error. Built by the tests wherever linux/can.h exists; run it where the kernel has CAN. */
 #include <errno.h>
 #include <linux/can.h>
@@ -20,36 +20,22 @@
 #include <unistd.h>
 
 #include "nav_node.h"
+#include "nav_params.h" /* generated from the config: python -m trainer.firmware */
 
 static nav_node_t node; /* the program's one node; the runtime itself keeps no globals */
 
 static void defaults(nav_node_params_t *p)
 {
+    static const float P0[9] = FW_P0;
+    unsigned i;
     memset(p, 0, sizeof(*p));
-    p->runtime.ukf.alpha = 1.0;
-    p->runtime.ukf.beta = 2.0;
-    p->runtime.ukf.kappa = 0.0;
-    p->runtime.ukf.wheel_noise_rel = 0.01;
-    p->runtime.ukf.wheel_noise_abs = 0.0002;
-    p->runtime.ukf.yaw_noise_per_m = 0.1;
-    p->runtime.ukf.range_std = 0.01;
-    p->runtime.ukf.bearing_std = 0.02;
-    p->runtime.ukf.wheel_base = 0.33;
-    p->runtime.ukf.gate_chi2 = 13.82;
-    p->runtime.ukf.max_observations = 8u;
-    p->runtime.controller.k_heading = 2.0;
-    p->runtime.controller.max_turn_rate = 1.5;
-    p->runtime.controller.hold_radius = 0.05;
-    p->runtime.controller.wheel_base = 0.33;
-    p->runtime.controller.camera_offset = 0.35;
-    p->runtime.controller.max_wheel_speed = 1.2;
-    p->runtime.waypoint_reach = 0.3;
-    p->runtime.decision_ticks = 5u;
-    p->P0[0] = p->P0[4] = 0.05 * 0.05;
-    p->P0[8] = 0.035 * 0.035;
-    p->max_delta_counter = 3u;
-    p->feedback_timeout_ticks = 3u;
-    p->feedback_recover_ticks = 2u;
+    p->runtime = fw_params;
+    for (i = 0; i < 9u; i++) {
+        p->P0[i] = P0[i];
+    }
+    p->max_delta_counter = FW_MAX_DELTA_COUNTER;
+    p->feedback_timeout_ticks = FW_FEEDBACK_TIMEOUT_TICKS;
+    p->feedback_recover_ticks = FW_FEEDBACK_RECOVER_TICKS;
 }
 
 static long now_ms(void)

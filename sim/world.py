@@ -135,6 +135,13 @@ class World:
         x, y, _ = self.pose
         return self.scenario.distance_outside_map(x, y) > self.p.lost_margin
 
+    def ended(self) -> str | None:
+        """'goal' or 'lost' when the episode is over by the world's state, else None (the
+        timeout is the caller's)."""
+        if self.at_goal():
+            return "goal"
+        return "lost" if self.lost() else None
+
     # --- sensors -----------------------------------------------------------------------------
     def sense(self) -> Readings:
         """Encoder travel since the last tick and one camera frame taken now."""

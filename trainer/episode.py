@@ -84,11 +84,8 @@ def run_episode(
             trace["goal"].append(nav.goal_index)
         world.step(out.command.v_left, out.command.v_right)
         ticks += 1
-        if world.at_goal():
-            outcome = "goal"
-            break
-        if world.lost():
-            outcome = "lost"
+        if (end := world.ended()) is not None:
+            outcome = end
             break
     if trace is not None:
         trace = {k: np.asarray(v) for k, v in trace.items()}

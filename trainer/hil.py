@@ -344,11 +344,8 @@ def run_hil_episode(
             if on_tick is not None:
                 on_tick(ticks, nodes)
             ticks += 1
-            if world.at_goal():
-                outcome = "goal"
-                break
-            if world.lost():
-                outcome = "lost"
+            if (end := world.ended()) is not None:
+                outcome = end
                 break
     finally:
         if firmware is not None:

@@ -97,7 +97,7 @@ class World:
         self.space.add(self.body, shape)
 
         self.t = 0.0
-        self.wheel_speed = np.zeros(2)  # rim speed at the nominal radius, m/s (left, right)
+        self.wheel_speed = (0.0, 0.0)  # rim speed at the nominal radius, m/s (left, right)
         self._odometry = (0.0, 0.0)
         self._hold_left = 0.0
         self._blocked_prev = False
@@ -231,25 +231,35 @@ class World:
         h = p.dt / p.substeps
         dv_max, dw_max = r.max_accel * h, r.max_rot_accel * h
         b = r.wheel_base
-        v_cmd, w_cmd = 0.5 * (cmd[0] + cmd[1]), (cmd[1] - cmd[0]) / b
-        travel = np.zeros(2)
+        v_cmd, w_cmd = 0.5 * (float(cmd[0]) + float(cmd[1])), (float(cmd[1]) - float(cmd[0])) / b
+        # Python floats from here on: the same IEEE operations, in the same order, as on arrays
+        # of two, without numpy's per-call overhead ten times a tick
+        wl, wr = self.wheel_speed
+        scale_l, scale_r = self.wheel_scale
+        slip_l, slip_r = 1.0 + float(rel[0]), 1.0 + float(rel[1])
+        add_l, add_r = float(add[0]) / p.dt, float(add[1]) / p.dt
+        travel_l = travel_r = 0.0
+        body = self.body
         for _ in range(p.substeps):
             # the drive limits translational and rotational acceleration separately (as a
             # Pioneer's firmware does); limiting each wheel alone would distort the curvature
-            v_now = 0.5 * (self.wheel_speed[0] + self.wheel_speed[1])
-            w_now = (self.wheel_speed[1] - self.wheel_speed[0]) / b
+            v_now = 0.5 * (wl + wr)
+            w_now = (wr - wl) / b
             v_now += min(dv_max, max(-dv_max, v_cmd - v_now))
             w_now += min(dw_max, max(-dw_max, w_cmd - w_now))
-            self.wheel_speed = np.array([v_now - 0.5 * w_now * b, v_now + 0.5 * w_now * b])
-            travel += self.wheel_speed * h
-            contact = self.wheel_speed * self.wheel_scale * (1.0 + rel) + add / p.dt
-            v = 0.5 * (contact[0] + contact[1])
-            w = (contact[1] - contact[0]) / r.wheel_base
-            th = self.body.angle
-            self.body.velocity = (v * math.cos(th), v * math.sin(th))
-            self.body.angular_velocity = w
-            before = self.body.position
+            wl, wr = v_now - 0.5 * w_now * b, v_now + 0.5 * w_now * b
+            travel_l += wl * h
+            travel_r += wr * h
+            contact_l = wl * scale_l * slip_l + add_l
+            contact_r = wr * scale_r * slip_r + add_r
+            v = 0.5 * (contact_l + contact_r)
+            w = (contact_r - contact_l) / b
+            th = body.angle
+            body.velocity = (v * math.cos(th), v * math.sin(th))
+            body.angular_velocity = w
+            before = body.position
             self.space.step(h)
-            self.distance_travelled += (self.body.position - before).length
-        self._odometry = (float(travel[0]), float(travel[1]))
+            self.distance_travelled += (body.position - before).length
+        self.wheel_speed = (wl, wr)
+        self._odometry = (travel_l, travel_r)
         self.t += p.dt

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
-__all__ = ["Backend", "run_jobs"]
+__all__ = ["Backend", "progress_bar", "run_jobs"]
 
 
 @dataclass(frozen=True)
@@ -40,10 +40,18 @@ class Backend:
         return cls(kind, args.workers, scheduler)
 
 
-def run_jobs(jobs: list, backend: Backend, desc: str, progress: bool = True) -> list:
-    """Results of `jobs` in job order; one progress bar for all of them (done / total, time
-    left)."""
-    bar = tqdm(total=len(jobs), desc=desc, disable=not progress, leave=False, smoothing=0.1)
+def progress_bar(total: int, desc: str, progress: bool = True) -> tqdm:
+    """A bar over `total` jobs (done / total, rate, time left), to share between run_jobs calls
+    that are phases of one run."""
+    return tqdm(total=total, desc=desc, disable=not progress, leave=False, smoothing=0.1)
+
+
+def run_jobs(jobs: list, backend: Backend, desc: str, progress: bool = True, bar=None) -> list:
+    """Results of `jobs` in job order. Progress goes to `bar` when given (the caller owns and
+    closes it: one bar for several phases), else to a bar of its own for these jobs."""
+    own = bar is None
+    if own:
+        bar = progress_bar(len(jobs), desc, progress)
     try:
         if backend.kind == "dask":
             return _run_dask(jobs, backend, bar)
@@ -59,7 +67,8 @@ def run_jobs(jobs: list, backend: Backend, desc: str, progress: bool = True) -> 
             bar.update()
         return out
     finally:
-        bar.close()
+        if own:
+            bar.close()
 
 
 def _run_dask(jobs: list, backend: Backend, bar) -> list:

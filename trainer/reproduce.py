@@ -23,7 +23,7 @@ from runtime_py.policies import PolicyError
 from sim.scenario import load_scenario
 from trainer.config import load_config
 from trainer.evaluate import evaluate
-from trainer.jobs import Backend, run_jobs
+from trainer.jobs import Backend, progress_bar, run_jobs
 from trainer.stats import mean_ci95, welch
 
 __all__ = ["CELLS", "PAPER", "report", "reproduce", "write_report"]
@@ -115,9 +115,9 @@ def _eval_job(config_path, spec: str, cell: str, episodes: int, out: Path, runti
     return s
 
 
-def _run(jobs, workers, desc: str):
+def _run(jobs, workers, desc: str, bar=None):
     backend = workers if isinstance(workers, Backend) else Backend("joblib", workers)
-    return run_jobs(jobs, backend, desc)
+    return run_jobs(jobs, backend, desc, bar=bar)
 
 
 def _pooled(summaries: list[dict]) -> dict:
@@ -144,6 +144,7 @@ def reproduce(
     constants=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0),
     thresholds=tuple(float(h) for h in range(-14, -3)),
     runtime: str = "py",
+    progress: bool = True,
 ) -> dict:
     """Train K policies per learning cell, evaluate them and the baselines, return the tables.
     `workers`: a number of local processes, or a Backend (joblib or dask)."""
@@ -163,11 +164,9 @@ def reproduce(
         for c in LEARN_CELLS
         for k in range(policies)
     }
-    _run(
-        [(_train_job, (config_path, c, k, episodes, p, runtime)) for (c, k), p in paths.items()],
-        workers,
-        "train",
-    )
+    train_jobs = [
+        (_train_job, (config_path, c, k, episodes, p, runtime)) for (c, k), p in paths.items()
+    ]
 
     evals: list[tuple[str, str, str]] = []  # (key, spec, test cell)
     for k in range(policies):
@@ -191,17 +190,14 @@ def reproduce(
         )
         return out / "evals" / f"{name}@{cell}-{eh[cell]}.json"
 
-    results = _run(
-        [
-            (
-                _eval_job,
-                (config_path, spec, cell, eval_episodes, eval_file(key, spec, cell), runtime),
-            )
-            for key, spec, cell in evals
-        ],
-        workers,
-        "evaluate",
-    )
+    eval_jobs = [
+        (_eval_job, (config_path, spec, cell, eval_episodes, eval_file(key, spec, cell), runtime))
+        for key, spec, cell in evals
+    ]
+    # one bar over both phases: the evaluations need every policy trained first
+    with progress_bar(len(train_jobs) + len(eval_jobs), "reproduce", progress) as bar:
+        _run(train_jobs, workers, "train", bar)
+        results = _run(eval_jobs, workers, "evaluate", bar)
     by = {key: r for (key, _, _), r in zip(evals, results, strict=True)}
     res = _tables(by, policies, constants, thresholds)
     res["train_episodes"], res["eval_episodes"] = episodes, eval_episodes

@@ -6,7 +6,7 @@ import pytest
 from runtime_py.features import wrap_angle
 from runtime_py.ukf import PoseUKF, SensorError, motion_jacobian, odometry_motion
 from trainer.config import load_config
-from trainer.consistency import entropy_rise, nees_band, nees_runs
+from trainer.consistency import entropy_percentiles, entropy_rise, nees_band, nees_runs
 
 
 def test_motion_jacobian_matches_finite_differences():
@@ -102,6 +102,18 @@ def test_entropy_grows_faster_when_driving_fast(cfg, hallway):
     fast, slow = entropy_rise(cfg, hallway, 1.0, 8, 300), entropy_rise(cfg, hallway, 0.2, 8, 300)
     assert fast > 1.0, fast
     assert slow < 0.0, slow
+
+
+def test_the_rbf_h_range_covers_the_entropy_the_filter_produces(cfg, hallway):
+    """h is clamped to learning.h_range before the RBF features: a range that ends below the
+    entropy of blind driving hides exactly the states where slowing down matters (the stale
+    [-16, -6] did). The top must cover 99 % of the ticks at 1.0 m/s; the bottom may clip only
+    the best-localized ticks at 0.1 m/s, so it must lie below their median."""
+    lo, hi = cfg.learning.h_range
+    fast = entropy_percentiles(cfg, hallway, 1.0, 6, 500, q=(99,))[0]
+    slow = entropy_percentiles(cfg, hallway, 0.1, 2, 500, q=(50,))[0]
+    assert fast < hi, (fast, hi)
+    assert slow > lo, (slow, lo)
 
 
 @pytest.mark.parametrize("name", ["dual", "fast"])

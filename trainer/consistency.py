@@ -14,7 +14,7 @@ from sim.scenario import Scenario, load_scenario
 from trainer.config import Config, load_config
 from trainer.episode import run_episode
 
-__all__ = ["entropy_rise", "nees_band", "nees_runs"]
+__all__ = ["entropy_percentiles", "entropy_rise", "nees_band", "nees_runs"]
 
 
 def nees_runs(cfg: Config, scenario: Scenario, v: float, runs: int, ticks: int, seed0: int):
@@ -44,6 +44,20 @@ def entropy_rise(cfg: Config, scenario: Scenario, v: float, runs: int, seed0: in
     return float(np.mean(rises))
 
 
+def entropy_percentiles(
+    cfg: Config, scenario: Scenario, v: float, runs: int, seed0: int, q=(1, 50, 99)
+) -> np.ndarray:
+    """Percentiles `q` of the pose entropy h over every tick of `runs` episodes at constant v,
+    nats: what the RBF grid's h range (learning.h_range, to which h is clamped) must cover."""
+    hs = [
+        run_episode(cfg, scenario, ConstantPolicy(v), seed0 + s, record=True, runtime="c").trace[
+            "h"
+        ]
+        for s in range(runs)
+    ]
+    return np.percentile(np.concatenate(hs), q)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.consistency")
     ap.add_argument("--runs", type=int, default=25)
@@ -63,6 +77,11 @@ def main(argv=None) -> int:
     print("entropy change from t = 1 s to 4 s, with the 5 deg/m yaw error and blur (8 runs):")
     for v in (0.2, 1.0):
         print(f"  {v:.1f} m/s: {entropy_rise(cfg, hallway, v, 8, 300):+.2f} nats")
+    lo, hi = cfg.learning.h_range
+    print(f"entropy h over every tick (20 runs); learning.h_range = [{lo:g}, {hi:g}]:")
+    for v in (0.1, 1.0):
+        p1, p50, p99 = entropy_percentiles(cfg, hallway, v, 20, 500)
+        print(f"  {v:.1f} m/s: 1 % {p1:.2f}, median {p50:.2f}, 99 % {p99:.2f} nats")
     return 0
 
 

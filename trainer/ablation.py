@@ -2,8 +2,10 @@
 
 Each variant trains policies on `hallway` from several seeds (500 episodes each) and evaluates
 each greedily on the same worlds. Variants differ only by config overrides:
-the policy decision period (0.1 s or 0.5 s), the RBF grid (10 x 6 x 8 or 10 x 3 x 4) and the
-initial Q (0 or the goal reward 100). Prints a table; writes results/ablation/ablation.md.
+the RBF grid's entropy range, the RBF width, the policy decision period (0.1 s or 0.5 s), the
+RBF grid (10 x 6 x 8 or 10 x 3 x 4) and the initial Q (0 or the goal reward 100). Training and
+evaluation run on the C core (`--runtime c`: the same learning curve as the filterpy path, as
+`make bench` checks, in half the time). Prints a table; writes results/ablation/ablation.md.
 """
 
 import argparse
@@ -23,28 +25,27 @@ from trainer.train import train
 __all__ = ["VARIANTS", "main"]
 
 VARIANTS = {
-    "chosen: 0.5 s, 10x3x4, Q0 = 100": (),
+    "chosen: 0.5 s, 10x3x4, h in [-16, -2], width 1, Q0 = 100": (),
+    "h in [-16, -6] (the range before the gate)": ("learning.h_range=[-16.0, -6.0]",),
+    "RBF width 0.5": ("learning.rbf_width=0.5",),
     "decision 0.1 s": ("policy.decision_period=0.1",),
     "grid 10x6x8": ("learning.rbf_counts=[10, 6, 8]",),
     "Q0 = 0": ("learning.initial_q=0.0",),
-    "decision 0.1 s, grid 10x6x8, Q0 = 0": (
-        "policy.decision_period=0.1",
-        "learning.rbf_counts=[10, 6, 8]",
-        "learning.initial_q=0.0",
-    ),
 }
 
 
 def _job(name: str, overrides, seed: int, episodes: int, eval_episodes: int, out: Path) -> dict:
-    tag = hashlib.sha256(name.encode()).hexdigest()[:10]  # stable across processes
+    # cached under the hash of every input, so a changed config never reuses an old result
+    cfg = load_config(None, overrides)
+    doc = {"config": cfg.raw, "seed": seed, "episodes": episodes, "eval": eval_episodes}
+    tag = hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
     path = out / f"{tag}_{seed}.json"
     result = path.with_suffix(".eval.json")
     if result.is_file():
         return json.loads(result.read_text())
-    cfg = load_config(None, overrides)
     hallway = load_scenario("hallway")
-    train(cfg, hallway, episodes, seed, path)
-    s = evaluate(cfg, hallway, f"learned:{path}", eval_episodes, 1)
+    train(cfg, hallway, episodes, seed, path, runtime="c")
+    s = evaluate(cfg, hallway, f"learned:{path}", eval_episodes, 1, runtime="c")
     r = {"variant": name, "seed": seed, "time_mean_s": s.time_mean_s, "success": s.success_rate}
     result.write_text(json.dumps(r))
     return r

@@ -81,7 +81,7 @@ hil: $(STAMP)
 	$(BIN)/blurnav compare results/hil_clusters.json results/eval_clusters.json
 
 sweep: $(STAMP)
-	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) --out results/sweep_hallway
+	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 --out results/sweep_hallway
 
 reproduce: $(STAMP)
 	$(BIN)/blurnav reproduce --policies 50 --workers 2 --out results/reproduce

@@ -84,7 +84,7 @@ sweep: $(STAMP)
 	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 --out results/sweep_hallway
 
 reproduce: $(STAMP)
-	$(BIN)/blurnav reproduce --policies 50 --workers 2 --out results/reproduce
+	$(BIN)/blurnav reproduce --policies 50 --workers 2 --runtime c --out results/reproduce
 
 ablation: $(STAMP)
 	$(BIN)/python -m trainer.ablation --seeds 3 --workers 2

@@ -122,7 +122,7 @@ scaling: $(STAMP)
 	for mode in "--workers 1" "--workers 2" "--backend dask --workers 2"; do \
 	  d=build/scaling/$$(echo $$mode | tr -d ' -'); \
 	  $(BIN)/blurnav reproduce $(SCALE_ARGS) --out $$d $$mode 2>&1 >/dev/null \
-	    | grep -a "wall time" | sed "s|^|$$mode: |" >> results/scaling.txt; \
+	    | tr "\r" "\n" | grep -a "wall time" | sed "s|^|$$mode: |" >> results/scaling.txt; \
 	  sha256sum $$d/reproduce.json >> results/scaling.txt; \
 	done
 	cat results/scaling.txt

@@ -15,7 +15,8 @@ __all__ = ["DEFAULT_CONSTANTS", "DEFAULT_THRESHOLDS", "run_sweep", "write_sweep"
 
 DEFAULT_CONSTANTS = tuple(round(0.1 * k, 1) for k in range(1, 11))
 # Our entropy scale (nats) sits lower than the paper's, since our range noise is 1 cm: the
-# thresholds span the h seen in our runs (about -16 at rest to -6 after blind driving).
+# thresholds span the h seen in our runs (about -16 at rest to -2.5 after blind driving at
+# 1 m/s, `python -m trainer.consistency`); from -5 up the robot starts to get lost and stop.
 DEFAULT_THRESHOLDS = tuple(float(h) for h in range(-14, -3))
 
 

@@ -142,3 +142,28 @@ def test_mismatch_rate_attaches_wrong_map_positions(hallway):
             total += 1
             wrong += abs(math.hypot(lx - x, ly - y) - r) > 0.1
     assert total > 100 and wrong / total == pytest.approx(0.5, abs=0.1)
+
+
+@pytest.mark.parametrize("name", ["dual", "fast"])
+def test_the_simulator_still_produces_the_kept_sensor_logs(name):
+    """Change indication for the simulator: re-recording a kept trace (same scenario, policy and
+    seed) gives its wheel travel and detections again. The kept logs were recorded before the
+    gate and the heading margin became the filter's defaults; the filter steers the robot, so
+    they are re-recorded with both off. Regenerate with `python -m trainer.record` when a change
+    to the world is intended."""
+    import json
+    from pathlib import Path
+
+    from sim.scenario import load_scenario
+    from trainer.record import record
+
+    kept = json.loads((Path(__file__).parent / "data" / f"trace_hallway_{name}.json").read_text())
+    cfg = load_config(overrides=["filter.gate_chi2=0", "filter.yaw_noise_per_m=0"])
+    scenario = load_scenario(kept["scenario"])
+    new = record(cfg, scenario, kept["policy"], kept["seed"], len(kept["ticks"]))
+    assert len(new["ticks"]) == len(kept["ticks"])
+    for k, (a, b) in enumerate(zip(kept["ticks"], new["ticks"], strict=True)):
+        np.testing.assert_allclose(b["odometry"], a["odometry"], rtol=0, atol=1e-9, err_msg=k)
+        assert len(b["rows"]) == len(a["rows"]), k
+        if a["rows"]:
+            np.testing.assert_allclose(b["rows"], a["rows"], rtol=0, atol=1e-9, err_msg=k)

@@ -9,7 +9,6 @@ evaluation run on the C core (`--runtime c`: the same learning curve as the filt
 """
 
 import argparse
-import hashlib
 import json
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from tqdm import tqdm
 from sim.scenario import load_scenario
 from trainer.config import load_config
 from trainer.evaluate import evaluate
+from trainer.jobs import inputs_digest
 from trainer.train import train
 
 __all__ = ["VARIANTS", "main"]
@@ -38,7 +38,7 @@ def _job(name: str, overrides, seed: int, episodes: int, eval_episodes: int, out
     # cached under the hash of every input, so a changed config never reuses an old result
     cfg = load_config(None, overrides)
     doc = {"config": cfg.raw, "seed": seed, "episodes": episodes, "eval": eval_episodes}
-    tag = hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
+    tag = inputs_digest(doc)
     path = out / f"{tag}_{seed}.json"
     result = path.with_suffix(".eval.json")
     if result.is_file():

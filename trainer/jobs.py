@@ -8,12 +8,20 @@ scheduler on another worker, and the final table equals the serial one. The outp
 on storage every worker sees (a LocalCluster's workers share this machine's).
 """
 
+import hashlib
+import json
 from dataclasses import dataclass
 
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
-__all__ = ["Backend", "progress_bar", "run_jobs"]
+__all__ = ["Backend", "inputs_digest", "progress_bar", "run_jobs"]
+
+
+def inputs_digest(doc) -> str:
+    """12 hex digits of SHA-256 over a job's inputs (JSON with sorted keys): the name a job's
+    result is cached under, so a changed input never reuses an old result."""
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
 @dataclass(frozen=True)

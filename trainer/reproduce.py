@@ -23,7 +23,7 @@ from runtime_py.policies import PolicyError
 from sim.scenario import load_scenario
 from trainer.config import load_config
 from trainer.evaluate import evaluate
-from trainer.jobs import Backend, progress_bar, run_jobs
+from trainer.jobs import Backend, inputs_digest, progress_bar, run_jobs
 from trainer.stats import mean_ci95, welch
 
 __all__ = ["CELLS", "PAPER", "report", "reproduce", "write_report"]
@@ -70,12 +70,10 @@ EVAL_SEED = 1  # evaluation episodes use seeds 1..episodes, the same worlds for 
 
 def _inputs_hash(config_path, cell: str, *extra) -> str:
     """12 hex digits of SHA-256 over everything a job's result depends on."""
-    import hashlib
-
     c = CELLS[cell]
     cfg = load_config(config_path, c.overrides)
     doc = {"config": cfg.raw, "scenario": repr(load_scenario(c.scenario)), "extra": extra}
-    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
+    return inputs_digest(doc)
 
 
 def _train_seed(cell: str, k: int) -> int:

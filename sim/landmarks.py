@@ -1,5 +1,7 @@
 """Floor landmarks: a uniform random field over the mapped area, grid-indexed for view queries."""
 
+import math
+
 import numpy as np
 
 __all__ = ["LandmarkMap", "draw_landmarks"]
@@ -36,6 +38,7 @@ class LandmarkMap:
         else:
             self.origin = np.zeros(2)
             extent = np.full(2, cell)
+        self._ox, self._oy = float(self.origin[0]), float(self.origin[1])
         self.shape = np.maximum(np.ceil(extent / cell).astype(int), 1)
         ij = np.floor((self.positions - self.origin) / cell).astype(int)
         flat = ij[:, 0] * self.shape[1] + ij[:, 1]
@@ -49,8 +52,10 @@ class LandmarkMap:
 
     def in_box(self, xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
         """Indices of landmarks in the cells overlapping the axis-aligned box (a superset)."""
-        i0, j0 = np.floor((np.array([xmin, ymin]) - self.origin) / self.cell).astype(int)
-        i1, j1 = np.floor((np.array([xmax, ymax]) - self.origin) / self.cell).astype(int)
+        # floats, not arrays: the same operations, once a tick without numpy's call overhead
+        ox, oy, cell = self._ox, self._oy, self.cell
+        i0, j0 = math.floor((xmin - ox) / cell), math.floor((ymin - oy) / cell)
+        i1, j1 = math.floor((xmax - ox) / cell), math.floor((ymax - oy) / cell)
         i0, i1 = max(i0, 0), min(i1, self.shape[0] - 1)
         j0, j1 = max(j0, 0), min(j1, self.shape[1] - 1)
         if i0 > i1 or j0 > j1:

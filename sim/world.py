@@ -95,6 +95,7 @@ class World:
         shape = pymunk.Poly.create_box(self.body, (robot.length, robot.width))
         shape.filter = pymunk.ShapeFilter(categories=_ROBOT, mask=_WALL)
         self.space.add(self.body, shape)
+        self._wall_filter = pymunk.ShapeFilter(mask=_WALL)
 
         self.t = 0.0
         self.wheel_speed = (0.0, 0.0)  # rim speed at the nominal radius, m/s (left, right)
@@ -108,9 +109,13 @@ class World:
     @property
     def pose(self) -> np.ndarray:
         """True pose (x, y, theta), world frame; theta wrapped to [-pi, pi)."""
+        return np.array(self._pose())
+
+    def _pose(self) -> tuple[float, float, float]:
+        # the pose as Python floats, for the per-tick sensors (no array built three times a tick)
         x, y = self.body.position
         th = (self.body.angle + math.pi) % (2.0 * math.pi) - math.pi
-        return np.array([x, y, th])
+        return x, y, th
 
     def body_velocity(self) -> tuple[float, float]:
         """True forward speed v (m/s, robot frame) and yaw rate omega (rad/s)."""
@@ -125,14 +130,14 @@ class World:
 
     def at_goal(self) -> bool:
         gx, gy = self.scenario.waypoints[-1]
-        x, y, _ = self.pose
+        x, y, _ = self._pose()
         return math.hypot(gx - x, gy - y) <= self.p.goal_threshold
 
     def lost(self) -> bool:
         """Outdoors only: the robot has left the mapped area by more than world.lost_margin."""
         if not self.scenario.leaving_map_fails:
             return False
-        x, y, _ = self.pose
+        x, y, _ = self._pose()
         return self.scenario.distance_outside_map(x, y) > self.p.lost_margin
 
     def ended(self) -> str | None:
@@ -154,7 +159,7 @@ class World:
 
     def _camera_frame(self) -> Observation:
         r = self.robot
-        x, y, th = self.pose
+        x, y, th = self._pose()
         c, s = math.cos(th), math.sin(th)
         half = math.hypot(r.camera_offset + r.camera_depth / 2, r.camera_width / 2)
         idx = self.landmarks.in_box(x - half, y - half, x + half, y + half)
@@ -187,10 +192,15 @@ class World:
         away from the wall it touched drives on.
         """
         r = self.robot
-        x, y, th = self.pose
-        c, s = math.cos(th), math.sin(th)
-        filt = pymunk.ShapeFilter(mask=_WALL)
+        x, y, th = self._pose()
+        filt = self._wall_filter
         hl, hw = r.length / 2, r.width / 2
+        # Every probe point lies within hypot(hl, hw) of the centre: with no wall that near the
+        # centre plus stop_distance, no probe can find one (one query a tick instead of five).
+        reach = math.hypot(hl, hw) + self.p.stop_distance + 1e-6
+        if self.space.point_query_nearest((x, y), reach, filt) is None:
+            return False
+        c, s = math.cos(th), math.sin(th)
         for oy in (-hw, -hw / 2, 0.0, hw / 2, hw):
             front = (x + c * hl - s * oy, y + s * hl + c * oy)
             hit = self.space.point_query_nearest(front, self.p.stop_distance, filt)
@@ -240,6 +250,7 @@ class World:
         add_l, add_r = float(add[0]) / p.dt, float(add[1]) / p.dt
         travel_l = travel_r = 0.0
         body = self.body
+        bx, by = body.position
         for _ in range(p.substeps):
             # the drive limits translational and rotational acceleration separately (as a
             # Pioneer's firmware does); limiting each wheel alone would distort the curvature
@@ -257,9 +268,10 @@ class World:
             th = body.angle
             body.velocity = (v * math.cos(th), v * math.sin(th))
             body.angular_velocity = w
-            before = body.position
             self.space.step(h)
-            self.distance_travelled += (body.position - before).length
+            ax, ay = body.position
+            self.distance_travelled += math.sqrt((ax - bx) ** 2 + (ay - by) ** 2)
+            bx, by = ax, ay
         self.wheel_speed = (wl, wr)
         self._odometry = (travel_l, travel_r)
         self.t += p.dt

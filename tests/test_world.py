@@ -126,6 +126,33 @@ def test_obstacle_stop_blocks_forward_motion_and_counts(cfg, hallway):
     assert abs(w.pose[2] - th0) > 0.1
 
 
+def _blocked_by_five_probes(w):
+    # the stop check without its one-query shortcut: the five front probes, always
+    hl, hw = w.robot.length / 2, w.robot.width / 2
+    x, y, th = w.pose
+    c, s = math.cos(th), math.sin(th)
+    for oy in (-hw, -hw / 2, 0.0, hw / 2, hw):
+        front = (x + c * hl - s * oy, y + s * hl + c * oy)
+        hit = w.space.point_query_nearest(front, w.p.stop_distance, w._wall_filter)
+        if hit is not None and -(c * hit.gradient[0] + s * hit.gradient[1]) > 0.0:
+            return True
+    return False
+
+
+def test_stop_check_shortcut_gives_the_five_probe_answer(cfg, hallway):
+    # poses all over the hallway's width, most of them near a wall: blocked and not
+    w = make_world(cfg, hallway, 4)
+    rng = np.random.default_rng(0)
+    answers = []
+    for _ in range(3000):
+        w.body.position = (rng.uniform(0.0, 8.0), rng.uniform(-1.0, 1.0))
+        w.body.angle = rng.uniform(-math.pi, math.pi)
+        w.space.reindex_shapes_for_body(w.body)
+        answers.append(w.forward_blocked())
+        assert answers[-1] == _blocked_by_five_probes(w), (w.pose, answers[-1])
+    assert 0.05 < np.mean(answers) < 0.95
+
+
 def test_step_rejects_non_finite_command(cfg, hallway):
     w = make_world(cfg, hallway, 2)
     with pytest.raises(ValueError, match="finite"):

@@ -1,0 +1,128 @@
+"""`make frontier`: how fast can a hand-made policy over (d, phi, h) drive the hallway?
+
+Issue B asks the learned policy for <= 0.90 x the best dual-mode controller. This probe measures
+a family of hand-made policies that see exactly what the learner sees, on the same 100 seeds as
+every other hallway figure: the dual-mode rule with other localizing speeds than the paper's
+0.1 m/s, and with a slower speed within `d_near` of the next waypoint (braking for it). It is a
+bounded search, not a proof: it says how far below the hand-made policies a target lies.
+
+Spec `hand:H,LOW,HIGH,DNEAR,VNEAR`: LOW while h > H; else VNEAR while d < DNEAR; else HIGH.
+Writes results/frontier.md (and .json).
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+from joblib import Parallel, delayed
+
+from runtime_py.features import Features
+from runtime_py.params import PolicyParams
+from runtime_py.policies import PolicyError, register_policy_kind
+from sim.scenario import load_scenario
+from trainer.config import load_config
+from trainer.evaluate import evaluate
+from trainer.stats import welch
+
+__all__ = ["HandPolicy", "family", "main"]
+
+
+class HandPolicy:
+    """The dual-mode rule with a free localizing speed and braking near the next waypoint."""
+
+    def __init__(self, h_thres: float, low: float, high: float, d_near: float, v_near: float):
+        self.h_thres, self.low, self.high = h_thres, low, high
+        self.d_near, self.v_near = d_near, v_near
+        self.spec = f"hand:{h_thres:g},{low:g},{high:g},{d_near:g},{v_near:g}"
+
+    def __call__(self, f: Features) -> float:
+        if f.h > self.h_thres:
+            return self.low
+        return self.v_near if f.d < self.d_near else self.high
+
+
+def _hand(arg: str, p: PolicyParams) -> HandPolicy:
+    try:
+        h, low, high, d_near, v_near = (float(x) for x in arg.split(","))
+    except ValueError:
+        raise PolicyError(
+            f"policy 'hand:{arg}': expected five numbers H,LOW,HIGH,DNEAR,VNEAR"
+        ) from None
+    return HandPolicy(h, low, high, d_near, v_near)
+
+
+register_policy_kind("hand", _hand)
+
+
+def family() -> list[str]:
+    """The probed specs: thresholds around the best dual-mode one, the action set's localizing
+    speeds, and braking to 0.4 or 0.3 m/s within 0.6 or 1.0 m of a waypoint."""
+    specs = [
+        f"hand:{h:g},{low:g},1,0,1"
+        for h in (-7.0, -6.5, -6.0, -5.5, -5.0)
+        for low in (0.1, 0.2, 0.3)
+    ]
+    specs += [
+        f"hand:-6,{low:g},1,{d:g},{v:g}"
+        for low in (0.1, 0.2)
+        for d in (0.6, 1.0)
+        for v in (0.3, 0.4)
+    ]
+    return specs
+
+
+def _eval(spec: str, episodes: int, seed: int) -> dict:
+    # run as __main__, this function reaches a worker by value, without the import that
+    # registers the kind
+    register_policy_kind("hand", _hand)
+    cfg = load_config(None)
+    s = evaluate(cfg, load_scenario("hallway"), spec, episodes, seed, runtime="c")
+    return s.to_json()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m trainer.frontier")
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--dual", default="results/sweep_hallway/sweep.json", help="the sweep's JSON")
+    ap.add_argument("--out", default="results/frontier")
+    args = ap.parse_args(argv)
+    sweep = json.loads(Path(args.dual).read_text())
+    best_dual = sweep["best_dual"]
+    rows = Parallel(n_jobs=args.workers)(
+        delayed(_eval)(spec, args.episodes, args.seed) for spec in family()
+    )
+    rows.sort(key=lambda r: r["time_mean_s"])
+    best = rows[0]
+    w = welch(best["times_s"], best_dual["times_s"])
+    lines = [
+        f"`python -m trainer.frontier`: hallway, {args.episodes} episodes from seed {args.seed}; "
+        "`hand:H,LOW,HIGH,DNEAR,VNEAR` drives LOW while h > H, else VNEAR within DNEAR of the "
+        "next waypoint, else HIGH.",
+        "",
+        f"Best dual-mode of the sweep: {best_dual['policy']} {best_dual['time_mean_s']:.2f} s. "
+        f"Best here: {best['policy']} {best['time_mean_s']:.2f} s, "
+        f"{best['time_mean_s'] / best_dual['time_mean_s']:.3f} x the best dual-mode "
+        f"(Welch p = {w.p:.2g}); issue B's target for the learner is "
+        f"{0.90 * best_dual['time_mean_s']:.2f} s.",
+        "",
+        "| policy | time to goal [s] | 95 % CI | success |",
+        "|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['policy']} | {r['time_mean_s']:.2f} | {r['time_ci95_s']:.2f} | "
+            f"{100 * r['success_rate']:.0f} % |"
+        )
+    md = "\n".join(lines) + "\n"
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "frontier.md").write_text(md)
+    (out / "frontier.json").write_text(json.dumps(rows, indent=1) + "\n")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -27,14 +27,3 @@ def test_constant_and_dual(cfg):
 def test_bad_specs(cfg, spec, msg):
     with pytest.raises(PolicyError, match=msg):
         parse_policy(spec, cfg.policy)
-
-
-def test_hand_policy_of_the_frontier_probe(cfg):
-    import trainer.frontier  # noqa: F401  (registers the kind)
-
-    p = parse_policy("hand:-6,0.2,1,0.6,0.4", cfg.policy)
-    assert p(Features(3.0, 0.0, -5.0)) == 0.2  # uncertain: localize
-    assert p(Features(0.5, 0.0, -12.0)) == 0.4  # near the waypoint: brake
-    assert p(Features(3.0, 0.0, -12.0)) == 1.0
-    with pytest.raises(PolicyError, match="five numbers"):
-        parse_policy("hand:-6,0.2", cfg.policy)

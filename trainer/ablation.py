@@ -30,6 +30,10 @@ VARIANTS = {
     "RBF width 0.5": ("learning.rbf_width=0.5",),
     "decision 0.1 s": ("policy.decision_period=0.1",),
     "grid 10x6x8": ("learning.rbf_counts=[10, 6, 8]",),
+    "grid 10x3x6 (h centres 2.8 nats apart)": ("learning.rbf_counts=[10, 3, 6]",),
+    "grid 10x3x8 (h centres 2 nats apart)": ("learning.rbf_counts=[10, 3, 8]",),
+    "grid 5x3x8 (d centres 2.25 m apart)": ("learning.rbf_counts=[5, 3, 8]",),
+    "RBF width 0.5, grid 10x3x8": ("learning.rbf_width=0.5", "learning.rbf_counts=[10, 3, 8]"),
     "Q0 = 0": ("learning.initial_q=0.0",),
 }
 
@@ -58,26 +62,39 @@ def main(argv=None) -> int:
     ap.add_argument("--eval-episodes", type=int, default=60)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="results/ablation")
+    ap.add_argument(
+        "--only",
+        action="append",
+        metavar="TEXT",
+        help="run only the variants whose name contains TEXT (repeatable)",
+    )
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(name, ov, seed) for name, ov in VARIANTS.items() for seed in range(1, args.seeds + 1)]
+    variants = {
+        n: ov for n, ov in VARIANTS.items() if not args.only or any(t in n for t in args.only)
+    }
+    if not variants:
+        ap.error(f"no variant matches {args.only}; variants: {', '.join(VARIANTS)}")
+    jobs = [(name, ov, seed) for name, ov in variants.items() for seed in range(1, args.seeds + 1)]
     it = Parallel(n_jobs=args.workers, return_as="generator")(
         delayed(_job)(n, ov, s, args.episodes, args.eval_episodes, out) for n, ov, s in jobs
     )
     rows = list(tqdm(it, total=len(jobs), desc="ablation"))
+    only = "".join(f" --only '{t}'" for t in args.only or ())
     lines = [
-        f"`python -m trainer.ablation --seeds {args.seeds}`: hallway, {args.episodes} learning "
-        f"episodes per policy, each policy evaluated on seeds 1..{args.eval_episodes}.",
+        f"`python -m trainer.ablation --seeds {args.seeds}{only}`: hallway, {args.episodes} "
+        f"learning episodes per policy, each policy evaluated on seeds 1..{args.eval_episodes}.",
         "",
         "| variant | time to goal per seed [s] | mean [s] |",
         "|---|---|---|",
     ]
-    for name in VARIANTS:
+    for name in variants:
         t = [r["time_mean_s"] for r in rows if r["variant"] == name]
         lines.append(f"| {name} | {', '.join(f'{x:.2f}' for x in t)} | {np.mean(t):.2f} |")
     md = "\n".join(lines) + "\n"
-    (out / "ablation.md").write_text(md)
+    name = "ablation.md" if len(variants) == len(VARIANTS) else "ablation_selected.md"
+    (out / name).write_text(md)
     print(md)
     return 0
 

@@ -7,13 +7,20 @@ every other hallway figure: the dual-mode rule with other localizing speeds than
 bounded search, not a proof: it says how far below the hand-made policies a target lies.
 
 Spec `hand:H,LOW,HIGH,DNEAR,VNEAR`: LOW while h > H; else VNEAR while d < DNEAR; else HIGH.
-Writes results/frontier.md (and .json).
+
+Each row also gives the learner's own objective, the discounted return of eq. 11 with gamma per
+policy decision, estimated from the episode times (`discounted_return`), beside the learned
+policy's: it tells whether a learned policy is slower because it optimizes something else (the
+discounted return is not the mean time) or because it falls short of its own objective.
+Writes results/frontier/frontier.md (and .json).
 """
 
 import argparse
 import json
+import math
 from pathlib import Path
 
+import numpy as np
 from joblib import Parallel, delayed
 
 from runtime_py.features import Features
@@ -21,10 +28,11 @@ from runtime_py.params import PolicyParams
 from runtime_py.policies import PolicyError, register_policy_kind
 from sim.scenario import load_scenario
 from trainer.config import load_config
+from trainer.env import GOAL_REWARD
 from trainer.evaluate import evaluate
 from trainer.stats import welch
 
-__all__ = ["HandPolicy", "family", "main"]
+__all__ = ["HandPolicy", "discounted_return", "family", "main"]
 
 
 class HandPolicy:
@@ -52,6 +60,14 @@ def _hand(arg: str, p: PolicyParams) -> HandPolicy:
 
 
 register_policy_kind("hand", _hand)
+
+
+def discounted_return(time_s: float, gamma: float, period: float, goal: float) -> float:
+    """The return of eq. 11 for an episode of `time_s` seconds: -period for each of its policy
+    decisions but the last, which earns `goal`; discounted by gamma per decision. A failed
+    episode scored at the timeout counts as if it had reached the goal then (a small bonus)."""
+    n = max(1, math.ceil(time_s / period - 1e-9))
+    return -period * (1.0 - gamma ** (n - 1)) / (1.0 - gamma) + goal * gamma ** (n - 1)
 
 
 def family() -> list[str]:
@@ -86,6 +102,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--dual", default="results/sweep_hallway/sweep.json", help="the sweep's JSON")
+    ap.add_argument("--learned", default="results/eval_learned.json", help="the main policy's eval")
     ap.add_argument("--out", default="results/frontier")
     args = ap.parse_args(argv)
     sweep = json.loads(Path(args.dual).read_text())
@@ -95,6 +112,14 @@ def main(argv=None) -> int:
     )
     rows.sort(key=lambda r: r["time_mean_s"])
     best = rows[0]
+    cfg = load_config(None)
+    gamma, period = cfg.learning.gamma, cfg.policy.decision_period
+
+    def ret(r: dict) -> str:
+        g = [discounted_return(t, gamma, period, GOAL_REWARD) for t in r["times_s"]]
+        return f"{np.mean(g):.2f} ± {1.96 * np.std(g, ddof=1) / math.sqrt(len(g)):.2f}"
+
+    learned = json.loads(Path(args.learned).read_text())
     w = welch(best["times_s"], best_dual["times_s"])
     lines = [
         f"`python -m trainer.frontier`: hallway, {args.episodes} episodes from seed {args.seed}; "
@@ -107,13 +132,16 @@ def main(argv=None) -> int:
         f"(Welch p = {w.p:.2g}); issue B's target for the learner is "
         f"{0.90 * best_dual['time_mean_s']:.2f} s.",
         "",
-        "| policy | time to goal [s] | 95 % CI | success |",
-        "|---|---|---|---|",
+        f"Discounted return: eq. 11 with gamma = {gamma:g} per {period:g} s decision, mean and "
+        "95 % CI over the episodes (`discounted_return`); the learner maximizes it.",
+        "",
+        "| policy | time to goal [s] | 95 % CI | success | discounted return |",
+        "|---|---|---|---|---|",
     ]
-    for r in rows:
+    for r in [learned, *rows]:
         lines.append(
             f"| {r['policy']} | {r['time_mean_s']:.2f} | {r['time_ci95_s']:.2f} | "
-            f"{100 * r['success_rate']:.0f} % |"
+            f"{100 * r['success_rate']:.0f} % | {ret(r)} |"
         )
     md = "\n".join(lines) + "\n"
     out = Path(args.out)

@@ -1,0 +1,23 @@
+import pytest
+
+from runtime_py.features import Features
+from runtime_py.policies import PolicyError, parse_policy
+from trainer.frontier import discounted_return  # the import registers the kind 'hand'
+
+
+def test_hand_policy_of_the_frontier_probe(cfg):
+    p = parse_policy("hand:-6,0.2,1,0.6,0.4", cfg.policy)
+    assert p(Features(3.0, 0.0, -5.0)) == 0.2  # uncertain: localize
+    assert p(Features(0.5, 0.0, -12.0)) == 0.4  # near the waypoint: brake
+    assert p(Features(3.0, 0.0, -12.0)) == 1.0
+    with pytest.raises(PolicyError, match="five numbers"):
+        parse_policy("hand:-6,0.2", cfg.policy)
+
+
+def test_discounted_return_sums_eq11_per_decision():
+    g = 0.9
+    # 2.0 s at 0.5 s per decision: three decisions at -0.5, the fourth reaches the goal
+    want = -0.5 * (1 + g + g**2) + 100 * g**3
+    assert discounted_return(2.0, g, 0.5, 100.0) == pytest.approx(want)
+    assert discounted_return(1.8, g, 0.5, 100.0) == pytest.approx(want)  # part of a decision
+    assert discounted_return(0.3, g, 0.5, 100.0) == pytest.approx(100.0)

@@ -21,3 +21,15 @@ def test_discounted_return_sums_eq11_per_decision():
     assert discounted_return(2.0, g, 0.5, 100.0) == pytest.approx(want)
     assert discounted_return(1.8, g, 0.5, 100.0) == pytest.approx(want)  # part of a decision
     assert discounted_return(0.3, g, 0.5, 100.0) == pytest.approx(100.0)
+
+
+def test_speed_by_entropy_bands_a_constant_policy():
+    import math
+
+    from trainer.frontier import H_BANDS, speed_by_entropy
+
+    fast = speed_by_entropy("constant:1.0", 1, 1)
+    slow = speed_by_entropy("constant:0.4", 1, 1)
+    assert len(fast) == len(slow) == len(H_BANDS) - 1
+    assert all(x == 1.0 for x in fast if not math.isnan(x)) and not all(map(math.isnan, fast))
+    assert all(x == 0.0 for x in slow if not math.isnan(x)) and not all(map(math.isnan, slow))

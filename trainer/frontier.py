@@ -25,10 +25,11 @@ from joblib import Parallel, delayed
 
 from runtime_py.features import Features
 from runtime_py.params import PolicyParams
-from runtime_py.policies import PolicyError, register_policy_kind
+from runtime_py.policies import PolicyError, parse_policy, register_policy_kind
 from sim.scenario import load_scenario
 from trainer.config import load_config
 from trainer.env import GOAL_REWARD
+from trainer.episode import run_episode
 from trainer.evaluate import evaluate
 from trainer.stats import welch
 
@@ -96,6 +97,26 @@ def _eval(spec: str, episodes: int, seed: int) -> dict:
     return s.to_json()
 
 
+H_BANDS = (-16.0, -10.0, -8.0, -7.0, -6.0, -5.0, -4.0, -2.0)
+
+
+def speed_by_entropy(spec: str, episodes: int, seed: int) -> list[float]:
+    """Share of ticks at the fastest action in each entropy band of H_BANDS (NaN: none there),
+    over `episodes` recorded episodes of `spec` on hallway."""
+    register_policy_kind("hand", _hand)
+    cfg = load_config(None)
+    scenario = load_scenario("hallway")
+    policy = parse_policy(spec, cfg.policy)
+    h, v = [], []
+    for s in range(seed, seed + episodes):
+        tr = run_episode(cfg, scenario, policy, s, record=True, runtime="c").trace
+        h.append(tr["h"])
+        v.append(tr["v"])
+    h, fast = np.concatenate(h), np.concatenate(v) == max(cfg.policy.actions)
+    band = np.digitize(h, H_BANDS[1:-1])
+    return [float(fast[band == b].mean()) if np.any(band == b) else math.nan for b in range(7)]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.frontier")
     ap.add_argument("--episodes", type=int, default=100)
@@ -104,6 +125,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dual", default="results/sweep_hallway/sweep.json", help="the sweep's JSON")
     ap.add_argument("--learned", default="results/eval_learned.json", help="the main policy's eval")
     ap.add_argument("--out", default="results/frontier")
+    ap.add_argument("--band-episodes", type=int, default=40, help="episodes of the h-band table")
     args = ap.parse_args(argv)
     sweep = json.loads(Path(args.dual).read_text())
     best_dual = sweep["best_dual"]
@@ -120,6 +142,10 @@ def main(argv=None) -> int:
         return f"{np.mean(g):.2f} ± {1.96 * np.std(g, ddof=1) / math.sqrt(len(g)):.2f}"
 
     learned = json.loads(Path(args.learned).read_text())
+    banded = [learned["policy"], best_dual["policy"], best["policy"]]
+    bands = Parallel(n_jobs=args.workers)(
+        delayed(speed_by_entropy)(spec, args.band_episodes, args.seed) for spec in banded
+    )
     w = welch(best["times_s"], best_dual["times_s"])
     lines = [
         f"`python -m trainer.frontier`: hallway, {args.episodes} episodes from seed {args.seed}; "
@@ -143,6 +169,19 @@ def main(argv=None) -> int:
             f"| {r['policy']} | {r['time_mean_s']:.2f} | {r['time_ci95_s']:.2f} | "
             f"{100 * r['success_rate']:.0f} % | {ret(r)} |"
         )
+    edges = [f"[{a:g}, {b:g})" for a, b in zip(H_BANDS[:-1], H_BANDS[1:], strict=True)]
+    edges[0], edges[-1] = f"< {H_BANDS[1]:g}", f">= {H_BANDS[-2]:g}"
+    lines += [
+        "",
+        f"Share of ticks at {max(cfg.policy.actions):g} m/s by entropy band (nats), "
+        f"{args.band_episodes} episodes from seed {args.seed}:",
+        "",
+        "| policy | " + " | ".join(edges) + " |",
+        "|---|" + "---|" * len(edges),
+    ]
+    for spec, row in zip(banded, bands, strict=True):
+        cells = ["—" if math.isnan(x) else f"{x:.2f}" for x in row]
+        lines.append(f"| {spec} | " + " | ".join(cells) + " |")
     md = "\n".join(lines) + "\n"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

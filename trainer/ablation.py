@@ -1,11 +1,12 @@
 """`make ablation`: the learner's open choices, measured side by side.
 
 Each variant trains policies on `hallway` from several seeds (500 episodes each) and evaluates
-each greedily on the same worlds. Variants differ only by config overrides:
-the RBF grid's entropy range, the RBF width, the policy decision period (0.1 s or 0.5 s), the
-RBF grid (10 x 6 x 8 or 10 x 3 x 4) and the initial Q (0 or the goal reward 100). Training and
-evaluation run on the C core (`--runtime c`: the same learning curve as the filterpy path, as
-`make bench` checks, in half the time). Prints a table; writes results/ablation/ablation.md.
+each greedily on the same worlds. Variants differ only by config overrides: the RBF grid's
+entropy range, the RBF width, the policy decision period (0.1 s or 0.5 s), the RBF grid
+(10 x 6 x 8, finer grids along h, or 10 x 3 x 4) and the initial Q (0 or the goal reward 100).
+Training and evaluation run on the C core (`--runtime c`: the same learning curve as the
+filterpy path, as `make bench` checks, in half the time). Prints a table; writes
+results/ablation/ablation.md, or ablation_selected.md for an `--only` subset.
 """
 
 import argparse

@@ -1,10 +1,9 @@
 """`make ablation`: the learner's open choices, measured side by side.
 
 Each variant trains policies on `hallway` from several seeds (500 episodes each) and evaluates
-each greedily on the same worlds. Variants differ only by config overrides: the averaging of the
-weights (none, or over the last 300 episodes), the RBF width, the RBF grid's entropy range, the
-policy decision period (0.1 s or 0.5 s), the RBF grid (10 x 6 x 8, finer grids along h) and the
-initial Q (0 or the goal reward 100).
+each greedily on the same worlds. Variants differ only by config overrides: the RBF grid's
+entropy range, the RBF width, the policy decision period (0.1 s or 0.5 s), the RBF grid
+(10 x 6 x 8, finer grids along h, or 10 x 3 x 4) and the initial Q (0 or the goal reward 100).
 Training and evaluation run on the C core (`--runtime c`: the same learning curve as the
 filterpy path, as `make bench` checks, in half the time). Prints a table; writes
 results/ablation/ablation.md, or ablation_selected.md for an `--only` subset.
@@ -27,19 +26,15 @@ from trainer.train import train
 __all__ = ["VARIANTS", "main"]
 
 VARIANTS = {
-    "chosen: 0.5 s, 10x3x4, h in [-16, -2], width 0.5, mean of the last 100, Q0 = 100": (),
-    "last weights (no averaging)": ("learning.average_last=0",),
-    "RBF width 1": ("learning.rbf_width=1.0",),
-    "RBF width 1, last weights (session 4's choice)": (
-        "learning.rbf_width=1.0",
-        "learning.average_last=0",
-    ),
-    "mean of the last 300": ("learning.average_last=300",),
+    "chosen: 0.5 s, 10x3x4, h in [-16, -2], width 1, Q0 = 100": (),
     "h in [-16, -6] (the range before the gate)": ("learning.h_range=[-16.0, -6.0]",),
+    "RBF width 0.5": ("learning.rbf_width=0.5",),
     "decision 0.1 s": ("policy.decision_period=0.1",),
     "grid 10x6x8": ("learning.rbf_counts=[10, 6, 8]",),
+    "grid 10x3x6 (h centres 2.8 nats apart)": ("learning.rbf_counts=[10, 3, 6]",),
     "grid 10x3x8 (h centres 2 nats apart)": ("learning.rbf_counts=[10, 3, 8]",),
     "grid 5x3x8 (d centres 2.25 m apart)": ("learning.rbf_counts=[5, 3, 8]",),
+    "RBF width 0.5, grid 10x3x8": ("learning.rbf_width=0.5", "learning.rbf_counts=[10, 3, 8]"),
     "Q0 = 0": ("learning.initial_q=0.0",),
 }
 

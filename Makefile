@@ -15,7 +15,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier
+.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier iterates
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -92,6 +92,11 @@ ablation: $(STAMP)
 # Issue B: hand-made policies over (d, phi, h) around the best dual-mode one -> results/frontier/
 frontier: $(STAMP)
 	$(BIN)/python -m trainer.frontier --workers 2
+
+# Issue B: which weights of a Sarsa run to ship (the last, or the mean over the last episodes),
+# at RBF width 1 and 0.5, nominal and under 10 % mismatches (issue D's case) -> results/iterates/
+iterates: $(STAMP)
+	$(BIN)/python -m trainer.iterates --workers 2
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)

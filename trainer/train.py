@@ -89,12 +89,14 @@ def train(
     progress: bool = False,
     on_episode: Callable[[int], None] | None = None,
     runtime: str = "py",
+    on_weights: Callable[[int, np.ndarray], None] | None = None,
 ) -> dict:
     """Train a policy and write its artifact to `out`. Returns the artifact document.
 
     A checkpoint `out.ckpt` is written every `learning.checkpoint_every` episodes and when the run
     is interrupted (KeyboardInterrupt); `resume=True` continues from it. `on_episode(k)` is called
-    after episode k (tests use it to interrupt a run).
+    after episode k (tests use it to interrupt a run); `on_weights(k, W)` with the weights after
+    episode k (a copy; `python -m trainer.iterates` averages them).
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -147,6 +149,8 @@ def train(
             bar.update(1)
             if k % cfg.learning.checkpoint_every == 0 and k < episodes:
                 save_checkpoint(k)
+            if on_weights is not None:
+                on_weights(k, learner.W.copy())
             if on_episode is not None:
                 on_episode(k)
     except KeyboardInterrupt:

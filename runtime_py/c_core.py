@@ -68,6 +68,9 @@ def ukf_params(mod, params: FilterParams, wheel_base: float):
             wheel_base=wheel_base,
             gate_chi2=params.gate_chi2,
             max_observations=params.max_observations,
+            recover_frames=params.recover_frames,
+            recover_std_xy=params.recover_std_xy,
+            recover_std_theta=params.recover_std_theta,
         ),
     )
 
@@ -126,6 +129,14 @@ class CPoseUKF:
     @property
     def rejected_gate(self) -> int:
         return int(self._u.rejected_gate)
+
+    @property
+    def refused_frames(self) -> int:
+        return int(self._u.refused_frames)
+
+    @property
+    def recoveries(self) -> int:
+        return int(self._u.recoveries)
 
     def _check(self, status, what):
         lib = self._m.lib

@@ -166,13 +166,14 @@ UKF_CDEF = (
 typedef struct nav_ukf_params {
     REAL alpha, beta, kappa, wheel_noise_rel, wheel_noise_abs, yaw_noise_per_m;
     REAL range_std, bearing_std, wheel_base, gate_chi2;
-    uint32_t max_observations;
+    uint32_t max_observations, recover_frames;
+    REAL recover_std_xy, recover_std_theta;
 } nav_ukf_params_t;
 typedef struct nav_obs { REAL lx, ly, range, bearing; } nav_obs_t;
 typedef struct nav_ukf {
     REAL x[3]; REAL P[9];
     uint32_t ready, last_fused, rejected_nonfinite, rejected_range, cholesky_failures;
-    uint32_t rejected_gate, repairs, rejected_numeric;
+    uint32_t rejected_gate, repairs, rejected_numeric, refused_frames, recoveries;
     ...;
 } nav_ukf_t;
 nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params, const REAL x0[3],

@@ -31,6 +31,13 @@ class FilterParams:
     """Landmarks fused per camera frame, nearest (by measured range) first."""
     gate_chi2: float = field(metadata=NONNEG)
     """Mahalanobis gate per landmark (chi-square, 2 dof); 0 disables it."""
+    recover_frames: int = field(metadata={"min": 0, "max": 1000})
+    """Camera frames in a row in which the gate refused every detected landmark, after which the
+    filter re-localizes from the frame alone (a recovery); 0 disables it."""
+    recover_std_xy: float = field(metadata=POS)
+    """Std of each position coordinate after a recovery, m."""
+    recover_std_theta: float = field(metadata=POS)
+    """Std of the heading after a recovery, rad."""
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 from runtime_py.features import wrap_angle
 from runtime_py.params import FilterParams
 
-__all__ = ["PoseUKF", "SensorError", "motion_jacobian", "odometry_motion"]
+__all__ = ["PoseUKF", "align", "SensorError", "motion_jacobian", "odometry_motion"]
 
 
 class SensorError(ValueError):
@@ -90,6 +90,36 @@ def _no_hx(x: np.ndarray) -> np.ndarray:
     raise RuntimeError("PoseUKF passes hx to every update")
 
 
+def align(rows: np.ndarray) -> tuple[float, float, float] | None:
+    """The pose (x, y, theta) that maps the landmarks' measured positions in the robot frame,
+    (range cos bearing, range sin bearing), onto their map positions best in least squares (2D
+    Procrustes: theta from the centred cross and dot sums, then the translation). None for
+    fewer than two landmarks or a degenerate frame. Plain loops, in the C runtime's order."""
+    n = len(rows)
+    if n < 2:
+        return None
+    px = [r * math.cos(b) for r, b in zip(rows[:, 2], rows[:, 3], strict=True)]
+    py = [r * math.sin(b) for r, b in zip(rows[:, 2], rows[:, 3], strict=True)]
+    mx, my = rows[:, 0].tolist(), rows[:, 1].tolist()
+    cpx = cpy = cmx = cmy = 0.0
+    for i in range(n):
+        cpx += px[i]
+        cpy += py[i]
+        cmx += mx[i]
+        cmy += my[i]
+    cpx, cpy, cmx, cmy = cpx / n, cpy / n, cmx / n, cmy / n
+    dot = cross = 0.0
+    for i in range(n):
+        ax, ay, bx, by = px[i] - cpx, py[i] - cpy, mx[i] - cmx, my[i] - cmy
+        dot += ax * bx + ay * by
+        cross += ax * by - ay * bx
+    if not dot * dot + cross * cross > 1e-12:
+        return None
+    th = math.atan2(cross, dot)
+    c, s = math.cos(th), math.sin(th)
+    return cmx - (c * cpx - s * cpy), cmy - (s * cpx + c * cpy), wrap_angle(th)
+
+
 class PoseUKF:
     """UKF on the pose (x, y, theta), world frame, m and rad.
 
@@ -120,6 +150,10 @@ class PoseUKF:
         self.last_fused = 0
         self.rejected_gate = 0
         """Landmarks refused by the Mahalanobis gate (fault counter)."""
+        self.refused_frames = 0
+        """Camera frames in a row, up to now, in which the gate refused every landmark."""
+        self.recoveries = 0
+        """Covariance widenings after recover_frames such frames (fault counter)."""
 
     @property
     def x(self) -> np.ndarray:
@@ -188,12 +222,15 @@ class PoseUKF:
             return 0
         rows = rows[np.argsort(rows[:, 2], kind="stable")[: self.params.max_observations]]
         if self.params.gate_chi2 > 0.0:
+            seen = rows
             keep = self.gate(rows)
             self.rejected_gate += int(np.sum(~keep))
             rows = rows[keep]
             if len(rows) == 0:
                 self.last_fused = 0
+                self._refused_frame(seen)
                 return 0
+            self.refused_frames = 0
         n = len(rows)
         z = np.empty(2 * n)
         z[0::2], z[1::2] = rows[:, 2], rows[:, 3]
@@ -202,3 +239,25 @@ class PoseUKF:
         self.kf.P = 0.5 * (self.kf.P + self.kf.P.T)
         self.last_fused = n
         return n
+
+    def _refused_frame(self, rows: np.ndarray) -> None:
+        """A frame whose every landmark the gate refused. After recover_frames of them in a row
+        the estimate is taken to be wrong, not the landmarks, and the filter re-localizes from
+        this frame alone (`align`): x becomes the pose that best maps the measured landmarks
+        onto their map positions, P = diag(recover_std_xy^2, recover_std_xy^2,
+        recover_std_theta^2). Widening P would not do: with landmarks 0.2 to 0.5 m away and an
+        estimate a metre off, the measurement model is far from linear over the spread, and the
+        filter does not converge. Without either, a filter that has drifted far while it was
+        confident refuses, forever, every landmark that would correct it."""
+        p = self.params
+        self.refused_frames += 1
+        if p.recover_frames == 0 or self.refused_frames < p.recover_frames:
+            return
+        pose = align(rows)
+        if pose is None:
+            return  # one landmark, or all at one point: try again on the next frame
+        self.kf.x = np.array(pose)
+        vxy, vth = p.recover_std_xy * p.recover_std_xy, p.recover_std_theta * p.recover_std_theta
+        self.kf.P = np.diag([vxy, vxy, vth])
+        self.refused_frames = 0
+        self.recoveries += 1

@@ -101,6 +101,51 @@ def test_an_observation_10_sigma_off_is_rejected_and_changes_nothing(c_double):
     assert np.array_equal(py.x, x_py)
 
 
+def _frame(pose, marks):
+    """Exact (map x, map y, range, bearing) rows of landmarks seen from the true pose."""
+    x, y, th = pose
+    rows = []
+    for lx, ly in marks:
+        b = math.atan2(ly - y, lx - x) - th
+        rows.append((lx, ly, math.hypot(lx - x, ly - y), math.atan2(math.sin(b), math.cos(b))))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("recover_frames", [0, 3])
+def test_a_confident_wrong_filter_recovers_after_refused_frames(c_double, recover_frames):
+    """The filter believes, confidently, that it stands 0.8 m from where it is: the gate refuses
+    every landmark. With recover_frames = 3 the third refused frame re-localizes it from that
+    frame alone; with 0 it stays wrong for good. Python and C agree frame by frame."""
+    cfg = load_config(
+        overrides=["filter.gate_chi2=13.82", f"filter.recover_frames={recover_frames}"]
+    )
+    truth = (2.0, 0.3, 0.1)
+    x0, P0 = [2.8, 0.3, 0.1], np.diag([1e-4, 1e-4, 1e-4])
+    marks = [(2.3, 0.35), (2.4, 0.25), (2.35, 0.45), (2.45, 0.4)]
+    rows = _frame(truth, marks)
+    py = PoseUKF(cfg.filter, cfg.robot.wheel_base, x0, P0)
+    c = _c_filter(c_double, cfg, x0, P0)
+    obs = c_double.ffi.new("nav_obs_t[]", [tuple(r) for r in rows])
+    for k in range(1, 16):
+        py.predict(0.0, 0.0)
+        py.update(rows)
+        c_double.lib.nav_ukf_predict(c, 0.0, 0.0)
+        c_double.lib.nav_ukf_update(c, obs, len(rows))
+        assert (c.last_fused, c.refused_frames, c.recoveries) == (
+            py.last_fused,
+            py.refused_frames,
+            py.recoveries,
+        ), k
+        assert np.allclose(list(c.x), py.x, rtol=1e-9, atol=1e-12)
+        if k < 3 or recover_frames == 0:
+            assert py.last_fused == 0 and py.recoveries == 0
+    err = math.hypot(py.x[0] - truth[0], py.x[1] - truth[1])
+    if recover_frames:
+        assert py.recoveries == 1 and err < 0.02, err
+    else:
+        assert py.rejected_gate == 15 * len(marks) and err > 0.79
+
+
 def _kf_step(cfg, x, P, dl, dr, rows, b):
     """A plain (extended) Kalman filter step with the Jacobians at the mean: exact for a linear
     model, so it is the reference where the models are linear over the sigma-point spread."""

@@ -42,7 +42,7 @@ VARIANTS = {
 def _job(name: str, overrides, seed: int, episodes: int, eval_episodes: int, out: Path) -> dict:
     # cached under the hash of every input, so a changed config never reuses an old result
     cfg = load_config(None, overrides)
-    doc = {"config": cfg.raw, "seed": seed, "episodes": episodes, "eval": eval_episodes}
+    doc = {"config": cfg.cache_raw, "seed": seed, "episodes": episodes, "eval": eval_episodes}
     tag = inputs_digest(doc)
     path = out / f"{tag}_{seed}.json"
     result = path.with_suffix(".eval.json")

@@ -47,6 +47,19 @@ class Config:
     """The TOML tables after overrides, as loaded (stored in policy artifacts)."""
 
     @property
+    def cache_raw(self) -> dict:
+        """`raw` as the name of a cached result sees it: keys added to the config after results
+        were cached are left out while they hold the value that reproduces the earlier
+        behaviour (ADDED_OFF), so adding a switched-off feature does not orphan every cache."""
+        raw = {k: dict(v) if isinstance(v, dict) else v for k, v in self.raw.items()}
+        for section, (switch, off, keys) in ADDED_OFF.items():
+            tab = raw.get(section, {})
+            if tab.get(switch) == off:
+                for k in (switch, *keys):
+                    tab.pop(k, None)
+        return raw
+
+    @property
     def decision_ticks(self) -> int:
         """Control ticks per policy decision."""
         return round(self.policy.decision_period / self.world.dt)
@@ -56,6 +69,9 @@ class Config:
         r = self.robot
         return RobotGeometry(r.wheel_base, r.camera_offset, r.max_wheel_speed)
 
+
+# section: (switch key, its off value, the keys that only matter when it is on)
+ADDED_OFF = {"filter": ("recover_frames", 0, ("recover_std_xy", "recover_std_theta"))}
 
 SECTIONS: dict[str, type] = {
     "world": WorldParams,

@@ -103,7 +103,8 @@ def params_header(cfg) -> str:
             "static const nav_runtime_params_t fw_params = {",
             f"  {{{f.alpha!r}f, {f.beta!r}f, {f.kappa!r}f, {f.wheel_noise_rel!r}f, "
             f"{f.wheel_noise_abs!r}f, {f.yaw_noise_per_m!r}f, {f.range_std!r}f, "
-            f"{f.bearing_std!r}f, {g.wheel_base!r}f, {f.gate_chi2!r}f, {f.max_observations}u}},",
+            f"{f.bearing_std!r}f, {g.wheel_base!r}f, {f.gate_chi2!r}f, {f.max_observations}u, "
+            f"{f.recover_frames}u, {f.recover_std_xy!r}f, {f.recover_std_theta!r}f}},",
             f"  {{{c.k_heading!r}f, {c.max_turn_rate!r}f, {c.hold_radius!r}f, {g.wheel_base!r}f, "
             f"{g.camera_offset!r}f, {g.max_wheel_speed!r}f}},",
             f"  {c.waypoint_reach!r}f, {cfg.decision_ticks}u}};",

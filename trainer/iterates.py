@@ -61,9 +61,9 @@ def iterate_policies(cfg, scenario, episodes: int, seed: int, windows, out: Path
     return paths
 
 
-def _job(width: float, seed: int, episodes: int, windows, eval_episodes: int, out: Path):
-    cfg = load_config(None, [f"learning.rbf_width={width}"])
-    doc = {"config": cfg.raw, "seed": seed, "episodes": episodes, "windows": list(windows)}
+def _job(width: float, seed: int, episodes: int, windows, eval_episodes: int, out: Path, sets=()):
+    cfg = load_config(None, [f"learning.rbf_width={width}", *sets])
+    doc = {"config": cfg.cache_raw, "seed": seed, "episodes": episodes, "windows": list(windows)}
     doc["eval"] = eval_episodes
     base = out / f"{inputs_digest(doc)}_{seed}"
     result = base.with_suffix(".result.json")
@@ -74,7 +74,7 @@ def _job(width: float, seed: int, episodes: int, windows, eval_episodes: int, ou
     for name, path in iterate_policies(cfg, hallway, episodes, seed, windows, base).items():
         row = {"width": width, "seed": seed, "policy": name}
         for cond, over in (("nominal", []), ("mismatch", [MISMATCH])):
-            c = load_config(None, [f"learning.rbf_width={width}", *over])
+            c = load_config(None, [f"learning.rbf_width={width}", *sets, *over])
             s = evaluate(c, hallway, f"learned:{path}", eval_episodes, 1, runtime="c")
             row[cond] = {"time_mean_s": s.time_mean_s, "success": s.success_rate}
         rows.append(row)
@@ -115,6 +115,13 @@ def main(argv=None) -> int:
     ap.add_argument("--windows", type=int, nargs="+", default=[100, 300])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="results/iterates")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="config override for training and evaluation (repeatable)",
+    )
     args = ap.parse_args(argv)
     if any(n < 1 or n > args.episodes for n in args.windows):
         ap.error(f"--windows must lie in 1..{args.episodes}, got {args.windows}")
@@ -122,14 +129,16 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(w, s) for w in args.widths for s in range(1, args.seeds + 1)]
     it = Parallel(n_jobs=args.workers, return_as="generator")(
-        delayed(_job)(w, s, args.episodes, tuple(args.windows), args.eval_episodes, out)
+        delayed(_job)(w, s, args.episodes, tuple(args.windows), args.eval_episodes, out, args.set)
         for w, s in jobs
     )
     rows = [r for rs in tqdm(it, total=len(jobs), desc="iterates") for r in rs]
     names = ["last", *(f"mean {n}" for n in args.windows)]
+    sets = "".join(f" --set {x}" for x in args.set)
     head = (
-        f"`python -m trainer.iterates --seeds {args.seeds}`: hallway, {args.episodes} learning "
-        f"episodes per run (C core), each policy evaluated on seeds 1..{args.eval_episodes}, "
+        f"`python -m trainer.iterates --seeds {args.seeds}{sets}`: hallway, {args.episodes} "
+        "learning episodes per run (C core), each policy evaluated on seeds "
+        f"1..{args.eval_episodes}, "
         f"nominal and with `{MISMATCH}`. `last`: the weights after the last episode (`blurnav "
         "train`); `mean N`: the mean of the weights after each of the last N episodes."
     )

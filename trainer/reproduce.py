@@ -72,7 +72,7 @@ def _inputs_hash(config_path, cell: str, *extra) -> str:
     """12 hex digits of SHA-256 over everything a job's result depends on."""
     c = CELLS[cell]
     cfg = load_config(config_path, c.overrides)
-    doc = {"config": cfg.raw, "scenario": repr(load_scenario(c.scenario)), "extra": extra}
+    doc = {"config": cfg.cache_raw, "scenario": repr(load_scenario(c.scenario)), "extra": extra}
     return inputs_digest(doc)
 
 

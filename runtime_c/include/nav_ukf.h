@@ -44,6 +44,10 @@ typedef struct nav_ukf_params {
     nav_real_t wheel_base;                    ///< m
     nav_real_t gate_chi2;                     ///< per-landmark Mahalanobis gate (2 dof); 0 = off
     uint32_t max_observations;                ///< 1..NAV_MAX_OBS
+    uint32_t recover_frames;                  ///< frames in a row with every landmark gated out
+                                              ///< before a re-localization; 0 = off
+    nav_real_t recover_std_xy;                ///< std of x and y after a re-localization, m
+    nav_real_t recover_std_theta;             ///< std of theta after a re-localization, rad
 } nav_ukf_params_t;
 
 /// One landmark observation: map position (m, world frame), range (m) and bearing (rad, robot
@@ -78,6 +82,8 @@ typedef struct nav_ukf {
     uint32_t rejected_gate;               ///< landmarks refused by the gate (fault counter)
     uint32_t repairs;                     ///< covariances repaired (fault counter)
     uint32_t rejected_numeric;            ///< steps undone for a non-finite result (fault counter)
+    uint32_t refused_frames;              ///< frames in a row, so far, with every landmark gated out
+    uint32_t recoveries;                  ///< covariance widenings (fault counter)
     nav_ukf_work_t work;                  ///< scratch of nav_ukf_update
 } nav_ukf_t;
 
@@ -93,7 +99,10 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
 
 /// Fuse one camera frame of n observations (any order; the nearest max_observations by measured
 /// range are used, then, if gate_chi2 > 0, each is dropped and counted whose own Mahalanobis
-/// distance y^T S_j^-1 y exceeds gate_chi2). n = 0 is a no-op. A non-finite value anywhere: NAV_E_NONFINITE, counted, state
+/// distance y^T S_j^-1 y exceeds gate_chi2). After recover_frames frames in a row in which the
+/// gate refused every landmark (of at least two), x becomes the least-squares pose of that frame
+/// alone and P = diag(recover_std_xy^2, recover_std_xy^2, recover_std_theta^2) (a recovery,
+/// counted). n = 0 is a no-op. A non-finite value anywhere: NAV_E_NONFINITE, counted, state
 /// unchanged; a map coordinate beyond NAV_MAX_COORD or a range outside [0, NAV_MAX_RANGE]:
 /// NAV_E_RANGE, counted, state unchanged. Cost: O(7 (2k)^2 + (2k)^3 / 3) for k fused landmarks.
 nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n);

@@ -161,6 +161,60 @@ static void symmetrize(nav_real_t *P)
     }
 }
 
+/* A frame whose every landmark the gate refused (obs[idx[0..n-1]], nearest first). After
+ * recover_frames of them in a row the estimate is taken to be wrong, not the landmarks: x
+ * becomes the pose that maps the measured landmark positions (robot frame) onto their map
+ * positions best in least squares (2D Procrustes), P = diag(recover_std^2). Fewer than two
+ * landmarks or a degenerate frame: nothing, the next frame tries again. */
+static void refused_frame(nav_ukf_t *self, const nav_obs_t *obs, const uint32_t *idx, uint32_t n)
+{
+    nav_real_t cpx = NAV_R(0.0), cpy = NAV_R(0.0), cmx = NAV_R(0.0), cmy = NAV_R(0.0);
+    nav_real_t dot = NAV_R(0.0), cross = NAV_R(0.0), th, c, s, vxy, vth;
+    uint32_t j;
+    self->refused_frames++;
+    if (self->p.recover_frames == 0u || self->refused_frames < self->p.recover_frames || n < 2u) {
+        return;
+    }
+    for (j = 0; j < n; ++j) {
+        const nav_obs_t *o = &obs[idx[j]];
+        cpx += o->range * nav_cos(o->bearing);
+        cpy += o->range * nav_sin(o->bearing);
+        cmx += o->lx;
+        cmy += o->ly;
+    }
+    cpx /= (nav_real_t)n;
+    cpy /= (nav_real_t)n;
+    cmx /= (nav_real_t)n;
+    cmy /= (nav_real_t)n;
+    for (j = 0; j < n; ++j) {
+        const nav_obs_t *o = &obs[idx[j]];
+        const nav_real_t ax = o->range * nav_cos(o->bearing) - cpx;
+        const nav_real_t ay = o->range * nav_sin(o->bearing) - cpy;
+        const nav_real_t bx = o->lx - cmx, by = o->ly - cmy;
+        dot += ax * bx + ay * by;
+        cross += ax * by - ay * bx;
+    }
+    if (!(dot * dot + cross * cross > NAV_R(1e-12))) {
+        return;
+    }
+    th = nav_atan2(cross, dot);
+    c = nav_cos(th);
+    s = nav_sin(th);
+    self->x[0] = cmx - (c * cpx - s * cpy);
+    self->x[1] = cmy - (s * cpx + c * cpy);
+    self->x[2] = nav_wrap(th);
+    vxy = self->p.recover_std_xy * self->p.recover_std_xy;
+    vth = self->p.recover_std_theta * self->p.recover_std_theta;
+    for (j = 0; j < N * N; ++j) {
+        self->P[j] = NAV_R(0.0);
+    }
+    self->P[0] = vxy;
+    self->P[4] = vxy;
+    self->P[8] = vth;
+    self->refused_frames = 0u;
+    self->recoveries++;
+}
+
 nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
                           const nav_real_t x0[NAV_UKF_N], const nav_real_t P0[NAV_UKF_N * NAV_UKF_N])
 {
@@ -177,6 +231,8 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
     self->rejected_gate = 0u;
     self->repairs = 0u;
     self->rejected_numeric = 0u;
+    self->refused_frames = 0u;
+    self->recoveries = 0u;
     if (!all_finite(x0, N) || !all_finite(P0, N * N) || !all_finite(&params->alpha, 1) ||
         !all_finite(&params->beta, 1) || !all_finite(&params->kappa, 1)) {
         return NAV_E_NONFINITE;
@@ -186,7 +242,8 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
         params->wheel_noise_rel < NAV_R(0.0) || params->wheel_noise_abs < NAV_R(0.0) ||
         params->yaw_noise_per_m < NAV_R(0.0) || !(params->gate_chi2 >= NAV_R(0.0)) ||
         params->max_observations < 1u ||
-        params->max_observations > (uint32_t)NAV_MAX_OBS) {
+        params->max_observations > (uint32_t)NAV_MAX_OBS ||
+        !(params->recover_std_xy >= NAV_R(0.0)) || !(params->recover_std_theta >= NAV_R(0.0))) {
         return NAV_E_ARG;
     }
     self->p = *params;
@@ -412,6 +469,7 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
     }
     /* the gate: landmark j alone, d2 = y_j^T S_j^-1 y_j with S_j its 2x2 block of S */
     if (self->p.gate_chi2 > NAV_R(0.0)) {
+        const uint32_t seen = used;
         uint32_t kept = 0u;
         for (j = 0; j < used; ++j) {
             const size_t r = 2u * (size_t)j;
@@ -448,8 +506,10 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
         used = kept;
         zd = 2u * (size_t)used;
         if (used == 0u) {
+            refused_frame(self, obs, idx, seen); /* nothing was compacted: idx is intact */
             return NAV_OK;
         }
+        self->refused_frames = 0u;
     }
     /* S = sum Wc dz dz^T + R, Pxz = sum Wc dx dz^T */
     for (a = 0; a < zd * zd; ++a) {

@@ -70,7 +70,8 @@ int main(int argc, char **argv)
 {
     const long steps = argc > 1 ? atol(argv[1]) : 1000000L;
     nav_ukf_params_t p = {NAV_R(1.0),  NAV_R(2.0),  NAV_R(0.0),  NAV_R(0.01), NAV_R(0.0002),
-                          NAV_R(0.01), NAV_R(0.01), NAV_R(0.02), NAV_R(0.33), NAV_R(13.82), 8u};
+                          NAV_R(0.01), NAV_R(0.01), NAV_R(0.02), NAV_R(0.33), NAV_R(13.82), 8u,
+                          10u,         NAV_R(0.05), NAV_R(0.05)};
     const nav_real_t x0[3] = {NAV_R(1.0), NAV_R(0.0), NAV_R(0.0)};
     const nav_real_t P0[9] = {NAV_R(0.0025), 0, 0, 0, NAV_R(0.0025), 0, 0, 0, NAV_R(0.001225)};
     nav_ukf_t u;

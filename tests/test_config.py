@@ -62,3 +62,17 @@ def test_overrides():
 def test_action_above_wheel_limit_refused():
     with pytest.raises(ConfigError, match="max_wheel_speed"):
         load_config(overrides=["policy.actions=[0.1, 5.0]"])
+
+
+def test_cache_names_ignore_added_keys_only_while_switched_off():
+    from trainer.config import ADDED_OFF
+
+    off = load_config()
+    switch, value, keys = ADDED_OFF["filter"]
+    assert off.filter.recover_frames == value == 0
+    assert not {switch, *keys} & set(off.cache_raw["filter"]), "switched off: left out"
+    assert set(off.raw["filter"]) >= {switch, *keys}, "raw keeps them (policy artifacts)"
+    on = load_config(overrides=["filter.recover_frames=10"])
+    assert on.cache_raw["filter"]["recover_frames"] == 10
+    assert on.cache_raw["filter"]["recover_std_xy"] == on.filter.recover_std_xy
+    assert off.raw["filter"]["recover_frames"] == 0, "cache_raw copies, it does not mutate raw"

@@ -22,6 +22,10 @@ def test_mean_policy_averages_the_weights_after_the_last_episodes(tmp_path, hall
     np.testing.assert_array_equal(mean2["weights"], (w2 + w3) / 2)
     np.testing.assert_array_equal(json.loads(paths["mean 1"].read_text())["weights"], w3)
     parse_policy(f"learned:{paths['mean 2']}", cfg.policy)  # a valid, hash-checked artifact
+    # the same mean as blurnav train with learning.average_last = 2
+    avg = load_config(overrides=["learning.average_last=2"])
+    doc = train(avg, hallway, 3, 5, tmp_path / "avg.json", runtime="c")
+    np.testing.assert_array_equal(doc["weights"], mean2["weights"])
 
 
 def test_probe_writes_its_table(tmp_path):

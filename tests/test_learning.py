@@ -95,8 +95,10 @@ def test_epsilon_greedy_explores_only_non_greedy_actions(cfg):
     assert all(learner.act(phi, rng, 0.0) == 2 for _ in range(100))
 
 
-def _small_cfg():
-    return load_config(overrides=["learning.checkpoint_every=2"])
+def _small_cfg(average_last=0):
+    return load_config(
+        overrides=["learning.checkpoint_every=2", f"learning.average_last={average_last}"]
+    )
 
 
 def test_training_writes_a_verifiable_artifact_and_is_reproducible(tmp_path, hallway):
@@ -114,8 +116,24 @@ def test_training_writes_a_verifiable_artifact_and_is_reproducible(tmp_path, hal
     assert not checkpoint_path(tmp_path / "a.json").exists(), "checkpoint removed when done"
 
 
-def test_resume_after_interruption_gives_the_uninterrupted_result(tmp_path, hallway):
-    cfg = _small_cfg()
+def test_artifact_weights_are_the_mean_over_the_last_episodes(tmp_path, hallway):
+    # episode k depends only on the weights at its start and on (seed, k): a 2-episode run ends
+    # with the weights the 3-episode run has after its second episode
+    w2 = train(_small_cfg(0), hallway, 2, 5, tmp_path / "w2.json")["weights"]
+    w3 = train(_small_cfg(0), hallway, 3, 5, tmp_path / "w3.json")["weights"]
+    avg = train(_small_cfg(2), hallway, 3, 5, tmp_path / "avg.json")
+    assert avg["averaged_episodes"] == 2
+    np.testing.assert_array_equal(avg["weights"], (np.array(w2) + np.array(w3)) / 2)
+    assert not np.array_equal(w2, w3)
+    assert "averaged_episodes" not in train(_small_cfg(0), hallway, 1, 5, tmp_path / "o.json")
+    # a window longer than the run averages over the whole run
+    assert train(_small_cfg(9), hallway, 1, 5, tmp_path / "one.json")["averaged_episodes"] == 1
+
+
+@pytest.mark.parametrize("average_last", [0, 3])
+def test_resume_after_interruption_gives_the_uninterrupted_result(tmp_path, hallway, average_last):
+    # with 3, the interruption after episode 3 falls inside the averaging window (episodes 3-5)
+    cfg = _small_cfg(average_last)
     ref = train(cfg, hallway, 5, 3, tmp_path / "ref.json")
 
     def interrupt(k):
@@ -186,6 +204,7 @@ def test_missing_artifact(cfg, tmp_path):
         ("learning.epsilon=2", "epsilon: must be <= 1"),
         ("learning.d_range=[5.0, 1.0]", "high > low"),
         ("learning.rbf_counts=[10, 6]", "3 entries"),
+        ("learning.average_last=-1", "average_last: must be >= 0"),
         ("policy.decision_period=0.25", "whole number"),
     ],
 )

@@ -71,7 +71,10 @@ class Config:
 
 
 # section: (switch key, its off value, the keys that only matter when it is on)
-ADDED_OFF = {"filter": ("recover_frames", 0, ("recover_std_xy", "recover_std_theta"))}
+ADDED_OFF = {
+    "filter": ("recover_frames", 0, ("recover_std_xy", "recover_std_theta")),
+    "learning": ("average_last", 0, ()),
+}
 
 SECTIONS: dict[str, type] = {
     "world": WorldParams,

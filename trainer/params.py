@@ -29,6 +29,9 @@ class LearningParams:
     """Gaussian std in units of the grid spacing."""
     initial_q: float = field(metadata={})
     """Initial Q of every state and action."""
+    average_last: int = field(metadata={"min": 0})
+    """The artifact's weights: the mean over the weights after each of the last this many
+    episodes (0: the weights after the last episode)."""
     checkpoint_every: int = field(metadata={"min": 1})
     """Episodes between training checkpoints."""
 

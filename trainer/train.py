@@ -4,6 +4,13 @@ Episode k of a run with seed S draws its world from seed `episode_seed(S, k)` an
 from its own generator seeded by (S, k): an episode depends only on the weights at its start and on
 (S, k). So a run resumed from a checkpoint gives the same weights, bit for bit, as one that was
 never interrupted.
+
+With `learning.average_last` = N > 0 the policy artifact carries the mean of the weights after
+each of the last N episodes (0: the last weights, as in the paper). Sarsa(lambda) with the
+paper's constant alpha = 0.2 never settles: its weights keep moving by about alpha times the TD
+errors, so the greedy policy of the last episode is one noisy draw around what it learned.
+Averaging the iterates (Polyak and Juditsky 1992) leaves the learning itself unchanged (README,
+"Which weights to ship").
 """
 
 import importlib.metadata
@@ -25,7 +32,7 @@ from trainer.sarsa import SarsaLambda
 __all__ = ["CHECKPOINT_FORMAT", "checkpoint_path", "episode_seed", "grid_of", "train"]
 
 CHECKPOINT_FORMAT = "blurnav-train-checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: carries the running weight sum of learning.average_last
 CURVE_KEYS = ("time_s", "return", "success", "steps", "stops")
 
 
@@ -110,6 +117,8 @@ def train(
         "runtime": runtime,
     }
     curve: dict[str, list] = {k: [] for k in CURVE_KEYS}
+    n_avg = min(cfg.learning.average_last, episodes)  # the weights after these last episodes
+    w_sum = np.zeros_like(learner.W)
     start = 0
     ckpt = checkpoint_path(out)
     if resume:
@@ -119,6 +128,7 @@ def train(
         if doc["run"] != run_id:
             raise PolicyError(f"--resume: {ckpt} is of another run ({doc['run']}, not {run_id})")
         learner.W = np.array(doc["weights"], dtype=float)
+        w_sum = np.array(doc["weights_sum"], dtype=float)
         curve = {k: list(doc["curve"][k]) for k in CURVE_KEYS}
         start = doc["next_episode"]
         if start > episodes:
@@ -132,6 +142,7 @@ def train(
                 "run": run_id,
                 "next_episode": next_episode,
                 "weights": learner.W.tolist(),
+                "weights_sum": w_sum.tolist(),
                 "curve": curve,
             },
             ckpt,
@@ -146,6 +157,8 @@ def train(
             for key, v in zip(CURVE_KEYS, (t, ret, ok, steps, stops), strict=True):
                 curve[key].append(round(v, 9) if isinstance(v, float) else v)
             k += 1
+            if k > episodes - n_avg:
+                w_sum += learner.W
             bar.update(1)
             if k % cfg.learning.checkpoint_every == 0 and k < episodes:
                 save_checkpoint(k)
@@ -173,10 +186,12 @@ def train(
             "h_range": list(grid.h_range),
             "width": grid.width,
         },
-        "weights": learner.W.tolist(),
+        "weights": (w_sum / n_avg if n_avg else learner.W).tolist(),
         "config": cfg.raw,
         "curve": curve,
     }
+    if n_avg:
+        artifact["averaged_episodes"] = n_avg
     artifact["sha256"] = write_artifact(artifact, out)
     ckpt.unlink(missing_ok=True)
     return artifact

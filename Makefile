@@ -95,8 +95,13 @@ frontier: $(STAMP)
 
 # Issue B: which weights of a Sarsa run to ship (the last, or the mean over the last episodes),
 # at RBF width 1 and 0.5, nominal and under 10 % mismatches (issue D's case) -> results/iterates/
+# Then the same with the filter's re-localization on (D), and the hallway sweep with it on.
 iterates: $(STAMP)
 	$(BIN)/python -m trainer.iterates --workers 2
+	$(BIN)/python -m trainer.iterates --widths 0.5 1.0 --set filter.recover_frames=10 \
+	  --out results/iterates/recover --workers 2
+	$(BIN)/blurnav sweep --scenario hallway --episodes 100 --seed 1 --workers 2 --runtime c \
+	  --set filter.recover_frames=10 --out results/iterates/recover/sweep
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)

@@ -21,6 +21,10 @@ _WALL = 0b01
 _ROBOT = 0b10
 
 
+_SET_VELOCITY = pymunk.Body.velocity.fset
+_SET_ANGULAR_VELOCITY = pymunk.Body.angular_velocity.fset
+
+
 @dataclass(frozen=True)
 class Observation:
     """Detections of one camera frame: N rows of (map x, map y, range m, bearing rad).
@@ -96,6 +100,10 @@ class World:
         shape.filter = pymunk.ShapeFilter(categories=_ROBOT, mask=_WALL)
         self.space.add(self.body, shape)
         self._wall_filter = pymunk.ShapeFilter(mask=_WALL)
+        # half the side of a square around the centre that holds the camera footprint
+        self._view_half = math.hypot(
+            robot.camera_offset + robot.camera_depth / 2, robot.camera_width / 2
+        )
 
         self.t = 0.0
         self.wheel_speed = (0.0, 0.0)  # rim speed at the nominal radius, m/s (left, right)
@@ -161,7 +169,7 @@ class World:
         r = self.robot
         x, y, th = self._pose()
         c, s = math.cos(th), math.sin(th)
-        half = math.hypot(r.camera_offset + r.camera_depth / 2, r.camera_width / 2)
+        half = self._view_half
         idx = self.landmarks.in_box(x - half, y - half, x + half, y + half)
         if len(idx) == 0:
             return Observation(np.empty((0, 4)))
@@ -172,18 +180,23 @@ class World:
             np.abs(fy) <= r.camera_width / 2
         )
         lm, fx, fy = lm[in_view], fx[in_view], fy[in_view]
+        n = len(lm)
         # fixed draws per landmark in view: one uniform, two normals, whatever the outcome
-        u = self._camera_rng.random(len(lm))
-        noise = self._camera_rng.normal(0.0, 1.0, size=(len(lm), 2))
+        u = self._camera_rng.random(n)
+        noise = self._camera_rng.normal(0.0, 1.0, size=(n, 2))
         detected = u < detection_probability(self.camera_speed(), self.blur)
-        rng_ = np.hypot(fx, fy) + self.p.range_std * noise[:, 0]
-        brg = np.arctan2(fy, fx) + self.p.bearing_std * noise[:, 1]
-        rows = np.column_stack([lm[:, 0], lm[:, 1], rng_, brg])[detected]
+        rows = np.empty((n, 4))
+        rows[:, :2] = lm
+        rows[:, 2] = np.hypot(fx, fy) + self.p.range_std * noise[:, 0]
+        rows[:, 3] = np.arctan2(fy, fx) + self.p.bearing_std * noise[:, 1]
+        rows = rows[detected]
         if self.p.mismatch_rate > 0.0 and len(rows):
             # a wrong data association: the map position of another, random landmark
             wrong = self._camera_rng.random(len(rows)) < self.p.mismatch_rate
             other = self._camera_rng.integers(0, len(self.landmarks), size=len(rows))
             rows[wrong, :2] = self.landmarks.positions[other[wrong]]
+        if len(rows) < 2:
+            return Observation(rows)  # already sorted
         return Observation(rows[np.argsort(rows[:, 2], kind="stable")])
 
     def forward_blocked(self) -> bool:
@@ -217,9 +230,11 @@ class World:
         if not (math.isfinite(v_left) and math.isfinite(v_right)):
             raise ValueError(f"wheel command must be finite, got ({v_left!r}, {v_right!r})")
         p, r = self.p, self.robot
-        cmd = np.clip([v_left, v_right], -r.max_wheel_speed, r.max_wheel_speed)
+        vmax = r.max_wheel_speed
+        # Python floats, not arrays of two: the same IEEE operations without numpy's call cost
+        cmd_l, cmd_r = min(max(v_left, -vmax), vmax), min(max(v_right, -vmax), vmax)
 
-        v_cmd = 0.5 * (cmd[0] + cmd[1])
+        v_cmd = 0.5 * (cmd_l + cmd_r)
         blocked = self.forward_blocked()
         if blocked and v_cmd > 0.0 and self._hold_left <= 0.0 and not self._blocked_prev:
             self.stops += 1
@@ -227,11 +242,11 @@ class World:
         self._blocked_prev = blocked and v_cmd > 0.0
         if self._hold_left > 0.0:
             # the stop reaction owns the motors: back off straight, slowly
-            cmd = np.full(2, -p.stop_backoff_speed)
+            cmd_l = cmd_r = -p.stop_backoff_speed
         elif blocked and v_cmd > 0.0:
             # toward a wall: forward motion removed, rotation kept
-            half_diff = 0.5 * (cmd[1] - cmd[0])
-            cmd = np.array([-half_diff, half_diff])
+            half_diff = 0.5 * (cmd_r - cmd_l)
+            cmd_l, cmd_r = -half_diff, half_diff
         self._hold_left = max(0.0, self._hold_left - p.dt)
 
         # wheel slip for this tick: relative and additive, per wheel
@@ -241,15 +256,16 @@ class World:
         h = p.dt / p.substeps
         dv_max, dw_max = r.max_accel * h, r.max_rot_accel * h
         b = r.wheel_base
-        v_cmd, w_cmd = 0.5 * (float(cmd[0]) + float(cmd[1])), (float(cmd[1]) - float(cmd[0])) / b
-        # Python floats from here on: the same IEEE operations, in the same order, as on arrays
-        # of two, without numpy's per-call overhead ten times a tick
+        v_cmd, w_cmd = 0.5 * (cmd_l + cmd_r), (cmd_r - cmd_l) / b
         wl, wr = self.wheel_speed
         scale_l, scale_r = self.wheel_scale
         slip_l, slip_r = 1.0 + float(rel[0]), 1.0 + float(rel[1])
         add_l, add_r = float(add[0]) / p.dt, float(add[1]) / p.dt
         travel_l = travel_r = 0.0
-        body = self.body
+        body, space = self.body, self.space
+        # the property setters themselves (pymunk's public Body properties), without the
+        # attribute hook of its typing mixin on every assignment, twenty times a tick
+        set_velocity, set_rate = _SET_VELOCITY, _SET_ANGULAR_VELOCITY
         bx, by = body.position
         for _ in range(p.substeps):
             # the drive limits translational and rotational acceleration separately (as a
@@ -266,9 +282,9 @@ class World:
             v = 0.5 * (contact_l + contact_r)
             w = (contact_r - contact_l) / b
             th = body.angle
-            body.velocity = (v * math.cos(th), v * math.sin(th))
-            body.angular_velocity = w
-            self.space.step(h)
+            set_velocity(body, (v * math.cos(th), v * math.sin(th)))
+            set_rate(body, w)
+            space.step(h)
             ax, ay = body.position
             self.distance_travelled += math.sqrt((ax - bx) ** 2 + (ay - by) ** 2)
             bx, by = ax, ay

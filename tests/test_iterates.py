@@ -31,9 +31,13 @@ def test_mean_policy_averages_the_weights_after_the_last_episodes(tmp_path, hall
 def test_probe_writes_its_table(tmp_path):
     out = tmp_path / "it"
     args = ["--seeds", "1", "--episodes", "2", "--eval-episodes", "2", "--widths", "0.5"]
+    args += ["--set", "filter.recover_frames=7"]
     assert main([*args, "--windows", "2", "--workers", "1", "--out", str(out)]) == 0
     md = (out / "iterates.md").read_text()
     assert "| 0.5 | last |" in md and "| 0.5 | mean 2 |" in md
+    assert "--set filter.recover_frames=7" in md
+    (policy,) = out.glob("*_last.json")  # trained with the override
+    assert json.loads(policy.read_text())["config"]["filter"]["recover_frames"] == 7
     rows = json.loads((out / "iterates.json").read_text())
     assert {r["policy"] for r in rows} == {"last", "mean 2"}
     assert all(0.0 <= r["mismatch"]["success"] <= 1.0 for r in rows)

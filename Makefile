@@ -15,7 +15,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier iterates
+.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier iterates all-results
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -73,6 +73,13 @@ results: $(STAMP)
 	$(BIN)/python -m trainer.consistency > results/consistency.txt
 	$(BIN)/python -m trainer.parity > results/parity.txt
 	$(MAKE) -s bench > results/bench.txt
+
+# Every result the README quotes, in dependency order: what a change of the simulator, the filter
+# or the learner must rerun (hours on 2 cores: the K = 50 reproduction alone took 2 h 22 min).
+all-results: $(STAMP)
+	$(MAKE) results
+	$(MAKE) hil robustness frontier ablation iterates deep firmware-test scaling
+	$(MAKE) reproduce
 
 # The cluster policy as a CAN node in the loop (issue E), 100 episodes -> results/hil_clusters.json
 hil: $(STAMP)

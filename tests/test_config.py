@@ -67,7 +67,7 @@ def test_action_above_wheel_limit_refused():
 def test_cache_names_ignore_added_keys_only_while_switched_off():
     from trainer.config import ADDED_OFF
 
-    off = load_config()
+    off = load_config(overrides=["filter.recover_frames=0"])
     switch, value, keys = ADDED_OFF["filter"]
     assert off.filter.recover_frames == value == 0
     assert not {switch, *keys} & set(off.cache_raw["filter"]), "switched off: left out"

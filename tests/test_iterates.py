@@ -9,7 +9,7 @@ from trainer.train import train
 
 
 def test_mean_policy_averages_the_weights_after_the_last_episodes(tmp_path, hallway):
-    cfg = load_config()
+    cfg = load_config(overrides=["learning.average_last=0"])
     # episode k depends only on the weights at its start and on (seed, k): a 2-episode run ends
     # with the weights the 3-episode run has after its second episode
     w2 = np.array(train(cfg, hallway, 2, 5, tmp_path / "w2.json", runtime="c")["weights"])

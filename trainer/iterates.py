@@ -62,7 +62,9 @@ def iterate_policies(cfg, scenario, episodes: int, seed: int, windows, out: Path
 
 
 def _job(width: float, seed: int, episodes: int, windows, eval_episodes: int, out: Path, sets=()):
-    cfg = load_config(None, [f"learning.rbf_width={width}", *sets])
+    # the run's own last weights (the means are taken here), whatever the config's average_last
+    overrides = [f"learning.rbf_width={width}", "learning.average_last=0", *sets]
+    cfg = load_config(None, overrides)
     doc = {"config": cfg.cache_raw, "seed": seed, "episodes": episodes, "windows": list(windows)}
     doc["eval"] = eval_episodes
     base = out / f"{inputs_digest(doc)}_{seed}"
@@ -74,7 +76,7 @@ def _job(width: float, seed: int, episodes: int, windows, eval_episodes: int, ou
     for name, path in iterate_policies(cfg, hallway, episodes, seed, windows, base).items():
         row = {"width": width, "seed": seed, "policy": name}
         for cond, over in (("nominal", []), ("mismatch", [MISMATCH])):
-            c = load_config(None, [f"learning.rbf_width={width}", *sets, *over])
+            c = load_config(None, [*overrides, *over])
             s = evaluate(c, hallway, f"learned:{path}", eval_episodes, 1, runtime="c")
             row[cond] = {"time_mean_s": s.time_mean_s, "success": s.success_rate}
         rows.append(row)

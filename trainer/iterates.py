@@ -15,8 +15,11 @@ same worlds with 10 % of the detections matched to a wrong landmark (issue D's r
 there. The probe changes nothing in `blurnav train`: a change of the learner is a config change,
 and it reruns every learned result.
 
-Results are cached under the hash of their inputs (`trainer.jobs.inputs_digest`). Writes
-results/iterates/iterates.md (and .json).
+`--set SECTION.KEY=VALUE` overrides the config for training and evaluation alike; `make iterates`
+runs the probe once as configured and once with `filter.recover_frames=10` (the filter's
+re-localization). Results are cached under the hash of their inputs
+(`trainer.jobs.inputs_digest`). Writes OUT/iterates.md (and .json); the policies stay in OUT
+but are not kept in the repository.
 """
 
 import argparse

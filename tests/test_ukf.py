@@ -133,3 +133,23 @@ def test_replayed_trace_matches_the_kept_state_log(cfg, name):
     kept = np.loadtxt(data / f"replay_hallway_{name}.csv", delimiter=",", skiprows=1)
     assert got.shape == kept.shape
     assert np.allclose(got, kept, rtol=1e-12, atol=1e-15)
+
+
+def test_align_recovers_the_pose_from_one_frame_of_landmarks():
+    from runtime_py.ukf import align
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        x, y, th = rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-math.pi, math.pi)
+        n = int(rng.integers(2, 9))
+        local = rng.uniform([0.2, -0.2], [0.5, 0.2], size=(n, 2))  # in the camera footprint
+        c, s = math.cos(th), math.sin(th)
+        marks = np.column_stack(
+            [x + c * local[:, 0] - s * local[:, 1], y + s * local[:, 0] + c * local[:, 1]]
+        )
+        rows = np.column_stack([marks, np.hypot(*local.T), np.arctan2(local[:, 1], local[:, 0])])
+        ex, ey, eth = align(rows)
+        assert abs(ex - x) < 1e-9 and abs(ey - y) < 1e-9
+        assert abs(math.remainder(eth - th, 2 * math.pi)) < 1e-9
+    assert align(rows[:1]) is None, "one landmark fixes no heading"
+    assert align(np.repeat(rows[:1], 3, axis=0)) is None, "three times the same point"

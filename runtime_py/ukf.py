@@ -153,7 +153,7 @@ class PoseUKF:
         self.refused_frames = 0
         """Camera frames in a row, up to now, in which the gate refused every landmark."""
         self.recoveries = 0
-        """Covariance widenings after recover_frames such frames (fault counter)."""
+        """Re-localizations after recover_frames such frames (fault counter)."""
 
     @property
     def x(self) -> np.ndarray:

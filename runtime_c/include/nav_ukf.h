@@ -83,7 +83,7 @@ typedef struct nav_ukf {
     uint32_t repairs;                     ///< covariances repaired (fault counter)
     uint32_t rejected_numeric;            ///< steps undone for a non-finite result (fault counter)
     uint32_t refused_frames;              ///< frames in a row, so far, with every landmark gated out
-    uint32_t recoveries;                  ///< covariance widenings (fault counter)
+    uint32_t recoveries;                  ///< re-localizations (fault counter)
     nav_ukf_work_t work;                  ///< scratch of nav_ukf_update
 } nav_ukf_t;
 

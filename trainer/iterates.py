@@ -64,12 +64,14 @@ def iterate_policies(cfg, scenario, episodes: int, seed: int, windows, out: Path
     return paths
 
 
-def _job(width: float, seed: int, episodes: int, windows, eval_episodes: int, out: Path, sets=()):
+def _job(width, seed, episodes, windows, eval_episodes, out: Path, sets=(), eval_seed=1):
     # the run's own last weights (the means are taken here), whatever the config's average_last
     overrides = [f"learning.rbf_width={width}", "learning.average_last=0", *sets]
     cfg = load_config(None, overrides)
     doc = {"config": cfg.cache_raw, "seed": seed, "episodes": episodes, "windows": list(windows)}
     doc["eval"] = eval_episodes
+    if eval_seed != 1:  # (keeps the names of the results cached before the option)
+        doc["eval_seed"] = eval_seed
     base = out / f"{inputs_digest(doc)}_{seed}"
     result = base.with_suffix(".result.json")
     if result.is_file():
@@ -80,7 +82,7 @@ def _job(width: float, seed: int, episodes: int, windows, eval_episodes: int, ou
         row = {"width": width, "seed": seed, "policy": name}
         for cond, over in (("nominal", []), ("mismatch", [MISMATCH])):
             c = load_config(None, [*overrides, *over])
-            s = evaluate(c, hallway, f"learned:{path}", eval_episodes, 1, runtime="c")
+            s = evaluate(c, hallway, f"learned:{path}", eval_episodes, eval_seed, runtime="c")
             row[cond] = {"time_mean_s": s.time_mean_s, "success": s.success_rate}
         rows.append(row)
     result.write_text(json.dumps(rows))
@@ -116,6 +118,13 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=12)
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--eval-episodes", type=int, default=60)
+    ap.add_argument(
+        "--eval-seed",
+        type=int,
+        default=1,
+        help="first evaluation world (other worlds than the default 1..60 check a choice made "
+        "on those)",
+    )
     ap.add_argument("--widths", type=float, nargs="+", default=[1.0, 0.5])
     ap.add_argument("--windows", type=int, nargs="+", default=[100, 300])
     ap.add_argument("--workers", type=int, default=2)
@@ -134,16 +143,27 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(w, s) for w in args.widths for s in range(1, args.seeds + 1)]
     it = Parallel(n_jobs=args.workers, return_as="generator")(
-        delayed(_job)(w, s, args.episodes, tuple(args.windows), args.eval_episodes, out, args.set)
+        delayed(_job)(
+            w,
+            s,
+            args.episodes,
+            tuple(args.windows),
+            args.eval_episodes,
+            out,
+            args.set,
+            args.eval_seed,
+        )
         for w, s in jobs
     )
     rows = [r for rs in tqdm(it, total=len(jobs), desc="iterates") for r in rs]
     names = ["last", *(f"mean {n}" for n in args.windows)]
     sets = "".join(f" --set {x}" for x in args.set)
+    if args.eval_seed != 1:
+        sets += f" --eval-seed {args.eval_seed}"
     head = (
         f"`python -m trainer.iterates --seeds {args.seeds}{sets}`: hallway, {args.episodes} "
         "learning episodes per run (C core), each policy evaluated on seeds "
-        f"1..{args.eval_episodes}, "
+        f"{args.eval_seed}..{args.eval_seed + args.eval_episodes - 1}, "
         f"nominal and with `{MISMATCH}`. `last`: the weights after the last episode (`blurnav "
         "train`); `mean N`: the mean of the weights after each of the last N episodes."
     )

@@ -102,13 +102,18 @@ frontier: $(STAMP)
 
 # Issue B: which weights of a Sarsa run to ship (the last, or the mean over the last episodes),
 # at RBF width 1 and 0.5, nominal and under 10 % mismatches (issue D's case) -> results/iterates/
-# Then the same with the filter's re-localization on (D), and the hallway sweep with it on.
+# Then the same with the filter's re-localization on (D), the hallway sweep with it on, the
+# width-0.5 runs on other worlds (101..160), and a finer entropy grid.
 iterates: $(STAMP)
 	$(BIN)/python -m trainer.iterates --workers 2
 	$(BIN)/python -m trainer.iterates --widths 0.5 1.0 --set filter.recover_frames=10 \
 	  --out results/iterates/recover --workers 2
 	$(BIN)/blurnav sweep --scenario hallway --episodes 100 --seed 1 --workers 2 --runtime c \
 	  --set filter.recover_frames=10 --out results/iterates/recover/sweep
+	$(BIN)/python -m trainer.iterates --widths 0.5 --set filter.recover_frames=10 --eval-seed 101 \
+	  --out results/iterates/recover_heldout --workers 2
+	$(BIN)/python -m trainer.iterates --widths 0.5 --set filter.recover_frames=10 \
+	  --set learning.rbf_counts=[10,3,6] --out results/iterates/explore_grid --workers 2
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)

@@ -4,6 +4,8 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 CONFIG  ?= configs/blurnav.toml
+# The paper's learner as written (last weights, no re-localization, RBF width 1), for the reproduction
+PAPER_CONFIG ?= configs/paper.toml
 SEED    ?= 1
 EPISODES ?= 500
 POLICY_OUT ?= results/policy_hallway.json
@@ -91,29 +93,28 @@ sweep: $(STAMP)
 	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 --out results/sweep_hallway
 
 reproduce: $(STAMP)
-	$(BIN)/blurnav reproduce --policies 50 --workers 2 --runtime c --out results/reproduce
+	$(BIN)/blurnav reproduce --config $(PAPER_CONFIG) --policies 50 --workers 2 --runtime c --out results/reproduce
 
 ablation: $(STAMP)
-	$(BIN)/python -m trainer.ablation --seeds 3 --workers 2
+	$(BIN)/python -m trainer.ablation --config $(PAPER_CONFIG) --seeds 3 --workers 2
 
 # Issue B: hand-made policies over (d, phi, h) around the best dual-mode one -> results/frontier/
 frontier: $(STAMP)
 	$(BIN)/python -m trainer.frontier --workers 2
 
 # Issue B: which weights of a Sarsa run to ship (the last, or the mean over the last episodes),
-# at RBF width 1 and 0.5, nominal and under 10 % mismatches (issue D's case) -> results/iterates/
-# Then the same with the filter's re-localization on (D), the hallway sweep with it on, the
-# width-0.5 runs on other worlds (101..160), and a finer entropy grid.
+# at RBF width 1 and 0.5, nominal and under 10 % mismatches (issue D's case) -> results/iterates/,
+# on the paper's learner; then the same with the filter's re-localization on (D), the width-0.5
+# runs on other worlds (101..160), and a finer entropy grid: the evidence for configs/blurnav.toml
 iterates: $(STAMP)
-	$(BIN)/python -m trainer.iterates --workers 2
-	$(BIN)/python -m trainer.iterates --widths 0.5 1.0 --set filter.recover_frames=10 \
-	  --out results/iterates/recover --workers 2
-	$(BIN)/blurnav sweep --scenario hallway --episodes 100 --seed 1 --workers 2 --runtime c \
-	  --set filter.recover_frames=10 --out results/iterates/recover/sweep
-	$(BIN)/python -m trainer.iterates --widths 0.5 --set filter.recover_frames=10 --eval-seed 101 \
-	  --out results/iterates/recover_heldout --workers 2
-	$(BIN)/python -m trainer.iterates --widths 0.5 --set filter.recover_frames=10 \
-	  --set learning.rbf_counts=[10,3,6] --out results/iterates/explore_grid --workers 2
+	$(BIN)/python -m trainer.iterates --config $(PAPER_CONFIG) --workers 2
+	$(BIN)/python -m trainer.iterates --config $(PAPER_CONFIG) --widths 0.5 1.0 \
+	  --set filter.recover_frames=10 --out results/iterates/recover --workers 2
+	$(BIN)/python -m trainer.iterates --config $(PAPER_CONFIG) --widths 0.5 \
+	  --set filter.recover_frames=10 --eval-seed 101 --out results/iterates/recover_heldout --workers 2
+	$(BIN)/python -m trainer.iterates --config $(PAPER_CONFIG) --widths 0.5 \
+	  --set filter.recover_frames=10 --set learning.rbf_counts=[10,3,6] \
+	  --out results/iterates/explore_grid --workers 2
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)

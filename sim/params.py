@@ -40,6 +40,10 @@ class WorldParams:
     """How long the reaction to an obstacle stop owns the motors, s."""
     stop_backoff_speed: float = field(metadata=NONNEG)
     """During that time the robot backs off straight at this speed, m/s."""
+    stop_refire_s: float = field(metadata=NONNEG)
+    """A robot blocked this long after the reaction has ended, and still driving forward, gets
+    the stop again (another hold and back-off), s. 0: the stop fires once per blocked spell, so
+    a robot whose estimate keeps it heading into the wall never moves again."""
     goal_threshold: float = field(metadata=POS)
     """The episode succeeds when the true position is this close to the final waypoint, m."""
     lost_margin: float = field(metadata=NONNEG)

@@ -110,6 +110,7 @@ class World:
         self._odometry = (0.0, 0.0)
         self._hold_left = 0.0
         self._blocked_prev = False
+        self._pushed_s = 0.0  # s, pushing at a wall since the last stop reaction ended
         self.stops = 0
         self.distance_travelled = 0.0
 
@@ -236,10 +237,21 @@ class World:
 
         v_cmd = 0.5 * (cmd_l + cmd_r)
         blocked = self.forward_blocked()
-        if blocked and v_cmd > 0.0 and self._hold_left <= 0.0 and not self._blocked_prev:
-            self.stops += 1
-            self._hold_left = p.stop_hold_s
-        self._blocked_prev = blocked and v_cmd > 0.0
+        pushing = blocked and v_cmd > 0.0
+        if pushing and self._hold_left <= 0.0:
+            if not self._blocked_prev:
+                self.stops += 1
+                self._hold_left = p.stop_hold_s
+            elif p.stop_refire_s > 0.0:
+                # pushed at the wall for stop_refire_s since the reaction ended: it fires again
+                if self._pushed_s >= p.stop_refire_s - 1e-9:
+                    self.stops += 1
+                    self._hold_left = p.stop_hold_s
+                else:
+                    self._pushed_s += p.dt
+        if not pushing or self._hold_left > 0.0:
+            self._pushed_s = 0.0
+        self._blocked_prev = pushing
         if self._hold_left > 0.0:
             # the stop reaction owns the motors: back off straight, slowly
             cmd_l = cmd_r = -p.stop_backoff_speed

@@ -76,3 +76,53 @@ def test_cache_names_ignore_added_keys_only_while_switched_off():
     assert on.cache_raw["filter"]["recover_frames"] == 10
     assert on.cache_raw["filter"]["recover_std_xy"] == on.filter.recover_std_xy
     assert off.raw["filter"]["recover_frames"] == 0, "cache_raw copies, it does not mutate raw"
+
+
+def test_paper_config_is_the_default_with_only_the_four_switches_changed():
+    from trainer.config import DEFAULT_CONFIG
+
+    paper = load_config(DEFAULT_CONFIG.parent / "paper.toml")
+    shipped = load_config()
+    changed = {
+        (s, k) for s, tab in shipped.raw.items() for k, v in tab.items() if paper.raw[s][k] != v
+    }
+    assert changed == {
+        ("world", "stop_refire_s"),
+        ("filter", "recover_frames"),
+        ("learning", "rbf_width"),
+        ("learning", "average_last"),
+    }
+    assert paper.filter.recover_frames == 0 and paper.learning.average_last == 0
+    assert paper.learning.rbf_width == 1.0 and paper.world.stop_refire_s == 0.0
+
+
+def test_base_config_is_read_first_and_overlaid(tmp_path):
+    (tmp_path / "base.toml").write_text(_default_text())
+    p = _write(tmp_path, 'base = "base.toml"\n[world]\nlandmark_density = 10.0\n')
+    c = load_config(p, ["world.dt=0.1"])
+    assert c.world.landmark_density == 10.0
+    assert c.world.dt == 0.1 and c.blur.s2 == load_config().blur.s2
+
+
+@pytest.mark.parametrize(
+    "text,msg",
+    [
+        ('base = "base.toml"\n[world]\nlandmark_dens = 10.0\n', r"unknown key 'landmark_dens'"),
+        ('base = "base.toml"\n[bogus]\nx = 1\n', r"\[bogus\] is not a section"),
+        ('base = "missing.toml"\n', r"not found"),
+        ('base = "c.toml"\n', r"includes itself"),
+        ("base = 3\n", r"base must be a file name"),
+    ],
+)
+def test_bad_base_config_is_refused(tmp_path, text, msg):
+    (tmp_path / "base.toml").write_text(_default_text())
+    with pytest.raises(ConfigError, match=msg) as e:
+        load_config(_write(tmp_path, text))
+    assert "\n" not in str(e.value)
+
+
+def test_base_cycle_is_refused(tmp_path):
+    (tmp_path / "a.toml").write_text('base = "b.toml"\n')
+    (tmp_path / "b.toml").write_text('base = "a.toml"\n')
+    with pytest.raises(ConfigError, match="includes itself"):
+        load_config(tmp_path / "a.toml")

@@ -126,6 +126,24 @@ def test_obstacle_stop_blocks_forward_motion_and_counts(cfg, hallway):
     assert abs(w.pose[2] - th0) > 0.1
 
 
+@pytest.mark.parametrize("refire_s", [0.0, 1.0])
+def test_a_robot_still_pushing_at_the_wall_gets_the_stop_again_only_with_refire(hallway, refire_s):
+    # no back-off: the reaction ends with the robot still at the wall, still driving forward
+    # (the dead end of a robot whose estimate heads it into the wall)
+    cfg = load_config(overrides=["world.stop_backoff_speed=0.0", f"world.stop_refire_s={refire_s}"])
+    w = make_world(cfg, hallway, 2)
+    w.body.angle = math.pi / 2  # face the wall at y = +1
+    while w.stops == 0:
+        w.step(0.5, 0.5)
+    hold, wait = 20, 10  # ticks: stop_hold_s and stop_refire_s at dt = 0.1 s
+    assert cfg.world.stop_hold_s == hold * cfg.world.dt
+    for k in range(1, 3 * (hold + wait) + 1):
+        w.step(0.5, 0.5)
+        assert w.forward_blocked()
+        # stopped at tick 0; again after each hold and a wait of pushing
+        assert w.stops == (1 + k // (hold + wait) if refire_s else 1), k
+
+
 def _blocked_by_five_probes(w):
     # the stop check without its one-query shortcut: the five front probes, always
     hl, hw = w.robot.length / 2, w.robot.width / 2

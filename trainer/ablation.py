@@ -26,7 +26,7 @@ from trainer.train import train
 __all__ = ["VARIANTS", "main"]
 
 VARIANTS = {
-    "chosen: 0.5 s, 10x3x4, h in [-16, -2], width 1, Q0 = 100": (),
+    "base: 0.5 s, 10x3x4, h in [-16, -2], width 1, Q0 = 100": (),
     "h in [-16, -6] (the range before the gate)": ("learning.h_range=[-16.0, -6.0]",),
     "RBF width 0.5": ("learning.rbf_width=0.5",),
     "decision 0.1 s": ("policy.decision_period=0.1",),
@@ -39,15 +39,17 @@ VARIANTS = {
 }
 
 
-def _job(name: str, overrides, seed: int, episodes: int, eval_episodes: int, out: Path) -> dict:
+def _job(
+    name: str, overrides, seed: int, episodes: int, eval_episodes: int, out: Path, config=None
+) -> dict:
     # cached under the hash of every input, so a changed config never reuses an old result
-    cfg = load_config(None, overrides)
+    cfg = load_config(config, overrides)
     doc = {"config": cfg.cache_raw, "seed": seed, "episodes": episodes, "eval": eval_episodes}
     tag = inputs_digest(doc)
     path = out / f"{tag}_{seed}.json"
     result = path.with_suffix(".eval.json")
-    if result.is_file():
-        return json.loads(result.read_text())
+    if result.is_file():  # (named by its inputs: the variant's label may have changed since)
+        return {**json.loads(result.read_text()), "variant": name}
     hallway = load_scenario("hallway")
     train(cfg, hallway, episodes, seed, path, runtime="c")
     s = evaluate(cfg, hallway, f"learned:{path}", eval_episodes, 1, runtime="c")
@@ -58,6 +60,7 @@ def _job(name: str, overrides, seed: int, episodes: int, eval_episodes: int, out
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.ablation")
+    ap.add_argument("--config", default=None, help="the base config (default configs/blurnav.toml)")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--episodes", type=int, default=500)
     ap.add_argument("--eval-episodes", type=int, default=60)
@@ -79,13 +82,16 @@ def main(argv=None) -> int:
         ap.error(f"no variant matches {args.only}; variants: {', '.join(VARIANTS)}")
     jobs = [(name, ov, seed) for name, ov in variants.items() for seed in range(1, args.seeds + 1)]
     it = Parallel(n_jobs=args.workers, return_as="generator")(
-        delayed(_job)(n, ov, s, args.episodes, args.eval_episodes, out) for n, ov, s in jobs
+        delayed(_job)(n, ov, s, args.episodes, args.eval_episodes, out, args.config)
+        for n, ov, s in jobs
     )
     rows = list(tqdm(it, total=len(jobs), desc="ablation"))
+    config = f" --config {args.config}" if args.config else ""
     only = "".join(f" --only '{t}'" for t in args.only or ())
     lines = [
-        f"`python -m trainer.ablation --seeds {args.seeds}{only}`: hallway, {args.episodes} "
-        f"learning episodes per policy, each policy evaluated on seeds 1..{args.eval_episodes}.",
+        f"`python -m trainer.ablation{config} --seeds {args.seeds}{only}`: hallway, "
+        f"{args.episodes} learning episodes per policy, each policy evaluated on seeds "
+        f"1..{args.eval_episodes}.",
         "",
         "| variant | time to goal per seed [s] | mean [s] |",
         "|---|---|---|",

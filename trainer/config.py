@@ -72,6 +72,7 @@ class Config:
 
 # section: (switch key, its off value, the keys that only matter when it is on)
 ADDED_OFF = {
+    "world": ("stop_refire_s", 0.0, ()),
     "filter": ("recover_frames", 0, ("recover_std_xy", "recover_std_theta")),
     "learning": ("average_last", 0, ()),
 }
@@ -159,17 +160,40 @@ def _parse_override(text: str):
     return section, name, value
 
 
-def load_config(
-    path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()
-) -> Config:
-    """Load the config (default configs/blurnav.toml), apply `section.key=value` overrides."""
-    path = Path(path) if path is not None else DEFAULT_CONFIG
+def _read_toml(path: Path, chain: tuple[Path, ...]) -> dict:
+    """The TOML of `path`. A top-level `base = "FILE"` (relative to `path`) reads FILE first and
+    lets `path` change only keys FILE has: a variant config names just what it changes."""
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{path}: not valid TOML: {e}") from None
+    if "base" not in data:
+        return data
+    base = data.pop("base")
+    if not isinstance(base, str):
+        raise ConfigError(f"{path}: base must be a file name, got {base!r}")
+    base_path = (path.parent / base).resolve()
+    if base_path in chain or base_path == path.resolve():
+        raise ConfigError(f"{path}: base {base!r} includes itself")
+    merged = _read_toml(base_path, (*chain, path.resolve()))
+    for section, table in data.items():
+        if not isinstance(table, dict) or not isinstance(merged.get(section), dict):
+            raise ConfigError(f"{path}: [{section}] is not a section of its base {base_path}")
+        for key, value in table.items():
+            if key not in merged[section]:
+                raise ConfigError(f"{path}: unknown key {key!r} in [{section}] of {base_path}")
+            merged[section][key] = value
+    return merged
+
+
+def load_config(
+    path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()
+) -> Config:
+    """Load the config (default configs/blurnav.toml), apply `section.key=value` overrides."""
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    data = _read_toml(path, ())
     for text in overrides:
         section, name, value = _parse_override(text)
         if not isinstance(data.get(section), dict):

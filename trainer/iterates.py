@@ -15,9 +15,10 @@ same worlds with 10 % of the detections matched to a wrong landmark (issue D's r
 there. The probe changes nothing in `blurnav train`: a change of the learner is a config change,
 and it reruns every learned result.
 
-`--set SECTION.KEY=VALUE` overrides the config for training and evaluation alike; `make iterates`
-runs the probe once as configured and once with `filter.recover_frames=10` (the filter's
-re-localization). Results are cached under the hash of their inputs
+`--config FILE` and `--set SECTION.KEY=VALUE` set the config for training and evaluation alike;
+`make iterates` runs the probe on the paper's learner (`configs/paper.toml`), once as it is and
+once with `filter.recover_frames=10` (the filter's re-localization): the evidence for the values
+of `configs/blurnav.toml`. Results are cached under the hash of their inputs
 (`trainer.jobs.inputs_digest`). Writes OUT/iterates.md (and .json); the policies stay in OUT
 but are not kept in the repository.
 """
@@ -64,10 +65,12 @@ def iterate_policies(cfg, scenario, episodes: int, seed: int, windows, out: Path
     return paths
 
 
-def _job(width, seed, episodes, windows, eval_episodes, out: Path, sets=(), eval_seed=1):
+def _job(
+    width, seed, episodes, windows, eval_episodes, out: Path, sets=(), eval_seed=1, config=None
+):
     # the run's own last weights (the means are taken here), whatever the config's average_last
     overrides = [f"learning.rbf_width={width}", "learning.average_last=0", *sets]
-    cfg = load_config(None, overrides)
+    cfg = load_config(config, overrides)
     doc = {"config": cfg.cache_raw, "seed": seed, "episodes": episodes, "windows": list(windows)}
     doc["eval"] = eval_episodes
     if eval_seed != 1:  # (keeps the names of the results cached before the option)
@@ -81,7 +84,7 @@ def _job(width, seed, episodes, windows, eval_episodes, out: Path, sets=(), eval
     for name, path in iterate_policies(cfg, hallway, episodes, seed, windows, base).items():
         row = {"width": width, "seed": seed, "policy": name}
         for cond, over in (("nominal", []), ("mismatch", [MISMATCH])):
-            c = load_config(None, [*overrides, *over])
+            c = load_config(config, [*overrides, *over])
             s = evaluate(c, hallway, f"learned:{path}", eval_episodes, eval_seed, runtime="c")
             row[cond] = {"time_mean_s": s.time_mean_s, "success": s.success_rate}
         rows.append(row)
@@ -125,6 +128,7 @@ def main(argv=None) -> int:
         help="first evaluation world (other worlds than the default 1..60 check a choice made "
         "on those)",
     )
+    ap.add_argument("--config", default=None, help="config TOML (default configs/blurnav.toml)")
     ap.add_argument("--widths", type=float, nargs="+", default=[1.0, 0.5])
     ap.add_argument("--windows", type=int, nargs="+", default=[100, 300])
     ap.add_argument("--workers", type=int, default=2)
@@ -152,12 +156,14 @@ def main(argv=None) -> int:
             out,
             args.set,
             args.eval_seed,
+            args.config,
         )
         for w, s in jobs
     )
     rows = [r for rs in tqdm(it, total=len(jobs), desc="iterates") for r in rs]
     names = ["last", *(f"mean {n}" for n in args.windows)]
-    sets = "".join(f" --set {x}" for x in args.set)
+    sets = f" --config {args.config}" if args.config else ""
+    sets += "".join(f" --set {x}" for x in args.set)
     if args.eval_seed != 1:
         sets += f" --eval-seed {args.eval_seed}"
     head = (

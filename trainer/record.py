@@ -45,7 +45,7 @@ STATE_COLUMNS = ["tick", "x", "y", "theta", "Pxx", "Pxy", "Pxt", "Pyy", "Pyt", "
 
 def replay(cfg, trace: dict) -> dict:
     """Run a recorded sensor log through the Python UKF: the state after every tick, and the
-    landmarks fused and refused by the gate."""
+    landmarks fused and refused by the gate, and the filter's re-localizations."""
     import numpy as np
 
     from runtime_py.features import pose_entropy
@@ -65,6 +65,7 @@ def replay(cfg, trace: dict) -> dict:
         "ticks": len(trace["ticks"]),
         "fused": fused,
         "rejected_gate": f.rejected_gate,
+        "recoveries": f.recoveries,
         "states": states,
     }
 
@@ -96,7 +97,7 @@ def main(argv=None) -> int:
             r = replay(cfg, json.load(f))
         print(
             f"{args.replay}: {r['ticks']} ticks, {r['fused']} landmarks fused, "
-            f"{r['rejected_gate']} refused by the gate"
+            f"{r['rejected_gate']} refused by the gate, {r['recoveries']} re-localizations"
         )
         if args.states:
             write_states(r["states"], args.states)

@@ -83,11 +83,17 @@ all-results: $(STAMP)
 	$(MAKE) hil robustness frontier ablation iterates deep firmware-test scaling
 	$(MAKE) reproduce
 
-# The cluster policy as a CAN node in the loop (issue E), 100 episodes -> results/hil_clusters.json
+# The cluster policy as a CAN node in the loop (issue E), 100 episodes -> results/hil_clusters.json,
+# against `make results`' eval of it; then both on a second set of worlds (seeds 101..200)
 hil: $(STAMP)
 	$(BIN)/blurnav hil --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed $(SEED) --workers 2 \
 	  --json > results/hil_clusters.json
 	$(BIN)/blurnav compare results/hil_clusters.json results/eval_clusters.json
+	$(BIN)/blurnav hil --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed 101 --workers 2 \
+	  --json > results/hil_clusters_101.json
+	$(BIN)/blurnav eval --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed 101 --workers 2 \
+	  --json > results/eval_clusters_101.json
+	$(BIN)/blurnav compare results/hil_clusters_101.json results/eval_clusters_101.json
 
 sweep: $(STAMP)
 	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 --out results/sweep_hallway

@@ -17,7 +17,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier iterates all-results
+.PHONY: venv test lint train compress reproduce reproduce-shipped bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier iterates all-results
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -81,7 +81,7 @@ results: $(STAMP)
 all-results: $(STAMP)
 	$(MAKE) results
 	$(MAKE) hil robustness frontier ablation iterates deep firmware-test scaling
-	$(MAKE) reproduce
+	$(MAKE) reproduce reproduce-shipped
 
 # The cluster policy as a CAN node in the loop (issue E), 100 episodes -> results/hil_clusters.json,
 # against `make results`' eval of it; then both on a second set of worlds (seeds 101..200)
@@ -100,6 +100,12 @@ sweep: $(STAMP)
 
 reproduce: $(STAMP)
 	$(BIN)/blurnav reproduce --config $(PAPER_CONFIG) --policies 50 --workers 2 --runtime c --out results/reproduce
+
+# The same reproduction with the shipped config (configs/blurnav.toml) at a smaller K; its
+# policies and evaluations are rebuilt by the command, not kept in the repository
+K_SHIPPED ?= 20
+reproduce-shipped: $(STAMP)
+	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
 
 ablation: $(STAMP)
 	$(BIN)/python -m trainer.ablation --config $(PAPER_CONFIG) --seeds 3 --workers 2

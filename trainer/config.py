@@ -191,7 +191,8 @@ def _read_toml(path: Path, chain: tuple[Path, ...]) -> dict:
 def load_config(
     path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()
 ) -> Config:
-    """Load the config (default configs/blurnav.toml), apply `section.key=value` overrides."""
+    """Load the config (default configs/blurnav.toml; a top-level `base` reads another config
+    first, see _read_toml), then apply `section.key=value` overrides."""
     path = Path(path) if path is not None else DEFAULT_CONFIG
     data = _read_toml(path, ())
     for text in overrides:

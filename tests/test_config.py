@@ -94,6 +94,11 @@ def test_paper_config_is_the_default_with_only_the_four_switches_changed():
     }
     assert paper.filter.recover_frames == 0 and paper.learning.average_last == 0
     assert paper.learning.rbf_width == 1.0 and paper.world.stop_refire_s == 0.0
+    # the results cached before the switches existed (the reproduction, the ablation) keep
+    # their names under the paper's config: the switched-off keys are not in the name
+    assert "stop_refire_s" not in paper.cache_raw["world"]
+    assert "recover_frames" not in paper.cache_raw["filter"]
+    assert "average_last" not in paper.cache_raw["learning"]
 
 
 def test_base_config_is_read_first_and_overlaid(tmp_path):

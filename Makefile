@@ -103,7 +103,7 @@ reproduce: $(STAMP)
 
 # The same reproduction with the shipped config (configs/blurnav.toml) at a smaller K; its
 # policies and evaluations are rebuilt by the command, not kept in the repository
-K_SHIPPED ?= 30
+K_SHIPPED ?= 40
 reproduce-shipped: $(STAMP)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
 

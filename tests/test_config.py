@@ -68,7 +68,7 @@ def test_cache_names_ignore_added_keys_only_while_switched_off():
     from trainer.config import ADDED_OFF
 
     off = load_config(overrides=["filter.recover_frames=0"])
-    switch, value, keys = ADDED_OFF["filter"]
+    ((switch, value, keys),) = [entry[1:] for entry in ADDED_OFF if entry[0] == "filter"]
     assert off.filter.recover_frames == value == 0
     assert not {switch, *keys} & set(off.cache_raw["filter"]), "switched off: left out"
     assert set(off.raw["filter"]) >= {switch, *keys}, "raw keeps them (policy artifacts)"
@@ -99,6 +99,7 @@ def test_paper_config_is_the_default_with_only_the_four_switches_changed():
     assert "stop_refire_s" not in paper.cache_raw["world"]
     assert "recover_frames" not in paper.cache_raw["filter"]
     assert "average_last" not in paper.cache_raw["learning"]
+    assert "traces" not in paper.cache_raw["learning"], "replacing: the only kind before the key"
 
 
 def test_base_config_is_read_first_and_overlaid(tmp_path):

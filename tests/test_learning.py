@@ -11,7 +11,7 @@ from runtime_py.policies import PolicyError, parse_policy
 from runtime_py.rbf import RBFGrid
 from trainer.config import ConfigError, load_config
 from trainer.env import ENV_ID, BlurNavEnv
-from trainer.sarsa import SarsaLambda, sarsa_update_loop
+from trainer.sarsa import SarsaLambda, sarsa_update_loop, true_online_update_loop
 from trainer.train import checkpoint_path, train
 
 
@@ -81,6 +81,81 @@ def test_vectorized_sarsa_update_equals_plain_loop(cfg):
             e = np.zeros((5, grid.n_features)).tolist()
     assert np.allclose(learner.W, np.array(W), rtol=1e-12, atol=1e-12)
     assert np.allclose(learner.e, np.array(e), rtol=1e-12, atol=1e-12)
+
+
+def test_vectorized_true_online_update_equals_plain_loop():
+    cfg = load_config(overrides=['learning.traces="true_online"'])
+    grid = RBFGrid((4, 3, 3), (0.0, 9.0), (-16.0, -6.0), 1.0)
+    rng = np.random.default_rng(1)
+    learner = SarsaLambda(grid, 5, cfg.learning, weights=rng.normal(size=(5, grid.n_features)))
+    W = learner.W.tolist()
+    e = np.zeros((5, grid.n_features)).tolist()
+    q_old = 0.0
+    L = cfg.learning
+    phi, a = grid.features(*rng.uniform([0, -3, -16], [9, 3, -6])), int(rng.integers(5))
+    for t in range(40):
+        phi2 = grid.features(*rng.uniform([0, -3, -16], [9, 3, -6]))
+        a2 = None if t % 13 == 12 else int(rng.integers(5))  # some terminal transitions
+        r = float(rng.normal())
+        d_fast = learner.update(phi, a, r, phi2, a2)
+        d_loop, q_old = true_online_update_loop(
+            W, e, q_old, phi, a, r, phi2, a2, L.alpha, L.gamma, L.lambda_
+        )
+        assert d_fast == pytest.approx(d_loop, rel=1e-12, abs=1e-12)
+        assert learner.q_old == pytest.approx(q_old, rel=1e-12, abs=1e-12)
+        if a2 is None:
+            learner.reset_traces()
+            e, q_old = np.zeros((5, grid.n_features)).tolist(), 0.0
+            phi2, a2 = grid.features(*rng.uniform([0, -3, -16], [9, 3, -6])), 0
+        phi, a = phi2, a2  # a trajectory: each step starts where the last one ended
+    assert np.allclose(learner.W, np.array(W), rtol=1e-12, atol=1e-12)
+    assert np.allclose(learner.e, np.array(e), rtol=1e-12, atol=1e-12)
+
+
+def _online_lambda_return_weights(W0, xs, rs, alpha, gamma, lam):
+    """The online lambda-return algorithm (Sutton and Barto 2018, sec. 12.4), from scratch: at
+    each horizon h, redo the updates of steps 0..h-1 from W0 toward the truncated lambda-returns
+    G^lambda_{k:h}, whose n-step returns bootstrap with the diagonal weights w_{k+n-1}. xs[k] is
+    the feature vector of (S_k, A_k) over all action blocks. Returns the diagonal weights."""
+    diag = [W0]
+    for h in range(1, len(rs) + 1):
+        w = W0.copy()
+        for k in range(h):
+
+            def g(n, k=k):  # G_{k:k+n}
+                ret = sum(gamma**i * rs[k + i] for i in range(n))
+                return ret + gamma**n * diag[k + n - 1] @ xs[k + n]
+
+            n_max = h - k
+            g_lam = (1 - lam) * sum(lam ** (n - 1) * g(n) for n in range(1, n_max))
+            g_lam += lam ** (n_max - 1) * g(n_max)
+            w = w + alpha * (g_lam - w @ xs[k]) * xs[k]
+        diag.append(w)
+    return diag[-1]
+
+
+def test_true_online_sarsa_equals_the_online_lambda_return_algorithm():
+    """The defining property of true online Sarsa(lambda) with linear features (van Seijen et
+    al. 2016, theorem 1), checked on a 6-step trajectory against a from-scratch reference."""
+    cfg = load_config(overrides=['learning.traces="true_online"'])
+    L = cfg.learning
+    grid = RBFGrid((3, 3, 2), (0.0, 9.0), (-16.0, -6.0), 1.0)
+    rng = np.random.default_rng(2)
+    W0 = rng.normal(size=(5, grid.n_features))
+    learner = SarsaLambda(grid, 5, L, weights=W0)
+    steps = 6
+    phis = [grid.features(*rng.uniform([0, -3, -16], [9, 3, -6])) for _ in range(steps + 1)]
+    acts = [int(rng.integers(5)) for _ in range(steps + 1)]
+    rs = [float(rng.normal()) for _ in range(steps)]
+    for t in range(steps):
+        learner.update(phis[t], acts[t], rs[t], phis[t + 1], acts[t + 1])
+    xs = []
+    for phi, act in zip(phis, acts, strict=True):
+        x = np.zeros_like(W0)
+        x[act] = phi
+        xs.append(x.ravel())
+    ref = _online_lambda_return_weights(W0.ravel(), xs, rs, L.alpha, L.gamma, L.lambda_)
+    assert np.allclose(learner.W.ravel(), ref, rtol=1e-10, atol=1e-10)
 
 
 def test_epsilon_greedy_explores_only_non_greedy_actions(cfg):
@@ -205,6 +280,8 @@ def test_missing_artifact(cfg, tmp_path):
         ("learning.d_range=[5.0, 1.0]", "high > low"),
         ("learning.rbf_counts=[10, 6]", "3 entries"),
         ("learning.average_last=-1", "average_last: must be >= 0"),
+        ('learning.traces="accumulating"', "traces must be one of replacing, true_online"),
+        ("learning.traces=1", "traces: must be a string"),
         ("policy.decision_period=0.25", "whole number"),
     ],
 )

@@ -52,7 +52,7 @@ class Config:
         were cached are left out while they hold the value that reproduces the earlier
         behaviour (ADDED_OFF), so adding a switched-off feature does not orphan every cache."""
         raw = {k: dict(v) if isinstance(v, dict) else v for k, v in self.raw.items()}
-        for section, (switch, off, keys) in ADDED_OFF.items():
+        for section, switch, off, keys in ADDED_OFF:
             tab = raw.get(section, {})
             if tab.get(switch) == off:
                 for k in (switch, *keys):
@@ -70,12 +70,13 @@ class Config:
         return RobotGeometry(r.wheel_base, r.camera_offset, r.max_wheel_speed)
 
 
-# section: (switch key, its off value, the keys that only matter when it is on)
-ADDED_OFF = {
-    "world": ("stop_refire_s", 0.0, ()),
-    "filter": ("recover_frames", 0, ("recover_std_xy", "recover_std_theta")),
-    "learning": ("average_last", 0, ()),
-}
+# (section, switch key, its off value, the keys that only matter when it is on)
+ADDED_OFF = (
+    ("world", "stop_refire_s", 0.0, ()),
+    ("filter", "recover_frames", 0, ("recover_std_xy", "recover_std_theta")),
+    ("learning", "average_last", 0, ()),
+    ("learning", "traces", "replacing", ()),
+)
 
 SECTIONS: dict[str, type] = {
     "world": WorldParams,

@@ -2,9 +2,10 @@
 
 from dataclasses import dataclass, field
 
-__all__ = ["LearningParams"]
+__all__ = ["TRACES", "LearningParams"]
 
 UNIT = {"min": 0.0, "max": 1.0}
+TRACES = ("replacing", "true_online")
 
 
 @dataclass(frozen=True)
@@ -34,8 +35,13 @@ class LearningParams:
     episodes (0: the weights after the last episode)."""
     checkpoint_every: int = field(metadata={"min": 1})
     """Episodes between training checkpoints."""
+    traces: str = field(metadata={})
+    """Eligibility traces: "replacing" (the paper's era) or "true_online" (dutch traces of true
+    online Sarsa(lambda)); trainer/sarsa.py says what each does."""
 
     def __post_init__(self):
+        if self.traces not in TRACES:
+            raise ValueError(f"traces must be one of {', '.join(TRACES)}, got {self.traces!r}")
         if len(self.rbf_counts) != 3:
             raise ValueError(f"rbf_counts must have 3 entries (d, phi, h), got {self.rbf_counts}")
         for name in ("d_range", "h_range"):

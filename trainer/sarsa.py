@@ -10,6 +10,13 @@ step size by that, which with alpha = 0.2 overshoots. Replacing traces keep ever
 the step per feature <= alpha; they were also the recommendation of the paper's era (Singh & Sutton
 1996; Sutton & Barto 1998, sec. 7.8).
 
+`learning.traces = "true_online"` is the other kind: true online Sarsa(lambda) (van Seijen and
+Sutton 2014; Sutton and Barto 2018, sec. 12.8) with dutch traces,
+e <- gamma lambda e + (1 - alpha gamma lambda e[a].phi) phi in the taken action's block, and a
+correction term that makes the weights after each step equal to those of the forward view
+(lambda-return) on the data seen so far. Its trace too cannot multiply the step size: the
+(1 - alpha gamma lambda e.phi) factor shrinks the increment by what the trace already holds.
+
 Exploration: epsilon-greedy; with probability epsilon a non-greedy action, uniformly (sec. 3.2);
 ties between greedy actions are broken at random.
 """
@@ -19,7 +26,7 @@ import numpy as np
 from runtime_py.rbf import RBFGrid
 from trainer.params import LearningParams
 
-__all__ = ["SarsaLambda", "sarsa_update_loop"]
+__all__ = ["SarsaLambda", "sarsa_update_loop", "true_online_update_loop"]
 
 
 class SarsaLambda:
@@ -34,6 +41,7 @@ class SarsaLambda:
         if self.W.shape != shape:
             raise ValueError(f"weights have shape {self.W.shape}, expected {shape}")
         self.e = np.zeros(shape)
+        self.q_old = 0.0  # true online: Q(s', a') of the previous step, 0 at an episode start
 
     def features(self, obs) -> np.ndarray:
         return self.grid.features(float(obs[0]), float(obs[1]), float(obs[2]))
@@ -49,6 +57,7 @@ class SarsaLambda:
 
     def reset_traces(self) -> None:
         self.e[:] = 0.0
+        self.q_old = 0.0
 
     def update(self, phi, a: int, r: float, phi_next, a_next: int | None) -> float:
         """One Sarsa(lambda) step for (s, a, r, s', a'); a_next None at a terminal s'.
@@ -56,8 +65,10 @@ class SarsaLambda:
         e <- gamma lambda e;  e[a] <- max(e[a], phi)
         delta = r + gamma Q(s', a') - Q(s, a)   (r - Q(s, a) at a terminal)
         W <- W + alpha delta e
-        Returns delta.
+        Returns delta. With true online traces see `_update_true_online`.
         """
+        if self.p.traces == "true_online":
+            return self._update_true_online(phi, a, r, phi_next, a_next)
         p = self.p
         self.e *= p.gamma * p.lambda_
         np.maximum(self.e[a], phi, out=self.e[a])
@@ -66,6 +77,26 @@ class SarsaLambda:
             delta += p.gamma * (self.W[a_next] @ phi_next)
         self.W += p.alpha * delta * self.e
         return float(delta)
+
+    def _update_true_online(self, phi, a: int, r: float, phi_next, a_next: int | None) -> float:
+        """True online Sarsa(lambda), x = phi in the block of a:
+
+        q = Q(s, a);  q' = Q(s', a') (0 at a terminal);  delta = r + gamma q' - q
+        e <- gamma lambda e + (1 - alpha gamma lambda e[a].phi) x
+        W <- W + alpha (delta + q - q_old) e - alpha (q - q_old) x;  q_old <- q'
+        """
+        p = self.p
+        gl = p.gamma * p.lambda_
+        q = float(self.W[a] @ phi)
+        q_next = float(self.W[a_next] @ phi_next) if a_next is not None else 0.0
+        delta = r + p.gamma * q_next - q
+        dutch = 1.0 - p.alpha * gl * float(self.e[a] @ phi)
+        self.e *= gl
+        self.e[a] += dutch * phi
+        self.W += p.alpha * (delta + q - self.q_old) * self.e
+        self.W[a] -= p.alpha * (q - self.q_old) * phi
+        self.q_old = q_next
+        return delta
 
 
 def sarsa_update_loop(W, e, phi, a, r, phi_next, a_next, alpha, gamma, lam) -> float:
@@ -89,3 +120,29 @@ def sarsa_update_loop(W, e, phi, a, r, phi_next, a_next, alpha, gamma, lam) -> f
         for j in range(n):
             W[i][j] += alpha * delta * e[i][j]
     return delta
+
+
+def true_online_update_loop(W, e, q_old, phi, a, r, phi_next, a_next, alpha, gamma, lam):
+    """SarsaLambda's true online update, one weight at a time (the reference of the tests).
+    Updates W and e in place; returns (delta, the next q_old)."""
+    n_actions, n = len(W), len(phi)
+    q = 0.0
+    for j in range(n):
+        q += W[a][j] * phi[j]
+    q_next = 0.0
+    if a_next is not None:
+        for j in range(n):
+            q_next += W[a_next][j] * phi_next[j]
+    delta = r + gamma * q_next - q
+    e_dot_x = 0.0
+    for j in range(n):
+        e_dot_x += e[a][j] * phi[j]
+    for i in range(n_actions):
+        for j in range(n):
+            x = phi[j] if i == a else 0.0
+            e[i][j] = gamma * lam * e[i][j] + (1.0 - alpha * gamma * lam * e_dot_x) * x
+    for i in range(n_actions):
+        for j in range(n):
+            x = phi[j] if i == a else 0.0
+            W[i][j] += alpha * (delta + q - q_old) * e[i][j] - alpha * (q - q_old) * x
+    return delta, q_next

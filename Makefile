@@ -17,7 +17,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce reproduce-shipped bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier iterates all-results
+.PHONY: venv test lint train compress reproduce reproduce-shipped bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier iterates iterates-s7 all-results
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -127,6 +127,21 @@ iterates: $(STAMP)
 	$(BIN)/python -m trainer.iterates --config $(PAPER_CONFIG) --widths 0.5 \
 	  --set filter.recover_frames=10 --set learning.rbf_counts=[10,3,6] \
 	  --out results/iterates/explore_grid --workers 2
+	$(MAKE) iterates-s7
+
+# Session 7's probes on the shipped config: the trace kind x the entropy range of the RBF grid
+# (width 0.5, the mean of the last 300), each on worlds 1..60, the adopted pair also on 101..160
+S7 := $(BIN)/python -m trainer.iterates --widths 0.5 --windows 300 --workers 2
+REPLACING := --set 'learning.traces="replacing"'
+H16 := --set 'learning.h_range=[-16.0,-2.0]'
+iterates-s7: $(STAMP)
+	$(S7) $(REPLACING) $(H16) --out results/iterates/s7_replacing_h16
+	$(S7) $(H16) --out results/iterates/s7_trueonline_h16
+	$(S7) $(REPLACING) --out results/iterates/s7_replacing_h12
+	$(S7) --out results/iterates/s7_trueonline_h12
+	$(S7) $(REPLACING) --eval-seed 101 --out results/iterates/s7_replacing_h12_heldout
+	$(S7) --eval-seed 101 --out results/iterates/s7_trueonline_h12_heldout
+	$(S7) $(REPLACING) $(H16) --set 'learning.rbf_counts=[5,3,4]' --out results/iterates/s7_replacing_h16_d5
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)

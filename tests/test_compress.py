@@ -92,3 +92,21 @@ def test_unwritable_header_path_is_an_error_and_leaves_nothing(tmp_path, learned
         compress(cfg, hallway, learned, tmp_path / "c.json", blocker / "h.h", "x", 2)
     assert not (blocker.parent / "h.h").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"], "nothing written"
+
+
+@pytest.mark.parametrize("w", [0.0, -1.0, float("nan")])
+def test_compress_refuses_a_v_weight_that_is_not_positive(tmp_path, learned, cfg, hallway, w):
+    with pytest.raises(ValueError, match="v_weight must be a finite number > 0"):
+        compress(cfg, hallway, learned, tmp_path / "c.json", None, "x", 3, v_weight=w)
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_compress_records_v_weight_and_v_weight_shapes_the_clusters(
+    tmp_path, learned, cfg, hallway
+):
+    docs = {
+        w: compress(cfg, hallway, learned, tmp_path / f"{w}.json", None, "x", 3, v_weight=w)[0]
+        for w in (0.5, 4.0)
+    }
+    assert docs[0.5]["v_weight"] == 0.5 and docs[4.0]["v_weight"] == 4.0
+    assert docs[0.5]["means"] != docs[4.0]["means"]

@@ -78,7 +78,7 @@ def test_cache_names_ignore_added_keys_only_while_switched_off():
     assert off.raw["filter"]["recover_frames"] == 0, "cache_raw copies, it does not mutate raw"
 
 
-def test_paper_config_is_the_default_with_only_the_four_switches_changed():
+def test_paper_config_is_the_default_with_only_the_six_switches_changed():
     from trainer.config import DEFAULT_CONFIG
 
     paper = load_config(DEFAULT_CONFIG.parent / "paper.toml")
@@ -91,9 +91,12 @@ def test_paper_config_is_the_default_with_only_the_four_switches_changed():
         ("filter", "recover_frames"),
         ("learning", "rbf_width"),
         ("learning", "average_last"),
+        ("learning", "traces"),
+        ("learning", "h_range"),
     }
     assert paper.filter.recover_frames == 0 and paper.learning.average_last == 0
     assert paper.learning.rbf_width == 1.0 and paper.world.stop_refire_s == 0.0
+    assert paper.learning.traces == "replacing" and paper.learning.h_range == (-16.0, -2.0)
     # the results cached before the switches existed (the reproduction, the ablation) keep
     # their names under the paper's config: the switched-off keys are not in the name
     assert "stop_refire_s" not in paper.cache_raw["world"]

@@ -60,7 +60,8 @@ def test_rbf_features_are_normalized_and_periodic_in_phi():
     assert np.allclose(g.features(50.0, 0.0, -99.0), g.features(9.0, 0.0, -16.0)), "clipped"
 
 
-def test_vectorized_sarsa_update_equals_plain_loop(cfg):
+def test_vectorized_sarsa_update_equals_plain_loop():
+    cfg = load_config(overrides=['learning.traces="replacing"'])
     grid = RBFGrid((4, 3, 3), (0.0, 9.0), (-16.0, -6.0), 1.0)
     rng = np.random.default_rng(0)
     learner = SarsaLambda(grid, 5, cfg.learning, weights=rng.normal(size=(5, grid.n_features)))

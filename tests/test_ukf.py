@@ -104,16 +104,29 @@ def test_entropy_grows_faster_when_driving_fast(cfg, hallway):
     assert slow < 0.0, slow
 
 
-def test_the_rbf_h_range_covers_the_entropy_the_filter_produces(cfg, hallway):
-    """h is clamped to learning.h_range before the RBF features: a range that ends below the
-    entropy of blind driving hides exactly the states where slowing down matters (the stale
-    [-16, -6] did). The top must cover 99 % of the ticks at 1.0 m/s; the bottom may clip only
-    the best-localized ticks at 0.1 m/s, so it must lie below their median."""
+def test_the_rbf_h_range_covers_the_entropies_where_speed_decisions_pay(cfg, hallway):
+    """h is clamped to learning.h_range before the RBF features, so the policy cannot tell apart
+    two entropies beyond one end. The stale [-16, -6] hid the entropies where slowing down pays
+    (README, B). So the range must reach (1) 80 % of the ticks of blind driving at 1.0 m/s
+    (measured -3.70 nats; -6 reached about 55 %), and (2) every threshold at which a dual-mode
+    rule of `make sweep` beats the best constant (-10 to -4 in results/sweep_hallway). Below
+    and above those the speed choice does not depend on h: every such rule drives fast when
+    h is lower and slowly when it is higher."""
+    import json
+    from pathlib import Path
+
     lo, hi = cfg.learning.h_range
-    fast = entropy_percentiles(cfg, hallway, 1.0, 6, 500, q=(99,))[0]
-    slow = entropy_percentiles(cfg, hallway, 0.1, 2, 500, q=(50,))[0]
+    fast = entropy_percentiles(cfg, hallway, 1.0, 6, 500, q=(80,))[0]
     assert fast < hi, (fast, hi)
-    assert slow > lo, (slow, lo)
+    sweep = Path(__file__).parents[1] / "results" / "sweep_hallway" / "sweep.json"
+    doc = json.loads(sweep.read_text())
+    best_const = doc["best_constant"]["time_mean_s"]
+    paying = [
+        float(r["policy"].split(":")[1])
+        for r in doc["rows"]
+        if r["policy"].startswith("dual:") and r["time_mean_s"] < best_const
+    ]
+    assert len(paying) >= 3 and lo <= min(paying) and max(paying) <= hi, (paying, lo, hi)
 
 
 @pytest.mark.parametrize("name", ["dual", "fast"])

@@ -111,6 +111,13 @@ def _parser() -> argparse.ArgumentParser:
         help="most clusters (default 12: 12 x 16 B + 24 B = 216 B of policy data, inside the "
         "MCU budget of 256 B; X-means here always reaches k_max)",
     )
+    cp.add_argument(
+        "--v-weight",
+        type=float,
+        default=0.5,
+        help="v's span in the clustered space, against 1 for d, phi and h (default 0.5; the "
+        "paper's normalization is 1, README C)",
+    )
     cp.add_argument("--out", required=True, help="cluster policy to write (JSON)")
     cp.add_argument("--header", default=None, help="C header to write")
     cp.add_argument("--plot", default=None, help="Fig. 11/12-style plot (PNG)")
@@ -291,7 +298,8 @@ def _cmd_compress(args) -> int:
     scenario = load_scenario(args.scenario)
     command = (
         f"blurnav compress --policy {args.policy} --episodes {args.episodes} --seed {args.seed}"
-        f" --out {args.out}" + (f" --header {args.header}" if args.header else "")
+        f" --v-weight {args.v_weight:g} --out {args.out}"
+        + (f" --header {args.header}" if args.header else "")
     )
     doc, samples = compress(
         cfg,
@@ -303,6 +311,7 @@ def _cmd_compress(args) -> int:
         args.episodes,
         args.seed,
         args.k_max,
+        args.v_weight,
     )
     k = len(doc["velocities"])
     vel = ", ".join(f"{v:.3f}" for v in doc["velocities"])

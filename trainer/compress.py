@@ -2,7 +2,11 @@
 v_target, cluster (d, phi, h, v) with X-means, and keep the cluster means and mean velocities.
 
 Normalization: d, phi, h by their discretization ranges (those of the learned policy's RBF grid),
-v by the range of the action set, all into [0, 1]. The runtime looks up only (d, phi, h).
+into [0, 1], as in the paper; v by the range of the action set, into [0, v_weight]. The runtime
+looks up only (d, phi, h), so v's weight sets how far a cluster may reach across states for the
+sake of one velocity: at 1 (the paper's [0, 1]) X-means splits states of like (d, phi, h) by v,
+and the nearest mean in (d, phi, h) then often belongs to a slow cluster (README, C: 0.5 was
+chosen on worlds 101..200).
 One sample per policy decision (every policy.decision_period).
 """
 
@@ -49,12 +53,15 @@ def compress(
     episodes: int = 100,
     seed: int = 1,
     k_max: int = 12,
+    v_weight: float = 0.5,
 ) -> tuple[dict, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Compress a learned policy; write the cluster policy (JSON) and, if given, the C header.
 
     Returns the cluster-policy document and the samples behind it: states (n x 3), their
     v_target (n) and cluster labels (n), for plots.
     """
+    if not (v_weight > 0 and np.isfinite(v_weight)):
+        raise ValueError(f"compress: v_weight must be a finite number > 0, got {v_weight!r}")
     learned = LearnedPolicy.load(policy_path)  # refuses anything that is not a learned policy
     source = json.loads(Path(policy_path).read_text())
     X, v = collect_samples(cfg, scenario, learned, episodes, seed)
@@ -65,7 +72,7 @@ def compress(
     scale = 1.0 / (g.highs - g.lows)
     acts = np.array(learned.actions)
     v_lo, v_span = acts.min(), max(acts.max() - acts.min(), 1e-9)
-    Z = np.column_stack([(X - offset) * scale, (v - v_lo) / v_span])
+    Z = np.column_stack([(X - offset) * scale, v_weight * (v - v_lo) / v_span])
     res = xmeans(Z, k_min=1, k_max=k_max, seed=seed)
     keep = [j for j in range(len(res.centres)) if np.any(res.labels == j)]
     means = np.array([Z[res.labels == j, :3].mean(axis=0) for j in keep], dtype=np.float32)
@@ -78,6 +85,7 @@ def compress(
         "episodes": episodes,
         "seed": seed,
         "samples": len(X),
+        "v_weight": v_weight,
         "bic": res.bic,
         "offset": np.asarray(offset, dtype=np.float32).tolist(),
         "scale": np.asarray(scale, dtype=np.float32).tolist(),

@@ -99,17 +99,23 @@ class SarsaLambda:
         return delta
 
 
+def _loop_dot(u, v) -> float:
+    total = 0.0
+    for j in range(len(v)):
+        total += u[j] * v[j]
+    return total
+
+
+def _loop_q(W, phi, a, phi_next, a_next) -> tuple[float, float]:
+    """Q(s, a) and Q(s', a') (0 at a terminal, a_next None), one product at a time."""
+    return _loop_dot(W[a], phi), (_loop_dot(W[a_next], phi_next) if a_next is not None else 0.0)
+
+
 def sarsa_update_loop(W, e, phi, a, r, phi_next, a_next, alpha, gamma, lam) -> float:
     """The same update as SarsaLambda.update, one weight at a time: the obviously-right reference
     the vectorized version is tested against. Updates W and e in place."""
     n_actions, n = len(W), len(phi)
-    q_sa = 0.0
-    for j in range(n):
-        q_sa += W[a][j] * phi[j]
-    q_next = 0.0
-    if a_next is not None:
-        for j in range(n):
-            q_next += W[a_next][j] * phi_next[j]
+    q_sa, q_next = _loop_q(W, phi, a, phi_next, a_next)
     for i in range(n_actions):
         for j in range(n):
             e[i][j] = gamma * lam * e[i][j]
@@ -126,17 +132,9 @@ def true_online_update_loop(W, e, q_old, phi, a, r, phi_next, a_next, alpha, gam
     """SarsaLambda's true online update, one weight at a time (the reference of the tests).
     Updates W and e in place; returns (delta, the next q_old)."""
     n_actions, n = len(W), len(phi)
-    q = 0.0
-    for j in range(n):
-        q += W[a][j] * phi[j]
-    q_next = 0.0
-    if a_next is not None:
-        for j in range(n):
-            q_next += W[a_next][j] * phi_next[j]
+    q, q_next = _loop_q(W, phi, a, phi_next, a_next)
     delta = r + gamma * q_next - q
-    e_dot_x = 0.0
-    for j in range(n):
-        e_dot_x += e[a][j] * phi[j]
+    e_dot_x = _loop_dot(e[a], phi)
     for i in range(n_actions):
         for j in range(n):
             x = phi[j] if i == a else 0.0

@@ -14,8 +14,9 @@ the step per feature <= alpha; they were also the recommendation of the paper's 
 Sutton 2014; Sutton and Barto 2018, sec. 12.8) with dutch traces,
 e <- gamma lambda e + (1 - alpha gamma lambda e[a].phi) phi in the taken action's block, and a
 correction term that makes the weights after each step equal to those of the forward view
-(lambda-return) on the data seen so far. Its trace too cannot multiply the step size: the
-(1 - alpha gamma lambda e.phi) factor shrinks the increment by what the trace already holds.
+(lambda-return) on the data seen so far. Repeated visits pile up less than with accumulating
+traces: the (1 - alpha gamma lambda e.phi) factor shrinks each increment by what the trace already
+holds along phi. README, B (make iterates-s7) measures the two kinds against each other.
 
 Exploration: epsilon-greedy; with probability epsilon a non-greedy action, uniformly (sec. 3.2);
 ties between greedy actions are broken at random.

@@ -60,14 +60,17 @@ def test_rbf_features_are_normalized_and_periodic_in_phi():
     assert np.allclose(g.features(50.0, 0.0, -99.0), g.features(9.0, 0.0, -16.0)), "clipped"
 
 
-def test_vectorized_sarsa_update_equals_plain_loop():
-    cfg = load_config(overrides=['learning.traces="replacing"'])
+def _learner_and_loop_copy(traces: str, seed: int):
+    """A learner with random weights, and the plain-list copies of W and e the loops update."""
+    L = load_config(overrides=[f'learning.traces="{traces}"']).learning
     grid = RBFGrid((4, 3, 3), (0.0, 9.0), (-16.0, -6.0), 1.0)
-    rng = np.random.default_rng(0)
-    learner = SarsaLambda(grid, 5, cfg.learning, weights=rng.normal(size=(5, grid.n_features)))
-    W = learner.W.tolist()
-    e = np.zeros((5, grid.n_features)).tolist()
-    L = cfg.learning
+    rng = np.random.default_rng(seed)
+    learner = SarsaLambda(grid, 5, L, weights=rng.normal(size=(5, grid.n_features)))
+    return L, grid, rng, learner, learner.W.tolist(), np.zeros((5, grid.n_features)).tolist()
+
+
+def test_vectorized_sarsa_update_equals_plain_loop():
+    L, grid, rng, learner, W, e = _learner_and_loop_copy("replacing", 0)
     for t in range(40):
         phi = grid.features(*rng.uniform([0, -3, -16], [9, 3, -6]))
         phi2 = grid.features(*rng.uniform([0, -3, -16], [9, 3, -6]))
@@ -85,14 +88,8 @@ def test_vectorized_sarsa_update_equals_plain_loop():
 
 
 def test_vectorized_true_online_update_equals_plain_loop():
-    cfg = load_config(overrides=['learning.traces="true_online"'])
-    grid = RBFGrid((4, 3, 3), (0.0, 9.0), (-16.0, -6.0), 1.0)
-    rng = np.random.default_rng(1)
-    learner = SarsaLambda(grid, 5, cfg.learning, weights=rng.normal(size=(5, grid.n_features)))
-    W = learner.W.tolist()
-    e = np.zeros((5, grid.n_features)).tolist()
+    L, grid, rng, learner, W, e = _learner_and_loop_copy("true_online", 1)
     q_old = 0.0
-    L = cfg.learning
     phi, a = grid.features(*rng.uniform([0, -3, -16], [9, 3, -6])), int(rng.integers(5))
     for t in range(40):
         phi2 = grid.features(*rng.uniform([0, -3, -16], [9, 3, -6]))

@@ -101,9 +101,9 @@ sweep: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/blurnav reproduce --config $(PAPER_CONFIG) --policies 50 --workers 2 --runtime c --out results/reproduce
 
-# The same reproduction with the shipped config (configs/blurnav.toml) at K = 30 (50: K_SHIPPED=50); its
+# The same reproduction with the shipped config (configs/blurnav.toml) at K = 50 as in the paper; its
 # policies and evaluations are rebuilt by the command, not kept in the repository
-K_SHIPPED ?= 30
+K_SHIPPED ?= 50
 reproduce-shipped: $(STAMP)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
 

@@ -26,7 +26,7 @@ from trainer.evaluate import evaluate
 from trainer.jobs import Backend, inputs_digest, progress_bar, run_jobs
 from trainer.stats import mean_ci95, welch
 
-__all__ = ["CELLS", "PAPER", "report", "reproduce", "write_report"]
+__all__ = ["CELLS", "PAPER", "eval_file", "policy_file", "report", "reproduce", "write_report"]
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,19 @@ def _inputs_hash(config_path, cell: str, *extra) -> str:
     cfg = load_config(config_path, c.overrides)
     doc = {"config": cfg.cache_raw, "scenario": repr(load_scenario(c.scenario)), "extra": extra}
     return inputs_digest(doc)
+
+
+def policy_file(out_dir, config_path, cell: str, k: int, episodes: int) -> Path:
+    """Where `reproduce` keeps the k-th policy learned in `cell` with `episodes` episodes."""
+    digest = _inputs_hash(config_path, cell, "train", episodes)
+    return Path(out_dir) / "policies" / f"{cell}_{k:03d}-{digest}.json"
+
+
+def eval_file(out_dir, config_path, name: str, cell: str, episodes: int) -> Path:
+    """Where `reproduce` keeps the evaluation of `name` (a policy file's stem, or a baseline's
+    key such as `constant1`) on the test cell `cell` over `episodes` episodes."""
+    digest = _inputs_hash(config_path, cell, "eval", episodes, EVAL_SEED)
+    return Path(out_dir) / "evals" / f"{name}@{cell}-{digest}.json"
 
 
 def _train_seed(cell: str, k: int) -> int:
@@ -156,9 +169,8 @@ def reproduce(
     cfg = load_config(config_path)
     episodes = train_episodes or cfg.learning.episodes
 
-    th = {c: _inputs_hash(config_path, c, "train", episodes) for c in LEARN_CELLS}
     paths = {
-        (c, k): out / "policies" / f"{c}_{k:03d}-{th[c]}.json"
+        (c, k): policy_file(out, config_path, c, k, episodes)
         for c in LEARN_CELLS
         for k in range(policies)
     }
@@ -180,16 +192,15 @@ def reproduce(
             evals.append((f"constant{v:g}@{cell}", f"constant:{v:g}", cell))
     for h in thresholds:
         evals.append((f"dual{h:g}@hallway", f"dual:{h:g}", "hallway"))
-    eh = {c: _inputs_hash(config_path, c, "eval", eval_episodes, EVAL_SEED) for c in CELLS}
 
-    def eval_file(key: str, spec: str, cell: str) -> Path:
+    def eval_path(key: str, spec: str, cell: str) -> Path:
         name = (
             Path(spec.split(":", 1)[1]).stem if spec.startswith("learned:") else key.split("@")[0]
         )
-        return out / "evals" / f"{name}@{cell}-{eh[cell]}.json"
+        return eval_file(out, config_path, name, cell, eval_episodes)
 
     eval_jobs = [
-        (_eval_job, (config_path, spec, cell, eval_episodes, eval_file(key, spec, cell), runtime))
+        (_eval_job, (config_path, spec, cell, eval_episodes, eval_path(key, spec, cell), runtime))
         for key, spec, cell in evals
     ]
     # one bar over both phases: the evaluations need every policy trained first

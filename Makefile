@@ -17,7 +17,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce reproduce-shipped bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier iterates iterates-s7 all-results
+.PHONY: venv test lint train compress reproduce reproduce-shipped transfer bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier iterates iterates-s7 all-results
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -81,7 +81,7 @@ results: $(STAMP)
 all-results: $(STAMP)
 	$(MAKE) results
 	$(MAKE) hil robustness frontier ablation iterates deep firmware-test scaling
-	$(MAKE) reproduce reproduce-shipped
+	$(MAKE) reproduce reproduce-shipped transfer
 
 # The cluster policy as a CAN node in the loop (issue E), 100 episodes -> results/hil_clusters.json,
 # against `make results`' eval of it; then both on a second set of worlds (seeds 101..200)
@@ -106,6 +106,11 @@ reproduce: $(STAMP)
 K_SHIPPED ?= 30
 reproduce-shipped: $(STAMP)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
+
+# Issue B, Tables 1-2: what the first 5 hallway policies of `make reproduce-shipped` do where they
+# lose, beside the matching policies -> results/reproduce_shipped/transfer.md (run that first)
+transfer: $(STAMP)
+	$(BIN)/python -m trainer.transfer --policies 5 --workers 2
 
 ablation: $(STAMP)
 	$(BIN)/python -m trainer.ablation --config $(PAPER_CONFIG) --seeds 3 --workers 2

@@ -1,0 +1,65 @@
+import json
+
+import pytest
+
+from runtime_py.policies import parse_policy
+from trainer.episode import run_episode
+from trainer.transfer import episode_profile, main, summarize_profiles
+
+
+def _profile(cfg, hallway, spec: str) -> dict:
+    res = run_episode(cfg, hallway, parse_policy(spec, cfg.policy), 1, record=True, runtime="c")
+    return episode_profile(res, 1.0, cfg.learning.h_range[1], hallway.timeout_s)
+
+
+def test_profile_of_a_fast_and_a_slow_constant(cfg, hallway):
+    fast, slow = _profile(cfg, hallway, "constant:1"), _profile(cfg, hallway, "constant:0.4")
+    assert fast["fast_share"] == 1.0 and fast["first_slow_d"] is None
+    # the slow one is below the fastest action from its first tick, 8 m from the goal
+    assert slow["slow_at_start"] and not fast["slow_at_start"]
+    assert slow["fast_share"] == 0.0 and slow["first_slow_d"] == pytest.approx(8.0, abs=0.2)
+    assert slow["success"] and slow["time_s"] > fast["time_s"]
+    with pytest.raises(ValueError, match="recorded"):
+        episode_profile(
+            run_episode(cfg, hallway, parse_policy("constant:1", cfg.policy), 1), 1.0, -3, 150
+        )
+
+
+def test_summary_takes_medians_over_the_episodes_that_slow_down():
+    base = dict(success=True, stops=0, fast_share=1.0, high_h_share=0.0, slow_at_start=False)
+    profiles = [
+        {**base, "time_s": 10.0, "first_slow_d": None, "first_slow_h": None},
+        {**base, "time_s": 70.0, "stops": 2, "first_slow_d": 5.0, "first_slow_h": -4.0},
+        {**base, "time_s": 12.0, "first_slow_d": 3.0, "first_slow_h": -6.0},
+    ]
+    s = summarize_profiles(profiles)
+    assert s["slowed"] == pytest.approx(2 / 3)
+    assert (s["first_slow_d"], s["first_slow_h"]) == (4.0, -5.0)
+    assert s["long"] == pytest.approx(1 / 3) and s["with_stop"] == pytest.approx(1 / 3)
+    assert s["time_mean_s"] == pytest.approx(92 / 3)
+
+
+def test_transfer_replays_the_reproductions_own_evaluations(tmp_path, capsys):
+    from trainer.reproduce import reproduce
+
+    kw = dict(train_episodes=1, eval_episodes=2, constants=(1.0,), thresholds=(-10.0,))
+    reproduce(None, 2, tmp_path, workers=1, progress=False, **kw)
+    argv = ["--out", str(tmp_path), "--policies", "2", "--episodes", "2", "--train-episodes", "1"]
+    argv += ["--workers", "1", "--runtime", "py"]
+    assert main(argv) == 0
+    assert "yes, every one" in (tmp_path / "transfer.md").read_text()
+    rows = json.loads((tmp_path / "transfer.json").read_text())
+    assert [(r["learned"], r["tested"]) for r in rows][:3] == [
+        ("hallway", "hallway"),
+        ("hallway", "density10"),
+        ("density10", "density10"),
+    ]
+    # an evaluation that the replay does not reproduce is reported, and the run fails
+    ev = next((tmp_path / "evals").glob("hallway_000-*@length6-*.json"))
+    doc = json.loads(ev.read_text())
+    ev.write_text(json.dumps({**doc, "time_mean_s": doc["time_mean_s"] + 1.0}))
+    assert main(argv) == 1
+    assert "NO, 1 of" in (tmp_path / "transfer.md").read_text()
+    # a reproduction without the policies asked for is a clear error
+    with pytest.raises(SystemExit, match="no such policy"):
+        main([*argv[:3], "3", *argv[4:]])

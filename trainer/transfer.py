@@ -1,0 +1,192 @@
+"""`make transfer`: what a policy learned on the hallway does where Tables 1 and 2 test it.
+
+Tables 1 and 2 of `make reproduce-shipped` compare the policies learned on the 40 /m², 8 m
+hallway with policies learned at the test condition. Where the two differ, the times alone do
+not say why. This probe replays the same evaluation episodes (seeds 1..episodes, the same worlds
+as the tables) of the first K policies of each kind, recorded, and reports what they do:
+
+- where a policy first slows down: d and h at the first tick below the fastest action (median
+  over the episodes that slow down at all);
+- how much of the time it drives at the fastest action, and how often it starts below it;
+- obstacle stops (it drove into a wall) and episodes over 60 s (a policy crawling);
+- the share of ticks with h above the top of the RBF grid's entropy range, where the grid's
+  top centres decide for states the learner may never have visited.
+
+Each row's mean time is checked against the table's own evaluation file of the same policy and
+cell (equal, or the row says so). Reads `<out>/policies` and `<out>/evals`; writes
+`<out>/transfer.md` (and .json).
+"""
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+
+from runtime_py.policies import parse_policy
+from sim.scenario import load_scenario
+from trainer.config import load_config
+from trainer.episode import EpisodeResult, run_episode
+from trainer.reproduce import CELLS, EVAL_SEED, eval_file, policy_file
+
+__all__ = ["LONG_S", "episode_profile", "main", "summarize_profiles"]
+
+LONG_S = 60.0
+"""An episode longer than this counts as crawling (the 8 m hallway takes 8 s at 1 m/s)."""
+
+# (learned on, tested on): the reference cell, then each test cell with its matching policies
+PAIRS = (
+    ("hallway", "hallway"),
+    ("hallway", "density10"),
+    ("density10", "density10"),
+    ("hallway", "density70"),
+    ("density70", "density70"),
+    ("hallway", "length6"),
+    ("length6", "length6"),
+    ("hallway", "length2"),
+    ("length2", "length2"),
+)
+
+
+def episode_profile(res: EpisodeResult, fastest: float, h_top: float, timeout_s: float) -> dict:
+    """What one recorded episode did (see the module docstring). A failed episode's time counts
+    at the timeout, as in every table."""
+    tr = res.trace
+    if tr is None:
+        raise ValueError("episode_profile needs a recorded episode (run_episode(record=True))")
+    v, d, h = tr["v"], tr["d"], tr["h"]
+    slow = np.flatnonzero(v < fastest)
+    first = int(slow[0]) if len(slow) else None
+    return {
+        "time_s": res.time_s if res.success else timeout_s,
+        "success": res.success,
+        "stops": res.stops,
+        "fast_share": float(np.mean(v >= fastest)),
+        "slow_at_start": first == 0,
+        "first_slow_d": None if first is None else float(d[first]),
+        "first_slow_h": None if first is None else float(h[first]),
+        "high_h_share": float(np.mean(h > h_top)),
+    }
+
+
+def summarize_profiles(profiles: list[dict]) -> dict:
+    """Means over episodes (pooled over policies); medians of the first slow-down's d and h over
+    the episodes that slow down."""
+    slowed = [p for p in profiles if p["first_slow_d"] is not None]
+
+    def median(key: str) -> float:
+        return float(np.median([p[key] for p in slowed])) if slowed else math.nan
+
+    return {
+        "episodes": len(profiles),
+        "time_mean_s": float(np.mean([p["time_s"] for p in profiles])),
+        "success_rate": float(np.mean([p["success"] for p in profiles])),
+        "stops_mean": float(np.mean([p["stops"] for p in profiles])),
+        "with_stop": float(np.mean([p["stops"] > 0 for p in profiles])),
+        "long": float(np.mean([p["time_s"] > LONG_S for p in profiles])),
+        "fast_share": float(np.mean([p["fast_share"] for p in profiles])),
+        "slowed": len(slowed) / len(profiles),
+        "slow_at_start": float(np.mean([p["slow_at_start"] for p in profiles])),
+        "first_slow_d": median("first_slow_d"),
+        "first_slow_h": median("first_slow_h"),
+        "high_h_share": float(np.mean([p["high_h_share"] for p in profiles])),
+    }
+
+
+def _profile_policy(config_path, policy: Path, cell: str, episodes: int, runtime: str) -> list:
+    c = CELLS[cell]
+    cfg = load_config(config_path, c.overrides)
+    scenario = load_scenario(c.scenario)
+    p = parse_policy(f"learned:{policy}", cfg.policy)
+    fastest, h_top = max(cfg.policy.actions), cfg.learning.h_range[1]
+    return [
+        episode_profile(
+            run_episode(cfg, scenario, p, s, record=True, runtime=runtime),
+            fastest,
+            h_top,
+            scenario.timeout_s,
+        )
+        for s in range(EVAL_SEED, EVAL_SEED + episodes)
+    ]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m trainer.transfer")
+    ap.add_argument("--config", default=None, help="the config of the reproduction (shipped)")
+    ap.add_argument("--out", default="results/reproduce_shipped", help="the reproduction's dir")
+    ap.add_argument("--policies", type=int, default=5, help="the first K policies of each cell")
+    ap.add_argument("--episodes", type=int, default=100, help="the tables' evaluation episodes")
+    ap.add_argument(
+        "--train-episodes", type=int, default=None, help="learning episodes (the config's)"
+    )
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--runtime", choices=("py", "c"), default="c", help="as the reproduction")
+    args = ap.parse_args(argv)
+    cfg = load_config(args.config)
+    train_episodes = args.train_episodes or cfg.learning.episodes
+    jobs = []
+    for learned, tested in PAIRS:
+        for k in range(args.policies):
+            path = policy_file(args.out, args.config, learned, k, train_episodes)
+            if not path.is_file():
+                raise SystemExit(
+                    f"{path}: no such policy; run `make reproduce-shipped` (K >= {args.policies})"
+                )
+            jobs.append((learned, tested, k, path))
+    profiled = Parallel(n_jobs=args.workers)(
+        delayed(_profile_policy)(args.config, path, tested, args.episodes, args.runtime)
+        for _, tested, _, path in jobs
+    )
+    rows, mismatched = [], []
+    for learned, tested in PAIRS:
+        runs = [(j, p) for j, p in zip(jobs, profiled, strict=True) if j[:2] == (learned, tested)]
+        for (_, _, _, path), prof in runs:
+            ev = eval_file(args.out, args.config, path.stem, tested, args.episodes)
+            if ev.is_file():
+                want = json.loads(ev.read_text())["time_mean_s"]
+                got = float(np.mean([p["time_s"] for p in prof]))
+                if not math.isclose(got, want, rel_tol=1e-9):
+                    mismatched.append(f"{path.stem}@{tested}: {got:.4f} s here, {want:.4f} s")
+            else:
+                mismatched.append(f"{path.stem}@{tested}: no evaluation file {ev.name}")
+        s = summarize_profiles([p for _, prof in runs for p in prof])
+        rows.append({"learned": learned, "tested": tested, **s})
+    h_top = cfg.learning.h_range[1]
+    lines = [
+        f"`python -m trainer.transfer --policies {args.policies}`: the first {args.policies} "
+        f"policies of each cell of `{args.out}`, each on the tables' {args.episodes} evaluation "
+        f"worlds (seeds {EVAL_SEED}..{EVAL_SEED + args.episodes - 1}), recorded.",
+        "",
+        "Times equal the tables' evaluation files of the same policies: "
+        + (
+            "yes, every one."
+            if not mismatched
+            else f"NO, {len(mismatched)} of {len(jobs)}: " + "; ".join(mismatched[:3])
+        ),
+        "",
+        f"| learned on | tested on | time [s] | success | stops / episode | episodes with a stop "
+        f"| episodes > {LONG_S:g} s | ticks at {max(cfg.policy.actions):g} m/s | slow from the "
+        f"first tick | first slow-down: d [m] | first slow-down: h | ticks with h > {h_top:g} |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['learned']} | {r['tested']} | {r['time_mean_s']:.2f} | "
+            f"{100 * r['success_rate']:.0f} % | {r['stops_mean']:.2f} | "
+            f"{100 * r['with_stop']:.0f} % | {100 * r['long']:.0f} % | "
+            f"{100 * r['fast_share']:.0f} % | {100 * r['slow_at_start']:.0f} % | "
+            f"{r['first_slow_d']:.2f} "
+            f"| {r['first_slow_h']:.2f} | {100 * r['high_h_share']:.1f} % |"
+        )
+    md = "\n".join(lines) + "\n"
+    out = Path(args.out)
+    (out / "transfer.md").write_text(md)
+    (out / "transfer.json").write_text(json.dumps(rows, indent=1) + "\n")
+    print(md)
+    return 0 if not mismatched else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -14,6 +14,24 @@ def test_hand_policy_of_the_frontier_probe(cfg):
         parse_policy("hand:-6,0.2", cfg.policy)
 
 
+def test_turn_and_tier_policies_of_the_frontier_probe(cfg):
+    turn = parse_policy("turn:-6,0.2,1,0.5,0.4", cfg.policy)
+    assert turn(Features(3.0, 0.0, -5.0)) == 0.2  # uncertain: localize, whatever the heading
+    assert turn(Features(3.0, -0.8, -12.0)) == 0.4  # turning toward the goal
+    assert turn(Features(3.0, 0.2, -12.0)) == 1.0
+    tier = parse_policy("tier:-7,-5,0.2,0.4,0.5", cfg.policy)
+    assert [tier(Features(4.0, 0.0, h)) for h in (-8.0, -6.0, -4.0)] == [1.0, 0.4, 0.2]
+    # 2 m nearer the goal the thresholds are 1 nat higher: -6, -4
+    assert [tier(Features(2.0, 0.0, h)) for h in (-6.5, -5.0, -3.5)] == [1.0, 0.4, 0.2]
+    for bad, msg in (
+        ("tier:-5,-7,0.2,0.4,0", "below"),
+        ("tier:-7,-5,0.2,0.4", "5 finite numbers"),
+        ("turn:-6,0.2,1,nan,0.4", "5 finite numbers"),
+    ):
+        with pytest.raises(PolicyError, match=msg):
+            parse_policy(bad, cfg.policy)
+
+
 def test_discounted_return_sums_eq11_per_decision():
     g = 0.9
     # 2.0 s at 0.5 s per decision: three decisions at -0.5, the fourth reaches the goal

@@ -7,6 +7,11 @@ every other hallway figure: the dual-mode rule with other localizing speeds than
 bounded search, not a proof: it says how far below the hand-made policies a target lies.
 
 Spec `hand:H,LOW,HIGH,DNEAR,VNEAR`: LOW while h > H; else VNEAR while d < DNEAR; else HIGH.
+Spec `turn:H,LOW,HIGH,PHI,VPHI`: LOW while h > H; else VPHI while |phi| > PHI (turning toward the
+goal after a fix); else HIGH.
+Spec `tier:H1,H2,LOW,MID,S`: three speeds, thresholds moving with d: LOW while h > H2 + S (4 - d);
+else MID while h > H1 + S (4 - d); else the fastest action (S > 0: more tolerant of uncertainty
+nearer the goal, as the learned policies are, see `make transfer`).
 
 Each row also gives the learner's own objective, the discounted return of eq. 11 with gamma per
 policy decision, estimated from the episode times (`discounted_return`), beside the learned
@@ -33,7 +38,7 @@ from trainer.episode import run_episode
 from trainer.evaluate import evaluate
 from trainer.stats import welch
 
-__all__ = ["HandPolicy", "discounted_return", "family", "main"]
+__all__ = ["HandPolicy", "TierPolicy", "TurnPolicy", "discounted_return", "family", "main"]
 
 
 class HandPolicy:
@@ -60,7 +65,61 @@ def _hand(arg: str, p: PolicyParams) -> HandPolicy:
     return HandPolicy(h, low, high, d_near, v_near)
 
 
-register_policy_kind("hand", _hand)
+class TurnPolicy:
+    """The dual-mode rule with its own speed while the heading error is large."""
+
+    def __init__(self, h_thres: float, low: float, high: float, phi: float, v_phi: float):
+        self.h_thres, self.low, self.high, self.phi, self.v_phi = h_thres, low, high, phi, v_phi
+        self.spec = f"turn:{h_thres:g},{low:g},{high:g},{phi:g},{v_phi:g}"
+
+    def __call__(self, f: Features) -> float:
+        if f.h > self.h_thres:
+            return self.low
+        return self.v_phi if abs(f.phi) > self.phi else self.high
+
+
+class TierPolicy:
+    """Three speeds by entropy, with thresholds that move by `slope` per metre of d below 4 m."""
+
+    def __init__(self, h1: float, h2: float, low: float, mid: float, slope: float, high: float):
+        self.h1, self.h2, self.low, self.mid, self.slope, self.high = h1, h2, low, mid, slope, high
+        self.spec = f"tier:{h1:g},{h2:g},{low:g},{mid:g},{slope:g}"
+
+    def __call__(self, f: Features) -> float:
+        shift = self.slope * (4.0 - f.d)
+        if f.h > self.h2 + shift:
+            return self.low
+        return self.mid if f.h > self.h1 + shift else self.high
+
+
+def _numbers(kind: str, arg: str, n: int, names: str) -> list[float]:
+    try:
+        xs = [float(x) for x in arg.split(",")]
+    except ValueError:
+        xs = []
+    if len(xs) != n or not all(map(math.isfinite, xs)):
+        raise PolicyError(f"policy '{kind}:{arg}': expected {n} finite numbers {names}")
+    return xs
+
+
+def _turn(arg: str, p: PolicyParams) -> TurnPolicy:
+    return TurnPolicy(*_numbers("turn", arg, 5, "H,LOW,HIGH,PHI,VPHI"))
+
+
+def _tier(arg: str, p: PolicyParams) -> TierPolicy:
+    h1, h2, low, mid, slope = _numbers("tier", arg, 5, "H1,H2,LOW,MID,S")
+    if h1 >= h2:
+        raise PolicyError(f"policy 'tier:{arg}': H1 must be below H2")
+    return TierPolicy(h1, h2, low, mid, slope, max(p.actions))
+
+
+def _register() -> None:
+    register_policy_kind("hand", _hand)
+    register_policy_kind("turn", _turn)
+    register_policy_kind("tier", _tier)
+
+
+_register()
 
 
 def discounted_return(time_s: float, gamma: float, period: float, goal: float) -> float:
@@ -73,7 +132,8 @@ def discounted_return(time_s: float, gamma: float, period: float, goal: float) -
 
 def family() -> list[str]:
     """The probed specs: thresholds around the best dual-mode one, the action set's localizing
-    speeds, and braking to 0.4 or 0.3 m/s within 0.6 or 1.0 m of a waypoint."""
+    speeds, and braking to 0.4 or 0.3 m/s within 0.6 or 1.0 m of a waypoint; a turning speed;
+    three speeds, with thresholds fixed or moving with d."""
     specs = [
         f"hand:{h:g},{low:g},1,0,1"
         for h in (-7.0, -6.5, -6.0, -5.5, -5.0)
@@ -85,13 +145,19 @@ def family() -> list[str]:
         for d in (0.6, 1.0)
         for v in (0.3, 0.4)
     ]
+    specs += [f"turn:-6,0.2,1,{phi:g},{v:g}" for phi in (0.3, 0.6, 1.0) for v in (0.2, 0.4)]
+    specs += [
+        f"tier:{h1:g},{h2:g},0.2,0.4,{s:g}"
+        for h1, h2 in ((-7.0, -6.0), (-6.5, -5.5), (-6.0, -5.0))
+        for s in (-0.25, 0.0, 0.25)
+    ]
     return specs
 
 
 def _eval(spec: str, episodes: int, seed: int) -> dict:
     # run as __main__, this function reaches a worker by value, without the import that
-    # registers the kind
-    register_policy_kind("hand", _hand)
+    # registers the kinds
+    _register()
     cfg = load_config(None)
     s = evaluate(cfg, load_scenario("hallway"), spec, episodes, seed, runtime="c")
     return s.to_json()
@@ -103,7 +169,7 @@ H_BANDS = (-16.0, -10.0, -8.0, -7.0, -6.0, -5.0, -4.0, -2.0)
 def speed_by_entropy(spec: str, episodes: int, seed: int) -> list[float]:
     """Share of ticks at the fastest action in each entropy band of H_BANDS (NaN: none there),
     over `episodes` recorded episodes of `spec` on hallway."""
-    register_policy_kind("hand", _hand)
+    _register()
     cfg = load_config(None)
     scenario = load_scenario("hallway")
     policy = parse_policy(spec, cfg.policy)
@@ -150,7 +216,9 @@ def main(argv=None) -> int:
     lines = [
         f"`python -m trainer.frontier`: hallway, {args.episodes} episodes from seed {args.seed}; "
         "`hand:H,LOW,HIGH,DNEAR,VNEAR` drives LOW while h > H, else VNEAR within DNEAR of the "
-        "next waypoint, else HIGH.",
+        "next waypoint, else HIGH; `turn:H,LOW,HIGH,PHI,VPHI` drives VPHI instead of HIGH while "
+        "|phi| > PHI; `tier:H1,H2,LOW,MID,S` drives LOW while h > H2 + S (4 - d), else MID while "
+        "h > H1 + S (4 - d), else the fastest action.",
         "",
         f"Best dual-mode of the sweep: {best_dual['policy']} {best_dual['time_mean_s']:.2f} s. "
         f"Best here: {best['policy']} {best['time_mean_s']:.2f} s, "

@@ -4,7 +4,7 @@ import pytest
 
 from runtime_py.policies import parse_policy
 from trainer.episode import run_episode
-from trainer.transfer import episode_profile, main, summarize_profiles
+from trainer.transfer import episode_profile, gap_split, main, summarize_profiles
 
 
 def _profile(cfg, hallway, spec: str) -> dict:
@@ -39,6 +39,20 @@ def test_summary_takes_medians_over_the_episodes_that_slow_down():
     assert s["time_mean_s"] == pytest.approx(92 / 3)
 
 
+def test_gap_split_pairs_episodes_and_isolates_the_slow_starts():
+    def ep(t, stops=0, slow=False):
+        return {"time_s": t, "stops": stops, "slow_at_start": slow}
+
+    base = [[ep(20.0, 2, True), ep(12.0)], [ep(11.0), ep(30.0, 3, True)]]
+    matching = [[ep(10.0), ep(11.0)], [ep(11.0), ep(10.0, 1)]]
+    g = gap_split(base, matching)
+    assert g["gap_s"] == pytest.approx((10 + 1 + 0 + 20) / 4)
+    assert g["gap_from_slow_start_s"] == pytest.approx((10 + 20) / 4)
+    assert g["slow_at_start"] == 0.5 and g["stops_gap"] == pytest.approx(4 / 4)
+    with pytest.raises(ValueError):  # unpaired: a policy or an episode missing
+        gap_split(base, matching[:1])
+
+
 def test_transfer_replays_the_reproductions_own_evaluations(tmp_path, capsys):
     from trainer.reproduce import reproduce
 
@@ -48,7 +62,9 @@ def test_transfer_replays_the_reproductions_own_evaluations(tmp_path, capsys):
     argv += ["--workers", "1", "--runtime", "py"]
     assert main(argv) == 0
     assert "yes, every one" in (tmp_path / "transfer.md").read_text()
-    rows = json.loads((tmp_path / "transfer.json").read_text())
+    doc = json.loads((tmp_path / "transfer.json").read_text())
+    rows = doc["rows"]
+    assert sorted(doc["gap_split"]) == ["density10", "density70", "length2", "length6"]
     assert [(r["learned"], r["tested"]) for r in rows][:3] == [
         ("hallway", "hallway"),
         ("hallway", "density10"),

@@ -12,6 +12,9 @@ as the tables) of the first K policies of each kind, recorded, and reports what 
 - the share of ticks with h above the top of the RBF grid's entropy range, where the grid's
   top centres decide for states the learner may never have visited.
 
+A second table splits each loss against the matching policies, paired by policy index and
+world, into the episodes where the hallway policy starts slow and the rest.
+
 Each row's mean time is checked against the table's own evaluation file of the same policy and
 cell (equal, or the row says so). Reads `<out>/policies` and `<out>/evals`; writes
 `<out>/transfer.md` (and .json).
@@ -31,7 +34,7 @@ from trainer.config import load_config
 from trainer.episode import EpisodeResult, run_episode
 from trainer.reproduce import CELLS, EVAL_SEED, eval_file, policy_file
 
-__all__ = ["LONG_S", "episode_profile", "main", "summarize_profiles"]
+__all__ = ["LONG_S", "episode_profile", "gap_split", "main", "summarize_profiles"]
 
 LONG_S = 60.0
 """An episode longer than this counts as crawling (the 8 m hallway takes 8 s at 1 m/s)."""
@@ -95,6 +98,22 @@ def summarize_profiles(profiles: list[dict]) -> dict:
     }
 
 
+def gap_split(base: list[list[dict]], matching: list[list[dict]]) -> dict:
+    """The mean time gap of `base` over `matching`, paired episode by episode (the k-th policy of
+    each on the same worlds), and the part of it from the episodes where `base` starts slow."""
+    pairs = [
+        (a, b) for pa, pb in zip(base, matching, strict=True) for a, b in zip(pa, pb, strict=True)
+    ]
+    n = len(pairs)
+    start = [(a, b) for a, b in pairs if a["slow_at_start"]]
+    return {
+        "gap_s": sum(a["time_s"] - b["time_s"] for a, b in pairs) / n,
+        "slow_at_start": len(start) / n,
+        "gap_from_slow_start_s": sum(a["time_s"] - b["time_s"] for a, b in start) / n,
+        "stops_gap": sum(a["stops"] - b["stops"] for a, b in pairs) / n,
+    }
+
+
 def _profile_policy(config_path, policy: Path, cell: str, episodes: int, runtime: str) -> list:
     c = CELLS[cell]
     cfg = load_config(config_path, c.overrides)
@@ -139,9 +158,10 @@ def main(argv=None) -> int:
         delayed(_profile_policy)(args.config, path, tested, args.episodes, args.runtime)
         for _, tested, _, path in jobs
     )
-    rows, mismatched = [], []
+    rows, mismatched, by_pair = [], [], {}
     for learned, tested in PAIRS:
         runs = [(j, p) for j, p in zip(jobs, profiled, strict=True) if j[:2] == (learned, tested)]
+        by_pair[(learned, tested)] = [prof for _, prof in runs]
         for (_, _, _, path), prof in runs:
             ev = eval_file(args.out, args.config, path.stem, tested, args.episodes)
             if ev.is_file():
@@ -153,6 +173,11 @@ def main(argv=None) -> int:
                 mismatched.append(f"{path.stem}@{tested}: no evaluation file {ev.name}")
         s = summarize_profiles([p for _, prof in runs for p in prof])
         rows.append({"learned": learned, "tested": tested, **s})
+    splits = {
+        tested: gap_split(by_pair[("hallway", tested)], by_pair[(tested, tested)])
+        for learned, tested in PAIRS
+        if learned == tested != "hallway"
+    }
     h_top = cfg.learning.h_range[1]
     lines = [
         f"`python -m trainer.transfer --policies {args.policies}`: the first {args.policies} "
@@ -180,10 +205,26 @@ def main(argv=None) -> int:
             f"{r['first_slow_d']:.2f} "
             f"| {r['first_slow_h']:.2f} | {100 * r['high_h_share']:.1f} % |"
         )
+    lines += [
+        "",
+        "The hallway policies against the matching ones, paired by policy index and world: the "
+        "mean gap, and the part of it from the episodes where the hallway policy starts slow.",
+        "",
+        "| tested on | gap [s] | hallway policy slow from the first tick | gap from those episodes "
+        "[s] | gap from the others [s] | stops / episode, gap |",
+        "|---|---|---|---|---|---|",
+    ]
+    for tested, g in splits.items():
+        lines.append(
+            f"| {tested} | {g['gap_s']:+.2f} | {100 * g['slow_at_start']:.0f} % | "
+            f"{g['gap_from_slow_start_s']:+.2f} | {g['gap_s'] - g['gap_from_slow_start_s']:+.2f} | "
+            f"{g['stops_gap']:+.2f} |"
+        )
     md = "\n".join(lines) + "\n"
     out = Path(args.out)
     (out / "transfer.md").write_text(md)
-    (out / "transfer.json").write_text(json.dumps(rows, indent=1) + "\n")
+    doc = {"rows": rows, "gap_split": splits}
+    (out / "transfer.json").write_text(json.dumps(doc, indent=1) + "\n")
     print(md)
     return 0 if not mismatched else 1
 

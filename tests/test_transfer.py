@@ -1,4 +1,5 @@
 import json
+import shutil
 
 import pytest
 
@@ -53,11 +54,8 @@ def test_gap_split_pairs_episodes_and_isolates_the_slow_starts():
         gap_split(base, matching[:1])
 
 
-def test_transfer_replays_the_reproductions_own_evaluations(tmp_path, capsys):
-    from trainer.reproduce import reproduce
-
-    kw = dict(train_episodes=1, eval_episodes=2, constants=(1.0,), thresholds=(-10.0,))
-    reproduce(None, 2, tmp_path, workers=1, progress=False, **kw)
+def test_transfer_replays_the_reproductions_own_evaluations(tmp_path, tiny_reproduction):
+    shutil.copytree(tiny_reproduction.out, tmp_path, dirs_exist_ok=True)  # it changes a file
     argv = ["--out", str(tmp_path), "--policies", "2", "--episodes", "2", "--train-episodes", "1"]
     argv += ["--workers", "1", "--runtime", "py"]
     assert main(argv) == 0

@@ -26,6 +26,15 @@ def test_profile_of_a_fast_and_a_slow_constant(cfg, hallway):
         )
 
 
+def test_fast_start_drives_the_fastest_action_far_from_the_goal_only(cfg):
+    from runtime_py.features import Features
+    from trainer.transfer import FastStart
+
+    p = FastStart(parse_policy("constant:0.2", cfg.policy), 7.5, 1.0)
+    assert p(Features(7.9, 0.0, -5.0)) == 1.0
+    assert p(Features(7.4, 0.0, -5.0)) == 0.2
+
+
 def test_summary_takes_medians_over_the_episodes_that_slow_down():
     base = dict(success=True, stops=0, fast_share=1.0, high_h_share=0.0, slow_at_start=False)
     profiles = [
@@ -63,6 +72,7 @@ def test_transfer_replays_the_reproductions_own_evaluations(tmp_path, tiny_repro
     doc = json.loads((tmp_path / "transfer.json").read_text())
     rows = doc["rows"]
     assert sorted(doc["gap_split"]) == ["density10", "density70", "length2", "length6"]
+    assert doc["intervention"]["summary"]["slow_at_start"] == 0.0  # forced fast from the start
     assert [(r["learned"], r["tested"]) for r in rows][:3] == [
         ("hallway", "hallway"),
         ("hallway", "density10"),

@@ -13,7 +13,9 @@ as the tables) of the first K policies of each kind, recorded, and reports what 
   top centres decide for states the learner may never have visited.
 
 A second table splits each loss against the matching policies, paired by policy index and
-world, into the episodes where the hallway policy starts slow and the rest.
+world, into the episodes where the hallway policy starts slow and the rest. Then an
+intervention tests the slow start at 10 /m²: the same hallway policies on the same worlds, made
+to drive the fastest action until d < FAST_START_D (`FastStart`), then left to themselves.
 
 Each row's mean time is checked against the table's own evaluation file of the same policy and
 cell (equal, or the row says so). Reads `<out>/policies` and `<out>/evals`; writes
@@ -33,11 +35,36 @@ from sim.scenario import load_scenario
 from trainer.config import load_config
 from trainer.episode import EpisodeResult, run_episode
 from trainer.reproduce import CELLS, EVAL_SEED, eval_file, policy_file
+from trainer.stats import mean_ci95
 
-__all__ = ["LONG_S", "episode_profile", "gap_split", "main", "summarize_profiles"]
+__all__ = [
+    "FAST_START_D",
+    "FastStart",
+    "LONG_S",
+    "episode_profile",
+    "gap_split",
+    "main",
+    "summarize_profiles",
+]
 
 LONG_S = 60.0
 """An episode longer than this counts as crawling (the 8 m hallway takes 8 s at 1 m/s)."""
+
+FAST_START_D = 7.5
+"""The intervention's policies drive the fastest action while d > this (the hallway starts at
+d = 8 m: the first half metre), where at 10 /m² the robot often has no landmark in view."""
+INTERVENED = "density10"
+
+
+class FastStart:
+    """`inner`, except the fastest action while d > `d_from`."""
+
+    def __init__(self, inner, d_from: float, fastest: float):
+        self.inner, self.d_from, self.fastest = inner, d_from, fastest
+
+    def __call__(self, f) -> float:
+        return self.fastest if f.d > self.d_from else self.inner(f)
+
 
 # (learned on, tested on): the reference cell, then each test cell with its matching policies
 PAIRS = (
@@ -100,26 +127,33 @@ def summarize_profiles(profiles: list[dict]) -> dict:
 
 def gap_split(base: list[list[dict]], matching: list[list[dict]]) -> dict:
     """The mean time gap of `base` over `matching`, paired episode by episode (the k-th policy of
-    each on the same worlds), and the part of it from the episodes where `base` starts slow."""
+    each on the same worlds), with the 95 % CI of that mean over the pairs, and the part of it
+    from the episodes where `base` starts slow."""
     pairs = [
         (a, b) for pa, pb in zip(base, matching, strict=True) for a, b in zip(pa, pb, strict=True)
     ]
     n = len(pairs)
     start = [(a, b) for a, b in pairs if a["slow_at_start"]]
+    gap, ci = mean_ci95([a["time_s"] - b["time_s"] for a, b in pairs])
     return {
-        "gap_s": sum(a["time_s"] - b["time_s"] for a, b in pairs) / n,
+        "gap_s": gap,
+        "gap_ci95_s": ci,
         "slow_at_start": len(start) / n,
         "gap_from_slow_start_s": sum(a["time_s"] - b["time_s"] for a, b in start) / n,
         "stops_gap": sum(a["stops"] - b["stops"] for a, b in pairs) / n,
     }
 
 
-def _profile_policy(config_path, policy: Path, cell: str, episodes: int, runtime: str) -> list:
+def _profile_policy(
+    config_path, policy: Path, cell: str, episodes: int, runtime: str, fast_start=None
+) -> list:
     c = CELLS[cell]
     cfg = load_config(config_path, c.overrides)
     scenario = load_scenario(c.scenario)
-    p = parse_policy(f"learned:{policy}", cfg.policy)
     fastest, h_top = max(cfg.policy.actions), cfg.learning.h_range[1]
+    p = parse_policy(f"learned:{policy}", cfg.policy)
+    if fast_start is not None:
+        p = FastStart(p, fast_start, fastest)
     return [
         episode_profile(
             run_episode(cfg, scenario, p, s, record=True, runtime=runtime),
@@ -135,7 +169,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.transfer")
     ap.add_argument("--config", default=None, help="the config of the reproduction (shipped)")
     ap.add_argument("--out", default="results/reproduce_shipped", help="the reproduction's dir")
-    ap.add_argument("--policies", type=int, default=5, help="the first K policies of each cell")
+    ap.add_argument("--policies", type=int, default=10, help="the first K policies of each cell")
     ap.add_argument("--episodes", type=int, default=100, help="the tables' evaluation episodes")
     ap.add_argument(
         "--train-episodes", type=int, default=None, help="learning episodes (the config's)"
@@ -154,10 +188,22 @@ def main(argv=None) -> int:
                     f"{path}: no such policy; run `make reproduce-shipped` (K >= {args.policies})"
                 )
             jobs.append((learned, tested, k, path))
+    intervened = [
+        path for learned, tested, _, path in jobs if (learned, tested) == ("hallway", INTERVENED)
+    ]
     profiled = Parallel(n_jobs=args.workers)(
-        delayed(_profile_policy)(args.config, path, tested, args.episodes, args.runtime)
-        for _, tested, _, path in jobs
+        [
+            delayed(_profile_policy)(args.config, path, tested, args.episodes, args.runtime)
+            for _, tested, _, path in jobs
+        ]
+        + [
+            delayed(_profile_policy)(
+                args.config, path, INTERVENED, args.episodes, args.runtime, FAST_START_D
+            )
+            for path in intervened
+        ]
     )
+    profiled, fast_started = profiled[: len(jobs)], profiled[len(jobs) :]
     rows, mismatched, by_pair = [], [], {}
     for learned, tested in PAIRS:
         runs = [(j, p) for j, p in zip(jobs, profiled, strict=True) if j[:2] == (learned, tested)]
@@ -177,6 +223,14 @@ def main(argv=None) -> int:
         tested: gap_split(by_pair[("hallway", tested)], by_pair[(tested, tested)])
         for learned, tested in PAIRS
         if learned == tested != "hallway"
+    }
+    base, matching = by_pair[("hallway", INTERVENED)], by_pair[(INTERVENED, INTERVENED)]
+    intervention = {
+        "cell": INTERVENED,
+        "fast_start_d": FAST_START_D,
+        "summary": summarize_profiles([p for prof in fast_started for p in prof]),
+        "vs_unchanged": gap_split(fast_started, base),
+        "vs_matching": gap_split(fast_started, matching),
     }
     h_top = cfg.learning.h_range[1]
     lines = [
@@ -210,20 +264,33 @@ def main(argv=None) -> int:
         "The hallway policies against the matching ones, paired by policy index and world: the "
         "mean gap, and the part of it from the episodes where the hallway policy starts slow.",
         "",
-        "| tested on | gap [s] | hallway policy slow from the first tick | gap from those episodes "
-        "[s] | gap from the others [s] | stops / episode, gap |",
+        "| tested on | gap [s] (95 % CI) | hallway policy slow from the first tick | gap from "
+        "those episodes [s] | gap from the others [s] | stops / episode, gap |",
         "|---|---|---|---|---|---|",
     ]
     for tested, g in splits.items():
         lines.append(
-            f"| {tested} | {g['gap_s']:+.2f} | {100 * g['slow_at_start']:.0f} % | "
+            f"| {tested} | {g['gap_s']:+.2f} ± {g['gap_ci95_s']:.2f} | "
+            f"{100 * g['slow_at_start']:.0f} % | "
             f"{g['gap_from_slow_start_s']:+.2f} | {g['gap_s'] - g['gap_from_slow_start_s']:+.2f} | "
             f"{g['stops_gap']:+.2f} |"
         )
+    iv = intervention
+    lines += [
+        "",
+        f"Intervention at {INTERVENED}: the same hallway policies on the same worlds, driving the "
+        f"fastest action while d > {FAST_START_D:g} m: {iv['summary']['time_mean_s']:.2f} s, "
+        f"success {100 * iv['summary']['success_rate']:.0f} %, slow from the first tick "
+        f"{100 * iv['summary']['slow_at_start']:.0f} %, {iv['summary']['stops_mean']:.2f} stops "
+        f"per episode; paired gap to the unchanged policies {iv['vs_unchanged']['gap_s']:+.2f} ± "
+        f"{iv['vs_unchanged']['gap_ci95_s']:.2f} s, to the matching policies "
+        f"{iv['vs_matching']['gap_s']:+.2f} ± {iv['vs_matching']['gap_ci95_s']:.2f} s (95 % CI "
+        "over the paired episodes).",
+    ]
     md = "\n".join(lines) + "\n"
     out = Path(args.out)
     (out / "transfer.md").write_text(md)
-    doc = {"rows": rows, "gap_split": splits}
+    doc = {"rows": rows, "gap_split": splits, "intervention": intervention}
     (out / "transfer.json").write_text(json.dumps(doc, indent=1) + "\n")
     print(md)
     return 0 if not mismatched else 1

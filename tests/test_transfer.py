@@ -26,13 +26,17 @@ def test_profile_of_a_fast_and_a_slow_constant(cfg, hallway):
         )
 
 
-def test_fast_start_drives_the_fastest_action_far_from_the_goal_only(cfg):
+def test_the_interventions_change_what_they_say_and_nothing_else(cfg):
     from runtime_py.features import Features
-    from trainer.transfer import FastStart
+    from trainer.transfer import FastStart, ShiftedD
 
     p = FastStart(parse_policy("constant:0.2", cfg.policy), 7.5, 1.0)
     assert p(Features(7.9, 0.0, -5.0)) == 1.0
     assert p(Features(7.4, 0.0, -5.0)) == 0.2
+    seen = []
+    shifted = ShiftedD(lambda f: seen.append(f) or 0.3, 2.0)
+    assert shifted(Features(1.5, 0.25, -6.0)) == 0.3
+    assert (seen[0].d, seen[0].phi, seen[0].h) == (3.5, 0.25, -6.0)
 
 
 def test_summary_takes_medians_over_the_episodes_that_slow_down():
@@ -72,7 +76,9 @@ def test_transfer_replays_the_reproductions_own_evaluations(tmp_path, tiny_repro
     doc = json.loads((tmp_path / "transfer.json").read_text())
     rows = doc["rows"]
     assert sorted(doc["gap_split"]) == ["density10", "density70", "length2", "length6"]
-    assert doc["intervention"]["summary"]["slow_at_start"] == 0.0  # forced fast from the start
+    ivs = doc["interventions"]
+    assert ivs["fast_start"]["summary"]["slow_at_start"] == 0.0  # forced fast from the start
+    assert (ivs["fast_start"]["cell"], ivs["d_shift"]["cell"]) == ("density10", "length6")
     assert [(r["learned"], r["tested"]) for r in rows][:3] == [
         ("hallway", "hallway"),
         ("hallway", "density10"),

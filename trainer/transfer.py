@@ -13,9 +13,11 @@ as the tables) of the first K policies of each kind, recorded, and reports what 
   top centres decide for states the learner may never have visited.
 
 A second table splits each loss against the matching policies, paired by policy index and
-world, into the episodes where the hallway policy starts slow and the rest. Then an
-intervention tests the slow start at 10 /m²: the same hallway policies on the same worlds, made
-to drive the fastest action until d < FAST_START_D (`FastStart`), then left to themselves.
+world, into the episodes where the hallway policy starts slow and the rest. Then two
+interventions (INTERVENTIONS) run the same hallway policies on the same worlds, changed in one
+respect: at 10 /m², the fastest action until d < FAST_START_D, then left to themselves
+(`FastStart`: is the slow start the loss?); on the 6 m path, reading d + D_SHIFT, the d of the
+same point on their own 8 m path (`ShiftedD`: is it how d and h pair up on a shorter path?).
 
 Each row's mean time is checked against the table's own evaluation file of the same policy and
 cell (equal, or the row says so). Reads `<out>/policies` and `<out>/evals`; writes
@@ -30,6 +32,7 @@ from pathlib import Path
 import numpy as np
 from joblib import Parallel, delayed
 
+from runtime_py.features import Features
 from runtime_py.policies import parse_policy
 from sim.scenario import load_scenario
 from trainer.config import load_config
@@ -38,9 +41,12 @@ from trainer.reproduce import CELLS, EVAL_SEED, eval_file, policy_file
 from trainer.stats import mean_ci95
 
 __all__ = [
+    "D_SHIFT",
     "FAST_START_D",
+    "INTERVENTIONS",
     "FastStart",
     "LONG_S",
+    "ShiftedD",
     "episode_profile",
     "gap_split",
     "main",
@@ -53,7 +59,8 @@ LONG_S = 60.0
 FAST_START_D = 7.5
 """The intervention's policies drive the fastest action while d > this (the hallway starts at
 d = 8 m: the first half metre), where at 10 /m² the robot often has no landmark in view."""
-INTERVENED = "density10"
+D_SHIFT = 2.0
+"""The 6 m path's start is 2 m nearer the goal than the 8 m hallway's."""
 
 
 class FastStart:
@@ -62,8 +69,33 @@ class FastStart:
     def __init__(self, inner, d_from: float, fastest: float):
         self.inner, self.d_from, self.fastest = inner, d_from, fastest
 
-    def __call__(self, f) -> float:
+    def __call__(self, f: Features) -> float:
         return self.fastest if f.d > self.d_from else self.inner(f)
+
+
+class ShiftedD:
+    """`inner`, deciding on d + `shift` (the steering still uses the true d)."""
+
+    def __init__(self, inner, shift: float):
+        self.inner, self.shift = inner, shift
+
+    def __call__(self, f: Features) -> float:
+        return self.inner(Features(f.d + self.shift, f.phi, f.h))
+
+
+# name: (test cell, what the changed policies do)
+INTERVENTIONS = {
+    "fast_start": ("density10", f"driving the fastest action while d > {FAST_START_D:g} m"),
+    "d_shift": ("length6", f"deciding on d + {D_SHIFT:g} m"),
+}
+
+
+def _intervene(name: str, p, fastest: float):
+    if name == "fast_start":
+        return FastStart(p, FAST_START_D, fastest)
+    if name == "d_shift":
+        return ShiftedD(p, D_SHIFT)
+    raise ValueError(f"unknown intervention {name!r} (known: {', '.join(INTERVENTIONS)})")
 
 
 # (learned on, tested on): the reference cell, then each test cell with its matching policies
@@ -145,15 +177,15 @@ def gap_split(base: list[list[dict]], matching: list[list[dict]]) -> dict:
 
 
 def _profile_policy(
-    config_path, policy: Path, cell: str, episodes: int, runtime: str, fast_start=None
+    config_path, policy: Path, cell: str, episodes: int, runtime: str, intervention=None
 ) -> list:
     c = CELLS[cell]
     cfg = load_config(config_path, c.overrides)
     scenario = load_scenario(c.scenario)
     fastest, h_top = max(cfg.policy.actions), cfg.learning.h_range[1]
     p = parse_policy(f"learned:{policy}", cfg.policy)
-    if fast_start is not None:
-        p = FastStart(p, fast_start, fastest)
+    if intervention is not None:
+        p = _intervene(intervention, p, fastest)
     return [
         episode_profile(
             run_episode(cfg, scenario, p, s, record=True, runtime=runtime),
@@ -188,8 +220,11 @@ def main(argv=None) -> int:
                     f"{path}: no such policy; run `make reproduce-shipped` (K >= {args.policies})"
                 )
             jobs.append((learned, tested, k, path))
-    intervened = [
-        path for learned, tested, _, path in jobs if (learned, tested) == ("hallway", INTERVENED)
+    changed = [
+        (name, path)
+        for name, (cell, _) in INTERVENTIONS.items()
+        for learned, tested, _, path in jobs
+        if (learned, tested) == ("hallway", cell)
     ]
     profiled = Parallel(n_jobs=args.workers)(
         [
@@ -198,12 +233,12 @@ def main(argv=None) -> int:
         ]
         + [
             delayed(_profile_policy)(
-                args.config, path, INTERVENED, args.episodes, args.runtime, FAST_START_D
+                args.config, path, INTERVENTIONS[name][0], args.episodes, args.runtime, name
             )
-            for path in intervened
+            for name, path in changed
         ]
     )
-    profiled, fast_started = profiled[: len(jobs)], profiled[len(jobs) :]
+    profiled, changed_runs = profiled[: len(jobs)], profiled[len(jobs) :]
     rows, mismatched, by_pair = [], [], {}
     for learned, tested in PAIRS:
         runs = [(j, p) for j, p in zip(jobs, profiled, strict=True) if j[:2] == (learned, tested)]
@@ -224,14 +259,16 @@ def main(argv=None) -> int:
         for learned, tested in PAIRS
         if learned == tested != "hallway"
     }
-    base, matching = by_pair[("hallway", INTERVENED)], by_pair[(INTERVENED, INTERVENED)]
-    intervention = {
-        "cell": INTERVENED,
-        "fast_start_d": FAST_START_D,
-        "summary": summarize_profiles([p for prof in fast_started for p in prof]),
-        "vs_unchanged": gap_split(fast_started, base),
-        "vs_matching": gap_split(fast_started, matching),
-    }
+    interventions = {}
+    for name, (cell, what) in INTERVENTIONS.items():
+        runs = [prof for (n, _), prof in zip(changed, changed_runs, strict=True) if n == name]
+        interventions[name] = {
+            "cell": cell,
+            "what": what,
+            "summary": summarize_profiles([p for prof in runs for p in prof]),
+            "vs_unchanged": gap_split(runs, by_pair[("hallway", cell)]),
+            "vs_matching": gap_split(runs, by_pair[(cell, cell)]),
+        }
     h_top = cfg.learning.h_range[1]
     lines = [
         f"`python -m trainer.transfer --policies {args.policies}`: the first {args.policies} "
@@ -275,22 +312,27 @@ def main(argv=None) -> int:
             f"{g['gap_from_slow_start_s']:+.2f} | {g['gap_s'] - g['gap_from_slow_start_s']:+.2f} | "
             f"{g['stops_gap']:+.2f} |"
         )
-    iv = intervention
     lines += [
         "",
-        f"Intervention at {INTERVENED}: the same hallway policies on the same worlds, driving the "
-        f"fastest action while d > {FAST_START_D:g} m: {iv['summary']['time_mean_s']:.2f} s, "
-        f"success {100 * iv['summary']['success_rate']:.0f} %, slow from the first tick "
-        f"{100 * iv['summary']['slow_at_start']:.0f} %, {iv['summary']['stops_mean']:.2f} stops "
-        f"per episode; paired gap to the unchanged policies {iv['vs_unchanged']['gap_s']:+.2f} ± "
-        f"{iv['vs_unchanged']['gap_ci95_s']:.2f} s, to the matching policies "
-        f"{iv['vs_matching']['gap_s']:+.2f} ± {iv['vs_matching']['gap_ci95_s']:.2f} s (95 % CI "
-        "over the paired episodes).",
+        "Interventions: the same hallway policies on the same worlds, changed in one respect; "
+        "paired gaps with their 95 % CI over the paired episodes.",
+        "",
+        "| tested on | the hallway policies | time [s] | success | stops / episode | slow from the "
+        "first tick | gap to the unchanged [s] | gap to the matching [s] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    for iv in interventions.values():
+        sm, vu, vm = iv["summary"], iv["vs_unchanged"], iv["vs_matching"]
+        lines.append(
+            f"| {iv['cell']} | {iv['what']} | {sm['time_mean_s']:.2f} | "
+            f"{100 * sm['success_rate']:.0f} % | {sm['stops_mean']:.2f} | "
+            f"{100 * sm['slow_at_start']:.0f} % | {vu['gap_s']:+.2f} ± {vu['gap_ci95_s']:.2f} | "
+            f"{vm['gap_s']:+.2f} ± {vm['gap_ci95_s']:.2f} |"
+        )
     md = "\n".join(lines) + "\n"
     out = Path(args.out)
     (out / "transfer.md").write_text(md)
-    doc = {"rows": rows, "gap_split": splits, "intervention": intervention}
+    doc = {"rows": rows, "gap_split": splits, "interventions": interventions}
     (out / "transfer.json").write_text(json.dumps(doc, indent=1) + "\n")
     print(md)
     return 0 if not mismatched else 1

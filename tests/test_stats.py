@@ -17,10 +17,27 @@ def test_welch_detects_a_difference_and_not_a_non_difference():
     a, b = rng.normal(10, 1, 100), rng.normal(11, 3, 100)
     w = welch(a, b)
     assert w.significant and w.ratio < 1
-    assert w.p == pytest.approx(stats.ttest_ind(a, b, equal_var=False).pvalue)
+    ref = stats.ttest_ind(a, b, equal_var=False)
+    assert w.p == pytest.approx(ref.pvalue) and w.t == pytest.approx(ref.statistic)
     assert not welch(rng.normal(10, 1, 100), rng.normal(10, 1, 100)).significant
 
 
 def test_welch_constant_samples():
     assert not welch([3.0, 3.0], [3.0, 3.0]).significant
     assert welch([3.0, 3.0], [4.0, 4.0]).significant
+
+
+def test_welch_takes_rounding_noise_for_no_spread():
+    import warnings
+
+    noisy = [8.2, 8.200000000000001]  # 82 ticks of 0.1 s, summed in two orders
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # scipy warns of precision loss on such samples
+        same = welch(noisy, [8.2, 8.2])
+        also_same = welch(noisy, [8.200000000000001, 8.200000000000001])
+        spread = welch(noisy, [7.0, 9.5])
+    assert same.p == also_same.p == 1.0 and not (same.significant or also_same.significant)
+    assert spread.p == pytest.approx(welch([8.2, 8.2], [7.0, 9.5]).p)
+    # a real spread, however small against the mean, is still tested as one
+    w = welch([1000.0, 1000.001, 1000.002], [1000.0, 1000.001, 1000.002])
+    assert w.p == pytest.approx(1.0) and w.t == pytest.approx(0.0)

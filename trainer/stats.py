@@ -30,13 +30,36 @@ class WelchResult:
     """mean(a) / mean(b)"""
 
 
+NOISE = 1e-9
+"""Differences below this fraction of the values are rounding noise (`_snap`, `welch`)."""
+
+
+def _noise(*values: float) -> float:
+    return NOISE * max(1.0, *(abs(v) for v in values))
+
+
+def _snap(x: np.ndarray) -> np.ndarray:
+    """A sample whose spread is rounding noise (times summed tick by tick: 8.2 and
+    8.200000000000001) as the constant it is; any real spread is left alone."""
+    m = float(x.mean())
+    return np.full_like(x, m) if np.ptp(x) <= _noise(m) else x
+
+
 def welch(a, b, alpha: float = 0.05) -> WelchResult:
-    """Welch's unequal-variance t-test of mean(a) against mean(b), two-sided."""
+    """Welch's unequal-variance t-test of mean(a) against mean(b), two-sided. A sample whose
+    spread is rounding noise counts as constant (`_snap`)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.size < 2 or b.size < 2:
         raise ValueError("welch needs at least two values in each sample")
+    a, b = _snap(a), _snap(b)
     if np.ptp(a) == 0.0 and np.ptp(b) == 0.0:
-        same = a[0] == b[0]
-        return WelchResult(0.0 if same else math.inf, 1.0 if same else 0.0, not same, a[0] / b[0])
-    t, p = stats.ttest_ind(a, b, equal_var=False)
+        same = abs(a[0] - b[0]) <= _noise(a[0], b[0])
+        ratio = float(a[0] / b[0])
+        return WelchResult(0.0 if same else math.inf, 1.0 if same else 0.0, not same, ratio)
+    # the t statistic and the Welch-Satterthwaite degrees of freedom, as scipy's ttest_ind with
+    # equal_var=False computes them, without its precision warning for a constant sample
+    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
+    t = (a.mean() - b.mean()) / math.sqrt(va + vb)
+    df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1))
+    p = 2.0 * stats.t.sf(abs(t), df)
     return WelchResult(float(t), float(p), bool(p < alpha), float(a.mean() / b.mean()))

@@ -83,19 +83,23 @@ class ShiftedD:
         return self.inner(Features(f.d + self.shift, f.phi, f.h))
 
 
-# name: (test cell, what the changed policies do)
+def _fast_start(p, fastest: float) -> FastStart:
+    return FastStart(p, FAST_START_D, fastest)
+
+
+def _d_shift(p, fastest: float) -> ShiftedD:
+    return ShiftedD(p, D_SHIFT)
+
+
+# name: (test cell, what the changed policies do, how a policy is changed)
 INTERVENTIONS = {
-    "fast_start": ("density10", f"driving the fastest action while d > {FAST_START_D:g} m"),
-    "d_shift": ("length6", f"deciding on d + {D_SHIFT:g} m"),
+    "fast_start": (
+        "density10",
+        f"driving the fastest action while d > {FAST_START_D:g} m",
+        _fast_start,
+    ),
+    "d_shift": ("length6", f"deciding on d + {D_SHIFT:g} m", _d_shift),
 }
-
-
-def _intervene(name: str, p, fastest: float):
-    if name == "fast_start":
-        return FastStart(p, FAST_START_D, fastest)
-    if name == "d_shift":
-        return ShiftedD(p, D_SHIFT)
-    raise ValueError(f"unknown intervention {name!r} (known: {', '.join(INTERVENTIONS)})")
 
 
 # (learned on, tested on): the reference cell, then each test cell with its matching policies
@@ -185,7 +189,7 @@ def _profile_policy(
     fastest, h_top = max(cfg.policy.actions), cfg.learning.h_range[1]
     p = parse_policy(f"learned:{policy}", cfg.policy)
     if intervention is not None:
-        p = _intervene(intervention, p, fastest)
+        p = INTERVENTIONS[intervention][2](p, fastest)
     return [
         episode_profile(
             run_episode(cfg, scenario, p, s, record=True, runtime=runtime),
@@ -222,7 +226,7 @@ def main(argv=None) -> int:
             jobs.append((learned, tested, k, path))
     changed = [
         (name, path)
-        for name, (cell, _) in INTERVENTIONS.items()
+        for name, (cell, _, _) in INTERVENTIONS.items()
         for learned, tested, _, path in jobs
         if (learned, tested) == ("hallway", cell)
     ]
@@ -260,7 +264,7 @@ def main(argv=None) -> int:
         if learned == tested != "hallway"
     }
     interventions = {}
-    for name, (cell, what) in INTERVENTIONS.items():
+    for name, (cell, what, _) in INTERVENTIONS.items():
         runs = [prof for (n, _), prof in zip(changed, changed_runs, strict=True) if n == name]
         interventions[name] = {
             "cell": cell,

@@ -17,7 +17,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce reproduce-shipped transfer bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier iterates iterates-s7 all-results
+.PHONY: venv test lint train compress reproduce reproduce-shipped transfer bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier oracle iterates iterates-s7 all-results
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -80,7 +80,7 @@ results: $(STAMP)
 # or the learner must rerun (hours on 2 cores: the K = 50 reproduction alone took 2 h 22 min).
 all-results: $(STAMP)
 	$(MAKE) results
-	$(MAKE) hil robustness frontier ablation iterates deep firmware-test scaling
+	$(MAKE) hil robustness frontier oracle ablation iterates deep firmware-test scaling
 	$(MAKE) reproduce reproduce-shipped transfer
 
 # The cluster policy as a CAN node in the loop (issue E), 100 episodes -> results/hil_clusters.json,
@@ -118,6 +118,11 @@ ablation: $(STAMP)
 # Issue B: hand-made policies over (d, phi, h) around the best dual-mode one -> results/frontier/
 frontier: $(STAMP)
 	$(BIN)/python -m trainer.frontier --workers 2
+
+# Issue B: the blur-free floor, rules that read the true pose error, and rules deciding every tick
+# (make sweep first: it reads the best dual-mode) -> results/oracle/
+oracle: $(STAMP)
+	$(BIN)/python -m trainer.oracle --workers 2
 
 # Issue B: which weights of a Sarsa run to ship (the last, or the mean over the last episodes),
 # at RBF width 1 and 0.5, nominal and under 10 % mismatches (issue D's case) -> results/iterates/,

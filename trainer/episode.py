@@ -63,6 +63,8 @@ def run_episode(
     """Run `policy` on the world drawn from `seed` until the goal, the timeout or getting lost."""
     world = make_world(cfg, scenario, seed)
     nav = make_navigator(cfg, scenario, policy, runtime)
+    if (attach := getattr(policy, "attach", None)) is not None:
+        attach(world, nav)  # a privileged probe (trainer/oracle.py) that reads the true pose
     trace: dict[str, list] | None = None
     if record:
         trace = {k: [] for k in ("t", "true", "est", "P", "d", "phi", "h", "v", "fused", "goal")}

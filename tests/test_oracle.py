@@ -1,0 +1,70 @@
+import json
+import math
+
+import numpy as np
+import pytest
+
+from runtime_py.features import Features
+from runtime_py.policies import PolicyError, parse_policy
+from sim.blur import detection_probability
+from trainer.config import load_config
+from trainer.episode import run_episode
+from trainer.oracle import PERFECT_CAMERA, main, slow_spells  # the import registers 'oracle'
+
+
+def test_oracle_slows_exactly_while_the_estimate_is_off(cfg, hallway):
+    err = 0.05
+    policy = parse_policy(f"oracle:{err:g},0.2", cfg.policy)
+    r = run_episode(cfg, hallway, policy, 3, record=True, runtime="c")
+    tr = r.trace
+    off = np.hypot(*(tr["est"][:, :2] - tr["true"][:, :2]).T) > err
+    decide = np.arange(len(off)) % cfg.decision_ticks == 0
+    assert np.array_equal(tr["v"][decide], np.where(off[decide], 0.2, 1.0))
+    assert off[decide].any() and not off[decide].all()  # both speeds were chosen
+
+
+def test_oracle_extremes_are_the_constant_policies(cfg, hallway):
+    def time(spec: str) -> float:
+        return run_episode(cfg, hallway, parse_policy(spec, cfg.policy), 2, runtime="c").time_s
+
+    assert time("oracle:1e9,0.1") == time("constant:1")
+    assert time("oracle:0,0.3") == time("constant:0.3")  # the estimate is never exact
+
+
+def test_oracle_needs_the_world_and_a_valid_spec(cfg):
+    p = parse_policy("oracle:0.1,0.2", cfg.policy)
+    with pytest.raises(RuntimeError, match="attach"):
+        p(Features(3.0, 0.0, -8.0))
+    for bad in ("oracle:0.1", "oracle:-1,0.2", "oracle:0.1,0", "oracle:nan,0.2", "oracle:a,b"):
+        with pytest.raises(PolicyError, match="E,LOW"):
+            parse_policy(bad, cfg.policy)
+
+
+def test_slow_spells_and_the_perfect_camera():
+    v = np.array([0.1, 0.1, 1.0, 1.0, 0.2, 1.0, 0.4, 0.4, 0.4])
+    assert slow_spells(v, 1.0, 0.1) == pytest.approx([0.2, 0.1, 0.3])
+    assert slow_spells(np.ones(4), 1.0, 0.1) == []
+    blur = load_config(None, PERFECT_CAMERA).blur
+    assert all(detection_probability(v, blur) == 1.0 for v in (0.0, 0.3, 1.0, 1.2))
+
+
+def test_oracle_main_writes_its_table(tmp_path):
+    sweep = json.loads(open("results/sweep_hallway/sweep.json").read())
+    args = ["--episodes", "2", "--workers", "1", "--out", str(tmp_path)]
+    args += ["--errors", "0.1", "--lows", "0.2", "--duals", "-6"]
+    assert main(args) == 0
+    out = json.loads((tmp_path / "oracle.json").read_text())
+    assert out["target_s"] == pytest.approx(0.9 * sweep["best_dual"]["time_mean_s"])
+    rows = {(r["policy"], r["tick"], r["perfect_camera"]): r for r in out["rows"]}
+    assert set(rows) == {
+        ("constant:1", False, True),
+        (sweep["best_dual"]["policy"], False, False),
+        ("oracle:0.1,0.2", False, False),
+        ("oracle:0.1,0.2", True, False),
+        ("dual:-6", True, False),
+    }
+    assert rows[("dual:-6", True, False)]["decision_period_s"] == pytest.approx(0.1)
+    floor = rows[("constant:1", False, True)]
+    assert floor["spells_per_episode"] == 0.0 and floor["success_rate"] == 1.0
+    assert all(math.isfinite(r["time_mean_s"]) for r in out["rows"])
+    assert "Floor (perfect camera, constant:1)" in (tmp_path / "oracle.md").read_text()

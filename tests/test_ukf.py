@@ -145,7 +145,14 @@ def test_replayed_trace_matches_the_kept_state_log(cfg, name):
     )
     kept = np.loadtxt(data / f"replay_hallway_{name}.csv", delimiter=",", skiprows=1)
     assert got.shape == kept.shape
-    assert np.allclose(got, kept, rtol=1e-12, atol=1e-15)
+    # tick and landmarks fused per frame: exact
+    assert np.array_equal(got[:, [0, -1]], kept[:, [0, -1]])
+    # the states up to rounding: OpenBLAS picks its kernels per CPU at run time, which moves them
+    # by up to about 3e-11 of each column's largest value over a run (measured on two machines);
+    # a change of the filter moves them by far more
+    scale = np.abs(kept).max(axis=0)
+    worst = (np.abs(got - kept) / np.where(scale > 0, scale, 1.0)).max()
+    assert worst <= 1e-8, f"states differ by {worst:.2g} of their column's scale"
 
 
 def test_align_recovers_the_pose_from_one_frame_of_landmarks():

@@ -51,7 +51,7 @@ def test_slow_spells_and_the_perfect_camera():
 def test_oracle_main_writes_its_table(tmp_path):
     sweep = json.loads(open("results/sweep_hallway/sweep.json").read())
     args = ["--episodes", "2", "--workers", "1", "--out", str(tmp_path)]
-    args += ["--errors", "0.1", "--lows", "0.2", "--duals", "-6"]
+    args += ["--errors", "0.1", "--lows", "0.2", "--duals", "-6", "--pulse-episodes", "1"]
     assert main(args) == 0
     out = json.loads((tmp_path / "oracle.json").read_text())
     assert out["target_s"] == pytest.approx(0.9 * sweep["best_dual"]["time_mean_s"])
@@ -68,3 +68,27 @@ def test_oracle_main_writes_its_table(tmp_path):
     assert floor["spells_per_episode"] == 0.0 and floor["success_rate"] == 1.0
     assert all(math.isfinite(r["time_mean_s"]) for r in out["rows"])
     assert "Floor (perfect camera, constant:1)" in (tmp_path / "oracle.md").read_text()
+    assert [p["policy"] for p in out["pulses"]][:3] == [
+        "pulse:5,1,0.1",
+        "pulse:5,2,0.1",
+        "pulse:5,3,0.1",
+    ]
+
+
+def test_pulse_slows_for_its_decisions_only(cfg, hallway):
+    from trainer.oracle import pulse_fixes
+
+    p = parse_policy("pulse:2,3,0.2", cfg.policy)
+    assert [p(Features(3.0, 0.0, -8.0)) for _ in range(7)] == [1.0, 1.0, 0.2, 0.2, 0.2, 1.0, 1.0]
+    r = run_episode(cfg, hallway, parse_policy("pulse:2,3,0.2", cfg.policy), 1, record=True)
+    v = r.trace["v"]
+    k = cfg.decision_ticks
+    assert np.all(v[: 2 * k] == 1.0) and np.all(v[2 * k : 5 * k] == 0.2) and v[5 * k] == 1.0
+    # the first decision starts at rest, where every frame fuses landmarks
+    assert pulse_fixes("pulse:0,0,0.2", 1, 1)["fix_rate"] == 1.0
+    # from 1 m/s one slow decision is too short to slow down enough to see; two are not
+    assert pulse_fixes("pulse:5,1,0.1", 5, 1)["fix_rate"] == 0.0
+    assert pulse_fixes("pulse:5,2,0.1", 5, 1)["fix_rate"] >= 0.8
+    for bad in ("pulse:1,2", "pulse:-1,2,0.2", "pulse:1,2,0", "pulse:1.5,2,0.2"):
+        with pytest.raises(PolicyError, match="K,N,LOW"):
+            parse_policy(bad, cfg.policy)

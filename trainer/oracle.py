@@ -12,7 +12,10 @@ on the same 100 seeds, with what no robot has:
 - both privileged and dual-mode rules deciding every world tick instead of every
   `policy.decision_period`: what a finer decision period could win;
 - where the time goes: the slow spells (runs of ticks below the fastest action) per episode and
-  their length.
+  their length;
+- what one spell needs: `pulse:K,N,LOW` cruises at the fastest action but for N decisions at LOW
+  from decision K on; how often such a spell brings a fix, by N. A learner exploring with
+  epsilon-greedy tries one slow decision at a time.
 
 A bounded search with more information than the learner has, not a proof.
 Writes results/oracle/oracle.md (and .json).
@@ -34,7 +37,10 @@ from trainer.config import load_config
 from trainer.episode import run_episode
 from trainer.evaluate import evaluate
 
-__all__ = ["PERFECT_CAMERA", "OraclePolicy", "main", "slow_spells"]
+__all__ = ["PERFECT_CAMERA", "OraclePolicy", "PulsePolicy", "main", "pulse_fixes", "slow_spells"]
+
+PULSE_AT = 5
+"""The pulse spells start at the 6th decision, 2.5 s in, cruising at 1.0 m/s."""
 
 PERFECT_CAMERA = ("blur.s1=0", "blur.s4=1")
 """Config overrides that make eq. 13 give p(z|v) = 1 at every speed."""
@@ -72,8 +78,37 @@ def _oracle(arg: str, p: PolicyParams) -> OraclePolicy:
     return OraclePolicy(err, low, max(p.actions))
 
 
+class PulsePolicy:
+    """A scripted probe: HIGH but for `n` decisions at LOW from decision `k0` on (it counts its
+    own calls, one per decision, so it is built per episode)."""
+
+    def __init__(self, k0: int, n: int, low: float, high: float):
+        self.k0, self.n, self.low, self.high = k0, n, low, high
+        self.spec = f"pulse:{k0},{n},{low:g}"
+        self._calls = 0
+
+    def __call__(self, f: Features) -> float:
+        k, self._calls = self._calls, self._calls + 1
+        return self.low if self.k0 <= k < self.k0 + self.n else self.high
+
+
+def _pulse(arg: str, p: PolicyParams) -> PulsePolicy:
+    try:
+        k0, n, low = arg.split(",")
+        k0, n, low = int(k0), int(n), float(low)
+    except ValueError:
+        k0 = n = -1
+        low = math.nan
+    if k0 < 0 or n < 0 or not (math.isfinite(low) and low > 0.0):
+        raise PolicyError(
+            f"policy 'pulse:{arg}': expected K,N,LOW with decisions K >= 0, N >= 0 and LOW > 0"
+        )
+    return PulsePolicy(k0, n, low, max(p.actions))
+
+
 def _register() -> None:
     register_policy_kind("oracle", _oracle)
+    register_policy_kind("pulse", _pulse)
 
 
 _register()
@@ -84,6 +119,24 @@ def slow_spells(v: np.ndarray, fast: float, dt: float) -> list[float]:
     slow = np.r_[0, (np.asarray(v) < fast).astype(int), 0]
     edges = np.flatnonzero(np.diff(slow))
     return [float((b - a) * dt) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def pulse_fixes(spec: str, episodes: int, seed: int) -> dict:
+    """For `pulse:K,N,LOW` on hallway: the share of episodes with a landmark fused between the
+    first slow decision and the end of the decision after the last, and the entropy change over
+    that window (mean; negative: h fell)."""
+    _register()
+    cfg = load_config(None)
+    scenario = load_scenario("hallway")
+    policy = parse_policy(spec, cfg.policy)
+    a = policy.k0 * cfg.decision_ticks
+    b = a + (policy.n + 1) * cfg.decision_ticks
+    fixed, dh = [], []
+    for s in range(seed, seed + episodes):
+        tr = run_episode(cfg, scenario, parse_policy(spec, cfg.policy), s, True, "c").trace
+        fixed.append(bool(tr["fused"][a:b].sum() > 0))
+        dh.append(float(tr["h"][b - 1] - tr["h"][a]))
+    return {"policy": spec, "fix_rate": float(np.mean(fixed)), "h_change": float(np.mean(dh))}
 
 
 def _overrides(tick: bool, perfect: bool, dt: float) -> list[str]:
@@ -128,6 +181,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--duals", type=float, nargs="+", default=[-7.0, -6.5, -6.0, -5.5, -5.0, -4.5, -4.0]
     )
+    ap.add_argument("--pulse-episodes", type=int, default=40, help="episodes per pulse spell")
     ap.add_argument("--dual", default="results/sweep_hallway/sweep.json", help="the sweep's JSON")
     ap.add_argument("--out", default="results/oracle")
     args = ap.parse_args(argv)
@@ -139,6 +193,11 @@ def main(argv=None) -> int:
     rows = Parallel(n_jobs=args.workers)(
         delayed(_eval)(spec, tick, perfect, args.episodes, args.seed)
         for spec, tick, perfect in jobs
+    )
+    pulses = Parallel(n_jobs=args.workers)(
+        delayed(pulse_fixes)(f"pulse:{PULSE_AT},{n},{low:g}", args.pulse_episodes, args.seed)
+        for low in (0.1, 0.2, 0.3)
+        for n in (1, 2, 3)
     )
     floor, dual = rows[0], rows[1]
     target = 0.90 * best_dual["time_mean_s"]
@@ -189,12 +248,27 @@ def main(argv=None) -> int:
             f"| {r['policy']} | {r['decision_period_s']:g} | {r['time_mean_s']:.2f} | "
             f"{r['time_ci95_s']:.2f} | {r['spells_per_episode']:.2f} |"
         )
+    lines += [
+        "",
+        f"One spell from cruising: `pulse:{PULSE_AT},N,LOW` drives the fastest action but for N "
+        f"decisions at LOW from decision {PULSE_AT} on ({args.pulse_episodes} episodes from seed "
+        f"{args.seed}); a fix: a landmark fused from the first slow decision to the end of the "
+        "decision after the last; h change over the same window.",
+        "",
+        "| policy | slow decisions | episodes with a fix | h change [nats] |",
+        "|---|---|---|---|",
+    ]
+    for r in pulses:
+        n = r["policy"].split(",")[1]
+        lines.append(
+            f"| {r['policy']} | {n} | {100 * r['fix_rate']:.0f} % | {r['h_change']:+.2f} |"
+        )
     md = "\n".join(lines) + "\n"
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "oracle.md").write_text(md)
     (out / "oracle.json").write_text(
-        json.dumps({"target_s": target, "rows": rows}, indent=1) + "\n"
+        json.dumps({"target_s": target, "rows": rows, "pulses": pulses}, indent=1) + "\n"
     )
     print(md)
     return 0

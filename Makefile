@@ -138,6 +138,7 @@ iterates: $(STAMP)
 	  --set filter.recover_frames=10 --set learning.rbf_counts=[10,3,6] \
 	  --out results/iterates/explore_grid --workers 2
 	$(MAKE) iterates-s7
+	$(S7) --set policy.decision_period=1.0 --out results/iterates/s9_decision1
 
 # Session 7's probes on the shipped config: the trace kind x the entropy range of the RBF grid
 # (width 0.5, the mean of the last 300), each on worlds 1..60, the adopted pair also on 101..160

@@ -37,6 +37,12 @@ def test_the_interventions_change_what_they_say_and_nothing_else(cfg):
     shifted = ShiftedD(lambda f: seen.append(f) or 0.3, 2.0)
     assert shifted(Features(1.5, 0.25, -6.0)) == 0.3
     assert (seen[0].d, seen[0].phi, seen[0].h) == (3.5, 0.25, -6.0)
+    # first leg only: shifted until the first slow-down has ended, then on d; again next episode
+    first = ShiftedD(lambda f: 0.2 if 6.0 < f.d < 7.0 else 1.0, 2.0, first_leg=True, fastest=1.0)
+    ds = [5.5, 4.5, 4.2, 3.5, 6.5, 4.5]
+    assert [first(Features(d, 0.0, -6.0)) for d in ds] == [1.0, 0.2, 0.2, 1.0, 0.2, 1.0]
+    first.attach(None, None)
+    assert first(Features(4.5, 0.0, -6.0)) == 0.2
 
 
 def test_summary_takes_medians_over_the_episodes_that_slow_down():
@@ -78,7 +84,11 @@ def test_transfer_replays_the_reproductions_own_evaluations(tmp_path, tiny_repro
     assert sorted(doc["gap_split"]) == ["density10", "density70", "length2", "length6"]
     ivs = doc["interventions"]
     assert ivs["fast_start"]["summary"]["slow_at_start"] == 0.0  # forced fast from the start
-    assert (ivs["fast_start"]["cell"], ivs["d_shift"]["cell"]) == ("density10", "length6")
+    assert [ivs[k]["cell"] for k in ("fast_start", "d_shift", "d_shift_first")] == [
+        "density10",
+        "length6",
+        "length6",
+    ]
     assert [(r["learned"], r["tested"]) for r in rows][:3] == [
         ("hallway", "hallway"),
         ("hallway", "density10"),

@@ -13,11 +13,13 @@ as the tables) of the first K policies of each kind, recorded, and reports what 
   top centres decide for states the learner may never have visited.
 
 A second table splits each loss against the matching policies, paired by policy index and
-world, into the episodes where the hallway policy starts slow and the rest. Then two
+world, into the episodes where the hallway policy starts slow and the rest. Then the
 interventions (INTERVENTIONS) run the same hallway policies on the same worlds, changed in one
 respect: at 10 /m², the fastest action until d < FAST_START_D, then left to themselves
 (`FastStart`: is the slow start the loss?); on the 6 m path, reading d + D_SHIFT, the d of the
-same point on their own 8 m path (`ShiftedD`: is it how d and h pair up on a shorter path?).
+same point on their own 8 m path (`ShiftedD`: is it how d and h pair up on a shorter path?),
+throughout or only until the first slow-down has ended (the start as on their own path, the end
+as it is).
 
 Each row's mean time is checked against the table's own evaluation file of the same policy and
 cell (equal, or the row says so). Reads `<out>/policies` and `<out>/evals`; writes
@@ -74,13 +76,27 @@ class FastStart:
 
 
 class ShiftedD:
-    """`inner`, deciding on d + `shift` (the steering still uses the true d)."""
+    """`inner`, deciding on d + `shift` (the steering still uses the true d). With `first_leg`,
+    only until its first slow-down below `fastest` has ended, then on d itself."""
 
-    def __init__(self, inner, shift: float):
-        self.inner, self.shift = inner, shift
+    def __init__(self, inner, shift: float, first_leg: bool = False, fastest: float = math.inf):
+        self.inner, self.shift, self.first_leg, self.fastest = inner, shift, first_leg, fastest
+        self.attach(None, None)
+
+    def attach(self, world, nav) -> None:
+        # run_episode calls this before each episode: every episode starts shifted
+        self._shifting, self._slowed = True, False
 
     def __call__(self, f: Features) -> float:
-        return self.inner(Features(f.d + self.shift, f.phi, f.h))
+        if not self._shifting:
+            return self.inner(f)
+        v = self.inner(Features(f.d + self.shift, f.phi, f.h))
+        if self.first_leg:
+            if v < self.fastest:
+                self._slowed = True
+            elif self._slowed:
+                self._shifting = False
+        return v
 
 
 def _fast_start(p, fastest: float) -> FastStart:
@@ -91,6 +107,10 @@ def _d_shift(p, fastest: float) -> ShiftedD:
     return ShiftedD(p, D_SHIFT)
 
 
+def _d_shift_first(p, fastest: float) -> ShiftedD:
+    return ShiftedD(p, D_SHIFT, first_leg=True, fastest=fastest)
+
+
 # name: (test cell, what the changed policies do, how a policy is changed)
 INTERVENTIONS = {
     "fast_start": (
@@ -99,6 +119,11 @@ INTERVENTIONS = {
         _fast_start,
     ),
     "d_shift": ("length6", f"deciding on d + {D_SHIFT:g} m", _d_shift),
+    "d_shift_first": (
+        "length6",
+        f"deciding on d + {D_SHIFT:g} m until the first slow-down has ended, then on d",
+        _d_shift_first,
+    ),
 }
 
 

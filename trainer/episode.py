@@ -60,11 +60,15 @@ def run_episode(
     record: bool = False,
     runtime: str = "py",
 ) -> EpisodeResult:
-    """Run `policy` on the world drawn from `seed` until the goal, the timeout or getting lost."""
+    """Run `policy` on the world drawn from `seed` until the goal, the timeout or getting lost.
+
+    A policy with an `attach(world, nav)` method gets both before the first tick: the probes
+    that read the true pose (trainer/oracle.py) or reset per-episode state (trainer/transfer.py).
+    """
     world = make_world(cfg, scenario, seed)
     nav = make_navigator(cfg, scenario, policy, runtime)
     if (attach := getattr(policy, "attach", None)) is not None:
-        attach(world, nav)  # a privileged probe (trainer/oracle.py) that reads the true pose
+        attach(world, nav)
     trace: dict[str, list] | None = None
     if record:
         trace = {k: [] for k in ("t", "true", "est", "P", "d", "phi", "h", "v", "fused", "goal")}

@@ -28,7 +28,7 @@ def test_profile_of_a_fast_and_a_slow_constant(cfg, hallway):
 
 def test_the_interventions_change_what_they_say_and_nothing_else(cfg):
     from runtime_py.features import Features
-    from trainer.transfer import FastStart, ShiftedD
+    from trainer.transfer import Braking, FastStart, ShiftedD
 
     p = FastStart(parse_policy("constant:0.2", cfg.policy), 7.5, 1.0)
     assert p(Features(7.9, 0.0, -5.0)) == 1.0
@@ -43,6 +43,12 @@ def test_the_interventions_change_what_they_say_and_nothing_else(cfg):
     assert [first(Features(d, 0.0, -6.0)) for d in ds] == [1.0, 0.2, 0.2, 1.0, 0.2, 1.0]
     first.attach(None, None)
     assert first(Features(4.5, 0.0, -6.0)) == 0.2
+    braking = Braking(lambda f: 1.0 if f.h < -6.0 else 0.1, 0.6, 0.3)
+    assert [braking(Features(d, 0.0, h)) for d, h in ((0.5, -8.0), (0.5, -4.0), (0.7, -8.0))] == [
+        0.3,
+        0.1,
+        1.0,
+    ]
 
 
 def test_summary_takes_medians_over_the_episodes_that_slow_down():
@@ -84,10 +90,11 @@ def test_transfer_replays_the_reproductions_own_evaluations(tmp_path, tiny_repro
     assert sorted(doc["gap_split"]) == ["density10", "density70", "length2", "length6"]
     ivs = doc["interventions"]
     assert ivs["fast_start"]["summary"]["slow_at_start"] == 0.0  # forced fast from the start
-    assert [ivs[k]["cell"] for k in ("fast_start", "d_shift", "d_shift_first")] == [
+    assert [ivs[k]["cell"] for k in ("fast_start", "d_shift", "d_shift_first", "brake")] == [
         "density10",
         "length6",
         "length6",
+        "length2",
     ]
     assert [(r["learned"], r["tested"]) for r in rows][:3] == [
         ("hallway", "hallway"),

@@ -19,7 +19,8 @@ respect: at 10 /m², the fastest action until d < FAST_START_D, then left to the
 (`FastStart`: is the slow start the loss?); on the 6 m path, reading d + D_SHIFT, the d of the
 same point on their own 8 m path (`ShiftedD`: is it how d and h pair up on a shorter path?),
 throughout or only until the first slow-down has ended (the start as on their own path, the end
-as it is).
+as it is); on the 2 m path, braking near the goal (`Braking`: do the 2 m policies win by
+slowing down for the goal circle?).
 
 Each row's mean time is checked against the table's own evaluation file of the same policy and
 cell (equal, or the row says so). Reads `<out>/policies` and `<out>/evals`; writes
@@ -43,6 +44,8 @@ from trainer.reproduce import CELLS, EVAL_SEED, eval_file, policy_file
 from trainer.stats import mean_ci95
 
 __all__ = [
+    "BRAKE",
+    "Braking",
     "D_SHIFT",
     "FAST_START_D",
     "INTERVENTIONS",
@@ -63,6 +66,9 @@ FAST_START_D = 7.5
 d = 8 m: the first half metre), where at 10 /m² the robot often has no landmark in view."""
 D_SHIFT = 2.0
 """The 6 m path's start is 2 m nearer the goal than the 8 m hallway's."""
+BRAKE = (0.6, 0.3)
+"""On the 2 m path: at most 0.3 m/s within 0.6 m of the goal (a braking rule of `make
+frontier`'s family)."""
 
 
 class FastStart:
@@ -99,6 +105,17 @@ class ShiftedD:
         return v
 
 
+class Braking:
+    """`inner`, but at most `v_near` within `d_near` of the goal."""
+
+    def __init__(self, inner, d_near: float, v_near: float):
+        self.inner, self.d_near, self.v_near = inner, d_near, v_near
+
+    def __call__(self, f: Features) -> float:
+        v = self.inner(f)
+        return min(v, self.v_near) if f.d < self.d_near else v
+
+
 def _fast_start(p, fastest: float) -> FastStart:
     return FastStart(p, FAST_START_D, fastest)
 
@@ -109,6 +126,10 @@ def _d_shift(p, fastest: float) -> ShiftedD:
 
 def _d_shift_first(p, fastest: float) -> ShiftedD:
     return ShiftedD(p, D_SHIFT, first_leg=True, fastest=fastest)
+
+
+def _brake(p, fastest: float) -> Braking:
+    return Braking(p, *BRAKE)
 
 
 # name: (test cell, what the changed policies do, how a policy is changed)
@@ -124,6 +145,7 @@ INTERVENTIONS = {
         f"deciding on d + {D_SHIFT:g} m until the first slow-down has ended, then on d",
         _d_shift_first,
     ),
+    "brake": ("length2", f"at most {BRAKE[1]:g} m/s within {BRAKE[0]:g} m of the goal", _brake),
 }
 
 

@@ -17,7 +17,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce reproduce-shipped transfer bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier oracle iterates iterates-s7 all-results
+.PHONY: venv test lint train compress reproduce reproduce-shipped transfer bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier oracle iterates iterates-s7 iterates-s9 all-results
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -137,22 +137,35 @@ iterates: $(STAMP)
 	$(BIN)/python -m trainer.iterates --config $(PAPER_CONFIG) --widths 0.5 \
 	  --set filter.recover_frames=10 --set learning.rbf_counts=[10,3,6] \
 	  --out results/iterates/explore_grid --workers 2
-	$(MAKE) iterates-s7
-	$(S7) --set policy.decision_period=1.0 --out results/iterates/s9_decision1
+	$(MAKE) iterates-s7 iterates-s9
 
 # Session 7's probes on the shipped config: the trace kind x the entropy range of the RBF grid
 # (width 0.5, the mean of the last 300), each on worlds 1..60, the adopted pair also on 101..160
 S7 := $(BIN)/python -m trainer.iterates --widths 0.5 --windows 300 --workers 2
 REPLACING := --set 'learning.traces="replacing"'
 H16 := --set 'learning.h_range=[-16.0,-2.0]'
+# session 7's shipped range (the default until session 9)
+H12 := --set 'learning.h_range=[-12.0,-3.0]'
 iterates-s7: $(STAMP)
 	$(S7) $(REPLACING) $(H16) --out results/iterates/s7_replacing_h16
 	$(S7) $(H16) --out results/iterates/s7_trueonline_h16
-	$(S7) $(REPLACING) --out results/iterates/s7_replacing_h12
-	$(S7) --out results/iterates/s7_trueonline_h12
-	$(S7) $(REPLACING) --eval-seed 101 --out results/iterates/s7_replacing_h12_heldout
-	$(S7) --eval-seed 101 --out results/iterates/s7_trueonline_h12_heldout
+	$(S7) $(REPLACING) $(H12) --out results/iterates/s7_replacing_h12
+	$(S7) $(H12) --out results/iterates/s7_trueonline_h12
+	$(S7) $(REPLACING) $(H12) --eval-seed 101 --out results/iterates/s7_replacing_h12_heldout
+	$(S7) $(H12) --eval-seed 101 --out results/iterates/s7_trueonline_h12_heldout
 	$(S7) $(REPLACING) $(H16) --set 'learning.rbf_counts=[5,3,4]' --out results/iterates/s7_replacing_h16_d5
+
+# Session 9's probes: where the grid's h centres fall (the shipped [-13.5, -4.5] puts a midpoint
+# on the best dual-mode threshold, -6), on worlds 1..60 and 101..160; and session 7's learner at a
+# 1.0 s decision period
+iterates-s9: $(STAMP)
+	$(S7) --set 'learning.h_range=[-13.5,-4.5]' --out results/iterates/s9_h135
+	$(S7) --set 'learning.h_range=[-13.5,-4.5]' --eval-seed 101 --out results/iterates/s9_h135_heldout
+	$(S7) --set 'learning.h_range=[-14.0,-5.0]' --out results/iterates/s9_h14_5
+	$(S7) --set 'learning.h_range=[-13.0,-4.0]' --out results/iterates/s9_h13_4
+	$(S7) --set 'learning.h_range=[-13.0,-5.0]' --set 'learning.rbf_counts=[10,3,5]' \
+	  --out results/iterates/s9_h13_5c5
+	$(S7) $(H12) --set policy.decision_period=1.0 --out results/iterates/s9_decision1
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)

@@ -17,7 +17,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce reproduce-shipped transfer bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier oracle iterates iterates-s7 iterates-s9 all-results
+.PHONY: venv test lint train compress reproduce reproduce-shipped transfer bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier oracle iterates iterates-s7 iterates-s9 midpoint all-results
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -166,6 +166,22 @@ iterates-s9: $(STAMP)
 	$(S7) --set 'learning.h_range=[-13.0,-5.0]' --set 'learning.rbf_counts=[10,3,5]' \
 	  --out results/iterates/s9_h13_5c5
 	$(S7) $(H12) --set policy.decision_period=1.0 --out results/iterates/s9_decision1
+
+# Session 9: the main job with the entropy range that puts a grid midpoint on the best dual-mode
+# threshold (-6), not adopted because its 12-cluster policy loses to it (README, B) -> results/midpoint/
+MIDPOINT := --set 'learning.h_range=[-13.5,-4.5]'
+midpoint: $(STAMP)
+	@mkdir -p results/midpoint
+	$(BIN)/blurnav train --config $(CONFIG) $(MIDPOINT) --episodes $(EPISODES) --seed $(SEED) \
+	  --out results/midpoint/policy_hallway.json
+	$(BIN)/blurnav eval --config $(CONFIG) $(MIDPOINT) --policy learned:results/midpoint/policy_hallway.json \
+	  --episodes 100 --seed $(SEED) --workers 2 --json --plot results/midpoint/learned_episode.png \
+	  > results/midpoint/eval_learned.json
+	$(BIN)/blurnav compress --config $(CONFIG) $(MIDPOINT) --policy results/midpoint/policy_hallway.json \
+	  --episodes 100 --seed $(SEED) --out results/midpoint/policy_hallway.clusters.json \
+	  --header results/midpoint/nav_policy_data.h
+	$(BIN)/blurnav eval --config $(CONFIG) $(MIDPOINT) --policy clusters:results/midpoint/policy_hallway.clusters.json \
+	  --episodes 100 --seed $(SEED) --workers 2 --json > results/midpoint/eval_clusters.json
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)

@@ -80,7 +80,7 @@ results: $(STAMP)
 # or the learner must rerun (hours on 2 cores: the K = 50 reproduction alone took 2 h 22 min).
 all-results: $(STAMP)
 	$(MAKE) results
-	$(MAKE) hil robustness frontier oracle ablation iterates deep firmware-test scaling
+	$(MAKE) hil robustness frontier oracle midpoint ablation iterates deep firmware-test scaling
 	$(MAKE) reproduce reproduce-shipped transfer
 
 # The cluster policy as a CAN node in the loop (issue E), 100 episodes -> results/hil_clusters.json,

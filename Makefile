@@ -168,20 +168,21 @@ iterates-s9: $(STAMP)
 	$(S7) $(H12) --set policy.decision_period=1.0 --out results/iterates/s9_decision1
 
 # Session 9: the main job with the entropy range that puts a grid midpoint on the best dual-mode
-# threshold (-6), not adopted because its 12-cluster policy loses to it (README, B) -> results/midpoint/
-MIDPOINT := --set 'learning.h_range=[-13.5,-4.5]'
+# threshold (-6), and its cluster policy at h weight 1 (loses 5.8 %) and 3 (README, B); not the
+# shipped config yet -> results/midpoint/
+MIDPOINT := --config $(CONFIG) --set 'learning.h_range=[-13.5,-4.5]'
+MID := results/midpoint
 midpoint: $(STAMP)
-	@mkdir -p results/midpoint
-	$(BIN)/blurnav train --config $(CONFIG) $(MIDPOINT) --episodes $(EPISODES) --seed $(SEED) \
-	  --out results/midpoint/policy_hallway.json
-	$(BIN)/blurnav eval --config $(CONFIG) $(MIDPOINT) --policy learned:results/midpoint/policy_hallway.json \
-	  --episodes 100 --seed $(SEED) --workers 2 --json --plot results/midpoint/learned_episode.png \
-	  > results/midpoint/eval_learned.json
-	$(BIN)/blurnav compress --config $(CONFIG) $(MIDPOINT) --policy results/midpoint/policy_hallway.json \
-	  --episodes 100 --seed $(SEED) --out results/midpoint/policy_hallway.clusters.json \
-	  --header results/midpoint/nav_policy_data.h
-	$(BIN)/blurnav eval --config $(CONFIG) $(MIDPOINT) --policy clusters:results/midpoint/policy_hallway.clusters.json \
-	  --episodes 100 --seed $(SEED) --workers 2 --json > results/midpoint/eval_clusters.json
+	@mkdir -p $(MID)
+	$(BIN)/blurnav train $(MIDPOINT) --episodes $(EPISODES) --seed $(SEED) --out $(MID)/policy_hallway.json
+	for s in 1 101; do $(BIN)/blurnav eval $(MIDPOINT) --policy learned:$(MID)/policy_hallway.json \
+	  --episodes 100 --seed $$s --workers 2 --json > $(MID)/eval_learned_$$s.json || exit 1; done
+	for w in 1 3; do \
+	  $(BIN)/blurnav compress $(MIDPOINT) --policy $(MID)/policy_hallway.json --episodes 100 --seed $(SEED) \
+	    --h-weight $$w --out $(MID)/clusters_h$$w.json --header $(MID)/nav_policy_data_h$$w.h || exit 1; \
+	  for s in 1 101; do $(BIN)/blurnav eval $(MIDPOINT) --policy clusters:$(MID)/clusters_h$$w.json \
+	    --episodes 100 --seed $$s --workers 2 --json > $(MID)/eval_clusters_h$${w}_$$s.json || exit 1; done; \
+	done
 
 bench: $(STAMP)
 	$(BIN)/python -m trainer.bench --config $(CONFIG)

@@ -101,6 +101,25 @@ def test_compress_refuses_a_v_weight_that_is_not_positive(tmp_path, learned, cfg
     assert not (tmp_path / "c.json").exists()
 
 
+@pytest.mark.parametrize("w", [0.0, -2.0, float("inf")])
+def test_compress_refuses_an_h_weight_that_is_not_positive(tmp_path, learned, cfg, hallway, w):
+    with pytest.raises(ValueError, match="h_weight must be a finite number > 0"):
+        compress(cfg, hallway, learned, tmp_path / "c.json", None, "x", 3, h_weight=w)
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_h_weight_stretches_the_stored_h_scale(tmp_path, learned, cfg, hallway):
+    one, three = (
+        compress(cfg, hallway, learned, tmp_path / f"{w}.json", None, "x", 3, h_weight=w)[0]
+        for w in (1.0, 3.0)
+    )
+    assert (one["h_weight"], three["h_weight"]) == (1.0, 3.0)
+    assert three["scale"][:2] == one["scale"][:2]
+    assert three["scale"][2] == pytest.approx(3 * one["scale"][2], rel=1e-6)
+    # the lookup reads the stretched scale from the file
+    assert ClusterPolicy.load(tmp_path / "3.0.json").scale[2] == pytest.approx(three["scale"][2])
+
+
 def test_compress_records_v_weight_and_v_weight_shapes_the_clusters(
     tmp_path, learned, cfg, hallway
 ):

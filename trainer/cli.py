@@ -118,6 +118,13 @@ def _parser() -> argparse.ArgumentParser:
         help="v's span in the clustered space, against 1 for d, phi and h (default 0.5; the "
         "paper's normalization is 1, README C)",
     )
+    cp.add_argument(
+        "--h-weight",
+        type=float,
+        default=1.0,
+        help="h's span in the clustered and lookup space, against 1 for d and phi (default 1, "
+        "the paper's normalization; README B, make midpoint)",
+    )
     cp.add_argument("--out", required=True, help="cluster policy to write (JSON)")
     cp.add_argument("--header", default=None, help="C header to write")
     cp.add_argument("--plot", default=None, help="Fig. 11/12-style plot (PNG)")
@@ -298,7 +305,7 @@ def _cmd_compress(args) -> int:
     scenario = load_scenario(args.scenario)
     command = (
         f"blurnav compress --policy {args.policy} --episodes {args.episodes} --seed {args.seed}"
-        f" --v-weight {args.v_weight:g} --out {args.out}"
+        f" --v-weight {args.v_weight:g} --h-weight {args.h_weight:g} --out {args.out}"
         + (f" --header {args.header}" if args.header else "")
     )
     doc, samples = compress(
@@ -312,6 +319,7 @@ def _cmd_compress(args) -> int:
         args.seed,
         args.k_max,
         args.v_weight,
+        args.h_weight,
     )
     k = len(doc["velocities"])
     vel = ", ".join(f"{v:.3f}" for v in doc["velocities"])

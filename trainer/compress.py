@@ -6,7 +6,10 @@ into [0, 1], as in the paper; v by the range of the action set, into [0, v_weigh
 looks up only (d, phi, h), so v's weight sets how far a cluster may reach across states for the
 sake of one velocity: at 1 (the paper's [0, 1]) X-means splits states of like (d, phi, h) by v,
 and the nearest mean in (d, phi, h) then often belongs to a slow cluster (README, C: 0.5 was
-chosen on worlds 101..200).
+chosen on worlds 101..200). h can be stretched too, into [0, h_weight] (default 1): the lookup
+then weighs entropy differences more, so the boundaries between the clusters' cells turn to
+follow the policy's entropy thresholds (README, B: `make midpoint`). It is folded into the
+stored scale of h, so the lookup (Python and C) is unchanged.
 One sample per policy decision (every policy.decision_period).
 """
 
@@ -54,6 +57,7 @@ def compress(
     seed: int = 1,
     k_max: int = 12,
     v_weight: float = 0.5,
+    h_weight: float = 1.0,
 ) -> tuple[dict, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Compress a learned policy; write the cluster policy (JSON) and, if given, the C header.
 
@@ -62,6 +66,8 @@ def compress(
     """
     if not (v_weight > 0 and np.isfinite(v_weight)):
         raise ValueError(f"compress: v_weight must be a finite number > 0, got {v_weight!r}")
+    if not (h_weight > 0 and np.isfinite(h_weight)):
+        raise ValueError(f"compress: h_weight must be a finite number > 0, got {h_weight!r}")
     learned = LearnedPolicy.load(policy_path)  # refuses anything that is not a learned policy
     source = json.loads(Path(policy_path).read_text())
     X, v = collect_samples(cfg, scenario, learned, episodes, seed)
@@ -69,7 +75,7 @@ def compress(
         raise PolicyError(f"compress: {len(X)} samples, need at least {MIN_SAMPLES} to cluster")
     g = learned.grid
     offset = g.lows
-    scale = 1.0 / (g.highs - g.lows)
+    scale = np.array([1.0, 1.0, h_weight]) / (g.highs - g.lows)
     acts = np.array(learned.actions)
     v_lo, v_span = acts.min(), max(acts.max() - acts.min(), 1e-9)
     Z = np.column_stack([(X - offset) * scale, v_weight * (v - v_lo) / v_span])
@@ -86,6 +92,7 @@ def compress(
         "seed": seed,
         "samples": len(X),
         "v_weight": v_weight,
+        "h_weight": h_weight,
         "bic": res.bic,
         "offset": np.asarray(offset, dtype=np.float32).tolist(),
         "scale": np.asarray(scale, dtype=np.float32).tolist(),

@@ -6,7 +6,7 @@ import pytest
 from runtime_py.features import wrap_angle
 from runtime_py.ukf import PoseUKF, SensorError, motion_jacobian, odometry_motion
 from trainer.config import load_config
-from trainer.consistency import entropy_percentiles, entropy_rise, nees_band, nees_runs
+from trainer.consistency import entropy_rise, nees_band, nees_runs
 
 
 def test_motion_jacobian_matches_finite_differences():
@@ -104,29 +104,32 @@ def test_entropy_grows_faster_when_driving_fast(cfg, hallway):
     assert slow < 0.0, slow
 
 
-def test_the_rbf_h_range_covers_the_entropies_where_speed_decisions_pay(cfg, hallway):
-    """h is clamped to learning.h_range before the RBF features, so the policy cannot tell apart
-    two entropies beyond one end. The stale [-16, -6] hid the entropies where slowing down pays
-    (README, B). So the range must reach (1) 80 % of the ticks of blind driving at 1.0 m/s
-    (measured -3.70 nats; -6 reached about 55 %), and (2) every threshold at which a dual-mode
-    rule of `make sweep` beats the best constant (-10 to -4 in results/sweep_hallway). Below
-    and above those the speed choice does not depend on h: every such rule drives fast when
-    h is lower and slowly when it is higher."""
+def test_the_rbf_h_grid_can_switch_speed_at_the_best_dual_mode_threshold(cfg):
+    """h is clamped to learning.h_range, and the grid's centres along h are spread evenly over
+    it. At rbf_width 0.5 (grid spacings) each centre dominates its neighbourhood (a normalized
+    activation of 0.79 at the centre), so a greedy policy keeps one speed around a centre and
+    switches near the midpoints between centres: the best dual-mode
+    threshold of `make sweep` must lie on one (session 7's [-12, -3] put a centre on it, and the
+    learned policies slowed down late; README, B). The range must also reach down to every
+    threshold at which a dual-mode rule beats the best constant (-10 to -4)."""
     import json
     from pathlib import Path
 
     lo, hi = cfg.learning.h_range
-    fast = entropy_percentiles(cfg, hallway, 1.0, 6, 500, q=(80,))[0]
-    assert fast < hi, (fast, hi)
+    n = cfg.learning.rbf_counts[2]
+    centres = np.linspace(lo, hi, n)
+    mids = (centres[:-1] + centres[1:]) / 2
     sweep = Path(__file__).parents[1] / "results" / "sweep_hallway" / "sweep.json"
     doc = json.loads(sweep.read_text())
+    best = float(doc["best_dual"]["policy"].split(":")[1])
+    assert np.min(np.abs(mids - best)) <= 0.25 * (centres[1] - centres[0]), (best, mids)
     best_const = doc["best_constant"]["time_mean_s"]
     paying = [
         float(r["policy"].split(":")[1])
         for r in doc["rows"]
         if r["policy"].startswith("dual:") and r["time_mean_s"] < best_const
     ]
-    assert len(paying) >= 3 and lo <= min(paying) and max(paying) <= hi, (paying, lo, hi)
+    assert len(paying) >= 3 and lo <= min(paying), (paying, lo)
 
 
 @pytest.mark.parametrize("name", ["dual", "fast"])

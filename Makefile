@@ -38,8 +38,11 @@ test: lint
 train: $(STAMP)
 	$(BIN)/blurnav train --config $(CONFIG) --episodes $(EPISODES) --seed $(SEED) --out $(POLICY_OUT)
 
+# h's weight in the clustered and lookup space: 3 keeps the cluster policy within 1 % of the
+# full one (README, C; chosen on worlds 101..200 by make midpoint)
+H_WEIGHT ?= 3
 compress: $(STAMP)
-	$(BIN)/blurnav compress --policy $(POLICY_OUT) --episodes 100 --seed $(SEED) \
+	$(BIN)/blurnav compress --policy $(POLICY_OUT) --episodes 100 --seed $(SEED) --h-weight $(H_WEIGHT) \
 	  --out $(CLUSTERS_OUT) --header $(NAV_POLICY_HEADER) --plot results/clusters.png
 
 # The controller's CAN pack/unpack code, generated from the DBC (never edited by hand)
@@ -168,8 +171,8 @@ iterates-s9: $(STAMP)
 	$(S7) $(H12) --set policy.decision_period=1.0 --out results/iterates/s9_decision1
 
 # Session 9: the main job with the entropy range that puts a grid midpoint on the best dual-mode
-# threshold (-6), and its cluster policy at h weight 1 (loses 5.8 %) and 3 (README, B); not the
-# shipped config yet -> results/midpoint/
+# threshold (-6, the shipped range since session 9, named here), and its cluster policy at h weight
+# 1 (loses 5.8 %) and 3 (the shipped weight), on worlds 1..100 and 101..200 -> results/midpoint/
 MIDPOINT := --config $(CONFIG) --set 'learning.h_range=[-13.5,-4.5]'
 MID := results/midpoint
 midpoint: $(STAMP)

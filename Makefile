@@ -182,7 +182,7 @@ midpoint: $(STAMP)
 	  --episodes 100 --seed $$s --workers 2 --json > $(MID)/eval_learned_$$s.json || exit 1; done
 	for w in 1 3; do \
 	  $(BIN)/blurnav compress $(MIDPOINT) --policy $(MID)/policy_hallway.json --episodes 100 --seed $(SEED) \
-	    --h-weight $$w --out $(MID)/clusters_h$$w.json --header $(MID)/nav_policy_data_h$$w.h || exit 1; \
+	    --h-weight $$w --out $(MID)/clusters_h$$w.json || exit 1; \
 	  for s in 1 101; do $(BIN)/blurnav eval $(MIDPOINT) --policy clusters:$(MID)/clusters_h$$w.json \
 	    --episodes 100 --seed $$s --workers 2 --json > $(MID)/eval_clusters_h$${w}_$$s.json || exit 1; done; \
 	done

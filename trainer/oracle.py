@@ -35,7 +35,7 @@ from runtime_py.policies import PolicyError, parse_policy, register_policy_kind
 from sim.scenario import load_scenario
 from trainer.config import load_config
 from trainer.episode import run_episode
-from trainer.evaluate import evaluate
+from trainer.evaluate import summarize
 
 __all__ = ["PERFECT_CAMERA", "OraclePolicy", "PulsePolicy", "main", "pulse_fixes", "slow_spells"]
 
@@ -150,15 +150,16 @@ def _eval(spec: str, tick: bool, perfect: bool, episodes: int, seed: int) -> dic
     dt = load_config(None).world.dt
     cfg = load_config(None, _overrides(tick, perfect, dt))
     scenario = load_scenario("hallway")
-    row = evaluate(cfg, scenario, spec, episodes, seed, runtime="c").to_json()
     policy = parse_policy(spec, cfg.policy)
     fast = max(cfg.policy.actions)
-    spells, per_episode = [], []
-    for s in range(seed, seed + episodes):
-        tr = run_episode(cfg, scenario, policy, s, record=True, runtime="c").trace
-        sp = slow_spells(tr["v"], fast, cfg.world.dt)
+    results, spells, per_episode = [], [], []
+    for s in range(seed, seed + episodes):  # recorded once: the times and the spells
+        r = run_episode(cfg, scenario, policy, s, record=True, runtime="c")
+        results.append(r)
+        sp = slow_spells(r.trace["v"], fast, cfg.world.dt)
         spells += sp
         per_episode.append(len(sp))
+    row = summarize(spec, scenario, seed, results).to_json()
     row.update(
         tick=tick,
         perfect_camera=perfect,

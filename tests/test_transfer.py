@@ -87,13 +87,15 @@ def test_transfer_replays_the_reproductions_own_evaluations(tmp_path, tiny_repro
     assert "yes, every one" in (tmp_path / "transfer.md").read_text()
     doc = json.loads((tmp_path / "transfer.json").read_text())
     rows = doc["rows"]
-    assert sorted(doc["gap_split"]) == ["density10", "density70", "length2", "length6"]
+    assert sorted(doc["gap_split"]) == ["density10", "density70", "length2", "length4", "length6"]
     ivs = doc["interventions"]
     assert ivs["fast_start"]["summary"]["slow_at_start"] == 0.0  # forced fast from the start
-    assert [ivs[k]["cell"] for k in ("fast_start", "d_shift", "d_shift_first", "brake")] == [
+    names = ("fast_start", "d_shift", "d_shift_first", "brake_4m", "brake")
+    assert [ivs[k]["cell"] for k in names] == [
         "density10",
         "length6",
         "length6",
+        "length4",
         "length2",
     ]
     assert [(r["learned"], r["tested"]) for r in rows][:3] == [

@@ -19,8 +19,8 @@ respect: at 10 /m², the fastest action until d < FAST_START_D, then left to the
 (`FastStart`: is the slow start the loss?); on the 6 m path, reading d + D_SHIFT, the d of the
 same point on their own 8 m path (`ShiftedD`: is it how d and h pair up on a shorter path?),
 throughout or only until the first slow-down has ended (the start as on their own path, the end
-as it is); on the 2 m path, braking near the goal (`Braking`: do the 2 m policies win by
-slowing down for the goal circle?).
+as it is); on the 4 m and 2 m paths, braking near the goal (`Braking`: do the policies learned
+there win by slowing down for the goal circle?).
 
 Each row's mean time is checked against the table's own evaluation file of the same policy and
 cell (equal, or the row says so). Reads `<out>/policies` and `<out>/evals`; writes
@@ -67,7 +67,7 @@ d = 8 m: the first half metre), where at 10 /m² the robot often has no landmark
 D_SHIFT = 2.0
 """The 6 m path's start is 2 m nearer the goal than the 8 m hallway's."""
 BRAKE = (0.6, 0.3)
-"""On the 2 m path: at most 0.3 m/s within 0.6 m of the goal (a braking rule of `make
+"""On the 4 m and 2 m paths: at most 0.3 m/s within 0.6 m of the goal (a braking rule of `make
 frontier`'s family)."""
 
 
@@ -145,6 +145,7 @@ INTERVENTIONS = {
         f"deciding on d + {D_SHIFT:g} m until the first slow-down has ended, then on d",
         _d_shift_first,
     ),
+    "brake_4m": ("length4", f"at most {BRAKE[1]:g} m/s within {BRAKE[0]:g} m of the goal", _brake),
     "brake": ("length2", f"at most {BRAKE[1]:g} m/s within {BRAKE[0]:g} m of the goal", _brake),
 }
 
@@ -158,6 +159,8 @@ PAIRS = (
     ("density70", "density70"),
     ("hallway", "length6"),
     ("length6", "length6"),
+    ("hallway", "length4"),
+    ("length4", "length4"),
     ("hallway", "length2"),
     ("length2", "length2"),
 )

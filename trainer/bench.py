@@ -31,14 +31,20 @@ def _step_inputs(k: int):
     return rows
 
 
-def bench_step(cfg, steps: int = 2000) -> dict:
+def bench_step(cfg, steps: int = 2000, rounds: int = 5) -> dict[str, list[float]]:
     """Nanoseconds per runtime step (predict + update with 5 landmarks + entropy + policy lookup):
-    filterpy, the C core through cffi (double and float builds), and C alone."""
+    filterpy, the C core through cffi (double and float builds), and C alone.
+
+    Each of the `rounds` times every implementation once, one after another, so a burst of load
+    on a shared machine lands in one round of all of them rather than in all rounds of one; the
+    caller reports each one's fastest round (other load only ever slows a round down, as
+    `timeit` argues) beside the median. Returns {name: [ns per step, one per round]}.
+    """
     import shutil
     import subprocess
 
     from runtime_py.c_core import ukf_params
-    from runtime_py.cbuild import build_policy_module, build_ukf_module
+    from runtime_py.cbuild import build_policy_module, build_ukf_module, can_codec
     from runtime_py.clusters import ClusterPolicy
     from runtime_py.features import pose_entropy
     from runtime_py.ukf import PoseUKF
@@ -48,52 +54,72 @@ def bench_step(cfg, steps: int = 2000) -> dict:
     pol = ClusterPolicy.load(fixture_json)
     x0, P0 = [1.0, 0.0, 0.0], np.diag([0.05**2, 0.05**2, 0.035**2])
     inputs = [_step_inputs(k) for k in range(steps)]
-    out = {}
-    f = PoseUKF(cfg.filter, cfg.robot.wheel_base, x0, P0)
-    t0 = time.perf_counter()
-    for rows in inputs:
-        f.predict(0.01, 0.0101)
-        f.update(rows)
-        h = pose_entropy(f.P)
-        pol.nearest(5.0, 0.0, h)
-    out["filterpy"] = 1e9 * (time.perf_counter() - t0) / steps
-    if shutil.which("gcc") is None:
-        return out
-    with tempfile.TemporaryDirectory() as d:
-        for double in (True, False):
-            mod = build_ukf_module(Path(d) / f"u{double}", double)
-            pmod = build_policy_module(fixture_h, Path(d) / f"p{double}")
-            ffi, lib = mod.ffi, mod.lib
-            params = ukf_params(mod, cfg.filter, cfg.robot.wheel_base)
+
+    def filterpy_run() -> float:
+        f = PoseUKF(cfg.filter, cfg.robot.wheel_base, x0, P0)
+        t0 = time.perf_counter()
+        for rows in inputs:
+            f.predict(0.01, 0.0101)
+            f.update(rows)
+            h = pose_entropy(f.P)
+            pol.nearest(5.0, 0.0, h)
+        return 1e9 * (time.perf_counter() - t0) / steps
+
+    def cffi_run(mod, pmod, double: bool):
+        ffi, lib = mod.ffi, mod.lib
+        params = ukf_params(mod, cfg.filter, cfg.robot.wheel_base)
+        obs = [ffi.new("nav_obs_t[]", [tuple(r) for r in rows]) for rows in inputs]
+        hv = ffi.new("double *" if double else "float *")
+        v = pmod.ffi.new("float *")
+
+        def run() -> float:
             u = ffi.new("nav_ukf_t *")
             lib.nav_ukf_init(u, params, x0, list(P0.ravel()))
             p = pmod.ffi.new("nav_policy_t *")
             pmod.lib.nav_policy_init(p)
-            hv = ffi.new("double *" if double else "float *")
-            v = pmod.ffi.new("float *")
-            obs = [ffi.new("nav_obs_t[]", [tuple(r) for r in rows]) for rows in inputs]
             t0 = time.perf_counter()
             for o in obs:
                 lib.nav_ukf_predict(u, 0.01, 0.0101)
                 lib.nav_ukf_update(u, o, 5)
                 lib.nav_ukf_entropy(u, hv)
                 pmod.lib.nav_policy_lookup(p, 5.0, 0.0, hv[0], v)
-            out[f"C via cffi ({'double' if double else 'float'})"] = (
-                1e9 * (time.perf_counter() - t0) / steps
-            )
-        from runtime_py.cbuild import can_codec
+            return 1e9 * (time.perf_counter() - t0) / steps
 
-        codec = can_codec()
-        for double in (True, False):
-            exe = Path(d) / f"bench_{double}"
-            cmd = ["gcc", "-std=c99", "-O2", f"-I{ROOT / 'runtime_c' / 'include'}", f"-I{codec}"]
-            cmd += ["-DNAV_REAL_DOUBLE"] if double else []
-            cmd += [f'-DNAV_POLICY_DATA="{fixture_h}"', str(ROOT / "runtime_c/bench/bench_ukf.c")]
-            cmd += [str(s) for s in sorted((ROOT / "runtime_c" / "src").glob("*.c"))]
-            cmd += [str(codec / "nav_can.c"), "-lm", "-o", str(exe)]
-            subprocess.run(cmd, check=True)
-            ns = float(subprocess.run([str(exe)], capture_output=True, text=True).stdout.split()[0])
-            out[f"C alone ({'double' if double else 'float'})"] = ns
+        return run
+
+    def exe_run(exe: Path):
+        def run() -> float:
+            out = subprocess.run([str(exe)], capture_output=True, text=True, check=True)
+            return float(out.stdout.split()[0])
+
+        return run
+
+    runs = {"filterpy": filterpy_run}
+    with tempfile.TemporaryDirectory() as d:
+        if shutil.which("gcc") is not None:
+            for double in (True, False):
+                mod = build_ukf_module(Path(d) / f"u{double}", double)
+                pmod = build_policy_module(fixture_h, Path(d) / f"p{double}")
+                runs[f"C via cffi ({'double' if double else 'float'})"] = cffi_run(
+                    mod, pmod, double
+                )
+            codec = can_codec()
+            for double in (True, False):
+                exe = Path(d) / f"bench_{double}"
+                cmd = ["gcc", "-std=c99", "-O2", f"-I{ROOT / 'runtime_c' / 'include'}"]
+                cmd += [f"-I{codec}", *(["-DNAV_REAL_DOUBLE"] if double else [])]
+                cmd += [
+                    f'-DNAV_POLICY_DATA="{fixture_h}"',
+                    str(ROOT / "runtime_c/bench/bench_ukf.c"),
+                ]
+                cmd += [str(s) for s in sorted((ROOT / "runtime_c" / "src").glob("*.c"))]
+                cmd += [str(codec / "nav_can.c"), "-lm", "-o", str(exe)]
+                subprocess.run(cmd, check=True)
+                runs[f"C alone ({'double' if double else 'float'})"] = exe_run(exe)
+        out = {name: [] for name in runs}
+        for _ in range(rounds):
+            for name, run in runs.items():
+                out[name].append(run())
     return out
 
 
@@ -136,7 +162,10 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--train-episodes", type=int, default=500, help="the paper's 500")
+    ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds of the step timing")
     args = ap.parse_args(argv)
+    if args.rounds < 1:
+        ap.error(f"--rounds must be at least 1, got {args.rounds}")
     cfg = load_config(args.config)
     scenario = load_scenario("hallway")
     print("blurnav bench — hallway, one process")
@@ -151,11 +180,18 @@ def main(argv=None) -> int:
         )
     print("runtime = filterpy UKF predict + stacked update, features, policy, controller")
     print()
-    steps = bench_step(cfg)
-    base = steps["filterpy"]
-    print("runtime step (UKF predict + update with 5 landmarks + entropy + policy lookup):")
+    steps = bench_step(cfg, rounds=args.rounds)
+    best = {name: min(ns) for name, ns in steps.items()}
+    base = best["filterpy"]
+    print(
+        "runtime step (UKF predict + update with 5 landmarks + entropy + policy lookup), "
+        f"the fastest of {args.rounds} interleaved rounds (their median):"
+    )
     for name, ns in steps.items():
-        print(f"  {name:<22} {ns / 1000:9.2f} us/step   filterpy / this = {base / ns:7.1f}")
+        print(
+            f"  {name:<22} {best[name] / 1000:9.2f} us/step ({float(np.median(ns)) / 1000:7.2f})"
+            f"   filterpy / this = {base / best[name]:7.1f}"
+        )
     print()
     from trainer.train import train
 

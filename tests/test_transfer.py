@@ -1,6 +1,7 @@
 import json
 import shutil
 
+import numpy as np
 import pytest
 
 from runtime_py.policies import parse_policy
@@ -51,6 +52,26 @@ def test_the_interventions_change_what_they_say_and_nothing_else(cfg):
     ]
 
 
+def test_a_goal_missed_is_an_estimate_at_the_goal_long_before_the_end():
+    from trainer.episode import EpisodeResult
+
+    t = np.arange(0.0, 3.0, 0.1)
+    passing = np.abs(1.0 - t) + 0.1  # the estimate on the goal at 1 s, the end at 2.9 s
+    arriving = np.maximum(2.9 - t, 0.0) + 0.1  # within 0.2 m only in the last second
+
+    def res(d):
+        trace = {"t": t, "d": d, "h": np.full_like(t, -8.0), "v": np.ones_like(t)}
+        return EpisodeResult(1, True, "goal", 2.9, 0, len(t), {**trace, "goal": np.zeros(len(t))})
+
+    assert episode_profile(res(passing), 1.0, -4.5, 150, goal_threshold=0.2)["missed_goal"]
+    assert not episode_profile(res(arriving), 1.0, -4.5, 150, goal_threshold=0.2)["missed_goal"]
+    assert episode_profile(res(passing), 1.0, -4.5, 150)["missed_goal"] is None
+    # only on the final waypoint: passing an intermediate one within 0.2 m is no miss
+    r = res(passing)
+    r.trace["goal"] = (t > 1.5).astype(float)
+    assert not episode_profile(r, 1.0, -4.5, 150, goal_threshold=0.2)["missed_goal"]
+
+
 def test_summary_takes_medians_over_the_episodes_that_slow_down():
     base = dict(success=True, stops=0, fast_share=1.0, high_h_share=0.0, slow_at_start=False)
     profiles = [
@@ -75,6 +96,9 @@ def test_gap_split_pairs_episodes_and_isolates_the_slow_starts():
     assert g["gap_s"] == pytest.approx((10 + 1 + 0 + 20) / 4)
     assert g["gap_from_slow_start_s"] == pytest.approx((10 + 20) / 4)
     assert g["slow_at_start"] == 0.5 and g["stops_gap"] == pytest.approx(4 / 4)
+    base[1][1]["missed_goal"] = True  # 30 s against 10 s
+    g = gap_split(base, matching)
+    assert g["missed_goal"] == 0.25 and g["gap_from_missed_goal_s"] == pytest.approx(20 / 4)
     with pytest.raises(ValueError):  # unpaired: a policy or an episode missing
         gap_split(base, matching[:1])
 

@@ -9,11 +9,14 @@ as the tables) of the first K policies of each kind, recorded, and reports what 
   over the episodes that slow down at all);
 - how much of the time it drives at the fastest action, and how often it starts below it;
 - obstacle stops (it drove into a wall) and episodes over 60 s (a policy crawling);
+- episodes that miss the goal: the estimate reached the goal circle well before the robot did
+  (it passed beside the circle, sure it was there, and turned back);
 - the share of ticks with h above the top of the RBF grid's entropy range, where the grid's
   top centres decide for states the learner may never have visited.
 
 A second table splits each loss against the matching policies, paired by policy index and
-world, into the episodes where the hallway policy starts slow and the rest. Then the
+world, into the episodes where the hallway policy starts slow and the rest, and gives the part
+from the episodes where it misses the goal. Then the
 interventions (INTERVENTIONS) run the same hallway policies on the same worlds, changed in one
 respect: at 10 /m², the fastest action until d < FAST_START_D, then left to themselves
 (`FastStart`: is the slow start the loss?); on the 6 m path, reading d + D_SHIFT, the d of the
@@ -51,6 +54,7 @@ __all__ = [
     "INTERVENTIONS",
     "FastStart",
     "LONG_S",
+    "MISS_S",
     "ShiftedD",
     "episode_profile",
     "gap_split",
@@ -60,6 +64,10 @@ __all__ = [
 
 LONG_S = 60.0
 """An episode longer than this counts as crawling (the 8 m hallway takes 8 s at 1 m/s)."""
+MISS_S = 1.0
+"""An episode counts as missing the goal when its estimate came within the goal threshold of the
+final waypoint more than this long before the episode ended: the robot, sure to be there, was
+not (it passed beside the goal circle and had to turn back)."""
 
 FAST_START_D = 7.5
 """The intervention's policies drive the fastest action while d > this (the hallway starts at
@@ -166,15 +174,27 @@ PAIRS = (
 )
 
 
-def episode_profile(res: EpisodeResult, fastest: float, h_top: float, timeout_s: float) -> dict:
+def episode_profile(
+    res: EpisodeResult,
+    fastest: float,
+    h_top: float,
+    timeout_s: float,
+    goal_threshold: float | None = None,
+) -> dict:
     """What one recorded episode did (see the module docstring). A failed episode's time counts
-    at the timeout, as in every table."""
+    at the timeout, as in every table. With `goal_threshold` (the world's), also whether it
+    missed the goal (MISS_S); without it, `missed_goal` is None."""
     tr = res.trace
     if tr is None:
         raise ValueError("episode_profile needs a recorded episode (run_episode(record=True))")
     v, d, h = tr["v"], tr["d"], tr["h"]
     slow = np.flatnonzero(v < fastest)
     first = int(slow[0]) if len(slow) else None
+    missed = None
+    if goal_threshold is not None:
+        t, goal = tr["t"], tr["goal"]
+        there = (goal == goal[-1]) & (d <= goal_threshold) & (t[-1] - t > MISS_S)
+        missed = bool(there.any())
     return {
         "time_s": res.time_s if res.success else timeout_s,
         "success": res.success,
@@ -184,6 +204,7 @@ def episode_profile(res: EpisodeResult, fastest: float, h_top: float, timeout_s:
         "first_slow_d": None if first is None else float(d[first]),
         "first_slow_h": None if first is None else float(h[first]),
         "high_h_share": float(np.mean(h > h_top)),
+        "missed_goal": missed,
     }
 
 
@@ -208,24 +229,29 @@ def summarize_profiles(profiles: list[dict]) -> dict:
         "first_slow_d": median("first_slow_d"),
         "first_slow_h": median("first_slow_h"),
         "high_h_share": float(np.mean([p["high_h_share"] for p in profiles])),
+        "missed_goal": float(np.mean([bool(p.get("missed_goal")) for p in profiles])),
     }
 
 
 def gap_split(base: list[list[dict]], matching: list[list[dict]]) -> dict:
     """The mean time gap of `base` over `matching`, paired episode by episode (the k-th policy of
-    each on the same worlds), with the 95 % CI of that mean over the pairs, and the part of it
-    from the episodes where `base` starts slow."""
+    each on the same worlds), with the 95 % CI of that mean over the pairs, and the parts of it
+    from the episodes where `base` starts slow and where it misses the goal (MISS_S)."""
     pairs = [
         (a, b) for pa, pb in zip(base, matching, strict=True) for a, b in zip(pa, pb, strict=True)
     ]
     n = len(pairs)
     start = [(a, b) for a, b in pairs if a["slow_at_start"]]
+    missed = [(a, b) for a, b in pairs if a.get("missed_goal")]
     gap, ci = mean_ci95([a["time_s"] - b["time_s"] for a, b in pairs])
     return {
         "gap_s": gap,
         "gap_ci95_s": ci,
         "slow_at_start": len(start) / n,
         "gap_from_slow_start_s": sum(a["time_s"] - b["time_s"] for a, b in start) / n,
+        "missed_goal": len(missed) / n,
+        "matching_missed_goal": sum(bool(b.get("missed_goal")) for _, b in pairs) / n,
+        "gap_from_missed_goal_s": sum(a["time_s"] - b["time_s"] for a, b in missed) / n,
         "stops_gap": sum(a["stops"] - b["stops"] for a, b in pairs) / n,
     }
 
@@ -246,6 +272,7 @@ def _profile_policy(
             fastest,
             h_top,
             scenario.timeout_s,
+            cfg.world.goal_threshold,
         )
         for s in range(EVAL_SEED, EVAL_SEED + episodes)
     ]
@@ -338,8 +365,9 @@ def main(argv=None) -> int:
         "",
         f"| learned on | tested on | time [s] | success | stops / episode | episodes with a stop "
         f"| episodes > {LONG_S:g} s | ticks at {max(cfg.policy.actions):g} m/s | slow from the "
-        f"first tick | first slow-down: d [m] | first slow-down: h | ticks with h > {h_top:g} |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f"first tick | first slow-down: d [m] | first slow-down: h | ticks with h > {h_top:g} | "
+        "missed the goal |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
@@ -348,23 +376,28 @@ def main(argv=None) -> int:
             f"{100 * r['with_stop']:.0f} % | {100 * r['long']:.0f} % | "
             f"{100 * r['fast_share']:.0f} % | {100 * r['slow_at_start']:.0f} % | "
             f"{r['first_slow_d']:.2f} "
-            f"| {r['first_slow_h']:.2f} | {100 * r['high_h_share']:.1f} % |"
+            f"| {r['first_slow_h']:.2f} | {100 * r['high_h_share']:.1f} % | "
+            f"{100 * r['missed_goal']:.1f} % |"
         )
     lines += [
         "",
         "The hallway policies against the matching ones, paired by policy index and world: the "
-        "mean gap, and the part of it from the episodes where the hallway policy starts slow.",
+        "mean gap, and the parts of it from the episodes where the hallway policy starts slow and "
+        f"where it misses the goal (its estimate within the goal threshold more than {MISS_S:g} s "
+        "before the end).",
         "",
         "| tested on | gap [s] (95 % CI) | hallway policy slow from the first tick | gap from "
-        "those episodes [s] | gap from the others [s] | stops / episode, gap |",
-        "|---|---|---|---|---|---|",
+        "those episodes [s] | gap from the others [s] | stops / episode, gap | hallway policy "
+        "misses the goal (matching) | gap from those episodes [s] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for tested, g in splits.items():
         lines.append(
             f"| {tested} | {g['gap_s']:+.2f} ± {g['gap_ci95_s']:.2f} | "
             f"{100 * g['slow_at_start']:.0f} % | "
             f"{g['gap_from_slow_start_s']:+.2f} | {g['gap_s'] - g['gap_from_slow_start_s']:+.2f} | "
-            f"{g['stops_gap']:+.2f} |"
+            f"{g['stops_gap']:+.2f} | {100 * g['missed_goal']:.1f} % "
+            f"({100 * g['matching_missed_goal']:.1f} %) | {g['gap_from_missed_goal_s']:+.2f} |"
         )
     lines += [
         "",
@@ -372,15 +405,16 @@ def main(argv=None) -> int:
         "paired gaps with their 95 % CI over the paired episodes.",
         "",
         "| tested on | the hallway policies | time [s] | success | stops / episode | slow from the "
-        "first tick | gap to the unchanged [s] | gap to the matching [s] |",
-        "|---|---|---|---|---|---|---|---|",
+        "first tick | missed the goal | gap to the unchanged [s] | gap to the matching [s] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for iv in interventions.values():
         sm, vu, vm = iv["summary"], iv["vs_unchanged"], iv["vs_matching"]
         lines.append(
             f"| {iv['cell']} | {iv['what']} | {sm['time_mean_s']:.2f} | "
             f"{100 * sm['success_rate']:.0f} % | {sm['stops_mean']:.2f} | "
-            f"{100 * sm['slow_at_start']:.0f} % | {vu['gap_s']:+.2f} ± {vu['gap_ci95_s']:.2f} | "
+            f"{100 * sm['slow_at_start']:.0f} % | {100 * sm['missed_goal']:.1f} % | "
+            f"{vu['gap_s']:+.2f} ± {vu['gap_ci95_s']:.2f} | "
             f"{vm['gap_s']:+.2f} ± {vm['gap_ci95_s']:.2f} |"
         )
     md = "\n".join(lines) + "\n"

@@ -31,7 +31,7 @@ def _step_inputs(k: int):
     return rows
 
 
-def bench_step(cfg, steps: int = 2000, rounds: int = 5) -> dict[str, list[float]]:
+def bench_step(cfg, steps: int = 2000, rounds: int = 7) -> dict[str, list[float]]:
     """Nanoseconds per runtime step (predict + update with 5 landmarks + entropy + policy lookup):
     filterpy, the C core through cffi (double and float builds), and C alone.
 

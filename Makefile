@@ -110,10 +110,10 @@ K_SHIPPED ?= 50
 reproduce-shipped: $(STAMP)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
 
-# Issue B, Tables 1-2: what the first 10 hallway policies of `make reproduce-shipped` do where they
+# Issue B, Tables 1-2: what its 50 hallway policies of `make reproduce-shipped` do where they
 # lose, beside the matching policies -> results/reproduce_shipped/transfer.md (run that first)
 transfer: $(STAMP)
-	$(BIN)/python -m trainer.transfer --policies 10 --workers 2
+	$(BIN)/python -m trainer.transfer --policies $(K_SHIPPED) --workers 2
 
 ablation: $(STAMP)
 	$(BIN)/python -m trainer.ablation --config $(PAPER_CONFIG) --seeds 3 --workers 2

@@ -1,10 +1,10 @@
-"""`make bench`'s step timing: every implementation timed in every round."""
+"""`make bench`'s step timing, and the count arguments of the `python -m trainer.*` probes."""
 
 import shutil
 
 import pytest
 
-from trainer.bench import bench_step, main
+from trainer.bench import bench_step
 from trainer.config import load_config
 
 
@@ -19,7 +19,28 @@ def test_bench_step_times_every_implementation_in_every_round():
         assert len(ns) == 3 and all(0 < t < 1e8 for t in ns), (name, ns)
 
 
-def test_bench_refuses_no_rounds(capsys):
-    with pytest.raises(SystemExit):
-        main(["--rounds", "0"])
-    assert "--rounds must be at least 1" in capsys.readouterr().err
+@pytest.mark.parametrize(
+    "module, flag",
+    [
+        ("trainer.bench", "--rounds"),
+        ("trainer.transfer", "--policies"),
+        ("trainer.transfer", "--episodes"),
+        ("trainer.oracle", "--workers"),
+        ("trainer.frontier", "--band-episodes"),
+        ("trainer.ablation", "--seeds"),
+        ("trainer.iterates", "--windows"),
+        ("trainer.consistency", "--runs"),
+        ("trainer.record", "--ticks"),
+    ],
+)
+def test_the_probes_refuse_a_count_below_one(module, flag, capsys):
+    """A zero count is refused by argparse, before any work (it used to divide by zero at the
+    end of a run, or fail inside joblib)."""
+    import importlib
+
+    main = importlib.import_module(module).main
+    for bad in ("0", "-2", "two"):
+        with pytest.raises(SystemExit) as e:
+            main([flag, bad])
+        assert e.value.code == 2
+        assert flag in capsys.readouterr().err

@@ -18,6 +18,7 @@ from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from sim.scenario import load_scenario
+from trainer.argtypes import positive_int
 from trainer.config import load_config
 from trainer.evaluate import evaluate
 from trainer.jobs import inputs_digest
@@ -61,10 +62,10 @@ def _job(
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.ablation")
     ap.add_argument("--config", default=None, help="the base config (default configs/blurnav.toml)")
-    ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--episodes", type=int, default=500)
-    ap.add_argument("--eval-episodes", type=int, default=60)
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seeds", type=positive_int, default=3)
+    ap.add_argument("--episodes", type=positive_int, default=500)
+    ap.add_argument("--eval-episodes", type=positive_int, default=60)
+    ap.add_argument("--workers", type=positive_int, default=2)
     ap.add_argument("--out", default="results/ablation")
     ap.add_argument(
         "--only",

@@ -14,6 +14,7 @@ import numpy as np
 
 from runtime_py.policies import parse_policy
 from sim.scenario import load_scenario
+from trainer.argtypes import positive_int
 from trainer.config import load_config
 from trainer.episode import make_navigator, make_world
 
@@ -159,13 +160,13 @@ def bench_loop(cfg, scenario, spec: str, episodes: int, seed: int) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.bench")
     ap.add_argument("--config", default=None)
-    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--episodes", type=positive_int, default=20)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--train-episodes", type=int, default=500, help="the paper's 500")
-    ap.add_argument("--rounds", type=int, default=7, help="interleaved rounds of the step timing")
+    ap.add_argument("--train-episodes", type=positive_int, default=500, help="the paper's 500")
+    ap.add_argument(
+        "--rounds", type=positive_int, default=7, help="interleaved rounds of the step timing"
+    )
     args = ap.parse_args(argv)
-    if args.rounds < 1:
-        ap.error(f"--rounds must be at least 1, got {args.rounds}")
     cfg = load_config(args.config)
     scenario = load_scenario("hallway")
     print("blurnav bench — hallway, one process")

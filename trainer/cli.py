@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from sim.scenario import load_scenario
+from trainer.argtypes import positive_int
 from trainer.config import load_config
 
 __all__ = ["main"]
@@ -20,16 +21,6 @@ def _floats(text: str) -> tuple[float, ...]:
         ) from None
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
-
-
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=None, help="config TOML (default configs/blurnav.toml)")
     p.add_argument(
@@ -39,7 +30,7 @@ def _common(p: argparse.ArgumentParser) -> None:
         metavar="SECTION.KEY=VALUE",
         help="override one config value (repeatable), e.g. --set world.landmark_density=10",
     )
-    p.add_argument("--workers", type=_positive_int, default=1, help="local processes (joblib)")
+    p.add_argument("--workers", type=positive_int, default=1, help="local processes (joblib)")
     p.add_argument(
         "--runtime",
         choices=["py", "c"],
@@ -69,7 +60,7 @@ def _parser() -> argparse.ArgumentParser:
         "--policy", required=True, help="constant:V | dual:H | learned:PATH | clusters:PATH"
     )
     ev.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
-    ev.add_argument("--episodes", type=_positive_int, default=100)
+    ev.add_argument("--episodes", type=positive_int, default=100)
     ev.add_argument("--seed", type=int, default=1, help="episode i uses seed SEED+i")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--plot", metavar="PNG", help="draw the first episode like Fig. 6")
@@ -78,7 +69,7 @@ def _parser() -> argparse.ArgumentParser:
     hl = sub.add_parser("hil", help="hardware-in-the-loop: the C runtime as a CAN node")
     hl.add_argument("--policy", required=True, help="clusters:PATH")
     hl.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
-    hl.add_argument("--episodes", type=_positive_int, default=100)
+    hl.add_argument("--episodes", type=positive_int, default=100)
     hl.add_argument("--seed", type=int, default=1, help="episode i uses seed SEED+i")
     hl.add_argument(
         "--interface", default="virtual", help="python-can interface (virtual, socketcan)"
@@ -92,7 +83,7 @@ def _parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="learn a velocity policy with Sarsa(lambda)")
     tr.add_argument("--scenario", default="hallway")
     tr.add_argument(
-        "--episodes", type=_positive_int, default=None, help="default: learning.episodes"
+        "--episodes", type=positive_int, default=None, help="default: learning.episodes"
     )
     tr.add_argument("--seed", type=int, default=1)
     tr.add_argument("--out", required=True, help="policy artifact to write (JSON)")
@@ -102,11 +93,11 @@ def _parser() -> argparse.ArgumentParser:
     cp = sub.add_parser("compress", help="X-means compression of a learned policy + C header")
     cp.add_argument("--policy", required=True, help="learned policy artifact (JSON)")
     cp.add_argument("--scenario", default="hallway")
-    cp.add_argument("--episodes", type=_positive_int, default=100)
+    cp.add_argument("--episodes", type=positive_int, default=100)
     cp.add_argument("--seed", type=int, default=1)
     cp.add_argument(
         "--k-max",
-        type=_positive_int,
+        type=positive_int,
         default=12,
         help="most clusters (default 12: 12 x 16 B + 24 B = 216 B of policy data, inside the "
         "MCU budget of 256 B; X-means here always reaches k_max)",
@@ -142,12 +133,12 @@ def _parser() -> argparse.ArgumentParser:
     cm.add_argument("--debug", action="store_true")
 
     rp = sub.add_parser("reproduce", help="the paper's experiments with K policies per cell")
-    rp.add_argument("--policies", type=_positive_int, default=50, help="K (the paper: 50)")
-    rp.add_argument("--episodes", type=_positive_int, default=None, help="learning episodes")
-    rp.add_argument("--eval-episodes", type=_positive_int, default=100)
+    rp.add_argument("--policies", type=positive_int, default=50, help="K (the paper: 50)")
+    rp.add_argument("--episodes", type=positive_int, default=None, help="learning episodes")
+    rp.add_argument("--eval-episodes", type=positive_int, default=100)
     rp.add_argument("--out", default="results/reproduce")
     rp.add_argument("--config", default=None)
-    rp.add_argument("--workers", type=_positive_int, default=1)
+    rp.add_argument("--workers", type=positive_int, default=1)
     rp.add_argument(
         "--runtime", choices=["py", "c"], default="py", help="onboard runtime of every job"
     )
@@ -156,7 +147,7 @@ def _parser() -> argparse.ArgumentParser:
 
     sw = sub.add_parser("sweep", help="constant-velocity and dual-mode threshold sweeps")
     sw.add_argument("--scenario", default="hallway")
-    sw.add_argument("--episodes", type=_positive_int, default=100)
+    sw.add_argument("--episodes", type=positive_int, default=100)
     sw.add_argument("--seed", type=int, default=1)
     sw.add_argument("--constants", type=_floats, default=None, help="e.g. 0.1,0.2,0.4,1.0")
     sw.add_argument("--thresholds", type=_floats, default=None, help="e.g. -12,-10,-8")

@@ -11,6 +11,7 @@ from scipy import stats
 
 from runtime_py.policies import ConstantPolicy
 from sim.scenario import Scenario, load_scenario
+from trainer.argtypes import positive_int
 from trainer.config import Config, load_config
 from trainer.episode import run_episode
 
@@ -60,7 +61,7 @@ def entropy_percentiles(
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.consistency")
-    ap.add_argument("--runs", type=int, default=25)
+    ap.add_argument("--runs", type=positive_int, default=25)
     args = ap.parse_args(argv)
     hallway = load_scenario("hallway")
     no_bias = load_config(overrides=["world.yaw_error_deg_per_m=0", "filter.yaw_noise_per_m=0"])

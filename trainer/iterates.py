@@ -33,6 +33,7 @@ from tqdm import tqdm
 
 from runtime_py.artifact import write_artifact
 from sim.scenario import load_scenario
+from trainer.argtypes import positive_int
 from trainer.config import load_config
 from trainer.evaluate import evaluate
 from trainer.jobs import inputs_digest
@@ -118,9 +119,9 @@ def _table(rows: list[dict], widths, names) -> list[str]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.iterates")
-    ap.add_argument("--seeds", type=int, default=12)
-    ap.add_argument("--episodes", type=int, default=500)
-    ap.add_argument("--eval-episodes", type=int, default=60)
+    ap.add_argument("--seeds", type=positive_int, default=12)
+    ap.add_argument("--episodes", type=positive_int, default=500)
+    ap.add_argument("--eval-episodes", type=positive_int, default=60)
     ap.add_argument(
         "--eval-seed",
         type=int,
@@ -130,8 +131,8 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--config", default=None, help="config TOML (default configs/blurnav.toml)")
     ap.add_argument("--widths", type=float, nargs="+", default=[1.0, 0.5])
-    ap.add_argument("--windows", type=int, nargs="+", default=[100, 300])
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--windows", type=positive_int, nargs="+", default=[100, 300])
+    ap.add_argument("--workers", type=positive_int, default=2)
     ap.add_argument("--out", default="results/iterates")
     ap.add_argument(
         "--set",

@@ -33,6 +33,7 @@ from runtime_py.features import Features
 from runtime_py.params import PolicyParams
 from runtime_py.policies import PolicyError, parse_policy, register_policy_kind
 from sim.scenario import load_scenario
+from trainer.argtypes import positive_int
 from trainer.config import load_config
 from trainer.episode import run_episode
 from trainer.evaluate import summarize
@@ -172,9 +173,9 @@ def _eval(spec: str, tick: bool, perfect: bool, episodes: int, seed: int) -> dic
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.oracle")
-    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--episodes", type=positive_int, default=100)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=positive_int, default=2)
     ap.add_argument(
         "--errors", type=float, nargs="+", default=[0.04, 0.06, 0.08, 0.1, 0.13, 0.16, 0.2]
     )
@@ -182,7 +183,9 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--duals", type=float, nargs="+", default=[-7.0, -6.5, -6.0, -5.5, -5.0, -4.5, -4.0]
     )
-    ap.add_argument("--pulse-episodes", type=int, default=40, help="episodes per pulse spell")
+    ap.add_argument(
+        "--pulse-episodes", type=positive_int, default=40, help="episodes per pulse spell"
+    )
     ap.add_argument("--dual", default="results/sweep_hallway/sweep.json", help="the sweep's JSON")
     ap.add_argument("--out", default="results/oracle")
     args = ap.parse_args(argv)

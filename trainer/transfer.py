@@ -41,6 +41,7 @@ from joblib import Parallel, delayed
 from runtime_py.features import Features
 from runtime_py.policies import parse_policy
 from sim.scenario import load_scenario
+from trainer.argtypes import positive_int
 from trainer.config import load_config
 from trainer.episode import EpisodeResult, run_episode
 from trainer.reproduce import CELLS, EVAL_SEED, eval_file, policy_file
@@ -282,12 +283,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.transfer")
     ap.add_argument("--config", default=None, help="the config of the reproduction (shipped)")
     ap.add_argument("--out", default="results/reproduce_shipped", help="the reproduction's dir")
-    ap.add_argument("--policies", type=int, default=10, help="the first K policies of each cell")
-    ap.add_argument("--episodes", type=int, default=100, help="the tables' evaluation episodes")
     ap.add_argument(
-        "--train-episodes", type=int, default=None, help="learning episodes (the config's)"
+        "--policies", type=positive_int, default=10, help="the first K policies of each cell"
     )
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--episodes", type=positive_int, default=100, help="the tables' evaluation episodes"
+    )
+    ap.add_argument(
+        "--train-episodes", type=positive_int, default=None, help="learning episodes (the config's)"
+    )
+    ap.add_argument("--workers", type=positive_int, default=2)
     ap.add_argument("--runtime", choices=("py", "c"), default="c", help="as the reproduction")
     args = ap.parse_args(argv)
     cfg = load_config(args.config)

@@ -17,7 +17,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce reproduce-shipped transfer bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier oracle iterates iterates-s7 iterates-s9 midpoint all-results
+.PHONY: venv test lint train compress reproduce reproduce-shipped transfer bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier oracle iterates iterates-s7 iterates-s9 midpoint budget all-results
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -83,7 +83,7 @@ results: $(STAMP)
 # or the learner must rerun (hours on 2 cores: the K = 50 reproduction alone took 2 h 22 min).
 all-results: $(STAMP)
 	$(MAKE) results
-	$(MAKE) hil robustness frontier oracle midpoint ablation iterates deep firmware-test scaling
+	$(MAKE) hil robustness frontier oracle midpoint budget ablation iterates deep firmware-test scaling
 	$(MAKE) reproduce reproduce-shipped transfer
 
 # The cluster policy as a CAN node in the loop (issue E), 100 episodes -> results/hil_clusters.json,
@@ -124,6 +124,11 @@ frontier: $(STAMP)
 
 # Issue B: the blur-free floor, rules that read the true pose error, and rules deciding every tick
 # (make sweep first: it reads the best dual-mode) -> results/oracle/
+# The shipped learner at 500, 1000 and 2000 learning episodes, 8 seeds, hallway and 2 m path:
+# does it improve past the paper's 500? -> results/budget/ (about 10 min on 2 cores; after sweep)
+budget: $(STAMP)
+	$(BIN)/python -m trainer.budget --seeds 8 --budgets 500 1000 2000 --workers 2
+
 oracle: $(STAMP)
 	$(BIN)/python -m trainer.oracle --workers 2
 

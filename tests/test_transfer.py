@@ -72,14 +72,41 @@ def test_a_goal_missed_is_an_estimate_at_the_goal_long_before_the_end():
     assert not episode_profile(r, 1.0, -4.5, 150, goal_threshold=0.2)["missed_goal"]
 
 
+def test_slowing_near_the_goal_is_below_the_fastest_action_near_the_final_waypoint():
+    from trainer.episode import EpisodeResult
+    from trainer.transfer import NEAR_GOAL_D
+
+    t = np.arange(0.0, 2.0, 0.1)
+    d = 2.0 - t  # from 2 m to 0.1 m
+    goal = np.zeros(len(t))
+
+    def profile(v, goal=goal):
+        trace = {"t": t, "d": d, "h": np.full_like(t, -8.0), "v": v, "goal": goal}
+        return episode_profile(
+            EpisodeResult(1, True, "goal", 2.0, 0, len(t), trace), 1.0, -4.5, 150
+        )
+
+    assert not profile(np.ones_like(t))["slow_near_goal"]
+    assert not profile(np.where(d > 1.0, 0.2, 1.0))["slow_near_goal"]  # slow early, not near
+    assert profile(np.where(d < NEAR_GOAL_D, 0.3, 1.0))["slow_near_goal"]
+    # slow near an intermediate waypoint (goal 0), then on to the final one (goal 1) at 1 m/s
+    late = t > 1.85
+    v = np.where((d < NEAR_GOAL_D) & ~late, 0.3, 1.0)
+    assert not profile(v, late.astype(float))["slow_near_goal"]
+    assert profile(v, np.zeros(len(t)))["slow_near_goal"]
+
+
 def test_summary_takes_medians_over_the_episodes_that_slow_down():
     base = dict(success=True, stops=0, fast_share=1.0, high_h_share=0.0, slow_at_start=False)
+    base["slow_near_goal"] = False
     profiles = [
         {**base, "time_s": 10.0, "first_slow_d": None, "first_slow_h": None},
         {**base, "time_s": 70.0, "stops": 2, "first_slow_d": 5.0, "first_slow_h": -4.0},
         {**base, "time_s": 12.0, "first_slow_d": 3.0, "first_slow_h": -6.0},
     ]
+    profiles[2]["slow_near_goal"] = True
     s = summarize_profiles(profiles)
+    assert s["slow_near_goal"] == pytest.approx(1 / 3)
     assert s["slowed"] == pytest.approx(2 / 3)
     assert (s["first_slow_d"], s["first_slow_h"]) == (4.0, -5.0)
     assert s["long"] == pytest.approx(1 / 3) and s["with_stop"] == pytest.approx(1 / 3)

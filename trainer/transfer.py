@@ -56,10 +56,12 @@ __all__ = [
     "FastStart",
     "LONG_S",
     "MISS_S",
+    "NEAR_GOAL_D",
     "ShiftedD",
     "episode_profile",
     "gap_split",
     "main",
+    "profile_policy",
     "summarize_profiles",
 ]
 
@@ -70,12 +72,16 @@ MISS_S = 1.0
 final waypoint more than this long before the episode ended: the robot, sure to be there, was
 not (it passed beside the goal circle and had to turn back)."""
 
+NEAR_GOAL_D = 0.6
+"""An episode slows near the goal when it drives below the fastest action this close to the final
+waypoint (by the estimate): the distance of the braking rule BRAKE."""
+
 FAST_START_D = 7.5
 """The intervention's policies drive the fastest action while d > this (the hallway starts at
 d = 8 m: the first half metre), where at 10 /m² the robot often has no landmark in view."""
 D_SHIFT = 2.0
 """The 6 m path's start is 2 m nearer the goal than the 8 m hallway's."""
-BRAKE = (0.6, 0.3)
+BRAKE = (NEAR_GOAL_D, 0.3)
 """On the 4 m and 2 m paths: at most 0.3 m/s within 0.6 m of the goal (a braking rule of `make
 frontier`'s family)."""
 
@@ -191,10 +197,10 @@ def episode_profile(
     v, d, h = tr["v"], tr["d"], tr["h"]
     slow = np.flatnonzero(v < fastest)
     first = int(slow[0]) if len(slow) else None
+    final = tr["goal"] == tr["goal"][-1]
     missed = None
     if goal_threshold is not None:
-        t, goal = tr["t"], tr["goal"]
-        there = (goal == goal[-1]) & (d <= goal_threshold) & (t[-1] - t > MISS_S)
+        there = final & (d <= goal_threshold) & (tr["t"][-1] - tr["t"] > MISS_S)
         missed = bool(there.any())
     return {
         "time_s": res.time_s if res.success else timeout_s,
@@ -206,6 +212,7 @@ def episode_profile(
         "first_slow_h": None if first is None else float(h[first]),
         "high_h_share": float(np.mean(h > h_top)),
         "missed_goal": missed,
+        "slow_near_goal": bool((final & (d < NEAR_GOAL_D) & (v < fastest)).any()),
     }
 
 
@@ -231,6 +238,7 @@ def summarize_profiles(profiles: list[dict]) -> dict:
         "first_slow_h": median("first_slow_h"),
         "high_h_share": float(np.mean([p["high_h_share"] for p in profiles])),
         "missed_goal": float(np.mean([bool(p.get("missed_goal")) for p in profiles])),
+        "slow_near_goal": float(np.mean([p["slow_near_goal"] for p in profiles])),
     }
 
 
@@ -257,7 +265,7 @@ def gap_split(base: list[list[dict]], matching: list[list[dict]]) -> dict:
     }
 
 
-def _profile_policy(
+def profile_policy(
     config_path, policy: Path, cell: str, episodes: int, runtime: str, intervention=None
 ) -> list:
     c = CELLS[cell]
@@ -314,11 +322,11 @@ def main(argv=None) -> int:
     ]
     profiled = Parallel(n_jobs=args.workers)(
         [
-            delayed(_profile_policy)(args.config, path, tested, args.episodes, args.runtime)
+            delayed(profile_policy)(args.config, path, tested, args.episodes, args.runtime)
             for _, tested, _, path in jobs
         ]
         + [
-            delayed(_profile_policy)(
+            delayed(profile_policy)(
                 args.config, path, INTERVENTIONS[name][0], args.episodes, args.runtime, name
             )
             for name, path in changed

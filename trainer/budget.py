@@ -1,0 +1,164 @@
+"""`make budget`: does the learner get better with more learning episodes than the paper's 500?
+
+Issue B's dual-mode target is not met (README, B) and on the short paths the learned policies
+brake for the goal less than would pay (`make transfer`). Either could be a learner that has not
+converged in 500 episodes. This probe trains policies from the same seeds with several episode
+budgets, with the shipped config on the C core, on the hallway and on the 2 m path (the cells of
+`make reproduce-shipped`), and evaluates each greedily on the tables' worlds (seeds 1..100),
+recorded: the time to goal, the episodes that slow down near the goal (below the fastest action
+within `NEAR_GOAL_D` of it) and those that miss it (`trainer.transfer`). Each budget's policies
+are compared with the first budget's by Welch's t-test over the per-policy means; the hallway's
+with the sweep's best dual-mode controller.
+
+Training seed s of a cell is the same at every budget, so a longer run starts as the shorter one
+(its episodes 1..500 are the same), except that the shipped weights are the mean over the last
+`learning.average_last` episodes. Results are cached under `<out>/runs`, named by their inputs.
+Writes `<out>/budget.md` (and .json).
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+from sim.scenario import load_scenario
+from trainer.argtypes import positive_int
+from trainer.config import load_config
+from trainer.jobs import inputs_digest
+from trainer.reproduce import CELLS, EVAL_SEED
+from trainer.stats import mean_ci95, welch
+from trainer.train import train
+from trainer.transfer import NEAR_GOAL_D, profile_policy, summarize_profiles
+
+__all__ = ["CELLS_PROBED", "main"]
+
+CELLS_PROBED = ("hallway", "length2")
+"""The main job's path, and the path where braking for the goal pays most (`make transfer`)."""
+
+
+def _job(config, cell: str, seed: int, episodes: int, eval_episodes: int, runs: Path) -> dict:
+    c = CELLS[cell]
+    cfg = load_config(config, c.overrides)
+    doc = {"config": cfg.cache_raw, "scenario": c.scenario, "seed": seed, "episodes": episodes}
+    path = runs / f"{cell}-{episodes}-{seed}-{inputs_digest(doc)}.json"
+    result = path.with_suffix(f".eval{eval_episodes}.json")
+    if result.is_file():
+        return json.loads(result.read_text())
+    train(cfg, load_scenario(c.scenario), episodes, seed, path, runtime="c")
+    s = summarize_profiles(profile_policy(config, path, cell, eval_episodes, "c"))
+    r = {**s, "eval_episodes": s["episodes"], "cell": cell, "seed": seed, "episodes": episodes}
+    tmp = result.with_suffix(".tmp")
+    tmp.write_text(json.dumps(r))
+    tmp.replace(result)
+    return r
+
+
+def _row(rows: list[dict], first: list[dict]) -> dict:
+    t = [r["time_mean_s"] for r in rows]
+    mean, ci = mean_ci95(t)
+    w = welch(t, [r["time_mean_s"] for r in first])
+    return {
+        "times_s": t,
+        "time_mean_s": mean,
+        "time_ci95_s": ci,
+        "success_rate": float(np.mean([r["success_rate"] for r in rows])),
+        "slow_near_goal": float(np.mean([r["slow_near_goal"] for r in rows])),
+        "missed_goal": float(np.mean([r["missed_goal"] for r in rows])),
+        "ratio_to_first": w.ratio,
+        "p_vs_first": w.p,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m trainer.budget")
+    ap.add_argument("--config", default=None, help="the config (default configs/blurnav.toml)")
+    ap.add_argument("--seeds", type=positive_int, default=8, help="policies per cell and budget")
+    ap.add_argument(
+        "--budgets", type=positive_int, nargs="+", default=[500, 1000, 2000], help="episodes"
+    )
+    ap.add_argument("--eval-episodes", type=positive_int, default=100)
+    ap.add_argument("--workers", type=positive_int, default=2)
+    ap.add_argument("--dual", default="results/sweep_hallway/sweep.json", help="the sweep's JSON")
+    ap.add_argument(
+        "--main-eval",
+        default="results/eval_learned.json",
+        help="the main policy's evaluation (training seed 1, 500 episodes): a cross-check",
+    )
+    ap.add_argument("--out", default="results/budget")
+    args = ap.parse_args(argv)
+    if args.seeds < 2:
+        ap.error("--seeds must be at least 2 (the t-test needs two policies per budget)")
+    dual_path = Path(args.dual)
+    if not dual_path.is_file():
+        ap.error(f"{dual_path}: no sweep; run `make sweep` first")
+    best_dual = json.loads(dual_path.read_text())["best_dual"]
+    runs = Path(args.out) / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    jobs = [(c, s, n) for c in CELLS_PROBED for n in args.budgets for s in range(1, args.seeds + 1)]
+    it = Parallel(n_jobs=args.workers, return_as="generator")(
+        delayed(_job)(args.config, c, s, n, args.eval_episodes, runs) for c, s, n in jobs
+    )
+    results = list(tqdm(it, total=len(jobs), desc="budget"))
+    table = {}
+    for cell in CELLS_PROBED:
+        by = {
+            n: [r for r in results if (r["cell"], r["episodes"]) == (cell, n)] for n in args.budgets
+        }
+        table[cell] = {n: _row(by[n], by[args.budgets[0]]) for n in args.budgets}
+    config = f" --config {args.config}" if args.config else ""
+    budgets = " ".join(str(n) for n in args.budgets)
+    lines = [
+        f"`python -m trainer.budget{config} --seeds {args.seeds} --budgets {budgets} "
+        f"--eval-episodes {args.eval_episodes}`: per cell and budget, {args.seeds} policies "
+        f"(training seeds 1..{args.seeds}), each evaluated greedily on seeds "
+        f"{EVAL_SEED}..{EVAL_SEED + args.eval_episodes - 1}, C core. Mean and 95 % CI over the "
+        "policies' mean times; Welch's t-test against the first budget over the same. Slows near "
+        f"the goal: below the fastest action within {NEAR_GOAL_D:g} m of it (by the estimate).",
+        "",
+        f"Best dual-mode on the hallway (`make sweep`): {best_dual['policy']}, "
+        f"{best_dual['time_mean_s']:.2f} s; issue B's target, 0.90 x that: "
+        f"{0.9 * best_dual['time_mean_s']:.2f} s.",
+        "",
+    ]
+    main_eval = Path(args.main_eval)
+    first = [r for r in results if (r["cell"], r["seed"], r["episodes"]) == ("hallway", 1, 500)]
+    if first and args.config is None and main_eval.is_file():
+        want = json.loads(main_eval.read_text())
+        lines += [
+            f"Cross-check: the hallway policy of seed 1 at 500 episodes takes "
+            f"{first[0]['time_mean_s']:.3f} s here; the main policy (`make train`, the same seed "
+            f"and episodes, on filterpy) {want['time_mean_s']:.3f} s in `{main_eval}`.",
+            "",
+        ]
+    lines += [
+        "| cell | learning episodes | time [s] (95 % CI) | per policy [s] | / first budget (p) "
+        "| / best dual-mode | success | slows near the goal | misses the goal |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for cell, rows in table.items():
+        for n, r in rows.items():
+            dual = r["time_mean_s"] / best_dual["time_mean_s"] if cell == "hallway" else None
+            lines.append(
+                f"| {cell} | {n} | {r['time_mean_s']:.2f} ± {r['time_ci95_s']:.2f} | "
+                f"{', '.join(f'{x:.2f}' for x in r['times_s'])} | "
+                f"{r['ratio_to_first']:.3f} ({r['p_vs_first']:.2g}) | "
+                f"{'—' if dual is None else f'{dual:.3f}'} | {100 * r['success_rate']:.0f} % | "
+                f"{100 * r['slow_near_goal']:.0f} % | {100 * r['missed_goal']:.1f} % |"
+            )
+    md = "\n".join(lines) + "\n"
+    out = Path(args.out)
+    (out / "budget.md").write_text(md)
+    doc = {
+        "best_dual": best_dual,
+        "cells": {c: {str(n): r for n, r in t.items()} for c, t in table.items()},
+    }
+    (out / "budget.json").write_text(json.dumps(doc, indent=1) + "\n")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -88,9 +88,13 @@ def main(argv=None) -> int:
     )
     rows = list(tqdm(it, total=len(jobs), desc="ablation"))
     config = f" --config {args.config}" if args.config else ""
-    only = "".join(f" --only '{t}'" for t in args.only or ())
+    flags = "".join(f" --only '{t}'" for t in args.only or ())
+    # the options that change the numbers, as a reader must type them to get these
+    for key in ("episodes", "eval_episodes"):
+        value = getattr(args, key)
+        flags += f" --{key.replace('_', '-')} {value}" if value != ap.get_default(key) else ""
     lines = [
-        f"`python -m trainer.ablation{config} --seeds {args.seeds}{only}`: hallway, "
+        f"`python -m trainer.ablation{config} --seeds {args.seeds}{flags}`: hallway, "
         f"{args.episodes} learning episodes per policy, each policy evaluated on seeds "
         f"1..{args.eval_episodes}.",
         "",

@@ -28,6 +28,7 @@ from sim.scenario import load_scenario
 from trainer.argtypes import positive_int
 from trainer.config import load_config
 from trainer.jobs import inputs_digest
+from trainer.report import write_tables
 from trainer.reproduce import CELLS, EVAL_SEED
 from trainer.stats import mean_ci95, welch
 from trainer.train import train
@@ -148,15 +149,11 @@ def main(argv=None) -> int:
                 f"{'—' if dual is None else f'{dual:.3f}'} | {100 * r['success_rate']:.0f} % | "
                 f"{100 * r['slow_near_goal']:.0f} % | {100 * r['missed_goal']:.1f} % |"
             )
-    md = "\n".join(lines) + "\n"
-    out = Path(args.out)
-    (out / "budget.md").write_text(md)
     doc = {
         "best_dual": best_dual,
         "cells": {c: {str(n): r for n, r in t.items()} for c, t in table.items()},
     }
-    (out / "budget.json").write_text(json.dumps(doc, indent=1) + "\n")
-    print(md)
+    write_tables(args.out, "budget", lines, doc)
     return 0
 
 

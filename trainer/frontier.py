@@ -37,6 +37,7 @@ from trainer.config import load_config
 from trainer.env import GOAL_REWARD
 from trainer.episode import run_episode
 from trainer.evaluate import evaluate
+from trainer.report import write_tables
 from trainer.stats import welch
 
 __all__ = ["HandPolicy", "TierPolicy", "TurnPolicy", "discounted_return", "family", "main"]
@@ -253,12 +254,7 @@ def main(argv=None) -> int:
     for spec, row in zip(banded, bands, strict=True):
         cells = ["—" if math.isnan(x) else f"{x:.2f}" for x in row]
         lines.append(f"| {spec} | " + " | ".join(cells) + " |")
-    md = "\n".join(lines) + "\n"
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "frontier.md").write_text(md)
-    (out / "frontier.json").write_text(json.dumps(rows, indent=1) + "\n")
-    print(md)
+    write_tables(args.out, "frontier", lines, rows)
     return 0
 
 

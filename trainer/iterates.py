@@ -37,6 +37,7 @@ from trainer.argtypes import positive_int
 from trainer.config import load_config
 from trainer.evaluate import evaluate
 from trainer.jobs import inputs_digest
+from trainer.report import write_tables
 from trainer.train import train
 
 __all__ = ["MISMATCH", "iterate_policies", "main"]
@@ -174,10 +175,7 @@ def main(argv=None) -> int:
         f"nominal and with `{MISMATCH}`. `last`: the weights after the last episode (`blurnav "
         "train`); `mean N`: the mean of the weights after each of the last N episodes."
     )
-    md = "\n".join([head, "", *_table(rows, args.widths, names)]) + "\n"
-    (out / "iterates.md").write_text(md)
-    (out / "iterates.json").write_text(json.dumps(rows, indent=1))
-    print(md)
+    write_tables(out, "iterates", [head, "", *_table(rows, args.widths, names)], rows)
     return 0
 
 

@@ -37,6 +37,7 @@ from trainer.argtypes import positive_int
 from trainer.config import load_config
 from trainer.episode import run_episode
 from trainer.evaluate import summarize
+from trainer.report import write_tables
 
 __all__ = ["PERFECT_CAMERA", "OraclePolicy", "PulsePolicy", "main", "pulse_fixes", "slow_spells"]
 
@@ -267,14 +268,7 @@ def main(argv=None) -> int:
         lines.append(
             f"| {r['policy']} | {n} | {100 * r['fix_rate']:.0f} % | {r['h_change']:+.2f} |"
         )
-    md = "\n".join(lines) + "\n"
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "oracle.md").write_text(md)
-    (out / "oracle.json").write_text(
-        json.dumps({"target_s": target, "rows": rows, "pulses": pulses}, indent=1) + "\n"
-    )
-    print(md)
+    write_tables(args.out, "oracle", lines, {"target_s": target, "rows": rows, "pulses": pulses})
     return 0
 
 

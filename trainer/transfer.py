@@ -44,6 +44,7 @@ from sim.scenario import load_scenario
 from trainer.argtypes import positive_int
 from trainer.config import load_config
 from trainer.episode import EpisodeResult, run_episode
+from trainer.report import write_tables
 from trainer.reproduce import CELLS, EVAL_SEED, eval_file, policy_file
 from trainer.stats import mean_ci95
 
@@ -430,12 +431,8 @@ def main(argv=None) -> int:
             f"{vu['gap_s']:+.2f} ± {vu['gap_ci95_s']:.2f} | "
             f"{vm['gap_s']:+.2f} ± {vm['gap_ci95_s']:.2f} |"
         )
-    md = "\n".join(lines) + "\n"
-    out = Path(args.out)
-    (out / "transfer.md").write_text(md)
     doc = {"rows": rows, "gap_split": splits, "interventions": interventions}
-    (out / "transfer.json").write_text(json.dumps(doc, indent=1) + "\n")
-    print(md)
+    write_tables(args.out, "transfer", lines, doc)
     return 0 if not mismatched else 1
 
 

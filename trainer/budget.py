@@ -6,9 +6,10 @@ converged in 500 episodes. This probe trains policies from the same seeds with s
 budgets, with the shipped config on the C core, on the hallway and on the 2 m path (the cells of
 `make reproduce-shipped`), and evaluates each greedily on the tables' worlds (seeds 1..100),
 recorded: the time to goal, the episodes that slow down near the goal (below the fastest action
-within `NEAR_GOAL_D` of it) and those that miss it (`trainer.transfer`). Each budget's policies
-are compared with the first budget's by Welch's t-test over the per-policy means; the hallway's
-with the sweep's best dual-mode controller.
+within `NEAR_GOAL_D` of it) and those that miss it (`trainer.transfer`); and the mean time of the
+last CURVE_TAIL learning episodes (exploring), which shows whether learning has levelled off.
+Each budget's policies are compared with the first budget's by Welch's t-test over the
+per-policy means; the hallway's with the sweep's best dual-mode controller.
 
 Training seed s of a cell is the same at every budget, so a longer run starts as the shorter one
 (its episodes 1..500 are the same), except that the shipped weights are the mean over the last
@@ -34,10 +35,13 @@ from trainer.stats import mean_ci95, welch
 from trainer.train import train
 from trainer.transfer import NEAR_GOAL_D, profile_policy, summarize_profiles
 
-__all__ = ["CELLS_PROBED", "main"]
+__all__ = ["CELLS_PROBED", "CURVE_TAIL", "main"]
 
 CELLS_PROBED = ("hallway", "length2")
 """The main job's path, and the path where braking for the goal pays most (`make transfer`)."""
+CURVE_TAIL = 250
+"""Episodes at the end of the learning curve whose mean time (exploring, epsilon-greedy) is
+reported: has learning levelled off, or does it drift?"""
 
 
 def _job(config, cell: str, seed: int, episodes: int, eval_episodes: int, runs: Path) -> dict:
@@ -48,9 +52,10 @@ def _job(config, cell: str, seed: int, episodes: int, eval_episodes: int, runs: 
     result = path.with_suffix(f".eval{eval_episodes}.json")
     if result.is_file():
         return json.loads(result.read_text())
-    train(cfg, load_scenario(c.scenario), episodes, seed, path, runtime="c")
+    art = train(cfg, load_scenario(c.scenario), episodes, seed, path, runtime="c")
     s = summarize_profiles(profile_policy(config, path, cell, eval_episodes, "c"))
     r = {**s, "eval_episodes": s["episodes"], "cell": cell, "seed": seed, "episodes": episodes}
+    r["learning_tail_s"] = float(np.mean(art["curve"]["time_s"][-CURVE_TAIL:]))
     tmp = result.with_suffix(".tmp")
     tmp.write_text(json.dumps(r))
     tmp.replace(result)
@@ -68,6 +73,7 @@ def _row(rows: list[dict], first: list[dict]) -> dict:
         "success_rate": float(np.mean([r["success_rate"] for r in rows])),
         "slow_near_goal": float(np.mean([r["slow_near_goal"] for r in rows])),
         "missed_goal": float(np.mean([r["missed_goal"] for r in rows])),
+        "learning_tails_s": [r["learning_tail_s"] for r in rows],
         "ratio_to_first": w.ratio,
         "p_vs_first": w.p,
     }
@@ -136,8 +142,9 @@ def main(argv=None) -> int:
         ]
     lines += [
         "| cell | learning episodes | time [s] (95 % CI) | per policy [s] | / first budget (p) "
-        "| / best dual-mode | success | slows near the goal | misses the goal |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| / best dual-mode | success | slows near the goal | misses the goal | while learning, "
+        f"last {CURVE_TAIL} episodes, per policy [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for cell, rows in table.items():
         for n, r in rows.items():
@@ -147,7 +154,8 @@ def main(argv=None) -> int:
                 f"{', '.join(f'{x:.2f}' for x in r['times_s'])} | "
                 f"{r['ratio_to_first']:.3f} ({r['p_vs_first']:.2g}) | "
                 f"{'—' if dual is None else f'{dual:.3f}'} | {100 * r['success_rate']:.0f} % | "
-                f"{100 * r['slow_near_goal']:.0f} % | {100 * r['missed_goal']:.1f} % |"
+                f"{100 * r['slow_near_goal']:.0f} % | {100 * r['missed_goal']:.1f} % | "
+                f"{', '.join(f'{x:.2f}' for x in r['learning_tails_s'])} |"
             )
     doc = {
         "best_dual": best_dual,

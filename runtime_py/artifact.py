@@ -12,7 +12,7 @@ from pathlib import Path
 
 from runtime_py.policies import PolicyError
 
-__all__ = ["content_hash", "load_artifact", "write_artifact"]
+__all__ = ["content_hash", "load_artifact", "write_artifact", "write_text_atomic"]
 
 
 def _canonical(doc: dict) -> bytes:
@@ -24,23 +24,31 @@ def content_hash(doc: dict) -> str:
     return hashlib.sha256(_canonical({k: v for k, v in doc.items() if k != "sha256"})).hexdigest()
 
 
-def write_artifact(doc: dict, path: str | Path) -> str:
-    """Stamp `doc` with its hash and write it atomically (temp file + rename). Returns the hash."""
-    doc = dict(doc)
-    doc["sha256"] = content_hash(doc)
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write `text` to `path` atomically: a temporary file in the same folder, flushed to disk,
+    then a rename. On any error (an unwritable folder, an interrupt) the old file, if any, stays
+    as it was and no partial file is left behind."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(doc, f, sort_keys=True, indent=0, allow_nan=False)
-            f.write("\n")
+            f.write(text)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    return path
+
+
+def write_artifact(doc: dict, path: str | Path) -> str:
+    """Stamp `doc` with its hash and write it atomically (`write_text_atomic`). Returns the
+    hash."""
+    doc = dict(doc)
+    doc["sha256"] = content_hash(doc)
+    write_text_atomic(path, json.dumps(doc, sort_keys=True, indent=0, allow_nan=False) + "\n")
     return doc["sha256"]
 
 

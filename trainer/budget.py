@@ -25,6 +25,7 @@ import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
+from runtime_py.artifact import write_text_atomic
 from sim.scenario import load_scenario
 from trainer.argtypes import positive_int
 from trainer.config import load_config
@@ -56,9 +57,7 @@ def _job(config, cell: str, seed: int, episodes: int, eval_episodes: int, runs: 
     s = summarize_profiles(profile_policy(config, path, cell, eval_episodes, "c"))
     r = {**s, "eval_episodes": s["episodes"], "cell": cell, "seed": seed, "episodes": episodes}
     r["learning_tail_s"] = float(np.mean(art["curve"]["time_s"][-CURVE_TAIL:]))
-    tmp = result.with_suffix(".tmp")
-    tmp.write_text(json.dumps(r))
-    tmp.replace(result)
+    write_text_atomic(result, json.dumps(r))
     return r
 
 

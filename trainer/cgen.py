@@ -4,14 +4,14 @@ Same inputs, same bytes: the banner names the command and the inputs' hashes (ne
 numbers are written as the shortest decimal that reads back to the same float32.
 """
 
-import os
 import re
 import struct
-import tempfile
 import zlib
 from pathlib import Path
 
 import numpy as np
+
+from runtime_py.artifact import write_text_atomic
 
 __all__ = ["HEADER_FORMAT_VERSION", "policy_crc32", "policy_header", "write_header"]
 
@@ -84,16 +84,6 @@ def policy_header(doc: dict, command: str, guard: str = "NAV_POLICY_DATA_H") -> 
 
 
 def write_header(text: str, path: str | Path) -> Path:
-    """Write atomically: a temporary file in the same folder, then a rename. An unwritable path
-    raises OSError and leaves no partial file behind."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """Write atomically (`write_text_atomic`). An unwritable path raises OSError and leaves no
+    partial file behind."""
+    return write_text_atomic(path, text)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from runtime_py.artifact import write_text_atomic
 from runtime_py.policies import PolicyError
 from sim.scenario import load_scenario
 from trainer.config import load_config
@@ -120,9 +121,7 @@ def _eval_job(config_path, spec: str, cell: str, episodes: int, out: Path, runti
     cfg = load_config(config_path, c.overrides)
     s = evaluate(cfg, load_scenario(c.scenario), spec, episodes, EVAL_SEED, runtime=runtime)
     s = s.to_json()
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(s))
-    tmp.replace(out)
+    write_text_atomic(out, json.dumps(s))
     return s
 
 

@@ -122,13 +122,13 @@ ablation: $(STAMP)
 frontier: $(STAMP)
 	$(BIN)/python -m trainer.frontier --workers 2
 
-# Issue B: the blur-free floor, rules that read the true pose error, and rules deciding every tick
-# (make sweep first: it reads the best dual-mode) -> results/oracle/
 # The shipped learner at 500, 1000 and 2000 learning episodes, 8 seeds, hallway and 2 m path:
-# does it improve past the paper's 500? -> results/budget/ (about 10 min on 2 cores; after sweep)
+# does it improve past the paper's 500? -> results/budget/ (about 8 min on 2 cores; after sweep)
 budget: $(STAMP)
 	$(BIN)/python -m trainer.budget --seeds 8 --budgets 500 1000 2000 --workers 2
 
+# Issue B: the blur-free floor, rules that read the true pose error, and rules deciding every tick
+# (make sweep first: it reads the best dual-mode) -> results/oracle/
 oracle: $(STAMP)
 	$(BIN)/python -m trainer.oracle --workers 2
 

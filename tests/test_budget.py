@@ -17,7 +17,7 @@ def test_budget_trains_each_budget_and_reports_it_against_the_first(tmp_path, ca
     doc = json.loads((out / "budget.json").read_text())
     for cell in budget.CELLS_PROBED:
         rows = doc["cells"][cell]
-        assert set(rows) == {"2", "4"} and all(len(r["times_s"]) == 2 for r in rows.values())
+        assert set(rows) == {"2", "4"} and all(len(r["per_policy_s"]) == 2 for r in rows.values())
         assert rows["2"]["ratio_to_first"] == 1.0
     md = (out / "budget.md").read_text()
     assert md.count("| hallway | ") == 2 and md.count("| length2 | ") == 2

@@ -31,8 +31,8 @@ from trainer.argtypes import positive_int
 from trainer.config import load_config
 from trainer.jobs import inputs_digest
 from trainer.report import write_tables
-from trainer.reproduce import CELLS, EVAL_SEED
-from trainer.stats import mean_ci95, welch
+from trainer.reproduce import CELLS, EVAL_SEED, pooled_over_policies
+from trainer.stats import welch
 from trainer.train import train
 from trainer.transfer import NEAR_GOAL_D, profile_policy, summarize_profiles
 
@@ -62,14 +62,10 @@ def _job(config, cell: str, seed: int, episodes: int, eval_episodes: int, runs: 
 
 
 def _row(rows: list[dict], first: list[dict]) -> dict:
-    t = [r["time_mean_s"] for r in rows]
-    mean, ci = mean_ci95(t)
-    w = welch(t, [r["time_mean_s"] for r in first])
+    pooled = pooled_over_policies(rows)
+    w = welch(pooled["per_policy_s"], [r["time_mean_s"] for r in first])
     return {
-        "times_s": t,
-        "time_mean_s": mean,
-        "time_ci95_s": ci,
-        "success_rate": float(np.mean([r["success_rate"] for r in rows])),
+        **pooled,
         "slow_near_goal": float(np.mean([r["slow_near_goal"] for r in rows])),
         "missed_goal": float(np.mean([r["missed_goal"] for r in rows])),
         "learning_tails_s": [r["learning_tail_s"] for r in rows],
@@ -150,7 +146,7 @@ def main(argv=None) -> int:
             dual = r["time_mean_s"] / best_dual["time_mean_s"] if cell == "hallway" else None
             lines.append(
                 f"| {cell} | {n} | {r['time_mean_s']:.2f} ± {r['time_ci95_s']:.2f} | "
-                f"{', '.join(f'{x:.2f}' for x in r['times_s'])} | "
+                f"{', '.join(f'{x:.2f}' for x in r['per_policy_s'])} | "
                 f"{r['ratio_to_first']:.3f} ({r['p_vs_first']:.2g}) | "
                 f"{'—' if dual is None else f'{dual:.3f}'} | {100 * r['success_rate']:.0f} % | "
                 f"{100 * r['slow_near_goal']:.0f} % | {100 * r['missed_goal']:.1f} % | "

@@ -27,7 +27,16 @@ from trainer.evaluate import evaluate
 from trainer.jobs import Backend, inputs_digest, progress_bar, run_jobs
 from trainer.stats import mean_ci95, welch
 
-__all__ = ["CELLS", "PAPER", "eval_file", "policy_file", "report", "reproduce", "write_report"]
+__all__ = [
+    "CELLS",
+    "PAPER",
+    "eval_file",
+    "policy_file",
+    "pooled_over_policies",
+    "report",
+    "reproduce",
+    "write_report",
+]
 
 
 @dataclass(frozen=True)
@@ -130,7 +139,7 @@ def _run(jobs, workers, desc: str, bar=None):
     return run_jobs(jobs, backend, desc, bar=bar)
 
 
-def _pooled(summaries: list[dict]) -> dict:
+def pooled_over_policies(summaries: list[dict]) -> dict:
     """Cell statistics over K policies: mean of the per-policy mean times, CI over policies."""
     per_policy = [s["time_mean_s"] for s in summaries]
     m, ci = mean_ci95(per_policy)
@@ -222,7 +231,7 @@ def _tables(by: dict, K: int, constants, thresholds) -> dict:
         return [by[f"{prefix}_{k:03d}@{cell}"] for k in range(K)]
 
     res: dict = {"policies": K}
-    base = _pooled(learned("base", "hallway"))
+    base = pooled_over_policies(learned("base", "hallway"))
     bc = _best(by, [f"constant{v:g}@hallway" for v in constants])
     bd = _best(by, [f"dual{h:g}@hallway" for h in thresholds])
     bc_times = by[f"{bc['policy'].replace(':', '')}@hallway"]["times_s"]
@@ -239,7 +248,7 @@ def _tables(by: dict, K: int, constants, thresholds) -> dict:
         b = _best(by, [f"constant{v:g}@{cell}" for v in constants])
         times = by[f"{b['policy'].replace(':', '')}@{cell}"]["times_s"]
         res[cell] = {
-            "learned": _pooled(learned("base", cell)),
+            "learned": pooled_over_policies(learned("base", cell)),
             "best_constant": b,
             "vs_constant": [vars(welch(s["times_s"], times)) for s in learned("base", cell)],
         }
@@ -251,7 +260,7 @@ def _tables(by: dict, K: int, constants, thresholds) -> dict:
         for cell in cells:
             a = learned("base", cell)
             b = a if cell == "hallway" else learned(cell, cell)
-            pa, pb = _pooled(a), _pooled(b)
+            pa, pb = pooled_over_policies(a), pooled_over_policies(b)
             sig = None if cell == "hallway" else vars(welch(pa["per_policy_s"], pb["per_policy_s"]))
             rows[cell] = {"learned_at_8m_40": pa, "learned_at_test": pb, "welch": sig}
         res[table] = rows

@@ -116,3 +116,24 @@ def test_compare_prints_ratio_and_welch(tmp_path, capsys):
     assert "ratio 1.000" in out and "not significant" in out
     (tmp_path / "bad.json").write_text("{")
     assert main(["compare", str(tmp_path / "bad.json"), str(tmp_path / "b.json")]) == 2
+
+
+def test_one_episode_is_strict_json_without_an_interval(capsys):
+    assert main(["eval", "--policy", "constant:0.7", "--episodes", "1", "--json"]) == 0
+    out = capsys.readouterr().out
+
+    def refuse(name):
+        raise AssertionError(f"not strict JSON: {name}")
+
+    doc = json.loads(out, parse_constant=refuse)
+    assert doc["episodes"] == 1 and doc["time_ci95_s"] is None
+    assert main(["eval", "--policy", "constant:0.7", "--episodes", "1"]) == 0
+    assert "n/a (one episode)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("cmd", [["eval", "--policy", "constant:1"], ["train", "--out", "x.json"]])
+def test_negative_seed_is_refused_before_running(cmd, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([*cmd, "--seed", "-1"])
+    assert e.value.code == 2
+    assert "expected a seed >= 0, got -1" in capsys.readouterr().err

@@ -14,7 +14,7 @@ import numpy as np
 
 from runtime_py.policies import parse_policy
 from sim.scenario import load_scenario
-from trainer.argtypes import positive_int
+from trainer.argtypes import positive_int, seed_int
 from trainer.config import load_config
 from trainer.episode import make_navigator, make_world
 
@@ -161,7 +161,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.bench")
     ap.add_argument("--config", default=None)
     ap.add_argument("--episodes", type=positive_int, default=20)
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seed", type=seed_int, default=1)
     ap.add_argument("--train-episodes", type=positive_int, default=500, help="the paper's 500")
     ap.add_argument(
         "--rounds", type=positive_int, default=7, help="interleaved rounds of the step timing"

@@ -2,11 +2,12 @@
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 from sim.scenario import load_scenario
-from trainer.argtypes import positive_int
+from trainer.argtypes import positive_int, seed_int
 from trainer.config import load_config
 
 __all__ = ["main"]
@@ -61,7 +62,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
     ev.add_argument("--episodes", type=positive_int, default=100)
-    ev.add_argument("--seed", type=int, default=1, help="episode i uses seed SEED+i")
+    ev.add_argument("--seed", type=seed_int, default=1, help="episode i uses seed SEED+i")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--plot", metavar="PNG", help="draw the first episode like Fig. 6")
     _common(ev)
@@ -70,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     hl.add_argument("--policy", required=True, help="clusters:PATH")
     hl.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
     hl.add_argument("--episodes", type=positive_int, default=100)
-    hl.add_argument("--seed", type=int, default=1, help="episode i uses seed SEED+i")
+    hl.add_argument("--seed", type=seed_int, default=1, help="episode i uses seed SEED+i")
     hl.add_argument(
         "--interface", default="virtual", help="python-can interface (virtual, socketcan)"
     )
@@ -85,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument(
         "--episodes", type=positive_int, default=None, help="default: learning.episodes"
     )
-    tr.add_argument("--seed", type=int, default=1)
+    tr.add_argument("--seed", type=seed_int, default=1)
     tr.add_argument("--out", required=True, help="policy artifact to write (JSON)")
     tr.add_argument("--resume", action="store_true", help="continue from OUT.ckpt")
     _common(tr)
@@ -94,7 +95,7 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--policy", required=True, help="learned policy artifact (JSON)")
     cp.add_argument("--scenario", default="hallway")
     cp.add_argument("--episodes", type=positive_int, default=100)
-    cp.add_argument("--seed", type=int, default=1)
+    cp.add_argument("--seed", type=seed_int, default=1)
     cp.add_argument(
         "--k-max",
         type=positive_int,
@@ -148,7 +149,7 @@ def _parser() -> argparse.ArgumentParser:
     sw = sub.add_parser("sweep", help="constant-velocity and dual-mode threshold sweeps")
     sw.add_argument("--scenario", default="hallway")
     sw.add_argument("--episodes", type=positive_int, default=100)
-    sw.add_argument("--seed", type=int, default=1)
+    sw.add_argument("--seed", type=seed_int, default=1)
     sw.add_argument("--constants", type=_floats, default=None, help="e.g. 0.1,0.2,0.4,1.0")
     sw.add_argument("--thresholds", type=_floats, default=None, help="e.g. -12,-10,-8")
     sw.add_argument("--out", default="results/sweep", help="output folder")
@@ -211,11 +212,19 @@ def _cmd_hil(args) -> int:
             f"{s.policy} on {s.scenario} over CAN ({args.interface}), {s.episodes} episodes "
             f"(seeds {s.seed}..):\n"
             f"  success rate     {s.success_rate:.1%}\n"
-            f"  time to goal     {s.time_mean_s:.2f} ± {s.time_ci95_s:.2f} s (95 % CI)\n"
+            f"  time to goal     {s.time_mean_s:.2f} {_pm(s.time_ci95_s)} s (95 % CI)\n"
             f"  frames / tick    {frames:.2f}\n"
             f"  controller       {doc['controller_faults']}"
         )
     return 0
+
+
+def _pm(ci) -> str:
+    """'± 0.18', or what stands in for it when one episode gives no interval (inf, or null in
+    JSON)."""
+    if ci is None or not math.isfinite(ci):
+        return "± n/a (one episode)"
+    return f"± {ci:.2f}"
 
 
 def _cmd_eval(args) -> int:
@@ -246,7 +255,7 @@ def _cmd_eval(args) -> int:
         print(
             f"{s.policy} on {s.scenario}, {s.episodes} episodes (seeds {s.seed}..):\n"
             f"  success rate     {s.success_rate:.1%}\n"
-            f"  time to goal     {s.time_mean_s:.2f} ± {s.time_ci95_s:.2f} s (95 % CI; "
+            f"  time to goal     {s.time_mean_s:.2f} {_pm(s.time_ci95_s)} s (95 % CI; "
             f"failures count at the {scenario.timeout_s:g} s timeout)\n"
             f"  stops / episode  {s.stops_mean:.2f}\n"
             f"  timeouts         {s.timeouts}\n"
@@ -366,8 +375,8 @@ def _cmd_compare(args) -> int:
     a, b = read(args.a), read(args.b, args.pick)
     w = welch(a["times_s"], b["times_s"])
     print(
-        f"{a['policy']}: {a['time_mean_s']:.2f} ± {a['time_ci95_s']:.2f} s; "
-        f"{b['policy']}: {b['time_mean_s']:.2f} ± {b['time_ci95_s']:.2f} s\n"
+        f"{a['policy']}: {a['time_mean_s']:.2f} {_pm(a['time_ci95_s'])} s; "
+        f"{b['policy']}: {b['time_mean_s']:.2f} {_pm(b['time_ci95_s'])} s\n"
         f"ratio {w.ratio:.3f}, Welch t = {w.t:.2f}, p = {w.p:.2g}: "
         f"{'significant' if w.significant else 'not significant'} at 95 %"
     )

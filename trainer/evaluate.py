@@ -1,6 +1,7 @@
 """Evaluate a policy on a scenario over N episodes; episode i uses seed S + i whatever the policy,
 so two policies are compared on the same worlds."""
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -35,8 +36,11 @@ class EvalSummary:
     """Per-episode scored times, in seed order (for t-tests)."""
 
     def to_json(self) -> dict:
+        """Strict JSON: one episode has no interval (its half-width is inf), written as null."""
         d = asdict(self)
         d["times_s"] = list(self.times_s)
+        if not math.isfinite(d["time_ci95_s"]):
+            d["time_ci95_s"] = None
         return d
 
 

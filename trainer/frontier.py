@@ -32,7 +32,7 @@ from runtime_py.features import Features
 from runtime_py.params import PolicyParams
 from runtime_py.policies import PolicyError, parse_policy, register_policy_kind
 from sim.scenario import load_scenario
-from trainer.argtypes import positive_int
+from trainer.argtypes import positive_int, seed_int
 from trainer.config import load_config
 from trainer.env import GOAL_REWARD
 from trainer.episode import run_episode
@@ -188,7 +188,7 @@ def speed_by_entropy(spec: str, episodes: int, seed: int) -> list[float]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.frontier")
     ap.add_argument("--episodes", type=positive_int, default=100)
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seed", type=seed_int, default=1)
     ap.add_argument("--workers", type=positive_int, default=2)
     ap.add_argument("--dual", default="results/sweep_hallway/sweep.json", help="the sweep's JSON")
     ap.add_argument("--learned", default="results/eval_learned.json", help="the main policy's eval")

@@ -33,7 +33,7 @@ from runtime_py.features import Features
 from runtime_py.params import PolicyParams
 from runtime_py.policies import PolicyError, parse_policy, register_policy_kind
 from sim.scenario import load_scenario
-from trainer.argtypes import positive_int
+from trainer.argtypes import positive_int, seed_int
 from trainer.config import load_config
 from trainer.episode import run_episode
 from trainer.evaluate import summarize
@@ -175,7 +175,7 @@ def _eval(spec: str, tick: bool, perfect: bool, episodes: int, seed: int) -> dic
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.oracle")
     ap.add_argument("--episodes", type=positive_int, default=100)
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seed", type=seed_int, default=1)
     ap.add_argument("--workers", type=positive_int, default=2)
     ap.add_argument(
         "--errors", type=float, nargs="+", default=[0.04, 0.06, 0.08, 0.1, 0.13, 0.16, 0.2]

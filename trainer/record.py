@@ -12,7 +12,7 @@ import json
 
 from runtime_py.policies import parse_policy
 from sim.scenario import load_scenario
-from trainer.argtypes import positive_int
+from trainer.argtypes import positive_int, seed_int
 from trainer.config import load_config
 from trainer.episode import make_navigator, make_world
 
@@ -85,7 +85,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m trainer.record")
     ap.add_argument("--policy", default="dual:-10")
     ap.add_argument("--scenario", default="hallway")
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seed", type=seed_int, default=1)
     ap.add_argument("--ticks", type=positive_int, default=400)
     ap.add_argument("--out", help="trace to write")
     ap.add_argument("--replay", help="replay this trace instead, and count fused/gated landmarks")

@@ -5,25 +5,23 @@ import argparse
 __all__ = ["positive_int", "seed_int"]
 
 
-def positive_int(text: str) -> int:
-    """A count (episodes, policies, workers, seeds, rounds): an integer >= 1, else a clear
-    argparse error rather than a crash deep inside a run."""
+def _int_at_least(text: str, low: int, noun: str) -> int:
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    if v < low:
+        raise argparse.ArgumentTypeError(f"expected {noun} >= {low}, got {v}")
     return v
+
+
+def positive_int(text: str) -> int:
+    """A count (episodes, policies, workers, seeds, rounds): an integer >= 1, else a clear
+    argparse error rather than a crash deep inside a run."""
+    return _int_at_least(text, 1, "an integer")
 
 
 def seed_int(text: str) -> int:
     """A random seed: an integer >= 0 (numpy's SeedSequence takes no negative entropy), else a
     clear argparse error before anything runs."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a seed >= 0, got {v}")
-    return v
+    return _int_at_least(text, 0, "a seed")

@@ -234,6 +234,9 @@ def test_resume_refuses_another_runs_checkpoint(tmp_path, hallway):
         train(cfg, hallway, 5, 3, out, on_episode=interrupt)
     with pytest.raises(PolicyError, match="another run"):
         train(cfg, hallway, 5, 4, out, resume=True)
+    # another length would average another window of episodes: refused, with the fix named
+    with pytest.raises(PolicyError, match="a run of 5 episodes; resume it with --episodes 5"):
+        train(cfg, hallway, 6, 3, out, resume=True)
     with pytest.raises(PolicyError, match="no checkpoint"):
         train(cfg, hallway, 5, 3, tmp_path / "other.json", resume=True)
 

@@ -32,7 +32,7 @@ from trainer.sarsa import SarsaLambda
 __all__ = ["CHECKPOINT_FORMAT", "checkpoint_path", "episode_seed", "grid_of", "train"]
 
 CHECKPOINT_FORMAT = "blurnav-train-checkpoint"
-CHECKPOINT_VERSION = 2  # 2: carries the running weight sum of learning.average_last
+CHECKPOINT_VERSION = 3  # 2: the running weight sum of learning.average_last; 3: run.episodes
 CURVE_KEYS = ("time_s", "return", "success", "steps", "stops")
 
 
@@ -115,6 +115,9 @@ def train(
         "scenario": scenario.name,
         "config": content_hash(cfg.raw),
         "runtime": runtime,
+        # the averaging window is the last episodes of *this* length: resuming a checkpoint
+        # with another --episodes would divide a sum over another window (wrong weights)
+        "episodes": episodes,
     }
     curve: dict[str, list] = {k: [] for k in CURVE_KEYS}
     n_avg = min(cfg.learning.average_last, episodes)  # the weights after these last episodes
@@ -125,14 +128,17 @@ def train(
         if not ckpt.is_file():
             raise PolicyError(f"--resume: no checkpoint at {ckpt}")
         doc = load_artifact(ckpt, CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
+        was = doc["run"].get("episodes")
+        if was != episodes and {**doc["run"], "episodes": episodes} == run_id:
+            raise PolicyError(
+                f"--resume: {ckpt} is of a run of {was} episodes; resume it with --episodes {was}"
+            )
         if doc["run"] != run_id:
             raise PolicyError(f"--resume: {ckpt} is of another run ({doc['run']}, not {run_id})")
         learner.W = np.array(doc["weights"], dtype=float)
         w_sum = np.array(doc["weights_sum"], dtype=float)
         curve = {k: list(doc["curve"][k]) for k in CURVE_KEYS}
         start = doc["next_episode"]
-        if start > episodes:
-            raise PolicyError(f"--resume: checkpoint is at episode {start}, beyond {episodes}")
 
     def save_checkpoint(next_episode: int) -> None:
         write_artifact(

@@ -1,7 +1,7 @@
 """Versioned policy files: JSON with a format name and version, and a SHA-256 over the content.
 
-Loading refuses, with one clear line, a file that is not JSON (a truncated write, say), of
-another format or version, or whose content does not match its hash.
+Loading refuses, with one clear line, a file that is not strict JSON (a truncated write, say, or
+a NaN), of another format or version, or whose content does not match its hash.
 """
 
 import hashlib
@@ -57,8 +57,12 @@ def load_artifact(path: str | Path, fmt: str, version: int) -> dict:
     path = Path(path)
     if not path.is_file():
         raise PolicyError(f"policy file not found: {path}")
+
+    def non_finite(name: str):
+        raise PolicyError(f"{path}: not a valid policy file ({name} in it; blurnav writes none)")
+
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(path.read_text(), parse_constant=non_finite)
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise PolicyError(f"{path}: not a valid policy file (truncated or not JSON: {e})") from None
     if not isinstance(doc, dict) or "format" not in doc:

@@ -256,6 +256,7 @@ def artifact(tmp_path_factory, hallway):
         (lambda t: t.replace('"seed": 1', '"seed": 2'), "does not match its sha256"),
         (lambda t: t.replace("blurnav-learned-policy", "blurnav-cluster-policy"), "expected"),
         (lambda t: "[1, 2]", "not a blurnav policy file"),
+        (lambda t: t.replace('"seed": 1', '"seed": NaN'), "NaN in it"),
     ],
 )
 def test_damaged_artifacts_are_refused(tmp_path, artifact, cfg, damage, msg):

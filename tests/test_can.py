@@ -291,6 +291,23 @@ def test_hil_on_socketcan(cfg, hallway, header):
     assert r.success
 
 
+@pytest.mark.parametrize("interface,channel", [("bogus", "vcan0"), ("socketcan", "blurnav_none0")])
+def test_a_bus_that_cannot_open_is_one_clear_error(cfg, hallway, header, interface, channel):
+    # an unknown python-can interface; a SocketCAN device that does not exist (on this kernel,
+    # one without SocketCAN at all: errno 97)
+    with pytest.raises(ValueError, match=f"cannot open CAN bus {interface}:{channel}"):
+        run_hil_episode(cfg, hallway, header, 1, interface=interface, channel=channel)
+
+
+@pytest.mark.parametrize("loss", ["1.5", "-0.1", "nan"])
+def test_hil_refuses_a_loss_rate_that_is_no_probability(loss, capsys):
+    from trainer.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["hil", "--policy", "clusters:x.json", "--loss", loss])
+    assert e.value.code == 2 and "expected a probability in [0, 1]" in capsys.readouterr().err
+
+
 def test_fuzz_c_frame_decoders_with_asan_and_ubsan(tmp_path):
     """10^6 random, E2E-valid-but-random and bit-flipped frames per seed into nav_node_rx, with
     the sync window ending every 16 inputs; any sanitizer finding aborts with exit != 0."""

@@ -1,8 +1,9 @@
 """argparse types shared by the `blurnav` command and the `python -m trainer.*` probes."""
 
 import argparse
+import math
 
-__all__ = ["positive_int", "seed_int"]
+__all__ = ["positive_int", "probability", "seed_int"]
 
 
 def _int_at_least(text: str, low: int, noun: str) -> int:
@@ -25,3 +26,14 @@ def seed_int(text: str) -> int:
     """A random seed: an integer >= 0 (numpy's SeedSequence takes no negative entropy), else a
     clear argparse error before anything runs."""
     return _int_at_least(text, 0, "a seed")
+
+
+def probability(text: str) -> float:
+    """A probability (a frame loss rate): a number in [0, 1]."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {text}")
+    return v

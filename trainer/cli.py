@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from sim.scenario import load_scenario
-from trainer.argtypes import positive_int, seed_int
+from trainer.argtypes import positive_int, probability, seed_int
 from trainer.config import load_config
 
 __all__ = ["main"]
@@ -76,7 +76,7 @@ def _parser() -> argparse.ArgumentParser:
         "--interface", default="virtual", help="python-can interface (virtual, socketcan)"
     )
     hl.add_argument("--channel", default=None, help="bus channel (socketcan: vcan0)")
-    hl.add_argument("--loss", type=float, default=0.0, help="random frame loss on every node")
+    hl.add_argument("--loss", type=probability, default=0.0, help="random frame loss on every node")
     hl.add_argument("--log", metavar="FILE", help="write the bus traffic (.asc or .blf)")
     hl.add_argument("--json", action="store_true", help="print one JSON object")
     _common(hl)

@@ -240,9 +240,15 @@ class _Recorder(can.Listener):
 
 
 def _open(interface: str, channel: str) -> can.BusABC:
-    if interface == "virtual":
-        return can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-    return can.Bus(interface=interface, channel=channel)
+    """A python-can bus, or one clear line (ValueError) on why it cannot be opened."""
+    kw = {"receive_own_messages": False} if interface == "virtual" else {}
+    try:
+        return can.Bus(interface=interface, channel=channel, **kw)
+    except (can.CanError, OSError) as e:
+        hint = ""
+        if interface == "socketcan" and getattr(e, "errno", None) == 97:  # EAFNOSUPPORT
+            hint = " (this kernel has no SocketCAN)"
+        raise ValueError(f"cannot open CAN bus {interface}:{channel}{hint}: {e}") from None
 
 
 def run_hil_episode(

@@ -1,5 +1,7 @@
 import json
 
+import pytest
+
 from trainer.reproduce import report, reproduce
 
 
@@ -21,3 +23,9 @@ def test_tables_are_the_same_on_one_and_two_workers_and_resume_recomputes_nothin
     assert {p: p.stat().st_mtime_ns for p in a_dir.rglob("*.json")} == stamp
     md = report(a, "blurnav reproduce (test)")
     assert "Table 1" in md and "Table 2" in md and "Fig. 7b" in md
+
+
+def test_a_cache_learned_on_the_other_runtime_is_refused(tiny_reproduction):
+    r = tiny_reproduction  # learned on the Python runtime
+    with pytest.raises(ValueError, match="learned on the 'py' runtime.*use --runtime py"):
+        reproduce(None, 2, r.out, workers=1, progress=False, runtime="c", **r.kw)

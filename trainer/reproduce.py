@@ -182,6 +182,7 @@ def reproduce(
         for c in LEARN_CELLS
         for k in range(policies)
     }
+    _refuse_other_runtime(paths.values(), runtime)
     train_jobs = [
         (_train_job, (config_path, c, k, episodes, p, runtime)) for (c, k), p in paths.items()
     ]
@@ -219,6 +220,27 @@ def reproduce(
     res = _tables(by, policies, constants, thresholds)
     res["train_episodes"], res["eval_episodes"] = episodes, eval_episodes
     return res
+
+
+def _refuse_other_runtime(paths, runtime: str) -> None:
+    """The cache of policies is keyed by the config, the cell and the episodes, not by the
+    onboard runtime: learning on the C core matches the Python runtime to about 1e-9 per weight
+    (tests/test_c_runtime.py), and over 500 episodes such differences can change an episode.
+    A run on one runtime must not pick up policies learned on the other, which would give tables
+    that neither runtime reproduces from nothing. (Evaluations are shared: their episode times
+    are equal on both.)"""
+    for p in paths:
+        if not p.is_file():
+            continue
+        try:
+            was = json.loads(p.read_text()).get("runtime")
+        except (json.JSONDecodeError, AttributeError):
+            continue  # damaged: _train_job learns it again
+        if was is not None and was != runtime:
+            raise ValueError(
+                f"{p}: learned on the {was!r} runtime, and this run asks for {runtime!r}; "
+                f"use --runtime {was}, or another --out"
+            )
 
 
 def _best(by: dict, keys: list[str]) -> dict:

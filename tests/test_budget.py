@@ -20,19 +20,29 @@ def test_budget_trains_each_budget_and_reports_it_against_the_first(tmp_path, ca
         assert set(rows) == {"2", "4"} and all(len(r["per_policy_s"]) == 2 for r in rows.values())
         assert rows["2"]["ratio_to_first"] == 1.0
     md = (out / "budget.md").read_text()
-    assert md.count("| hallway | ") == 2 and md.count("| length2 | ") == 2
+    # a row per budget in the first table, and for the short paths one in Table 2's
+    assert md.count("| hallway | ") == 2
+    assert md.count("| length2 | ") == md.count("| length4 | ") == 4
+    for t in budget.TRANSFER_TESTS:
+        for n in ("2", "4"):
+            r = doc["table2"][t][n]
+            a, b = r["hallway"], doc["cells"][t][n]
+            assert a["policies"] == 2 and len(a["per_policy_s"]) == 2
+            assert r["ratio"] == pytest.approx(a["time_mean_s"] / b["time_mean_s"])
     # cached by their inputs: a rerun reads the evaluations and trains nothing
     evals = sorted(p.name for p in (out / "runs").glob("*.eval2.json"))
-    assert len(evals) == 8
+    assert len(evals) == 3 * 2 * 2 + 2 * 2 * 2
+    assert sum(".on-length2." in e for e in evals) == 4
 
     def refuse(*a, **k):
-        raise AssertionError("trained again")
+        raise AssertionError("trained or evaluated again")
 
-    orig, budget.train = budget.train, refuse
+    orig = budget.train, budget.profile_policy
+    budget.train = budget.profile_policy = refuse
     try:
         assert _run(tmp_path)[0] == 0
     finally:
-        budget.train = orig
+        budget.train, budget.profile_policy = orig
     assert json.loads((out / "budget.json").read_text()) == doc
 
 

@@ -9,7 +9,10 @@ recorded: the time to goal, the episodes that slow down near the goal (below the
 within `NEAR_GOAL_D` of it) and those that miss it (`trainer.transfer`); and the mean time of the
 last CURVE_TAIL learning episodes (exploring), which shows whether learning has levelled off.
 Each budget's policies are compared with the first budget's by Welch's t-test over the
-per-policy means; the hallway's with the sweep's best dual-mode controller.
+per-policy means; the hallway's with the sweep's best dual-mode controller. Table 2's short paths
+at each budget: the hallway policies are also tested on the 4 m and 2 m paths (TRANSFER_TESTS),
+beside the policies learned there with the same budget: do the paper's losses at the short paths
+(12 % and 28 %), smaller in our reproduction, grow with more learning?
 
 Training seed s of a cell is the same at every budget, so a longer run starts as the shorter one
 (its episodes 1..500 are the same), except that the shipped weights are the mean over the last
@@ -36,20 +39,29 @@ from trainer.stats import welch
 from trainer.train import train
 from trainer.transfer import NEAR_GOAL_D, profile_policy, summarize_profiles
 
-__all__ = ["CELLS_PROBED", "CURVE_TAIL", "main"]
+__all__ = ["CELLS_PROBED", "CURVE_TAIL", "TRANSFER_TESTS", "main"]
 
-CELLS_PROBED = ("hallway", "length2")
-"""The main job's path, and the path where braking for the goal pays most (`make transfer`)."""
+CELLS_PROBED = ("hallway", "length4", "length2")
+"""The main job's path, and Table 2's two short paths: braking for the goal pays most on the
+2 m path (`make transfer`)."""
+TRANSFER_TESTS = ("length4", "length2")
+"""Where the hallway policies are tested beside the policies learned there (Table 2)."""
 CURVE_TAIL = 250
 """Episodes at the end of the learning curve whose mean time (exploring, epsilon-greedy) is
 reported: has learning levelled off, or does it drift?"""
 
 
+def _policy_path(config, cell: str, seed: int, episodes: int, runs: Path) -> Path:
+    cfg = load_config(config, CELLS[cell].overrides)
+    doc = {"config": cfg.cache_raw, "scenario": CELLS[cell].scenario, "seed": seed}
+    doc["episodes"] = episodes
+    return runs / f"{cell}-{episodes}-{seed}-{inputs_digest(doc)}.json"
+
+
 def _job(config, cell: str, seed: int, episodes: int, eval_episodes: int, runs: Path) -> dict:
     c = CELLS[cell]
     cfg = load_config(config, c.overrides)
-    doc = {"config": cfg.cache_raw, "scenario": c.scenario, "seed": seed, "episodes": episodes}
-    path = runs / f"{cell}-{episodes}-{seed}-{inputs_digest(doc)}.json"
+    path = _policy_path(config, cell, seed, episodes, runs)
     result = path.with_suffix(f".eval{eval_episodes}.json")
     if result.is_file():
         return json.loads(result.read_text())
@@ -58,6 +70,18 @@ def _job(config, cell: str, seed: int, episodes: int, eval_episodes: int, runs: 
     r = {**s, "eval_episodes": s["episodes"], "cell": cell, "seed": seed, "episodes": episodes}
     r["learning_tail_s"] = float(np.mean(art["curve"]["time_s"][-CURVE_TAIL:]))
     write_text_atomic(result, json.dumps(r))
+    return r
+
+
+def _transfer_job(config, seed: int, episodes: int, tested: str, eval_episodes: int, runs) -> dict:
+    """The hallway policy of (seed, episodes), learned by `_job`, tested on the cell `tested`."""
+    path = _policy_path(config, "hallway", seed, episodes, runs)
+    result = path.with_suffix(f".on-{tested}.eval{eval_episodes}.json")
+    if result.is_file():
+        return json.loads(result.read_text())
+    s = summarize_profiles(profile_policy(config, path, tested, eval_episodes, "c"))
+    r = {**s, "eval_episodes": s["episodes"], "cell": tested, "seed": seed, "episodes": episodes}
+    write_text_atomic(result, json.dumps({**r, "learned_on": "hallway"}))
     return r
 
 
@@ -104,6 +128,13 @@ def main(argv=None) -> int:
         delayed(_job)(args.config, c, s, n, args.eval_episodes, runs) for c, s, n in jobs
     )
     results = list(tqdm(it, total=len(jobs), desc="budget"))
+    tjobs = [
+        (s, n, t) for t in TRANSFER_TESTS for n in args.budgets for s in range(1, args.seeds + 1)
+    ]
+    it = Parallel(n_jobs=args.workers, return_as="generator")(
+        delayed(_transfer_job)(args.config, s, n, t, args.eval_episodes, runs) for s, n, t in tjobs
+    )
+    transferred = list(tqdm(it, total=len(tjobs), desc="budget, Table 2"))
     table = {}
     for cell in CELLS_PROBED:
         by = {
@@ -152,9 +183,36 @@ def main(argv=None) -> int:
                 f"{100 * r['slow_near_goal']:.0f} % | {100 * r['missed_goal']:.1f} % | "
                 f"{', '.join(f'{x:.2f}' for x in r['learning_tails_s'])} |"
             )
+    lines += [
+        "",
+        "Table 2 at each budget: the hallway policies tested on the short paths, beside the "
+        "policies learned there with the same budget (Welch over the per-policy means).",
+        "",
+        "| test path | learning episodes | learned on the 8 m hallway [s] | learned on the test "
+        "path [s] | hallway / matching (p) | slows near the goal: hallway, matching "
+        "| misses the goal: hallway, matching |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    table2 = {}
+    for t in TRANSFER_TESTS:
+        table2[t] = {}
+        for n in args.budgets:
+            rows = [r for r in transferred if (r["cell"], r["episodes"]) == (t, n)]
+            a, b = pooled_over_policies(rows), table[t][n]
+            w = welch(a["per_policy_s"], b["per_policy_s"])
+            a["slow_near_goal"] = float(np.mean([r["slow_near_goal"] for r in rows]))
+            a["missed_goal"] = float(np.mean([r["missed_goal"] for r in rows]))
+            table2[t][n] = {"hallway": a, "ratio": w.ratio, "p": w.p}
+            lines.append(
+                f"| {t} | {n} | {a['time_mean_s']:.2f} ± {a['time_ci95_s']:.2f} | "
+                f"{b['time_mean_s']:.2f} ± {b['time_ci95_s']:.2f} | {w.ratio:.3f} ({w.p:.2g}) | "
+                f"{100 * a['slow_near_goal']:.0f} %, {100 * b['slow_near_goal']:.0f} % | "
+                f"{100 * a['missed_goal']:.1f} %, {100 * b['missed_goal']:.1f} % |"
+            )
     doc = {
         "best_dual": best_dual,
         "cells": {c: {str(n): r for n, r in t.items()} for c, t in table.items()},
+        "table2": {c: {str(n): r for n, r in t.items()} for c, t in table2.items()},
     }
     write_tables(args.out, "budget", lines, doc)
     return 0

@@ -17,6 +17,7 @@ import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
+from runtime_py.artifact import write_text_atomic
 from sim.scenario import load_scenario
 from trainer.argtypes import positive_int
 from trainer.config import load_config
@@ -55,7 +56,7 @@ def _job(
     train(cfg, hallway, episodes, seed, path, runtime="c")
     s = evaluate(cfg, hallway, f"learned:{path}", eval_episodes, 1, runtime="c")
     r = {"variant": name, "seed": seed, "time_mean_s": s.time_mean_s, "success": s.success_rate}
-    result.write_text(json.dumps(r))
+    write_text_atomic(result, json.dumps(r))
     return r
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from runtime_py.artifact import write_text_atomic
 from runtime_py.features import Features
 from runtime_py.learned import LearnedPolicy
 from sim.scenario import load_scenario
@@ -106,7 +107,7 @@ def main(argv=None) -> int:
         res = [run_episode(cfg, scenario, pol, s, runtime="c") for s in range(1, 101)]
         s = summarize(pol.spec, scenario, 1, res).to_json()
         s |= {"env_steps": budget * mult, "train_wall_s": round(wall, 1), "mcu": _mcu_cost(model)}
-        (out / f"dqn_x{mult}.json").write_text(json.dumps(s))
+        write_text_atomic(out / f"dqn_x{mult}.json", json.dumps(s))
         rows.append(s)
         print(
             f"DQN x{mult}: {budget * mult} steps in {wall:.0f} s: {s['time_mean_s']:.2f} ± "

@@ -31,7 +31,7 @@ import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
-from runtime_py.artifact import write_artifact
+from runtime_py.artifact import write_artifact, write_text_atomic
 from sim.scenario import load_scenario
 from trainer.argtypes import positive_int
 from trainer.config import load_config
@@ -90,7 +90,7 @@ def _job(
             s = evaluate(c, hallway, f"learned:{path}", eval_episodes, eval_seed, runtime="c")
             row[cond] = {"time_mean_s": s.time_mean_s, "success": s.success_rate}
         rows.append(row)
-    result.write_text(json.dumps(rows))
+    write_text_atomic(result, json.dumps(rows))
     return rows
 
 

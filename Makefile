@@ -35,8 +35,10 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest
 
+# run again after an interruption, it continues from the run's checkpoint
 train: $(STAMP)
-	$(BIN)/blurnav train --config $(CONFIG) --episodes $(EPISODES) --seed $(SEED) --out $(POLICY_OUT)
+	$(BIN)/blurnav train --config $(CONFIG) --episodes $(EPISODES) --seed $(SEED) --out $(POLICY_OUT) \
+	  $(if $(wildcard $(POLICY_OUT).ckpt),--resume)
 
 # h's weight in the clustered and lookup space: 3 keeps the cluster policy within 1 % of the
 # full one (README, C; chosen on worlds 101..200 by make midpoint)

@@ -137,3 +137,25 @@ def test_negative_seed_is_refused_before_running(cmd, capsys):
         main([*cmd, "--seed", "-1"])
     assert e.value.code == 2
     assert "expected a seed >= 0, got -1" in capsys.readouterr().err
+
+
+def test_train_without_resume_keeps_an_interrupted_runs_checkpoint(tmp_path, hallway, capsys):
+    from trainer.config import load_config
+    from trainer.train import checkpoint_path, train
+
+    out = tmp_path / "p.json"
+
+    def interrupt(k):
+        raise KeyboardInterrupt
+
+    cfg = load_config(overrides=["learning.checkpoint_every=1"])
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, hallway, 3, 2, out, on_episode=interrupt)
+    before = checkpoint_path(out).read_bytes()
+    argv = ["train", "--episodes", "3", "--seed", "2", "--out", str(out)]
+    argv += ["--set", "learning.checkpoint_every=1"]
+    assert main(argv) == 2
+    assert "--resume continues it" in capsys.readouterr().err
+    assert checkpoint_path(out).read_bytes() == before, "the checkpoint is untouched"
+    assert main([*argv, "--resume"]) == 0
+    assert not checkpoint_path(out).exists() and out.is_file()

@@ -266,8 +266,15 @@ def _cmd_eval(args) -> int:
 
 def _cmd_train(args) -> int:
     from trainer.plots import plot_curve
-    from trainer.train import train
+    from trainer.train import checkpoint_path, train
 
+    ckpt = checkpoint_path(args.out)
+    if ckpt.is_file() and not args.resume:
+        # a fresh start would overwrite the interrupted run's progress
+        raise ValueError(
+            f"{ckpt}: an interrupted run's checkpoint; --resume continues it, "
+            "deleting it starts over"
+        )
     cfg = load_config(args.config, args.set)
     scenario = load_scenario(args.scenario)
     episodes = args.episodes if args.episodes is not None else cfg.learning.episodes
@@ -283,7 +290,7 @@ def _cmd_train(args) -> int:
             runtime=args.runtime,
         )
     except KeyboardInterrupt:
-        print(f"blurnav: interrupted; resume with --resume (checkpoint {args.out}.ckpt)")
+        print(f"blurnav: interrupted; resume with --resume (checkpoint {ckpt})")
         return 130
     png = Path(args.out).with_suffix(".curve.png")
     plot_curve(doc["curve"], png, f"{scenario.name}, seed {args.seed}")

@@ -94,6 +94,22 @@ def test_unwritable_header_path_is_an_error_and_leaves_nothing(tmp_path, learned
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"], "nothing written"
 
 
+def test_compress_never_writes_over_its_input_or_one_output_twice(tmp_path, learned, cfg, hallway):
+    import shutil
+
+    src = tmp_path / "p.json"
+    shutil.copy(learned, src)
+    before = src.read_bytes()
+    with pytest.raises(ValueError, match="is the learned policy itself"):
+        compress(cfg, hallway, src, src, None, "x", 2)
+    with pytest.raises(ValueError, match="is the learned policy itself"):
+        compress(cfg, hallway, src, tmp_path / "c.json", tmp_path / "." / "p.json", "x", 2)
+    with pytest.raises(ValueError, match="and the header are both"):
+        compress(cfg, hallway, src, tmp_path / "c.json", tmp_path / "c.json", "x", 2)
+    assert src.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.json"], "nothing written"
+
+
 @pytest.mark.parametrize("w", [0.0, -1.0, float("nan")])
 def test_compress_refuses_a_v_weight_that_is_not_positive(tmp_path, learned, cfg, hallway, w):
     with pytest.raises(ValueError, match="v_weight must be a finite number > 0"):

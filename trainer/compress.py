@@ -68,6 +68,12 @@ def compress(
         raise ValueError(f"compress: v_weight must be a finite number > 0, got {v_weight!r}")
     if not (h_weight > 0 and np.isfinite(h_weight)):
         raise ValueError(f"compress: h_weight must be a finite number > 0, got {h_weight!r}")
+    outputs = [Path(out)] + ([Path(header)] if header is not None else [])
+    for o in outputs:
+        if o.resolve() == Path(policy_path).resolve():
+            raise ValueError(f"compress: {o} is the learned policy itself; name another output")
+    if len(outputs) == 2 and outputs[0].resolve() == outputs[1].resolve():
+        raise ValueError(f"compress: the cluster policy and the header are both {out}")
     learned = LearnedPolicy.load(policy_path)  # refuses anything that is not a learned policy
     source = json.loads(Path(policy_path).read_text())
     X, v = collect_samples(cfg, scenario, learned, episodes, seed)

@@ -6,6 +6,8 @@ import pytest
 
 from trainer.cli import main
 
+FIXTURE = str(__import__("pathlib").Path(__file__).parent / "data" / "clusters_fixture.json")
+
 
 def _eval_json(capsys, *extra):
     assert main(["eval", "--policy", "constant:0.7", "--episodes", "4", "--json", *extra]) == 0
@@ -47,6 +49,7 @@ def test_eval_plot_writes_png(tmp_path, capsys):
         (["eval", "--policy", "constant:1", "--set", "policy.actions=[-0.5]"], "must be > 0"),
         (["eval", "--policy", "constant:1", "--set", "world.warp=1"], "unknown key"),
         (["eval", "--policy", "constant:1", "--config", "/nonexistent.toml"], "not found"),
+        (["header", "--clusters", FIXTURE, "--out", FIXTURE], "is the cluster policy itself"),
     ],
 )
 def test_bad_input_is_one_line_and_nonzero(argv, msg):

@@ -353,6 +353,8 @@ def _cmd_header(args) -> int:
     from runtime_py.clusters import ClusterPolicy
     from trainer.cgen import policy_header, write_header
 
+    if Path(args.out).resolve() == Path(args.clusters).resolve():
+        raise ValueError(f"{args.out} is the cluster policy itself; name another header")
     ClusterPolicy.load(args.clusters)  # verifies format, version and hash
     doc = json.loads(Path(args.clusters).read_text())
     cmd = f"blurnav header --clusters {args.clusters} --out {args.out}"

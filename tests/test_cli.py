@@ -1,12 +1,13 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from trainer.cli import main
 
-FIXTURE = str(__import__("pathlib").Path(__file__).parent / "data" / "clusters_fixture.json")
+FIXTURE = str(Path(__file__).parent / "data" / "clusters_fixture.json")
 
 
 def _eval_json(capsys, *extra):

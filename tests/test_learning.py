@@ -52,6 +52,25 @@ def test_env_terminates_at_goal_with_100(cfg):
     assert total == pytest.approx(100.0 - cfg.policy.decision_period * (steps - 1))
 
 
+def test_getting_lost_returns_what_running_out_the_timeout_does(cfg):
+    # outdoors at 1.0 m/s the robot leaves the mapped area within seconds; it must not pay
+    # less than a robot that drives on until the timeout (the evaluation counts it there)
+    env = BlurNavEnv("outdoor", cfg)
+    env.reset(seed=2)
+    total, steps = 0.0, 0
+    while True:
+        _, r, term, trunc, info = env.step(4)
+        total += r
+        steps += 1
+        if term or trunc:
+            break
+    dt = cfg.policy.decision_period
+    assert term and info["lost"] and not info["at_goal"]
+    decisions = math.ceil(env.scenario.timeout_s / dt)
+    assert steps < decisions / 10 and r < -dt * decisions / 2
+    assert total == pytest.approx(-dt * decisions)
+
+
 def test_rbf_features_are_normalized_and_periodic_in_phi():
     g = RBFGrid((10, 6, 8), (0.0, 9.0), (-16.0, -6.0), 1.0)
     f = g.features(3.0, 0.2, -10.0)

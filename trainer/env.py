@@ -6,7 +6,10 @@ for one decision period (policy.decision_period: several control ticks of world.
 the UKF and the steering run every tick).
 Reward (eq. 11): +100 on the step that reaches the goal (the TRUE position within the goal
 threshold), -dt on every other step, with dt the decision period. `terminated` at the goal or
-when lost outdoors, `truncated` at the scenario timeout.
+when lost outdoors, `truncated` at the scenario timeout. Getting lost (the paper leaves open how
+it ends an episode) pays on its step the -dt of every decision left until the timeout, so a lost
+episode returns what one that runs out the timeout does, as the evaluation counts it: without
+that, under discounting, leaving the map early would pay better than a long drive to the goal.
 `reset(seed=S)` draws the world of episode seed S, the same world `blurnav eval` uses for S.
 """
 
@@ -48,6 +51,7 @@ class BlurNavEnv(gym.Env):
             dtype=np.float32,
         )
         self._max_ticks = math.ceil(self.scenario.timeout_s / self.cfg.world.dt)
+        self._max_steps = math.ceil(self._max_ticks / self.cfg.decision_ticks)
         self.runtime = runtime
         self.world = None
         self.nav = None
@@ -63,7 +67,7 @@ class BlurNavEnv(gym.Env):
         self.episode_seed = episode_seed
         self.world = make_world(self.cfg, self.scenario, episode_seed)
         self.nav = make_navigator(self.cfg, self.scenario, None, self.runtime)
-        self.ticks = 0
+        self.ticks = self.steps = 0
         r = self.world.sense()
         self.features = self.nav.observe(r.odometry[0], r.odometry[1], r.observation.rows)
         return self._obs(), {"episode_seed": episode_seed}
@@ -84,7 +88,9 @@ class BlurNavEnv(gym.Env):
                 break
             r = self.world.sense()
             self.features = self.nav.observe(r.odometry[0], r.odometry[1], r.observation.rows)
-        reward = GOAL_REWARD if at_goal else -self.cfg.policy.decision_period
+        dt = self.cfg.policy.decision_period
+        reward = GOAL_REWARD if at_goal else -dt * (self._max_steps - self.steps if lost else 1)
+        self.steps += 1
         terminated = at_goal or lost
         truncated = not terminated and self.ticks >= self._max_ticks
         info = {"t": self.world.t, "stops": self.world.stops, "at_goal": at_goal, "lost": lost}

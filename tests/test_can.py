@@ -299,6 +299,17 @@ def test_a_bus_that_cannot_open_is_one_clear_error(cfg, hallway, header, interfa
         run_hil_episode(cfg, hallway, header, 1, interface=interface, channel=channel)
 
 
+def test_a_failed_hil_setup_closes_the_buses_it_opened(cfg, hallway, header, tmp_path, caplog):
+    import gc
+
+    with pytest.raises(ValueError, match="unknown log format"):
+        run_hil_episode(cfg, hallway, header, 1, log_path=tmp_path / "bus.weird")
+    with pytest.raises(TypeError):  # a fault the FaultyBus does not know, after the buses opened
+        run_hil_episode(cfg, hallway, header, 1, faults={"camera": {"warp": 1}})
+    gc.collect()
+    assert "not properly shut down" not in caplog.text
+
+
 @pytest.mark.parametrize("loss", ["1.5", "-0.1", "nan"])
 def test_hil_refuses_a_loss_rate_that_is_no_probability(loss, capsys):
     from trainer.cli import main

@@ -276,25 +276,34 @@ def run_hil_episode(
     world = make_world(cfg, scenario, seed)
     fault_rng = np.random.default_rng([seed, 0xCA])
     names = ("sync", "motor_l", "motor_r", "camera", "mission", "nav", "monitor")
-    buses = {n: _open(interface, channel) for n in names}
-    faulty = {}
-    for n, kw in (faults or {}).items():
+    for n in faults or {}:
         if n not in names[:-1]:
             raise ValueError(f"unknown node {n!r} for faults; one of {names[:-1]}")
-        faulty[n] = buses[n] = FaultyBus(buses[n], fault_rng, **kw)
     log = can.Logger(str(log_path)) if log_path is not None else None
+    buses, faulty = {}, {}
+    try:  # a setup that fails (a bus that cannot open, a bad fault) closes what it opened
+        for n in names:
+            buses[n] = _open(interface, channel)
+        for n, kw in (faults or {}).items():
+            faulty[n] = buses[n] = FaultyBus(buses[n], fault_rng, **kw)
+        sync = SyncMaster(buses["sync"])
+        motors = [
+            MotorDriverNode(buses["motor_l"], "L", cfg.can, cfg.world.dt),
+            MotorDriverNode(buses["motor_r"], "R", cfg.can, cfg.world.dt),
+        ]
+        camera = CameraNode(buses["camera"])
+        mission = MissionNode(buses["mission"], scenario.start, scenario.waypoints)
+        if firmware is not None:
+            nav = FirmwareController(buses["nav"], Path(firmware))
+        else:
+            nav = CanControllerNode(buses["nav"], cfg, header, double)
+    except BaseException:
+        for b in buses.values():
+            b.shutdown()
+        if log is not None:
+            log.stop()
+        raise
     rec = _Recorder(log)
-    sync = SyncMaster(buses["sync"])
-    motors = [
-        MotorDriverNode(buses["motor_l"], "L", cfg.can, cfg.world.dt),
-        MotorDriverNode(buses["motor_r"], "R", cfg.can, cfg.world.dt),
-    ]
-    camera = CameraNode(buses["camera"])
-    mission = MissionNode(buses["mission"], scenario.start, scenario.waypoints)
-    if firmware is not None:
-        nav = FirmwareController(buses["nav"], Path(firmware))
-    else:
-        nav = CanControllerNode(buses["nav"], cfg, header, double)
     devices = [*motors, camera, mission]
     nodes = {
         "sync": sync,

@@ -120,6 +120,11 @@ def test_compare_prints_ratio_and_welch(tmp_path, capsys):
     assert "ratio 1.000" in out and "not significant" in out
     (tmp_path / "bad.json").write_text("{")
     assert main(["compare", str(tmp_path / "bad.json"), str(tmp_path / "b.json")]) == 2
+    other = json.loads((tmp_path / "b.json").read_text()) | {"scenario": "hallway_2m"}
+    (tmp_path / "c.json").write_text(json.dumps(other))
+    capsys.readouterr()
+    assert main(["compare", str(tmp_path / "a.json"), str(tmp_path / "c.json")]) == 2
+    assert "do not compare" in capsys.readouterr().err
 
 
 def test_one_episode_is_strict_json_without_an_interval(capsys):

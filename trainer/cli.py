@@ -382,6 +382,11 @@ def _cmd_compare(args) -> int:
         return doc
 
     a, b = read(args.a), read(args.b, args.pick)
+    if a.get("scenario") != b.get("scenario"):
+        raise ValueError(
+            f"{args.a} is on {a.get('scenario')!r} and {args.b} on {b.get('scenario')!r}: "
+            "times on different scenarios do not compare"
+        )
     w = welch(a["times_s"], b["times_s"])
     print(
         f"{a['policy']}: {a['time_mean_s']:.2f} {_pm(a['time_ci95_s'])} s; "

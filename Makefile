@@ -17,7 +17,7 @@ CFLAGS_STRICT := -std=c99 -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promoti
 C_SRC   := $(wildcard runtime_c/src/*.c)
 C_OBJ   := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 
-.PHONY: venv test lint train compress reproduce reproduce-shipped transfer bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier oracle iterates iterates-s7 iterates-s9 midpoint budget all-results
+.PHONY: venv test lint train compress reproduce reproduce-shipped transfer density bench sweep ablation runtime-c c-prop clean results hil firmware firmware-test robustness fuzz deep scaling frontier oracle iterates iterates-s7 iterates-s9 midpoint budget all-results
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
@@ -86,7 +86,7 @@ results: $(STAMP)
 all-results: $(STAMP)
 	$(MAKE) results
 	$(MAKE) hil robustness frontier oracle midpoint budget ablation iterates deep firmware-test scaling
-	$(MAKE) reproduce reproduce-shipped transfer
+	$(MAKE) reproduce reproduce-shipped transfer density
 
 # The cluster policy as a CAN node in the loop (issue E), 100 episodes -> results/hil_clusters.json,
 # against `make results`' eval of it; then both on a second set of worlds (seeds 101..200)
@@ -116,6 +116,11 @@ reproduce-shipped: $(STAMP)
 # lose, beside the matching policies -> results/reproduce_shipped/transfer.md (run that first)
 transfer: $(STAMP)
 	$(BIN)/python -m trainer.transfer --policies $(K_SHIPPED) --workers 2
+
+# Issue B: at each of Table 1's landmark densities, the baselines swept beside the policies of
+# make reproduce-shipped (run that first) -> results/density/density.md
+density: $(STAMP)
+	$(BIN)/python -m trainer.density --policies $(K_SHIPPED) --workers 2
 
 ablation: $(STAMP)
 	$(BIN)/python -m trainer.ablation --config $(PAPER_CONFIG) --seeds 3 --workers 2

@@ -30,16 +30,20 @@ def run_sweep(
     workers: int = 1,
     progress: bool = False,
     backend: Backend | None = None,
+    runtime: str = "py",
 ) -> dict:
     """Evaluate every constant and every dual-mode threshold on the same seeds. Locally the
     episodes of each policy spread over `workers` processes; with a dask `backend` each policy
-    is one job on the cluster. The numbers are the same either way."""
+    is one job on the cluster. The numbers are the same either way, and on either onboard
+    `runtime`."""
     specs = [f"constant:{v:g}" for v in constants] + [f"dual:{h:g}" for h in thresholds]
     if backend is not None and backend.kind == "dask":
-        jobs = [(evaluate, (cfg, scenario, s, episodes, seed)) for s in specs]
+        jobs = [(evaluate, (cfg, scenario, s, episodes, seed, 1, False, runtime)) for s in specs]
         rows: list[EvalSummary] = run_jobs(jobs, backend, "sweep", progress)
     else:
-        rows = [evaluate(cfg, scenario, s, episodes, seed, workers, progress) for s in specs]
+        rows = [
+            evaluate(cfg, scenario, s, episodes, seed, workers, progress, runtime) for s in specs
+        ]
     const = [r for r in rows if r.policy.startswith("constant:")]
     dual = [r for r in rows if r.policy.startswith("dual:")]
     out: dict = {"scenario": scenario.name, "episodes": episodes, "seed": seed, "rows": rows}

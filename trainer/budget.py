@@ -81,7 +81,8 @@ def _transfer_job(config, seed: int, episodes: int, tested: str, eval_episodes: 
         return json.loads(result.read_text())
     s = summarize_profiles(profile_policy(config, path, tested, eval_episodes, "c"))
     r = {**s, "eval_episodes": s["episodes"], "cell": tested, "seed": seed, "episodes": episodes}
-    write_text_atomic(result, json.dumps({**r, "learned_on": "hallway"}))
+    r["learned_on"] = "hallway"
+    write_text_atomic(result, json.dumps(r))
     return r
 
 

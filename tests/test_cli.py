@@ -168,3 +168,25 @@ def test_train_without_resume_keeps_an_interrupted_runs_checkpoint(tmp_path, hal
     assert checkpoint_path(out).read_bytes() == before, "the checkpoint is untouched"
     assert main([*argv, "--resume"]) == 0
     assert not checkpoint_path(out).exists() and out.is_file()
+
+
+def test_sweep_refuses_a_bad_threshold_before_running_anything(tmp_path, capsys, monkeypatch):
+    import trainer.sweep
+
+    def refuse(*a, **k):
+        raise AssertionError("evaluated before every spec was checked")
+
+    monkeypatch.setattr(trainer.sweep, "evaluate", refuse)
+    argv = ["sweep", "--episodes", "2", "--constants", "0.7", "--thresholds=-10,inf"]
+    assert main([*argv, "--out", str(tmp_path / "s")]) == 2
+    assert "must be a finite number, got inf" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("probe", ["trainer.frontier", "trainer.oracle", "trainer.budget"])
+def test_probes_without_a_sweep_name_the_command_that_writes_it(probe, tmp_path, capsys):
+    import importlib
+
+    with pytest.raises(SystemExit) as e:
+        importlib.import_module(probe).main(["--dual", str(tmp_path / "none.json")])
+    assert e.value.code == 2 and "run `make sweep` first" in capsys.readouterr().err

@@ -36,6 +36,7 @@ from trainer.jobs import inputs_digest
 from trainer.report import write_tables
 from trainer.reproduce import CELLS, EVAL_SEED, pooled_over_policies
 from trainer.stats import welch
+from trainer.sweep import read_sweep
 from trainer.train import train
 from trainer.transfer import NEAR_GOAL_D, profile_policy, summarize_profiles
 
@@ -118,10 +119,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.seeds < 2:
         ap.error("--seeds must be at least 2 (the t-test needs two policies per budget)")
-    dual_path = Path(args.dual)
-    if not dual_path.is_file():
-        ap.error(f"{dual_path}: no sweep; run `make sweep` first")
-    best_dual = json.loads(dual_path.read_text())["best_dual"]
+    best_dual = read_sweep(ap, args.dual)["best_dual"]
     runs = Path(args.out) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
     jobs = [(c, s, n) for c in CELLS_PROBED for n in args.budgets for s in range(1, args.seeds + 1)]

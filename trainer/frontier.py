@@ -39,6 +39,7 @@ from trainer.episode import run_episode
 from trainer.evaluate import evaluate
 from trainer.report import write_tables
 from trainer.stats import welch
+from trainer.sweep import read_sweep
 
 __all__ = ["HandPolicy", "TierPolicy", "TurnPolicy", "discounted_return", "family", "main"]
 
@@ -197,8 +198,9 @@ def main(argv=None) -> int:
         "--band-episodes", type=positive_int, default=40, help="episodes of the h-band table"
     )
     args = ap.parse_args(argv)
-    sweep = json.loads(Path(args.dual).read_text())
-    best_dual = sweep["best_dual"]
+    best_dual = read_sweep(ap, args.dual)["best_dual"]
+    if not Path(args.learned).is_file():
+        ap.error(f"{args.learned}: no evaluation of the main policy; run `make results` first")
     rows = Parallel(n_jobs=args.workers)(
         delayed(_eval)(spec, args.episodes, args.seed) for spec in family()
     )

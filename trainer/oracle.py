@@ -22,9 +22,7 @@ Writes results/oracle/oracle.md (and .json).
 """
 
 import argparse
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -38,6 +36,7 @@ from trainer.config import load_config
 from trainer.episode import run_episode
 from trainer.evaluate import summarize
 from trainer.report import write_tables
+from trainer.sweep import read_sweep
 
 __all__ = ["PERFECT_CAMERA", "OraclePolicy", "PulsePolicy", "main", "pulse_fixes", "slow_spells"]
 
@@ -190,7 +189,7 @@ def main(argv=None) -> int:
     ap.add_argument("--dual", default="results/sweep_hallway/sweep.json", help="the sweep's JSON")
     ap.add_argument("--out", default="results/oracle")
     args = ap.parse_args(argv)
-    best_dual = json.loads(Path(args.dual).read_text())["best_dual"]
+    best_dual = read_sweep(ap, args.dual)["best_dual"]
     oracles = [f"oracle:{e:g},{low:g}" for e in args.errors for low in args.lows]
     jobs = [("constant:1", False, True), (best_dual["policy"], False, False)]
     jobs += [(s, tick, False) for tick in (False, True) for s in oracles]

@@ -4,6 +4,7 @@ import csv
 import json
 from pathlib import Path
 
+from runtime_py.policies import parse_policy
 from sim.scenario import Scenario
 from trainer.config import Config
 from trainer.evaluate import EvalSummary, evaluate
@@ -11,7 +12,7 @@ from trainer.jobs import Backend, run_jobs
 from trainer.plots import plot_bars
 from trainer.stats import welch
 
-__all__ = ["DEFAULT_CONSTANTS", "DEFAULT_THRESHOLDS", "run_sweep", "write_sweep"]
+__all__ = ["DEFAULT_CONSTANTS", "DEFAULT_THRESHOLDS", "read_sweep", "run_sweep", "write_sweep"]
 
 DEFAULT_CONSTANTS = tuple(round(0.1 * k, 1) for k in range(1, 11))
 # Our entropy scale (nats) sits lower than the paper's, since our range noise is 1 cm: the
@@ -37,6 +38,8 @@ def run_sweep(
     is one job on the cluster. The numbers are the same either way, and on either onboard
     `runtime`."""
     specs = [f"constant:{v:g}" for v in constants] + [f"dual:{h:g}" for h in thresholds]
+    for spec in specs:  # refuse a bad one before running any
+        parse_policy(spec, cfg.policy)
     if backend is not None and backend.kind == "dask":
         jobs = [(evaluate, (cfg, scenario, s, episodes, seed, 1, False, runtime)) for s in specs]
         rows: list[EvalSummary] = run_jobs(jobs, backend, "sweep", progress)
@@ -55,6 +58,15 @@ def run_sweep(
         w = welch(out["best_dual"].times_s, out["best_constant"].times_s)
         out["dual_vs_constant"] = w
     return out
+
+
+def read_sweep(ap, path) -> dict:
+    """The sweep.json at `path` for a probe whose argparse parser is `ap`: a missing file is
+    the parser's error (exit 2) naming the command that writes it."""
+    path = Path(path)
+    if not path.is_file():
+        ap.error(f"{path}: no sweep; run `make sweep` first")
+    return json.loads(path.read_text())
 
 
 def write_sweep(result: dict, out_dir: str | Path) -> list[Path]:

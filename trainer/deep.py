@@ -20,6 +20,7 @@ from runtime_py.artifact import write_text_atomic
 from runtime_py.features import Features
 from runtime_py.learned import LearnedPolicy
 from sim.scenario import load_scenario
+from trainer.argtypes import seed_int
 from trainer.config import load_config
 from trainer.env import BlurNavEnv
 from trainer.episode import run_episode
@@ -56,13 +57,20 @@ def _mcu_cost(model) -> dict:
 
 def main(argv=None) -> int:
     import gymnasium as gym
-    import torch
-    from stable_baselines3 import DQN
+
+    try:
+        import torch
+        from stable_baselines3 import DQN
+    except ImportError as e:
+        raise SystemExit(
+            f"python -m trainer.deep needs the deep extra ({e}): "
+            "pip install -r requirements-deep.txt (make deep does)"
+        ) from None
 
     ap = argparse.ArgumentParser(prog="python -m trainer.deep")
     ap.add_argument("--sarsa", default="results/policy_hallway.json")
     ap.add_argument("--out", default="results/deep")
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seed", type=seed_int, default=1)
     ap.add_argument("--clusters", default="results/policy_hallway.clusters.json")
     ap.add_argument("--multiples", default="1,10", help="budgets in units of the Sarsa steps")
     ap.add_argument(

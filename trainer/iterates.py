@@ -33,7 +33,7 @@ from tqdm import tqdm
 
 from runtime_py.artifact import write_artifact, write_text_atomic
 from sim.scenario import load_scenario
-from trainer.argtypes import positive_int
+from trainer.argtypes import positive_int, seed_int
 from trainer.config import load_config
 from trainer.evaluate import evaluate
 from trainer.jobs import inputs_digest
@@ -125,7 +125,7 @@ def main(argv=None) -> int:
     ap.add_argument("--eval-episodes", type=positive_int, default=60)
     ap.add_argument(
         "--eval-seed",
-        type=int,
+        type=seed_int,
         default=1,
         help="first evaluation world (other worlds than the default 1..60 check a choice made "
         "on those)",

@@ -1,3 +1,4 @@
+import importlib.util
 import json
 import subprocess
 import sys
@@ -185,8 +186,17 @@ def test_sweep_refuses_a_bad_threshold_before_running_anything(tmp_path, capsys,
 
 @pytest.mark.parametrize("probe", ["trainer.frontier", "trainer.oracle", "trainer.budget"])
 def test_probes_without_a_sweep_name_the_command_that_writes_it(probe, tmp_path, capsys):
-    import importlib
-
     with pytest.raises(SystemExit) as e:
         importlib.import_module(probe).main(["--dual", str(tmp_path / "none.json")])
     assert e.value.code == 2 and "run `make sweep` first" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("stable_baselines3") is not None,
+    reason="the deep extra is installed",
+)
+def test_deep_without_its_extra_says_what_to_install():
+    import trainer.deep
+
+    with pytest.raises(SystemExit, match="pip install -r requirements-deep.txt"):
+        trainer.deep.main([])

@@ -60,6 +60,11 @@ runtime-c: build/libnav.a
 build/libnav.a: $(C_OBJ) build/runtime_c/nav_can.o
 	ar rcs $@ $^
 
+# no header yet (a fresh clone): say what makes one rather than make's "No rule to make target"
+$(NAV_POLICY_HEADER):
+	@echo "$@: no policy header; run 'make compress' first, or build against the kept" \
+	  "fixture: make runtime-c NAV_POLICY_HEADER=runtime_c/fixtures/nav_policy_data.h" >&2; exit 1
+
 build/runtime_c/nav_can.o: $(CODEC_DIR)/nav_can.c
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS_STRICT) -c $< -o $@

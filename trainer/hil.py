@@ -251,6 +251,13 @@ def _open(interface: str, channel: str) -> can.BusABC:
         raise ValueError(f"cannot open CAN bus {interface}:{channel}{hint}: {e}") from None
 
 
+def _close(buses: dict, log) -> None:
+    for b in buses.values():
+        b.shutdown()
+    if log is not None:
+        log.stop()
+
+
 def run_hil_episode(
     cfg: Config,
     scenario: Scenario,
@@ -298,10 +305,7 @@ def run_hil_episode(
         else:
             nav = CanControllerNode(buses["nav"], cfg, header, double)
     except BaseException:
-        for b in buses.values():
-            b.shutdown()
-        if log is not None:
-            log.stop()
+        _close(buses, log)
         raise
     rec = _Recorder(log)
     devices = [*motors, camera, mission]
@@ -367,10 +371,7 @@ def run_hil_episode(
             code = nav.close()
             if code != 0:
                 raise RuntimeError(f"the firmware exited with {code}")
-        for b in buses.values():
-            b.shutdown()
-        if log is not None:
-            log.stop()
+        _close(buses, log)
     refused: dict[str, int] = {}
     for d in devices:
         for k, v in d.refused.counts.items():

@@ -1,18 +1,17 @@
 """The robot's onboard brain: pose UKF, features, controller, frozen policies."""
 
-from runtime_py.controller import WheelCommand, steer
-from runtime_py.features import Features, compute_features, pose_entropy, wrap_angle
-from runtime_py.navigator import Navigator, NavOutput
-from runtime_py.params import ControllerParams, FilterParams, PolicyParams, RobotGeometry
-from runtime_py.policies import (
+from blurnav.runtime_py.controller import WheelCommand, steer
+from blurnav.runtime_py.features import Features, compute_features, pose_entropy, wrap_angle
+from blurnav.runtime_py.navigator import Navigator, NavOutput
+from blurnav.runtime_py.params import ControllerParams, FilterParams, PolicyParams, RobotGeometry
+from blurnav.runtime_py.policies import (
     ConstantPolicy,
     DualModePolicy,
     Policy,
     PolicyError,
     parse_policy,
-    register_policy_kind,
 )
-from runtime_py.ukf import PoseUKF, SensorError
+from blurnav.runtime_py.ukf import PoseUKF, SensorError
 
 __all__ = [
     "ConstantPolicy",
@@ -32,7 +31,6 @@ __all__ = [
     "compute_features",
     "parse_policy",
     "pose_entropy",
-    "register_policy_kind",
     "steer",
     "wrap_angle",
 ]

@@ -14,10 +14,10 @@ from functools import cache
 
 import numpy as np
 
-from runtime_py.cbuild import CORE_MODULES, core_source_hash
-from runtime_py.controller import WheelCommand
-from runtime_py.params import ControllerParams, FilterParams, RobotGeometry
-from runtime_py.ukf import SensorError
+from blurnav.runtime_py.cbuild import CORE_MODULES, core_source_hash
+from blurnav.runtime_py.controller import WheelCommand
+from blurnav.runtime_py.params import ControllerParams, FilterParams, RobotGeometry
+from blurnav.runtime_py.ukf import SensorError
 
 __all__ = [
     "CCoreError",
@@ -92,7 +92,7 @@ def controller_params(mod, ctl: ControllerParams, geo: RobotGeometry):
 
 def runtime_params(mod, cfg):
     """A nav_runtime_params_t of the cffi module `mod` from a config with the sections filter,
-    controller and robot (trainer.config.Config)."""
+    controller and robot (blurnav.trainer.config.Config)."""
     p = mod.ffi.new("nav_runtime_params_t *")
     p.ukf = ukf_params(mod, cfg.filter, cfg.robot.wheel_base)[0]
     p.controller = controller_params(mod, cfg.controller, cfg.geometry)[0]

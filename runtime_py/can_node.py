@@ -8,8 +8,8 @@ from pathlib import Path
 import can
 import numpy as np
 
-from runtime_py.c_core import runtime_params
-from runtime_py.cbuild import ROOT, build_runtime_module
+from blurnav.runtime_py.c_core import runtime_params
+from blurnav.runtime_py.cbuild import ROOT, build_runtime_module
 
 __all__ = ["MODES", "CanControllerNode", "node_module"]
 

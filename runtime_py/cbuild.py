@@ -27,6 +27,8 @@ ROOT = Path(__file__).resolve().parent.parent
 __all__ = [
     "CORE_MODULES",
     "CORE_SOURCES",
+    "STRICT",
+    "STRICT_WARNINGS",
     "build_policy_module",
     "build_runtime_module",
     "build_ukf_module",
@@ -38,18 +40,10 @@ __all__ = [
     "real_defines",
 ]
 C_DIR = ROOT / "runtime_c"
-STRICT = [
-    "-std=c99",
-    "-Wall",
-    "-Wextra",
-    "-Wpedantic",
-    "-Wconversion",
-    "-Wdouble-promotion",
-    "-Werror",
-    "-ffp-contract=off",
-    "-O2",
-    "-fPIC",
-]
+STRICT_WARNINGS = (C_DIR / "strict.flags").read_text().split()
+"""The strict flags of every build of the runtime's own C (host, cffi, firmware, tests): the one
+source, runtime_c/strict.flags, which the Makefile reads too."""
+STRICT = [*STRICT_WARNINGS, "-O2", "-fPIC"]
 
 STATUS_CDEF = """
 typedef enum nav_status {
@@ -193,7 +187,7 @@ nav_status_t nav_steer(const nav_controller_params_t *p, REAL phi, REAL d, REAL 
 
 CORE_SOURCES = [C_DIR / "src" / f for f in ("nav_ukf.c", "nav_controller.c", "nav_status.c")]
 # pip-built extension name -> double scalar?
-CORE_MODULES = {"runtime_py._nav_core_d": True, "runtime_py._nav_core_f": False}
+CORE_MODULES = {"blurnav.runtime_py._nav_core_d": True, "blurnav.runtime_py._nav_core_f": False}
 
 
 def real_defines(double: bool) -> list[str]:
@@ -207,6 +201,7 @@ def core_source_hash() -> str:
     for p in sorted((C_DIR / "src").glob("*.c")) + sorted((C_DIR / "include").glob("*.h")):
         h.update(p.read_bytes())
     h.update(Path(__file__).resolve().read_bytes())
+    h.update((C_DIR / "strict.flags").read_bytes())
     return h.hexdigest()[:16]
 
 
@@ -227,12 +222,12 @@ def _ukf_ffi(name: str, double: bool, extra_objects=()) -> cffi.FFI:
 
 def core_ffi_double() -> cffi.FFI:
     """The pip-built double (parity) core; setup.py's build_ext adds the strict objects."""
-    return _ukf_ffi("runtime_py._nav_core_d", True)
+    return _ukf_ffi("blurnav.runtime_py._nav_core_d", True)
 
 
 def core_ffi_float() -> cffi.FFI:
     """The pip-built float (target) core."""
-    return _ukf_ffi("runtime_py._nav_core_f", False)
+    return _ukf_ffi("blurnav.runtime_py._nav_core_f", False)
 
 
 def build_ukf_module(out_dir: Path, double: bool):

@@ -3,7 +3,7 @@
 import math
 from dataclasses import dataclass
 
-from runtime_py.params import ControllerParams, RobotGeometry
+from blurnav.runtime_py.params import ControllerParams, RobotGeometry
 
 __all__ = ["WheelCommand", "steer"]
 

@@ -1,16 +1,16 @@
 """The onboard brain's per-tick loop: odometry predict -> camera update -> features -> policy ->
-controller -> wheel command. The same object runs in training, evaluation and (later) HIL."""
+controller -> wheel command. Training, evaluation and the Gym env run it."""
 
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from runtime_py.controller import WheelCommand, steer
-from runtime_py.features import Features, compute_features
-from runtime_py.params import ControllerParams, FilterParams, RobotGeometry
-from runtime_py.policies import Policy
-from runtime_py.ukf import PoseUKF
+from blurnav.runtime_py.controller import WheelCommand, steer
+from blurnav.runtime_py.features import Features, compute_features
+from blurnav.runtime_py.params import ControllerParams, FilterParams, RobotGeometry
+from blurnav.runtime_py.policies import Policy
+from blurnav.runtime_py.ukf import PoseUKF
 
 __all__ = ["NavOutput", "Navigator"]
 
@@ -28,7 +28,7 @@ class Navigator:
     """Pose estimate, waypoint tracking and velocity choice of one robot for one run.
 
     `waypoints` are the goals after the start (world frame, m); `x0`, `P0` the initial belief.
-    `runtime="c"` runs the UKF and the controller on the C core (runtime_py.c_core).
+    `runtime="c"` runs the UKF and the controller on the C core (blurnav.runtime_py.c_core).
     """
 
     def __init__(
@@ -52,7 +52,7 @@ class Navigator:
         self.ticks = 0
         self.v_target = 0.0
         if runtime == "c":
-            from runtime_py.c_core import CPoseUKF, c_steer
+            from blurnav.runtime_py.c_core import CPoseUKF, c_steer
 
             self.ukf = CPoseUKF(filt, geo.wheel_base, x0, P0)
             self._steer = c_steer
@@ -88,13 +88,18 @@ class Navigator:
         """Wheel command that drives toward the goal with the camera at v_target (m/s)."""
         return self._steer(f.phi, f.d, v_target, self.final_goal, self.ctl, self.geo)
 
-    def step(self, d_left: float, d_right: float, rows: np.ndarray) -> NavOutput:
-        """One full tick with the navigator's own policy, queried every `decision_ticks` ticks
-        (the target velocity is held in between)."""
+    def decide(self, f: Features) -> float:
+        """This tick's target velocity, m/s: the navigator's policy, queried every
+        `decision_ticks` ticks (the target velocity is held in between)."""
         if self.policy is None:
-            raise RuntimeError("Navigator.step needs a policy; use observe() and command()")
-        f = self.observe(d_left, d_right, rows)
+            raise RuntimeError("Navigator.decide needs a policy; use observe() and command()")
         if self.ticks % self.decision_ticks == 0:
             self.v_target = self.policy(f)
         self.ticks += 1
-        return NavOutput(f, self.v_target, self.command(f, self.v_target), self.ukf.last_fused)
+        return self.v_target
+
+    def step(self, d_left: float, d_right: float, rows: np.ndarray) -> NavOutput:
+        """One full tick with the navigator's own policy: observe, decide, command."""
+        f = self.observe(d_left, d_right, rows)
+        v = self.decide(f)
+        return NavOutput(f, v, self.command(f, v), self.ukf.last_fused)

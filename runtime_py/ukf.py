@@ -12,8 +12,8 @@ import math
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from runtime_py.features import wrap_angle
-from runtime_py.params import FilterParams
+from blurnav.runtime_py.features import wrap_angle
+from blurnav.runtime_py.params import FilterParams
 
 __all__ = ["PoseUKF", "align", "SensorError", "motion_jacobian", "odometry_motion"]
 

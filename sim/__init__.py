@@ -1,9 +1,9 @@
 """The simulated world: physics, sensors and scenarios. Knows nothing of estimation or learning."""
 
-from sim.blur import detection_probability
-from sim.params import BlurParams, RobotParams, WorldParams
-from sim.scenario import Scenario, ScenarioError, load_scenario
-from sim.world import Observation, Readings, World
+from blurnav.sim.blur import detection_probability
+from blurnav.sim.params import BlurParams, RobotParams, WorldParams
+from blurnav.sim.scenario import Scenario, ScenarioError, load_scenario
+from blurnav.sim.world import Observation, Readings, World
 
 __all__ = [
     "BlurParams",

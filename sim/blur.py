@@ -2,7 +2,7 @@
 
 import math
 
-from sim.params import BlurParams
+from blurnav.sim.params import BlurParams
 
 __all__ = ["detection_probability"]
 

@@ -1,6 +1,6 @@
 """The simulated robot's CAN devices for hardware-in-the-loop runs, on python-can: two motor
 drivers with wheel encoders, the camera front-end, the mission (waypoint) source and the SYNC
-master. They speak protocol/blurnav.dbc through runtime_py.can_protocol.
+master. They speak protocol/blurnav.dbc through blurnav.protocol.codec.
 
 Each node reads its bus in `poll()`; the HIL scheduler (trainer.hil) calls the nodes in a fixed
 order each tick, so a run is lock-step and deterministic on the virtual bus.
@@ -11,8 +11,8 @@ import math
 import can
 import numpy as np
 
-from runtime_py.can_protocol import Codec, E2EReceiver, E2ESender, FrameError, RxCounters
-from runtime_py.params import CanParams
+from blurnav.protocol.codec import Codec, E2EReceiver, E2ESender, FrameError, RxCounters
+from blurnav.protocol.params import CanParams
 
 __all__ = ["CameraNode", "MissionNode", "MotorDriverNode", "SyncMaster"]
 

@@ -1,6 +1,6 @@
 """Parameters of the simulated world and robot (section [world], [blur], [robot] of the config).
 
-Each field's metadata gives its valid range; `trainer.config` checks it on load.
+Each field's metadata gives its valid range; `blurnav.trainer.config` checks it on load.
 Units: m, s, rad, kg unless the name says otherwise.
 """
 

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
-from sim.blur import detection_probability
-from sim.landmarks import LandmarkMap, draw_landmarks
-from sim.params import BlurParams, RobotParams, WorldParams
-from sim.scenario import Scenario
+from blurnav.sim.blur import detection_probability
+from blurnav.sim.landmarks import LandmarkMap, draw_landmarks
+from blurnav.sim.params import BlurParams, RobotParams, WorldParams
+from blurnav.sim.scenario import Scenario
 
 __all__ = ["Observation", "Readings", "World"]
 

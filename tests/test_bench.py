@@ -1,11 +1,11 @@
-"""`make bench`'s step timing, and the count arguments of the `python -m trainer.*` probes."""
+"""`make bench`'s step timing, and the count arguments of the `python -m research.*` probes."""
 
 import shutil
 
 import pytest
 
-from trainer.bench import bench_step
-from trainer.config import load_config
+from blurnav.trainer.config import load_config
+from tools.bench import bench_step
 
 
 def test_bench_step_times_every_implementation_in_every_round():
@@ -22,15 +22,15 @@ def test_bench_step_times_every_implementation_in_every_round():
 @pytest.mark.parametrize(
     "module, flag",
     [
-        ("trainer.bench", "--rounds"),
-        ("trainer.transfer", "--policies"),
-        ("trainer.transfer", "--episodes"),
-        ("trainer.oracle", "--workers"),
-        ("trainer.frontier", "--band-episodes"),
-        ("trainer.ablation", "--seeds"),
-        ("trainer.iterates", "--windows"),
-        ("trainer.consistency", "--runs"),
-        ("trainer.record", "--ticks"),
+        ("tools.bench", "--rounds"),
+        ("research.transfer", "--policies"),
+        ("research.transfer", "--episodes"),
+        ("research.oracle", "--workers"),
+        ("research.frontier", "--band-episodes"),
+        ("research.ablation", "--seeds"),
+        ("research.iterates", "--windows"),
+        ("tools.consistency", "--runs"),
+        ("tools.record", "--ticks"),
     ],
 )
 def test_the_probes_refuse_a_count_below_one(module, flag, capsys):

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from sim.blur import detection_probability
+from blurnav.sim.blur import detection_probability
 
 # eq. 13 with the paper's parameters, evaluated by hand in shared/paper-notes.md
 PAPER_VALUES = [

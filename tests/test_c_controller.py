@@ -1,4 +1,4 @@
-"""The C controller against runtime_py.controller.steer on a grid covering every branch."""
+"""The C controller against blurnav.runtime_py.controller.steer on a grid covering every branch."""
 
 import math
 import shutil
@@ -6,9 +6,9 @@ import shutil
 import numpy as np
 import pytest
 
-from runtime_py.c_core import controller_params
-from runtime_py.cbuild import build_ukf_module
-from runtime_py.controller import steer
+from blurnav.runtime_py.c_core import controller_params
+from blurnav.runtime_py.cbuild import build_ukf_module
+from blurnav.runtime_py.controller import steer
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-import runtime_py.c_core as c_core
+import blurnav.runtime_py.c_core as c_core
 
 
 @pytest.mark.parametrize("double", [True, False])

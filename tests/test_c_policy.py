@@ -8,9 +8,9 @@ import shutil
 import numpy as np
 import pytest
 
-from runtime_py.cbuild import build_policy_module, compile_objects
-from runtime_py.clusters import ClusterPolicy
-from trainer.cgen import policy_crc32, policy_header
+from blurnav.runtime_py.cbuild import build_policy_module, compile_objects
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
+from blurnav.trainer.cgen import policy_crc32, policy_header
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 

@@ -7,10 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from blurnav.runtime_py.cbuild import STRICT_WARNINGS
+
 ROOT = Path(__file__).resolve().parent.parent
 C = ROOT / "runtime_c"
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wconversion", "-Wdouble-promotion"]
 
 
 def _build(tmp_path, name, extra):
@@ -24,8 +25,7 @@ def _build(tmp_path, name, extra):
         subprocess.run(
             [
                 "gcc",
-                *STRICT,
-                "-Werror",
+                *STRICT_WARNINGS,
                 "-O2",
                 *extra,
                 f"-I{C / 'include'}",

@@ -6,8 +6,8 @@ import shutil
 import numpy as np
 import pytest
 
-from trainer.cli import main
-from trainer.train import train
+from blurnav.trainer.cli import main
+from blurnav.trainer.train import train
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 
@@ -32,8 +32,8 @@ def test_training_on_the_c_core_equals_python(tmp_path, cfg, hallway):
 
 
 def test_c_core_refuses_bad_sensor_values_like_python(cfg, hallway):
-    from runtime_py.ukf import SensorError
-    from trainer.episode import make_navigator
+    from blurnav.runtime_py.ukf import SensorError
+    from blurnav.trainer.loop import make_navigator
 
     nav = make_navigator(cfg, hallway, None, runtime="c")
     with pytest.raises(SensorError, match="NAV_E_NONFINITE"):

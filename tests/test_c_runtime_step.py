@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime_py.c_core import runtime_params
-from runtime_py.cbuild import build_runtime_module
-from runtime_py.clusters import ClusterPolicy
-from sim.scenario import load_scenario
-from trainer.episode import make_navigator
-from trainer.parity import TRACES
+from blurnav.runtime_py.c_core import runtime_params
+from blurnav.runtime_py.cbuild import build_runtime_module
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.loop import make_navigator
+from tools.parity import TRACES
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 ROOT = Path(__file__).resolve().parent.parent

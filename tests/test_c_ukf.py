@@ -1,4 +1,4 @@
-"""The C UKF against the filterpy one (runtime_py.ukf) on recorded simulator traces."""
+"""The C UKF against the filterpy one (blurnav.runtime_py.ukf) on recorded simulator traces."""
 
 import json
 import math
@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime_py.cbuild import build_ukf_module
-from runtime_py.ukf import PoseUKF
-from trainer.config import load_config
-from trainer.parity import TRACES, c_filter, worst_differences
+from blurnav.runtime_py.cbuild import build_ukf_module
+from blurnav.runtime_py.ukf import PoseUKF
+from blurnav.trainer.config import load_config
+from tools.parity import TRACES, c_filter, worst_differences
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 
@@ -184,7 +184,7 @@ def test_ukf_equals_a_kalman_filter_where_the_models_are_linear():
     """A near-linear case: a belief of 1e-4 m and 1e-6 rad, wheel noise scaled down so that it
     stays that tight, landmarks 0.3 m away: the models' curvature over the sigma-point spread
     is ~1e-7 of the quantities, and there the C UKF (double) equals the Kalman filter."""
-    from runtime_py.c_core import CPoseUKF
+    from blurnav.runtime_py.c_core import CPoseUKF
 
     tight = ["filter.wheel_noise_rel=1e-4", "filter.wheel_noise_abs=1e-6"]
     cfg = load_config(overrides=["filter.gate_chi2=0", "filter.yaw_noise_per_m=1e-5", *tight])

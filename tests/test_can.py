@@ -1,4 +1,4 @@
-"""Issue E: the CAN protocol, its E2E protection, the C controller node and the HIL runs."""
+"""The CAN protocol, its E2E protection, the C controller node and the HIL runs."""
 
 import math
 import shutil
@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 from crccheck.crc import Crc8SaeJ1850
 
-from runtime_py.can_node import CanControllerNode, node_module
-from runtime_py.can_protocol import (
+from blurnav.protocol.codec import (
     Codec,
     E2EReceiver,
     E2ESender,
@@ -19,11 +18,12 @@ from runtime_py.can_protocol import (
     crc8_j1850,
     e2e_crc,
 )
-from runtime_py.cbuild import C_DIR, STRICT, can_codec, compile_objects
-from runtime_py.clusters import ClusterPolicy
-from sim.scenario import load_scenario
-from trainer.episode import run_episode
-from trainer.hil import header_for, run_hil_episode
+from blurnav.runtime_py.can_node import CanControllerNode, node_module
+from blurnav.runtime_py.cbuild import C_DIR, STRICT, can_codec, compile_objects
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.hil import header_for, run_hil_episode
+from blurnav.trainer.loop import run_episode
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 ROOT = Path(__file__).resolve().parent.parent
@@ -154,10 +154,10 @@ def test_hil_episode_reaches_the_goal_like_eval_and_logs_replay(cfg, hallway, he
     e = run_episode(cfg, hallway, ClusterPolicy.load(FIXTURE), 1)
     assert r.success and e.success
     assert abs(r.time_s - e.time_s) / e.time_s < 0.1, (r.time_s, e.time_s)
-    assert sum(r.controller[k] for k in ("bad_crc", "repeated", "wrong_seq")) == 0
+    assert sum(r.link.controller[k] for k in ("bad_crc", "repeated", "wrong_seq")) == 0
     # replay: the logged inputs of the controller give the logged commands again
     frames = list(can.LogReader(str(log)))
-    assert len(frames) == r.frames
+    assert len(frames) == r.link.frames
     sent, replayed = [], []
     node = _node(None, cfg)
     for m in frames:
@@ -176,7 +176,7 @@ def test_hil_reaches_the_goal_with_lost_or_delayed_frames(cfg, hallway, header, 
     faults = {n: {kind: 0.1} for n in nodes}
     r = run_hil_episode(cfg, hallway, header, 3, faults=faults)
     assert r.success, r
-    c = r.controller
+    c = r.link.controller
     if kind == "loss":
         assert c["obs_frames_dropped"] > 0 and c["wrong_seq"] + c["feedback_faults"] >= 0
 
@@ -223,8 +223,8 @@ def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway,
     # the first frame of each wheel after the gap jumps the alive counter: refused, resynced;
     # then R ticks of fresh feedback re-enable the drive
     assert log[50 + R - 1][0] == "feedback_lost" and log[50 + R][0] == "run"
-    assert r.controller["wrong_seq"] == 2
-    assert r.controller["feedback_faults"] == 1 and r.success
+    assert r.link.controller["wrong_seq"] == 2
+    assert r.link.controller["feedback_faults"] == 1 and r.success
 
 
 def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway, header):
@@ -240,14 +240,14 @@ def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway,
         return msg
 
     r = run_hil_episode(cfg, hallway, header, 5, faults={"nav": {"mutate": replay}})
-    assert r.refused["repeated"] > 0 and r.success
+    assert r.link.refused["repeated"] > 0 and r.success
 
 
 def test_generated_codec_and_socketcan_program_compile_strictly(tmp_path):
     codec = can_codec(tmp_path / "codec")
     compile_objects([codec / "nav_can.c"], tmp_path, flags=STRICT)
-    from trainer.config import load_config
-    from trainer.firmware import params_header
+    from blurnav.trainer.config import load_config
+    from tools.firmware import params_header
 
     (tmp_path / "nav_params.h").write_text(params_header(load_config()))
     src = C_DIR / "linux" / "nav_socketcan.c"
@@ -312,7 +312,7 @@ def test_a_failed_hil_setup_closes_the_buses_it_opened(cfg, hallway, header, tmp
 
 @pytest.mark.parametrize("loss", ["1.5", "-0.1", "nan"])
 def test_hil_refuses_a_loss_rate_that_is_no_probability(loss, capsys):
-    from trainer.cli import main
+    from blurnav.trainer.cli import main
 
     with pytest.raises(SystemExit) as e:
         main(["hil", "--policy", "clusters:x.json", "--loss", loss])

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from trainer.cli import main
+from blurnav.trainer.cli import main
 
 FIXTURE = str(Path(__file__).parent / "data" / "clusters_fixture.json")
 
@@ -27,8 +27,8 @@ def test_eval_json_fields_and_determinism(capsys):
 
 
 def test_policies_share_worlds(cfg, hallway):
-    from runtime_py.policies import parse_policy
-    from trainer.episode import run_episode
+    from blurnav.runtime_py.policies import parse_policy
+    from blurnav.trainer.loop import run_episode
 
     a = run_episode(cfg, hallway, parse_policy("constant:0.3", cfg.policy), 11, record=True)
     b = run_episode(cfg, hallway, parse_policy("dual:-9", cfg.policy), 11, record=True)
@@ -56,7 +56,10 @@ def test_eval_plot_writes_png(tmp_path, capsys):
 )
 def test_bad_input_is_one_line_and_nonzero(argv, msg):
     p = subprocess.run(
-        [sys.executable, "-m", "trainer.cli", *argv], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "blurnav.trainer.cli", *argv],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
@@ -65,7 +68,7 @@ def test_bad_input_is_one_line_and_nonzero(argv, msg):
 
 
 def test_unknown_config_key_in_file_via_cli(tmp_path):
-    from trainer.config import DEFAULT_CONFIG
+    from blurnav.trainer.config import DEFAULT_CONFIG
 
     bad = tmp_path / "c.toml"
     bad.write_text(DEFAULT_CONFIG.read_text().replace("[robot]", "[robot]\nwarp = 9"))
@@ -73,7 +76,7 @@ def test_unknown_config_key_in_file_via_cli(tmp_path):
         [
             sys.executable,
             "-m",
-            "trainer.cli",
+            "blurnav.trainer.cli",
             "eval",
             "--policy",
             "constant:1",
@@ -150,8 +153,8 @@ def test_negative_seed_is_refused_before_running(cmd, capsys):
 
 
 def test_train_without_resume_keeps_an_interrupted_runs_checkpoint(tmp_path, hallway, capsys):
-    from trainer.config import load_config
-    from trainer.train import checkpoint_path, train
+    from blurnav.trainer.config import load_config
+    from blurnav.trainer.train import checkpoint_path, train
 
     out = tmp_path / "p.json"
 
@@ -172,19 +175,19 @@ def test_train_without_resume_keeps_an_interrupted_runs_checkpoint(tmp_path, hal
 
 
 def test_sweep_refuses_a_bad_threshold_before_running_anything(tmp_path, capsys, monkeypatch):
-    import trainer.sweep
+    import blurnav.trainer.sweep
 
     def refuse(*a, **k):
         raise AssertionError("evaluated before every spec was checked")
 
-    monkeypatch.setattr(trainer.sweep, "evaluate", refuse)
+    monkeypatch.setattr(blurnav.trainer.sweep, "evaluate", refuse)
     argv = ["sweep", "--episodes", "2", "--constants", "0.7", "--thresholds=-10,inf"]
     assert main([*argv, "--out", str(tmp_path / "s")]) == 2
     assert "must be a finite number, got inf" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
 
 
-@pytest.mark.parametrize("probe", ["trainer.frontier", "trainer.oracle", "trainer.budget"])
+@pytest.mark.parametrize("probe", ["research.frontier", "research.oracle", "research.budget"])
 def test_probes_without_a_sweep_name_the_command_that_writes_it(probe, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         importlib.import_module(probe).main(["--dual", str(tmp_path / "none.json")])
@@ -196,7 +199,7 @@ def test_probes_without_a_sweep_name_the_command_that_writes_it(probe, tmp_path,
     reason="the deep extra is installed",
 )
 def test_deep_without_its_extra_says_what_to_install():
-    import trainer.deep
+    import research.deep
 
     with pytest.raises(SystemExit, match="pip install -r requirements-deep.txt"):
-        trainer.deep.main([])
+        research.deep.main([])

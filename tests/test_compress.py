@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from runtime_py.clusters import ClusterPolicy
-from runtime_py.policies import PolicyError, parse_policy
-from trainer.compress import compress
-from trainer.config import load_config
-from trainer.train import train
-from trainer.xmeans import bic, xmeans
+from blurnav.runtime_py.policies import PolicyError, parse_policy
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
+from blurnav.trainer.compress import compress
+from blurnav.trainer.config import load_config
+from blurnav.trainer.train import train
+from blurnav.trainer.xmeans import bic, xmeans
 
 
 @pytest.mark.parametrize("k", [2, 3, 5, 8])

@@ -1,6 +1,6 @@
 import pytest
 
-from trainer.config import ConfigError, load_config
+from blurnav.trainer.config import ConfigError, load_config
 
 
 def _write(tmp_path, text):
@@ -10,7 +10,7 @@ def _write(tmp_path, text):
 
 
 def _default_text():
-    from trainer.config import DEFAULT_CONFIG
+    from blurnav.trainer.config import DEFAULT_CONFIG
 
     return DEFAULT_CONFIG.read_text()
 
@@ -65,7 +65,7 @@ def test_action_above_wheel_limit_refused():
 
 
 def test_cache_names_ignore_added_keys_only_while_switched_off():
-    from trainer.config import ADDED_OFF
+    from blurnav.trainer.config import ADDED_OFF
 
     off = load_config(overrides=["filter.recover_frames=0"])
     ((switch, value, keys),) = [entry[1:] for entry in ADDED_OFF if entry[0] == "filter"]
@@ -79,7 +79,7 @@ def test_cache_names_ignore_added_keys_only_while_switched_off():
 
 
 def test_paper_config_is_the_default_with_only_the_six_switches_changed():
-    from trainer.config import DEFAULT_CONFIG
+    from blurnav.trainer.config import DEFAULT_CONFIG
 
     paper = load_config(DEFAULT_CONFIG.parent / "paper.toml")
     shipped = load_config()

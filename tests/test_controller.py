@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from runtime_py.controller import steer
+from blurnav.runtime_py.controller import steer
 
 
 def _steer(cfg, phi, d=5.0, v=0.4, final=False):

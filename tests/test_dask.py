@@ -1,4 +1,4 @@
-"""Issue G: the same jobs on a dask.distributed LocalCluster (two workers on loopback) give the
+"""The same jobs on a dask.distributed LocalCluster (two workers on loopback) give the
 serial tables, and a worker killed mid-run loses only its job."""
 
 import json
@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from trainer.jobs import Backend
-from trainer.reproduce import reproduce
+from blurnav.trainer.jobs import Backend
+from blurnav.trainer.reproduce import reproduce
 
 distributed = pytest.importorskip("distributed")
 
@@ -64,3 +64,15 @@ def test_a_worker_killed_mid_run_loses_only_its_job(cluster, serial, tmp_path):
     t.join()
     assert killed, "the run ended before a worker could be killed"
     assert json.dumps(res, sort_keys=True) == json.dumps(serial, sort_keys=True)
+
+
+def test_the_dask_backend_without_its_extra_says_what_to_install(monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda n, *a: None if n == "distributed" else real(n, *a)
+    )
+    with pytest.raises(ValueError, match=r"pip install 'blurnav\[dask\]'"):
+        Backend("dask", 2)
+    Backend("joblib", 2)  # the default backend needs no extra

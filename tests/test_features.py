@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from runtime_py.features import compute_features, pose_entropy, wrap_angle
+from blurnav.runtime_py.features import compute_features, pose_entropy, wrap_angle
 
 
 def test_entropy_closed_form_diagonal():

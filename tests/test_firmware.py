@@ -1,9 +1,9 @@
-"""Issue F on the emulated Cortex-M4F (QEMU mps2-an386): the runtime's on-target tests and the
+"""The firmware on the emulated Cortex-M4F (QEMU mps2-an386): the runtime's on-target tests and the
 recorded traces give the host float build's results; the memory budget is measured."""
 
 import pytest
 
-from trainer import firmware
+from tools import firmware
 
 pytestmark = pytest.mark.skipif(firmware.toolchain() is not None, reason=str(firmware.toolchain()))
 

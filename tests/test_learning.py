@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from runtime_py.learned import LearnedPolicy
-from runtime_py.policies import PolicyError, parse_policy
-from runtime_py.rbf import RBFGrid
-from trainer.config import ConfigError, load_config
-from trainer.env import ENV_ID, BlurNavEnv
-from trainer.sarsa import SarsaLambda, sarsa_update_loop, true_online_update_loop
-from trainer.train import checkpoint_path, train
+from blurnav.runtime_py.policies import PolicyError, parse_policy
+from blurnav.runtime_py.policies.learned import LearnedPolicy
+from blurnav.runtime_py.rbf import RBFGrid
+from blurnav.trainer.config import ConfigError, load_config
+from blurnav.trainer.env import ENV_ID, BlurNavEnv
+from blurnav.trainer.sarsa import SarsaLambda, sarsa_update_loop, true_online_update_loop
+from blurnav.trainer.train import checkpoint_path, train
 
 
 def test_env_passes_gymnasium_checker_and_is_registered():

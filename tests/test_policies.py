@@ -1,7 +1,7 @@
 import pytest
 
-from runtime_py.features import Features
-from runtime_py.policies import PolicyError, parse_policy
+from blurnav.runtime_py.features import Features
+from blurnav.runtime_py.policies import PolicyError, parse_policy
 
 
 def test_constant_and_dual(cfg):

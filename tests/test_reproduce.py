@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from trainer.reproduce import report, reproduce
+from blurnav.trainer.reproduce import report, reproduce
 
 
 def test_tables_are_the_same_on_one_and_two_workers_and_resume_recomputes_nothing(

@@ -1,6 +1,6 @@
 import pytest
 
-from sim.scenario import SCENARIO_DIR, ScenarioError, load_scenario
+from blurnav.sim.scenario import SCENARIO_DIR, ScenarioError, load_scenario
 
 
 @pytest.mark.parametrize(

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from trainer.stats import mean_ci95, welch
+from blurnav.trainer.stats import mean_ci95, welch
 
 
 def test_mean_ci95_matches_t_interval():

@@ -2,7 +2,7 @@
 
 import pytest
 
-from trainer.sweep import run_sweep
+from blurnav.trainer.sweep import run_sweep
 
 
 @pytest.mark.slow

@@ -3,10 +3,10 @@ import math
 import numpy as np
 import pytest
 
-from runtime_py.features import wrap_angle
-from runtime_py.ukf import PoseUKF, SensorError, motion_jacobian, odometry_motion
-from trainer.config import load_config
-from trainer.consistency import entropy_rise, nees_band, nees_runs
+from blurnav.runtime_py.features import wrap_angle
+from blurnav.runtime_py.ukf import PoseUKF, SensorError, motion_jacobian, odometry_motion
+from blurnav.trainer.config import load_config
+from tools.consistency import entropy_rise, nees_band, nees_runs
 
 
 def test_motion_jacobian_matches_finite_differences():
@@ -109,8 +109,8 @@ def test_the_rbf_h_grid_can_switch_speed_at_the_best_dual_mode_threshold(cfg):
     it. At rbf_width 0.5 (grid spacings) each centre dominates its neighbourhood (a normalized
     activation of 0.79 at the centre), so a greedy policy keeps one speed around a centre and
     switches near the midpoints between centres: the best dual-mode
-    threshold of `make sweep` must lie on one (session 7's [-12, -3] put a centre on it, and the
-    learned policies slowed down late; README, B). The range must also reach down to every
+    threshold of `make sweep` must lie on one (a centre on it, as [-12, -3] puts one, and the
+    learned policies slow down late; docs/choices.md). The range must also reach down to every
     threshold at which a dual-mode rule beats the best constant (-10 to -4)."""
     import json
     from pathlib import Path
@@ -119,7 +119,7 @@ def test_the_rbf_h_grid_can_switch_speed_at_the_best_dual_mode_threshold(cfg):
     n = cfg.learning.rbf_counts[2]
     centres = np.linspace(lo, hi, n)
     mids = (centres[:-1] + centres[1:]) / 2
-    sweep = Path(__file__).parents[1] / "results" / "sweep_hallway" / "sweep.json"
+    sweep = Path(__file__).parent / "data" / "sweep_hallway.json"  # make sweep's, kept
     doc = json.loads(sweep.read_text())
     best = float(doc["best_dual"]["policy"].split(":")[1])
     assert np.min(np.abs(mids - best)) <= 0.25 * (centres[1] - centres[0]), (best, mids)
@@ -135,12 +135,12 @@ def test_the_rbf_h_grid_can_switch_speed_at_the_best_dual_mode_threshold(cfg):
 @pytest.mark.parametrize("name", ["dual", "fast"])
 def test_replayed_trace_matches_the_kept_state_log(cfg, name):
     """Change indication (PX4-style): the kept CSV is the filter's output on the kept sensor log;
-    regenerate it with `python -m trainer.record --replay tests/data/trace_hallway_NAME.json
+    regenerate it with `python -m tools.record --replay tests/data/trace_hallway_NAME.json
     --states tests/data/replay_hallway_NAME.csv` when a change is intended."""
     import json
     from pathlib import Path
 
-    from trainer.record import replay
+    from tools.record import replay
 
     data = Path(__file__).parent / "data"
     got = np.array(
@@ -159,7 +159,7 @@ def test_replayed_trace_matches_the_kept_state_log(cfg, name):
 
 
 def test_align_recovers_the_pose_from_one_frame_of_landmarks():
-    from runtime_py.ukf import align
+    from blurnav.runtime_py.ukf import align
 
     rng = np.random.default_rng(4)
     for _ in range(50):

@@ -3,10 +3,10 @@ import math
 import numpy as np
 import pytest
 
-from sim.blur import detection_probability
-from sim.landmarks import LandmarkMap, draw_landmarks
-from trainer.config import load_config
-from trainer.episode import make_world
+from blurnav.sim.blur import detection_probability
+from blurnav.sim.landmarks import LandmarkMap, draw_landmarks
+from blurnav.trainer.config import load_config
+from blurnav.trainer.loop import make_world
 
 
 def _drive_straight(world, speed, ticks):
@@ -194,13 +194,13 @@ def test_the_simulator_still_produces_the_kept_sensor_logs(name):
     """Change indication for the simulator: re-recording a kept trace (same scenario, policy and
     seed) gives its wheel travel and detections again. The kept logs were recorded before the
     gate and the heading margin became the filter's defaults; the filter steers the robot, so
-    they are re-recorded with both off. Regenerate with `python -m trainer.record` when a change
+    they are re-recorded with both off. Regenerate with `python -m tools.record` when a change
     to the world is intended."""
     import json
     from pathlib import Path
 
-    from sim.scenario import load_scenario
-    from trainer.record import record
+    from blurnav.sim.scenario import load_scenario
+    from tools.record import record
 
     kept = json.loads((Path(__file__).parent / "data" / f"trace_hallway_{name}.json").read_text())
     cfg = load_config(overrides=["filter.gate_chi2=0", "filter.yaw_noise_per_m=0"])

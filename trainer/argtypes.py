@@ -1,4 +1,4 @@
-"""argparse types shared by the `blurnav` command and the `python -m trainer.*` probes."""
+"""argparse types shared by the `blurnav` command and the `python -m blurnav.trainer.*` probes."""
 
 import argparse
 import math

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime_py.artifact import write_text_atomic
+from blurnav.runtime_py.fileio import write_text_atomic
 
 __all__ = ["HEADER_FORMAT_VERSION", "policy_crc32", "policy_header", "write_header"]
 
@@ -40,7 +40,7 @@ def policy_crc32(version: int, offset, scale, means, velocities) -> int:
 
 
 def policy_header(doc: dict, command: str, guard: str = "NAV_POLICY_DATA_H") -> str:
-    """The header text for a compressed-policy document (see runtime_py.clusters)."""
+    """The header text for a compressed-policy document (see runtime_py.policies.clusters)."""
     if not _IDENT.match(guard):
         raise ValueError(f"not a C identifier: {guard!r}")
     if "*/" in command:

@@ -6,9 +6,9 @@ import math
 import sys
 from pathlib import Path
 
-from sim.scenario import load_scenario
-from trainer.argtypes import positive_int, probability, seed_int
-from trainer.config import load_config
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.argtypes import positive_int, probability, seed_int
+from blurnav.trainer.config import load_config
 
 __all__ = ["main"]
 
@@ -137,7 +137,12 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--policies", type=positive_int, default=50, help="K (the paper: 50)")
     rp.add_argument("--episodes", type=positive_int, default=None, help="learning episodes")
     rp.add_argument("--eval-episodes", type=positive_int, default=100)
-    rp.add_argument("--out", default="results/reproduce")
+    rp.add_argument("--out", default="results/reproduce", help="folder of the tables")
+    rp.add_argument(
+        "--cache",
+        default=None,
+        help="folder of the learned policies and evaluations (default: build/cache/...)",
+    )
     rp.add_argument("--config", default=None)
     rp.add_argument("--workers", type=positive_int, default=1)
     rp.add_argument(
@@ -162,8 +167,8 @@ def _cmd_hil(args) -> int:
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
-    from trainer.evaluate import summarize
-    from trainer.hil import header_for, run_hil_episode
+    from blurnav.trainer.evaluate import summarize
+    from blurnav.trainer.hil import header_for, run_hil_episode
 
     if not args.policy.startswith("clusters:"):
         raise ValueError(
@@ -184,7 +189,17 @@ def _cmd_hil(args) -> int:
     seeds = [args.seed + i for i in range(args.episodes)]
     run = delayed(run_hil_episode)
     jobs = (
-        run(cfg, scenario, header, s, args.interface, args.channel, faults, args.log) for s in seeds
+        run(
+            cfg,
+            scenario,
+            header,
+            s,
+            interface=args.interface,
+            channel=args.channel,
+            faults=faults,
+            log_path=args.log,
+        )
+        for s in seeds
     )
     results = list(
         tqdm(
@@ -195,14 +210,14 @@ def _cmd_hil(args) -> int:
         )
     )
     s = summarize(args.policy, scenario, args.seed, results)
-    frames = sum(r.frames for r in results) / sum(r.ticks for r in results)
+    frames = sum(r.link.frames for r in results) / sum(r.ticks for r in results)
     doc = s.to_json() | {
         "runtime": "hil-c",
         "interface": args.interface,
         "loss": args.loss,
         "frames_per_tick": round(frames, 3),
         "controller_faults": {
-            k: sum(r.controller[k] for r in results) for k in results[0].controller
+            k: sum(r.link.controller[k] for r in results) for k in results[0].link.controller
         },
     }
     if args.json:
@@ -228,10 +243,10 @@ def _pm(ci) -> str:
 
 
 def _cmd_eval(args) -> int:
-    from runtime_py.policies import parse_policy
-    from trainer.episode import run_episode
-    from trainer.evaluate import evaluate
-    from trainer.plots import plot_episode
+    from blurnav.runtime_py.policies import parse_policy
+    from blurnav.trainer.evaluate import evaluate
+    from blurnav.trainer.loop import run_episode
+    from blurnav.trainer.plots import plot_episode
 
     cfg = load_config(args.config, args.set)
     scenario = load_scenario(args.scenario)
@@ -265,8 +280,8 @@ def _cmd_eval(args) -> int:
 
 
 def _cmd_train(args) -> int:
-    from trainer.plots import plot_curve
-    from trainer.train import checkpoint_path, train
+    from blurnav.trainer.plots import plot_curve
+    from blurnav.trainer.train import checkpoint_path, train
 
     ckpt = checkpoint_path(args.out)
     if ckpt.is_file() and not args.resume:
@@ -305,8 +320,8 @@ def _cmd_train(args) -> int:
 
 
 def _cmd_compress(args) -> int:
-    from runtime_py.learned import LearnedPolicy
-    from trainer.compress import compress, table_sizes
+    from blurnav.runtime_py.policies.learned import LearnedPolicy
+    from blurnav.trainer.compress import compress, table_sizes
 
     cfg = load_config(args.config, args.set)
     scenario = load_scenario(args.scenario)
@@ -340,7 +355,7 @@ def _cmd_compress(args) -> int:
         f"{sizes['cluster_data']} B"
     )
     if args.plot:
-        from trainer.plots import plot_clusters
+        from blurnav.trainer.plots import plot_clusters
 
         plot_clusters(*samples, doc, args.plot)
         print(f"  plot {args.plot}")
@@ -350,8 +365,8 @@ def _cmd_compress(args) -> int:
 def _cmd_header(args) -> int:
     import json
 
-    from runtime_py.clusters import ClusterPolicy
-    from trainer.cgen import policy_header, write_header
+    from blurnav.runtime_py.policies.clusters import ClusterPolicy
+    from blurnav.trainer.cgen import policy_header, write_header
 
     if Path(args.out).resolve() == Path(args.clusters).resolve():
         raise ValueError(f"{args.out} is the cluster policy itself; name another header")
@@ -366,7 +381,7 @@ def _cmd_header(args) -> int:
 def _cmd_compare(args) -> int:
     import json
 
-    from trainer.stats import welch
+    from blurnav.trainer.stats import welch
 
     def read(path, pick=None):
         try:
@@ -400,15 +415,16 @@ def _cmd_compare(args) -> int:
 def _cmd_reproduce(args) -> int:
     import time
 
-    from trainer.jobs import Backend
-    from trainer.reproduce import reproduce, write_report
+    from blurnav.trainer.jobs import Backend
+    from blurnav.trainer.report import default_cache
+    from blurnav.trainer.reproduce import reproduce, write_report
 
     load_config(args.config)  # refuse a bad config before any job starts
     t0 = time.perf_counter()
     res = reproduce(
         args.config,
         args.policies,
-        args.out,
+        args.cache or default_cache(args.out),
         Backend.from_args(args),
         args.episodes,
         args.eval_episodes,
@@ -425,8 +441,8 @@ def _cmd_reproduce(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from trainer.jobs import Backend
-    from trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, run_sweep, write_sweep
+    from blurnav.trainer.jobs import Backend
+    from blurnav.trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, run_sweep, write_sweep
 
     cfg = load_config(args.config, args.set)
     scenario = load_scenario(args.scenario)

@@ -5,10 +5,10 @@ Normalization: d, phi, h by their discretization ranges (those of the learned po
 into [0, 1], as in the paper; v by the range of the action set, into [0, v_weight]. The runtime
 looks up only (d, phi, h), so v's weight sets how far a cluster may reach across states for the
 sake of one velocity: at 1 (the paper's [0, 1]) X-means splits states of like (d, phi, h) by v,
-and the nearest mean in (d, phi, h) then often belongs to a slow cluster (README, C: 0.5 was
-chosen on worlds 101..200). h can be stretched too, into [0, h_weight] (default 1): the lookup
+and the nearest mean in (d, phi, h) then often belongs to a slow cluster (docs/choices.md: 0.5
+was chosen on worlds 101..200). h can be stretched too, into [0, h_weight] (default 1): the lookup
 then weighs entropy differences more, so the boundaries between the clusters' cells turn to
-follow the policy's entropy thresholds (README, B: `make midpoint`). It is folded into the
+follow the policy's entropy thresholds (docs/research/midpoint.md). It is folded into the
 stored scale of h, so the lookup (Python and C) is unchanged.
 One sample per policy decision (every policy.decision_period).
 """
@@ -18,15 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime_py.artifact import write_artifact
-from runtime_py.clusters import CLUSTER_FORMAT, CLUSTER_VERSION
-from runtime_py.learned import LearnedPolicy
-from runtime_py.policies import PolicyError
-from sim.scenario import Scenario
-from trainer.cgen import policy_header, write_header
-from trainer.config import Config
-from trainer.episode import run_episode
-from trainer.xmeans import xmeans
+from blurnav.runtime_py.policies import PolicyError
+from blurnav.runtime_py.policies.artifact import write_artifact
+from blurnav.runtime_py.policies.clusters import CLUSTER_FORMAT, CLUSTER_VERSION
+from blurnav.runtime_py.policies.learned import LearnedPolicy
+from blurnav.sim.scenario import Scenario
+from blurnav.trainer.cgen import policy_header, write_header
+from blurnav.trainer.config import Config
+from blurnav.trainer.loop import run_episode
+from blurnav.trainer.xmeans import xmeans
 
 __all__ = ["MIN_SAMPLES", "collect_samples", "compress", "table_sizes"]
 

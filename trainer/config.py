@@ -12,15 +12,15 @@ import typing
 from dataclasses import dataclass
 from pathlib import Path
 
-from runtime_py.params import (
-    CanParams,
+from blurnav.protocol.params import CanParams
+from blurnav.runtime_py.params import (
     ControllerParams,
     FilterParams,
     PolicyParams,
     RobotGeometry,
 )
-from sim.params import BlurParams, RobotParams, WorldParams
-from trainer.params import LearningParams
+from blurnav.sim.params import BlurParams, RobotParams, WorldParams
+from blurnav.trainer.params import LearningParams
 
 __all__ = ["DEFAULT_CONFIG", "Config", "ConfigError", "load_config"]
 

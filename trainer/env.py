@@ -19,9 +19,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sim.scenario import Scenario, load_scenario
-from trainer.config import Config, load_config
-from trainer.episode import make_navigator, make_world
+from blurnav.sim.scenario import Scenario, load_scenario
+from blurnav.trainer.config import Config, load_config
+from blurnav.trainer.loop import Episode, InProcess, make_navigator
 
 __all__ = ["ENV_ID", "BlurNavEnv", "register_env"]
 
@@ -50,8 +50,8 @@ class BlurNavEnv(gym.Env):
             high=np.array([1000.0, math.pi, 1000.0], dtype=np.float32),
             dtype=np.float32,
         )
-        self._max_ticks = math.ceil(self.scenario.timeout_s / self.cfg.world.dt)
-        self._max_steps = math.ceil(self._max_ticks / self.cfg.decision_ticks)
+        max_ticks = math.ceil(self.scenario.timeout_s / self.cfg.world.dt)
+        self._max_steps = math.ceil(max_ticks / self.cfg.decision_ticks)
         self.runtime = runtime
         self.world = None
         self.nav = None
@@ -65,11 +65,11 @@ class BlurNavEnv(gym.Env):
         super().reset(seed=seed)
         episode_seed = seed if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
         self.episode_seed = episode_seed
-        self.world = make_world(self.cfg, self.scenario, episode_seed)
-        self.nav = make_navigator(self.cfg, self.scenario, None, self.runtime)
-        self.ticks = self.steps = 0
-        r = self.world.sense()
-        self.features = self.nav.observe(r.odometry[0], r.odometry[1], r.observation.rows)
+        nav = make_navigator(self.cfg, self.scenario, None, self.runtime)
+        self.episode = Episode(self.cfg, self.scenario, episode_seed, InProcess(nav))
+        self.world, self.nav = self.episode.world, nav
+        self.steps = 0
+        self.features = self.episode.observe()
         return self._obs(), {"episode_seed": episode_seed}
 
     def step(self, action):
@@ -78,21 +78,17 @@ class BlurNavEnv(gym.Env):
         if not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
         v = self.actions[int(action)]
-        at_goal = lost = False
-        for _ in range(self.cfg.decision_ticks):
-            cmd = self.nav.command(self.features, v)
-            self.world.step(cmd.v_left, cmd.v_right)
-            self.ticks += 1
-            at_goal, lost = self.world.at_goal(), self.world.lost()
-            if at_goal or lost or self.ticks >= self._max_ticks:
+        ep = self.episode
+        for _ in range(self.cfg.decision_ticks):  # the action is held for one decision period
+            if ep.act(v) is not None:
                 break
-            r = self.world.sense()
-            self.features = self.nav.observe(r.odometry[0], r.odometry[1], r.observation.rows)
+            self.features = ep.observe()
+        at_goal, lost = ep.outcome == "goal", ep.outcome == "lost"
         dt = self.cfg.policy.decision_period
         reward = GOAL_REWARD if at_goal else -dt * (self._max_steps - self.steps if lost else 1)
         self.steps += 1
         terminated = at_goal or lost
-        truncated = not terminated and self.ticks >= self._max_ticks
+        truncated = ep.outcome == "timeout"
         info = {"t": self.world.t, "stops": self.world.stops, "at_goal": at_goal, "lost": lost}
         return self._obs(), reward, terminated, truncated, info
 
@@ -100,7 +96,7 @@ class BlurNavEnv(gym.Env):
 def register_env() -> None:
     """Register ENV_ID with Gymnasium (idempotent)."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="trainer.env:BlurNavEnv")
+        gym.register(id=ENV_ID, entry_point="blurnav.trainer.env:BlurNavEnv")
 
 
 register_env()

@@ -8,11 +8,11 @@ import numpy as np
 from joblib import Parallel, delayed
 from tqdm import tqdm
 
-from runtime_py.policies import parse_policy
-from sim.scenario import Scenario
-from trainer.config import Config
-from trainer.episode import EpisodeResult, run_episode
-from trainer.stats import mean_ci95
+from blurnav.runtime_py.policies import PolicyFactory, parse_policy
+from blurnav.sim.scenario import Scenario
+from blurnav.trainer.config import Config
+from blurnav.trainer.loop import EpisodeResult, run_episode
+from blurnav.trainer.stats import mean_ci95
 
 __all__ = ["EvalSummary", "evaluate", "run_many", "scored_times", "summarize"]
 
@@ -50,8 +50,10 @@ def scored_times(results: list[EpisodeResult], scenario: Scenario) -> np.ndarray
     return np.array([r.time_s if r.success else scenario.timeout_s for r in results])
 
 
-def _run(cfg: Config, scenario: Scenario, spec: str, seed: int, runtime: str) -> EpisodeResult:
-    return run_episode(cfg, scenario, parse_policy(spec, cfg.policy), seed, runtime=runtime)
+def _run(
+    cfg: Config, scenario: Scenario, spec: str, seed: int, runtime: str, kinds: dict | None
+) -> EpisodeResult:
+    return run_episode(cfg, scenario, parse_policy(spec, cfg.policy, kinds), seed, runtime=runtime)
 
 
 def run_many(
@@ -63,15 +65,16 @@ def run_many(
     progress: bool = False,
     desc: str = "",
     runtime: str = "py",
+    kinds: dict[str, PolicyFactory] | None = None,
 ) -> list[EpisodeResult]:
     """Episodes for each seed, in seed order, on `workers` processes (same results for any
-    number of workers)."""
-    parse_policy(spec, cfg.policy)  # refuse a bad spec before starting workers
+    number of workers). `kinds`: the caller's own policy kinds (see parse_policy)."""
+    parse_policy(spec, cfg.policy, kinds)  # refuse a bad spec before starting workers
     if workers <= 1:
-        it = (_run(cfg, scenario, spec, s, runtime) for s in seeds)
+        it = (_run(cfg, scenario, spec, s, runtime, kinds) for s in seeds)
     else:
         it = Parallel(n_jobs=workers, return_as="generator")(
-            delayed(_run)(cfg, scenario, spec, s, runtime) for s in seeds
+            delayed(_run)(cfg, scenario, spec, s, runtime, kinds) for s in seeds
         )
     return list(tqdm(it, total=len(seeds), desc=desc or spec, disable=not progress, leave=False))
 
@@ -105,10 +108,11 @@ def evaluate(
     workers: int = 1,
     progress: bool = False,
     runtime: str = "py",
+    kinds: dict[str, PolicyFactory] | None = None,
 ) -> EvalSummary:
     """Evaluate the policy `spec` over episodes with seeds seed, seed+1, ..., seed+episodes-1."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     seeds = list(range(seed, seed + episodes))
-    results = run_many(cfg, scenario, spec, seeds, workers, progress, runtime=runtime)
+    results = run_many(cfg, scenario, spec, seeds, workers, progress, runtime=runtime, kinds=kinds)
     return summarize(spec, scenario, seed, results)

@@ -1,5 +1,5 @@
 """Hardware-in-the-loop: the simulated robot's CAN devices (sim.can_nodes) and the controller
-node (the C runtime, runtime_py.can_node) on one CAN bus, lock-step on SYNC.
+node (the C runtime, blurnav.runtime_py.can_node) on one CAN bus, lock-step on SYNC.
 
 One tick: the world is sensed; SYNC; the encoders and the camera answer it; the controller's
 sync window ends and it sends its commands; the motor drivers apply them (or brake, when their
@@ -9,25 +9,27 @@ watchdog has expired) for one world step. The controller sees nothing but frames
 (in-process). Faults are injected on the sending side of chosen nodes (`FaultyBus`).
 """
 
-import math
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import can
 import numpy as np
 
-from runtime_py.artifact import load_artifact
-from runtime_py.can_node import CanControllerNode
-from runtime_py.clusters import CLUSTER_FORMAT, CLUSTER_VERSION
-from sim.can_nodes import CameraNode, MissionNode, MotorDriverNode, SyncMaster
-from sim.scenario import Scenario
-from trainer.cgen import policy_header, write_header
-from trainer.config import Config
-from trainer.episode import make_world
+from blurnav.runtime_py.can_node import CanControllerNode
+from blurnav.runtime_py.policies.artifact import load_artifact
+from blurnav.runtime_py.policies.clusters import CLUSTER_FORMAT, CLUSTER_VERSION
+from blurnav.sim.can_nodes import CameraNode, MissionNode, MotorDriverNode, SyncMaster
+from blurnav.sim.scenario import Scenario
+from blurnav.sim.world import Readings
+from blurnav.trainer.cgen import policy_header, write_header
+from blurnav.trainer.config import Config
+from blurnav.trainer.loop import Episode, EpisodeResult
 
-__all__ = ["FaultyBus", "HilResult", "frame_bits", "header_for", "run_hil_episode"]
+__all__ = ["CanTransport", "FaultyBus", "LinkStats", "frame_bits", "header_for", "run_hil_episode"]
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -93,115 +95,10 @@ class FaultyBus:
         self.bus.shutdown()
 
 
-class FirmwareController:
-    """The controller node as firmware on QEMU's MPS2-AN386: the image's UART0 speaks SLCAN on a
-    loopback TCP port, and python-can's `slcan` interface bridges it to the HIL bus. Same
-    interface as CanControllerNode (poll, tick, sent, mode); the fault counters come from the
-    node's NAV_STATUS frames. The firmware closes its sync window at the camera's CAM_FRAME_END,
-    so the bridge passes each tick's frames with that marker last."""
-
-    def __init__(self, bus: can.BusABC, elf: Path, timeout_s: float = 30.0):
-        import socket
-        import subprocess
-
-        from runtime_py.can_protocol import Codec
-
-        self.bus, self.codec, self.timeout_s = bus, Codec(), timeout_s
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            port = s.getsockname()[1]
-        cmd = [
-            "qemu-system-arm",
-            "-M",
-            "mps2-an386",
-            "-display",
-            "none",
-            "-monitor",
-            "none",
-            "-semihosting-config",
-            "enable=on,target=native",
-            "-serial",
-            f"tcp:127.0.0.1:{port},server=on,wait=on",
-            "-kernel",
-            str(elf),
-        ]
-        self.qemu = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        deadline = time.monotonic() + timeout_s
-        while True:
-            try:
-                self.link = can.Bus(
-                    interface="slcan",
-                    channel=f"socket://127.0.0.1:{port}",
-                    bitrate=500000,
-                    sleep_after_open=0,
-                )
-                break
-            except can.CanError:
-                if time.monotonic() > deadline or self.qemu.poll() is not None:
-                    self.qemu.kill()
-                    raise RuntimeError(f"QEMU's UART on port {port} never answered") from None
-                time.sleep(0.05)
-        self.pending: list[can.Message] = []
-        self.sent: list[can.Message] = []
-        self.status: dict = {"Mode": 0}
-
-    def poll(self) -> int:
-        n = 0
-        while (msg := self.bus.recv(timeout=0)) is not None:
-            self.pending.append(msg)
-            n += 1
-        return n
-
-    def tick(self) -> list[can.Message]:
-        frames = [m for m in self.pending if m.arbitration_id != 0x202]
-        ends = [m for m in self.pending if m.arbitration_id == 0x202]
-        self.pending = []
-        if not ends:
-            raise RuntimeError("the firmware closes its sync window at CAM_FRAME_END; none came")
-        for m in frames + ends:
-            self.link.send(m)
-        out: list[can.Message] = []
-        deadline = time.monotonic() + self.timeout_s
-        while len(out) < 4:
-            m = self.link.recv(timeout=0.5)
-            if m is not None:
-                out.append(m)
-            elif time.monotonic() > deadline or self.qemu.poll() is not None:
-                raise RuntimeError("the firmware did not answer the sync window")
-        for m in out:
-            self.bus.send(m)
-        self.sent = out
-        _, self.status = self.codec.decode(out[3])
-        return out
-
-    @property
-    def mode(self) -> str:
-        from runtime_py.can_node import MODES
-
-        return MODES.get(int(self.status["Mode"]), str(self.status["Mode"]))
-
-    @property
-    def counters(self):
-        return {k: int(v) for k, v in self.status.items() if k.startswith(("Rx", "Obs", "Feed"))}
-
-    def close(self) -> int:
-        """Close the link (the firmware then exits); returns QEMU's exit code."""
-        self.link.shutdown()
-        try:
-            return self.qemu.wait(timeout=self.timeout_s)
-        except Exception:
-            self.qemu.kill()
-            raise
-
-
 @dataclass
-class HilResult:
-    seed: int
-    success: bool
-    outcome: str
-    time_s: float
-    ticks: int
-    stops: int
+class LinkStats:
+    """What one episode's CAN link carried and counted (EpisodeResult.link of a HIL run)."""
+
     frames: int
     """Frames sent on the bus during the run."""
     bits: int
@@ -215,6 +112,7 @@ class HilResult:
     braking_ticks: int = 0
     """Ticks in which at least one motor driver's watchdog braked."""
     wall_s: float = 0.0
+    """Wall-clock time of the episode, s."""
 
 
 class _Recorder(can.Listener):
@@ -258,83 +156,84 @@ def _close(buses: dict, log) -> None:
         log.stop()
 
 
-def run_hil_episode(
-    cfg: Config,
-    scenario: Scenario,
-    header: Path,
-    seed: int,
-    interface: str = "virtual",
-    channel: str | None = None,
-    faults: dict | None = None,
-    log_path: str | Path | None = None,
-    on_tick=None,
-    double: bool = True,
-    firmware: Path | None = None,
-) -> HilResult:
-    """One episode with the C controller node on a CAN bus. `faults` maps a node name
-    ('nav', 'motor_l', 'motor_r', 'camera', 'mission', 'sync') to FaultyBus keyword arguments;
-    the fault draws come from their own stream of `seed`. `on_tick(k, nodes)` is called after
-    each tick (tests use it to cut a link or inspect the nodes). With `firmware` (an ELF of
-    trainer.firmware), the controller is that image on the emulated MCU instead of the C
-    runtime in process."""
-    wall0 = time.perf_counter()
-    if channel is None:
-        channel = f"blurnav-hil-{uuid.uuid4().hex}" if interface == "virtual" else "vcan0"
-    world = make_world(cfg, scenario, seed)
-    fault_rng = np.random.default_rng([seed, 0xCA])
-    names = ("sync", "motor_l", "motor_r", "camera", "mission", "nav", "monitor")
-    for n in faults or {}:
-        if n not in names[:-1]:
-            raise ValueError(f"unknown node {n!r} for faults; one of {names[:-1]}")
-    log = can.Logger(str(log_path)) if log_path is not None else None
-    buses, faulty = {}, {}
-    try:  # a setup that fails (a bus that cannot open, a bad fault) closes what it opened
-        for n in names:
-            buses[n] = _open(interface, channel)
-        for n, kw in (faults or {}).items():
-            faulty[n] = buses[n] = FaultyBus(buses[n], fault_rng, **kw)
-        sync = SyncMaster(buses["sync"])
-        motors = [
-            MotorDriverNode(buses["motor_l"], "L", cfg.can, cfg.world.dt),
-            MotorDriverNode(buses["motor_r"], "R", cfg.can, cfg.world.dt),
-        ]
-        camera = CameraNode(buses["camera"])
-        mission = MissionNode(buses["mission"], scenario.start, scenario.waypoints)
-        if firmware is not None:
-            nav = FirmwareController(buses["nav"], Path(firmware))
-        else:
-            nav = CanControllerNode(buses["nav"], cfg, header, double)
-    except BaseException:
-        _close(buses, log)
-        raise
-    rec = _Recorder(log)
-    devices = [*motors, camera, mission]
-    nodes = {
-        "sync": sync,
-        "motor_l": motors[0],
-        "motor_r": motors[1],
-        "camera": camera,
-        "mission": mission,
-        "nav": nav,
-        "world": world,
-    }
-    monitor = buses["monitor"]
+class CanTransport:
+    """The loop's transport over CAN (trainer.loop.Transport): each tick the simulated devices
+    publish the readings, SYNC opens the controller's sync window, and the controller's
+    commands reach the motor drivers, whose wheel speeds the world applies. `controller(bus)`
+    makes the controller node (default: the C runtime in process, CanControllerNode)."""
 
-    def settle():
+    def __init__(
+        self,
+        cfg: Config,
+        scenario: Scenario,
+        header: Path,
+        seed: int,
+        interface: str = "virtual",
+        channel: str | None = None,
+        faults: dict | None = None,
+        log_path: str | Path | None = None,
+        double: bool = True,
+        controller: Callable[[can.BusABC], Any] | None = None,
+    ):
+        self.wall0 = time.perf_counter()
+        if channel is None:
+            channel = f"blurnav-hil-{uuid.uuid4().hex}" if interface == "virtual" else "vcan0"
+        self.interface = interface
+        fault_rng = np.random.default_rng([seed, 0xCA])
+        names = ("sync", "motor_l", "motor_r", "camera", "mission", "nav", "monitor")
+        for n in faults or {}:
+            if n not in names[:-1]:
+                raise ValueError(f"unknown node {n!r} for faults; one of {names[:-1]}")
+        self.log = can.Logger(str(log_path)) if log_path is not None else None
+        self.buses: dict = {}
+        self.faulty: dict = {}
+        try:  # a setup that fails (a bus that cannot open, a bad fault) closes what it opened
+            for n in names:
+                self.buses[n] = _open(interface, channel)
+            for n, kw in (faults or {}).items():
+                self.faulty[n] = self.buses[n] = FaultyBus(self.buses[n], fault_rng, **kw)
+            self.sync = SyncMaster(self.buses["sync"])
+            self.motors = [
+                MotorDriverNode(self.buses["motor_l"], "L", cfg.can, cfg.world.dt),
+                MotorDriverNode(self.buses["motor_r"], "R", cfg.can, cfg.world.dt),
+            ]
+            self.camera = CameraNode(self.buses["camera"])
+            self.mission = MissionNode(self.buses["mission"], scenario.start, scenario.waypoints)
+            if controller is not None:
+                self.nav = controller(self.buses["nav"])
+            else:
+                self.nav = CanControllerNode(self.buses["nav"], cfg, header, double)
+        except BaseException:
+            _close(self.buses, self.log)
+            raise
+        self.rec = _Recorder(self.log)
+        self.devices = [*self.motors, self.camera, self.mission]
+        self.nodes = {
+            "sync": self.sync,
+            "motor_l": self.motors[0],
+            "motor_r": self.motors[1],
+            "camera": self.camera,
+            "mission": self.mission,
+            "nav": self.nav,
+        }
+        self.braking = 0
+
+    def _settle(self) -> None:
         """Deliver until the bus is quiet: every node, in a fixed order. On the virtual bus a
         frame is in the receivers' queues when send returns; on a kernel bus, quiet means no
         frame for 20 ms."""
         quiet_since = None
+        monitor = self.buses["monitor"]
         while True:
-            moved = nav.poll()
-            for d in devices:
+            moved = self.nav.poll()
+            for d in self.devices:
                 moved += d.poll()
             while (m := monitor.recv(timeout=0)) is not None:
-                rec.on_message_received(m)
+                self.rec.on_message_received(m)
                 moved += 1
             if moved:
                 quiet_since = None
-            elif interface == "virtual":
+            elif self.interface == "virtual":
                 return
             elif quiet_since is None:
                 quiet_since = time.monotonic()
@@ -343,51 +242,61 @@ def run_hil_episode(
             else:
                 time.sleep(0.001)
 
-    max_ticks = math.ceil(scenario.timeout_s / cfg.world.dt)
-    outcome, ticks, braking = "timeout", 0, 0
-    try:
-        while ticks < max_ticks:
-            r = world.sense()
-            rec.now = r.t
-            for f in faulty.values():
-                f.release()
-            for m, travel in zip(motors, r.odometry, strict=True):
-                m.advance(travel, r.t)
-            camera.set_frame(r.observation.rows)
-            sync.sync(ticks)
-            settle()
-            nav.tick()
-            settle()
-            braking += any(m.braking for m in motors)
-            world.step(motors[0].wheel_speed(), motors[1].wheel_speed())
-            if on_tick is not None:
-                on_tick(ticks, nodes)
-            ticks += 1
-            if (end := world.ended()) is not None:
-                outcome = end
-                break
-    finally:
-        if firmware is not None:
-            code = nav.close()
-            if code != 0:
-                raise RuntimeError(f"the firmware exited with {code}")
-        _close(buses, log)
-    refused: dict[str, int] = {}
-    for d in devices:
-        for k, v in d.refused.counts.items():
-            refused[k] = refused.get(k, 0) + v
-    return HilResult(
-        seed=seed,
-        success=outcome == "goal",
-        outcome=outcome,
-        time_s=world.t,
-        ticks=ticks,
-        stops=world.stops,
-        frames=rec.frames,
-        bits=rec.bits,
-        bits_stuffed=rec.bits_stuffed,
-        controller=nav.counters if firmware is not None else vars(nav.counters),
-        refused=refused,
-        braking_ticks=braking,
-        wall_s=time.perf_counter() - wall0,
-    )
+    def deliver(self, r: Readings, tick: int) -> None:
+        self.rec.now = r.t
+        for f in self.faulty.values():
+            f.release()
+        for m, travel in zip(self.motors, r.odometry, strict=True):
+            m.advance(travel, r.t)
+        self.camera.set_frame(r.observation.rows)
+        self.sync.sync(tick)
+        self._settle()
+        return None
+
+    def command(self, v_target: float | None) -> tuple[float, float]:
+        if v_target is not None:
+            raise ValueError("the CAN controller runs its own policy; it takes no v_target")
+        self.nav.tick()
+        self._settle()
+        self.braking += any(m.braking for m in self.motors)
+        return self.motors[0].wheel_speed(), self.motors[1].wheel_speed()
+
+    def finish(self) -> LinkStats:
+        try:
+            if (close := getattr(self.nav, "close", None)) is not None:
+                code = close()
+                if code != 0:
+                    raise RuntimeError(f"the controller exited with {code}")
+        finally:
+            _close(self.buses, self.log)
+        refused: dict[str, int] = {}
+        for d in self.devices:
+            for k, v in d.refused.counts.items():
+                refused[k] = refused.get(k, 0) + v
+        counters = self.nav.counters
+        return LinkStats(
+            frames=self.rec.frames,
+            bits=self.rec.bits,
+            bits_stuffed=self.rec.bits_stuffed,
+            controller=counters if isinstance(counters, dict) else vars(counters),
+            refused=refused,
+            braking_ticks=self.braking,
+            wall_s=time.perf_counter() - self.wall0,
+        )
+
+
+def run_hil_episode(
+    cfg: Config, scenario: Scenario, header: Path, seed: int, on_tick=None, **transport
+) -> EpisodeResult:
+    """One episode with the C controller node on a CAN bus: trainer.loop's Episode with the
+    CanTransport, whose keyword arguments `transport` passes on (interface, channel, faults,
+    log_path, double, controller). `faults` maps a node name ('nav', 'motor_l', 'motor_r',
+    'camera', 'mission', 'sync') to FaultyBus keyword arguments; the fault draws come from
+    their own stream of `seed`. `on_tick(k, nodes)` is called after each tick with the nodes
+    and the world (tests use it to cut a link or inspect the nodes). The result's `link` is
+    its LinkStats."""
+    link = CanTransport(cfg, scenario, header, seed, **transport)
+    hook = None
+    if on_tick is not None:
+        hook = lambda k, ep: on_tick(k, link.nodes | {"world": ep.world})  # noqa: E731
+    return Episode(cfg, scenario, seed, link, on_tick=hook).run()

@@ -9,6 +9,7 @@ on storage every worker sees (a LocalCluster's workers share this machine's).
 """
 
 import hashlib
+import importlib.util
 import json
 from dataclasses import dataclass
 
@@ -40,6 +41,11 @@ class Backend:
             raise ValueError(f"workers must be >= 1, got {self.workers}")
         if self.scheduler is not None and self.kind != "dask":
             raise ValueError("--scheduler needs the dask backend")
+        if self.kind == "dask" and importlib.util.find_spec("distributed") is None:
+            raise ValueError(
+                "the dask backend needs dask.distributed, an optional extra of blurnav: "
+                "pip install 'blurnav[dask]' (or: pip install dask distributed)"
+            )
 
     @classmethod
     def from_args(cls, args) -> "Backend":

@@ -9,8 +9,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Ellipse  # noqa: E402
 
-from sim.scenario import Scenario  # noqa: E402
-from trainer.episode import EpisodeResult  # noqa: E402
+from blurnav.sim.scenario import Scenario  # noqa: E402
+from blurnav.trainer.loop import EpisodeResult  # noqa: E402
 
 __all__ = ["plot_bars", "plot_clusters", "plot_curve", "plot_episode"]
 

@@ -1,9 +1,27 @@
-"""How the probes (`python -m trainer.*`) leave their results: `<stem>.md` beside `<stem>.json`."""
+"""How the probes (`python -m research.*`) leave their results: `<stem>.md` beside `<stem>.json`."""
 
 import json
 from pathlib import Path
 
-__all__ = ["write_tables"]
+__all__ = ["add_cache_argument", "default_cache", "write_tables"]
+
+RESULTS = Path("results")
+CACHE = Path("build") / "cache"
+
+
+def default_cache(out) -> Path:
+    """Where the job cache of a run writing its tables to `out` lives: results/X caches under
+    build/cache/X (ignored by git); any other folder keeps its cache in <out>/cache."""
+    out = Path(out)
+    try:
+        return CACHE / out.relative_to(RESULTS)
+    except ValueError:
+        return out / "cache"
+
+
+def add_cache_argument(ap, what: str = "the per-run files") -> None:
+    """A probe's --cache option: where its job cache goes (default: default_cache of --out)."""
+    ap.add_argument("--cache", default=None, help=f"folder of {what} (default: build/cache/<out>)")
 
 
 def write_tables(out, stem: str, lines: list[str], doc=None) -> str:

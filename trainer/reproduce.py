@@ -19,13 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime_py.artifact import write_text_atomic
-from runtime_py.policies import PolicyError
-from sim.scenario import load_scenario
-from trainer.config import load_config
-from trainer.evaluate import evaluate
-from trainer.jobs import Backend, inputs_digest, progress_bar, run_jobs
-from trainer.stats import mean_ci95, welch
+from blurnav.runtime_py.fileio import write_text_atomic
+from blurnav.runtime_py.policies import PolicyError
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.config import load_config
+from blurnav.trainer.evaluate import evaluate
+from blurnav.trainer.jobs import Backend, inputs_digest, progress_bar, run_jobs
+from blurnav.trainer.stats import mean_ci95, welch
 
 __all__ = [
     "CELLS",
@@ -104,11 +104,11 @@ def _train_seed(cell: str, k: int) -> int:
 
 
 def _train_job(config_path, cell: str, k: int, episodes: int, out: Path, runtime="py") -> str:
-    from trainer.train import train
+    from blurnav.trainer.train import train
 
     if out.is_file():
         try:
-            from runtime_py.learned import LearnedPolicy
+            from blurnav.runtime_py.policies.learned import LearnedPolicy
 
             LearnedPolicy.load(out)
             return str(out)
@@ -156,7 +156,7 @@ def pooled_over_policies(summaries: list[dict]) -> dict:
 def reproduce(
     config_path,
     policies: int,
-    out_dir: str | Path,
+    cache_dir: str | Path,
     workers: "int | Backend" = 1,
     train_episodes: int | None = None,
     eval_episodes: int = 100,
@@ -166,12 +166,13 @@ def reproduce(
     progress: bool = True,
 ) -> dict:
     """Train K policies per learning cell, evaluate them and the baselines, return the tables.
-    `workers`: a number of local processes, or a Backend (joblib or dask)."""
+    Policies and evaluations are cached in `cache_dir`, named by their inputs (a rerun reuses
+    them). `workers`: a number of local processes, or a Backend (joblib or dask)."""
     if policies < 2:
         raise ValueError(
             f"reproduce needs at least 2 policies per cell for its t-tests, got {policies}"
         )
-    out = Path(out_dir)
+    out = Path(cache_dir)
     (out / "policies").mkdir(parents=True, exist_ok=True)
     (out / "evals").mkdir(parents=True, exist_ok=True)
     cfg = load_config(config_path)
@@ -375,7 +376,7 @@ def report(res: dict, command: str) -> str:
 
 
 def write_report(res: dict, out_dir: str | Path, command: str) -> list[Path]:
-    from trainer.plots import plot_bars
+    from blurnav.trainer.plots import plot_bars
 
     out = Path(out_dir)
     (out / "reproduce.json").write_text(json.dumps(res, indent=1) + "\n")

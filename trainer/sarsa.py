@@ -16,7 +16,7 @@ e <- gamma lambda e + (1 - alpha gamma lambda e[a].phi) phi in the taken action'
 correction term that makes the weights after each step equal to those of the forward view
 (lambda-return) on the data seen so far. Repeated visits pile up less than with accumulating
 traces: the (1 - alpha gamma lambda e.phi) factor shrinks each increment by what the trace already
-holds along phi. README, B (make iterates-s7) measures the two kinds against each other.
+holds along phi. `make iterates-grid` measures the two kinds against each other (docs/choices.md).
 
 Exploration: epsilon-greedy; with probability epsilon a non-greedy action, uniformly (sec. 3.2);
 ties between greedy actions are broken at random.
@@ -24,8 +24,8 @@ ties between greedy actions are broken at random.
 
 import numpy as np
 
-from runtime_py.rbf import RBFGrid
-from trainer.params import LearningParams
+from blurnav.runtime_py.rbf import RBFGrid
+from blurnav.trainer.params import LearningParams
 
 __all__ = ["SarsaLambda", "sarsa_update_loop", "true_online_update_loop"]
 

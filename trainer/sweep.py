@@ -4,20 +4,20 @@ import csv
 import json
 from pathlib import Path
 
-from runtime_py.policies import parse_policy
-from sim.scenario import Scenario
-from trainer.config import Config
-from trainer.evaluate import EvalSummary, evaluate
-from trainer.jobs import Backend, run_jobs
-from trainer.plots import plot_bars
-from trainer.stats import welch
+from blurnav.runtime_py.policies import parse_policy
+from blurnav.sim.scenario import Scenario
+from blurnav.trainer.config import Config
+from blurnav.trainer.evaluate import EvalSummary, evaluate
+from blurnav.trainer.jobs import Backend, run_jobs
+from blurnav.trainer.plots import plot_bars
+from blurnav.trainer.stats import welch
 
 __all__ = ["DEFAULT_CONSTANTS", "DEFAULT_THRESHOLDS", "read_sweep", "run_sweep", "write_sweep"]
 
 DEFAULT_CONSTANTS = tuple(round(0.1 * k, 1) for k in range(1, 11))
 # Our entropy scale (nats) sits lower than the paper's, since our range noise is 1 cm: the
 # thresholds span the h seen in our runs (about -16 at rest to -2.5 after blind driving at
-# 1 m/s, `python -m trainer.consistency`); from -5 up the robot starts to get lost and stop.
+# 1 m/s, `python -m tools.consistency`); from -5 up the robot starts to get lost and stop.
 DEFAULT_THRESHOLDS = tuple(float(h) for h in range(-14, -3))
 
 

@@ -20,14 +20,14 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from runtime_py.artifact import content_hash, load_artifact, write_artifact
-from runtime_py.learned import LEARNED_FORMAT, LEARNED_VERSION
-from runtime_py.policies import PolicyError
-from runtime_py.rbf import RBFGrid
-from sim.scenario import Scenario
-from trainer.config import Config
-from trainer.env import BlurNavEnv
-from trainer.sarsa import SarsaLambda
+from blurnav.runtime_py.policies import PolicyError
+from blurnav.runtime_py.policies.artifact import content_hash, load_artifact, write_artifact
+from blurnav.runtime_py.policies.learned import LEARNED_FORMAT, LEARNED_VERSION
+from blurnav.runtime_py.rbf import RBFGrid
+from blurnav.sim.scenario import Scenario
+from blurnav.trainer.config import Config
+from blurnav.trainer.env import BlurNavEnv
+from blurnav.trainer.sarsa import SarsaLambda
 
 __all__ = ["CHECKPOINT_FORMAT", "checkpoint_path", "episode_seed", "grid_of", "train"]
 
@@ -103,7 +103,7 @@ def train(
     A checkpoint `out.ckpt` is written every `learning.checkpoint_every` episodes and when the run
     is interrupted (KeyboardInterrupt); `resume=True` continues from it. `on_episode(k)` is called
     after episode k (tests use it to interrupt a run); `on_weights(k, W)` with the weights after
-    episode k (a copy; `python -m trainer.iterates` averages them).
+    episode k (a copy; `python -m research.iterates` averages them).
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")

@@ -1,0 +1,107 @@
+# Research probes: what the paper leaves open and why the shipped config is what it is. Each writes
+# its tables under results/<probe>/ and its job cache under build/cache/<probe>/; docs/research/
+# has one page per probe. Included by the Makefile.
+R := $(BIN)/python -m research
+K_SHIPPED ?= 50
+
+.PHONY: reproduce-shipped transfer density ablation frontier budget oracle iterates iterates-grid \
+  midpoint robustness deep scaling all-results
+
+reproduce-shipped: $(STAMP)  ## section 5 with the shipped config, K = 50 (about 45 min)
+	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
+
+transfer: $(STAMP)  ## where reproduce-shipped's hallway policies lose in Tables 1-2 (after it)
+	$(R).transfer --policies $(K_SHIPPED) --workers 2
+
+density: $(STAMP)  ## the baselines swept at each landmark density of Table 1 (after reproduce-shipped)
+	$(R).density --policies $(K_SHIPPED) --workers 2
+
+ablation: $(STAMP)  ## the learner's open choices, 3 seeds each, from the paper's method
+	$(R).ablation --config $(PAPER_CONFIG) --seeds 3 --workers 2
+
+frontier: $(STAMP)  ## hand-made policies over (d, phi, h) around the best dual-mode one (after sweep)
+	$(R).frontier --workers 2
+
+budget: $(STAMP)  ## the shipped learner at 500, 1000 and 2000 episodes, 8 seeds (after sweep)
+	$(R).budget --seeds 8 --budgets 500 1000 2000 --workers 2
+
+oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per-tick rules (after sweep)
+	$(R).oracle --workers 2
+
+# which weights of a run to ship (last, or the mean of the last N), at RBF width 1 and 0.5, from the
+# paper's method; then with re-localization on, on other worlds, and with a finer entropy grid
+iterates: $(STAMP)  ## which weights of a Sarsa run to ship
+	$(R).iterates --config $(PAPER_CONFIG) --workers 2
+	$(R).iterates --config $(PAPER_CONFIG) --widths 0.5 1.0 \
+	  --set filter.recover_frames=10 --out results/iterates/recover --workers 2
+	$(R).iterates --config $(PAPER_CONFIG) --widths 0.5 \
+	  --set filter.recover_frames=10 --eval-seed 101 --out results/iterates/recover_heldout --workers 2
+	$(R).iterates --config $(PAPER_CONFIG) --widths 0.5 \
+	  --set filter.recover_frames=10 --set learning.rbf_counts=[10,3,6] \
+	  --out results/iterates/explore_grid --workers 2
+	$(MAKE) iterates-grid
+
+# the shipped config's trace kind x the entropy range of the RBF grid (width 0.5, mean of the last
+# 300), on worlds 1..60 and 101..160; and a 1.0 s decision period
+IT := $(R).iterates --widths 0.5 --windows 300 --workers 2
+REPLACING := --set 'learning.traces="replacing"'
+H16 := --set 'learning.h_range=[-16.0,-2.0]'
+H12 := --set 'learning.h_range=[-12.0,-3.0]'
+H135 := --set 'learning.h_range=[-13.5,-4.5]'
+iterates-grid: $(STAMP)  ## trace kinds x entropy ranges of the RBF grid
+	$(IT) $(REPLACING) $(H16) --out results/iterates/replacing_h16
+	$(IT) $(H16) --out results/iterates/trueonline_h16
+	$(IT) $(REPLACING) $(H12) --out results/iterates/replacing_h12
+	$(IT) $(H12) --out results/iterates/trueonline_h12
+	$(IT) $(REPLACING) $(H12) --eval-seed 101 --out results/iterates/replacing_h12_heldout
+	$(IT) $(H12) --eval-seed 101 --out results/iterates/trueonline_h12_heldout
+	$(IT) $(REPLACING) $(H16) --set 'learning.rbf_counts=[5,3,4]' --out results/iterates/replacing_h16_d5
+	$(IT) $(H135) --out results/iterates/h135
+	$(IT) $(H135) --eval-seed 101 --out results/iterates/h135_heldout
+	$(IT) --set 'learning.h_range=[-14.0,-5.0]' --out results/iterates/h14_5
+	$(IT) --set 'learning.h_range=[-13.0,-4.0]' --out results/iterates/h13_4
+	$(IT) --set 'learning.h_range=[-13.0,-5.0]' --set 'learning.rbf_counts=[10,3,5]' \
+	  --out results/iterates/h13_5c5
+	$(IT) $(H12) --set policy.decision_period=1.0 --out results/iterates/decision1
+
+# the main job with the shipped entropy range named explicitly; its policy and its cluster
+# policies at h weight 1 and 3, evaluated on worlds 1..100 and 101..200 (policies are caches)
+MID := build/cache/midpoint
+midpoint: $(STAMP)  ## the main job's policy and its compression on two sets of worlds
+	@mkdir -p $(MID) results/midpoint
+	$(BIN)/blurnav train --config $(CONFIG) $(H135) --episodes $(EPISODES) --seed $(SEED) \
+	  --out $(MID)/policy_hallway.json
+	for s in 1 101; do $(BIN)/blurnav eval --config $(CONFIG) $(H135) --policy learned:$(MID)/policy_hallway.json \
+	  --episodes 100 --seed $$s --workers 2 --json > results/midpoint/eval_learned_$$s.json || exit 1; done
+	for w in 1 3; do \
+	  $(BIN)/blurnav compress --config $(CONFIG) $(H135) --policy $(MID)/policy_hallway.json --episodes 100 \
+	    --seed $(SEED) --h-weight $$w --out $(MID)/clusters_h$$w.json || exit 1; \
+	  for s in 1 101; do $(BIN)/blurnav eval --config $(CONFIG) $(H135) --policy clusters:$(MID)/clusters_h$$w.json \
+	    --episodes 100 --seed $$s --workers 2 --json > results/midpoint/eval_clusters_h$${w}_$$s.json || exit 1; done; \
+	done
+
+robustness: $(STAMP)  ## the main policy under 10 % landmark mismatches, with and without the gate
+	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --episodes 100 --seed $(SEED) --workers 2 \
+	  --set world.mismatch_rate=0.1 --json > results/robustness_gate.json
+	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --episodes 100 --seed $(SEED) --workers 2 \
+	  --set world.mismatch_rate=0.1 --set filter.gate_chi2=0 --json > results/robustness_nogate.json
+	$(BIN)/blurnav compare results/robustness_gate.json results/robustness_nogate.json
+
+deep: $(STAMP)  ## DQN against Sarsa(lambda) on the same environment (installs the deep extra)
+	$(BIN)/python -m pip install -q -r requirements-deep.txt
+	$(R).deep --sarsa $(POLICY_OUT) --out results/deep
+
+SCALE_ARGS := --policies 2 --episodes 50 --eval-episodes 10 --runtime c
+scaling: $(STAMP)  ## a small reproduction on 1 and 2 workers and a 2-worker dask cluster
+	rm -rf build/scaling && : > results/scaling.txt
+	for mode in "--workers 1" "--workers 2" "--backend dask --workers 2"; do \
+	  d=build/scaling/$$(echo $$mode | tr -d ' -'); \
+	  $(BIN)/blurnav reproduce $(SCALE_ARGS) --out $$d --cache $$d $$mode 2>&1 >/dev/null \
+	    | tr "\r" "\n" | grep -a "wall time" | sed "s|^|$$mode: |" >> results/scaling.txt; \
+	  sha256sum $$d/reproduce.json >> results/scaling.txt; \
+	done
+	cat results/scaling.txt
+
+all-results: $(STAMP)  ## every result the docs quote, in dependency order (many hours)
+	$(MAKE) results hil robustness frontier oracle midpoint budget ablation iterates deep \
+	  firmware-test scaling reproduce reproduce-shipped transfer density

@@ -1,0 +1,58 @@
+"""Versioned policy files: JSON with a format name and version, and a SHA-256 over the content.
+
+Loading refuses, with one clear line, a file that is not strict JSON (a truncated write, say, or
+a NaN), of another format or version, or whose content does not match its hash.
+"""
+
+import hashlib
+import json
+from pathlib import Path
+
+from blurnav.runtime_py.fileio import write_text_atomic
+from blurnav.runtime_py.policies.base import PolicyError
+
+__all__ = ["content_hash", "load_artifact", "write_artifact"]
+
+
+def _canonical(doc: dict) -> bytes:
+    return json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False).encode()
+
+
+def content_hash(doc: dict) -> str:
+    """SHA-256 of the canonical JSON of everything but the 'sha256' field."""
+    return hashlib.sha256(_canonical({k: v for k, v in doc.items() if k != "sha256"})).hexdigest()
+
+
+def write_artifact(doc: dict, path: str | Path) -> str:
+    """Stamp `doc` with its hash and write it atomically (`write_text_atomic`). Returns the
+    hash."""
+    doc = dict(doc)
+    doc["sha256"] = content_hash(doc)
+    write_text_atomic(path, json.dumps(doc, sort_keys=True, indent=0, allow_nan=False) + "\n")
+    return doc["sha256"]
+
+
+def load_artifact(path: str | Path, fmt: str, version: int) -> dict:
+    """Read and verify a policy file of format `fmt` and version `version`."""
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyError(f"policy file not found: {path}")
+
+    def non_finite(name: str):
+        raise PolicyError(f"{path}: not a valid policy file ({name} in it; blurnav writes none)")
+
+    try:
+        doc = json.loads(path.read_text(), parse_constant=non_finite)
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise PolicyError(f"{path}: not a valid policy file (truncated or not JSON: {e})") from None
+    if not isinstance(doc, dict) or "format" not in doc:
+        raise PolicyError(f"{path}: not a blurnav policy file (no 'format' field)")
+    if doc["format"] != fmt:
+        raise PolicyError(f"{path}: is a {doc['format']!r} file, expected {fmt!r}")
+    if doc.get("format_version") != version:
+        raise PolicyError(
+            f"{path}: format version {doc.get('format_version')!r}, this blurnav reads {version}"
+        )
+    if doc.get("sha256") != content_hash(doc):
+        raise PolicyError(f"{path}: content does not match its sha256 (corrupt or edited)")
+    return doc

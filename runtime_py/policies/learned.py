@@ -1,0 +1,46 @@
+"""The learned policy: greedy action of the RBF Q-function stored in a policy artifact."""
+
+from pathlib import Path
+
+import numpy as np
+
+from blurnav.runtime_py.features import Features
+from blurnav.runtime_py.policies.artifact import load_artifact
+from blurnav.runtime_py.policies.base import PolicyError
+from blurnav.runtime_py.rbf import RBFGrid
+
+__all__ = ["LEARNED_FORMAT", "LEARNED_VERSION", "LearnedPolicy"]
+
+LEARNED_FORMAT = "blurnav-learned-policy"
+LEARNED_VERSION = 1
+
+
+class LearnedPolicy:
+    """v_target = actions[argmax_a W[a] . phi(d, phi, h)]; ties go to the first action."""
+
+    def __init__(self, grid: RBFGrid, weights: np.ndarray, actions, spec: str = "learned"):
+        self.grid = grid
+        self.weights = np.asarray(weights, dtype=float)
+        self.actions = tuple(float(a) for a in actions)
+        if self.weights.shape != (len(self.actions), grid.n_features):
+            raise PolicyError(
+                f"weights have shape {self.weights.shape}, expected "
+                f"({len(self.actions)}, {grid.n_features})"
+            )
+        self.spec = spec
+
+    def q(self, f: Features) -> np.ndarray:
+        return self.weights @ self.grid.features(f.d, f.phi, f.h)
+
+    def __call__(self, f: Features) -> float:
+        return self.actions[int(np.argmax(self.q(f)))]
+
+    @classmethod
+    def load(cls, path: str | Path) -> "LearnedPolicy":
+        doc = load_artifact(path, LEARNED_FORMAT, LEARNED_VERSION)
+        try:
+            r = doc["rbf"]
+            grid = RBFGrid(tuple(r["counts"]), tuple(r["d_range"]), tuple(r["h_range"]), r["width"])
+            return cls(grid, np.array(doc["weights"]), doc["actions"], f"learned:{path}")
+        except (KeyError, TypeError, ValueError) as e:
+            raise PolicyError(f"{path}: malformed learned policy ({e})") from None

@@ -1,0 +1,42 @@
+"""results/ keeps summaries, not caches, and its manifest matches the files kept."""
+
+import subprocess
+from pathlib import Path
+
+from tools import manifest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _tracked() -> list[Path]:
+    out = subprocess.run(
+        ["git", "ls-files", "results"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    return [ROOT / f for f in out]
+
+
+def test_results_are_summaries_not_caches():
+    files = _tracked()
+    assert 0 < len(files) <= 150
+    assert sum(f.stat().st_size for f in files) <= 3 * 2**20
+    caches = [
+        f
+        for f in files
+        if f.suffix in (".zip", ".pt", ".ckpt")
+        or {"policies", "evals", "runs", "cache"} & set(f.relative_to(ROOT).parts)
+    ]
+    assert caches == []
+
+
+def test_the_manifest_matches_the_kept_results():
+    assert manifest.check() == [], "python -m tools.manifest rewrites it"
+
+
+def test_a_changed_result_shows_in_the_manifest(tmp_path, monkeypatch):
+    (tmp_path / "a.json").write_text("{}\n")
+    monkeypatch.setattr(manifest, "RESULTS", tmp_path)
+    monkeypatch.setattr(manifest, "MANIFEST", tmp_path / "MANIFEST.sha256")
+    manifest.main([])
+    assert manifest.check() == []
+    (tmp_path / "a.json").write_text('{"x": 1}\n')
+    assert len(manifest.check()) == 2  # the old line and the new one

@@ -1,0 +1,3 @@
+"""Developer tools, run from a checkout (`python -m tools.NAME`): the firmware build and
+on-target tests, the bench, C-Python parity, replay recording, the README tables, the results
+manifest. Not installed with blurnav."""

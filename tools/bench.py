@@ -1,0 +1,252 @@
+"""`make bench`: throughput of the simulation loop, measured side by side in one run.
+
+Prints simulated control ticks per second for the whole loop on the filterpy runtime, and the
+split between the world (pymunk, sensors) and the onboard runtime (UKF predict + update,
+features, policy, controller).
+"""
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from blurnav.runtime_py.policies import parse_policy
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.argtypes import positive_int, seed_int
+from blurnav.trainer.config import load_config
+from blurnav.trainer.loop import make_navigator, make_world
+
+__all__ = ["bench_loop", "bench_step", "main"]
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _step_inputs(k: int):
+    """Odometry and 5 landmarks ahead of a robot driving along x (the same as bench_ukf.c)."""
+    x = 1.0 + 0.01005 * k
+    lms = np.array([[x + 0.25 + 0.05 * j, 0.04 * (j - 2)] for j in range(5)])
+    d = lms - [x, 0.0]
+    rows = np.column_stack([lms, np.hypot(d[:, 0], d[:, 1]), np.arctan2(d[:, 1], d[:, 0])])
+    return rows
+
+
+def bench_step(cfg, steps: int = 2000, rounds: int = 7) -> dict[str, list[float]]:
+    """Nanoseconds per runtime step (predict + update with 5 landmarks + entropy + policy lookup):
+    filterpy, the C core through cffi (double and float builds), and C alone.
+
+    Each of the `rounds` times every implementation once, one after another, so a burst of load
+    on a shared machine lands in one round of all of them rather than in all rounds of one; the
+    caller reports each one's fastest round (other load only ever slows a round down, as
+    `timeit` argues) beside the median. Returns {name: [ns per step, one per round]}.
+    """
+    import shutil
+    import subprocess
+
+    from blurnav.runtime_py.c_core import ukf_params
+    from blurnav.runtime_py.cbuild import build_policy_module, build_ukf_module, can_codec
+    from blurnav.runtime_py.features import pose_entropy
+    from blurnav.runtime_py.policies.clusters import ClusterPolicy
+    from blurnav.runtime_py.ukf import PoseUKF
+
+    fixture_json = ROOT / "tests" / "data" / "clusters_fixture.json"
+    fixture_h = ROOT / "runtime_c" / "fixtures" / "nav_policy_data.h"
+    pol = ClusterPolicy.load(fixture_json)
+    x0, P0 = [1.0, 0.0, 0.0], np.diag([0.05**2, 0.05**2, 0.035**2])
+    inputs = [_step_inputs(k) for k in range(steps)]
+
+    def filterpy_run() -> float:
+        f = PoseUKF(cfg.filter, cfg.robot.wheel_base, x0, P0)
+        t0 = time.perf_counter()
+        for rows in inputs:
+            f.predict(0.01, 0.0101)
+            f.update(rows)
+            h = pose_entropy(f.P)
+            pol.nearest(5.0, 0.0, h)
+        return 1e9 * (time.perf_counter() - t0) / steps
+
+    def cffi_run(mod, pmod, double: bool):
+        ffi, lib = mod.ffi, mod.lib
+        params = ukf_params(mod, cfg.filter, cfg.robot.wheel_base)
+        obs = [ffi.new("nav_obs_t[]", [tuple(r) for r in rows]) for rows in inputs]
+        hv = ffi.new("double *" if double else "float *")
+        v = pmod.ffi.new("float *")
+
+        def run() -> float:
+            u = ffi.new("nav_ukf_t *")
+            lib.nav_ukf_init(u, params, x0, list(P0.ravel()))
+            p = pmod.ffi.new("nav_policy_t *")
+            pmod.lib.nav_policy_init(p)
+            t0 = time.perf_counter()
+            for o in obs:
+                lib.nav_ukf_predict(u, 0.01, 0.0101)
+                lib.nav_ukf_update(u, o, 5)
+                lib.nav_ukf_entropy(u, hv)
+                pmod.lib.nav_policy_lookup(p, 5.0, 0.0, hv[0], v)
+            return 1e9 * (time.perf_counter() - t0) / steps
+
+        return run
+
+    def exe_run(exe: Path):
+        def run() -> float:
+            out = subprocess.run([str(exe)], capture_output=True, text=True, check=True)
+            return float(out.stdout.split()[0])
+
+        return run
+
+    runs = {"filterpy": filterpy_run}
+    with tempfile.TemporaryDirectory() as d:
+        if shutil.which("gcc") is not None:
+            for double in (True, False):
+                mod = build_ukf_module(Path(d) / f"u{double}", double)
+                pmod = build_policy_module(fixture_h, Path(d) / f"p{double}")
+                runs[f"C via cffi ({'double' if double else 'float'})"] = cffi_run(
+                    mod, pmod, double
+                )
+            codec = can_codec()
+            for double in (True, False):
+                exe = Path(d) / f"bench_{double}"
+                cmd = ["gcc", "-std=c99", "-O2", f"-I{ROOT / 'runtime_c' / 'include'}"]
+                cmd += [f"-I{codec}", *(["-DNAV_REAL_DOUBLE"] if double else [])]
+                cmd += [
+                    f'-DNAV_POLICY_DATA="{fixture_h}"',
+                    str(ROOT / "runtime_c/bench/bench_ukf.c"),
+                ]
+                cmd += [str(s) for s in sorted((ROOT / "runtime_c" / "src").glob("*.c"))]
+                cmd += [str(codec / "nav_can.c"), "-lm", "-o", str(exe)]
+                subprocess.run(cmd, check=True)
+                runs[f"C alone ({'double' if double else 'float'})"] = exe_run(exe)
+        out = {name: [] for name in runs}
+        for _ in range(rounds):
+            for name, run in runs.items():
+                out[name].append(run())
+    return out
+
+
+def bench_loop(cfg, scenario, spec: str, episodes: int, seed: int) -> dict:
+    """Run whole episodes, timing the world and the runtime parts of each tick separately."""
+    policy = parse_policy(spec, cfg.policy)
+    t_world = t_nav = 0.0
+    ticks = 0
+    max_ticks = int(scenario.timeout_s / cfg.world.dt)
+    for s in range(seed, seed + episodes):
+        world = make_world(cfg, scenario, s)
+        nav = make_navigator(cfg, scenario, policy)
+        for _ in range(max_ticks):
+            t0 = time.perf_counter()
+            r = world.sense()
+            t1 = time.perf_counter()
+            out = nav.step(r.odometry[0], r.odometry[1], r.observation.rows)
+            t2 = time.perf_counter()
+            world.step(out.command.v_left, out.command.v_right)
+            t3 = time.perf_counter()
+            t_world += (t1 - t0) + (t3 - t2)
+            t_nav += t2 - t1
+            ticks += 1
+            if world.at_goal():
+                break
+    total = t_world + t_nav
+    return {
+        "policy": spec,
+        "episodes": episodes,
+        "ticks": ticks,
+        "ticks_per_s": ticks / total,
+        "runtime_us_per_tick": 1e6 * t_nav / ticks,
+        "world_us_per_tick": 1e6 * t_world / ticks,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m tools.bench")
+    ap.add_argument("--config", default=None)
+    ap.add_argument("--episodes", type=positive_int, default=20)
+    ap.add_argument("--seed", type=seed_int, default=1)
+    ap.add_argument("--train-episodes", type=positive_int, default=500, help="the paper's 500")
+    ap.add_argument(
+        "--rounds", type=positive_int, default=7, help="interleaved rounds of the step timing"
+    )
+    args = ap.parse_args(argv)
+    cfg = load_config(args.config)
+    scenario = load_scenario("hallway")
+    print("blurnav bench — hallway, one process")
+    print(
+        f"{'policy':<14} {'ticks':>7} {'ticks/s':>9} {'runtime us/tick':>16} {'world us/tick':>14}"
+    )
+    for spec in ("constant:0.2", "dual:-10"):
+        r = bench_loop(cfg, scenario, spec, args.episodes, args.seed)
+        print(
+            f"{r['policy']:<14} {r['ticks']:>7} {r['ticks_per_s']:>9.0f} "
+            f"{r['runtime_us_per_tick']:>16.1f} {r['world_us_per_tick']:>14.1f}"
+        )
+    print("runtime = filterpy UKF predict + stacked update, features, policy, controller")
+    print()
+    steps = bench_step(cfg, rounds=args.rounds)
+    best = {name: min(ns) for name, ns in steps.items()}
+    base = best["filterpy"]
+    print(
+        "runtime step (UKF predict + update with 5 landmarks + entropy + policy lookup), "
+        f"the fastest of {args.rounds} interleaved rounds (their median):"
+    )
+    for name, ns in steps.items():
+        print(
+            f"  {name:<22} {best[name] / 1000:9.2f} us/step ({float(np.median(ns)) / 1000:7.2f})"
+            f"   filterpy / this = {base / best[name]:7.1f}"
+        )
+    print()
+    from blurnav.trainer.train import train
+
+    n = args.train_episodes
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        doc = train(cfg, scenario, n, args.seed, Path(d) / "p.json")
+        wall = time.perf_counter() - t0
+    decisions = sum(doc["curve"]["steps"])
+    ticks = decisions * cfg.decision_ticks
+    print(f"training (filterpy runtime): {n} episodes in {wall:.1f} s")
+    print(
+        f"  {n / wall:.2f} episodes/s, {decisions / wall:.0f} decisions/s, "
+        f"about {ticks / wall:.0f} control ticks/s"
+    )
+    from blurnav.runtime_py.c_core import c_module
+
+    c_module(True)  # build outside the timing
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        doc_c = train(cfg, scenario, n, args.seed, Path(d) / "p.json", runtime="c")
+        wall_c = time.perf_counter() - t0
+    same = doc_c["curve"] == doc["curve"]
+    print(
+        f"training (C core, --runtime c): {n} episodes in {wall_c:.1f} s: "
+        f"{wall / wall_c:.2f}x the filterpy path; same learning curve: {same}"
+    )
+    print()
+    bench_hil(cfg, scenario, args.seed)
+    return 0
+
+
+def bench_hil(cfg, scenario, seed: int, episodes: int = 5) -> None:
+    """HIL control ticks per second on the virtual bus, and the bus load per tick."""
+    from blurnav.trainer.hil import header_for, run_hil_episode
+
+    fixture = Path(__file__).resolve().parent.parent / "tests" / "data" / "clusters_fixture.json"
+    header = header_for(fixture)
+    run_hil_episode(cfg, scenario, header, seed)  # builds the module outside the timing
+    rs = [run_hil_episode(cfg, scenario, header, seed + i) for i in range(episodes)]
+    ticks = sum(r.ticks for r in rs)
+    wall = sum(r.link.wall_s for r in rs)
+    frames, bits = sum(r.link.frames for r in rs) / ticks, sum(r.link.bits for r in rs) / ticks
+    stuffed = sum(r.link.bits_stuffed for r in rs) / ticks
+    rate = 1.0 / cfg.world.dt
+    load, load_st = 100 * bits * rate / cfg.can.bitrate, 100 * stuffed * rate / cfg.can.bitrate
+    print(f"HIL on the virtual bus ({episodes} hallway episodes, {fixture.name}):")
+    print(f"  {ticks / wall:.0f} control ticks/s ({ticks} ticks in {wall:.1f} s)")
+    print(
+        f"  bus load: {frames:.2f} frames/tick, {bits:.0f} bits/tick ({stuffed:.0f} with worst-case"
+        f" stuffing); at {rate:g} ticks/s on {cfg.can.bitrate / 1000:g} kbit/s: "
+        f"{load:.2f} % ({load_st:.2f} %)"
+    )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,281 @@
+"""The README's results tables, made from the summaries under results/ (never typed by hand).
+
+Each table stands in README.md between `<!-- table:NAME -->` and `<!-- end:NAME -->`.
+`python -m tools.readme_tables` prints them; `--write` puts them into README.md; `--check`
+exits 1 naming every table that differs from its summaries (tests/test_readme.py runs it).
+"""
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from blurnav.trainer.reproduce import PAPER as REPRODUCE_PAPER
+
+__all__ = ["TABLES", "check", "render", "write"]
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "results"
+README = ROOT / "README.md"
+
+# The paper's figures (sec. 5): trainer.reproduce's, and those of sec. 5.6 and the ratios.
+PAPER = {
+    **REPRODUCE_PAPER,
+    "constant": REPRODUCE_PAPER["best_constant"],
+    "dual": REPRODUCE_PAPER["best_dual"],
+    "clusters": (10.87, 0.70),
+    "ratio_constant": 0.74,
+    "ratio_dual": 0.81,
+}
+CELL_NAMES = {
+    "density10": "10 /m²",
+    "hallway": "40 /m², 8 m",
+    "density70": "70 /m²",
+    "length6": "6 m",
+    "length4": "4 m",
+    "length2": "2 m",
+}
+
+
+def _load(rel: str) -> dict:
+    return json.loads((RESULTS / rel).read_text())
+
+
+def _t(d: dict) -> str:
+    """'11.17 ± 0.18' from a summary with time_mean_s and time_ci95_s."""
+    ci = d.get("time_ci95_s")
+    return f"{d['time_mean_s']:.2f} ± {ci:.2f}" if ci is not None else f"{d['time_mean_s']:.2f}"
+
+
+def _p(x: tuple[float, float]) -> str:
+    return f"{x[0]:.2f} ± {x[1]:.2f}"
+
+
+def _welch(w: dict | None) -> str:
+    if w is None:
+        return "—"
+    word = "significant" if w["significant"] else "not significant"
+    return f"{word} (p = {w['p']:.2g})"
+
+
+def hallway() -> list[str]:
+    """Fig. 7a/7c on hallway: the main policy against the swept baselines."""
+    sweep = _load("sweep_hallway/sweep.json")
+    learned, clusters = _load("eval_learned.json"), _load("eval_clusters.json")
+    c, d = sweep["best_constant"], sweep["best_dual"]
+    rc = learned["time_mean_s"] / c["time_mean_s"]
+    rd = learned["time_mean_s"] / d["time_mean_s"]
+    return [
+        "| policy (100 episodes, seeds 1..100) | ours [s] | success | paper [s] |",
+        "|---|---|---|---|",
+        f"| best constant (`{c['policy']}`) | {_t(c)} | {c['success_rate']:.0%} | "
+        f"{_p(PAPER['constant'])} (1.0 m/s) |",
+        f"| best dual-mode (`{d['policy']}`) | {_t(d)} | {d['success_rate']:.0%} | "
+        f"{_p(PAPER['dual'])} (h = −2) |",
+        f"| learned (the main policy) | {_t(learned)} | {learned['success_rate']:.0%} | "
+        f"{_p(PAPER['learned'])} |",
+        f"| **learned / best constant** | **{rc:.3f}** | | {PAPER['ratio_constant']} |",
+        f"| **learned / best dual-mode** | **{rd:.3f}** | | {PAPER['ratio_dual']} |",
+        f"| its cluster policy (sec. 4) | {_t(clusters)} | {clusters['success_rate']:.0%} | "
+        f"{_p(PAPER['clusters'])} |",
+    ]
+
+
+def compression() -> list[str]:
+    """Section 5.6: the cluster policy beside the full one."""
+    doc = _load("policy_hallway.clusters.json")
+    learned, clusters = _load("eval_learned.json"), _load("eval_clusters.json")
+    v = ", ".join(f"{x:.2f}" for x in sorted(doc["velocities"]))
+    r = clusters["time_mean_s"] / learned["time_mean_s"]
+    return [
+        "| | ours | paper |",
+        "|---|---|---|",
+        f"| clusters (X-means) | {len(doc['velocities'])} | 4 |",
+        f"| cluster velocities [m/s] | {v} | 0.21, 0.26, 1, 1 |",
+        f"| policy data (float32 offset, scale, means, velocities) | "
+        f"{4 * (6 + 4 * len(doc['velocities']))} B | — |",
+        f"| time, cluster policy [s] | {_t(clusters)} | {_p(PAPER['clusters'])} |",
+        f"| time, full policy [s] | {_t(learned)} | {_p(PAPER['learned'])} |",
+        f"| **cluster / full** | **{r:.3f}** | 1.08 |",
+    ]
+
+
+def _reproduction(rel: str) -> dict:
+    return _load(rel)
+
+
+def reproduction() -> list[str]:
+    """Section 5 with K = 50 policies per cell: the paper's method and the shipped config."""
+    a, b = (
+        _reproduction("reproduce/reproduce.json"),
+        _reproduction("reproduce_shipped/reproduce.json"),
+    )
+    rows = [
+        f"| | paper's method (`make reproduce`, K = {a['policies']}) | shipped config "
+        f"(`make reproduce-shipped`, K = {b['policies']}) | paper |",
+        "|---|---|---|---|",
+    ]
+
+    def line(name, fa, fb, paper):
+        rows.append(f"| {name} | {fa(a)} | {fb(b)} | {paper} |")
+
+    f7 = lambda r, k: r["fig7"][k]  # noqa: E731
+    line(
+        "hallway: learned [s]",
+        lambda r: _t(f7(r, "learned")),
+        lambda r: _t(f7(r, "learned")),
+        _p(PAPER["learned"]),
+    )
+    for key, label in (("best_constant", "constant"), ("best_dual", "dual")):
+        line(
+            f"hallway: best {'dual-mode' if label == 'dual' else 'constant'} [s]",
+            lambda r, k=key: f"{_t(f7(r, k))} (`{f7(r, k)['policy']}`)",
+            lambda r, k=key: f"{_t(f7(r, k))} (`{f7(r, k)['policy']}`)",
+            _p(PAPER[label]),
+        )
+    for key, label, paper in (
+        ("best_constant", "constant", 0.74),
+        ("best_dual", "dual-mode", 0.81),
+    ):
+        ratio = lambda r, k=key: (  # noqa: E731
+            f"**{f7(r, 'learned')['time_mean_s'] / f7(r, k)['time_mean_s']:.3f}**"
+        )
+        line(f"**learned / best {label}**", ratio, ratio, paper)
+    for cell, title, paper in (
+        ("multi", "Fig. 7b, `multi` (17 m, 4 waypoints)", "learned beats the best constant"),
+        ("outdoor", "outdoor (30 m, 4 waypoints)", "fast constants get lost"),
+    ):
+        cell_text = lambda r, c=cell: (  # noqa: E731
+            f"learned {_t(r[c]['learned'])} ({r[c]['learned']['success_rate']:.0%}), "
+            f"`{r[c]['best_constant']['policy']}` {_t(r[c]['best_constant'])}"
+        )
+        line(title, cell_text, cell_text, paper)
+    return rows
+
+
+def _transfer(table: str, rel: str) -> list[str]:
+    r = _load(rel)
+    rows = [
+        "| test cell | learned at 40 /m², 8 m [s] | learned at the test cell [s] | Welch | "
+        "paper: learned at 40, 8 m | paper: at the test cell |",
+        "|---|---|---|---|---|---|",
+    ]
+    for cell, v in r[table].items():
+        p1, p2 = PAPER[table][cell]
+        rows.append(
+            f"| {CELL_NAMES[cell]} | {_t(v['learned_at_8m_40'])} | {_t(v['learned_at_test'])} | "
+            f"{_welch(v['welch'])} | {_p(p1)} | {_p(p2)} |"
+        )
+    return rows
+
+
+def table1() -> list[str]:
+    """Table 1 (landmark density), the shipped config's reproduction."""
+    return _transfer("table1", "reproduce_shipped/reproduce.json")
+
+
+def table2() -> list[str]:
+    """Table 2 (path length), the shipped config's reproduction."""
+    return _transfer("table2", "reproduce_shipped/reproduce.json")
+
+
+def hil() -> list[str]:
+    """The cluster policy as a CAN controller node against the same policy in process."""
+    rows = [
+        "| worlds | `blurnav eval` (in process) [s] | `blurnav hil` (CAN, virtual bus) [s] | "
+        "frames / tick | controller faults |",
+        "|---|---|---|---|---|",
+    ]
+    for seed, suffix in ((1, ""), (101, "_101")):
+        e, h = _load(f"eval_clusters{suffix}.json"), _load(f"hil_clusters{suffix}.json")
+        faults = sum(v for k, v in h["controller_faults"].items() if k != "rx_frames")
+        rows.append(
+            f"| {seed}..{seed + 99} | {_t(e)} ({e['success_rate']:.0%}) | {_t(h)} "
+            f"({h['success_rate']:.0%}) | {h['frames_per_tick']:.2f} | {faults} |"
+        )
+    return rows
+
+
+_PARITY = re.compile(
+    r"^(\w+)\s+(\S+): worst relative difference x (\S+), P (\S+), h (\S+); "
+    r"same landmarks fused: (\w+)$"
+)
+
+
+def parity() -> list[str]:
+    """The C core against the Python runtime on the kept replays (python -m tools.parity)."""
+    rows = [
+        "| C build | replay | pose x | covariance P | entropy h | same landmarks fused |",
+        "|---|---|---|---|---|---|",
+    ]
+    for line in (RESULTS / "parity.txt").read_text().splitlines():
+        m = _PARITY.match(line)
+        if m is None:
+            raise ValueError(f"results/parity.txt: unexpected line {line!r}")
+        build, replay, x, P, h, same = m.groups()
+        rows.append(
+            f"| {build} | `{replay}` | {x} | {P} | {h} | {'yes' if same == 'True' else 'NO'} |"
+        )
+    return rows
+
+
+TABLES: dict[str, Callable[[], list[str]]] = {
+    "hallway": hallway,
+    "reproduction": reproduction,
+    "table1": table1,
+    "table2": table2,
+    "compression": compression,
+    "hil": hil,
+    "parity": parity,
+}
+
+
+def render(name: str) -> str:
+    return "\n".join(TABLES[name]()) + "\n"
+
+
+def _block(name: str) -> re.Pattern:
+    return re.compile(rf"(<!-- table:{name} -->\n)(.*?)(<!-- end:{name} -->)", re.S)
+
+
+def check(text: str) -> list[str]:
+    """Names of the tables that are missing from `text` or differ from their summaries."""
+    bad = []
+    for name in TABLES:
+        m = _block(name).search(text)
+        if m is None or m.group(2) != render(name):
+            bad.append(name)
+    return bad
+
+
+def write(text: str) -> str:
+    for name in TABLES:
+        text, n = _block(name).subn(lambda m, k=name: m.group(1) + render(k) + m.group(3), text)
+        if n != 1:
+            raise SystemExit(f"README.md: no <!-- table:{name} --> ... <!-- end:{name} --> block")
+    return text
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m tools.readme_tables", description=__doc__)
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--write", action="store_true", help="put the tables into README.md")
+    g.add_argument("--check", action="store_true", help="exit 1 if README.md's tables differ")
+    args = ap.parse_args(argv)
+    if args.write:
+        README.write_text(write(README.read_text()))
+        return 0
+    if args.check:
+        bad = check(README.read_text())
+        for name in bad:
+            print(f"README.md: table {name!r} differs from results/: run with --write")
+        return 1 if bad else 0
+    for name in TABLES:
+        print(f"<!-- table:{name} -->\n{render(name)}<!-- end:{name} -->\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

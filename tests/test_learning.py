@@ -242,6 +242,75 @@ def test_resume_after_interruption_gives_the_uninterrupted_result(tmp_path, hall
     assert resumed["sha256"] == ref["sha256"]
 
 
+def _resume_until_done(cfg, hallway, out, episodes: int):
+    """`make train` after an interruption: run again with --resume until the run completes."""
+    while True:
+        try:
+            return train(cfg, hallway, episodes, 3, out, resume=checkpoint_path(out).exists())
+        except KeyboardInterrupt:
+            continue
+
+
+def test_an_interrupt_in_the_middle_of_an_episode_resumes_to_the_same_policy(
+    tmp_path, hallway, monkeypatch
+):
+    """Ctrl-C lands wherever the learner is: here inside a world tick (a KeyboardInterrupt
+    raised from World.step, as SIGINT raises it in the middle of the arithmetic), at random
+    ticks drawn from a fixed seed, mid-episode. The checkpoint must hold the weights of the
+    last finished episode, so the resumed run learns each episode once and ends byte-identical."""
+    from blurnav.sim.world import World
+
+    cfg = _small_cfg(3)
+    ref = train(cfg, hallway, 5, 3, tmp_path / "ref.json")
+    real_step, calls = World.step, {"n": 0, "at": set()}
+
+    def step(self, *a, **kw):
+        calls["n"] += 1
+        if calls["n"] in calls["at"]:
+            raise KeyboardInterrupt
+        return real_step(self, *a, **kw)
+
+    monkeypatch.setattr(World, "step", step)
+    total = sum(ref["curve"]["steps"]) * cfg.decision_ticks  # about the world ticks of the run
+    rng = np.random.default_rng(7)
+    for trial in range(3):
+        calls["n"], calls["at"] = 0, {int(t) for t in rng.integers(1, total, size=2)}
+        out = tmp_path / f"run{trial}.json"
+        got = _resume_until_done(cfg, hallway, out, 5)
+        assert got["sha256"] == ref["sha256"], (trial, sorted(calls["at"]))
+        assert not checkpoint_path(out).exists()
+
+
+def test_sigint_at_a_random_moment_resumes_to_the_same_policy(tmp_path, hallway):
+    """A real SIGINT from a timer thread, at a random moment within the run's duration."""
+    import os
+    import signal
+    import threading
+    import time
+
+    cfg = _small_cfg(3)
+    t0 = time.perf_counter()
+    ref = train(cfg, hallway, 5, 3, tmp_path / "ref.json")
+    duration = time.perf_counter() - t0
+    rng = np.random.default_rng(11)
+    landed = 0
+    for trial in range(3):
+        out = tmp_path / f"run{trial}.json"
+        timer = threading.Timer(
+            float(rng.uniform(0.1, 0.8)) * duration, os.kill, (os.getpid(), signal.SIGINT)
+        )
+        timer.start()
+        try:
+            got = train(cfg, hallway, 5, 3, out)
+        except KeyboardInterrupt:
+            landed += 1
+            got = _resume_until_done(cfg, hallway, out, 5)
+        finally:
+            timer.join()
+        assert got["sha256"] == ref["sha256"], trial
+    assert landed >= 1  # at least one signal landed inside training
+
+
 def test_resume_refuses_another_runs_checkpoint(tmp_path, hallway):
     cfg = _small_cfg()
     out = tmp_path / "run.json"

@@ -140,40 +140,49 @@ def train(
         curve = {k: list(doc["curve"][k]) for k in CURVE_KEYS}
         start = doc["next_episode"]
 
-    def save_checkpoint(next_episode: int) -> None:
+    def save_checkpoint(done: tuple) -> None:
+        next_episode, W, W_sum, done_curve = done
         write_artifact(
             {
                 "format": CHECKPOINT_FORMAT,
                 "format_version": CHECKPOINT_VERSION,
                 "run": run_id,
                 "next_episode": next_episode,
-                "weights": learner.W.tolist(),
-                "weights_sum": w_sum.tolist(),
-                "curve": curve,
+                "weights": W.tolist(),
+                "weights_sum": W_sum.tolist(),
+                "curve": done_curve,
             },
             ckpt,
         )
 
+    def finished(k: int) -> tuple:
+        """The state after k whole episodes (copies): what a checkpoint holds. An interrupt in
+        the middle of episode k saves the state at its start, so the resumed run learns episode
+        k once, from the same weights, and ends byte-identical to an uninterrupted run."""
+        return k, learner.W.copy(), w_sum.copy(), {key: list(v) for key, v in curve.items()}
+
     eps = cfg.learning.epsilon
     bar = tqdm(total=episodes, initial=start, desc="train", disable=not progress, leave=False)
     k = start
+    done = finished(k)
     try:
         while k < episodes:
             t, ret, ok, steps, stops = run_training_episode(env, learner, seed, k, eps)
             for key, v in zip(CURVE_KEYS, (t, ret, ok, steps, stops), strict=True):
                 curve[key].append(round(v, 9) if isinstance(v, float) else v)
-            k += 1
-            if k > episodes - n_avg:
+            if k + 1 > episodes - n_avg:
                 w_sum += learner.W
+            k += 1
+            done = finished(k)  # one assignment: an interrupt before it keeps the previous one
             bar.update(1)
             if k % cfg.learning.checkpoint_every == 0 and k < episodes:
-                save_checkpoint(k)
+                save_checkpoint(done)
             if on_weights is not None:
                 on_weights(k, learner.W.copy())
             if on_episode is not None:
                 on_episode(k)
     except KeyboardInterrupt:
-        save_checkpoint(k)
+        save_checkpoint(done)
         raise
     finally:
         bar.close()

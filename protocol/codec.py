@@ -38,6 +38,7 @@ REASONS = (
     "bad_crc",
     "repeated",
     "wrong_seq",
+    "stale",
     "out_of_range",
     "nonfinite",
 )

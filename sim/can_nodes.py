@@ -56,7 +56,9 @@ class MotorDriverNode(_Node):
     """One wheel's motor driver: takes MOTOR_CMD_x (E2E-checked) and answers each SYNC with the
     wheel's cumulative rim travel in WHEEL_FB_x. Its watchdog brakes the wheel to zero when the
     last valid command is `watchdog_s` old; only valid commands feed it (a status frame or a
-    refused command does not)."""
+    refused command does not). A valid command is fresh too: its Tick is that of the last SYNC
+    (the controller answers each sync window once); any other, such as a replayed old command
+    whose alive counter happens to follow on, is refused as stale."""
 
     def __init__(self, bus: can.BusABC, side: str, params: CanParams, dt: float):
         super().__init__(bus)
@@ -71,7 +73,7 @@ class MotorDriverNode(_Node):
         self.enabled = False
         self.last_valid: float | None = None  # sim time of the last valid command
         self.now = 0.0
-        self.tick = 0
+        self.tick: int | None = None  # of the last SYNC; None before the first
 
     def on_message(self, msg: can.Message) -> None:
         if msg.arbitration_id == 0x80:
@@ -93,6 +95,9 @@ class MotorDriverNode(_Node):
             _, sig = self.codec.decode(msg, self.rx)
         except FrameError as e:
             self.refused.add(e.reason)
+            return
+        if self.tick is None or int(sig["Tick"]) != self.tick:
+            self.refused.add("stale")
             return
         self.speed_cmd, self.enabled = float(sig["WheelSpeed"]), bool(sig["Enable"])
         self.last_valid = self.now

@@ -176,9 +176,12 @@ def test_hil_reaches_the_goal_with_lost_or_delayed_frames(cfg, hallway, header, 
     faults = {n: {kind: 0.1} for n in nodes}
     r = run_hil_episode(cfg, hallway, header, 3, faults=faults)
     assert r.success, r
-    c = r.link.controller
-    if kind == "loss":
-        assert c["obs_frames_dropped"] > 0 and c["wrong_seq"] + c["feedback_faults"] >= 0
+    hit = sum(v["dropped" if kind == "loss" else "delayed"] for v in r.link.injected.values())
+    assert hit > 0.05 * r.link.frames  # about 10 % of the frames sent
+    if kind == "loss":  # the camera's frames lost: the controller saw short frames
+        assert r.link.controller["obs_frames_dropped"] > 0
+    else:  # a command held back a tick is for the SYNC before: the drivers refuse it as stale
+        assert r.link.refused["stale"] > 0
 
 
 def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, header):
@@ -351,3 +354,34 @@ def test_fuzz_c_frame_decoders_with_asan_and_ubsan(tmp_path):
         assert p.returncode == 0, p.stderr
         assert p.stdout.startswith("inputs 1000000 "), p.stdout
         assert "runtime error" not in p.stderr and "AddressSanitizer" not in p.stderr
+
+
+def test_replayed_commands_after_the_controller_falls_silent_do_not_feed_the_watchdog(
+    cfg, hallway, header
+):
+    """The controller falls silent after tick 60; an attacker (or a stuck gateway) replays its
+    last 16 command frames in order, one tick's worth per tick. The 4-bit alive counter follows
+    on, so the E2E check alone accepts them; a driver takes only a command for the current SYNC,
+    so it refuses them as stale and brakes exactly one watchdog period after the last real
+    command, as if the controller were silent."""
+    seen, history, replay = {}, [], []
+
+    def attack(k, nodes):
+        nav, motors = nodes["nav"], (nodes["motor_l"], nodes["motor_r"])
+        if k < 60:
+            history.append([m for m in nav.sent if m.arbitration_id in (0x101, 0x102)])
+            return
+        if k == 60:
+            nav.bus.silent = True
+            seen["last"] = nodes["world"].t
+            replay.extend(history[-16:])
+        if replay:
+            for m in replay.pop(0):
+                nav.bus.bus.send(m)  # under the silenced FaultyBus, straight onto the wire
+        if "brake" not in seen and all(m.braking for m in motors):
+            seen["brake"] = nodes["world"].t
+
+    r = run_hil_episode(cfg, hallway, header, 2, faults={"nav": {}}, on_tick=attack)
+    assert "brake" in seen, "the replayed commands kept the wheels driving"
+    assert seen["brake"] - seen["last"] == pytest.approx(cfg.can.watchdog_s)
+    assert r.link.refused["stale"] >= 2 * 15

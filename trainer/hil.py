@@ -111,6 +111,8 @@ class LinkStats:
     """Frames refused by the simulated devices, by reason."""
     braking_ticks: int = 0
     """Ticks in which at least one motor driver's watchdog braked."""
+    injected: dict = field(default_factory=dict)
+    """The faults injected on each faulty node's sends: {node: {"dropped": n, "delayed": n}}."""
     wall_s: float = 0.0
     """Wall-clock time of the episode, s."""
 
@@ -281,6 +283,9 @@ class CanTransport:
             controller=counters if isinstance(counters, dict) else vars(counters),
             refused=refused,
             braking_ticks=self.braking,
+            injected={
+                n: {"dropped": f.dropped, "delayed": f.delayed} for n, f in self.faulty.items()
+            },
             wall_s=time.perf_counter() - self.wall0,
         )
 

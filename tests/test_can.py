@@ -231,19 +231,38 @@ def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway,
 
 
 def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway, header):
-    """A stuck transmitter repeats every 7th command frame; the motor drivers refuse them."""
+    """A faulty transmitter on the controller's side: every 7th left command frame repeats the
+    previous one, every 11th carries a wheel speed of 3 m/s (beyond the DBC's [-2, 2] m/s) with
+    a valid CRC and alive counter. The left driver refuses both kinds, counts each, and the robot
+    still reaches the goal; the right driver, untouched, refuses nothing."""
+    from blurnav.protocol.codec import e2e_crc
+
     state = {"n": 0, "prev": None}
 
-    def replay(msg):
+    def faulty(msg):
+        if msg.arbitration_id != 0x101:
+            return msg
         state["n"] += 1
-        if msg.arbitration_id == 0x101 and state["n"] % 7 == 0 and state["prev"] is not None:
+        if state["n"] % 7 == 0 and state["prev"] is not None:
             return state["prev"]
-        if msg.arbitration_id == 0x101:
-            state["prev"] = msg
+        state["prev"] = msg
+        if state["n"] % 11 == 0:
+            data = bytearray(msg.data)
+            data[2:4] = (3000).to_bytes(2, "little", signed=True)  # 3.000 m/s, raw
+            data[0] = e2e_crc(0x101, data)
+            return can.Message(arbitration_id=0x101, data=bytes(data), is_extended_id=False)
         return msg
 
-    r = run_hil_episode(cfg, hallway, header, 5, faults={"nav": {"mutate": replay}})
-    assert r.link.refused["repeated"] > 0 and r.success
+    seen = {}
+
+    def count(k, nodes):
+        seen["left"], seen["right"] = nodes["motor_l"].refused, nodes["motor_r"].refused
+
+    r = run_hil_episode(cfg, hallway, header, 5, faults={"nav": {"mutate": faulty}}, on_tick=count)
+    assert r.success
+    left, right = seen["left"].counts, seen["right"].counts
+    assert left["repeated"] > 0 and left["out_of_range"] > 0
+    assert seen["right"].total == 0, right
 
 
 def test_generated_codec_and_socketcan_program_compile_strictly(tmp_path):

@@ -78,3 +78,61 @@ def test_c_runtime_refuses_bad_setup_and_input(mod, cfg):
         lib.nav_runtime_init(bad, p, wps, 1, [0.0] * 3, [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4])
         == lib.NAV_E_ARG
     )
+
+
+def _bytes_but_counters(mod, rt) -> tuple[bytes, int, int]:
+    """The runtime struct's bytes with the two refusal counters zeroed, and the counters."""
+    ffi = mod.ffi
+    copy = ffi.new("nav_runtime_t *")
+    ffi.memmove(copy, rt, ffi.sizeof("nav_runtime_t"))
+    counts = (int(copy.ukf.rejected_nonfinite), int(copy.ukf.rejected_range))
+    copy.ukf.rejected_nonfinite = copy.ukf.rejected_range = 0
+    return bytes(ffi.buffer(copy)), *counts
+
+
+def test_a_refused_input_leaves_the_whole_runtime_state_unchanged(mod, cfg):
+    """nav_runtime.h: a refused sensor input is returned as its status with nothing changed
+    (but the one counter that counts it) and *cmd untouched. Each field of each argument, bad
+    in each way, after a few valid ticks (so x, P, the goal and the held velocity are live)."""
+    trace = json.loads((DATA / TRACES[0]).read_text())
+    rt = _c_runtime(mod, cfg, load_scenario("hallway"), trace)
+    lib, ffi = mod.lib, mod.ffi
+    cmd = ffi.new("nav_wheel_cmd_t *")
+    for tick in trace["ticks"][:12]:
+        rows = [tuple(r) for r in np.array(tick["rows"]).reshape(-1, 4)] or [(0.0,) * 4]
+        n = len(tick["rows"]) // 4
+        assert (
+            lib.nav_runtime_step(rt, *tick["odometry"], ffi.new("nav_obs_t[]", rows), n, cmd) == 0
+        )
+    good_obs = (0.5, 0.1, 0.3, 0.2)
+    nan, inf, big = float("nan"), float("inf"), 1e6
+    cases = [  # (d_left, d_right, observations, status, counter index)
+        (nan, 0.01, [good_obs], lib.NAV_E_NONFINITE, 0),
+        (0.01, inf, [good_obs], lib.NAV_E_NONFINITE, 0),
+        (big, 0.01, [good_obs], lib.NAV_E_RANGE, 1),
+        (0.01, -big, [good_obs], lib.NAV_E_RANGE, 1),
+    ]
+    for field in range(4):  # each field of an observation, the second of two
+        for bad, status, counter in ((nan, lib.NAV_E_NONFINITE, 0), (-inf, lib.NAV_E_NONFINITE, 0)):
+            o = list(good_obs)
+            o[field] = bad
+            cases.append((0.01, 0.01, [good_obs, tuple(o)], status, counter))
+    for field, bad in ((0, 1e9), (1, -1e9), (2, -0.1), (2, 1e9)):  # map coordinates and range
+        o = list(good_obs)
+        o[field] = bad
+        cases.append((0.01, 0.01, [good_obs, tuple(o)], lib.NAV_E_RANGE, 1))
+    for d_left, d_right, obs, status, counter in cases:
+        before, *counts = _bytes_but_counters(mod, rt)
+        cmd_before = bytes(ffi.buffer(cmd))
+        got = lib.nav_runtime_step(rt, d_left, d_right, ffi.new("nav_obs_t[]", obs), len(obs), cmd)
+        after, *counts_after = _bytes_but_counters(mod, rt)
+        assert got == status, (d_left, d_right, obs)
+        assert after == before, f"state changed on a refused input {(d_left, d_right, obs)}"
+        assert bytes(ffi.buffer(cmd)) == cmd_before
+        want = list(counts)
+        want[counter] += 1
+        assert counts_after == want
+    # a NULL observation array with n > 0 is an argument error, with nothing counted
+    before = bytes(ffi.buffer(rt))
+    assert lib.nav_runtime_step(rt, 0.01, 0.01, ffi.NULL, 2, cmd) == lib.NAV_E_ARG
+    assert bytes(ffi.buffer(rt)) == before

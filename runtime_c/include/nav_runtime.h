@@ -46,8 +46,9 @@ nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *p
                               const nav_real_t x0[3], const nav_real_t P0[9]);
 
 /// One tick: wheel travel (m) and n camera observations in, wheel command out. A refused
-/// sensor input (NaN, out of range) is returned as its status with nothing changed and *cmd
-/// untouched: the caller decides (a robot would stop). Cost: one predict and update, one lookup.
+/// sensor input (NaN, out of range: nav_ukf_check_inputs) is returned as its status with nothing
+/// changed but the fault counter that counts it, and *cmd untouched: the caller decides (a robot
+/// would stop). Cost: one predict and update, one lookup.
 nav_status_t nav_runtime_step(nav_runtime_t *self, nav_real_t d_left, nav_real_t d_right,
                               const nav_obs_t *obs, uint32_t n_obs, nav_wheel_cmd_t *cmd);
 

@@ -92,6 +92,15 @@ typedef struct nav_ukf {
 nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
                           const nav_real_t x0[NAV_UKF_N], const nav_real_t P0[NAV_UKF_N * NAV_UKF_N]);
 
+/// Whether one tick's inputs are taken: NAV_E_ARG for a NULL self, or a NULL obs with n > 0;
+/// NAV_E_NONFINITE for a non-finite value anywhere; NAV_E_RANGE for travel beyond
+/// NAV_MAX_TRAVEL, a map coordinate beyond NAV_MAX_COORD or a range outside [0, NAV_MAX_RANGE];
+/// else NAV_OK. A refusal changes one thing, its fault counter (rejected_nonfinite or
+/// rejected_range); nothing else is read or written. nav_ukf_predict and nav_ukf_update refuse
+/// exactly these (the observation checks with zero travel). Cost: O(n).
+nav_status_t nav_ukf_check_inputs(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right,
+                                  const nav_obs_t *obs, uint32_t n);
+
 /// Predict with one tick of wheel travel (m, left and right). Q = J diag(var_l, var_r) J^T plus
 /// the yaw random walk, var_w = (rel |d_w|)^2 + abs^2. Non-finite travel: NAV_E_NONFINITE,
 /// beyond NAV_MAX_TRAVEL: NAV_E_RANGE; both counted, state unchanged. Cost: 7 motion evaluations, two 3x3 Cholesky factorizations.

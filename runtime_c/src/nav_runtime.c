@@ -52,6 +52,12 @@ nav_status_t nav_runtime_step(nav_runtime_t *self, nav_real_t d_left, nav_real_t
     if (self->ready != 1u) {
         return NAV_E_NOT_READY;
     }
+    /* every input checked before the predict changes anything: a refusal changes only the
+       counter that counts it (nav_runtime.h) */
+    st = nav_ukf_check_inputs(&self->ukf, d_left, d_right, obs, n_obs);
+    if (st != NAV_OK) {
+        return st;
+    }
     st = nav_ukf_predict(&self->ukf, d_left, d_right);
     if (st != NAV_OK) {
         return st;

@@ -273,10 +273,38 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
     return NAV_OK;
 }
 
+nav_status_t nav_ukf_check_inputs(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right,
+                                  const nav_obs_t *obs, uint32_t n)
+{
+    uint32_t i;
+    int finite = isfinite(d_left) && isfinite(d_right), in_range = 1;
+    for (i = 0; i < n && obs != NULL; ++i) {
+        finite = finite && isfinite(obs[i].lx) && isfinite(obs[i].ly) &&
+                 isfinite(obs[i].range) && isfinite(obs[i].bearing);
+        in_range = in_range && nav_fabs(obs[i].lx) <= (nav_real_t)NAV_MAX_COORD &&
+                   nav_fabs(obs[i].ly) <= (nav_real_t)NAV_MAX_COORD &&
+                   obs[i].range >= NAV_R(0.0) && obs[i].range <= (nav_real_t)NAV_MAX_RANGE;
+    }
+    if (self == NULL || (obs == NULL && n > 0u)) {
+        return NAV_E_ARG;
+    }
+    if (!finite) {
+        self->rejected_nonfinite++;
+        return NAV_E_NONFINITE;
+    }
+    if (!in_range || nav_fabs(d_left) > (nav_real_t)NAV_MAX_TRAVEL ||
+        nav_fabs(d_right) > (nav_real_t)NAV_MAX_TRAVEL) {
+        self->rejected_range++;
+        return NAV_E_RANGE;
+    }
+    return NAV_OK;
+}
+
 nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right)
 {
     nav_real_t sig[NS][N], f[NS][N], x[N], P[N * N], Q[N * N], J[N][2], var[2];
     nav_real_t ss, cs, ds, dth, m, c, s, k;
+    nav_status_t st;
     saved_t before;
     size_t i, a, b2;
     const nav_real_t b = self != NULL ? self->p.wheel_base : NAV_R(1.0);
@@ -286,13 +314,9 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
     if (self->ready != 1u) {
         return NAV_E_NOT_READY;
     }
-    if (!isfinite(d_left) || !isfinite(d_right)) {
-        self->rejected_nonfinite++;
-        return NAV_E_NONFINITE;
-    }
-    if (nav_fabs(d_left) > (nav_real_t)NAV_MAX_TRAVEL || nav_fabs(d_right) > (nav_real_t)NAV_MAX_TRAVEL) {
-        self->rejected_range++;
-        return NAV_E_RANGE;
+    st = nav_ukf_check_inputs(self, d_left, d_right, NULL, 0u);
+    if (st != NAV_OK) {
+        return st;
     }
     save(self, &before);
     /* Q = J diag(var_l, var_r) J^T (+ yaw random walk), J = d(x', y', th') / d(dl, dr) at x */
@@ -388,6 +412,7 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
     size_t zd, a, b, c;
     nav_real_t zp[ZMAX], y[ZMAX], z[ZMAX], dx[N];
     nav_real_t(*h)[ZMAX], *S, *U, *Pxz, *K, *W;
+    nav_status_t st;
     saved_t before;
     if (self == NULL || (obs == NULL && n > 0u)) {
         return NAV_E_ARG;
@@ -401,20 +426,9 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
     Pxz = self->work.Pxz;
     K = self->work.K;
     W = self->work.W;
-    for (i = 0; i < n; ++i) {
-        if (!isfinite(obs[i].lx) || !isfinite(obs[i].ly) || !isfinite(obs[i].range) ||
-            !isfinite(obs[i].bearing)) {
-            self->rejected_nonfinite++;
-            return NAV_E_NONFINITE;
-        }
-    }
-    for (i = 0; i < n; ++i) {
-        if (nav_fabs(obs[i].lx) > (nav_real_t)NAV_MAX_COORD ||
-            nav_fabs(obs[i].ly) > (nav_real_t)NAV_MAX_COORD || obs[i].range < NAV_R(0.0) ||
-            obs[i].range > (nav_real_t)NAV_MAX_RANGE) {
-            self->rejected_range++;
-            return NAV_E_RANGE;
-        }
+    st = nav_ukf_check_inputs(self, NAV_R(0.0), NAV_R(0.0), obs, n);
+    if (st != NAV_OK) {
+        return st;
     }
     self->last_fused = 0u;
     if (n == 0u) {

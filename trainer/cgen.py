@@ -12,11 +12,13 @@ from pathlib import Path
 import numpy as np
 
 from blurnav.runtime_py.fileio import write_text_atomic
+from blurnav.runtime_py.policies.clusters import cluster_data
 
 __all__ = ["HEADER_FORMAT_VERSION", "policy_crc32", "policy_header", "write_header"]
 
 HEADER_FORMAT_VERSION = 1
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_SHA256 = re.compile(r"^[0-9a-f]{64}$")
 
 
 def _f32(x: float) -> str:
@@ -40,17 +42,20 @@ def policy_crc32(version: int, offset, scale, means, velocities) -> int:
 
 
 def policy_header(doc: dict, command: str, guard: str = "NAV_POLICY_DATA_H") -> str:
-    """The header text for a compressed-policy document (see runtime_py.policies.clusters)."""
+    """The header text for a compressed-policy document (see runtime_py.policies.clusters).
+    Every value written into C is a validated number (runtime_py.policies.clusters.cluster_data)
+    or a validated token (the guard a C identifier, the hashes 64 hex digits, the command
+    printable without '*/'); anything else is refused with one ValueError line.
+    """
     if not _IDENT.match(guard):
         raise ValueError(f"not a C identifier: {guard!r}")
-    if "*/" in command:
-        raise ValueError("the command line cannot contain '*/'")
-    offset, scale = doc["offset"], doc["scale"]
-    means = np.asarray(doc["means"], dtype=np.float32).reshape(-1, 3)
-    vel = np.asarray(doc["velocities"], dtype=np.float32)
+    if not command.isprintable() or "*/" in command:
+        raise ValueError(f"the command line must be printable, without '*/': {command!r}")
+    for key in ("sha256", "source_policy_sha256"):
+        if not isinstance(doc.get(key), str) or not _SHA256.match(doc[key]):
+            raise ValueError(f"cluster policy: {key!r} is not 64 hex digits: {doc.get(key)!r}")
+    offset, scale, means, vel = cluster_data(doc)
     k = len(vel)
-    if not 1 <= k <= 64 or len(means) != k:
-        raise ValueError(f"policy data need 1..64 clusters with one mean each, got {k}")
     crc = policy_crc32(HEADER_FORMAT_VERSION, offset, scale, means, vel)
     rows = ",\n".join("    {" + ", ".join(_f32(x) for x in m) + "}" for m in means)
     lines = [

@@ -108,7 +108,7 @@ def compress(
     }
     if header is not None:
         # refuse bad data or an unusable folder before writing anything
-        policy_header(dict(doc, sha256="-"), command)
+        policy_header(dict(doc, sha256="0" * 64), command)
         Path(header).parent.mkdir(parents=True, exist_ok=True)
     doc["sha256"] = write_artifact(doc, out)
     if header is not None:

@@ -13,10 +13,60 @@ from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.policies.artifact import load_artifact
 from blurnav.runtime_py.policies.base import PolicyError
 
-__all__ = ["CLUSTER_FORMAT", "CLUSTER_VERSION", "ClusterPolicy"]
+__all__ = ["CLUSTER_FORMAT", "CLUSTER_VERSION", "MAX_CLUSTERS", "ClusterPolicy", "cluster_data"]
 
 CLUSTER_FORMAT = "blurnav-cluster-policy"
 CLUSTER_VERSION = 1
+MAX_CLUSTERS = 64
+"""The most clusters a policy file may hold (the C header generator's limit too)."""
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+def _numbers(doc: dict, key: str, shape: tuple[int, ...]) -> np.ndarray:
+    """doc[key] as float32 of `shape`: JSON numbers only (no strings, booleans or null), each
+    finite and within float32's range."""
+    value = doc.get(key)
+
+    def flat(v, depth):
+        if depth == 0:
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise PolicyError(f"cluster policy: '{key}' holds {v!r}, not a number")
+            if not (abs(v) <= _F32_MAX):  # also NaN
+                raise PolicyError(f"cluster policy: '{key}' holds {v!r}, not a finite float32")
+            return [float(v)]
+        if not isinstance(v, list):
+            raise PolicyError(f"cluster policy: '{key}' must be a list, got {type(v).__name__}")
+        return [x for item in v for x in flat(item, depth - 1)]
+
+    values = flat(value, len(shape))
+    arr = np.asarray(values, dtype=np.float32)
+    if arr.size != int(np.prod(shape)):
+        raise PolicyError(
+            f"cluster policy: '{key}' must have shape {shape}, got {arr.size} numbers"
+        )
+    return arr.reshape(shape)
+
+
+def cluster_data(doc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(offset, scale, means, velocities) of a cluster-policy document, float32, or one
+    PolicyError line saying what is wrong: 1..MAX_CLUSTERS clusters, three finite numbers for
+    the offset and for a non-zero scale, K x 3 finite means, K finite velocities > 0. The loader
+    and the C header generator both take the data through this one check."""
+    if not isinstance(doc, dict):
+        raise PolicyError("cluster policy: not a JSON object")
+    vel = doc.get("velocities")
+    k = len(vel) if isinstance(vel, list) else -1
+    if not 1 <= k <= MAX_CLUSTERS:
+        raise PolicyError(f"cluster policy: needs 1..{MAX_CLUSTERS} velocities, got {k}")
+    offset = _numbers(doc, "offset", (3,))
+    scale = _numbers(doc, "scale", (3,))
+    means = _numbers(doc, "means", (k, 3))
+    velocities = _numbers(doc, "velocities", (k,))
+    if np.any(scale == 0):
+        raise PolicyError("cluster policy: 'scale' must be non-zero")
+    if not np.all(velocities > 0):
+        raise PolicyError("cluster policy: 'velocities' must all be > 0 m/s")
+    return offset, scale, means, velocities
 
 
 class ClusterPolicy:
@@ -47,8 +97,6 @@ class ClusterPolicy:
     def load(cls, path: str | Path) -> "ClusterPolicy":
         doc = load_artifact(path, CLUSTER_FORMAT, CLUSTER_VERSION)
         try:
-            return cls(
-                doc["offset"], doc["scale"], doc["means"], doc["velocities"], f"clusters:{path}"
-            )
-        except (KeyError, TypeError, ValueError) as e:
-            raise PolicyError(f"{path}: malformed cluster policy ({e})") from None
+            return cls(*cluster_data(doc), f"clusters:{path}")
+        except PolicyError as e:
+            raise PolicyError(f"{path}: {e}") from None

@@ -39,11 +39,12 @@ class NodeCounters:
 
 class CanControllerNode:
     """nav_node on a python-can bus. `cfg` is a trainer Config (filter, controller, robot, world,
-    policy and can sections); `header` the generated policy header it is built with."""
+    policy and can sections); `header` the generated policy header it is built with, or
+    `module` a cffi module of the runtime already built (one with more in it, say)."""
 
-    def __init__(self, bus: can.BusABC, cfg, header: Path, double: bool = True):
+    def __init__(self, bus: can.BusABC, cfg, header: Path, double: bool = True, module=None):
         self.bus = bus
-        self.m = node_module(header, double)
+        self.m = module if module is not None else node_module(header, double)
         ffi, lib = self.m.ffi, self.m.lib
         p = ffi.new("nav_node_params_t *")
         p.runtime = runtime_params(self.m, cfg)[0]

@@ -45,6 +45,29 @@ def hallway():
     return load_scenario("hallway")
 
 
+VCAN = Path("/sys/class/net/vcan0").exists()
+NO_VCAN = (
+    "no vcan0: this kernel has no SocketCAN (make socketcan runs these in a Linux guest; on a "
+    "CAN-capable host: modprobe vcan; ip link add vcan0 type vcan; ip link set up vcan0)"
+)
+
+
+@pytest.fixture(
+    params=[
+        pytest.param({"interface": "virtual"}, id="virtual"),
+        pytest.param(
+            {"interface": "socketcan", "channel": "vcan0"},
+            id="socketcan",
+            marks=[pytest.mark.socketcan, pytest.mark.skipif(not VCAN, reason=NO_VCAN)],
+        ),
+    ]
+)
+def bus(request):
+    """Where a HIL test runs: python-can's virtual bus, and SocketCAN's vcan0 where the kernel
+    has it (python-can's back-to-back tests do the same): one test, both buses."""
+    return request.param
+
+
 def test_crc8_is_sae_j1850_and_c_matches_python(mod):
     assert crc8_j1850(b"123456789") ^ 0xFF == Crc8SaeJ1850.calc(b"123456789") == 0x4B
     rng = np.random.default_rng(5)
@@ -184,7 +207,7 @@ def test_hil_reaches_the_goal_with_lost_or_delayed_frames(cfg, hallway, header, 
         assert r.link.refused["stale"] > 0
 
 
-def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, header):
+def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, header, bus):
     seen = {}
 
     def cut(k, nodes):
@@ -198,14 +221,14 @@ def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, he
         ):
             seen["brake"] = nodes["world"].t
 
-    r = run_hil_episode(cfg, hallway, header, 2, faults={"nav": {}}, on_tick=cut)
+    r = run_hil_episode(cfg, hallway, header, 2, faults={"nav": {}}, on_tick=cut, **bus)
     assert not r.success
     # both times are read after a world step: the last valid command came in tick 60, and the
     # drivers brake from the tick its age reaches the watchdog period, not earlier or later
     assert seen["brake"] - seen["last"] == pytest.approx(cfg.can.watchdog_s)
 
 
-def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway, header):
+def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway, header, bus):
     log = {}
 
     def cut(k, nodes):
@@ -216,7 +239,7 @@ def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway,
         log[k] = (nav.mode, sig["WheelSpeed"], sig["Enable"])
 
     faults = {"motor_l": {}, "motor_r": {}}
-    r = run_hil_episode(cfg, hallway, header, 4, faults=faults, on_tick=cut)
+    r = run_hil_episode(cfg, hallway, header, 4, faults=faults, on_tick=cut, **bus)
     T = cfg.can.feedback_timeout_ticks
     # feedback of tick 40 is missing: the fault stands at tick 40 + T - 1, command zero
     assert log[40 + T - 2][0] == "run"
@@ -230,11 +253,12 @@ def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway,
     assert r.link.controller["feedback_faults"] == 1 and r.success
 
 
-def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway, header):
+def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway, header, bus):
     """A faulty transmitter on the controller's side: every 7th left command frame repeats the
-    previous one, every 11th carries a wheel speed of 3 m/s (beyond the DBC's [-2, 2] m/s) with
-    a valid CRC and alive counter. The left driver refuses both kinds, counts each, and the robot
-    still reaches the goal; the right driver, untouched, refuses nothing."""
+    previous one, every 11th carries a wheel speed of 3 m/s (beyond the DBC's [-2, 2] m/s)
+    with a valid CRC and alive counter, every 13th has a bit flipped (a bad CRC). The left
+    driver refuses both kinds, counts each, and the robot still reaches the goal; the right
+    driver, untouched, refuses nothing."""
     from blurnav.protocol.codec import e2e_crc
 
     state = {"n": 0, "prev": None}
@@ -251,6 +275,10 @@ def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway,
             data[2:4] = (3000).to_bytes(2, "little", signed=True)  # 3.000 m/s, raw
             data[0] = e2e_crc(0x101, data)
             return can.Message(arbitration_id=0x101, data=bytes(data), is_extended_id=False)
+        if state["n"] % 13 == 0:  # one bit of the wheel speed flipped on the wire: a bad CRC
+            data = bytearray(msg.data)
+            data[3] ^= 0x04
+            return can.Message(arbitration_id=0x101, data=bytes(data), is_extended_id=False)
         return msg
 
     seen = {}
@@ -258,59 +286,23 @@ def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway,
     def count(k, nodes):
         seen["left"], seen["right"] = nodes["motor_l"].refused, nodes["motor_r"].refused
 
-    r = run_hil_episode(cfg, hallway, header, 5, faults={"nav": {"mutate": faulty}}, on_tick=count)
+    r = run_hil_episode(
+        cfg, hallway, header, 5, faults={"nav": {"mutate": faulty}}, on_tick=count, **bus
+    )
     assert r.success
     left, right = seen["left"].counts, seen["right"].counts
-    assert left["repeated"] > 0 and left["out_of_range"] > 0
+    assert left["repeated"] > 0 and left["out_of_range"] > 0 and left["bad_crc"] > 0
     assert seen["right"].total == 0, right
 
 
 def test_generated_codec_and_socketcan_program_compile_strictly(tmp_path):
+    from tools.socketcan import build_program
+
     codec = can_codec(tmp_path / "codec")
     compile_objects([codec / "nav_can.c"], tmp_path, flags=STRICT)
-    from blurnav.trainer.config import load_config
-    from tools.firmware import params_header
-
-    (tmp_path / "nav_params.h").write_text(params_header(load_config()))
-    src = C_DIR / "linux" / "nav_socketcan.c"
-    fixture = C_DIR / "fixtures" / "nav_policy_data.h"
-    cmd = [
-        "gcc",
-        "-std=c99",
-        "-D_DEFAULT_SOURCE",
-        "-Wall",
-        "-Wextra",
-        "-Werror",
-        "-O2",
-        f"-I{C_DIR / 'include'}",
-        f"-I{codec}",
-        f"-I{tmp_path}",
-        f'-DNAV_POLICY_DATA="{fixture}"',
-        str(src),
-        *map(str, sorted((C_DIR / "src").glob("*.c"))),
-        str(codec / "nav_can.c"),
-        "-lm",
-        "-o",
-        str(tmp_path / "nav_socketcan"),
-    ]
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    assert p.returncode == 0, p.stderr
-    p = subprocess.run([str(tmp_path / "nav_socketcan")], capture_output=True, text=True)
+    exe = build_program(tmp_path / "nav_socketcan")  # every strict flag, warnings as errors
+    p = subprocess.run([str(exe)], capture_output=True, text=True)
     assert p.returncode == 2 and "usage" in p.stderr
-
-
-def _have_vcan() -> bool:
-    return Path("/sys/class/net/vcan0").exists()
-
-
-@pytest.mark.skipif(
-    not _have_vcan(),
-    reason="no vcan0: this kernel has no SocketCAN "
-    "(modprobe vcan; ip link add vcan0 type vcan; ip link set up vcan0)",
-)
-def test_hil_on_socketcan(cfg, hallway, header):
-    r = run_hil_episode(cfg, hallway, header, 1, interface="socketcan", channel="vcan0")
-    assert r.success
 
 
 @pytest.mark.parametrize("interface,channel", [("bogus", "vcan0"), ("socketcan", "blurnav_none0")])
@@ -376,7 +368,7 @@ def test_fuzz_c_frame_decoders_with_asan_and_ubsan(tmp_path):
 
 
 def test_replayed_commands_after_the_controller_falls_silent_do_not_feed_the_watchdog(
-    cfg, hallway, header
+    cfg, hallway, header, bus
 ):
     """The controller falls silent after tick 60; an attacker (or a stuck gateway) replays its
     last 16 command frames in order, one tick's worth per tick. The 4-bit alive counter follows
@@ -400,7 +392,7 @@ def test_replayed_commands_after_the_controller_falls_silent_do_not_feed_the_wat
         if "brake" not in seen and all(m.braking for m in motors):
             seen["brake"] = nodes["world"].t
 
-    r = run_hil_episode(cfg, hallway, header, 2, faults={"nav": {}}, on_tick=attack)
+    r = run_hil_episode(cfg, hallway, header, 2, faults={"nav": {}}, on_tick=attack, **bus)
     assert "brake" in seen, "the replayed commands kept the wheels driving"
     assert seen["brake"] - seen["last"] == pytest.approx(cfg.can.watchdog_s)
     assert r.link.refused["stale"] >= 2 * 15

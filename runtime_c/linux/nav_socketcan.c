@@ -4,7 +4,7 @@
  *
  * Frames from the bus go to nav_node_rx; WINDOW_MS (default 20) after each SYNC the sync window
  * ends and nav_node_tick's frames are written back. The parameters come from nav_params.h,
- * generated from configs/blurnav.toml by trainer.firmware.params_header. Exit 2 on a usage error, 1 on a
+ * generated from configs/blurnav.toml by tools.firmware.params_header. Exit 2 on a usage error, 1 on a
  * socket error. Built by the tests wherever linux/can.h exists; run it where the kernel has CAN. */
 #include <errno.h>
 #include <linux/can.h>
@@ -20,7 +20,7 @@
 #include <unistd.h>
 
 #include "nav_node.h"
-#include "nav_params.h" /* generated from the config: python -m trainer.firmware */
+#include "nav_params.h" /* generated from the config: tools.firmware.params_header */
 
 static nav_node_t node; /* the program's one node; the runtime itself keeps no globals */
 
@@ -96,7 +96,11 @@ int main(int argc, char **argv)
             if (read(s, &cf, sizeof(cf)) != (ssize_t)sizeof(cf)) {
                 continue;
             }
-            f.id = (cf.can_id & CAN_EFF_FLAG) ? 0xFFFFFFFFu : (cf.can_id & CAN_SFF_MASK);
+            /* an extended, remote (RTR) or error frame carries none of our data: the node
+               counts it as an unknown frame */
+            f.id = (cf.can_id & (CAN_EFF_FLAG | CAN_RTR_FLAG | CAN_ERR_FLAG)) != 0u
+                       ? 0xFFFFFFFFu
+                       : (cf.can_id & CAN_SFF_MASK);
             f.len = cf.can_dlc;
             memcpy(f.data, cf.data, sizeof(f.data));
             (void)nav_node_rx(&node, &f);

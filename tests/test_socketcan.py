@@ -1,0 +1,85 @@
+"""HIL on a kernel CAN bus (SocketCAN, vcan0): the same episodes as on python-can's virtual bus,
+and the C SocketCAN program as the controller node. They need vcan0, which this build machine's
+kernel lacks: `make socketcan` runs them in a Linux guest (tools/guest.py)."""
+
+from pathlib import Path
+
+import can
+import pytest
+
+from blurnav.trainer.hil import header_for, run_hil_episode
+from tools.socketcan import FIXTURE, NAV_IDS, ProgramController, program_path
+
+VCAN = Path("/sys/class/net/vcan0").exists()
+pytestmark = [
+    pytest.mark.socketcan,
+    pytest.mark.skipif(not VCAN, reason="no vcan0: this kernel has no SocketCAN (make socketcan)"),
+]
+SEEDS = (1, 2, 3)
+WINDOW_MS = 100
+"""The program's sync window: it commands this long after each SYNC. A robot at 10 Hz has
+100 ms per tick; under emulation the simulated devices need most of it to answer a SYNC."""
+
+
+@pytest.fixture(scope="module")
+def header():
+    return header_for(FIXTURE)
+
+
+def _frames(path: Path) -> list[tuple[int, bytes]]:
+    return [(m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(path))]
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_hil_over_socketcan_is_the_virtual_bus_episode_frame_for_frame(cfg, hallway, header,
+                                                                       seed, tmp_path):  # fmt: skip
+    runs = {}
+    for interface, channel in (("virtual", None), ("socketcan", "vcan0")):
+        log = tmp_path / f"{interface}.asc"
+        r = run_hil_episode(
+            cfg, hallway, header, seed, interface=interface, channel=channel, log_path=log
+        )
+        runs[interface] = (r, _frames(log))
+    (v, v_frames), (s, s_frames) = runs["virtual"], runs["socketcan"]
+    assert s.success and (s.outcome, s.time_s, s.ticks, s.stops) == (
+        v.outcome, v.time_s, v.ticks, v.stops,
+    )  # fmt: skip
+    assert s_frames == v_frames  # the same frames, in the same order
+    assert s.link.frames == v.link.frames == len(v_frames)
+    assert s.link.controller == v.link.controller
+
+
+def test_the_c_socketcan_program_drives_the_robot_to_the_goal(cfg, hallway, header):
+    """The program (runtime_c/linux/nav_socketcan.c, float build) as the controller on vcan0,
+    against the simulated devices: it reaches the goal, commands only after its timer (WINDOW_MS
+    after each SYNC), misses no frame of its window, and sends the frames the same C runtime in
+    process (float) sends on the virtual bus, tick for tick."""
+    exe = program_path()
+    if not exe.exists():
+        pytest.fail(f"{exe} is not built: run python -m tools.socketcan prepare first")
+    seen: dict[str, ProgramController] = {}
+    program_frames: list[list[bytes]] = []
+
+    def controller(bus):
+        seen["c"] = ProgramController(bus, exe, "vcan0", WINDOW_MS)
+        return seen["c"]
+
+    r = run_hil_episode(
+        cfg, hallway, header, 1, interface="socketcan", channel="vcan0", controller=controller,
+        on_tick=lambda k, n: program_frames.append([bytes(m.data) for m in n["nav"].sent]),
+    )  # fmt: skip
+    assert r.success, r
+    c = seen["c"]
+    lat = c.latencies_ms
+    assert len(lat) == len(NAV_IDS) * r.ticks
+    assert min(lat) >= WINDOW_MS, f"a command came {min(lat):.1f} ms after its SYNC"
+    faults = ("RxCrcErrors", "RxSeqErrors", "ObsFramesDropped", "FeedbackFaults")
+    assert {k: r.link.controller[k] for k in faults} == dict.fromkeys(faults, 0)
+    host: list[list[bytes]] = []
+    h = run_hil_episode(
+        cfg, hallway, header, 1, double=False,
+        on_tick=lambda k, n: host.append([bytes(m.data) for m in n["nav"].sent]),
+    )  # fmt: skip
+    assert (h.outcome, h.ticks) == (r.outcome, r.ticks)
+    same = sum(a == b for a, b in zip(program_frames, host, strict=True))
+    assert same == len(host), f"{same} of {len(host)} ticks with the same controller frames"

@@ -1,0 +1,173 @@
+"""The C SocketCAN program (runtime_c/linux/nav_socketcan.c) in the HIL loop.
+
+`build_program()` compiles it with the strict flags against the kept fixture policy and the
+config's parameters (`tools.firmware.params_header`). `ProgramController` runs it as the
+controller node of a HIL episode on a SocketCAN interface: the program reads the bus itself,
+closes its sync window on a timer WINDOW_MS after each SYNC, as a robot would, and writes its
+commands; the controller object only watches the bus for them, and records how long after each
+SYNC they came (`latencies_ms`).
+
+    python -m tools.socketcan prepare    # on the host, before `make socketcan` boots the guest
+
+`prepare` builds what the guest would otherwise compile under emulation (the program, the
+policy header and the cffi node module of the HIL tests), into build/ where the guest's
+read-only view of the host finds them by the same hashes.
+"""
+
+import hashlib
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import can
+
+from blurnav.protocol.codec import Codec
+from blurnav.runtime_py.can_node import MODES, node_module
+from blurnav.runtime_py.cbuild import C_DIR, ROOT, STRICT_WARNINGS, can_codec
+from blurnav.trainer.config import load_config
+from blurnav.trainer.hil import header_for
+from tools.firmware import params_header
+
+__all__ = ["FIXTURE", "NAV_IDS", "ProgramController", "build_program", "program_path"]
+
+FIXTURE = ROOT / "tests" / "data" / "clusters_fixture.json"
+FIXTURE_H = C_DIR / "fixtures" / "nav_policy_data.h"
+NAV_IDS = (0x101, 0x102, 0x401, 0x402)
+"""The frames the controller sends each tick: MOTOR_CMD_L, MOTOR_CMD_R, NAV_POSE, NAV_STATUS."""
+
+
+def _sources() -> list[Path]:
+    return [C_DIR / "linux" / "nav_socketcan.c", *sorted((C_DIR / "src").glob("*.c"))]
+
+
+def program_path() -> Path:
+    """Where build_program() puts the program, named by the hash of everything it is built from
+    (so a stale build is never found)."""
+    h = hashlib.sha256(params_header(load_config()).encode() + FIXTURE_H.read_bytes())
+    for p in [*_sources(), *sorted((C_DIR / "include").glob("*.h")), C_DIR / "strict.flags"]:
+        h.update(p.read_bytes())
+    return ROOT / "build" / "socketcan" / h.hexdigest()[:12] / "nav_socketcan"
+
+
+def build_program(out: Path | None = None) -> Path:
+    """Compile the SocketCAN program (strict flags, warnings as errors); returns its path."""
+    exe = Path(out) if out is not None else program_path()
+    if out is None and exe.exists():
+        return exe
+    exe.parent.mkdir(parents=True, exist_ok=True)
+    (exe.parent / "nav_params.h").write_text(params_header(load_config()))
+    codec = can_codec()
+    cmd = [
+        "gcc",
+        *STRICT_WARNINGS,
+        "-D_DEFAULT_SOURCE",
+        "-O2",
+        f"-I{C_DIR / 'include'}",
+        f"-I{codec}",
+        f"-I{exe.parent}",
+        f'-DNAV_POLICY_DATA="{FIXTURE_H}"',
+        *map(str, _sources()),
+        str(codec / "nav_can.c"),
+        "-lm",
+        "-o",
+        str(exe),
+    ]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise RuntimeError(f"building {exe.name} failed:\n{p.stderr}")
+    return exe
+
+
+class ProgramController:
+    """The controller node as the C SocketCAN program on `channel` (same interface as
+    CanControllerNode: poll, tick, sent, mode, counters). `bus` is the HIL's socket for this
+    node: the controller object only listens on it."""
+
+    def __init__(
+        self, bus: can.BusABC, exe: Path, channel: str = "vcan0", window_ms: int = 20,
+        timeout_s: float = 10.0,
+    ):  # fmt: skip
+        self.bus, self.codec, self.timeout_s = bus, Codec(), timeout_s
+        self.window_ms = window_ms
+        self.proc = subprocess.Popen(
+            [str(exe), channel, str(window_ms)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
+        time.sleep(0.2)  # the program binds its socket
+        if self.proc.poll() is not None:
+            err = self.proc.stderr.read().decode(errors="replace").strip()
+            raise RuntimeError(f"{exe.name} exited at start ({self.proc.returncode}): {err}")
+        self.sync_at: float | None = None
+        self.pending: dict[int, can.Message] = {}
+        self.sent: list[can.Message] = []
+        self.latencies_ms: list[float] = []
+        self.status: dict = {"Mode": 0}
+
+    def poll(self) -> int:
+        n = 0
+        while (msg := self.bus.recv(timeout=0)) is not None:
+            n += 1
+            self.bus_frame(msg)
+        return n
+
+    def tick(self) -> list[can.Message]:
+        """Wait for the program's frames of this tick (they follow its timer, not us)."""
+        deadline = time.monotonic() + self.timeout_s
+        while len(self.pending) < len(NAV_IDS):
+            if time.monotonic() > deadline or self.proc.poll() is not None:
+                raise RuntimeError(
+                    f"the SocketCAN program sent {sorted(self.pending)} of {NAV_IDS} this tick"
+                )
+            msg = self.bus.recv(timeout=0.01)
+            if msg is not None:
+                self.bus_frame(msg)
+        self.sent = [self.pending[i] for i in NAV_IDS]
+        self.pending = {}
+        _, self.status = self.codec.decode(self.sent[3])
+        return self.sent
+
+    def bus_frame(self, msg: can.Message) -> None:
+        """Note a SYNC's time, or one of the program's frames and its delay after the SYNC."""
+        if msg.arbitration_id == 0x80:
+            self.sync_at = time.monotonic()
+        elif msg.arbitration_id in NAV_IDS:
+            if msg.arbitration_id not in self.pending and self.sync_at is not None:
+                self.latencies_ms.append(1e3 * (time.monotonic() - self.sync_at))
+            self.pending[msg.arbitration_id] = msg
+
+    @property
+    def mode(self) -> str:
+        return MODES.get(int(self.status["Mode"]), str(self.status["Mode"]))
+
+    @property
+    def counters(self) -> dict:
+        return {k: int(v) for k, v in self.status.items() if k.startswith(("Rx", "Obs", "Feed"))}
+
+    def close(self) -> int:
+        """Stop the program (it runs until killed, as on a robot); 0 if it was still running."""
+        if self.proc.poll() is not None:
+            return self.proc.returncode or 1
+        self.proc.terminate()
+        self.proc.wait(timeout=self.timeout_s)
+        return 0
+
+
+def prepare() -> list[Path]:
+    """Build, on the host, what the guest's tests would otherwise compile under emulation."""
+    header = header_for(FIXTURE)
+    modules = [Path(node_module(header, double=d).__file__) for d in (True, False)]
+    return [build_program(), header, *modules]
+
+
+def main(argv=None) -> int:
+    args = sys.argv[1:] if argv is None else argv
+    if args != ["prepare"]:
+        print("usage: python -m tools.socketcan prepare", file=sys.stderr)
+        return 2
+    for p in prepare():
+        print(f"ready: {p.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -37,3 +37,43 @@ def test_closed_loop_episode_with_the_firmware_as_the_controller(built):
     loop = firmware.closed_loop(built["node_elf"])
     assert loop["firmware"]["outcome"] == loop["host"]["outcome"] == "goal", loop
     assert loop["firmware"]["time_s"] == pytest.approx(loop["host"]["time_s"], abs=0.5), loop
+
+
+@pytest.fixture(scope="module")
+def stm32():
+    return firmware.build_stm32()
+
+
+def test_the_stm32f405_image_fits_its_part_and_starts_where_the_part_boots(stm32):
+    import struct
+
+    size = firmware.image_size(stm32["elf"])
+    assert 0 < size["flash"] <= 1024 * 1024 and 0 < size["ram"] <= 128 * 1024
+    sp, reset = struct.unpack("<II", stm32["bin"].read_bytes()[:8])  # the vector table's head
+    assert 0x20000000 < sp <= 0x20000000 + 128 * 1024 and sp % 8 == 0
+    assert 0x08000000 <= reset < 0x08000000 + size["flash"] and reset & 1  # Thumb
+    rep = firmware.memory_report(stm32["objects"])
+    assert rep["stack"] <= 1024 and sum(rep["ram"].values()) == 0
+
+
+def test_the_stm32f405_image_boots_on_qemus_netduinoplus2():
+    """QEMU's STM32F405 models no RCC and no bxCAN: the image falls back to HSI, reports on
+    USART1, and its CAN initialization times out within its bound instead of hanging."""
+    q = firmware.build_stm32(qemu=True)
+    r = firmware.run_stm32_qemu(q["elf"])
+    assert r["returncode"] == 0, r
+    assert r["lines"][:4] == [
+        "blurnav node, stm32f405",
+        "clock core Hz: 16000000",
+        "nav_node_init: 0",
+        "bxcan init: NAV_E_TIMEOUT",
+    ]
+    assert int(r["lines"][4].removeprefix("systick ms: ")) > 0  # SysTick runs
+
+
+def test_flash_without_a_probe_says_the_command_and_fails(capsys):
+    code = firmware.main(["flash", "--board", "stm32f405"])
+    out, err = capsys.readouterr()
+    assert "flash: openocd -f interface/stlink.cfg -f target/stm32f4x.cfg -c 'program " in out
+    assert code in (1, 2)  # 1: OpenOCD found no probe; 2: OpenOCD is not installed
+    assert ("is an ST-LINK probe connected?" in err) if code == 1 else ("apt-get install" in err)

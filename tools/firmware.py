@@ -11,6 +11,7 @@ qemu-system-arm and checks the recorded traces against the host float build.
 import argparse
 import json
 import re
+import shlex
 import shutil
 import socket
 import struct
@@ -247,6 +248,100 @@ def build_firmware(cfg=None, prop_steps: int = 20000) -> dict:
     return {"objects": objs, "elf": elf, "node_elf": node_elf}
 
 
+STM32 = C_DIR / "board" / "stm32f405"
+OPENOCD = [
+    "openocd", "-f", "interface/stlink.cfg", "-f", "target/stm32f4x.cfg", "-c",
+]  # fmt: skip
+"""ST-LINK (the STM32F4DISCOVERY's on-board probe, or a separate one) to an STM32F4 target."""
+
+
+def _cc(src: Path, obj: Path, flags: list, cwd: Path | None = None) -> Path:
+    _run(["arm-none-eabi-gcc", *CPU, *flags, "-c", src, "-o", obj], cwd=cwd)
+    return obj
+
+
+def build_stm32(cfg=None, qemu: bool = False) -> dict:
+    """The node firmware for an STM32F405/407 board (runtime_c/board/stm32f405): the runtime
+    objects (strict flags, stack usage), the board layer, linked for its flash and RAM, with the
+    main policy's header when `make compress` has written it (else the kept fixture). `qemu`
+    builds the image that QEMU's netduinoplus2 runs: its boot report, then an exit."""
+    cfg = cfg or load_config()
+    out = OUT / ("stm32f405_qemu" if qemu else "stm32f405")
+    out.mkdir(parents=True, exist_ok=True)
+    codec = can_codec()
+    (out / "nav_params.h").write_text(params_header(cfg))
+    main_h = ROOT / "runtime_c" / "generated" / "nav_policy_data.h"
+    policy_h = main_h if main_h.exists() else FIXTURE_H
+    inc = [f"-I{C_DIR / 'include'}", f"-I{codec}", f"-I{out}", f"-I{STM32}"]
+    defs = [f'-DNAV_POLICY_DATA="{policy_h}"'] + (["-DFW_QEMU"] if qemu else [])
+    su = ["-fstack-usage", "-fcallgraph-info=su"]
+    objs = [
+        _cc(src, out / (src.stem + ".o"), [*CFLAGS, *su, *inc, *defs], cwd=out)
+        for src in _runtime_sources(codec)
+    ]
+    # the vector table's first entry is the stack's address as a function pointer, which ISO C
+    # does not allow: startup.c alone builds without -Wpedantic (as the MPS2 image's does)
+    loose = [x for x in CFLAGS if x != "-Wpedantic"]
+    board = [
+        _cc(
+            STM32 / f"{n}.c",
+            out / f"b_{n}.o",
+            [*(loose if n == "startup" else CFLAGS), *su, *inc, *defs],
+            cwd=out,
+        )  # fmt: skip
+        for n in ("startup", "fw_main", "nav_bxcan")
+    ]
+    elf = out / "blurnav_node.elf"
+    _run(
+        [
+            "arm-none-eabi-gcc",
+            *CPU,
+            "-nostartfiles",
+            "-T",
+            STM32 / "stm32f405.ld",
+            "--specs=nano.specs",
+            "--specs=nosys.specs",
+            "-Wl,--gc-sections",
+            *board,
+            *objs,
+            "-Wl,--start-group",
+            "-lc_nano",
+            "-lm",
+            "-lgcc",
+            "-Wl,--end-group",
+            "-o",
+            elf,
+        ]  # fmt: skip
+    )
+    binary = elf.with_suffix(".bin")
+    _run(["arm-none-eabi-objcopy", "-O", "binary", elf, binary])
+    return {"objects": objs, "board_objects": board, "elf": elf, "bin": binary, "policy": policy_h}
+
+
+def image_size(elf: Path) -> dict[str, int]:
+    """Flash (text + data) and static RAM (data + bss) of a whole linked image."""
+    p = _run(["arm-none-eabi-size", "-B", elf])
+    text, data, bss = (int(x) for x in p.stdout.splitlines()[1].split()[:3])
+    return {"flash": text + data, "ram": data + bss}
+
+
+def run_stm32_qemu(elf: Path, timeout: int = 120) -> dict:
+    """The FW_QEMU image on QEMU's netduinoplus2 (an STM32F405 without bxCAN or RCC models):
+    its boot report on USART1 and its exit code."""
+    cmd = [
+        "qemu-system-arm", "-M", "netduinoplus2", "-nographic", "-monitor", "none",
+        "-serial", "stdio", "-semihosting-config", "enable=on,target=native", "-kernel", elf,
+    ]  # fmt: skip
+    p = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, timeout=timeout)
+    lines = [x.strip() for x in p.stdout.replace("\r", "").splitlines() if x.strip()]
+    return {"returncode": p.returncode, "lines": lines, "stderr": p.stderr}
+
+
+def flash_command(elf: Path) -> list[str]:
+    """The OpenOCD command that programs, verifies and resets an STM32F4 through an ST-LINK."""
+    return [*OPENOCD, f"program {elf} verify reset exit"]
+
+
 def _sections(obj: Path) -> dict[str, int]:
     out = _run(["arm-none-eabi-size", "-A", obj]).stdout
     sec: dict[str, int] = {}
@@ -469,17 +564,8 @@ def compare(target_rows, host: dict) -> dict:
     return {"ticks": n, "worst_rel": worst, "discrete_mismatches": mismatches}
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tools.firmware")
-    ap.add_argument("what", choices=["build", "test"])
-    args = ap.parse_args(argv)
-    if (why := toolchain()) is not None:
-        print(f"firmware: {why}", file=sys.stderr)
-        return 2
-    b = build_firmware()
-    rep = memory_report(b["objects"])
+def _report_runtime(rep: dict, policy: str = "fixture header") -> None:
     fl, ra = sum(rep["flash"].values()), sum(rep["ram"].values())
-    print(f"firmware {b['elf'].relative_to(ROOT)} (Cortex-M4F, -O2, float)")
     print("runtime objects alone (no libc, startup or test harness):")
     print(
         f"  flash (.text + .rodata): {fl} B (target <= 16384); largest: "
@@ -489,15 +575,69 @@ def main(argv=None) -> int:
     print(
         f"  worst-case stack: {rep['stack']} B (target <= 1024): " + " -> ".join(rep["stack_chain"])
     )
-    print(
-        f"  policy data (nav_policy .rodata, fixture header): {rep['policy_rodata']} B "
-        "(target <= 256)"
-    )
-    if rep["main_policy_rodata"] is not None:
+    print(f"  policy data (nav_policy .rodata, {policy}): {rep['policy_rodata']} B (target <= 256)")
+    if rep["main_policy_rodata"] is not None and policy == "fixture header":
         print(
             f"  policy data of the main policy (runtime_c/generated/nav_policy_data.h): "
             f"{rep['main_policy_rodata']} B (target <= 256)"
         )
+
+
+def _stm32(what: str) -> int:
+    b = build_stm32()
+    print(f"firmware {b['elf'].relative_to(ROOT)} (STM32F405/407, Cortex-M4F, -O2, float; "
+          f"policy {b['policy'].relative_to(ROOT)})")  # fmt: skip
+    shipped = "the main policy" if b["policy"] != FIXTURE_H else "fixture header"
+    _report_runtime(memory_report(b["objects"]), shipped)
+    board = {o.stem.removeprefix("b_"): sum(v for k, v in _sections(o).items()
+                                             if k.startswith((".text", ".rodata")))
+             for o in b["board_objects"]}  # fmt: skip
+    print("board layer: " + ", ".join(f"{k} {v} B" for k, v in board.items()))
+    size = image_size(b["elf"])
+    print(f"whole image: flash {size['flash']} B of 1 MiB, static RAM {size['ram']} B of 128 KiB")
+    if what == "build":
+        return 0
+    if what == "flash":
+        cmd = flash_command(b["elf"])
+        print("flash: " + shlex.join(cmd))
+        if shutil.which("openocd") is None:
+            print("flash: openocd is not installed (apt-get install openocd); nothing flashed",
+                  file=sys.stderr)  # fmt: skip
+            return 2
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        if p.returncode != 0:
+            tail = "\n".join(p.stderr.strip().splitlines()[-3:])
+            print(f"flash: OpenOCD failed ({p.returncode}); is an ST-LINK probe connected?\n"
+                  f"{tail}", file=sys.stderr)  # fmt: skip
+            return 1
+        print("flash: programmed and verified")
+        return 0
+    q = build_stm32(qemu=True)
+    r = run_stm32_qemu(q["elf"])
+    print("\n".join(f"  {x}" for x in r["lines"]))
+    ok = r["returncode"] == 0 and "bxcan init: NAV_E_TIMEOUT" in r["lines"]
+    print("firmware-test (netduinoplus2):", "PASS" if ok else f"FAIL (exit {r['returncode']})")
+    return 0 if ok else 1
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m tools.firmware")
+    ap.add_argument("what", choices=["build", "test", "flash"])
+    ap.add_argument("--board", choices=["mps2-an386", "stm32f405"], default="mps2-an386")
+    args = ap.parse_args(argv)
+    if (why := toolchain()) is not None:
+        print(f"firmware: {why}", file=sys.stderr)
+        return 2
+    if args.board == "stm32f405":
+        return _stm32(args.what)
+    if args.what == "flash":
+        print("flash: the MPS2-AN386 is an FPGA board QEMU emulates; flash --board stm32f405",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    b = build_firmware()
+    rep = memory_report(b["objects"])
+    print(f"firmware {b['elf'].relative_to(ROOT)} (Cortex-M4F, -O2, float)")
+    _report_runtime(rep)
     if args.what == "build":
         return 0
     r = run_firmware_tests(b["elf"])

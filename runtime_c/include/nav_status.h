@@ -12,7 +12,9 @@ typedef enum nav_status {
     NAV_E_NOT_READY = 5, ///< the object was not initialized successfully
     NAV_E_NUMERIC = 6,   ///< a step gave a non-finite or unrepairable result; state restored
     NAV_E_RANGE = 7,     ///< an input outside its physical range; nothing was changed
-    NAV_STATUS_COUNT = 8 ///< number of codes (keep last)
+    NAV_E_TIMEOUT = 8,   ///< a peripheral did not complete a handshake within its bound
+    NAV_E_BUSY = 9,      ///< no free hardware resource (every transmit mailbox is pending)
+    NAV_STATUS_COUNT = 10 ///< number of codes (keep last)
 } nav_status_t;
 
 /// Name of a status code ("NAV_OK", ...), or "NAV_E_UNKNOWN". Constant time.

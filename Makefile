@@ -19,8 +19,8 @@ C_OBJ    := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 CODEC_DIR := runtime_c/generated
 CODEC_ARGS := --database-name nav_can --use-float --use-round --node NAV
 
-.PHONY: venv lint test research-test train compress sweep reproduce results hil bench \
-  runtime-c c-check firmware firmware-test clean
+.PHONY: venv lint test research-test train compress sweep reproduce results hil socketcan bench \
+  runtime-c c-check firmware firmware-test flash clean
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py runtime_c/strict.flags \
@@ -81,6 +81,13 @@ hil: $(STAMP)  ## the cluster policy as a CAN node, 100 episodes, against blurna
 	  --json > results/eval_clusters_101.json
 	$(BIN)/blurnav compare results/hil_clusters_101.json results/eval_clusters_101.json
 
+# the tests marked socketcan (HIL over vcan0, the C SocketCAN program, the fault cases) in a Linux
+# guest: Debian's kernel under QEMU with the host's root read-only over 9p (tools/guest.py)
+GUEST_PYTEST := .venv/bin/python -m pytest -p no:cacheprovider -o addopts= -q -rs -m socketcan
+socketcan: $(STAMP)  ## the SocketCAN tests in a Linux guest with vcan0 (needs qemu-system-x86, linux-image-amd64, busybox-static)
+	$(BIN)/python -m tools.socketcan prepare
+	$(BIN)/python -m tools.guest run --timeout 1800 -- $(GUEST_PYTEST) tests/test_socketcan.py tests/test_can.py
+
 bench: $(STAMP)  ## throughput of the simulation, training and the runtime step
 	$(BIN)/python -m tools.bench --config $(CONFIG)
 
@@ -123,11 +130,17 @@ c-check: $(STAMP) $(CODEC_DIR)/nav_can.c  ## the filter's property test (10^6 st
 	  runtime_c/tests/fuzz_node.c runtime_c/src/*.c $(CODEC_DIR)/nav_can.c -lm -o build/c-check/fuzz_node
 	build/c-check/fuzz_node 10000000 7
 
-firmware: $(STAMP)  ## cross-build for the Cortex-M4F (MPS2-AN386) and its memory report
-	$(BIN)/python -m tools.firmware build
+# BOARD=mps2-an386 (QEMU's FPGA board, the on-target tests) or stm32f405 (STM32F4DISCOVERY,
+# Netduino Plus 2, any STM32F405/407 with an 8 MHz crystal: docs/firmware.md)
+BOARD ?= mps2-an386
+firmware: $(STAMP)  ## cross-build for the Cortex-M4F board BOARD and its memory report
+	$(BIN)/python -m tools.firmware build --board $(BOARD)
 
-firmware-test: $(STAMP)  ## the on-target tests and a closed-loop HIL episode on QEMU
-	$(BIN)/python -m tools.firmware test
+firmware-test: $(STAMP)  ## BOARD's tests on QEMU (MPS2: on-target tests and a HIL episode)
+	$(BIN)/python -m tools.firmware test --board $(BOARD)
+
+flash: $(STAMP)  ## program BOARD=stm32f405 through an ST-LINK with OpenOCD (says so without a probe)
+	$(BIN)/python -m tools.firmware flash --board $(BOARD)
 
 clean:  ## remove .venv and build/ (build/cache holds the probes' job caches)
 	rm -rf $(VENV) build *.egg-info

@@ -5,8 +5,8 @@ under qemu-system-x86_64 (plain emulation, no KVM) with a small initramfs built 
 busybox-static and the kernel's modules: it loads can, can-raw, can-dev and vcan, brings up
 vcan0, mounts the host's root file system read-only over 9p (virtio), and runs a job in a chroot
 of it. So the guest runs the host's own Python, virtual environment and repository at the same
-paths, and writes only into build/guest/out/ (a second, writable 9p share): the job's log and its
-exit code. Nothing needs a network or a root file system image.
+paths, and writes only into a tmpfs (TMPDIR=/dev/shm) and build/guest/out/ (a second, writable
+9p share): the job's log and its exit code. Nothing needs a network or a root file system image.
 
     python -m tools.guest run -- COMMAND...    # run COMMAND in /work/main inside the guest
     python -m tools.guest check                 # what is missing on this host
@@ -68,7 +68,6 @@ if mount -t 9p -o trans=virtio,version=9p2000.L,ro,cache=loose,msize=524288 root
   mkdir -p /host/dev/pts /host/dev/shm
   mount -t devpts devpts /host/dev/pts
   mount -t tmpfs shm /host/dev/shm
-  mount -t tmpfs tmp /host/tmp
   echo "guest: up, running the job"
   chroot /host /bin/sh "$out/job.sh"
   echo $? > "/host$out/exit"
@@ -155,10 +154,13 @@ def run(command: list[str], timeout_s: float = 900.0, memory_mb: int = 2048) -> 
     # POSIX sh has no PIPESTATUS: keep the command's own exit code through a file
     log = OUT / "job.log"
     (OUT / "job.sh").write_text(
-        "export HOME=/tmp PATH=/usr/local/bin:/usr/bin:/bin PYTHONDONTWRITEBYTECODE=1\n"
+        # the guest's only writable places: a tmpfs (TMPDIR; /tmp stays the host's, read-only,
+        # since the repository may live under it) and the out share
+        "export TMPDIR=/dev/shm HOME=/dev/shm PATH=/usr/local/bin:/usr/bin:/bin\n"
+        "export PYTHONDONTWRITEBYTECODE=1\n"
         f"cd {shlex.quote(str(ROOT))} || exit 97\n"
-        f"{{ {shlex.join(command)}; echo $? > /tmp/.rc; }} 2>&1 | tee {shlex.quote(str(log))}\n"
-        "exit $(cat /tmp/.rc)\n"
+        f"{{ {shlex.join(command)}; echo $? > $TMPDIR/.rc; }} 2>&1 | tee {shlex.quote(str(log))}\n"
+        "exit $(cat $TMPDIR/.rc)\n"
     )
     cmd = [
         "qemu-system-x86_64",

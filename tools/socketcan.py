@@ -5,7 +5,7 @@ config's parameters (`tools.firmware.params_header`). `ProgramController` runs i
 controller node of a HIL episode on a SocketCAN interface: the program reads the bus itself,
 closes its sync window on a timer WINDOW_MS after each SYNC, as a robot would, and writes its
 commands; the controller object only watches the bus for them, and records how long after each
-SYNC they came (`latencies_ms`).
+SYNC they came (`latencies_ms`, from the kernel's receive timestamps).
 
     python -m tools.socketcan prepare    # on the host, before `make socketcan` boots the guest
 
@@ -127,12 +127,14 @@ class ProgramController:
         return self.sent
 
     def bus_frame(self, msg: can.Message) -> None:
-        """Note a SYNC's time, or one of the program's frames and its delay after the SYNC."""
+        """Note a SYNC's time, or one of the program's frames and its delay after the SYNC. The
+        times are the kernel's receive timestamps on this one socket (SocketCAN stamps each
+        frame as it arrives), so the delay is the frames' own, not when Python polled."""
         if msg.arbitration_id == 0x80:
-            self.sync_at = time.monotonic()
+            self.sync_at = msg.timestamp
         elif msg.arbitration_id in NAV_IDS:
             if msg.arbitration_id not in self.pending and self.sync_at is not None:
-                self.latencies_ms.append(1e3 * (time.monotonic() - self.sync_at))
+                self.latencies_ms.append(1e3 * (msg.timestamp - self.sync_at))
             self.pending[msg.arbitration_id] = msg
 
     @property

@@ -38,11 +38,11 @@ static void defaults(nav_node_params_t *p)
     p->feedback_recover_ticks = FW_FEEDBACK_RECOVER_TICKS;
 }
 
-static long now_ms(void)
+static long long now_us(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
-    return ts.tv_sec * 1000L + ts.tv_nsec / 1000000L;
+    return (long long)ts.tv_sec * 1000000LL + (long long)ts.tv_nsec / 1000LL;
 }
 
 int main(int argc, char **argv)
@@ -50,7 +50,8 @@ int main(int argc, char **argv)
     nav_node_params_t params;
     struct sockaddr_can addr;
     struct ifreq ifr;
-    long window_ms = 20, deadline = -1;
+    long window_ms = 20;
+    long long deadline = -1; /* us: the end of the sync window, -1 while none is open */
     int s;
     if (argc < 2 || argc > 3 || strlen(argv[1]) >= IFNAMSIZ) {
         fprintf(stderr, "usage: %s IFNAME [WINDOW_MS]\n", argv[0]);
@@ -88,8 +89,8 @@ int main(int argc, char **argv)
     }
     for (;;) {
         struct pollfd pfd = {s, POLLIN, 0};
-        long wait = deadline < 0 ? 1000 : deadline - now_ms();
-        int r = poll(&pfd, 1, wait < 0 ? 0 : (int)wait);
+        long long wait_us = deadline < 0 ? 1000000LL : deadline - now_us();
+        int r = poll(&pfd, 1, wait_us <= 0 ? 0 : (int)((wait_us + 999LL) / 1000LL));
         if (r > 0) {
             struct can_frame cf;
             nav_can_frame_t f;
@@ -104,11 +105,11 @@ int main(int argc, char **argv)
             f.len = cf.can_dlc;
             memcpy(f.data, cf.data, sizeof(f.data));
             (void)nav_node_rx(&node, &f);
-            if (f.id == 0x80u) {
-                deadline = now_ms() + window_ms;
+            if (f.id == 0x80u) { /* the window closes window_ms after SYNC, to the us */
+                deadline = now_us() + 1000LL * window_ms;
             }
         }
-        if (deadline >= 0 && now_ms() >= deadline) {
+        if (deadline >= 0 && now_us() >= deadline) {
             nav_can_frame_t out[NAV_NODE_MAX_TX];
             uint32_t n = 0u, i;
             deadline = -1;

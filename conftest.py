@@ -1,5 +1,7 @@
-"""Fixtures shared by both test lanes (tests/ and research/tests/)."""
+"""Fixtures shared by both test lanes (tests/ and research/tests/). Each is made once per test
+process: the fixtures are module-scoped over builders cached for the whole run."""
 
+import functools
 import io
 from types import SimpleNamespace
 
@@ -9,24 +11,44 @@ from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.config import load_config
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def cfg():
     """The shipped config, configs/blurnav.toml."""
-    return load_config()
+    return _shipped_config()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def hallway():
     """The paper's 8 m hallway scenario."""
-    return load_scenario("hallway")
+    return _hallway()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def tiny_reproduction(tmp_path_factory):
     """One small `reproduce` run on one worker (2 policies per cell, 1 learning episode, 2
     evaluation episodes), shared by the tests that read its files: its directory `out`, its
     `tables`, the progress `bars` it opened and its keyword arguments `kw`. Tests that change
     its files work on a copy."""
+    if "tiny" not in _RUN:
+        _RUN["tiny"] = _tiny_reproduction(tmp_path_factory)
+    return _RUN["tiny"]
+
+
+_RUN: dict = {}
+"""What the fixtures made in this test process (pytest's factory object is not hashable)."""
+
+
+@functools.cache
+def _shipped_config():
+    return load_config()
+
+
+@functools.cache
+def _hallway():
+    return load_scenario("hallway")
+
+
+def _tiny_reproduction(tmp_path_factory):
     import blurnav.trainer.jobs
     from blurnav.trainer.reproduce import reproduce
 

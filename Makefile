@@ -86,7 +86,7 @@ hil: $(STAMP)  ## the cluster policy as a CAN node, 100 episodes, against blurna
 GUEST_PYTEST := .venv/bin/python -m pytest -p no:cacheprovider -o addopts= -q -rs -m socketcan
 socketcan: $(STAMP)  ## the SocketCAN tests in a Linux guest with vcan0 (needs qemu-system-x86, linux-image-amd64, busybox-static)
 	$(BIN)/python -m tools.socketcan prepare
-	$(BIN)/python -m tools.guest run --timeout 1800 -- $(GUEST_PYTEST) tests/test_socketcan.py tests/test_can.py
+	$(BIN)/python -m tools.guest run --timeout 1800 -- $(GUEST_PYTEST) tests/test_socketcan.py tests/test_can.py tests/test_cia402.py
 
 bench: $(STAMP)  ## throughput of the simulation, training and the runtime step
 	$(BIN)/python -m tools.bench --config $(CONFIG)

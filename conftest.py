@@ -3,6 +3,7 @@ process: the fixtures are module-scoped over builders cached for the whole run."
 
 import functools
 import io
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -65,3 +66,26 @@ def _tiny_reproduction(tmp_path_factory):
         mp.setattr(blurnav.trainer.jobs, "tqdm", Recording)
         tables = reproduce(None, 2, out, workers=1, **kw)
     return SimpleNamespace(out=out, tables=tables, bars=bars, kw=kw)
+
+
+VCAN = Path("/sys/class/net/vcan0").exists()
+NO_VCAN = (
+    "no vcan0: this kernel has no SocketCAN (make socketcan runs these in a Linux guest; on a "
+    "CAN-capable host: modprobe vcan; ip link add vcan0 type vcan; ip link set up vcan0)"
+)
+
+
+@pytest.fixture(
+    params=[
+        pytest.param({"interface": "virtual"}, id="virtual"),
+        pytest.param(
+            {"interface": "socketcan", "channel": "vcan0"},
+            id="socketcan",
+            marks=[pytest.mark.socketcan, pytest.mark.skipif(not VCAN, reason=NO_VCAN)],
+        ),
+    ]
+)
+def bus(request):
+    """Where a HIL test runs: python-can's virtual bus, and SocketCAN's vcan0 where the kernel
+    has it (python-can's back-to-back tests do the same): one test, both buses."""
+    return request.param

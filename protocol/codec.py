@@ -19,6 +19,8 @@ import cantools
 
 __all__ = [
     "DBC_PATH",
+    "cia402_collisions",
+    "cia402_ids",
     "E2E_MESSAGES",
     "REASONS",
     "Codec",
@@ -42,6 +44,36 @@ REASONS = (
     "out_of_range",
     "nonfinite",
 )
+
+
+def cia402_ids(params) -> dict[int, str]:
+    """The CAN IDs the CiA 402 profile uses (a Cia402Params): each drive's EMCY, TPDO1, RPDO1,
+    TPDO2, SDO and heartbeat (CANopen's predefined connection set), NMT, and the controller's
+    heartbeat, with what each is."""
+    ids = {0x000: "NMT", 0x700 + params.controller_node: "controller heartbeat"}
+    for side, n in (("left", params.left_node), ("right", params.right_node)):
+        for base, what in (
+            (0x080, "EMCY"),
+            (0x180, "TPDO1"),
+            (0x200, "RPDO1"),
+            (0x280, "TPDO2"),
+            (0x580, "SDO tx"),
+            (0x600, "SDO rx"),
+            (0x700, "heartbeat"),
+        ):
+            ids[base + n] = f"{what} of the {side} drive (node {n})"
+    return ids
+
+
+def cia402_collisions(params) -> list[str]:
+    """The CiA 402 profile's IDs that protocol/blurnav.dbc also uses (each as one sentence):
+    a drive would take such a frame for its own."""
+    dbc = {m.frame_id: m.name for m in _database().messages}
+    return [
+        f"0x{i:03X} is both {what} and {dbc[i]}"
+        for i, what in sorted(cia402_ids(params).items())
+        if i in dbc
+    ]
 
 
 class FrameError(ValueError):

@@ -1,9 +1,10 @@
 """Parameters of the CAN link (section [can] of the config). Each field's metadata gives its
 valid range; `blurnav.trainer.config` checks it."""
 
+import math
 from dataclasses import dataclass, field
 
-__all__ = ["CanParams"]
+__all__ = ["CanParams", "Cia402Params"]
 
 POS = {"min": 0.0, "min_open": True}
 
@@ -23,3 +24,48 @@ class CanParams:
     feedback from both wheels."""
     feedback_recover_ticks: int = field(metadata={"min": 1, "max": 1000})
     """Ticks of fresh feedback from both wheels before it drives again."""
+
+
+NODE_ID = {"min": 1, "max": 127}
+
+
+@dataclass(frozen=True)
+class Cia402Params:
+    """The CiA 402 wheel drives (a drive file such as configs/drives/cia402.toml): their node
+    ids, the conversion from metres at the wheel rim to the drives' encoder increments, and the
+    heartbeat times of the controller and the drives."""
+
+    left_node: int = field(metadata=NODE_ID)
+    """CANopen node id of the left wheel's drive."""
+    right_node: int = field(metadata=NODE_ID)
+    """CANopen node id of the right wheel's drive."""
+    controller_node: int = field(metadata=NODE_ID)
+    """Node id of the controller: its heartbeat is 0x700 + this id."""
+    wheel_radius: float = field(metadata=POS)
+    """Rim radius of a wheel, m."""
+    gear_ratio: float = field(metadata=POS)
+    """Motor revolutions per wheel revolution."""
+    counts_per_rev: int = field(metadata={"min": 1, "max": 1_000_000})
+    """Encoder increments per motor revolution (the unit of 0x6064, and per second of 0x60FF
+    and 0x606C)."""
+    invert_right: bool
+    """The right motor is mounted mirrored: forward at the rim is negative at the drive."""
+    heartbeat_ms: int = field(metadata={"min": 1, "max": 65535})
+    """The controller's heartbeat period, ms (it sends one per control tick, so this is the tick
+    period rounded)."""
+    drive_consumer_ms: int = field(metadata={"min": 1, "max": 65535})
+    """Heartbeat consumer time of the drives for the controller (0x1016:01), ms: a drive whose
+    controller is silent this long stops by its own abort-connection reaction (0x6007)."""
+    drive_heartbeat_ms: int = field(metadata={"min": 1, "max": 65535})
+    """Producer heartbeat time of the drives (0x1017), ms."""
+    drive_timeout_ticks: int = field(metadata={"min": 1, "max": 1000})
+    """The controller takes a drive for lost after this many ticks without its heartbeat."""
+
+    @property
+    def counts_per_m(self) -> float:
+        """Encoder increments per metre of rim travel."""
+        return self.gear_ratio * self.counts_per_rev / (2.0 * math.pi * self.wheel_radius)
+
+    def __post_init__(self):
+        if len({self.left_node, self.right_node, self.controller_node}) != 3:
+            raise ValueError("left_node, right_node and controller_node must differ")

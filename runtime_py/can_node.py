@@ -8,10 +8,11 @@ from pathlib import Path
 import can
 import numpy as np
 
+from blurnav.protocol.params import Cia402Params
 from blurnav.runtime_py.c_core import runtime_params
 from blurnav.runtime_py.cbuild import ROOT, build_runtime_module
 
-__all__ = ["MODES", "CanControllerNode", "node_module"]
+__all__ = ["MODES", "CanControllerNode", "Cia402Counters", "cia402_params", "node_module"]
 
 MODES = {0: "wait_mission", 1: "run", 2: "feedback_lost", 3: "refused"}
 
@@ -37,12 +38,43 @@ class NodeCounters:
     late_frames: int
 
 
+def cia402_params(m, drives: Cia402Params):
+    """nav_cia402_params_t of a drive file."""
+    p = m.ffi.new("nav_cia402_params_t *")
+    p.node_id = [drives.left_node, drives.right_node]
+    p.controller_id = drives.controller_node
+    p.counts_per_m = drives.counts_per_m
+    p.polarity = [1, -1 if drives.invert_right else 1]
+    p.drive_timeout_ticks = drives.drive_timeout_ticks
+    return p
+
+
+@dataclass(frozen=True)
+class Cia402Counters:
+    emcy: int
+    faults: int
+    fault_resets: int
+    nmt_starts: int
+    heartbeat_lost: int
+    wrong_length: int
+
+
 class CanControllerNode:
     """nav_node on a python-can bus. `cfg` is a trainer Config (filter, controller, robot, world,
     policy and can sections); `header` the generated policy header it is built with, or
-    `module` a cffi module of the runtime already built (one with more in it, say)."""
+    `module` a cffi module of the runtime already built (one with more in it, say). With
+    `drives` (a Cia402Params), the wheels are CiA 402 drives (motor profile NAV_MOTOR_CIA402);
+    without, blurnav's own MOTOR_CMD/WHEEL_FB frames."""
 
-    def __init__(self, bus: can.BusABC, cfg, header: Path, double: bool = True, module=None):
+    def __init__(
+        self,
+        bus: can.BusABC,
+        cfg,
+        header: Path,
+        double: bool = True,
+        module=None,
+        drives: Cia402Params | None = None,
+    ):
         self.bus = bus
         self.m = module if module is not None else node_module(header, double)
         ffi, lib = self.m.ffi, self.m.lib
@@ -54,12 +86,16 @@ class CanControllerNode:
         p.max_delta_counter = cfg.can.max_delta_counter
         p.feedback_timeout_ticks = cfg.can.feedback_timeout_ticks
         p.feedback_recover_ticks = cfg.can.feedback_recover_ticks
+        self.profile = "blurnav" if drives is None else "cia402"
+        if drives is not None:
+            p.motor_profile = lib.NAV_MOTOR_CIA402
+            p.cia402 = cia402_params(self.m, drives)[0]
         self._node = ffi.new("nav_node_t *")
         status = lib.nav_node_init(self._node, p)
         if status != lib.NAV_OK:
             raise ValueError(f"nav_node_init: {ffi.string(lib.nav_status_name(status)).decode()}")
         self._frame = ffi.new("nav_can_frame_t *")
-        self._out = ffi.new("nav_can_frame_t[4]")
+        self._out = ffi.new("nav_can_frame_t[]", lib.NAV_NODE_MAX_TX)
         self._n = ffi.new("uint32_t *")
         self.sent: list[can.Message] = []
 
@@ -108,3 +144,23 @@ class CanControllerNode:
     def counters(self) -> NodeCounters:
         c = self._node.counters
         return NodeCounters(**{k: int(getattr(c, k)) for k in NodeCounters.__dataclass_fields__})
+
+    @property
+    def cia402_counters(self) -> Cia402Counters:
+        """The CiA 402 master's event counters (all zero with the blurnav profile)."""
+        c = self._node.cia.counters
+        return Cia402Counters(
+            **{k: int(getattr(c, k)) for k in Cia402Counters.__dataclass_fields__}
+        )
+
+    def drive_status(self, wheel: int) -> dict:
+        """What the master knows of drive `wheel` (0 left, 1 right)."""
+        d = self._node.cia.drive[wheel]
+        return {
+            "nmt": int(d.nmt),
+            "statusword": int(d.statusword),
+            "enabled": bool(
+                self.m.lib.nav_cia402_enabled(self.m.ffi.addressof(self._node.cia), wheel)
+            ),
+            "emcy_code": int(d.emcy_code),
+        }

@@ -264,12 +264,52 @@ nav_status_t nav_runtime_step(nav_runtime_t *self, REAL d_left, REAL d_right,
 
 NODE_CDEF = """
 typedef struct nav_can_frame { uint32_t id; uint8_t len; uint8_t data[8]; } nav_can_frame_t;
+#define NAV_NODE_MAX_TX ...
+#define NAV_CIA402_MAX_TX ...
+typedef enum nav_motor_profile { NAV_MOTOR_BLURNAV = 0, NAV_MOTOR_CIA402 = 1 } nav_motor_profile_t;
+typedef struct nav_cia402_params {
+    uint8_t node_id[2];
+    uint8_t controller_id;
+    REAL counts_per_m;
+    int8_t polarity[2];
+    uint32_t drive_timeout_ticks;
+} nav_cia402_params_t;
+typedef struct nav_cia402_drive {
+    uint8_t nmt, hb_lost;
+    uint16_t statusword, controlword, emcy_code;
+    uint32_t have_status, emcy_pending, hb_age, fresh_position;
+    int32_t velocity, position;
+} nav_cia402_drive_t;
+typedef struct nav_cia402_counters {
+    uint32_t emcy, faults, fault_resets, nmt_starts, heartbeat_lost, wrong_length;
+} nav_cia402_counters_t;
+typedef struct nav_cia402 {
+    nav_cia402_params_t p;
+    nav_cia402_drive_t drive[2];
+    nav_cia402_counters_t counters;
+    uint32_t ready;
+} nav_cia402_t;
+nav_status_t nav_cia402_init(nav_cia402_t *self, const nav_cia402_params_t *params);
+int nav_cia402_owns(const nav_cia402_t *self, uint32_t id);
+nav_status_t nav_cia402_rx(nav_cia402_t *self, const nav_can_frame_t *frame);
+typedef enum nav_cia402_state {
+    NAV_CIA402_UNKNOWN = 0, NAV_CIA402_NOT_READY = 1, NAV_CIA402_SWITCH_ON_DISABLED = 2,
+    NAV_CIA402_READY = 3, NAV_CIA402_SWITCHED_ON = 4, NAV_CIA402_OPERATION_ENABLED = 5,
+    NAV_CIA402_QUICK_STOP = 6, NAV_CIA402_FAULT_REACTION = 7, NAV_CIA402_FAULT = 8
+} nav_cia402_state_t;
+nav_cia402_state_t nav_cia402_state_of(uint16_t statusword);
+int nav_cia402_enabled(const nav_cia402_t *self, uint32_t wheel);
+int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *position);
+nav_status_t nav_cia402_tick(nav_cia402_t *self, const REAL speed[2], int run,
+                             nav_can_frame_t out[5], uint32_t *n_out);
 typedef struct nav_node_params {
     nav_runtime_params_t runtime;
     REAL P0[9];
     uint8_t max_delta_counter;
     uint32_t feedback_timeout_ticks;
     uint32_t feedback_recover_ticks;
+    uint32_t motor_profile;
+    nav_cia402_params_t cia402;
 } nav_node_params_t;
 typedef struct nav_node_counters {
     uint32_t rx_frames, unknown_id, wrong_length, bad_crc, repeated, wrong_seq, out_of_range;
@@ -281,11 +321,12 @@ typedef struct nav_node {
     uint32_t missing_ticks;
     nav_wheel_cmd_t cmd;
     nav_node_counters_t counters;
+    nav_cia402_t cia;
     ...;
 } nav_node_t;
 nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
 nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame);
-nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[4], uint32_t *n_out);
+nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[], uint32_t *n_out);
 uint8_t nav_crc8_update(uint8_t crc, const uint8_t *data, size_t len);
 nav_status_t nav_e2e_crc(uint16_t data_id, const uint8_t frame[8], uint8_t *crc);
 """

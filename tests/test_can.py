@@ -45,29 +45,6 @@ def hallway():
     return load_scenario("hallway")
 
 
-VCAN = Path("/sys/class/net/vcan0").exists()
-NO_VCAN = (
-    "no vcan0: this kernel has no SocketCAN (make socketcan runs these in a Linux guest; on a "
-    "CAN-capable host: modprobe vcan; ip link add vcan0 type vcan; ip link set up vcan0)"
-)
-
-
-@pytest.fixture(
-    params=[
-        pytest.param({"interface": "virtual"}, id="virtual"),
-        pytest.param(
-            {"interface": "socketcan", "channel": "vcan0"},
-            id="socketcan",
-            marks=[pytest.mark.socketcan, pytest.mark.skipif(not VCAN, reason=NO_VCAN)],
-        ),
-    ]
-)
-def bus(request):
-    """Where a HIL test runs: python-can's virtual bus, and SocketCAN's vcan0 where the kernel
-    has it (python-can's back-to-back tests do the same): one test, both buses."""
-    return request.param
-
-
 def test_crc8_is_sae_j1850_and_c_matches_python(mod):
     assert crc8_j1850(b"123456789") ^ 0xFF == Crc8SaeJ1850.calc(b"123456789") == 0x4B
     rng = np.random.default_rng(5)
@@ -335,7 +312,8 @@ def test_hil_refuses_a_loss_rate_that_is_no_probability(loss, capsys):
 
 def test_fuzz_c_frame_decoders_with_asan_and_ubsan(tmp_path):
     """10^6 random, E2E-valid-but-random and bit-flipped frames per seed into nav_node_rx, with
-    the sync window ending every 16 inputs; any sanitizer finding aborts with exit != 0."""
+    the sync window ending every 16 inputs; any sanitizer finding aborts with exit != 0. Seed 4
+    runs the CiA 402 motor profile, with the drives' frames among the inputs."""
     codec = can_codec()
     fixture = C_DIR / "fixtures" / "nav_policy_data.h"
     exe = tmp_path / "fuzz_node"
@@ -358,9 +336,9 @@ def test_fuzz_c_frame_decoders_with_asan_and_ubsan(tmp_path):
     ]
     p = subprocess.run(cmd, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
-    for seed in (1, 2, 3):
+    for args in (["1"], ["2"], ["3"], ["4", "cia402"]):
         p = subprocess.run(
-            [str(exe), "1000000", str(seed)], capture_output=True, text=True, timeout=300
+            [str(exe), "1000000", *args], capture_output=True, text=True, timeout=300
         )
         assert p.returncode == 0, p.stderr
         assert p.stdout.startswith("inputs 1000000 "), p.stdout

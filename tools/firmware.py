@@ -182,7 +182,7 @@ def build_firmware(cfg=None, prop_steps: int = 20000) -> dict:
     (OUT / "nav_params.h").write_text(params_header(cfg))
     (OUT / "fw_traces.h").write_text(trace_header(cfg))
     inc = [f"-I{C_DIR / 'include'}", f"-I{codec}", f"-I{OUT}"]
-    defs = [f'-DNAV_POLICY_DATA="{FIXTURE_H}"']
+    defs = [f'-DNAV_POLICY_DATA="{FIXTURE_H}"', "-DNAV_CIA402=0"]  # blurnav's own drives
     objs = []
     for src in _runtime_sources(codec):
         o = OUT / (src.stem + ".o")
@@ -245,7 +245,43 @@ def build_firmware(cfg=None, prop_steps: int = 20000) -> dict:
     )
     node_elf = _link([*node_objs, *objs], OUT / "blurnav_fw_node.elf")
     elf = _link([*harness, *objs], OUT / "blurnav_fw_test.elf")
-    return {"objects": objs, "elf": elf, "node_elf": node_elf}
+    return {
+        "objects": objs,
+        "objects_cia402": runtime_objects(OUT / "cia402", ["-DNAV_CIA402=1"]),
+        "elf": elf,
+        "node_elf": node_elf,
+    }
+
+
+def runtime_objects(out: Path, defines: list[str], policy_h: Path = FIXTURE_H) -> list[Path]:
+    """The runtime objects alone, strict flags with stack usage, built with `defines` (the
+    memory report of another build configuration, e.g. the CiA 402 profile compiled in)."""
+    out.mkdir(parents=True, exist_ok=True)
+    codec = can_codec()
+    objs = []
+    for src in _runtime_sources(codec):
+        o = out / (src.stem + ".o")
+        _run(
+            [
+                "arm-none-eabi-gcc",
+                *CPU,
+                *CFLAGS,
+                "-fstack-usage",
+                "-fcallgraph-info=su",
+                f"-I{C_DIR / 'include'}",
+                f"-I{codec}",
+                f"-I{OUT}",
+                f'-DNAV_POLICY_DATA="{policy_h}"',
+                *defines,
+                "-c",
+                src,
+                "-o",
+                o,
+            ],
+            cwd=out,
+        )
+        objs.append(o)
+    return objs
 
 
 STM32 = C_DIR / "board" / "stm32f405"
@@ -564,9 +600,10 @@ def compare(target_rows, host: dict) -> dict:
     return {"ticks": n, "worst_rel": worst, "discrete_mismatches": mismatches}
 
 
-def _report_runtime(rep: dict, policy: str = "fixture header") -> None:
+def _report_runtime(rep: dict, policy: str = "fixture header", header: bool = True) -> None:
     fl, ra = sum(rep["flash"].values()), sum(rep["ram"].values())
-    print("runtime objects alone (no libc, startup or test harness):")
+    if header:
+        print("runtime objects alone (no libc, startup or test harness):")
     print(
         f"  flash (.text + .rodata): {fl} B (target <= 16384); largest: "
         + ", ".join(f"{k} {v}" for k, v in sorted(rep["flash"].items(), key=lambda x: -x[1])[:4])
@@ -638,6 +675,9 @@ def main(argv=None) -> int:
     rep = memory_report(b["objects"])
     print(f"firmware {b['elf'].relative_to(ROOT)} (Cortex-M4F, -O2, float)")
     _report_runtime(rep)
+    rep402 = memory_report(b["objects_cia402"])
+    print("with the CiA 402 motor profile compiled in (NAV_CIA402=1):")
+    _report_runtime(rep402, header=False)
     if args.what == "build":
         return 0
     r = run_firmware_tests(b["elf"])

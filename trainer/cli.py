@@ -8,7 +8,7 @@ from pathlib import Path
 
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import positive_int, probability, seed_int
-from blurnav.trainer.config import load_config
+from blurnav.trainer.config import load_config, load_drives
 
 __all__ = ["main"]
 
@@ -78,6 +78,18 @@ def _parser() -> argparse.ArgumentParser:
     hl.add_argument("--channel", default=None, help="bus channel (socketcan: vcan0)")
     hl.add_argument("--loss", type=probability, default=0.0, help="random frame loss on every node")
     hl.add_argument("--log", metavar="FILE", help="write the bus traffic (.asc or .blf)")
+    hl.add_argument(
+        "--motor-profile",
+        choices=("blurnav", "cia402"),
+        default="blurnav",
+        help="the wheel drives: blurnav's own frames, or CANopen CiA 402 drives",
+    )
+    hl.add_argument(
+        "--drives",
+        metavar="TOML",
+        default=None,
+        help="the CiA 402 drive file (default configs/drives/cia402.toml)",
+    )
     hl.add_argument("--json", action="store_true", help="print one JSON object")
     _common(hl)
 
@@ -131,6 +143,11 @@ def _parser() -> argparse.ArgumentParser:
     cm.add_argument("a", help="eval JSON of policy A")
     cm.add_argument("b", help="eval JSON of policy B (or a sweep.json: its best constant/dual)")
     cm.add_argument("--pick", choices=["best_constant", "best_dual"], default=None)
+    cm.add_argument(
+        "--paired",
+        action="store_true",
+        help="paired t-test episode by episode (both runs over the same seeds)",
+    )
     cm.add_argument("--debug", action="store_true")
 
     rp = sub.add_parser("reproduce", help="the paper's experiments with K policies per cell")
@@ -178,7 +195,10 @@ def _cmd_hil(args) -> int:
         raise ValueError("one kernel CAN bus carries one run at a time: use --workers 1")
     if args.log and args.episodes != 1:
         raise ValueError("--log records one run: use it with --episodes 1")
+    if args.drives is not None and args.motor_profile != "cia402":
+        raise ValueError("--drives describes CiA 402 drives: use it with --motor-profile cia402")
     cfg = load_config(args.config, args.set)
+    drives = load_drives(args.drives) if args.motor_profile == "cia402" else None
     scenario = load_scenario(args.scenario)
     header = header_for(args.policy.split(":", 1)[1])
     faults = (
@@ -198,6 +218,7 @@ def _cmd_hil(args) -> int:
             channel=args.channel,
             faults=faults,
             log_path=args.log,
+            drives=drives,
         )
         for s in seeds
     )
@@ -213,6 +234,7 @@ def _cmd_hil(args) -> int:
     frames = sum(r.link.frames for r in results) / sum(r.ticks for r in results)
     doc = s.to_json() | {
         "runtime": "hil-c",
+        "motor_profile": args.motor_profile,
         "interface": args.interface,
         "loss": args.loss,
         "frames_per_tick": round(frames, 3),
@@ -220,11 +242,15 @@ def _cmd_hil(args) -> int:
             k: sum(r.link.controller[k] for r in results) for k in results[0].link.controller
         },
     }
+    if drives is not None:
+        master = [r.link.drives["master"] for r in results]
+        doc["drive_master"] = {k: sum(m[k] for m in master) for k in master[0]}
     if args.json:
         print(json.dumps(doc))
     else:
         print(
-            f"{s.policy} on {s.scenario} over CAN ({args.interface}), {s.episodes} episodes "
+            f"{s.policy} on {s.scenario} over CAN ({args.interface}, {args.motor_profile} "
+            f"drives), {s.episodes} episodes "
             f"(seeds {s.seed}..):\n"
             f"  success rate     {s.success_rate:.1%}\n"
             f"  time to goal     {s.time_mean_s:.2f} {_pm(s.time_ci95_s)} s (95 % CI)\n"
@@ -381,7 +407,7 @@ def _cmd_header(args) -> int:
 def _cmd_compare(args) -> int:
     import json
 
-    from blurnav.trainer.stats import welch
+    from blurnav.trainer.stats import paired, welch
 
     def read(path, pick=None):
         try:
@@ -402,6 +428,21 @@ def _cmd_compare(args) -> int:
             f"{args.a} is on {a.get('scenario')!r} and {args.b} on {b.get('scenario')!r}: "
             "times on different scenarios do not compare"
         )
+    if args.paired:
+        if (a.get("seed"), a.get("episodes")) != (b.get("seed"), b.get("episodes")):
+            raise ValueError(
+                f"--paired needs the same episodes: {args.a} has seeds {a.get('seed')}.. x "
+                f"{a.get('episodes')}, {args.b} {b.get('seed')}.. x {b.get('episodes')}"
+            )
+        r = paired(a["times_s"], b["times_s"])
+        print(
+            f"{a['policy']}: {a['time_mean_s']:.2f} s; {b['policy']}: {b['time_mean_s']:.2f} s "
+            f"({a['episodes']} paired episodes, {r.identical} identical)\n"
+            f"ratio {r.ratio:.3f}, mean difference {r.mean_diff:+.3f} {_pm(r.ci95_diff)} s, "
+            f"paired t = {r.t:.2f}, p = {r.p:.2g}: "
+            f"{'significant' if r.significant else 'not significant'} at 95 %"
+        )
+        return 0
     w = welch(a["times_s"], b["times_s"])
     print(
         f"{a['policy']}: {a['time_mean_s']:.2f} {_pm(a['time_ci95_s'])} s; "

@@ -12,7 +12,8 @@ import typing
 from dataclasses import dataclass
 from pathlib import Path
 
-from blurnav.protocol.params import CanParams
+from blurnav.protocol.codec import cia402_collisions
+from blurnav.protocol.params import CanParams, Cia402Params
 from blurnav.runtime_py.params import (
     ControllerParams,
     FilterParams,
@@ -22,7 +23,14 @@ from blurnav.runtime_py.params import (
 from blurnav.sim.params import BlurParams, RobotParams, WorldParams
 from blurnav.trainer.params import LearningParams
 
-__all__ = ["DEFAULT_CONFIG", "Config", "ConfigError", "load_config"]
+__all__ = [
+    "DEFAULT_CONFIG",
+    "DEFAULT_DRIVES",
+    "Config",
+    "ConfigError",
+    "load_config",
+    "load_drives",
+]
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "blurnav.toml"
 
@@ -226,3 +234,29 @@ def load_config(
             f"{path} [policy].actions: {max(cfg.policy.actions)} m/s exceeds robot.max_wheel_speed"
         )
     return cfg
+
+
+DEFAULT_DRIVES = DEFAULT_CONFIG.parent / "drives" / "cia402.toml"
+
+
+def load_drives(path: str | Path | None = None) -> Cia402Params:
+    """The CiA 402 drive file (default configs/drives/cia402.toml): one [cia402] section, every
+    key known, present and in range, or one ConfigError line naming the file and the key."""
+    path = Path(path) if path is not None else DEFAULT_DRIVES
+    if not path.is_file():
+        raise ConfigError(f"drive file not found: {path}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from None
+    if set(data) != {"cia402"}:
+        extra = sorted(set(data) - {"cia402"})
+        what = f"unknown section [{extra[0]}]" if extra else "missing section [cia402]"
+        raise ConfigError(f"{path}: {what} (a drive file has one section, [cia402])")
+    drives = build_section(Cia402Params, data["cia402"], f"{path} [cia402]")
+    clash = cia402_collisions(drives)
+    if clash:
+        raise ConfigError(
+            f"{path} [cia402]: {clash[0]} (protocol/blurnav.dbc); choose other node ids"
+        )
+    return drives

@@ -19,10 +19,12 @@ from typing import Any
 import can
 import numpy as np
 
+from blurnav.protocol.params import Cia402Params
 from blurnav.runtime_py.can_node import CanControllerNode
 from blurnav.runtime_py.policies.artifact import load_artifact
 from blurnav.runtime_py.policies.clusters import CLUSTER_FORMAT, CLUSTER_VERSION
 from blurnav.sim.can_nodes import CameraNode, MissionNode, MotorDriverNode, SyncMaster
+from blurnav.sim.cia402 import Cia402Drive, SimClockNetwork
 from blurnav.sim.scenario import Scenario
 from blurnav.sim.world import Readings
 from blurnav.trainer.cgen import policy_header, write_header
@@ -115,6 +117,9 @@ class LinkStats:
     """The faults injected on each faulty node's sends: {node: {"dropped": n, "delayed": n}}."""
     wall_s: float = 0.0
     """Wall-clock time of the episode, s."""
+    drives: dict = field(default_factory=dict)
+    """With CiA 402 drives: the controller's CiA 402 counters ("master") and, per drive ("L",
+    "R"), its refused frames, the EMCY codes it sent and its final state."""
 
 
 class _Recorder(can.Listener):
@@ -162,7 +167,14 @@ class CanTransport:
     """The loop's transport over CAN (trainer.loop.Transport): each tick the simulated devices
     publish the readings, SYNC opens the controller's sync window, and the controller's
     commands reach the motor drivers, whose wheel speeds the world applies. `controller(bus)`
-    makes the controller node (default: the C runtime in process, CanControllerNode)."""
+    makes the controller node (default: the C runtime in process, CanControllerNode).
+
+    With `drives` (a Cia402Params) the wheels are CiA 402 drives on the canopen stack
+    (sim.cia402) and the controller uses its CiA 402 profile; before the first tick the drives
+    are brought up (NMT start, the state machine to operation enabled) in SYNC cycles of their
+    own, as a robot powers its drives before it takes a mission."""
+
+    BRING_UP_CYCLES = 20
 
     def __init__(
         self,
@@ -176,8 +188,10 @@ class CanTransport:
         log_path: str | Path | None = None,
         double: bool = True,
         controller: Callable[[can.BusABC], Any] | None = None,
+        drives: Cia402Params | None = None,
     ):
         self.wall0 = time.perf_counter()
+        self.dt = cfg.world.dt
         if channel is None:
             channel = f"blurnav-hil-{uuid.uuid4().hex}" if interface == "virtual" else "vcan0"
         self.interface = interface
@@ -195,16 +209,22 @@ class CanTransport:
             for n, kw in (faults or {}).items():
                 self.faulty[n] = self.buses[n] = FaultyBus(self.buses[n], fault_rng, **kw)
             self.sync = SyncMaster(self.buses["sync"])
-            self.motors = [
-                MotorDriverNode(self.buses["motor_l"], "L", cfg.can, cfg.world.dt),
-                MotorDriverNode(self.buses["motor_r"], "R", cfg.can, cfg.world.dt),
-            ]
+            if drives is None:
+                self.motors = [
+                    MotorDriverNode(self.buses["motor_l"], "L", cfg.can, cfg.world.dt),
+                    MotorDriverNode(self.buses["motor_r"], "R", cfg.can, cfg.world.dt),
+                ]
+            else:
+                self.motors = [
+                    Cia402Drive(SimClockNetwork(self.buses["motor_l"]), "L", drives),
+                    Cia402Drive(SimClockNetwork(self.buses["motor_r"]), "R", drives),
+                ]
             self.camera = CameraNode(self.buses["camera"])
             self.mission = MissionNode(self.buses["mission"], scenario.start, scenario.waypoints)
             if controller is not None:
                 self.nav = controller(self.buses["nav"])
             else:
-                self.nav = CanControllerNode(self.buses["nav"], cfg, header, double)
+                self.nav = CanControllerNode(self.buses["nav"], cfg, header, double, drives=drives)
         except BaseException:
             _close(self.buses, self.log)
             raise
@@ -219,6 +239,40 @@ class CanTransport:
             "nav": self.nav,
         }
         self.braking = 0
+        self.clock0 = 0.0  # the drives' clock runs ahead of the episode's by the bring-up
+        if drives is not None:
+            try:
+                self._bring_up()
+            except BaseException:
+                _close(self.buses, self.log)
+                raise
+
+    def _bring_up(self) -> None:
+        """SYNC cycles before the episode until both drives are operation enabled (the mission
+        node stays silent: it answers only the episode's SYNCs)."""
+        devices, self.devices = self.devices, [*self.motors, self.camera]
+        for i in range(self.BRING_UP_CYCLES):
+            now = i * self.dt
+            for m in self.motors:
+                m.advance(0.0, now)
+            self.sync.sync((i - self.BRING_UP_CYCLES) & 0xFFFF)
+            self._settle()
+            self.nav.tick()
+            self._settle()
+            if all(
+                m.state == "OPERATION ENABLED" and m.nmt_state == "OPERATIONAL" for m in self.motors
+            ):
+                self.clock0 = (i + 1) * self.dt
+                break
+        else:
+            states = ", ".join(f"{m.side}: {m.nmt_state} {m.state}" for m in self.motors)
+            raise RuntimeError(
+                f"the CiA 402 drives did not reach operation enabled in "
+                f"{self.BRING_UP_CYCLES} SYNC cycles ({states})"
+            )
+        while self.buses["mission"].recv(timeout=0) is not None:
+            pass  # the bring-up's SYNCs are not the mission's
+        self.devices = devices
 
     def _settle(self) -> None:
         """Deliver until the bus is quiet: every node, in a fixed order. On the virtual bus a
@@ -249,7 +303,7 @@ class CanTransport:
         for f in self.faulty.values():
             f.release()
         for m, travel in zip(self.motors, r.odometry, strict=True):
-            m.advance(travel, r.t)
+            m.advance(travel, self.clock0 + r.t)
         self.camera.set_frame(r.observation.rows)
         self.sync.sync(tick)
         self._settle()
@@ -273,9 +327,21 @@ class CanTransport:
             _close(self.buses, self.log)
         refused: dict[str, int] = {}
         for d in self.devices:
-            for k, v in d.refused.counts.items():
+            counts = d.refused if isinstance(d.refused, dict) else d.refused.counts
+            for k, v in counts.items():
                 refused[k] = refused.get(k, 0) + v
         counters = self.nav.counters
+        drives = {}
+        if isinstance(self.motors[0], Cia402Drive):
+            master = getattr(self.nav, "cia402_counters", None)
+            drives = {"master": vars(master) if master is not None else {}}
+            for m in self.motors:
+                drives[m.side] = {
+                    "refused": dict(m.refused),
+                    "emcy": list(m.emcy_sent),
+                    "state": m.state,
+                    "nmt": m.nmt_state,
+                }
         return LinkStats(
             frames=self.rec.frames,
             bits=self.rec.bits,
@@ -287,6 +353,7 @@ class CanTransport:
                 n: {"dropped": f.dropped, "delayed": f.delayed} for n, f in self.faulty.items()
             },
             wall_s=time.perf_counter() - self.wall0,
+            drives=drives,
         )
 
 
@@ -295,7 +362,7 @@ def run_hil_episode(
 ) -> EpisodeResult:
     """One episode with the C controller node on a CAN bus: trainer.loop's Episode with the
     CanTransport, whose keyword arguments `transport` passes on (interface, channel, faults,
-    log_path, double, controller). `faults` maps a node name ('nav', 'motor_l', 'motor_r',
+    log_path, double, controller, drives). `faults` maps a node name ('nav', 'motor_l', 'motor_r',
     'camera', 'mission', 'sync') to FaultyBus keyword arguments; the fault draws come from
     their own stream of `seed`. `on_tick(k, nodes)` is called after each tick with the nodes
     and the world (tests use it to cut a link or inspect the nodes). The result's `link` is

@@ -1,4 +1,5 @@
-"""Statistics of evaluation runs: mean with a 95 % confidence interval, Welch's t-test."""
+"""Statistics of evaluation runs: mean with a 95 % confidence interval, Welch's t-test, the paired
+t-test of two policies (or two runtimes) over the same episodes."""
 
 import math
 from dataclasses import dataclass
@@ -6,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-__all__ = ["WelchResult", "mean_ci95", "welch"]
+__all__ = ["PairedResult", "WelchResult", "mean_ci95", "paired", "welch"]
 
 
 def mean_ci95(values) -> tuple[float, float]:
@@ -63,3 +64,41 @@ def welch(a, b, alpha: float = 0.05) -> WelchResult:
     df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1))
     p = 2.0 * stats.t.sf(abs(t), df)
     return WelchResult(float(t), float(p), bool(p < alpha), float(a.mean() / b.mean()))
+
+
+@dataclass(frozen=True)
+class PairedResult:
+    t: float
+    p: float
+    significant: bool
+    """p < alpha (two-sided)."""
+    ratio: float
+    """mean(a) / mean(b)"""
+    mean_diff: float
+    """mean(a - b)"""
+    ci95_diff: float
+    """half-width of the 95 % confidence interval of mean(a - b) (Student t)"""
+    identical: int
+    """pairs whose difference is rounding noise"""
+
+
+def paired(a, b, alpha: float = 0.05) -> PairedResult:
+    """Paired t-test of a against b, episode by episode (the same seeds in the same order),
+    two-sided. Differences that are rounding noise count as zero; when every difference is
+    zero, t = 0 and p = 1."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape or a.ndim != 1 or a.size < 2:
+        raise ValueError(f"paired needs two samples of equal length >= 2, got {a.shape}, {b.shape}")
+    d = a - b
+    noise = np.array([_noise(x, y) for x, y in zip(a, b, strict=True)])
+    d[np.abs(d) <= noise] = 0.0
+    identical = int(np.count_nonzero(d == 0.0))
+    ratio = float(a.mean() / b.mean())
+    mean, ci = mean_ci95(d)
+    if np.ptp(d) == 0.0:
+        t = 0.0 if d[0] == 0.0 else math.copysign(math.inf, d[0])
+        p = 1.0 if d[0] == 0.0 else 0.0
+        return PairedResult(t, p, p < alpha, ratio, float(mean), 0.0, identical)
+    t = float(mean / (d.std(ddof=1) / math.sqrt(d.size)))
+    p = float(2.0 * stats.t.sf(abs(t), d.size - 1))
+    return PairedResult(t, p, bool(p < alpha), ratio, float(mean), ci, identical)

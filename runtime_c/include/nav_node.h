@@ -7,17 +7,20 @@
 
 #include <stdint.h>
 
+#include "nav_can_frame.h"
+#include "nav_cia402.h"
 #include "nav_e2e.h"
 #include "nav_runtime.h"
 
-/// One classic CAN frame.
-typedef struct nav_can_frame {
-    uint32_t id;     ///< 11-bit identifier
-    uint8_t len;     ///< data length, 0..8
-    uint8_t data[8];
-} nav_can_frame_t;
+/// Frames nav_node_tick emits at most: the motor profile's (blurnav: two commands; CiA 402: up
+/// to NAV_CIA402_MAX_TX), then pose and status.
+#define NAV_NODE_MAX_TX (NAV_CIA402_MAX_TX + 2u)
 
-#define NAV_NODE_MAX_TX 4u ///< frames nav_node_tick emits: two commands, pose, status
+/// How the controller commands its wheels.
+typedef enum nav_motor_profile {
+    NAV_MOTOR_BLURNAV = 0, ///< MOTOR_CMD_x / WHEEL_FB_x of protocol/blurnav.dbc (E2E-protected)
+    NAV_MOTOR_CIA402 = 1   ///< CANopen CiA 402 drives in profile velocity mode (nav_cia402.h)
+} nav_motor_profile_t;
 
 /// Operating mode, as sent in NAV_STATUS.Mode.
 typedef enum nav_node_mode {
@@ -33,6 +36,8 @@ typedef struct nav_node_params {
     uint8_t max_delta_counter;         ///< E2E: accepted alive-counter step, 1..14
     uint32_t feedback_timeout_ticks;   ///< ticks without fresh feedback of a wheel -> fault
     uint32_t feedback_recover_ticks;   ///< ticks of fresh feedback of both wheels to re-enable
+    uint32_t motor_profile;            ///< nav_motor_profile_t
+    nav_cia402_params_t cia402;        ///< the drives, when motor_profile is NAV_MOTOR_CIA402
 } nav_node_params_t;
 
 /// Fault counters, each incremented once per refused frame or event.
@@ -80,23 +85,28 @@ typedef struct nav_node {
     uint32_t sync_tick;         ///< Tick of the last SYNC
     uint32_t synced;
     nav_wheel_cmd_t cmd;        ///< last command sent
+    nav_real_t pos_scale;       ///< m of rim travel per unit of pos_raw
+    nav_cia402_t cia;           ///< the CiA 402 master (profile NAV_MOTOR_CIA402)
     nav_node_counters_t counters;
     uint32_t ready;
 } nav_node_t;
 
 /// Check the policy data (mode REFUSED if they fail) and reset everything; the node then waits
-/// for MISSION_START and the waypoints.
+/// for MISSION_START and the waypoints. NAV_E_ARG (nothing changed) for a parameter out of its
+/// range, including the CiA 402 parameters with that profile.
 nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
 
-/// Take one received frame. Returns NAV_OK when the frame was used; a refused frame returns
+/// Take one received frame (with the CiA 402 profile, the drives' frames go to nav_cia402_rx and
+/// WHEEL_FB_x are unknown). Returns NAV_OK when the frame was used; a refused frame returns
 /// NAV_E_RANGE (unknown ID, wrong length, a signal out of range), NAV_E_CRC (bad CRC, repeated
 /// or out-of-sequence counter) and increments its counter. Never changes the pose estimate:
 /// that happens in nav_node_tick.
 nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame);
 
 /// End of the sync window: one runtime step on what arrived (or zero commands while waiting,
-/// refused or without feedback), then the frames to send in out[0..*n_out-1]:
-/// MOTOR_CMD_L, MOTOR_CMD_R, NAV_POSE, NAV_STATUS.
+/// refused, without feedback, or, with CiA 402 drives, while a drive is not enabled), then the
+/// frames to send in out[0..*n_out-1]: MOTOR_CMD_L, MOTOR_CMD_R (blurnav profile) or those of
+/// nav_cia402_tick (CiA 402 profile), then NAV_POSE, NAV_STATUS.
 nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX],
                            uint32_t *n_out);
 

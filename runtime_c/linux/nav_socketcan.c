@@ -47,7 +47,7 @@ static long long now_us(void)
 
 int main(int argc, char **argv)
 {
-    nav_node_params_t params;
+    nav_node_params_t params = {0};
     struct sockaddr_can addr;
     struct ifreq ifr;
     long window_ms = 20;

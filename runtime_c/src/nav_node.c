@@ -41,13 +41,34 @@ static void reset_mission_and_links(nav_node_t *self)
 nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params)
 {
     nav_policy_t check;
+    nav_cia402_t cia;
     if (self == NULL || params == NULL || params->max_delta_counter < 1u ||
         params->max_delta_counter > 14u || params->feedback_timeout_ticks < 1u ||
-        params->feedback_recover_ticks < 1u) {
+        params->feedback_recover_ticks < 1u ||
+        (params->motor_profile != (uint32_t)NAV_MOTOR_BLURNAV &&
+         params->motor_profile != (uint32_t)NAV_MOTOR_CIA402)) {
         return NAV_E_ARG;
     }
+    (void)memset(&cia, 0, sizeof(cia));
+#if NAV_CIA402
+    if (params->motor_profile == (uint32_t)NAV_MOTOR_CIA402 &&
+        nav_cia402_init(&cia, &params->cia402) != NAV_OK) {
+        return NAV_E_ARG;
+    }
+#else
+    if (params->motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
+        return NAV_E_ARG; /* built without the profile */
+    }
+#endif
     (void)memset(self, 0, sizeof(*self));
     self->p = *params;
+    self->cia = cia;
+    self->pos_scale = POS_SCALE;
+#if NAV_CIA402
+    if (params->motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
+        self->pos_scale = NAV_R(1.0) / params->cia402.counts_per_m;
+    }
+#endif
     reset_mission_and_links(self);
     self->policy_status = (uint32_t)nav_policy_init(&check);
     self->mode = self->policy_status == (uint32_t)NAV_OK ? (uint32_t)NAV_MODE_WAIT_MISSION
@@ -100,6 +121,29 @@ static nav_status_t rx_feedback(nav_node_t *self, uint32_t wheel, const nav_can_
     self->fresh[wheel] = 1u;
     return NAV_OK;
 }
+
+#if NAV_CIA402
+static nav_status_t rx_drive(nav_node_t *self, const nav_can_frame_t *f)
+{
+    uint32_t i;
+    nav_status_t st = nav_cia402_rx(&self->cia, f);
+    if (st == NAV_E_RANGE) {
+        self->counters.wrong_length++; /* the only refusal of a frame it owns */
+    }
+    for (i = 0u; i < 2u; i++) {
+        int32_t pos = 0;
+        if (nav_cia402_take_position(&self->cia, i, &pos) != 0) {
+            self->pos_raw[i] = pos;
+            if (self->pos_valid[i] == 0u) {
+                self->used_raw[i] = pos; /* the first report is the reference */
+                self->pos_valid[i] = 1u;
+            }
+            self->fresh[i] = 1u;
+        }
+    }
+    return st;
+}
+#endif
 
 static nav_status_t rx_obs(nav_node_t *self, const nav_can_frame_t *f)
 {
@@ -231,6 +275,17 @@ nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame)
         self->counters.wrong_length++;
         return NAV_E_RANGE;
     }
+#if NAV_CIA402
+    if (self->p.motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
+        if (nav_cia402_owns(&self->cia, frame->id) != 0) {
+            return rx_drive(self, frame);
+        }
+        if (frame->id == NAV_CAN_WHEEL_FB_L_FRAME_ID || frame->id == NAV_CAN_WHEEL_FB_R_FRAME_ID) {
+            self->counters.unknown_id++; /* not this profile's */
+            return NAV_E_RANGE;
+        }
+    }
+#endif
     switch (frame->id) {
     case NAV_CAN_SYNC_FRAME_ID: {
         struct nav_can_sync_t m;
@@ -284,6 +339,13 @@ static void pack_command(nav_node_t *self, uint32_t wheel, nav_real_t speed, int
     (void)nav_e2e_protect(&self->cmd_tx[wheel], (uint16_t)out->id, out->data);
 }
 
+/* now - before of a position counter that wraps as a 32-bit two's-complement integer */
+static int32_t travel_raw(int32_t now, int32_t before)
+{
+    uint32_t d = (uint32_t)now - (uint32_t)before;
+    return d <= 0x7FFFFFFFu ? (int32_t)d : -(int32_t)(0xFFFFFFFFu - d) - 1;
+}
+
 static void update_feedback_health(nav_node_t *self)
 {
     int both = self->fresh[0] != 0u && self->fresh[1] != 0u;
@@ -310,6 +372,7 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
                            uint32_t *n_out)
 {
     int drive = 0;
+    uint32_t n = 0u;
     struct nav_can_nav_pose_t pose;
     struct nav_can_nav_status_t status;
     if (self == NULL || out == NULL || n_out == NULL) {
@@ -321,8 +384,8 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
     update_feedback_health(self);
     if (self->mode == (uint32_t)NAV_MODE_RUN || self->mode == (uint32_t)NAV_MODE_FEEDBACK_LOST) {
         /* integrate all travel reported so far: nothing is lost with a dropped frame */
-        nav_real_t dl = (nav_real_t)((int64_t)self->pos_raw[0] - self->used_raw[0]) * POS_SCALE;
-        nav_real_t dr = (nav_real_t)((int64_t)self->pos_raw[1] - self->used_raw[1]) * POS_SCALE;
+        nav_real_t dl = (nav_real_t)travel_raw(self->pos_raw[0], self->used_raw[0]) * self->pos_scale;
+        nav_real_t dr = (nav_real_t)travel_raw(self->pos_raw[1], self->used_raw[1]) * self->pos_scale;
         nav_wheel_cmd_t cmd;
         nav_status_t st = nav_runtime_step(&self->rt, dl, dr, self->obs_ready, self->n_obs_ready, &cmd);
         self->used_raw[0] = self->pos_raw[0];
@@ -330,6 +393,12 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
         if (st == NAV_OK) {
             self->cmd = cmd;
             drive = self->mode == (uint32_t)NAV_MODE_RUN;
+#if NAV_CIA402
+            if (self->p.motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
+                drive = drive && nav_cia402_enabled(&self->cia, 0u) != 0 &&
+                        nav_cia402_enabled(&self->cia, 1u) != 0;
+            }
+#endif
         } else {
             self->counters.runtime_refused++;
         }
@@ -338,8 +407,18 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
     if (!drive) {
         self->cmd.v = self->cmd.omega = self->cmd.v_left = self->cmd.v_right = NAV_R(0.0);
     }
-    pack_command(self, 0u, self->cmd.v_left, drive, &out[0]);
-    pack_command(self, 1u, self->cmd.v_right, drive, &out[1]);
+#if NAV_CIA402
+    if (self->p.motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
+        const nav_real_t speed[2] = {self->cmd.v_left, self->cmd.v_right};
+        int run = self->mode != (uint32_t)NAV_MODE_REFUSED;
+        (void)nav_cia402_tick(&self->cia, speed, run, out, &n);
+    } else
+#endif
+    {
+        pack_command(self, 0u, self->cmd.v_left, drive, &out[0]);
+        pack_command(self, 1u, self->cmd.v_right, drive, &out[1]);
+        n = 2u;
+    }
 
     (void)nav_can_nav_pose_init(&pose);
     if (self->mode == (uint32_t)NAV_MODE_RUN || self->mode == (uint32_t)NAV_MODE_FEEDBACK_LOST) {
@@ -350,9 +429,10 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
         pose.theta = nav_can_nav_pose_theta_is_in_phys_range(th) ? nav_can_nav_pose_theta_encode(th) : 0;
         pose.entropy = nav_can_nav_pose_entropy_is_in_phys_range(h) ? nav_can_nav_pose_entropy_encode(h) : 0;
     }
-    out[2].id = NAV_CAN_NAV_POSE_FRAME_ID;
-    out[2].len = NAV_CAN_NAV_POSE_LENGTH;
-    (void)nav_can_nav_pose_pack(out[2].data, &pose, sizeof(out[2].data));
+    out[n].id = NAV_CAN_NAV_POSE_FRAME_ID;
+    out[n].len = NAV_CAN_NAV_POSE_LENGTH;
+    (void)nav_can_nav_pose_pack(out[n].data, &pose, sizeof(out[n].data));
+    n++;
 
     (void)nav_can_nav_status_init(&status);
     status.mode = (uint8_t)self->mode;
@@ -365,9 +445,10 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
     status.obs_frames_dropped = sat8(self->counters.obs_frames_dropped);
     status.feedback_faults = sat8(self->counters.feedback_faults);
     status.tick = (uint8_t)(self->sync_tick & 0xFFu);
-    out[3].id = NAV_CAN_NAV_STATUS_FRAME_ID;
-    out[3].len = NAV_CAN_NAV_STATUS_LENGTH;
-    (void)nav_can_nav_status_pack(out[3].data, &status, sizeof(out[3].data));
-    *n_out = NAV_NODE_MAX_TX;
+    out[n].id = NAV_CAN_NAV_STATUS_FRAME_ID;
+    out[n].len = NAV_CAN_NAV_STATUS_LENGTH;
+    (void)nav_can_nav_status_pack(out[n].data, &status, sizeof(out[n].data));
+    n++;
+    *n_out = n;
     return NAV_OK;
 }

@@ -113,7 +113,7 @@ static int parse_frame(const char *s, uint32_t n, nav_can_frame_t *f)
 int main(void)
 {
     static const float P0[9] = FW_P0;
-    nav_node_params_t params;
+    nav_node_params_t params = {0};
     char line[64];
     uint32_t n = 0u, frames = 0u, i;
     int opened = 0;

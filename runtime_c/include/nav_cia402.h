@@ -1,0 +1,120 @@
+/// The CiA 402 motor-driver profile: the controller as CANopen master of two wheel drives in
+/// profile velocity mode. It starts the drives (NMT), steps each through the CiA 402 state
+/// machine to operation enabled (and back through a fault reset after a fault), sends the target
+/// velocity in RPDO1 after each SYNC, reads statusword, velocity and position from TPDO1/TPDO2,
+/// produces the controller's heartbeat and watches the drives' heartbeats and EMCY.
+///
+/// The PDO mapping is that of protocol/cia402_drive.eds (predefined connection set, node id n):
+///   RPDO1 0x200+n, 6 bytes: controlword 0x6040 (u16), target velocity 0x60FF (i32)
+///   TPDO1 0x180+n, 6 bytes: statusword 0x6041 (u16), velocity actual 0x606C (i32)
+///   TPDO2 0x280+n, 5 bytes: position actual 0x6064 (i32), modes of operation display 0x6061
+///   EMCY  0x080+n, 8 bytes; heartbeat 0x700+n, 1 byte; NMT 0x000, 2 bytes.
+/// Velocities are encoder increments per second, positions increments. All memory caller-owned.
+#ifndef NAV_CIA402_H
+#define NAV_CIA402_H
+
+#include <stdint.h>
+
+#include "nav_can_frame.h"
+#include "nav_real.h"
+#include "nav_status.h"
+
+/// Build switch: 1 compiles the CiA 402 profile in (the default), 0 leaves it out (a firmware
+/// for blurnav's own drives saves its flash; nav_node_init then refuses NAV_MOTOR_CIA402).
+#ifndef NAV_CIA402
+#define NAV_CIA402 1
+#endif
+#if NAV_CIA402 != 0 && NAV_CIA402 != 1
+#error "NAV_CIA402 must be 0 or 1"
+#endif
+
+#define NAV_CIA402_MAX_TX 5u ///< frames nav_cia402_tick emits: NMT start x2, RPDO1 x2, heartbeat
+
+/// CiA 402 states, as the statusword shows them.
+typedef enum nav_cia402_state {
+    NAV_CIA402_UNKNOWN = 0, ///< no statusword yet, or one that matches no state
+    NAV_CIA402_NOT_READY = 1,
+    NAV_CIA402_SWITCH_ON_DISABLED = 2,
+    NAV_CIA402_READY = 3,
+    NAV_CIA402_SWITCHED_ON = 4,
+    NAV_CIA402_OPERATION_ENABLED = 5,
+    NAV_CIA402_QUICK_STOP = 6,
+    NAV_CIA402_FAULT_REACTION = 7,
+    NAV_CIA402_FAULT = 8
+} nav_cia402_state_t;
+
+typedef struct nav_cia402_params {
+    uint8_t node_id[2];           ///< left, right drive: 1..127, distinct
+    uint8_t controller_id;        ///< own node id (heartbeat 0x700 + id): 1..127, not a drive's
+    nav_real_t counts_per_m;      ///< encoder increments per metre of rim travel, finite, > 0
+    int8_t polarity[2];           ///< +1, or -1 for a motor mounted mirrored
+    uint32_t drive_timeout_ticks; ///< ticks without a drive's heartbeat before it is lost, >= 1
+} nav_cia402_params_t;
+
+/// What the master knows of one drive.
+typedef struct nav_cia402_drive {
+    uint8_t nmt;              ///< NMT state of its last heartbeat; 0xFF none (or it timed out)
+    uint8_t hb_lost;          ///< 1 once its heartbeat timed out, until the next one
+    uint16_t statusword;      ///< of the last TPDO1
+    uint16_t controlword;     ///< last sent
+    uint16_t emcy_code;       ///< last EMCY error code (0 = reset / none)
+    uint32_t have_status;     ///< a TPDO1 arrived since it became operational
+    uint32_t emcy_pending;    ///< an EMCY with an error code since the last tick
+    uint32_t hb_age;          ///< ticks since its last heartbeat
+    uint32_t fresh_position;  ///< a TPDO2 arrived since the last nav_cia402_take_position
+    int32_t velocity;         ///< 0x606C, increments/s
+    int32_t position;         ///< 0x6064, increments (wraps as INTEGER32)
+} nav_cia402_drive_t;
+
+/// Event counters, each incremented once per event.
+typedef struct nav_cia402_counters {
+    uint32_t emcy;           ///< EMCY frames carrying an error code
+    uint32_t faults;         ///< entries of a drive into FAULT
+    uint32_t fault_resets;   ///< fault-reset commands sent
+    uint32_t nmt_starts;     ///< NMT start commands sent
+    uint32_t heartbeat_lost; ///< drive heartbeats that timed out
+    uint32_t wrong_length;   ///< drive frames of the wrong length (refused)
+} nav_cia402_counters_t;
+
+typedef struct nav_cia402 {
+    nav_cia402_params_t p;
+    nav_cia402_drive_t drive[2];
+    nav_cia402_counters_t counters;
+    uint32_t ready;
+} nav_cia402_t;
+
+/// Check params (NAV_E_ARG, nothing changed, if one is out of its range) and reset the drives'
+/// state to "nothing heard". Cost: constant.
+nav_status_t nav_cia402_init(nav_cia402_t *self, const nav_cia402_params_t *params);
+
+/// 1 when `id` is one of the drives' frames this profile takes (TPDO1, TPDO2, EMCY, heartbeat),
+/// else 0 (also for NULL or an uninitialized self). Changes nothing. Cost: constant.
+int nav_cia402_owns(const nav_cia402_t *self, uint32_t id);
+
+/// Take one frame of a drive. NAV_OK when used; NAV_E_RANGE for an id it does not own (nothing
+/// changed) or a frame of the wrong length (only counters.wrong_length changes). Cost: constant.
+nav_status_t nav_cia402_rx(nav_cia402_t *self, const nav_can_frame_t *frame);
+
+/// The CiA 402 state of a statusword. Pure, constant cost.
+nav_cia402_state_t nav_cia402_state_of(uint16_t statusword);
+
+/// 1 when drive `wheel` (0 left, 1 right) drives: operational, operation enabled, its heartbeat
+/// current and no EMCY since the last tick; else 0. Changes nothing. Cost: constant.
+int nav_cia402_enabled(const nav_cia402_t *self, uint32_t wheel);
+
+/// If a TPDO2 of drive `wheel` arrived since the last call, write its position in the
+/// controller's sense (polarity applied, wrapping as INTEGER32) to *position, clear the flag
+/// and return 1; else return 0 and change nothing. Cost: constant.
+int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *position);
+
+/// End of the sync window: the frames for this tick in out[0..*n_out-1] — an NMT start for
+/// each drive not operational, RPDO1 for each drive (the controlword of its next state-machine
+/// step towards operation enabled, or towards switch-on-disabled when `run` is 0; a fault
+/// reset after a fault) with the target velocity speed[i] (m/s at the rim) where `run` is
+/// nonzero and the drive is enabled, else 0; then the controller heartbeat. A speed that is not
+/// finite or does not fit INTEGER32 increments is sent as 0. Ages the heartbeats and clears the
+/// EMCY flags. NAV_E_ARG for NULL pointers (nothing changed). Cost: constant.
+nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int run,
+                             nav_can_frame_t out[NAV_CIA402_MAX_TX], uint32_t *n_out);
+
+#endif /* NAV_CIA402_H */

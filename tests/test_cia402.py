@@ -1,0 +1,429 @@
+"""The CiA 402 motor profile: the simulated drives (sim.cia402, on the canopen stack) checked
+against canopen's own CiA 402 master, the C master (nav_cia402 through cffi), and closed-loop HIL
+runs with the fault cases: a drive fault, the controller's heartbeat lost, a drive's heartbeat
+lost, an NMT stop, PDOs of the wrong length."""
+
+import shutil
+import time
+import uuid
+from pathlib import Path
+
+import can
+import canopen
+import numpy as np
+import pytest
+from canopen.profiles.p402 import State402
+
+from blurnav.protocol.codec import cia402_collisions
+from blurnav.runtime_py.can_node import cia402_params
+from blurnav.sim.cia402 import EDS_PATH, STATUSWORD, Cia402Drive, drive_state
+from blurnav.trainer.config import ConfigError, load_drives
+from blurnav.trainer.hil import header_for, run_hil_episode
+
+DRIVES = load_drives()
+
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+FIXTURE = Path(__file__).resolve().parent / "data" / "clusters_fixture.json"
+
+
+@pytest.fixture(scope="module")
+def header():
+    return header_for(FIXTURE)
+
+
+@pytest.fixture(scope="module")
+def lib(header):
+    from blurnav.runtime_py.can_node import node_module
+
+    return node_module(header)
+
+
+# -- the drive model against the library's master ------------------------------------------
+def test_canopens_cia402_master_brings_the_simulated_drive_to_operation_enabled():
+    """canopen's BaseNode402, as one would drive a real drive: read the PDO configuration over
+    SDO, NMT start, profile velocity, the state machine to OPERATION ENABLED, a target velocity
+    in the RPDO, the velocity actual back in the TPDO on SYNC; after a drive fault, its EMCY and
+    reset_from_fault back to OPERATION ENABLED."""
+    channel = f"cia402-{uuid.uuid4().hex}"
+    drive_net, master = canopen.Network(), canopen.Network()
+    drive_net.connect(interface="virtual", channel=channel, receive_own_messages=False)
+    master.connect(interface="virtual", channel=channel, receive_own_messages=False)
+    try:
+        drive = Cia402Drive(drive_net, "L", DRIVES)
+        node = canopen.BaseNode402(DRIVES.left_node, str(EDS_PATH))
+        master.add_node(node)
+        node.nmt.wait_for_heartbeat(2.0)
+        assert node.nmt.state == "PRE-OPERATIONAL"
+        node.setup_402_state_machine(read_pdos=True)
+        assert [v.index for v in node.rpdo[1]] == [0x6040, 0x60FF]
+        assert [v.index for v in node.tpdo[1]] == [0x6041, 0x606C]
+        node.nmt.state = "OPERATIONAL"
+        master.sync.start(0.02)
+        node.op_mode = "PROFILED VELOCITY"
+        assert node.op_mode == "PROFILED VELOCITY"
+        node.state = "OPERATION ENABLED"
+        assert node.state == "OPERATION ENABLED" and drive.state == "OPERATION ENABLED"
+        node.rpdo[1]["Target velocity"].raw = 50_000
+        node.rpdo[1].transmit()
+        deadline = time.monotonic() + 2.0
+        while node.tpdo_values.get(0x606C) != 50_000 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert node.tpdo_values[0x606C] == 50_000
+        assert drive.wheel_speed() == pytest.approx(50_000 / DRIVES.counts_per_m)
+
+        drive.inject_fault(0x2310)
+        deadline = time.monotonic() + 2.0
+        while node.state != "FAULT" and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert node.state == "FAULT" and drive.wheel_speed() == 0.0
+        assert node.emcy.log and node.emcy.log[-1].code == 0x2310
+        node.reset_from_fault()
+        assert node.state == "OPERATION ENABLED" and drive.state == "OPERATION ENABLED"
+    finally:
+        master.sync.stop()
+        master.disconnect()
+        drive_net.disconnect()
+
+
+def test_the_drive_statuswords_read_as_their_states_by_the_librarys_masks():
+    for name, sw in STATUSWORD.items():
+        mask, value = State402.SW_MASK[name]
+        assert sw & mask == value, name
+        assert drive_state(sw) == name
+
+
+def test_the_eds_maps_what_the_c_master_assumes():
+    """RPDO1 = controlword + target velocity (6 bytes), TPDO1 = statusword + velocity actual (6),
+    TPDO2 = position actual + mode display (5), the predefined connection set's COB-IDs."""
+    od = canopen.import_od(str(EDS_PATH), node_id=DRIVES.left_node)
+    n = DRIVES.left_node
+
+    def mapping(index):
+        rec = od[index]
+        return [rec[i].default for i in range(1, rec[0].default + 1)]
+
+    assert mapping(0x1600) == [0x60400010, 0x60FF0020]
+    assert mapping(0x1A00) == [0x60410010, 0x606C0020]
+    assert mapping(0x1A01) == [0x60640020, 0x60610008]
+    assert od[0x1400][1].default == 0x200 + n and od[0x1800][1].default == 0x180 + n
+    assert od[0x1801][1].default == 0x280 + n and od[0x1014].default == 0x80 + n
+    assert od[0x1800][2].default == 1 and od[0x1801][2].default == 1  # on every SYNC
+    assert od[0x1000].default & 0xFFFF == 402 and od[0x6502].default == 0x4  # pv mode
+    for index in (0x1000, 0x1001, 0x1018):  # CiA 301 mandatory
+        assert index in od
+
+
+def test_drive_files_are_checked(tmp_path):
+    bad = tmp_path / "d.toml"
+    text = (EDS_PATH.parent.parent / "configs" / "drives" / "cia402.toml").read_text()
+    bad.write_text(text.replace("left_node = 3", "left_node = 2"))
+    clash = r"0x182 is both TPDO1 of the left drive \(node 2\) and WHEEL_FB_R"
+    with pytest.raises(ConfigError, match=clash):
+        load_drives(bad)
+    bad.write_text(text.replace("gear_ratio = 14.0", "gear_ratio = -1.0"))
+    with pytest.raises(ConfigError, match=r"\[cia402\]\.gear_ratio: must be > 0"):
+        load_drives(bad)
+    bad.write_text(text + "\n[extra]\n")
+    with pytest.raises(ConfigError, match=r"unknown section \[extra\]"):
+        load_drives(bad)
+    assert cia402_collisions(DRIVES) == []
+
+
+# -- the C master through cffi --------------------------------------------------------------
+def _master(lib, drives=DRIVES):
+    m = lib.ffi.new("nav_cia402_t *")
+    assert lib.lib.nav_cia402_init(m, cia402_params(lib, drives)) == lib.lib.NAV_OK
+    return m
+
+
+def _frame(lib, can_id, data):
+    f = lib.ffi.new("nav_can_frame_t *")
+    f.id, f.len = can_id, len(data)
+    f.data = bytes(data).ljust(8, b"\0")
+    return f
+
+
+def _tick(lib, m, speed=(0.0, 0.0), run=1):
+    out = lib.ffi.new("nav_can_frame_t[]", lib.lib.NAV_CIA402_MAX_TX)
+    n = lib.ffi.new("uint32_t *")
+    assert lib.lib.nav_cia402_tick(m, list(speed), run, out, n) == lib.lib.NAV_OK
+    return [(out[i].id, bytes(out[i].data)[: out[i].len]) for i in range(n[0])]
+
+
+def _state(lib, m, wheel, nmt, statusword):
+    """Tell master m that drive `wheel` is in NMT state `nmt` with `statusword`."""
+    n = DRIVES.left_node if wheel == 0 else DRIVES.right_node
+    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x700 + n, [nmt])) == lib.lib.NAV_OK
+    sw = statusword.to_bytes(2, "little") + (0).to_bytes(4, "little")
+    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x180 + n, sw)) == lib.lib.NAV_OK
+
+
+def _rpdo(frames, node):
+    (data,) = [d for i, d in frames if i == 0x200 + node]
+    return int.from_bytes(data[:2], "little"), int.from_bytes(data[2:6], "little", signed=True)
+
+
+def test_c_master_steps_each_state_towards_operation_enabled_and_resets_faults(lib):
+    m = _master(lib)
+    L = DRIVES.left_node
+    frames = _tick(lib, m)
+    assert (0x700 + DRIVES.controller_node, b"\x05") in frames  # its heartbeat, operational
+    assert _rpdo(frames, L) == (0x0000, 0)  # nothing heard yet: disable voltage
+    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x700 + L, [0x7F])) == lib.lib.NAV_OK
+    assert (0x000, bytes([0x01, L])) in _tick(lib, m)  # pre-operational -> NMT start
+    steps = {
+        "SWITCH ON DISABLED": 0x0006,
+        "READY TO SWITCH ON": 0x0007,
+        "SWITCHED ON": 0x000F,
+        "OPERATION ENABLED": 0x000F,
+        "QUICK STOP ACTIVE": 0x0000,
+        "NOT READY TO SWITCH ON": 0x0000,
+    }
+    for state, cw in steps.items():
+        _state(lib, m, 0, 0x05, STATUSWORD[state])
+        assert _rpdo(_tick(lib, m, (0.5, 0.5)), L)[0] == cw, state
+    # a fault: bit 7 rises (reset), falls, rises again while the fault stays
+    _state(lib, m, 0, 0x05, STATUSWORD["FAULT"])
+    assert [_rpdo(_tick(lib, m), L)[0] for _ in range(3)] == [0x0080, 0x0000, 0x0080]
+    assert m.counters.faults == 1 and m.counters.fault_resets == 2
+    # not run (refused policy): every powered state goes to switch on disabled
+    for state in ("READY TO SWITCH ON", "SWITCHED ON", "OPERATION ENABLED"):
+        _state(lib, m, 0, 0x05, STATUSWORD[state])
+        assert _rpdo(_tick(lib, m, run=0), L)[0] == 0x0000
+
+
+def test_c_master_sends_velocity_only_to_an_enabled_drive_in_its_units(lib):
+    m = _master(lib)
+    L, R = DRIVES.left_node, DRIVES.right_node
+    for w in (0, 1):
+        _state(lib, m, w, 0x05, STATUSWORD["OPERATION ENABLED"])
+    frames = _tick(lib, m, (0.5, 0.5))
+    k = DRIVES.counts_per_m
+    assert _rpdo(frames, L) == (0x000F, round(0.5 * k))
+    assert _rpdo(frames, R) == (0x000F, -round(0.5 * k))  # mounted mirrored
+    for bad in (float("nan"), float("inf"), 1e9):
+        for w in (0, 1):
+            _state(lib, m, w, 0x05, STATUSWORD["OPERATION ENABLED"])
+        assert _rpdo(_tick(lib, m, (bad, 0.5)), L)[1] == 0
+    # an EMCY zeroes that tick's command; the next tick drives again
+    for w in (0, 1):
+        _state(lib, m, w, 0x05, STATUSWORD["OPERATION ENABLED"])
+    emcy = _frame(lib, 0x80 + L, [0x10, 0x82, 0x11, 0, 0, 0, 0, 0])
+    assert lib.lib.nav_cia402_rx(m, emcy) == lib.lib.NAV_OK
+    assert _rpdo(_tick(lib, m, (0.5, 0.5)), L)[1] == 0 and m.counters.emcy == 1
+    for w in (0, 1):
+        _state(lib, m, w, 0x05, STATUSWORD["OPERATION ENABLED"])
+    assert _rpdo(_tick(lib, m, (0.5, 0.5)), L)[1] == round(0.5 * k)
+
+
+def test_c_master_times_out_a_silent_drive_and_reads_positions_with_wrap(lib):
+    m = _master(lib)
+    for w in (0, 1):
+        _state(lib, m, w, 0x05, STATUSWORD["OPERATION ENABLED"])
+    for _ in range(DRIVES.drive_timeout_ticks):
+        _tick(lib, m)
+    assert m.counters.heartbeat_lost == 0 and lib.lib.nav_cia402_enabled(m, 0)
+    _tick(lib, m)
+    assert m.counters.heartbeat_lost == 2 and not lib.lib.nav_cia402_enabled(m, 0)
+    pos = lib.ffi.new("int32_t *")
+    assert lib.lib.nav_cia402_take_position(m, 1, pos) == 0
+    R = DRIVES.right_node
+    raw = (-(2**31)).to_bytes(4, "little", signed=True) + b"\x03"
+    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x280 + R, raw)) == lib.lib.NAV_OK
+    assert lib.lib.nav_cia402_take_position(m, 1, pos) == 1 and pos[0] == -(2**31)  # -(-2^31) wraps
+    assert lib.lib.nav_cia402_take_position(m, 1, pos) == 0
+
+
+def test_c_master_refuses_bad_params_and_bad_frames_changing_only_their_counter(lib):
+    ffi, L = lib.ffi, lib.lib
+    m = _master(lib)
+    before = bytes(ffi.buffer(m))
+    for can_id, data in (
+        (0x180 + DRIVES.left_node, b"\x37\x02\x00\x00\x00"),  # TPDO1 of 5 bytes
+        (0x280 + DRIVES.left_node, b"\x00" * 6),
+        (0x80 + DRIVES.left_node, b"\x10\x82"),
+        (0x700 + DRIVES.left_node, b""),
+    ):
+        assert L.nav_cia402_rx(m, _frame(lib, can_id, data)) == L.NAV_E_RANGE
+    after = bytes(ffi.buffer(m))
+    m.counters.wrong_length -= 4
+    assert bytes(ffi.buffer(m)) == before and after != before
+    assert L.nav_cia402_rx(m, _frame(lib, 0x185, b"\x00" * 6)) == L.NAV_E_RANGE  # not ours
+    assert bytes(ffi.buffer(m)) == before and not L.nav_cia402_owns(m, 0x185)
+    for field, value in (("controller_id", DRIVES.left_node), ("drive_timeout_ticks", 0)):
+        p = cia402_params(lib, DRIVES)
+        setattr(p, field, value)
+        assert L.nav_cia402_init(m, p) == L.NAV_E_ARG and bytes(ffi.buffer(m)) == before
+    for value in (0.0, float("nan"), -1.0):
+        p = cia402_params(lib, DRIVES)
+        p.counts_per_m = value
+        assert L.nav_cia402_init(m, p) == L.NAV_E_ARG and bytes(ffi.buffer(m)) == before
+    p = cia402_params(lib, DRIVES)
+    p.polarity = [1, 0]
+    assert L.nav_cia402_init(m, p) == L.NAV_E_ARG and bytes(ffi.buffer(m)) == before
+
+
+# -- closed loop ----------------------------------------------------------------------------
+class _Stop(Exception):
+    """Ends an episode from its tick hook once the test has seen what it needs."""
+
+
+def _episode(cfg, hallway, header, seed=1, on_tick=None, **kw):
+    return run_hil_episode(cfg, hallway, header, seed, on_tick=on_tick, drives=DRIVES, **kw)
+
+
+def test_hil_with_cia402_drives_reaches_the_goal_as_with_blurnavs_drives(cfg, hallway, header, bus):
+    """Same episode, same seed: the encoder counts differ from blurnav's 10 um position units,
+    so a decision at a threshold may flip; the time stays within two decision periods (the
+    100-episode paired comparison is `make hil-cia402`). On vcan0 too, where the kernel has it."""
+    for seed in (1, 2) if bus["interface"] == "virtual" else (1,):
+        a = _episode(cfg, hallway, header, seed, **bus)
+        b = run_hil_episode(cfg, hallway, header, seed, **bus)
+        assert a.outcome == b.outcome == "goal"
+        assert abs(a.time_s - b.time_s) <= 2 * cfg.policy.decision_period + 1e-9
+        master = a.link.drives["master"]
+        assert master["nmt_starts"] == 2 and master["emcy"] == master["faults"] == 0
+        assert a.link.controller["wrong_length"] == 0 and sum(a.link.refused.values()) == 0
+
+
+def test_a_drive_fault_mid_run_stops_both_wheels_until_the_fault_is_reset(cfg, hallway, header):
+    """Over-current on the left drive at tick 40 for 0.3 s: the drive faults and sends EMCY; the
+    controller zeroes both wheels, resets the fault once the cause is gone, steps the drive back
+    to operation enabled and drives on to the goal."""
+    speeds = {}
+
+    def hook(k, nodes):
+        left, right = nodes["motor_l"], nodes["motor_r"]
+        if k == 40:
+            left.inject_fault(0x2310, hold_s=0.3)
+        speeds[k] = (left.wheel_speed(), right.wheel_speed(), left.state)
+
+    r = _episode(cfg, hallway, header, on_tick=hook)
+    assert r.outcome == "goal"
+    m = r.link.drives["master"]
+    assert m["emcy"] >= 1 and m["faults"] == 1 and m["fault_resets"] >= 1
+    assert r.link.drives["L"]["emcy"][0] == 0x2310
+    stopped = [k for k in range(41, 60) if speeds[k][1] == 0.0]  # the healthy wheel too
+    assert len(stopped) >= 4 and stopped[0] == 41
+    assert speeds[stopped[-1] + 1][2] == "OPERATION ENABLED"
+    assert all(speeds[k][0] == 0.0 for k in stopped)
+
+
+def test_a_silent_controller_makes_the_drives_stop_by_their_heartbeat_consumer(
+    cfg, hallway, header
+):
+    """The controller falls silent after tick 40: each drive's heartbeat consumer (0x1016, 250
+    ms) expires and its abort-connection option (0x6007 = 1) puts it in FAULT with EMCY 0x8130,
+    wheels at zero, as a real drive would without its master."""
+    seen = {}
+
+    def hook(k, nodes):
+        if k == 40:
+            nodes["nav"].bus.silent = True
+        seen[k] = [(m.state, m.wheel_speed()) for m in (nodes["motor_l"], nodes["motor_r"])]
+        if k == 50:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        _episode(cfg, hallway, header, on_tick=hook, faults={"nav": {}})
+    assert seen[40][0] == ("OPERATION ENABLED", seen[40][0][1]) and seen[40][0][1] > 0
+    first = min(k for k in seen if seen[k][0][0] == "FAULT")
+    assert 42 <= first <= 44  # 0.25 s of silence, checked at each tick
+    assert all(s == ("FAULT", 0.0) for k in range(first, 51) for s in seen[k])
+
+
+def test_a_drive_whose_heartbeat_stops_is_taken_for_lost_and_driven_again_when_it_returns(
+    cfg, hallway, header
+):
+    seen = {}
+
+    def hook(k, nodes):
+        left = nodes["motor_l"]
+        if k == 40:
+            left.node.nmt.stop_heartbeat()
+        if k == 60:
+            left.node.nmt.start_heartbeat(DRIVES.drive_heartbeat_ms)
+        seen[k] = (nodes["nav"].drive_status(0)["enabled"], nodes["motor_r"].wheel_speed())
+
+    r = _episode(cfg, hallway, header, on_tick=hook)
+    assert r.outcome == "goal" and r.link.drives["master"]["heartbeat_lost"] == 1
+    lost = [k for k in range(40, 70) if not seen[k][0]]
+    assert lost[0] == 40 + DRIVES.drive_timeout_ticks and max(lost) >= 60
+    # from the tick after it is taken for lost, both wheels stop until it drives again
+    assert all(seen[k][1] == 0.0 for k in lost[1:])
+
+
+def test_an_nmt_stop_of_a_drive_is_undone_by_the_controller(cfg, hallway, header):
+    """Another master stops the left drive (NMT stop): it leaves operational, its abort-connection
+    reaction faults it, its heartbeat reports STOPPED; the controller sends NMT start, resets the
+    fault, re-enables and reaches the goal."""
+    bus = {}
+
+    def hook(k, nodes):
+        if k == 40:
+            bus["b"] = can.Bus(interface="virtual", channel=bus["channel"])
+            stop = [0x02, DRIVES.left_node]  # NMT stop remote node
+            bus["b"].send(can.Message(arbitration_id=0, data=stop, is_extended_id=False))
+        if k == 41:
+            assert nodes["motor_l"].nmt_state == "STOPPED" and nodes["motor_l"].state == "FAULT"
+
+    bus["channel"] = f"nmt-{uuid.uuid4().hex}"
+    try:
+        r = _episode(cfg, hallway, header, on_tick=hook, channel=bus["channel"])
+    finally:
+        if "b" in bus:
+            bus["b"].shutdown()
+    assert r.outcome == "goal"
+    m = r.link.drives["master"]
+    assert m["nmt_starts"] >= 3 and m["faults"] == 1 and m["fault_resets"] >= 1
+
+
+@pytest.mark.parametrize("who", ["nav", "motor_l"])
+def test_pdos_of_the_wrong_length_are_refused_and_counted(cfg, hallway, header, who):
+    """Every 10th RPDO to the left drive (or TPDO1 from it) loses its last byte: the drive (the
+    controller) refuses it by its length and counts it; a drive answers with EMCY 0x8210, and the
+    controller zeroes that tick's command. The robot still reaches the goal."""
+    count = {"n": 0}
+    target = 0x200 + DRIVES.left_node if who == "nav" else 0x180 + DRIVES.left_node
+
+    def mutate(msg):
+        if msg.arbitration_id == target:
+            count["n"] += 1
+            if count["n"] % 10 == 0:
+                return can.Message(arbitration_id=target, data=msg.data[:-1], is_extended_id=False)
+        return msg
+
+    r = _episode(cfg, hallway, header, faults={who: {"mutate": mutate}})
+    assert r.outcome == "goal"
+    shortened = count["n"] // 10
+    if who == "nav":
+        assert r.link.drives["L"]["refused"]["wrong_length"] == shortened > 0
+        assert r.link.drives["L"]["emcy"].count(0x8210) == shortened
+        assert r.link.drives["master"]["emcy"] == shortened
+    else:
+        assert r.link.drives["master"]["wrong_length"] == shortened > 0
+        assert r.link.controller["wrong_length"] == shortened
+
+
+def test_the_drive_clock_is_the_simulation_clock():
+    """The drive's heartbeat runs on advance(now), not on wall time: no frame until the period
+    has passed in simulated time, however long the wall clock waits."""
+    from blurnav.sim.cia402 import SimClockNetwork
+
+    channel = f"clk-{uuid.uuid4().hex}"
+    a = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    b = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    try:
+        drive = Cia402Drive(SimClockNetwork(a), "L", DRIVES)
+        boot = b.recv(timeout=0)
+        assert boot.arbitration_id == 0x700 + DRIVES.left_node and bytes(boot.data) == b"\x00"
+        time.sleep(0.15)
+        assert b.recv(timeout=0) is None
+        drive.advance(0.0, 0.1)
+        hb = b.recv(timeout=0)
+        assert hb.arbitration_id == 0x700 + DRIVES.left_node and bytes(hb.data) == b"\x7f"
+        assert np.isclose(drive.position, 0.0)
+    finally:
+        a.shutdown()
+        b.shutdown()

@@ -19,7 +19,7 @@ C_OBJ    := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 CODEC_DIR := runtime_c/generated
 CODEC_ARGS := --database-name nav_can --use-float --use-round --node NAV
 
-.PHONY: venv lint test research-test train compress sweep reproduce results hil socketcan bench \
+.PHONY: venv lint test research-test train compress sweep reproduce results hil hil-cia402 socketcan bench \
   runtime-c c-check firmware firmware-test flash clean
 
 # The install builds the C core extension (setup.py), so it reruns when the C sources change.
@@ -80,6 +80,12 @@ hil: $(STAMP)  ## the cluster policy as a CAN node, 100 episodes, against blurna
 	$(BIN)/blurnav eval --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed 101 --workers 2 \
 	  --json > results/eval_clusters_101.json
 	$(BIN)/blurnav compare results/hil_clusters_101.json results/eval_clusters_101.json
+	$(MAKE) hil-cia402
+
+hil-cia402: $(STAMP)  ## the same with CiA 402 drives (CANopen, sim/cia402.py), paired against blurnav eval
+	$(BIN)/blurnav hil --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed 101 --workers 2 \
+	  --motor-profile cia402 --json > results/hil_cia402_101.json
+	$(BIN)/blurnav compare --paired results/hil_cia402_101.json results/eval_clusters_101.json
 
 # the tests marked socketcan (HIL over vcan0, the C SocketCAN program, the fault cases) in a Linux
 # guest: Debian's kernel under QEMU with the host's root read-only over 9p (tools/guest.py)
@@ -134,13 +140,13 @@ c-check: $(STAMP) $(CODEC_DIR)/nav_can.c  ## the filter's property test (10^6 st
 # Netduino Plus 2, any STM32F405/407 with an 8 MHz crystal: docs/firmware.md)
 BOARD ?= mps2-an386
 firmware: $(STAMP)  ## cross-build for the Cortex-M4F board BOARD and its memory report
-	$(BIN)/python -m tools.firmware build --board $(BOARD)
+	$(BIN)/python -m tools.firmware build --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES))
 
 firmware-test: $(STAMP)  ## BOARD's tests on QEMU (MPS2: on-target tests and a HIL episode)
-	$(BIN)/python -m tools.firmware test --board $(BOARD)
+	$(BIN)/python -m tools.firmware test --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES))
 
 flash: $(STAMP)  ## program BOARD=stm32f405 through an ST-LINK with OpenOCD (says so without a probe)
-	$(BIN)/python -m tools.firmware flash --board $(BOARD)
+	$(BIN)/python -m tools.firmware flash --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES))
 
 clean:  ## remove .venv and build/ (build/cache holds the probes' job caches)
 	rm -rf $(VENV) build *.egg-info

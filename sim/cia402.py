@@ -300,8 +300,13 @@ class Cia402Drive:
             self._emcy(EMCY_PDO_LENGTH, 0x11)
             return
         rpdo.data = bytearray(data)
-        for var in rpdo:  # controlword first, then target velocity (the mapping order)
-            self.node.set_data(var.index, var.subindex, var.get_data())
+        for var in rpdo:  # mode and target before the controlword acts on them
+            if var.index != 0x6040:
+                try:
+                    self.node.set_data(var.index, var.subindex, var.get_data())
+                except canopen.SdoAbortedError:
+                    self._count("out_of_range")  # e.g. a mode this drive does not have
+        self.node.set_data(0x6040, 0, rpdo[0x6040].get_data())
 
     def _on_sync(self, can_id, data, timestamp) -> None:
         if self.node.nmt.state != "OPERATIONAL":
@@ -316,9 +321,9 @@ class Cia402Drive:
 
     # -- the simulated wheel --------------------------------------------------------------
     def applied_counts(self) -> float:
-        """The velocity the drive applies, increments/s."""
-        run = self.state == "OPERATION ENABLED" and self.node.nmt.state == "OPERATIONAL"
-        return float(self.target) if run else 0.0
+        """The velocity the drive applies, increments/s: in operation enabled, operational and
+        in profile velocity mode (0x6061 = 3), else none."""
+        return float(self.target) if not self.braking else 0.0
 
     def wheel_speed(self) -> float:
         """The rim speed for the next world step, m/s (forward positive)."""
@@ -326,8 +331,13 @@ class Cia402Drive:
 
     @property
     def braking(self) -> bool:
-        """Not driving the wheel (not operation enabled, or not operational)."""
-        return not (self.state == "OPERATION ENABLED" and self.node.nmt.state == "OPERATIONAL")
+        """Not driving the wheel (not operation enabled, not operational, or not in profile
+        velocity mode)."""
+        return not (
+            self.state == "OPERATION ENABLED"
+            and self.node.nmt.state == "OPERATIONAL"
+            and self._get(0x6061) == 3
+        )
 
     def advance(self, travel: float, now: float) -> None:
         """The encoder counts `travel` m of rim travel; the clock is `now`: the heartbeat is

@@ -56,7 +56,7 @@ def test_canopens_cia402_master_brings_the_simulated_drive_to_operation_enabled(
         node.nmt.wait_for_heartbeat(2.0)
         assert node.nmt.state == "PRE-OPERATIONAL"
         node.setup_402_state_machine(read_pdos=True)
-        assert [v.index for v in node.rpdo[1]] == [0x6040, 0x60FF]
+        assert [v.index for v in node.rpdo[1]] == [0x6040, 0x60FF, 0x6060]
         assert [v.index for v in node.tpdo[1]] == [0x6041, 0x606C]
         node.nmt.state = "OPERATIONAL"
         master.sync.start(0.02)
@@ -94,8 +94,9 @@ def test_the_drive_statuswords_read_as_their_states_by_the_librarys_masks():
 
 
 def test_the_eds_maps_what_the_c_master_assumes():
-    """RPDO1 = controlword + target velocity (6 bytes), TPDO1 = statusword + velocity actual (6),
-    TPDO2 = position actual + mode display (5), the predefined connection set's COB-IDs."""
+    """RPDO1 = controlword + target velocity + mode (7 bytes), TPDO1 = statusword + velocity
+    actual (6), TPDO2 = position actual + mode display (5), the predefined connection set's
+    COB-IDs."""
     od = canopen.import_od(str(EDS_PATH), node_id=DRIVES.left_node)
     n = DRIVES.left_node
 
@@ -103,7 +104,7 @@ def test_the_eds_maps_what_the_c_master_assumes():
         rec = od[index]
         return [rec[i].default for i in range(1, rec[0].default + 1)]
 
-    assert mapping(0x1600) == [0x60400010, 0x60FF0020]
+    assert mapping(0x1600) == [0x60400010, 0x60FF0020, 0x60600008]
     assert mapping(0x1A00) == [0x60410010, 0x606C0020]
     assert mapping(0x1A01) == [0x60640020, 0x60610008]
     assert od[0x1400][1].default == 0x200 + n and od[0x1800][1].default == 0x180 + n
@@ -161,6 +162,7 @@ def _state(lib, m, wheel, nmt, statusword):
 
 def _rpdo(frames, node):
     (data,) = [d for i, d in frames if i == 0x200 + node]
+    assert len(data) == 7 and data[6] == 3  # profile velocity, every time
     return int.from_bytes(data[:2], "little"), int.from_bytes(data[2:6], "little", signed=True)
 
 

@@ -77,3 +77,17 @@ def test_flash_without_a_probe_says_the_command_and_fails(capsys):
     assert "flash: openocd -f interface/stlink.cfg -f target/stm32f4x.cfg -c 'program " in out
     assert code in (1, 2)  # 1: OpenOCD found no probe; 2: OpenOCD is not installed
     assert ("is an ST-LINK probe connected?" in err) if code == 1 else ("apt-get install" in err)
+
+
+def test_the_stm32f405_image_for_cia402_drives_boots_with_its_drive_parameters_accepted():
+    """Built from configs/drives/cia402.toml: nav_node_init accepts the CiA 402 parameters the
+    drive file gave it (0 = NAV_OK), and the CiA 402 master is in the image."""
+    from blurnav.trainer.config import load_drives
+
+    q = firmware.build_stm32(qemu=True, drives=load_drives())
+    r = firmware.run_stm32_qemu(q["elf"])
+    assert r["returncode"] == 0, r
+    assert r["lines"][2:4] == ["nav_node_init: 0", "bxcan init: NAV_E_TIMEOUT"]
+    rep = firmware.memory_report(q["objects"])
+    assert rep["flash"]["nav_cia402"] > 0 and sum(rep["ram"].values()) == 0
+    assert rep["stack"] <= 1024

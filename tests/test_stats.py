@@ -41,3 +41,22 @@ def test_welch_takes_rounding_noise_for_no_spread():
     # a real spread, however small against the mean, is still tested as one
     w = welch([1000.0, 1000.001, 1000.002], [1000.0, 1000.001, 1000.002])
     assert w.p == pytest.approx(1.0) and w.t == pytest.approx(0.0)
+
+
+def test_paired_matches_scipys_ttest_rel_and_counts_identical_pairs():
+    from scipy import stats as st
+
+    from blurnav.trainer.stats import paired
+
+    rng = np.random.default_rng(5)
+    b = rng.normal(11.0, 1.0, 100)
+    a = b + rng.normal(0.05, 0.2, 100)
+    a[:30] = b[:30]  # the same episode outcome, to the tick
+    r, ref = paired(a, b), st.ttest_rel(a, b)
+    assert r.t == pytest.approx(ref.statistic, rel=1e-12)
+    assert r.p == pytest.approx(ref.pvalue, rel=1e-9)
+    assert r.identical == 30 and r.ratio == pytest.approx(a.mean() / b.mean())
+    same = paired(b, b + 1e-12)  # rounding noise only
+    assert (same.t, same.p, same.significant, same.identical) == (0.0, 1.0, False, 100)
+    with pytest.raises(ValueError, match="equal length"):
+        paired(a, b[:-1])

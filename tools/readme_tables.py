@@ -182,18 +182,28 @@ def table2() -> list[str]:
 
 
 def hil() -> list[str]:
-    """The cluster policy as a CAN controller node against the same policy in process."""
+    """The cluster policy as a CAN controller node against the same policy in process, with
+    blurnav's own drives and with CiA 402 drives; the paired test is episode by episode."""
+    from blurnav.trainer.stats import paired
+
     rows = [
-        "| worlds | `blurnav eval` (in process) [s] | `blurnav hil` (CAN, virtual bus) [s] | "
-        "frames / tick | controller faults |",
-        "|---|---|---|---|---|",
+        "| worlds | drives | `blurnav eval` (in process) [s] "
+        "| `blurnav hil` (CAN, virtual bus) [s] "
+        "| paired difference [s], p | frames / tick | controller faults |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for seed, suffix in ((1, ""), (101, "_101")):
-        e, h = _load(f"eval_clusters{suffix}.json"), _load(f"hil_clusters{suffix}.json")
+    for seed, suffix, name, drives in (
+        (1, "", "hil_clusters", "blurnav"),
+        (101, "_101", "hil_clusters_101", "blurnav"),
+        (101, "_101", "hil_cia402_101", "CiA 402"),
+    ):
+        e, h = _load(f"eval_clusters{suffix}.json"), _load(f"{name}.json")
         faults = sum(v for k, v in h["controller_faults"].items() if k != "rx_frames")
+        r = paired(h["times_s"], e["times_s"])
         rows.append(
-            f"| {seed}..{seed + 99} | {_t(e)} ({e['success_rate']:.0%}) | {_t(h)} "
-            f"({h['success_rate']:.0%}) | {h['frames_per_tick']:.2f} | {faults} |"
+            f"| {seed}..{seed + 99} | {drives} | {_t(e)} ({e['success_rate']:.0%}) | {_t(h)} "
+            f"({h['success_rate']:.0%}) | {r.mean_diff:+.2f} ± {r.ci95_diff:.2f}, {r.p:.2f} "
+            f"| {h['frames_per_tick']:.2f} | {faults} |"
         )
     return rows
 

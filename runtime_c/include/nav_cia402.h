@@ -5,7 +5,8 @@
 /// produces the controller's heartbeat and watches the drives' heartbeats and EMCY.
 ///
 /// The PDO mapping is that of protocol/cia402_drive.eds (predefined connection set, node id n):
-///   RPDO1 0x200+n, 6 bytes: controlword 0x6040 (u16), target velocity 0x60FF (i32)
+///   RPDO1 0x200+n, 7 bytes: controlword 0x6040 (u16), target velocity 0x60FF (i32), modes of
+///         operation 0x6060 (i8, always 3: profile velocity)
 ///   TPDO1 0x180+n, 6 bytes: statusword 0x6041 (u16), velocity actual 0x606C (i32)
 ///   TPDO2 0x280+n, 5 bytes: position actual 0x6064 (i32), modes of operation display 0x6061
 ///   EMCY  0x080+n, 8 bytes; heartbeat 0x700+n, 1 byte; NMT 0x000, 2 bytes.

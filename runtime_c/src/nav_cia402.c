@@ -19,7 +19,8 @@
 
 #define TPDO1_LEN 6u
 #define TPDO2_LEN 5u
-#define RPDO1_LEN 6u
+#define RPDO1_LEN 7u
+#define MODE_PROFILE_VELOCITY 3u /* 0x6060 */
 #define EMCY_LEN 8u
 
 static uint16_t rd16(const uint8_t *b)
@@ -310,6 +311,7 @@ nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int 
         out[n].data[0] = (uint8_t)(d->controlword & 0xFFu);
         out[n].data[1] = (uint8_t)(d->controlword >> 8);
         wr32(&out[n].data[2], target);
+        out[n].data[6] = MODE_PROFILE_VELOCITY;
         n++;
         d->emcy_pending = 0u;
         age_heartbeat(self, d);

@@ -42,7 +42,7 @@ static int check_tick(const nav_can_frame_t *out, uint32_t n_out, int cia402)
         if ((out[k].id & 0x780u) == 0x200u) {
             int32_t v = (int32_t)((uint32_t)out[k].data[2] | ((uint32_t)out[k].data[3] << 8) |
                                   ((uint32_t)out[k].data[4] << 16) | ((uint32_t)out[k].data[5] << 24));
-            if (out[k].len != 6u || fabs((double)v) > 2.0 * (double)COUNTS_PER_M) {
+            if (out[k].len != 7u || out[k].data[6] != 3u || fabs((double)v) > 2.0 * (double)COUNTS_PER_M) {
                 return 0;
             }
         }

@@ -137,7 +137,11 @@ static void report(const char *what, uint32_t value)
 
 static nav_status_t can_init(uint32_t apb1_hz)
 {
+#ifdef FW_MOTOR_CIA402
+    static const uint16_t ids[] = {0x080u, 0x201u, 0x202u, 0x301u, 0x302u, FW_CIA402_IDS};
+#else
     static const uint16_t ids[] = {0x080u, 0x181u, 0x182u, 0x201u, 0x202u, 0x301u, 0x302u};
+#endif
     nav_bxcan_timing_t t = {6u, 11u, 2u, 1u}; /* 42 MHz / (6 (1 + 11 + 2)) = 500 kbit/s */
     if (apb1_hz == 16000000u) {
         t.brp = 2u; /* HSI: 16 MHz / (2 (1 + 13 + 2)) = 500 kbit/s */
@@ -170,6 +174,10 @@ static void defaults(nav_node_params_t *p)
     p->max_delta_counter = FW_MAX_DELTA_COUNTER;
     p->feedback_timeout_ticks = FW_FEEDBACK_TIMEOUT_TICKS;
     p->feedback_recover_ticks = FW_FEEDBACK_RECOVER_TICKS;
+#ifdef FW_MOTOR_CIA402
+    p->motor_profile = (uint32_t)NAV_MOTOR_CIA402;
+    p->cia402 = fw_cia402;
+#endif
 }
 
 int main(void)

@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import positive_int
+from blurnav.trainer.argtypes import positive_int, workers_int
 from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import evaluate
 from blurnav.trainer.jobs import inputs_digest
@@ -67,7 +67,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=positive_int, default=3)
     ap.add_argument("--episodes", type=positive_int, default=500)
     ap.add_argument("--eval-episodes", type=positive_int, default=60)
-    ap.add_argument("--workers", type=positive_int, default=2)
+    ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--out", default="results/ablation")
     add_cache_argument(ap)
     ap.add_argument(

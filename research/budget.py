@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import positive_int
+from blurnav.trainer.argtypes import positive_int, workers_int
 from blurnav.trainer.config import load_config
 from blurnav.trainer.jobs import inputs_digest
 from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
@@ -108,7 +108,7 @@ def main(argv=None) -> int:
         "--budgets", type=positive_int, nargs="+", default=[500, 1000, 2000], help="episodes"
     )
     ap.add_argument("--eval-episodes", type=positive_int, default=100)
-    ap.add_argument("--workers", type=positive_int, default=2)
+    ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--dual", default="results/sweep_hallway/sweep.json", help="the sweep's JSON")
     ap.add_argument(
         "--main-eval",

@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 
 from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import positive_int
+from blurnav.trainer.argtypes import positive_int, workers_int
 from blurnav.trainer.config import load_config
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.reproduce import CELLS, EVAL_SEED, eval_file, policy_file, pooled_over_policies
@@ -56,7 +56,7 @@ def main(argv=None) -> int:
     ap.add_argument("--train-episodes", type=positive_int, default=None, help="the config's")
     ap.add_argument("--constants", type=float, nargs="+", default=list(DEFAULT_CONSTANTS))
     ap.add_argument("--thresholds", type=float, nargs="+", default=list(DEFAULT_THRESHOLDS))
-    ap.add_argument("--workers", type=positive_int, default=2)
+    ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--out", default="results/density")
     args = ap.parse_args(argv)
     if args.policies < 2:

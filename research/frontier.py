@@ -32,7 +32,7 @@ from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.params import PolicyParams
 from blurnav.runtime_py.policies import PolicyError, parse_policy
 from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import positive_int, seed_int
+from blurnav.trainer.argtypes import positive_int, seed_int, workers_int
 from blurnav.trainer.config import load_config
 from blurnav.trainer.env import GOAL_REWARD
 from blurnav.trainer.evaluate import evaluate
@@ -181,7 +181,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m research.frontier")
     ap.add_argument("--episodes", type=positive_int, default=100)
     ap.add_argument("--seed", type=seed_int, default=1)
-    ap.add_argument("--workers", type=positive_int, default=2)
+    ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--dual", default="results/sweep_hallway/sweep.json", help="the sweep's JSON")
     ap.add_argument("--learned", default="results/eval_learned.json", help="the main policy's eval")
     ap.add_argument("--out", default="results/frontier")

@@ -34,7 +34,7 @@ from tqdm import tqdm
 from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.runtime_py.policies.artifact import write_artifact
 from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import positive_int, seed_int
+from blurnav.trainer.argtypes import positive_int, seed_int, workers_int
 from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import evaluate
 from blurnav.trainer.jobs import inputs_digest
@@ -134,7 +134,7 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default=None, help="config TOML (default configs/blurnav.toml)")
     ap.add_argument("--widths", type=float, nargs="+", default=[1.0, 0.5])
     ap.add_argument("--windows", type=positive_int, nargs="+", default=[100, 300])
-    ap.add_argument("--workers", type=positive_int, default=2)
+    ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--out", default="results/iterates")
     add_cache_argument(ap)
     ap.add_argument(

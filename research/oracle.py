@@ -31,7 +31,7 @@ from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.params import PolicyParams
 from blurnav.runtime_py.policies import PolicyError, parse_policy
 from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import positive_int, seed_int
+from blurnav.trainer.argtypes import positive_int, seed_int, workers_int
 from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import summarize
 from blurnav.trainer.loop import run_episode
@@ -168,7 +168,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m research.oracle")
     ap.add_argument("--episodes", type=positive_int, default=100)
     ap.add_argument("--seed", type=seed_int, default=1)
-    ap.add_argument("--workers", type=positive_int, default=2)
+    ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument(
         "--errors", type=float, nargs="+", default=[0.04, 0.06, 0.08, 0.1, 0.13, 0.16, 0.2]
     )

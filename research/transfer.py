@@ -41,7 +41,7 @@ from joblib import Parallel, delayed
 from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.policies import parse_policy
 from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import positive_int
+from blurnav.trainer.argtypes import positive_int, workers_int
 from blurnav.trainer.config import load_config
 from blurnav.trainer.loop import EpisodeResult, run_episode
 from blurnav.trainer.report import write_tables
@@ -306,7 +306,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--train-episodes", type=positive_int, default=None, help="learning episodes (the config's)"
     )
-    ap.add_argument("--workers", type=positive_int, default=2)
+    ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--runtime", choices=("py", "c"), default="c", help="as the reproduction")
     args = ap.parse_args(argv)
     cfg = load_config(args.config)

@@ -3,7 +3,10 @@
 import argparse
 import math
 
-__all__ = ["positive_int", "probability", "seed_int"]
+__all__ = ["MAX_WORKERS", "positive_int", "probability", "seed_int", "workers_int"]
+
+MAX_WORKERS = 256
+"""More local processes than this is a typo, not a machine (each one holds a simulator)."""
 
 
 def _int_at_least(text: str, low: int, noun: str) -> int:
@@ -20,6 +23,14 @@ def positive_int(text: str) -> int:
     """A count (episodes, policies, workers, seeds, rounds): an integer >= 1, else a clear
     argparse error rather than a crash deep inside a run."""
     return _int_at_least(text, 1, "an integer")
+
+
+def workers_int(text: str) -> int:
+    """A number of worker processes: 1..MAX_WORKERS."""
+    v = _int_at_least(text, 1, "an integer")
+    if v > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"expected at most {MAX_WORKERS} workers, got {v}")
+    return v
 
 
 def seed_int(text: str) -> int:

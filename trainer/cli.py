@@ -3,11 +3,12 @@
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
 from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import positive_int, probability, seed_int
+from blurnav.trainer.argtypes import positive_int, probability, seed_int, workers_int
 from blurnav.trainer.config import load_config, load_drives
 
 __all__ = ["main"]
@@ -15,11 +16,14 @@ __all__ = ["main"]
 
 def _floats(text: str) -> tuple[float, ...]:
     try:
-        return tuple(float(v) for v in text.split(",") if v.strip())
+        values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"expected comma-separated numbers, got {text!r}"
         ) from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected one or more finite numbers, got {text!r}")
+    return values
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -31,7 +35,7 @@ def _common(p: argparse.ArgumentParser) -> None:
         metavar="SECTION.KEY=VALUE",
         help="override one config value (repeatable), e.g. --set world.landmark_density=10",
     )
-    p.add_argument("--workers", type=positive_int, default=1, help="local processes (joblib)")
+    p.add_argument("--workers", type=workers_int, default=1, help="local processes (joblib)")
     p.add_argument(
         "--runtime",
         choices=["py", "c"],
@@ -161,7 +165,7 @@ def _parser() -> argparse.ArgumentParser:
         help="folder of the learned policies and evaluations (default: build/cache/...)",
     )
     rp.add_argument("--config", default=None)
-    rp.add_argument("--workers", type=positive_int, default=1)
+    rp.add_argument("--workers", type=workers_int, default=1)
     rp.add_argument(
         "--runtime", choices=["py", "c"], default="py", help="onboard runtime of every job"
     )
@@ -185,7 +189,7 @@ def _cmd_hil(args) -> int:
     from tqdm import tqdm
 
     from blurnav.trainer.evaluate import summarize
-    from blurnav.trainer.hil import header_for, run_hil_episode
+    from blurnav.trainer.hil import check_fits_protocol, header_for, run_hil_episode
 
     if not args.policy.startswith("clusters:"):
         raise ValueError(
@@ -200,6 +204,7 @@ def _cmd_hil(args) -> int:
     cfg = load_config(args.config, args.set)
     drives = load_drives(args.drives) if args.motor_profile == "cia402" else None
     scenario = load_scenario(args.scenario)
+    check_fits_protocol(scenario)
     header = header_for(args.policy.split(":", 1)[1])
     faults = (
         {n: {"loss": args.loss} for n in ("sync", "motor_l", "motor_r", "camera", "mission", "nav")}
@@ -241,6 +246,10 @@ def _cmd_hil(args) -> int:
         "controller_faults": {
             k: sum(r.link.controller[k] for r in results) for k in results[0].link.controller
         },
+    }
+    doc["refused_by_node"] = {
+        node: {k: sum(r.link.refused_by_node[node][k] for r in results) for k in counts}
+        for node, counts in results[0].link.refused_by_node.items()
     }
     if drives is not None:
         master = [r.link.drives["master"] for r in results]
@@ -485,6 +494,8 @@ def _cmd_sweep(args) -> int:
     from blurnav.trainer.jobs import Backend
     from blurnav.trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, run_sweep, write_sweep
 
+    if args.episodes < 2:
+        raise ValueError("a sweep compares policies by Welch's test: it needs --episodes >= 2")
     cfg = load_config(args.config, args.set)
     scenario = load_scenario(args.scenario)
     result = run_sweep(
@@ -516,9 +527,85 @@ COMMANDS = {
 }
 
 
+FOLDER_OUTPUTS = {"sweep", "reproduce"}
+"""Commands whose --out is a folder; every other output option names a file."""
+
+
+def _writable_folder(folder: Path, option: str, value: str) -> None:
+    """The nearest existing ancestor of `folder` must be a folder this process can write in."""
+    anc = folder if str(folder) else Path(".")
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir() or not os.access(anc, os.W_OK | os.X_OK):
+        raise ValueError(f"{option} {value}: cannot write in {anc}")
+
+
+def _lock(path: Path, option: str, value: str, held: list) -> None:
+    """An exclusive lock on `path` for this run (`.NAME.lock` beside it, released when the
+    process ends): a second run writing the same output is refused, not raced."""
+    import fcntl
+
+    lock = path.parent / f".{path.name}.lock"
+    try:
+        lock.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o666)
+    except OSError as e:
+        raise ValueError(f"{option} {value}: cannot write in {lock.parent}: {e.strerror}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise ValueError(f"{option} {value}: another blurnav run is writing it ({lock})") from None
+    held.append((fd, lock))
+
+
+def _release(held: list) -> None:
+    for fd, lock in held:
+        lock.unlink(missing_ok=True)
+        os.close(fd)
+
+
+def check_outputs(args, held: list | None = None) -> None:
+    """Every output a command will write, checked before any work: a file option that names a
+    folder (or ends in '/'), a device, a FIFO, or lies in a folder this process cannot write is
+    refused with one line; so is a folder output that exists as something else. Derived
+    outputs (train's OUT.ckpt and OUT.curve.png) are checked too. With `held` (a list), each
+    output is also locked for the run (`_lock`)."""
+    from blurnav.runtime_py.fileio import check_output
+    from blurnav.trainer.train import checkpoint_path
+
+    for name in ("out", "header", "plot", "log"):
+        value = getattr(args, name, None)
+        if value is None:
+            continue
+        option, path = f"--{name}", Path(value)
+        if name == "out" and args.cmd in FOLDER_OUTPUTS:
+            if path.exists() and not path.is_dir():
+                raise ValueError(f"{option} {value}: exists and is not a folder")
+            _writable_folder(path, option, value)
+            if held is not None:
+                _lock(path, option, value, held)
+            continue
+        if value.endswith(("/", os.sep)) or path.is_dir():
+            raise ValueError(f"{option} {value}: names a folder; give the file to write")
+        paths = [path]
+        if args.cmd == "train" and name == "out":
+            paths += [checkpoint_path(path), path.with_suffix(".curve.png")]
+        for p in paths:
+            try:
+                target = check_output(p)
+            except ValueError as e:
+                raise ValueError(f"{option}: {e}") from None
+            _writable_folder(target.parent, option, value)
+        if held is not None:
+            _lock(check_output(path), option, value, held)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    held: list = []
     try:
+        check_outputs(args, held)
         return COMMANDS[args.cmd](args)
     except (ValueError, OSError) as e:
         if args.debug:
@@ -528,6 +615,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("blurnav: interrupted", file=sys.stderr)
         return 130
+    finally:
+        _release(held)
 
 
 if __name__ == "__main__":

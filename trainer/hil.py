@@ -19,6 +19,7 @@ from typing import Any
 import can
 import numpy as np
 
+from blurnav.protocol.codec import Codec
 from blurnav.protocol.params import Cia402Params
 from blurnav.runtime_py.can_node import CanControllerNode
 from blurnav.runtime_py.policies.artifact import load_artifact
@@ -44,6 +45,44 @@ def header_for(clusters_path: str | Path) -> Path:
         text = policy_header(doc, f"blurnav hil --policy clusters:{clusters_path}")
         write_header(text, out)
     return out
+
+
+def check_fits_protocol(scenario: Scenario) -> None:
+    """Refuse, with one line, a scenario the CAN protocol cannot carry (its limits are the DBC's
+    signal ranges): more waypoints than WAYPOINT.Index counts, a start or waypoint outside
+    MISSION_START/WAYPOINT's range, a mapped area (where the landmarks lie) outside CAM_OBS's
+    map range. Such a run would otherwise never start its mission, or lose every observation."""
+    codec = Codec()
+
+    def rng(msg: str, sig: str) -> tuple[float, float]:
+        s = codec.message(msg).get_signal_by_name(sig)
+        return float(s.minimum), float(s.maximum)
+
+    n_max = int(rng("WAYPOINT", "Index")[1]) + 1
+    if len(scenario.waypoints) > n_max:
+        raise ValueError(
+            f"scenario {scenario.name!r} has {len(scenario.waypoints)} waypoints; the CAN mission "
+            f"carries at most {n_max} (WAYPOINT.Index)"
+        )
+    for what, msg, pts in (
+        ("start", "MISSION_START", [scenario.start[:2]]),
+        ("waypoint", "WAYPOINT", scenario.waypoints),
+    ):
+        lo, hi = rng(msg, "X")
+        for x, y in pts:
+            if not (lo <= x <= hi and lo <= y <= hi):
+                raise ValueError(
+                    f"scenario {scenario.name!r}: {what} ({x:g}, {y:g}) is outside {msg}'s "
+                    f"range [{lo:g}, {hi:g}] m"
+                )
+    lo, hi = rng("CAM_OBS", "MapX")
+    for x0, y0, x1, y1 in scenario.mapped:
+        if min(x0, y0) < lo or max(x1, y1) > hi:
+            raise ValueError(
+                f"scenario {scenario.name!r}: the mapped area ({x0:g}, {y0:g})..({x1:g}, {y1:g}) "
+                f"reaches beyond CAM_OBS's map range [{lo:g}, {hi:g}] m: its landmarks could not "
+                "be sent"
+            )
 
 
 def frame_bits(dlc: int, stuffing: bool = False) -> int:
@@ -115,6 +154,8 @@ class LinkStats:
     """Ticks in which at least one motor driver's watchdog braked."""
     injected: dict = field(default_factory=dict)
     """The faults injected on each faulty node's sends: {node: {"dropped": n, "delayed": n}}."""
+    refused_by_node: dict = field(default_factory=dict)
+    """`refused` per simulated device: {node: {reason: n}}."""
     wall_s: float = 0.0
     """Wall-clock time of the episode, s."""
     drives: dict = field(default_factory=dict)
@@ -192,6 +233,7 @@ class CanTransport:
     ):
         self.wall0 = time.perf_counter()
         self.dt = cfg.world.dt
+        check_fits_protocol(scenario)
         if channel is None:
             channel = f"blurnav-hil-{uuid.uuid4().hex}" if interface == "virtual" else "vcan0"
         self.interface = interface
@@ -200,7 +242,7 @@ class CanTransport:
         for n in faults or {}:
             if n not in names[:-1]:
                 raise ValueError(f"unknown node {n!r} for faults; one of {names[:-1]}")
-        self.log = can.Logger(str(log_path)) if log_path is not None else None
+        self.log = None  # opened once the setup has succeeded: a failed setup keeps an old log
         self.buses: dict = {}
         self.faulty: dict = {}
         try:  # a setup that fails (a bus that cannot open, a bad fault) closes what it opened
@@ -228,7 +270,7 @@ class CanTransport:
         except BaseException:
             _close(self.buses, self.log)
             raise
-        self.rec = _Recorder(self.log)
+        self.rec = _Recorder(None)
         self.devices = [*self.motors, self.camera, self.mission]
         self.nodes = {
             "sync": self.sync,
@@ -245,6 +287,13 @@ class CanTransport:
                 self._bring_up()
             except BaseException:
                 _close(self.buses, self.log)
+                raise
+        self.rec.frames = self.rec.bits = self.rec.bits_stuffed = 0  # the episode's own
+        if log_path is not None:
+            try:
+                self.log = self.rec.log = can.Logger(str(log_path))
+            except BaseException:
+                _close(self.buses, None)
                 raise
 
     def _bring_up(self) -> None:
@@ -326,8 +375,12 @@ class CanTransport:
         finally:
             _close(self.buses, self.log)
         refused: dict[str, int] = {}
-        for d in self.devices:
+        by_node: dict[str, dict] = {}
+        for name, d in self.nodes.items():
+            if name in ("nav", "sync"):
+                continue
             counts = d.refused if isinstance(d.refused, dict) else d.refused.counts
+            by_node[name] = dict(counts)
             for k, v in counts.items():
                 refused[k] = refused.get(k, 0) + v
         counters = self.nav.counters
@@ -354,6 +407,7 @@ class CanTransport:
             },
             wall_s=time.perf_counter() - self.wall0,
             drives=drives,
+            refused_by_node=by_node,
         )
 
 

@@ -1,5 +1,6 @@
 """Figures: one episode like the paper's Fig. 6, and sweep bar charts like Fig. 7."""
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -9,6 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Ellipse  # noqa: E402
 
+from blurnav.runtime_py.fileio import write_bytes_atomic  # noqa: E402
 from blurnav.sim.scenario import Scenario  # noqa: E402
 from blurnav.trainer.loop import EpisodeResult  # noqa: E402
 
@@ -60,7 +62,7 @@ def plot_episode(res: EpisodeResult, scenario: Scenario, path: str | Path, title
     lines2 = ax2.get_legend_handles_labels()
     ax1.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="upper right", fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -74,7 +76,7 @@ def plot_bars(labels, means, cis, path: str | Path, title: str, xlabel: str) -> 
     ax.set_xlabel(xlabel)
     ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -92,7 +94,7 @@ def plot_curve(curve: dict, path: str | Path, title: str, window: int = 25) -> N
         ax.set_ylabel(label)
     fig.suptitle(f"Sarsa(lambda) learning curve: {title}")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -114,5 +116,13 @@ def plot_clusters(X: np.ndarray, v: np.ndarray, labels: np.ndarray, doc: dict, p
         ax.set_zlabel("h [nats]")
         ax.set_title("visited states by " + title if i == 0 else f"{len(means)} X-means clusters")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
+
+
+def _save(fig, path) -> None:
+    """savefig through write_bytes_atomic: a PNG that is there whole or not at all, never over a
+    device or a folder (the format follows the file name, as savefig's)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=110, format=Path(path).suffix.lstrip(".") or "png")
+    write_bytes_atomic(path, buf.getvalue())

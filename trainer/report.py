@@ -3,6 +3,8 @@
 import json
 from pathlib import Path
 
+from blurnav.runtime_py.fileio import write_text_atomic
+
 __all__ = ["add_cache_argument", "default_cache", "write_tables"]
 
 RESULTS = Path("results")
@@ -30,8 +32,8 @@ def write_tables(out, stem: str, lines: list[str], doc=None) -> str:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     md = "\n".join(lines) + "\n"
-    (out / f"{stem}.md").write_text(md)
+    write_text_atomic(out / f"{stem}.md", md)
     if doc is not None:
-        (out / f"{stem}.json").write_text(json.dumps(doc, indent=1) + "\n")
+        write_text_atomic(out / f"{stem}.json", json.dumps(doc, indent=1) + "\n")
     print(md)
     return md

@@ -379,9 +379,9 @@ def write_report(res: dict, out_dir: str | Path, command: str) -> list[Path]:
     from blurnav.trainer.plots import plot_bars
 
     out = Path(out_dir)
-    (out / "reproduce.json").write_text(json.dumps(res, indent=1) + "\n")
+    write_text_atomic(out / "reproduce.json", json.dumps(res, indent=1) + "\n")
     md = report(res, command)
-    (out / "reproduce.md").write_text(md)
+    write_text_atomic(out / "reproduce.md", md)
     f7 = res["fig7"]
     labels = ["learned", f7["best_constant"]["policy"], f7["best_dual"]["policy"]]
     entries = [f7["learned"], f7["best_constant"], f7["best_dual"]]

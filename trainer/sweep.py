@@ -1,9 +1,11 @@
 """The constant-velocity sweep (Fig. 7a) and the dual-mode threshold sweep (Fig. 7c)."""
 
 import csv
+import io
 import json
 from pathlib import Path
 
+from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.runtime_py.policies import parse_policy
 from blurnav.sim.scenario import Scenario
 from blurnav.trainer.config import Config
@@ -76,11 +78,12 @@ def write_sweep(result: dict, out_dir: str | Path) -> list[Path]:
     rows: list[EvalSummary] = result["rows"]
     cols = ["policy", "episodes", "success_rate", "time_mean_s", "time_ci95_s", "stops_mean"]
     cols += ["timeouts", "lost"]
-    with open(out / "sweep.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(cols)
-        for r in rows:
-            w.writerow([getattr(r, c) for c in cols])
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([getattr(r, c) for c in cols])
+    write_text_atomic(out / "sweep.csv", buf.getvalue())
     lines = [
         f"# Sweep on `{result['scenario']}`: {result['episodes']} episodes per policy, seeds "
         f"{result['seed']}..{result['seed'] + result['episodes'] - 1}",
@@ -102,12 +105,12 @@ def write_sweep(result: dict, out_dir: str | Path) -> list[Path]:
             f"Ratio {wr.ratio:.3f}, Welch t = {wr.t:.2f}, p = {wr.p:.2g} "
             f"({'significant' if wr.significant else 'not significant'} at 95 %).",
         ]
-    (out / "sweep.md").write_text("\n".join(lines) + "\n")
+    write_text_atomic(out / "sweep.md", "\n".join(lines) + "\n")
     doc = {k: (v.to_json() if isinstance(v, EvalSummary) else v) for k, v in result.items()}
     doc["rows"] = [r.to_json() for r in rows]
     if "dual_vs_constant" in result:
         doc["dual_vs_constant"] = vars(result["dual_vs_constant"])
-    (out / "sweep.json").write_text(json.dumps(doc, indent=1) + "\n")
+    write_text_atomic(out / "sweep.json", json.dumps(doc, indent=1) + "\n")
     written = [out / "sweep.csv", out / "sweep.md", out / "sweep.json"]
     for kind, fname, xlabel in (
         ("constant:", "constant.png", "constant target velocity [m/s] (Fig. 7a)"),

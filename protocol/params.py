@@ -15,7 +15,7 @@ class CanParams:
 
     bitrate: int = field(metadata={"min": 10_000, "max": 1_000_000})
     """bit/s of the classic CAN bus, for the bus-load figure."""
-    watchdog_s: float = field(metadata=POS)
+    watchdog_s: float = field(metadata={**POS, "max": 60.0})
     """A motor driver brakes to zero when its last valid command is this old, s."""
     max_delta_counter: int = field(metadata={"min": 1, "max": 14})
     """E2E: largest accepted alive-counter step (frames lost in a row + 1)."""

@@ -13,42 +13,42 @@ NONNEG = {"min": 0.0}
 class FilterParams:
     alpha: float = field(metadata={"min": 0.0, "min_open": True, "max": 1.0})
     """Spread of the Merwe scaled sigma points."""
-    beta: float = field(metadata=NONNEG)
+    beta: float = field(metadata={**NONNEG, "max": 10.0})
     """Prior-distribution term of the sigma-point weights (2 is optimal for Gaussians)."""
-    kappa: float = field(metadata=NONNEG)
+    kappa: float = field(metadata={**NONNEG, "max": 10.0})
     """Secondary scaling of the sigma points."""
-    wheel_noise_rel: float = field(metadata=NONNEG)
+    wheel_noise_rel: float = field(metadata={**NONNEG, "max": 1.0})
     """Std of each wheel's travel per tick, relative to the travel."""
-    wheel_noise_abs: float = field(metadata=NONNEG)
+    wheel_noise_abs: float = field(metadata={**NONNEG, "max": 0.1})
     """Additive std of each wheel's travel per tick, m."""
-    yaw_noise_per_m: float = field(metadata=NONNEG)
+    yaw_noise_per_m: float = field(metadata={**NONNEG, "max": 10.0})
     """Extra heading random walk, rad / sqrt(m of translation)."""
-    range_std: float = field(metadata=POS)
+    range_std: float = field(metadata={**POS, "max": 1.0})
     """Std of the range measurement, m."""
-    bearing_std: float = field(metadata=POS)
+    bearing_std: float = field(metadata={**POS, "max": 3.1416})
     """Std of the bearing measurement, rad."""
     max_observations: int = field(metadata={"min": 1, "max": 16})
     """Landmarks fused per camera frame, nearest (by measured range) first."""
-    gate_chi2: float = field(metadata=NONNEG)
+    gate_chi2: float = field(metadata={**NONNEG, "max": 1000.0})
     """Mahalanobis gate per landmark (chi-square, 2 dof); 0 disables it."""
     recover_frames: int = field(metadata={"min": 0, "max": 1000})
     """Camera frames in a row in which the gate refused every detected landmark, after which the
     filter re-localizes from the frame alone (a recovery); 0 disables it."""
-    recover_std_xy: float = field(metadata=POS)
+    recover_std_xy: float = field(metadata={**POS, "max": 10.0})
     """Std of each position coordinate after a recovery, m."""
-    recover_std_theta: float = field(metadata=POS)
+    recover_std_theta: float = field(metadata={**POS, "max": 3.1416})
     """Std of the heading after a recovery, rad."""
 
 
 @dataclass(frozen=True)
 class ControllerParams:
-    k_heading: float = field(metadata=POS)
+    k_heading: float = field(metadata={**POS, "max": 100.0})
     """Turn-rate gain before the camera-speed scaling, 1/s: omega = k * phi."""
-    max_turn_rate: float = field(metadata=POS)
+    max_turn_rate: float = field(metadata={**POS, "max": 100.0})
     """rad/s"""
-    waypoint_reach: float = field(metadata=POS)
+    waypoint_reach: float = field(metadata={**POS, "max": 10.0})
     """The next waypoint becomes the goal when the estimate is this close, m."""
-    hold_radius: float = field(metadata=NONNEG)
+    hold_radius: float = field(metadata={**NONNEG, "max": 10.0})
     """On the final waypoint the robot holds still when the estimate is this close, m."""
 
 
@@ -56,11 +56,11 @@ class ControllerParams:
 class PolicyParams:
     actions: tuple[float, ...] = field(metadata={"min": 0.0, "min_open": True})
     """The action set A: target velocities of the camera, m/s."""
-    decision_period: float = field(metadata={"min": 0.0, "min_open": True})
+    decision_period: float = field(metadata={"min": 0.0, "min_open": True, "max": 60.0})
     """The policy re-chooses the target velocity this often, s (a multiple of world.dt)."""
-    dual_low: float = field(metadata=POS)
+    dual_low: float = field(metadata={**POS, "max": 10.0})
     """Dual-mode controller: velocity while the entropy is above its threshold, m/s."""
-    dual_high: float = field(metadata=POS)
+    dual_high: float = field(metadata={**POS, "max": 10.0})
     """Dual-mode controller: velocity otherwise, m/s."""
 
 

@@ -25,6 +25,17 @@ class RBFGrid:
     """Gaussian standard deviation in units of the grid spacing."""
 
     def __post_init__(self):
+        if len(self.counts) != 3 or not all(
+            isinstance(c, int) and not isinstance(c, bool) for c in self.counts
+        ):
+            raise ValueError(f"RBF counts must be 3 integers (d, phi, h), got {self.counts}")
+        for name, r in (("d_range", self.d_range), ("h_range", self.h_range)):
+            if len(r) != 2 or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) for v in r
+            ):
+                raise ValueError(f"RBF {name} must be 2 finite numbers, got {r}")
+        if isinstance(self.width, bool) or not isinstance(self.width, int | float):
+            raise ValueError(f"RBF width must be a number, got {self.width!r}")
         if any(c < 2 for c in self.counts):
             raise ValueError(f"RBF grid needs at least 2 centres per dimension, got {self.counts}")
         for name, (lo, hi) in (("d_range", self.d_range), ("h_range", self.h_range)):

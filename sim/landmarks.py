@@ -7,6 +7,10 @@ import numpy as np
 __all__ = ["LandmarkMap", "draw_landmarks"]
 
 
+MAX_LANDMARKS = 5_000_000
+"""More landmarks than this would not fit a simulation's memory and time."""
+
+
 def draw_landmarks(
     mapped: tuple[tuple[float, float, float, float], ...], density: float, rng: np.random.Generator
 ) -> np.ndarray:
@@ -18,7 +22,14 @@ def draw_landmarks(
     rects = np.asarray(mapped, dtype=float)
     x0, y0 = rects[:, 0].min(), rects[:, 1].min()
     x1, y1 = rects[:, 2].max(), rects[:, 3].max()
-    n = rng.poisson(density * (x1 - x0) * (y1 - y0))
+    expected = density * (x1 - x0) * (y1 - y0)
+    if not expected <= MAX_LANDMARKS:
+        raise ValueError(
+            f"{density:g} landmarks per m^2 over the mapped {x1 - x0:g} x {y1 - y0:g} m would be "
+            f"{expected:.3g} landmarks, more than {MAX_LANDMARKS:,}: lower world.landmark_density "
+            "or the mapped area"
+        )
+    n = rng.poisson(expected)
     pts = rng.uniform((x0, y0), (x1, y1), size=(n, 2))
     inside = np.zeros(n, dtype=bool)
     for rx0, ry0, rx1, ry1 in rects:

@@ -47,6 +47,9 @@ class Scenario:
         return best
 
 
+MAX_TIMEOUT_S = 86_400.0
+"""A day of simulated time: a longer episode is a typo (an infinite one would never end)."""
+
 _KEYS = {"name", "timeout_s", "start", "waypoints", "walls", "mapped", "leaving_map_fails"}
 
 
@@ -73,7 +76,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     where = str(path)
     try:
         data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ScenarioError(f"{where}: not valid TOML: {e}") from None
     unknown = set(data) - _KEYS
     if unknown:
@@ -84,8 +87,14 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if not isinstance(data["name"], str) or not data["name"]:
         raise ScenarioError(f"{where}: name must be a non-empty string")
     timeout = data["timeout_s"]
-    if isinstance(timeout, bool) or not isinstance(timeout, int | float) or not timeout > 0:
-        raise ScenarioError(f"{where}: timeout_s must be a positive number, got {timeout!r}")
+    if (
+        isinstance(timeout, bool)
+        or not isinstance(timeout, int | float)
+        or not 0 < timeout <= MAX_TIMEOUT_S
+    ):
+        raise ScenarioError(
+            f"{where}: timeout_s must be a number in (0, {MAX_TIMEOUT_S:g}] s, got {timeout!r}"
+        )
     if not isinstance(data["leaving_map_fails"], bool):
         raise ScenarioError(f"{where}: leaving_map_fails must be true or false")
     start = _floats(data["start"], 3, "start", where)

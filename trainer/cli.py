@@ -421,14 +421,23 @@ def _cmd_compare(args) -> int:
     def read(path, pick=None):
         try:
             doc = json.loads(Path(path).read_text())
-        except json.JSONDecodeError as e:
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise ValueError(f"{path}: not JSON ({e})") from None
         if pick is not None:
             if pick not in doc:
                 raise ValueError(f"{path}: no {pick!r} (is it a sweep.json?)")
             doc = doc[pick]
-        if "times_s" not in doc:
+        if not isinstance(doc, dict) or "times_s" not in doc:
             raise ValueError(f"{path}: no per-episode times (use `blurnav eval --json`)")
+        for key in ("policy", "scenario", "episodes", "seed", "time_mean_s", "time_ci95_s"):
+            if key not in doc:
+                raise ValueError(f"{path}: no {key!r} (not the JSON of `blurnav eval --json`)")
+        times = doc["times_s"]
+        if not isinstance(times, list) or not all(
+            isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t)
+            for t in times
+        ):
+            raise ValueError(f"{path}: times_s must be a list of finite numbers")
         return doc
 
     a, b = read(args.a), read(args.b, args.pick)

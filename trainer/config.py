@@ -176,7 +176,7 @@ def _read_toml(path: Path, chain: tuple[Path, ...]) -> dict:
         raise ConfigError(f"config file not found: {path}")
     try:
         data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ConfigError(f"{path}: not valid TOML: {e}") from None
     if "base" not in data:
         return data

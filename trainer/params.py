@@ -18,7 +18,7 @@ class LearningParams:
     """Trace decay."""
     epsilon: float = field(metadata=UNIT)
     """Exploration probability: a non-greedy action, uniformly, with probability epsilon."""
-    episodes: int = field(metadata={"min": 1})
+    episodes: int = field(metadata={"min": 1, "max": 10000000})
     """Learning episodes (the paper: 500)."""
     rbf_counts: tuple[int, ...] = field(metadata={"min": 2, "max": 64})
     """RBF centres along (d, phi, h)."""
@@ -26,14 +26,14 @@ class LearningParams:
     """Discretization range of d, m."""
     h_range: tuple[float, ...] = field(metadata={})
     """Discretization range of h, nats."""
-    rbf_width: float = field(metadata={"min": 0.0, "min_open": True})
+    rbf_width: float = field(metadata={"min": 0.0, "min_open": True, "max": 100.0})
     """Gaussian std in units of the grid spacing."""
-    initial_q: float = field(metadata={})
+    initial_q: float = field(metadata={"min": -1000.0, "max": 1000.0})
     """Initial Q of every state and action."""
-    average_last: int = field(metadata={"min": 0})
+    average_last: int = field(metadata={"min": 0, "max": 10000000})
     """The artifact's weights: the mean over the weights after each of the last this many
     episodes (0: the weights after the last episode)."""
-    checkpoint_every: int = field(metadata={"min": 1})
+    checkpoint_every: int = field(metadata={"min": 1, "max": 10000000})
     """Episodes between training checkpoints."""
     traces: str = field(metadata={})
     """Eligibility traces: "replacing" (the paper's era) or "true_online" (dutch traces of true

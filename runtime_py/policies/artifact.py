@@ -6,6 +6,7 @@ a NaN), of another format or version, or whose content does not match its hash.
 
 import hashlib
 import json
+import math
 from pathlib import Path
 
 from blurnav.runtime_py.fileio import write_text_atomic
@@ -23,9 +24,34 @@ def content_hash(doc: dict) -> str:
     return hashlib.sha256(_canonical({k: v for k, v in doc.items() if k != "sha256"})).hexdigest()
 
 
+def _nonfinite(obj, where: str = "") -> str | None:
+    """The key path ('weights[2][17]') of the first NaN or infinity in a JSON-able value."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return where or "the value"
+    items = (
+        obj.items()
+        if isinstance(obj, dict)
+        else enumerate(obj)
+        if isinstance(obj, list | tuple)
+        else ()
+    )
+    for k, v in items:
+        sub = (
+            f"{where}.{k}"
+            if isinstance(obj, dict) and where
+            else (str(k) if isinstance(obj, dict) else f"{where}[{k}]")
+        )
+        if (found := _nonfinite(v, sub)) is not None:
+            return found
+    return None
+
+
 def write_artifact(doc: dict, path: str | Path) -> str:
     """Stamp `doc` with its hash and write it atomically (`write_text_atomic`). Returns the
-    hash."""
+    hash. A NaN or infinity anywhere (a diverged learner, say) is refused naming the file and
+    the key: JSON has no such numbers, and the old file stays."""
+    if (key := _nonfinite(doc)) is not None:
+        raise PolicyError(f"{path}: {key} is not a finite number; nothing written")
     doc = dict(doc)
     doc["sha256"] = content_hash(doc)
     write_text_atomic(path, json.dumps(doc, sort_keys=True, indent=0, allow_nan=False) + "\n")

@@ -20,8 +20,19 @@ class LearnedPolicy:
 
     def __init__(self, grid: RBFGrid, weights: np.ndarray, actions, spec: str = "learned"):
         self.grid = grid
+        raw = np.asarray(weights, dtype=object)
+        if raw.dtype == object and not all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in raw.ravel()
+        ):
+            raise PolicyError("weights must be numbers")
         self.weights = np.asarray(weights, dtype=float)
+        if not np.isfinite(self.weights).all():
+            raise PolicyError("weights must be finite")
+        if not all(isinstance(a, int | float) and not isinstance(a, bool) for a in actions):
+            raise PolicyError("actions must be numbers")
         self.actions = tuple(float(a) for a in actions)
+        if not all(np.isfinite(self.actions)):
+            raise PolicyError("actions must be finite")
         if self.weights.shape != (len(self.actions), grid.n_features):
             raise PolicyError(
                 f"weights have shape {self.weights.shape}, expected "
@@ -41,6 +52,9 @@ class LearnedPolicy:
         try:
             r = doc["rbf"]
             grid = RBFGrid(tuple(r["counts"]), tuple(r["d_range"]), tuple(r["h_range"]), r["width"])
-            return cls(grid, np.array(doc["weights"]), doc["actions"], f"learned:{path}")
-        except (KeyError, TypeError, ValueError) as e:
+            return cls(grid, doc["weights"], doc["actions"], f"learned:{path}")
+        except PolicyError as e:
             raise PolicyError(f"{path}: malformed learned policy ({e})") from None
+        except (KeyError, TypeError, ValueError, IndexError) as e:
+            what = f"missing key {e}" if isinstance(e, KeyError) else str(e)
+            raise PolicyError(f"{path}: malformed learned policy ({what})") from None

@@ -185,24 +185,36 @@ def test_hil_reaches_the_goal_with_lost_or_delayed_frames(cfg, hallway, header, 
 
 
 def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, header, bus):
-    seen = {}
+    """The controller falls silent after tick 60: the drivers brake one watchdog period after
+    its last command, and the wheels stand still (rim speeds < 1 mm/s) at the latest watchdog_s +
+    v / max_accel + one tick after it (the speed it had, shed at the acceleration limit), and
+    stay still to the end of the episode."""
+    seen, speed = {}, {}
 
     def cut(k, nodes):
+        world = nodes["world"]
         if k == 60:
             nodes["nav"].bus.silent = True
-            seen["last"] = nodes["world"].t
+            seen["last"], seen["v"] = world.t, abs(world.body_velocity()[0])
         if (
             "last" in seen
             and "brake" not in seen
             and all(m.braking for m in (nodes["motor_l"], nodes["motor_r"]))
         ):
-            seen["brake"] = nodes["world"].t
+            seen["brake"] = world.t
+        if "last" in seen:
+            speed[world.t] = max(abs(w) for w in world.wheel_speed)
 
     r = run_hil_episode(cfg, hallway, header, 2, faults={"nav": {}}, on_tick=cut, **bus)
     assert not r.success
     # both times are read after a world step: the last valid command came in tick 60, and the
     # drivers brake from the tick its age reaches the watchdog period, not earlier or later
     assert seen["brake"] - seen["last"] == pytest.approx(cfg.can.watchdog_s)
+    assert seen["v"] > 0.1  # it was driving
+    bound = cfg.can.watchdog_s + seen["v"] / cfg.robot.max_accel + cfg.world.dt
+    still = min(t for t, v in speed.items() if v < 1e-3)
+    assert still - seen["last"] <= bound + 1e-9, (still - seen["last"], bound)
+    assert all(v < 1e-3 for t, v in speed.items() if t >= still)
 
 
 def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway, header, bus):

@@ -10,7 +10,6 @@ Angles are handled explicitly: circular means for theta and bearings, wrapped re
 import math
 
 import numpy as np
-from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from blurnav.runtime_py.features import wrap_angle
 from blurnav.runtime_py.params import FilterParams
@@ -129,6 +128,10 @@ class PoseUKF:
     def __init__(self, params: FilterParams, wheel_base: float, x0, P0):
         self.params = params
         self.wheel_base = wheel_base
+        # filterpy (and the plotting it imports) loads with the first Python filter, not with
+        # every command that imports this module
+        from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
         points = MerweScaledSigmaPoints(
             3, alpha=params.alpha, beta=params.beta, kappa=params.kappa, subtract=_residual_x
         )

@@ -1,19 +1,31 @@
-"""The simulated world: physics, sensors and scenarios. Knows nothing of estimation or learning."""
+"""The simulated world: physics, sensors and scenarios. Knows nothing of estimation or learning.
+Names are imported on first use (PEP 562): loading a scenario does not load the physics."""
 
-from blurnav.sim.blur import detection_probability
-from blurnav.sim.params import BlurParams, RobotParams, WorldParams
-from blurnav.sim.scenario import Scenario, ScenarioError, load_scenario
-from blurnav.sim.world import Observation, Readings, World
+import importlib
 
-__all__ = [
-    "BlurParams",
-    "Observation",
-    "Readings",
-    "RobotParams",
-    "Scenario",
-    "ScenarioError",
-    "World",
-    "WorldParams",
-    "detection_probability",
-    "load_scenario",
-]
+_EXPORTS = {
+    "detection_probability": "blur",
+    "BlurParams": "params",
+    "RobotParams": "params",
+    "WorldParams": "params",
+    "Scenario": "scenario",
+    "ScenarioError": "scenario",
+    "load_scenario": "scenario",
+    "Observation": "world",
+    "Readings": "world",
+    "World": "world",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__

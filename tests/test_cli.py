@@ -182,8 +182,10 @@ def test_sweep_refuses_a_bad_threshold_before_running_anything(tmp_path, capsys,
 
     monkeypatch.setattr(blurnav.trainer.sweep, "evaluate", refuse)
     argv = ["sweep", "--episodes", "2", "--constants", "0.7", "--thresholds=-10,inf"]
-    assert main([*argv, "--out", str(tmp_path / "s")]) == 2
-    assert "must be a finite number, got inf" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:  # the argument parser refuses it
+        main([*argv, "--out", str(tmp_path / "s")])
+    assert e.value.code == 2
+    assert "expected one or more finite numbers, got '-10,inf'" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
 
 

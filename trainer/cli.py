@@ -281,7 +281,6 @@ def _cmd_eval(args) -> int:
     from blurnav.runtime_py.policies import parse_policy
     from blurnav.trainer.evaluate import evaluate
     from blurnav.trainer.loop import run_episode
-    from blurnav.trainer.plots import plot_episode
 
     cfg = load_config(args.config, args.set)
     scenario = load_scenario(args.scenario)
@@ -297,6 +296,8 @@ def _cmd_eval(args) -> int:
         runtime=args.runtime,
     )
     if args.plot:
+        from blurnav.trainer.plots import plot_episode
+
         res = run_episode(cfg, scenario, parse_policy(args.policy, cfg.policy), args.seed, True)
         plot_episode(res, scenario, args.plot, f"{args.policy} on {scenario.name}")
     if args.json:
@@ -581,7 +582,6 @@ def check_outputs(args, held: list | None = None) -> None:
     outputs (train's OUT.ckpt and OUT.curve.png) are checked too. With `held` (a list), each
     output is also locked for the run (`_lock`)."""
     from blurnav.runtime_py.fileio import check_output
-    from blurnav.trainer.train import checkpoint_path
 
     for name in ("out", "header", "plot", "log"):
         value = getattr(args, name, None)
@@ -599,6 +599,8 @@ def check_outputs(args, held: list | None = None) -> None:
             raise ValueError(f"{option} {value}: names a folder; give the file to write")
         paths = [path]
         if args.cmd == "train" and name == "out":
+            from blurnav.trainer.train import checkpoint_path
+
             paths += [checkpoint_path(path), path.with_suffix(".curve.png")]
         for p in paths:
             try:

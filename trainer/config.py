@@ -12,7 +12,6 @@ import typing
 from dataclasses import dataclass
 from pathlib import Path
 
-from blurnav.protocol.codec import cia402_collisions
 from blurnav.protocol.params import CanParams, Cia402Params
 from blurnav.runtime_py.params import (
     ControllerParams,
@@ -253,6 +252,8 @@ def load_drives(path: str | Path | None = None) -> Cia402Params:
         extra = sorted(set(data) - {"cia402"})
         what = f"unknown section [{extra[0]}]" if extra else "missing section [cia402]"
         raise ConfigError(f"{path}: {what} (a drive file has one section, [cia402])")
+    from blurnav.protocol.codec import cia402_collisions  # cantools: only for drive files
+
     drives = build_section(Cia402Params, data["cia402"], f"{path} [cia402]")
     clash = cia402_collisions(drives)
     if clash:

@@ -5,7 +5,6 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from joblib import Parallel, delayed
 from tqdm import tqdm
 
 from blurnav.runtime_py.policies import PolicyFactory, parse_policy
@@ -73,6 +72,8 @@ def run_many(
     if workers <= 1:
         it = (_run(cfg, scenario, spec, s, runtime, kinds) for s in seeds)
     else:
+        from joblib import Parallel, delayed  # only with workers: its import costs a start
+
         it = Parallel(n_jobs=workers, return_as="generator")(
             delayed(_run)(cfg, scenario, spec, s, runtime, kinds) for s in seeds
         )

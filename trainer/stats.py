@@ -5,20 +5,23 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 __all__ = ["PairedResult", "WelchResult", "mean_ci95", "paired", "welch"]
 
 
 def mean_ci95(values) -> tuple[float, float]:
-    """Mean and half-width of its two-sided 95 % confidence interval (Student t)."""
+    """Mean and half-width of its two-sided 95 % confidence interval (Student t). The t quantile
+    and tail come from scipy.special (stdtrit, stdtr): the functions scipy.stats.t calls, without
+    importing scipy.stats."""
     a = np.asarray(values, dtype=float)
     if a.size == 0:
         raise ValueError("mean_ci95 needs at least one value")
     if a.size == 1:
         return float(a[0]), math.inf
     sem = a.std(ddof=1) / math.sqrt(a.size)
-    return float(a.mean()), float(stats.t.ppf(0.975, a.size - 1) * sem)
+    from scipy import special  # on first use: importing it costs a command's start-up
+
+    return float(a.mean()), float(special.stdtrit(a.size - 1, 0.975) * sem)
 
 
 @dataclass(frozen=True)
@@ -62,7 +65,9 @@ def welch(a, b, alpha: float = 0.05) -> WelchResult:
     va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
     t = (a.mean() - b.mean()) / math.sqrt(va + vb)
     df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1))
-    p = 2.0 * stats.t.sf(abs(t), df)
+    from scipy import special
+
+    p = 2.0 * special.stdtr(df, -abs(t))
     return WelchResult(float(t), float(p), bool(p < alpha), float(a.mean() / b.mean()))
 
 
@@ -100,5 +105,7 @@ def paired(a, b, alpha: float = 0.05) -> PairedResult:
         p = 1.0 if d[0] == 0.0 else 0.0
         return PairedResult(t, p, p < alpha, ratio, float(mean), 0.0, identical)
     t = float(mean / (d.std(ddof=1) / math.sqrt(d.size)))
-    p = float(2.0 * stats.t.sf(abs(t), d.size - 1))
+    from scipy import special
+
+    p = float(2.0 * special.stdtr(d.size - 1, -abs(t)))
     return PairedResult(t, p, bool(p < alpha), ratio, float(mean), ci, identical)

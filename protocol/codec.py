@@ -1,10 +1,18 @@
 """The CAN protocol of protocol/blurnav.dbc in Python (cantools), with the end-to-end protection
 of its safety-relevant frames.
 
-E2E after AUTOSAR profile 11: byte 0 holds a CRC-8 SAE J1850 (polynomial 0x1D, start 0xFF, final
+E2E in the layout of AUTOSAR profile 11: byte 0 holds a CRC-8H2F (AUTOSAR profile 2's CRC:
+polynomial 0x2F, start 0xFF, final
 XOR 0xFF) over the 16-bit data ID (little-endian, not transmitted; blurnav uses the CAN ID) and
 bytes 1..7; the low nibble of byte 1 holds a 4-bit alive counter. runtime_c/src/nav_e2e.c is the
-same algorithm; tests check the two against each other and against crccheck's Crc8SaeJ1850.
+same algorithm; tests check the two against each other and against crccheck's Crc8Autosar.
+
+The polynomial is chosen for its Hamming distance at this length: over the 64 transmitted bits
+of a protected frame (the data ID is not sent), 0x2F detects every error of up to 3 bits (HD 4;
+tests/test_e2e.py checks all 41,664 three-bit errors), where SAE J1850's 0x1D lets 198 of them
+through. A burst of up to 8 bits is detected unless it straddles the CRC byte and byte 1 (4 of
+the 7,423 such bursts pass). The CAN frame's own CRC-15 guards the wire; this one guards the
+path from sender to receiver (gateways, buffers, software).
 
 Every refused frame raises `FrameError` with a `reason` (one of REASONS), so a node can count it.
 """
@@ -28,7 +36,7 @@ __all__ = [
     "E2ESender",
     "FrameError",
     "RxCounters",
-    "crc8_j1850",
+    "crc8_h2f",
     "e2e_crc",
 ]
 
@@ -85,18 +93,18 @@ class FrameError(ValueError):
         self.reason = reason
 
 
-def crc8_j1850(data: bytes, crc: int = 0xFF) -> int:
-    """CRC-8 SAE J1850 register update (start value given, no final XOR)."""
+def crc8_h2f(data: bytes, crc: int = 0xFF) -> int:
+    """CRC-8H2F register update (polynomial 0x2F, start value given, no final XOR)."""
     for b in data:
         crc ^= b
         for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+            crc = ((crc << 1) ^ 0x2F) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
     return crc
 
 
 def e2e_crc(data_id: int, frame: bytes) -> int:
     """The protection CRC of an 8-byte frame: over the data ID and bytes 1..7."""
-    return crc8_j1850(bytes([data_id & 0xFF, data_id >> 8]) + bytes(frame[1:8])) ^ 0xFF
+    return crc8_h2f(bytes([data_id & 0xFF, data_id >> 8]) + bytes(frame[1:8])) ^ 0xFF
 
 
 class E2ESender:

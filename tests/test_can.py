@@ -8,14 +8,14 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
-from crccheck.crc import Crc8SaeJ1850
+from crccheck.crc import Crc8Autosar
 
 from blurnav.protocol.codec import (
     Codec,
     E2EReceiver,
     E2ESender,
     FrameError,
-    crc8_j1850,
+    crc8_h2f,
     e2e_crc,
 )
 from blurnav.runtime_py.can_node import CanControllerNode, node_module
@@ -45,8 +45,8 @@ def hallway():
     return load_scenario("hallway")
 
 
-def test_crc8_is_sae_j1850_and_c_matches_python(mod):
-    assert crc8_j1850(b"123456789") ^ 0xFF == Crc8SaeJ1850.calc(b"123456789") == 0x4B
+def test_crc8_is_autosars_h2f_and_c_matches_python(mod):
+    assert crc8_h2f(b"123456789") ^ 0xFF == Crc8Autosar.calc(b"123456789") == 0xDF
     rng = np.random.default_rng(5)
     for _ in range(200):
         frame = bytes(rng.integers(0, 256, 8, dtype=np.uint8))

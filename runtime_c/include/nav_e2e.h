@@ -1,5 +1,5 @@
 /// End-to-end protection of safety-relevant CAN frames, after AUTOSAR E2E profile 11: a CRC-8
-/// (SAE J1850: polynomial 0x1D, start 0xFF, final XOR 0xFF) in byte 0 over the 16-bit data ID
+/// (AUTOSAR CRC-8H2F: polynomial 0x2F, start 0xFF, final XOR 0xFF) in byte 0 over the 16-bit data ID
 /// (little-endian, not transmitted) and bytes 1..7, and a 4-bit alive counter in the low nibble
 /// of byte 1. blurnav uses the CAN ID as the data ID.
 #ifndef NAV_E2E_H
@@ -34,7 +34,7 @@ typedef struct nav_e2e_rx {
     uint32_t ok, wrong_length, bad_crc, repeated, wrong_seq;
 } nav_e2e_rx_t;
 
-/// CRC-8 SAE J1850 register update over len bytes (no start value or final XOR applied).
+/// CRC-8H2F register update over len bytes (no start value or final XOR applied).
 uint8_t nav_crc8_update(uint8_t crc, const uint8_t *data, size_t len);
 
 /// The protection CRC of an 8-byte frame for data_id (byte 0 of the frame is not covered).

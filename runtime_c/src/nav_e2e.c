@@ -10,7 +10,7 @@ uint8_t nav_crc8_update(uint8_t crc, const uint8_t *data, size_t len)
         unsigned bit;
         crc = (uint8_t)(crc ^ data[i]);
         for (bit = 0u; bit < 8u; bit++) {
-            crc = (uint8_t)(((crc & 0x80u) != 0u) ? ((unsigned)(crc << 1) ^ 0x1Du) : (unsigned)(crc << 1));
+            crc = (uint8_t)(((crc & 0x80u) != 0u) ? ((unsigned)(crc << 1) ^ 0x2Fu) : (unsigned)(crc << 1));
         }
     }
     return crc;

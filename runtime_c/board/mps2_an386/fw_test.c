@@ -71,8 +71,8 @@ int main(void)
     printf("test prop_ukf: %s\n", i == 0u ? "ok" : "FAIL");
     failed += i != 0u;
     crc = (uint8_t)(nav_crc8_update(0xFFu, check, 9u) ^ 0xFFu);
-    printf("test crc8_j1850: %s (0x%02x)\n", crc == 0x4Bu ? "ok" : "FAIL", (unsigned)crc);
-    failed += crc != 0x4Bu;
+    printf("test crc8_h2f: %s (0x%02x)\n", crc == 0xDFu ? "ok" : "FAIL", (unsigned)crc);
+    failed += crc != 0xDFu;
     for (i = 0; i < FW_N_TRACES; i++) {
         int f = run_trace(&fw_traces[i], 1);
         printf("test trace %s: %s (%lu ticks)\n", fw_traces[i].name, f ? "FAIL" : "ok",

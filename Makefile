@@ -135,6 +135,11 @@ c-check: $(STAMP) $(CODEC_DIR)/nav_can.c  ## the filter's property test (10^6 st
 	  -I$(CODEC_DIR) -DNAV_POLICY_DATA='"$(abspath $(FIXTURE_H))"' \
 	  runtime_c/tests/fuzz_node.c runtime_c/src/*.c $(CODEC_DIR)/nav_can.c -lm -o build/c-check/fuzz_node
 	build/c-check/fuzz_node 10000000 7
+	build/c-check/fuzz_node 1000000 8 cia402
+	$(CC) -std=c99 -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -Iruntime_c/include \
+	  -I$(CODEC_DIR) -DNAV_POLICY_DATA='"$(abspath $(FIXTURE_H))"' \
+	  runtime_c/tests/fuzz_traffic.c runtime_c/src/*.c $(CODEC_DIR)/nav_can.c -lm -o build/c-check/fuzz_traffic
+	build/c-check/fuzz_traffic 1000000 7
 
 # BOARD=mps2-an386 (QEMU's FPGA board, the on-target tests) or stm32f405 (STM32F4DISCOVERY,
 # Netduino Plus 2, any STM32F405/407 with an 8 MHz crystal: docs/firmware.md)

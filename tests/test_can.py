@@ -357,6 +357,32 @@ def test_fuzz_c_frame_decoders_with_asan_and_ubsan(tmp_path):
         assert "runtime error" not in p.stderr and "AddressSanitizer" not in p.stderr
 
 
+def test_plausible_traffic_with_rare_corruption_keeps_the_state_sound(tmp_path):
+    """fuzz_traffic.c: missions driven in a closed loop with plausible feedback and camera frames,
+    one frame in 64 with a bit flipped and one in 128 dropped, under ASan and UBSan. Unlike the
+    random fuzzer, nearly every tick runs the filter, the policy and the controller, and after
+    each the estimate is finite, P symmetric positive definite, the command within 2 m/s."""
+    codec = can_codec()
+    fixture = C_DIR / "fixtures" / "nav_policy_data.h"
+    exe = tmp_path / "fuzz_traffic"
+    cmd = [
+        "gcc", "-std=c99", "-O1", "-g", "-fsanitize=address,undefined",
+        "-fno-sanitize-recover=all", f"-I{C_DIR / 'include'}", f"-I{codec}",
+        f'-DNAV_POLICY_DATA="{fixture}"', str(C_DIR / "tests" / "fuzz_traffic.c"),
+        *map(str, sorted((C_DIR / "src").glob("*.c"))), str(codec / "nav_can.c"), "-lm",
+        "-o", str(exe),
+    ]  # fmt: skip
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    for seed in ("1", "2"):
+        p = subprocess.run([str(exe), "100000", seed], capture_output=True, text=True, timeout=300)
+        assert p.returncode == 0, p.stderr
+        stats = dict(zip(p.stdout.split()[::2], map(int, p.stdout.split()[1::2]), strict=True))
+        assert stats["ticks"] == 100_000 and stats["steps"] >= 0.9 * stats["ticks"], stats
+        assert stats["fused"] >= stats["ticks"] and stats["goals"] > 0, stats
+        assert stats["corrupted"] > 1000 and stats["dropped"] > 500, stats
+
+
 def test_replayed_commands_after_the_controller_falls_silent_do_not_feed_the_watchdog(
     cfg, hallway, header, bus
 ):

@@ -48,7 +48,7 @@ STRICT = [*STRICT_WARNINGS, "-O2", "-fPIC"]
 STATUS_CDEF = """
 typedef enum nav_status {
     NAV_OK, NAV_E_ARG, NAV_E_NONFINITE, NAV_E_CRC, NAV_E_VERSION, NAV_E_NOT_READY, NAV_E_NUMERIC,
-    NAV_E_RANGE, NAV_E_TIMEOUT, NAV_E_BUSY, NAV_STATUS_COUNT, ...
+    NAV_E_RANGE, NAV_E_TIMEOUT, NAV_E_BUSY, NAV_E_STALE, NAV_STATUS_COUNT, ...
 } nav_status_t;
 const char *nav_status_name(nav_status_t status);
 """

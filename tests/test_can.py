@@ -124,14 +124,15 @@ def test_c_node_counts_refused_frames_by_reason(mod, cfg):
     node = _node(mod, cfg)
     c, tx = Codec(), E2ESender()
     fb = c.encode("WHEEL_FB_L", dict(Braking=0, Position=1.0, Tick=0), tx)
-    assert node.receive(fb) == 0
-    assert node.receive(fb) != 0  # replayed
+    lib = mod.lib
+    assert node.receive(fb) == lib.NAV_OK
+    assert node.receive(fb) == lib.NAV_E_STALE  # replayed: intact, not fresh
     bad = bytearray(c.encode("WHEEL_FB_L", dict(Braking=0, Position=1.1, Tick=1), tx).data)
     bad[5] ^= 0x10
-    assert (
-        node.receive(can.Message(arbitration_id=0x181, data=bytes(bad), is_extended_id=False)) != 0
-    )
-    assert node.receive(can.Message(arbitration_id=0x7AB, data=bytes(8), is_extended_id=False)) != 0
+    corrupt = can.Message(arbitration_id=0x181, data=bytes(bad), is_extended_id=False)
+    assert node.receive(corrupt) == lib.NAV_E_CRC  # corrupt: its own code
+    unknown = can.Message(arbitration_id=0x7AB, data=bytes(8), is_extended_id=False)
+    assert node.receive(unknown) == lib.NAV_E_RANGE
     assert node.receive(can.Message(arbitration_id=0x201, data=bytes(3), is_extended_id=False)) != 0
     # range raw 0xFFF (4.095 m) beyond the DBC's 4 m; bearing raw beyond pi
     assert (

@@ -98,7 +98,7 @@ nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
 
 /// Take one received frame (with the CiA 402 profile, the drives' frames go to nav_cia402_rx and
 /// WHEEL_FB_x are unknown). Returns NAV_OK when the frame was used; a refused frame returns
-/// NAV_E_RANGE (unknown ID, wrong length, a signal out of range), NAV_E_CRC (bad CRC, repeated
+/// NAV_E_RANGE (unknown ID, wrong length, a signal out of range), NAV_E_CRC (bad CRC), NAV_E_STALE (repeated
 /// or out-of-sequence counter) and increments its counter. Never changes the pose estimate:
 /// that happens in nav_node_tick.
 nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame);

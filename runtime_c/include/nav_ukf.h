@@ -20,15 +20,31 @@
 
 /// Physical limits of the inputs; beyond them an input is refused (NAV_E_RANGE), since a finite
 /// but absurd value (a 1e30 m wheel tick) would leave x and P finite and meaningless.
-#ifndef NAV_MAX_TRAVEL
-#define NAV_MAX_TRAVEL 1.0 ///< m of wheel travel per tick (10 m/s at 10 Hz)
+/// Each is set in integer units (the preprocessor checks only integers) and range-checked here.
+#ifndef NAV_MAX_TRAVEL_MM
+#define NAV_MAX_TRAVEL_MM 1000 ///< mm of wheel travel per tick (10 m/s at 10 Hz)
 #endif
-#ifndef NAV_MAX_COORD
-#define NAV_MAX_COORD 1.0e5 ///< m, |landmark map coordinate|
+#if NAV_MAX_TRAVEL_MM < 1 || NAV_MAX_TRAVEL_MM > 100000
+#error "NAV_MAX_TRAVEL_MM must be in 1..100000"
 #endif
-#ifndef NAV_MAX_RANGE
-#define NAV_MAX_RANGE 100.0 ///< m, measured landmark range
+#ifndef NAV_MAX_COORD_M
+#define NAV_MAX_COORD_M 100000 ///< m, |landmark map coordinate|
 #endif
+#if NAV_MAX_COORD_M < 1 || NAV_MAX_COORD_M > 10000000
+#error "NAV_MAX_COORD_M must be in 1..10000000"
+#endif
+#ifndef NAV_MAX_RANGE_M
+#define NAV_MAX_RANGE_M 100 ///< m, measured landmark range
+#endif
+#if NAV_MAX_RANGE_M < 1 || NAV_MAX_RANGE_M > 10000
+#error "NAV_MAX_RANGE_M must be in 1..10000"
+#endif
+#define NAV_MAX_TRAVEL ((double)NAV_MAX_TRAVEL_MM / 1000.0) ///< m
+#define NAV_MAX_COORD ((double)NAV_MAX_COORD_M)              ///< m
+#define NAV_MAX_RANGE ((double)NAV_MAX_RANGE_M)              ///< m
+/// Smallest variance a repaired covariance keeps (see the numerical health of nav_ukf_predict
+/// and nav_ukf_update). A numerical constant of the filter, not a configuration macro.
+#define NAV_VAR_FLOOR 1e-12
 
 #define NAV_UKF_N 3                       ///< state dimension
 #define NAV_UKF_SIGMAS (2 * NAV_UKF_N + 1) ///< sigma points
@@ -101,9 +117,17 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
 nav_status_t nav_ukf_check_inputs(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right,
                                   const nav_obs_t *obs, uint32_t n);
 
+/// Numerical health, after every predict and update (as PX4's estimator guards its covariance):
+/// P is symmetrized; if x or P is not finite the step is undone (state restored), counted in
+/// rejected_numeric and NAV_E_NUMERIC returned; if P is finite but not positive definite it is
+/// repaired (variances floored at NAV_VAR_FLOOR, each correlation clamped to |rho| <= 0.999,
+/// counted in repairs); if it is still not positive definite the step is undone as above.
+
 /// Predict with one tick of wheel travel (m, left and right). Q = J diag(var_l, var_r) J^T plus
 /// the yaw random walk, var_w = (rel |d_w|)^2 + abs^2. Non-finite travel: NAV_E_NONFINITE,
-/// beyond NAV_MAX_TRAVEL: NAV_E_RANGE; both counted, state unchanged. Cost: 7 motion evaluations, two 3x3 Cholesky factorizations.
+/// beyond NAV_MAX_TRAVEL: NAV_E_RANGE; both counted, state unchanged. Precondition: self
+/// initialized (else NAV_E_NOT_READY). Changes x, P, sigmas_f and the counters (numerical
+/// health above). Cost: 7 motion evaluations, two 3x3 Cholesky factorizations.
 nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right);
 
 /// Fuse one camera frame of n observations (any order; the nearest max_observations by measured
@@ -116,17 +140,9 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
 /// NAV_E_RANGE, counted, state unchanged. Cost: O(7 (2k)^2 + (2k)^3 / 3) for k fused landmarks.
 nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n);
 
-/// Numerical health (after every predict and update, as PX4's estimator guards its covariance):
-/// P is symmetrized; if x or P is not finite the step is undone (state restored) and counted in
-/// rejected_numeric, NAV_E_NUMERIC returned; if P is finite but not positive definite it is
-/// repaired: variances floored at NAV_VAR_FLOOR, each correlation clamped to |rho| <= 0.999,
-/// counted in repairs; if it is still not positive definite the step is undone as above.
-#ifndef NAV_VAR_FLOOR
-#define NAV_VAR_FLOOR 1e-12
-#endif
-
 /// Differential entropy of the pose, eq. 9: 1/2 ln((2 pi e)^3 det P), nats, via Cholesky.
-/// Returns NAV_E_ARG if P is not positive definite.
+/// Returns NAV_E_ARG for NULL pointers or if P is not positive definite (*h unchanged). Changes
+/// nothing in self. Cost: one 3x3 Cholesky factorization.
 nav_status_t nav_ukf_entropy(const nav_ukf_t *self, nav_real_t *h);
 
 #endif /* NAV_UKF_H */

@@ -92,10 +92,10 @@ static nav_status_t check_e2e(nav_node_t *self, nav_e2e_rx_t *rx, const nav_can_
         return NAV_E_CRC;
     case NAV_E2E_REPEATED:
         self->counters.repeated++;
-        return NAV_E_CRC;
+        return NAV_E_STALE;
     default:
         self->counters.wrong_seq++;
-        return NAV_E_CRC;
+        return NAV_E_STALE;
     }
 }
 

@@ -329,6 +329,20 @@ nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame);
 nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[], uint32_t *n_out);
 uint8_t nav_crc8_update(uint8_t crc, const uint8_t *data, size_t len);
 nav_status_t nav_e2e_crc(uint16_t data_id, const uint8_t frame[8], uint8_t *crc);
+typedef enum nav_e2e_result {
+    NAV_E2E_OK = 0, NAV_E2E_WRONG_LENGTH = 1, NAV_E2E_BAD_CRC = 2, NAV_E2E_REPEATED = 3,
+    NAV_E2E_WRONG_SEQ = 4
+} nav_e2e_result_t;
+typedef struct nav_e2e_tx { uint8_t counter; } nav_e2e_tx_t;
+typedef struct nav_e2e_rx {
+    uint8_t last, synced, max_delta;
+    uint32_t ok, wrong_length, bad_crc, repeated, wrong_seq;
+} nav_e2e_rx_t;
+nav_status_t nav_e2e_tx_init(nav_e2e_tx_t *self);
+nav_status_t nav_e2e_protect(nav_e2e_tx_t *self, uint16_t data_id, uint8_t frame[8]);
+nav_status_t nav_e2e_rx_init(nav_e2e_rx_t *self, uint8_t max_delta);
+nav_status_t nav_e2e_check(nav_e2e_rx_t *self, uint16_t data_id, const uint8_t *frame, size_t len,
+                           nav_e2e_result_t *result);
 """
 
 

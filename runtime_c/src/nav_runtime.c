@@ -7,25 +7,29 @@ nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *p
                               const nav_real_t x0[3], const nav_real_t P0[9])
 {
     nav_status_t st;
+    nav_policy_t policy;
     uint32_t i;
     if (self == NULL || params == NULL || waypoints == NULL || n_waypoints < 1u ||
         n_waypoints > (uint32_t)NAV_MAX_WAYPOINTS || params->decision_ticks < 1u ||
         !(params->waypoint_reach > NAV_R(0.0))) {
         return NAV_E_ARG;
     }
-    self->ready = 0u;
-    st = nav_policy_init(&self->policy);
-    if (st != NAV_OK) {
-        return st;
-    }
-    st = nav_ukf_init(&self->ukf, &params->ukf, x0, P0);
-    if (st != NAV_OK) {
-        return st;
-    }
     for (i = 0; i < n_waypoints; ++i) {
         if (!isfinite(waypoints[i][0]) || !isfinite(waypoints[i][1])) {
             return NAV_E_NONFINITE;
         }
+    }
+    /* checks first, writes after: a refused init leaves *self as it was */
+    st = nav_policy_init(&policy);
+    if (st != NAV_OK) {
+        return st;
+    }
+    st = nav_ukf_init(&self->ukf, &params->ukf, x0, P0); /* changes nothing when it refuses */
+    if (st != NAV_OK) {
+        return st;
+    }
+    self->policy = policy;
+    for (i = 0; i < n_waypoints; ++i) {
         self->waypoints[i][0] = waypoints[i][0];
         self->waypoints[i][1] = waypoints[i][1];
     }

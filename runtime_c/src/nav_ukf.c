@@ -54,12 +54,12 @@ static int cholesky_upper(const nav_real_t *A, nav_real_t *U, size_t m)
  * U = chol((lambda + n) P), the heading offset wrapped. filterpy keeps absolute points x +- U[k];
  * offsets are the same filter, but in float they keep the precision that absolute world
  * coordinates (metres) lose against millimetre spreads. */
-static int sigma_offsets(const nav_ukf_t *self, const nav_real_t *P, nav_real_t (*out)[N])
+static int sigma_offsets_at(nav_real_t lambda, const nav_real_t *P, nav_real_t (*out)[N])
 {
     nav_real_t A[N * N], U[N * N];
     size_t i, k;
     for (i = 0; i < N * N; ++i) {
-        A[i] = (self->lambda + (nav_real_t)N) * P[i];
+        A[i] = (lambda + (nav_real_t)N) * P[i];
     }
     if (!cholesky_upper(A, U, N)) {
         return 0;
@@ -76,6 +76,11 @@ static int sigma_offsets(const nav_ukf_t *self, const nav_real_t *P, nav_real_t 
         out[N + k + 1][2] = nav_wrap(out[N + k + 1][2]);
     }
     return 1;
+}
+
+static int sigma_offsets(const nav_ukf_t *self, const nav_real_t *P, nav_real_t (*out)[N])
+{
+    return sigma_offsets_at(self->lambda, P, out);
 }
 
 
@@ -219,20 +224,11 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
                           const nav_real_t x0[NAV_UKF_N], const nav_real_t P0[NAV_UKF_N * NAV_UKF_N])
 {
     size_t i;
-    nav_real_t c;
+    nav_real_t c, lambda, sig[NS][N];
     if (self == NULL || params == NULL || x0 == NULL || P0 == NULL) {
         return NAV_E_ARG;
     }
-    self->ready = 0u;
-    self->last_fused = 0u;
-    self->rejected_nonfinite = 0u;
-    self->rejected_range = 0u;
-    self->cholesky_failures = 0u;
-    self->rejected_gate = 0u;
-    self->repairs = 0u;
-    self->rejected_numeric = 0u;
-    self->refused_frames = 0u;
-    self->recoveries = 0u;
+    /* every check before the first write: a refused init leaves *self as it was */
     if (!all_finite(x0, N) || !all_finite(P0, N * N) || !all_finite(&params->alpha, 1) ||
         !all_finite(&params->beta, 1) || !all_finite(&params->kappa, 1)) {
         return NAV_E_NONFINITE;
@@ -246,11 +242,22 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
         !(params->recover_std_xy >= NAV_R(0.0)) || !(params->recover_std_theta >= NAV_R(0.0))) {
         return NAV_E_ARG;
     }
-    self->p = *params;
-    self->lambda = params->alpha * params->alpha * ((nav_real_t)N + params->kappa) - (nav_real_t)N;
-    if (!(self->lambda + (nav_real_t)N > NAV_R(0.0))) {
-        return NAV_E_ARG;
+    lambda = params->alpha * params->alpha * ((nav_real_t)N + params->kappa) - (nav_real_t)N;
+    if (!(lambda + (nav_real_t)N > NAV_R(0.0)) || !sigma_offsets_at(lambda, P0, sig)) {
+        return NAV_E_ARG; /* P0 not positive definite */
     }
+    self->ready = 0u;
+    self->last_fused = 0u;
+    self->rejected_nonfinite = 0u;
+    self->rejected_range = 0u;
+    self->cholesky_failures = 0u;
+    self->rejected_gate = 0u;
+    self->repairs = 0u;
+    self->rejected_numeric = 0u;
+    self->refused_frames = 0u;
+    self->recoveries = 0u;
+    self->p = *params;
+    self->lambda = lambda;
     /* Wm = Wc = 1 / (2 (n + lambda)); Wm0 = lambda / (n + lambda); Wc0 = Wm0 + 1 - alpha^2 + beta */
     c = NAV_R(0.5) / ((nav_real_t)N + self->lambda);
     for (i = 0; i < NS; ++i) {
@@ -265,10 +272,7 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
     for (i = 0; i < N * N; ++i) {
         self->P[i] = P0[i];
     }
-    if (!sigma_offsets(self, self->P, self->sigmas_f)) {
-        self->cholesky_failures++;
-        return NAV_E_ARG;
-    }
+    (void)memcpy(self->sigmas_f, sig, sizeof(sig));
     self->ready = 1u;
     return NAV_OK;
 }

@@ -29,3 +29,33 @@ def test_a_cache_learned_on_the_other_runtime_is_refused(tiny_reproduction):
     r = tiny_reproduction  # learned on the Python runtime
     with pytest.raises(ValueError, match="learned on the 'py' runtime.*use --runtime py"):
         reproduce(None, 2, r.out, workers=1, progress=False, runtime="c", **r.kw)
+
+
+def test_an_interrupted_reproduction_resumes_to_the_same_tables(tmp_path, tiny_reproduction):
+    """Ctrl-C inside a world tick (a KeyboardInterrupt from World.step, where SIGINT lands in
+    the middle of the arithmetic) twice, in the learning and in the evaluation phase; each rerun
+    on the same folder continues from the files the interrupted one finished, and the last gives
+    the tables of the uninterrupted run."""
+    from blurnav.sim import world
+
+    r = tiny_reproduction
+    out = tmp_path / "r"
+    step = world.World.step
+    for at in (1500, 6000):
+        calls = {"n": 0}
+
+        def interrupted(self, *a, at=at, calls=calls, **k):
+            calls["n"] += 1
+            if calls["n"] == at:
+                raise KeyboardInterrupt
+            return step(self, *a, **k)
+
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(world.World, "step", interrupted)
+            with pytest.raises(KeyboardInterrupt):
+                reproduce(None, 2, out, workers=1, progress=False, **r.kw)
+        assert calls["n"] == at  # it was interrupted, not finished
+    done = sorted(p.name for p in out.rglob("*.json"))
+    assert done  # the interrupted runs kept what they finished
+    again = reproduce(None, 2, out, workers=1, progress=False, **r.kw)
+    assert json.dumps(again, sort_keys=True) == json.dumps(r.tables, sort_keys=True)

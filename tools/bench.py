@@ -222,7 +222,38 @@ def main(argv=None) -> int:
     )
     print()
     bench_hil(cfg, scenario, args.seed)
+    print()
+    bench_startup()
     return 0
+
+
+def bench_startup(runs: int = 5) -> None:
+    """Wall time of a command's start in a fresh interpreter, the median of `runs`: `blurnav
+    --help`, and the imports `blurnav eval --runtime c` makes before its first episode."""
+    import statistics
+    import subprocess
+    import sys
+
+    exe = Path(sys.executable).with_name("blurnav")
+    eval_imports = (
+        "import time; t = time.perf_counter(); import blurnav.trainer.cli, "
+        "blurnav.trainer.evaluate, blurnav.trainer.loop, blurnav.runtime_py.policies, "
+        "blurnav.runtime_py.c_core; print(time.perf_counter() - t)"
+    )
+    walls = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        subprocess.run([str(exe), "--help"], capture_output=True, check=True)
+        walls.append(time.perf_counter() - t0)
+    imports = [
+        float(subprocess.run([sys.executable, "-c", eval_imports], capture_output=True,
+                             text=True, check=True).stdout)
+        for _ in range(runs)
+    ]  # fmt: skip
+    print(f"start-up, median of {runs} fresh processes:")
+    print(f"  blurnav --help: {statistics.median(walls):.3f} s (the whole process)")
+    print(f"  blurnav eval --runtime c, its imports before the first episode: "
+          f"{statistics.median(imports):.3f} s")  # fmt: skip
 
 
 def bench_hil(cfg, scenario, seed: int, episodes: int = 5) -> None:
@@ -245,6 +276,18 @@ def bench_hil(cfg, scenario, seed: int, episodes: int = 5) -> None:
         f"  bus load: {frames:.2f} frames/tick, {bits:.0f} bits/tick ({stuffed:.0f} with worst-case"
         f" stuffing); at {rate:g} ticks/s on {cfg.can.bitrate / 1000:g} kbit/s: "
         f"{load:.2f} % ({load_st:.2f} %)"
+    )
+    from blurnav.trainer.config import load_drives
+
+    drives = load_drives()
+    rc = [run_hil_episode(cfg, scenario, header, seed + i, drives=drives) for i in range(episodes)]
+    ticks_c, wall_c = sum(r.ticks for r in rc), sum(r.link.wall_s for r in rc)
+    bits_c = sum(r.link.bits for r in rc) / ticks_c
+    print(
+        f"  with CiA 402 drives (canopen stack): {ticks_c / wall_c:.0f} control ticks/s "
+        f"({(ticks / wall) / (ticks_c / wall_c):.2f}x slower than blurnav's own drives), "
+        f"{sum(r.link.frames for r in rc) / ticks_c:.2f} frames/tick, "
+        f"bus load {100 * bits_c * rate / cfg.can.bitrate:.2f} %"
     )
 
 

@@ -202,27 +202,8 @@ def build_firmware(cfg=None, prop_steps: int = 20000) -> dict:
     (OUT / "nav_params.h").write_text(params_header(cfg))
     (OUT / "fw_traces.h").write_text(trace_header(cfg))
     inc = [f"-I{C_DIR / 'include'}", f"-I{codec}", f"-I{OUT}"]
-    defs = [f'-DNAV_POLICY_DATA="{FIXTURE_H}"', "-DNAV_CIA402=0"]  # blurnav's own drives
-    objs = []
-    for src in _runtime_sources(codec):
-        o = OUT / (src.stem + ".o")
-        _run(
-            [
-                "arm-none-eabi-gcc",
-                *CPU,
-                *CFLAGS,
-                "-fstack-usage",
-                "-fcallgraph-info=su",
-                *inc,
-                *defs,
-                "-c",
-                src,
-                "-o",
-                o,
-            ],
-            cwd=OUT,
-        )
-        objs.append(o)
+    defs = [f'-DNAV_POLICY_DATA="{FIXTURE_H}"', "-DNAV_CIA402=0"]
+    objs = runtime_objects(OUT, ["-DNAV_CIA402=0"])  # blurnav's own drives
     harness = []
     for src, extra in (
         (BOARD / "startup.c", []),

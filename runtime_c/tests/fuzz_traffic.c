@@ -17,6 +17,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "fuzz_params.h"
 #include "nav_node.h"
 
 static uint64_t rng_state;
@@ -120,30 +121,7 @@ int main(int argc, char **argv)
     }
     n = strtoul(argv[1], NULL, 10);
     rng_state = 0xD1B54A32D192ED03ull ^ strtoull(argv[2], NULL, 10);
-    memset(&p, 0, sizeof(p));
-    p.runtime.ukf.alpha = 1.0f;
-    p.runtime.ukf.beta = 2.0f;
-    p.runtime.ukf.wheel_noise_rel = 0.01f;
-    p.runtime.ukf.wheel_noise_abs = 0.0002f;
-    p.runtime.ukf.yaw_noise_per_m = 0.1f;
-    p.runtime.ukf.range_std = 0.01f;
-    p.runtime.ukf.bearing_std = 0.02f;
-    p.runtime.ukf.wheel_base = 0.33f;
-    p.runtime.ukf.gate_chi2 = 13.82f;
-    p.runtime.ukf.max_observations = 8u;
-    p.runtime.controller.k_heading = 2.0f;
-    p.runtime.controller.max_turn_rate = 1.5f;
-    p.runtime.controller.hold_radius = 0.05f;
-    p.runtime.controller.wheel_base = 0.33f;
-    p.runtime.controller.camera_offset = 0.35f;
-    p.runtime.controller.max_wheel_speed = 1.2f;
-    p.runtime.waypoint_reach = 0.3f;
-    p.runtime.decision_ticks = 5u;
-    p.P0[0] = p.P0[4] = 0.0025f;
-    p.P0[8] = 0.0012f;
-    p.max_delta_counter = 3u;
-    p.feedback_timeout_ticks = 3u;
-    p.feedback_recover_ticks = 2u;
+    fuzz_node_params(&p);
     for (t = 0; t < n; t++) {
         nav_can_frame_t f;
         uint32_t k, n_obs, n_out = 0u;

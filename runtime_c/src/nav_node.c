@@ -41,30 +41,28 @@ static void reset_mission_and_links(nav_node_t *self)
 nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params)
 {
     nav_policy_t check;
-    nav_cia402_t cia;
+#if NAV_CIA402
+    nav_cia402_t cia; /* checked here, copied in once nothing can refuse */
+#endif
     if (self == NULL || params == NULL || params->max_delta_counter < 1u ||
         params->max_delta_counter > 14u || params->feedback_timeout_ticks < 1u ||
         params->feedback_recover_ticks < 1u ||
         (params->motor_profile != (uint32_t)NAV_MOTOR_BLURNAV &&
-         params->motor_profile != (uint32_t)NAV_MOTOR_CIA402)) {
-        return NAV_E_ARG;
+         (NAV_CIA402 == 0 || params->motor_profile != (uint32_t)NAV_MOTOR_CIA402))) {
+        return NAV_E_ARG; /* NAV_MOTOR_CIA402 too, when built without the profile */
     }
-    (void)memset(&cia, 0, sizeof(cia));
 #if NAV_CIA402
+    (void)memset(&cia, 0, sizeof(cia));
     if (params->motor_profile == (uint32_t)NAV_MOTOR_CIA402 &&
         nav_cia402_init(&cia, &params->cia402) != NAV_OK) {
         return NAV_E_ARG;
     }
-#else
-    if (params->motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
-        return NAV_E_ARG; /* built without the profile */
-    }
 #endif
     (void)memset(self, 0, sizeof(*self));
     self->p = *params;
-    self->cia = cia;
     self->pos_scale = POS_SCALE;
 #if NAV_CIA402
+    self->cia = cia;
     if (params->motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
         self->pos_scale = NAV_R(1.0) / params->cia402.counts_per_m;
     }

@@ -168,15 +168,20 @@ def _parse_override(text: str):
     return section, name, value
 
 
+def _load_toml(path: Path, what: str) -> dict:
+    """The TOML tables of `path`, or one ConfigError line: not found, not TOML, not UTF-8."""
+    if not path.is_file():
+        raise ConfigError(f"{what} file not found: {path}")
+    try:
+        return tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ConfigError(f"{path}: not valid TOML: {e}") from None
+
+
 def _read_toml(path: Path, chain: tuple[Path, ...]) -> dict:
     """The TOML of `path`. A top-level `base = "FILE"` (relative to `path`) reads FILE first and
     lets `path` change only keys FILE has: a variant config names just what it changes."""
-    if not path.is_file():
-        raise ConfigError(f"config file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from None
+    data = _load_toml(path, "config")
     if "base" not in data:
         return data
     base = data.pop("base")
@@ -242,12 +247,7 @@ def load_drives(path: str | Path | None = None) -> Cia402Params:
     """The CiA 402 drive file (default configs/drives/cia402.toml): one [cia402] section, every
     key known, present and in range, or one ConfigError line naming the file and the key."""
     path = Path(path) if path is not None else DEFAULT_DRIVES
-    if not path.is_file():
-        raise ConfigError(f"drive file not found: {path}")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from None
+    data = _load_toml(path, "drive")
     if set(data) != {"cia402"}:
         extra = sorted(set(data) - {"cia402"})
         what = f"unknown section [{extra[0]}]" if extra else "missing section [cia402]"

@@ -18,14 +18,6 @@
 #include "fuzz_params.h"
 #include "nav_node.h"
 
-static uint64_t rng_state;
-static uint32_t next32(void)
-{
-    rng_state ^= rng_state << 13;
-    rng_state ^= rng_state >> 7;
-    rng_state ^= rng_state << 17;
-    return (uint32_t)(rng_state >> 16);
-}
 
 static const uint32_t ids[] = {0x80u, 0x101u, 0x102u, 0x181u, 0x182u, 0x201u,
                                0x202u, 0x301u, 0x302u, 0x401u, 0x402u};

@@ -1,12 +1,22 @@
 /* The node parameters the fuzz harnesses run with: the shipped filter and controller values
  * (configs/blurnav.toml), the fixture policy's decision period, the default E2E and feedback
- * tolerances. */
+ * tolerances; and their random stream. */
 #ifndef FUZZ_PARAMS_H
 #define FUZZ_PARAMS_H
 
 #include <string.h>
 
 #include "nav_node.h"
+
+/* xorshift64: the harnesses' one random stream, seeded by the caller */
+static uint64_t rng_state;
+static uint32_t next32(void)
+{
+    rng_state ^= rng_state << 13;
+    rng_state ^= rng_state >> 7;
+    rng_state ^= rng_state << 17;
+    return (uint32_t)(rng_state >> 16);
+}
 
 static void fuzz_node_params(nav_node_params_t *p)
 {

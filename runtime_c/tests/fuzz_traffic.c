@@ -20,14 +20,6 @@
 #include "fuzz_params.h"
 #include "nav_node.h"
 
-static uint64_t rng_state;
-static uint32_t next32(void)
-{
-    rng_state ^= rng_state << 13;
-    rng_state ^= rng_state >> 7;
-    rng_state ^= rng_state << 17;
-    return (uint32_t)(rng_state >> 16);
-}
 
 static double uniform(double lo, double hi)
 {

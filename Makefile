@@ -22,8 +22,8 @@ CODEC_ARGS := --database-name nav_can --use-float --use-round --node NAV
 .PHONY: venv lint test research-test train compress sweep reproduce results hil hil-cia402 socketcan bench \
   runtime-c c-check firmware firmware-test flash clean
 
-# The install builds the C core extension (setup.py), so it reruns when the C sources change.
-$(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py runtime_c/strict.flags \
+# The install builds the C runtime extension (setup.py), so it reruns when the C sources or the DBC change.
+$(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py runtime_c/strict.flags protocol/blurnav.dbc \
   $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q -r requirements.txt
@@ -102,23 +102,18 @@ $(CODEC_DIR)/nav_can.c: protocol/blurnav.dbc $(STAMP)
 	@mkdir -p $(CODEC_DIR)
 	$(BIN)/cantools generate_c_source $(CODEC_ARGS) -o $(CODEC_DIR) $<
 
-runtime-c: build/libnav.a  ## host build of the C runtime against NAV_POLICY_HEADER
+runtime-c: build/libnav.a  ## host build of the C runtime (the policy is data: bind a generated header's nav_policy_data at run time)
 
 build/libnav.a: $(C_OBJ) build/runtime_c/nav_can.o
 	ar rcs $@ $^
-
-# no header yet (a fresh clone): say what makes one rather than make's "No rule to make target"
-$(NAV_POLICY_HEADER):
-	@echo "$@: no policy header; run 'make compress' first, or build against the kept" \
-	  "fixture: make runtime-c NAV_POLICY_HEADER=runtime_c/fixtures/nav_policy_data.h" >&2; exit 1
 
 build/runtime_c/nav_can.o: $(CODEC_DIR)/nav_can.c
 	@mkdir -p $(dir $@)
 	$(CC) $(CFLAGS_STRICT) -c $< -o $@
 
-build/runtime_c/%.o: runtime_c/src/%.c $(wildcard runtime_c/include/*.h) $(NAV_POLICY_HEADER) $(CODEC_DIR)/nav_can.c
+build/runtime_c/%.o: runtime_c/src/%.c $(wildcard runtime_c/include/*.h) $(CODEC_DIR)/nav_can.c
 	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS_STRICT) -Iruntime_c/include -I$(CODEC_DIR) -DNAV_POLICY_DATA='"$(abspath $(NAV_POLICY_HEADER))"' -c $< -o $@
+	$(CC) $(CFLAGS_STRICT) -Iruntime_c/include -I$(CODEC_DIR) -c $< -o $@
 
 FIXTURE_H := runtime_c/fixtures/nav_policy_data.h
 c-check: $(STAMP) $(CODEC_DIR)/nav_can.c  ## the filter's property test (10^6 steps) and the decoders fuzzed under ASan + UBSan (10^7 frames)

@@ -1,4 +1,5 @@
-"""pip builds the C core of runtime_c into two cffi extension modules (double for parity, float
+"""pip builds the C runtime of runtime_c (with the CAN codec cantools generates from
+protocol/blurnav.dbc) into two cffi extension modules (double for parity, float
 as on the target); metadata lives in pyproject.toml. Our C gets the strict warning flags, cffi's
 generated wrapper the compiler's defaults."""
 
@@ -22,7 +23,9 @@ class StrictBuildExt(build_ext):
         double = cbuild.CORE_MODULES[ext.name]
         out = Path(self.build_temp) / ext.name
         out.mkdir(parents=True, exist_ok=True)
-        objs = cbuild.compile_objects(cbuild.CORE_SOURCES, out, cbuild.real_defines(double))
+        objs = cbuild.compile_objects(
+            cbuild.core_sources(), out, cbuild.real_defines(double), includes=cbuild.core_includes()
+        )
         ext.extra_objects = [str(o) for o in objs]
         super().build_extension(ext)
 

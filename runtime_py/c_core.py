@@ -2,7 +2,11 @@
 for `PoseUKF`, `c_steer` for `steer`. Selected with `Navigator(..., runtime="c")`, i.e.
 `blurnav eval --runtime c` / `blurnav train --runtime c`.
 
-The C core is the extension pip builds with blurnav (`setup.py`; `make venv` runs the install):
+`CPolicyData` binds a cluster policy to the C lookup at run time (a nav_policy_data_t over its
+float32 arrays), `CClusterPolicy` looks up through it: any number of policies in one process,
+nothing compiled at run time.
+
+The C runtime is the extension pip builds with blurnav (`setup.py`; `make venv` runs the install):
 `runtime_py._nav_core_d` (double scalar, the default: the parity build, whose results match the
 Python runtime to 1e-9) and `runtime_py._nav_core_f` (float, as on the target). An extension
 built from other C sources than runtime_c/ holds now is refused with the command that rebuilds it.
@@ -16,11 +20,15 @@ import numpy as np
 
 from blurnav.runtime_py.cbuild import CORE_MODULES, core_source_hash
 from blurnav.runtime_py.controller import WheelCommand
+from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.params import ControllerParams, FilterParams, RobotGeometry
+from blurnav.runtime_py.policies.clusters import POLICY_DATA_VERSION, ClusterPolicy, policy_crc32
 from blurnav.runtime_py.ukf import SensorError
 
 __all__ = [
     "CCoreError",
+    "CClusterPolicy",
+    "CPolicyData",
     "CPoseUKF",
     "c_module",
     "c_steer",
@@ -90,10 +98,78 @@ def controller_params(mod, ctl: ControllerParams, geo: RobotGeometry):
     )
 
 
-def runtime_params(mod, cfg):
+class CPolicyData:
+    """A nav_policy_data_t of the cffi module `mod` over a ClusterPolicy's float32 arrays, its
+    CRC-32 computed here (zlib, as the header generator does), so nav_policy_init checks that the
+    arrays reached C intact. `.data` is the descriptor; this object keeps the arrays alive: keep
+    it as long as anything bound to them."""
+
+    def __init__(self, mod, policy: ClusterPolicy):
+        ffi = mod.ffi
+        self.policy = policy
+        self._arrays = [
+            ffi.new("float[]", [float(x) for x in np.ravel(a)])
+            for a in (policy.offset, policy.scale, policy.means, policy.velocities)
+        ]
+        k = len(policy.velocities)
+        crc = policy_crc32(
+            POLICY_DATA_VERSION, policy.offset, policy.scale, policy.means, policy.velocities
+        )
+        self.data = ffi.new(
+            "nav_policy_data_t *",
+            dict(
+                version=POLICY_DATA_VERSION,
+                count=k,
+                offset=self._arrays[0],
+                scale=self._arrays[1],
+                means=self._arrays[2],
+                velocity=self._arrays[3],
+                means_len=3 * k,
+                velocity_len=k,
+                crc32=crc,
+            ),
+        )
+
+
+def _status_name(mod, status) -> str:
+    return mod.ffi.string(mod.lib.nav_status_name(status)).decode()
+
+
+class CClusterPolicy:
+    """A ClusterPolicy's lookup in C (nav_policy_lookup on the float runtime, as on the
+    target), bound at run time; a Policy (Features -> m/s) like the Python one, and as exact
+    (tests/test_c_policy.py)."""
+
+    def __init__(self, policy: ClusterPolicy):
+        self._m = c_module(False)
+        self._data = CPolicyData(self._m, policy)
+        self._p = self._m.ffi.new("nav_policy_t *")
+        self._v = self._m.ffi.new("float *")
+        status = self._m.lib.nav_policy_init(self._p, self._data.data)
+        if status != self._m.lib.NAV_OK:
+            raise ValueError(f"nav_policy_init: {_status_name(self._m, status)}")
+        self.spec = policy.spec
+
+    @property
+    def rejected(self) -> int:
+        return int(self._p.rejected)
+
+    def __call__(self, f: Features) -> float:
+        status = self._m.lib.nav_policy_lookup(self._p, f.d, f.phi, f.h, self._v)
+        if status != self._m.lib.NAV_OK:
+            raise ValueError(
+                f"nav_policy_lookup{(f.d, f.phi, f.h)}: {_status_name(self._m, status)}"
+            )
+        return float(self._v[0])
+
+
+def runtime_params(mod, cfg, policy: CPolicyData | None = None):
     """A nav_runtime_params_t of the cffi module `mod` from a config with the sections filter,
-    controller and robot (blurnav.trainer.config.Config)."""
+    controller and robot (blurnav.trainer.config.Config), bound to `policy` (keep that alive as
+    long as the params and what is initialized from them) or to no policy (NULL)."""
     p = mod.ffi.new("nav_runtime_params_t *")
+    if policy is not None:
+        p.policy = policy.data
     p.ukf = ukf_params(mod, cfg.filter, cfg.robot.wheel_base)[0]
     p.controller = controller_params(mod, cfg.controller, cfg.geometry)[0]
     p.waypoint_reach = cfg.controller.waypoint_reach

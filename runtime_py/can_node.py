@@ -3,24 +3,17 @@ sees nothing but frames. `poll()` hands every received frame to nav_node_rx; `ti
 the sync window, the node's timer) runs nav_node_tick and sends what it returns."""
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import can
 import numpy as np
 
 from blurnav.protocol.params import Cia402Params
-from blurnav.runtime_py.c_core import runtime_params
-from blurnav.runtime_py.cbuild import ROOT, build_runtime_module
+from blurnav.runtime_py.c_core import CPolicyData, c_module, runtime_params
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
 
-__all__ = ["MODES", "CanControllerNode", "Cia402Counters", "cia402_params", "node_module"]
+__all__ = ["MODES", "CanControllerNode", "Cia402Counters", "cia402_params"]
 
 MODES = {0: "wait_mission", 1: "run", 2: "feedback_lost", 3: "refused"}
-
-
-def node_module(header: Path, double: bool = True):
-    """The cffi module of the whole C runtime built against the policy `header` (cached in
-    build/cffi/ by the header's and the sources' hash)."""
-    return build_runtime_module(Path(header), ROOT / "build" / "cffi" / "node", double)
 
 
 @dataclass(frozen=True)
@@ -61,8 +54,9 @@ class Cia402Counters:
 
 class CanControllerNode:
     """nav_node on a python-can bus. `cfg` is a trainer Config (filter, controller, robot, world,
-    policy and can sections); `header` the generated policy header it is built with, or
-    `module` a cffi module of the runtime already built (one with more in it, say). With
+    policy and can sections); `policy` the cluster policy bound to it at run time (the pip-built
+    runtime, double or float scalar), or `module` another cffi build of the runtime (one with
+    more in it, say). With
     `drives` (a Cia402Params), the wheels are CiA 402 drives (motor profile NAV_MOTOR_CIA402);
     without, blurnav's own MOTOR_CMD/WHEEL_FB frames."""
 
@@ -70,16 +64,17 @@ class CanControllerNode:
         self,
         bus: can.BusABC,
         cfg,
-        header: Path,
+        policy: ClusterPolicy,
         double: bool = True,
         module=None,
         drives: Cia402Params | None = None,
     ):
         self.bus = bus
-        self.m = module if module is not None else node_module(header, double)
+        self.m = module if module is not None else c_module(double)
         ffi, lib = self.m.ffi, self.m.lib
+        self.policy_data = CPolicyData(self.m, policy)  # alive as long as the node
         p = ffi.new("nav_node_params_t *")
-        p.runtime = runtime_params(self.m, cfg)[0]
+        p.runtime = runtime_params(self.m, cfg, self.policy_data)[0]
         w = cfg.world
         P0 = np.diag([w.init_xy_std**2, w.init_xy_std**2, w.init_theta_std**2])
         p.P0 = list(np.ravel(P0))

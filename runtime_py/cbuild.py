@@ -1,14 +1,13 @@
 """cffi (API mode) builds of runtime_c: our C compiled with the strict flags, then a cffi module
 linking those objects. cffi's own wrapper is compiled with relaxed flags: it is not our code.
 
-Two ways in:
-- The C core (UKF, controller, status; no policy data) is an extension that pip builds with
-  blurnav (`setup.py` -> `core_ffi_double`, `core_ffi_float` here): `runtime_py._nav_core_d` and
-  `runtime_py._nav_core_f`. `make venv` runs that install; `runtime_py.c_core` loads it and
-  refuses a stale one.
-- Modules that embed a policy header (the lookup, the whole tick) depend on a file chosen at run
-  time, so they are compiled against it on demand (`build_policy_module`,
-  `build_runtime_module`), as are the tests' scratch builds of the core.
+The whole C runtime (UKF, controller, policy lookup, the tick, the CAN node with its E2E
+protection, CiA 402 master and the cantools codec of protocol/blurnav.dbc) is an extension that
+pip builds with blurnav (`setup.py` -> `core_ffi_double`, `core_ffi_float` here):
+`runtime_py._nav_core_d` and `runtime_py._nav_core_f`. `make venv` runs that install;
+`runtime_py.c_core` loads it and refuses a stale one. The policy is data bound at run time (a
+nav_policy_data_t filled from a cluster file, `runtime_py.c_core.CPolicyData`), so no tool
+compiles C at run time. `build_ukf_module` makes the tests' scratch builds of the filter.
 
 This file is also executed on its own by cffi's setuptools hook, so it imports nothing of
 blurnav.
@@ -26,18 +25,18 @@ import cffi
 ROOT = Path(__file__).resolve().parent.parent
 __all__ = [
     "CORE_MODULES",
-    "CORE_SOURCES",
     "STRICT",
     "STRICT_WARNINGS",
-    "build_policy_module",
-    "build_runtime_module",
     "build_ukf_module",
     "can_codec",
     "compile_objects",
     "core_ffi_double",
     "core_ffi_float",
+    "core_includes",
     "core_source_hash",
+    "core_sources",
     "real_defines",
+    "UKF_SOURCES",
 ]
 C_DIR = ROOT / "runtime_c"
 STRICT_WARNINGS = (C_DIR / "strict.flags").read_text().split()
@@ -53,15 +52,22 @@ typedef enum nav_status {
 const char *nav_status_name(nav_status_t status);
 """
 
-POLICY_CDEF = (
-    STATUS_CDEF
-    + """
+POLICY_CDEF = """
+#define NAV_POLICY_EXPECTED_VERSION ...
+#define NAV_POLICY_MAX_CLUSTERS ...
+typedef struct nav_policy_data {
+    uint32_t version; uint32_t count;
+    const float *offset; const float *scale; const float *means; const float *velocity;
+    uint32_t means_len; uint32_t velocity_len; uint32_t crc32;
+} nav_policy_data_t;
 typedef struct nav_policy { uint32_t count; uint32_t ready; uint32_t rejected; ...; } nav_policy_t;
-nav_status_t nav_policy_init(nav_policy_t *self);
+nav_status_t nav_policy_init(nav_policy_t *self, const nav_policy_data_t *data);
+nav_status_t nav_policy_check(const nav_policy_data_t *data);
 nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, float *v_target);
+uint32_t nav_policy_data_crc(uint32_t version, uint32_t count, const float *offset,
+                             const float *scale, const float *means, const float *velocity);
 uint32_t nav_crc32_update(uint32_t crc, const uint8_t *data, size_t len);
 """
-)
 
 
 DBC = ROOT / "protocol" / "blurnav.dbc"
@@ -135,25 +141,6 @@ def _cached(name: str, out_dir: Path, build):
     return _load(name, final)
 
 
-def build_policy_module(header: Path, out_dir: Path):
-    """A cffi module of nav_policy + nav_crc32 + nav_status built against `header`."""
-    header = Path(header).resolve()
-    tag = hashlib.sha256(header.read_bytes() + str(header).encode()).hexdigest()[:12]
-    name = f"_nav_policy_{tag}"
-    out_dir.mkdir(parents=True, exist_ok=True)
-    srcs = [C_DIR / "src" / f for f in ("nav_policy.c", "nav_crc32.c", "nav_status.c")]
-    objs = compile_objects(srcs, out_dir, [f'-DNAV_POLICY_DATA="{header}"'])
-    ffi = cffi.FFI()
-    ffi.cdef(POLICY_CDEF)
-    ffi.set_source(
-        name,
-        '#include "nav_policy.h"\n#include "nav_crc32.h"\n',
-        include_dirs=[str(C_DIR / "include")],
-        extra_objects=[str(o) for o in objs],
-    )
-    return _compile_and_load(ffi, name, out_dir)
-
-
 UKF_CDEF = (
     STATUS_CDEF
     + """
@@ -185,7 +172,7 @@ nav_status_t nav_steer(const nav_controller_params_t *p, REAL phi, REAL d, REAL 
 )
 
 
-CORE_SOURCES = [C_DIR / "src" / f for f in ("nav_ukf.c", "nav_controller.c", "nav_status.c")]
+UKF_SOURCES = [C_DIR / "src" / f for f in ("nav_ukf.c", "nav_controller.c", "nav_status.c")]
 # pip-built extension name -> double scalar?
 CORE_MODULES = {"blurnav.runtime_py._nav_core_d": True, "blurnav.runtime_py._nav_core_f": False}
 
@@ -194,12 +181,23 @@ def real_defines(double: bool) -> list[str]:
     return ["-DNAV_REAL_DOUBLE"] if double else []
 
 
+def core_sources() -> list[Path]:
+    """The C the pip-built extension is compiled from: runtime_c/src/*.c and the CAN codec
+    (generated from protocol/blurnav.dbc by `can_codec`)."""
+    return sorted((C_DIR / "src").glob("*.c")) + [can_codec() / "nav_can.c"]
+
+
+def core_includes() -> list[Path]:
+    return [can_codec()]
+
+
 def core_source_hash() -> str:
     """Hash of everything the C core extension is built from; compiled into it so a stale build
     is detected at import."""
     h = hashlib.sha256()
     for p in sorted((C_DIR / "src").glob("*.c")) + sorted((C_DIR / "include").glob("*.h")):
         h.update(p.read_bytes())
+    h.update(DBC.read_bytes() + " ".join(CODEC_ARGS).encode())
     h.update(Path(__file__).resolve().read_bytes())
     h.update((C_DIR / "strict.flags").read_bytes())
     return h.hexdigest()[:16]
@@ -208,11 +206,10 @@ def core_source_hash() -> str:
 def _ukf_ffi(name: str, double: bool, extra_objects=()) -> cffi.FFI:
     real = "double" if double else "float"
     ffi = cffi.FFI()
-    ffi.cdef(UKF_CDEF.replace("REAL", real) + "const char *nav_core_source_hash(void);\n")
+    ffi.cdef(UKF_CDEF.replace("REAL", real))
     ffi.set_source(
         name,
-        '#include "nav_ukf.h"\n#include "nav_controller.h"\n'
-        f'static const char *nav_core_source_hash(void) {{ return "{core_source_hash()}"; }}\n',
+        '#include "nav_ukf.h"\n#include "nav_controller.h"\n',
         include_dirs=[str(C_DIR / "include")],
         define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
         extra_objects=[str(o) for o in extra_objects],
@@ -220,22 +217,38 @@ def _ukf_ffi(name: str, double: bool, extra_objects=()) -> cffi.FFI:
     return ffi
 
 
+def _core_ffi(name: str, double: bool) -> cffi.FFI:
+    real = "double" if double else "float"
+    ffi = cffi.FFI()
+    cdef = UKF_CDEF + POLICY_CDEF + RUNTIME_CDEF + NODE_CDEF
+    ffi.cdef(cdef.replace("REAL", real) + "const char *nav_core_source_hash(void);\n")
+    ffi.set_source(
+        name,
+        '#include "nav_crc32.h"\n#include "nav_policy.h"\n#include "nav_runtime.h"\n'
+        '#include "nav_node.h"\n'
+        f'static const char *nav_core_source_hash(void) {{ return "{core_source_hash()}"; }}\n',
+        include_dirs=[str(C_DIR / "include")],
+        define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
+    )
+    return ffi
+
+
 def core_ffi_double() -> cffi.FFI:
-    """The pip-built double (parity) core; setup.py's build_ext adds the strict objects."""
-    return _ukf_ffi("blurnav.runtime_py._nav_core_d", True)
+    """The pip-built double (parity) runtime; setup.py's build_ext adds the strict objects."""
+    return _core_ffi("blurnav.runtime_py._nav_core_d", True)
 
 
 def core_ffi_float() -> cffi.FFI:
-    """The pip-built float (target) core."""
-    return _ukf_ffi("blurnav.runtime_py._nav_core_f", False)
+    """The pip-built float (target) runtime."""
+    return _core_ffi("blurnav.runtime_py._nav_core_f", False)
 
 
 def build_ukf_module(out_dir: Path, double: bool):
     """A scratch cffi module of nav_ukf and nav_controller in `out_dir`, built with the double
-    (parity) or float (target) scalar."""
+    (parity) or float (target) scalar (the tests' builds with other flags)."""
     name = f"_nav_ukf_{'double' if double else 'float'}"
     out_dir.mkdir(parents=True, exist_ok=True)
-    objs = compile_objects(CORE_SOURCES, out_dir, real_defines(double))
+    objs = compile_objects(UKF_SOURCES, out_dir, real_defines(double))
     return _compile_and_load(_ukf_ffi(name, double, objs), name, out_dir)
 
 
@@ -245,6 +258,7 @@ typedef struct nav_runtime_params {
     nav_controller_params_t controller;
     REAL waypoint_reach;
     uint32_t decision_ticks;
+    const nav_policy_data_t *policy;
 } nav_runtime_params_t;
 typedef struct nav_runtime {
     nav_ukf_t ukf;
@@ -344,35 +358,3 @@ nav_status_t nav_e2e_rx_init(nav_e2e_rx_t *self, uint8_t max_delta);
 nav_status_t nav_e2e_check(nav_e2e_rx_t *self, uint16_t data_id, const uint8_t *frame, size_t len,
                            nav_e2e_result_t *result);
 """
-
-
-def build_runtime_module(header: Path, out_dir: Path, double: bool = True):
-    """A cffi module of the whole runtime (nav_runtime, the CAN controller node nav_node and
-    everything they use, with the generated CAN codec) against the policy `header`."""
-    header = Path(header).resolve()
-    real = "double" if double else "float"
-    codec = can_codec()
-    tag = hashlib.sha256(
-        header.read_bytes()
-        + str(header).encode()
-        + (codec / "nav_can.c").read_bytes()
-        + core_source_hash().encode()
-    ).hexdigest()[:12]
-    name = f"_nav_runtime_{real}_{tag}"
-    defines = [f'-DNAV_POLICY_DATA="{header}"'] + real_defines(double)
-    srcs = sorted((C_DIR / "src").glob("*.c")) + [codec / "nav_can.c"]
-
-    def build(tmp: Path) -> cffi.FFI:
-        objs = compile_objects(srcs, tmp, defines, includes=[codec])
-        ffi = cffi.FFI()
-        ffi.cdef((UKF_CDEF + RUNTIME_CDEF + NODE_CDEF).replace("REAL", real))
-        ffi.set_source(
-            name,
-            '#include "nav_runtime.h"\n#include "nav_node.h"\n',
-            include_dirs=[str(C_DIR / "include")],
-            define_macros=[("NAV_REAL_DOUBLE", "1")] if double else [],
-            extra_objects=[str(o) for o in objs],
-        )
-        return ffi
-
-    return _cached(name, Path(out_dir), build)

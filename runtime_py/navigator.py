@@ -28,7 +28,8 @@ class Navigator:
     """Pose estimate, waypoint tracking and velocity choice of one robot for one run.
 
     `waypoints` are the goals after the start (world frame, m); `x0`, `P0` the initial belief.
-    `runtime="c"` runs the UKF and the controller on the C core (blurnav.runtime_py.c_core).
+    `runtime="c"` runs the UKF, the controller and a cluster policy's lookup on the C core
+    (blurnav.runtime_py.c_core); other policies stay Python.
     """
 
     def __init__(
@@ -52,8 +53,11 @@ class Navigator:
         self.ticks = 0
         self.v_target = 0.0
         if runtime == "c":
-            from blurnav.runtime_py.c_core import CPoseUKF, c_steer
+            from blurnav.runtime_py.c_core import CClusterPolicy, CPoseUKF, c_steer
+            from blurnav.runtime_py.policies.clusters import ClusterPolicy
 
+            if isinstance(policy, ClusterPolicy):
+                self.policy = CClusterPolicy(policy)
             self.ukf = CPoseUKF(filt, geo.wheel_base, x0, P0)
             self._steer = c_steer
         else:

@@ -7,7 +7,8 @@ import shutil
 
 import pytest
 
-from blurnav.trainer.hil import header_for, run_hil_episode
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
+from blurnav.trainer.hil import run_hil_episode
 from tools.bxcan import NODE_RX_IDS, TIMING_500K_AT_42MHZ, BxcanController, bxcan_module
 from tools.socketcan import FIXTURE
 
@@ -15,13 +16,13 @@ pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not 
 
 
 @pytest.fixture(scope="module")
-def header():
-    return header_for(FIXTURE)
+def fixture_policy():
+    return ClusterPolicy.load(FIXTURE)
 
 
 @pytest.fixture()
-def m(header):
-    mod = bxcan_module(header)
+def m(fixture_policy):
+    mod = bxcan_module()
     mod.lib.bxcan_model_reset()
     return mod
 
@@ -140,19 +141,19 @@ def test_transmit_errors_error_passive_and_bus_off_are_counted(m):
     assert (esr >> 24) & 0xFF == 140
 
 
-def test_one_closed_loop_episode_through_the_driver(cfg, hallway, header):
+def test_one_closed_loop_episode_through_the_driver(cfg, hallway, fixture_policy):
     """The controller node on the HIL bus only through nav_bxcan and the modelled registers:
     it reaches the goal with the frames the node sends in process, tick for tick."""
     seen, via, direct = {}, [], []
 
     def controller(bus):
-        seen["c"] = BxcanController(bus, cfg, header)
+        seen["c"] = BxcanController(bus, cfg, fixture_policy)
         return seen["c"]
 
     r = run_hil_episode(
         cfg,
         hallway,
-        header,
+        fixture_policy,
         1,
         controller=controller,
         on_tick=lambda k, n: via.append([bytes(x.data) for x in n["nav"].sent]),
@@ -160,7 +161,7 @@ def test_one_closed_loop_episode_through_the_driver(cfg, hallway, header):
     h = run_hil_episode(
         cfg,
         hallway,
-        header,
+        fixture_policy,
         1,
         on_tick=lambda k, n: direct.append([bytes(x.data) for x in n["nav"].sent]),
     )

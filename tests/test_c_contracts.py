@@ -1,12 +1,14 @@
 """The C runtime's documented contract, driven by random valid and invalid inputs: a refused
 input leaves the whole state byte-identical (the struct's bytes compared before and after), but
 for the one fault counter a function's contract names. Every public function with state is
-covered: nav_ukf_init/predict/update/entropy, nav_runtime_init/step, nav_steer, nav_node_init/
-rx/tick, nav_e2e_tx_init/protect/rx_init/check, nav_cia402_init/rx/tick (and tests/test_cia402.py
-for the CiA 402 master's frame refusals)."""
+covered: nav_ukf_init/predict/update/entropy, nav_policy_init/check/lookup, nav_runtime_init/
+step, nav_steer, nav_node_init/rx/tick, nav_e2e_tx_init/protect/rx_init/check, nav_cia402_init/rx/
+tick (and tests/test_cia402.py for the CiA 402 master's frame refusals). They run on the
+pip-built runtime, the fixture policy bound at run time."""
 
 import math
 import shutil
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -14,10 +16,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from blurnav.runtime_py.c_core import runtime_params
-from blurnav.runtime_py.can_node import cia402_params, node_module
+from blurnav.runtime_py.c_core import CPolicyData, c_module
+from blurnav.runtime_py.c_core import runtime_params as _runtime_params
+from blurnav.runtime_py.can_node import cia402_params
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.trainer.config import load_config, load_drives
-from blurnav.trainer.hil import header_for
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 FIXTURE = Path(__file__).resolve().parent / "data" / "clusters_fixture.json"
@@ -35,7 +38,16 @@ REALS = st.one_of(
 
 @pytest.fixture(scope="module")
 def m():
-    return node_module(header_for(FIXTURE))
+    return c_module(True)
+
+
+@cache
+def _policy_data(m) -> CPolicyData:
+    return CPolicyData(m, ClusterPolicy.load(FIXTURE))
+
+
+def runtime_params(m, cfg):
+    return _runtime_params(m, cfg, _policy_data(m))
 
 
 def _bytes(m, obj) -> bytes:
@@ -215,3 +227,51 @@ def test_e2e_refusals_change_only_their_counter(m, frame, max_delta):
     if result[0] in (lib.NAV_E2E_WRONG_LENGTH, lib.NAV_E2E_BAD_CRC):
         assert _without(m, rx, "nav_e2e_rx_t", counters) == state
         assert rx.wrong_length + rx.bad_crc == 1 and rx.ok == 0
+
+
+@SETTINGS
+@given(
+    field=st.sampled_from(
+        ["version", "count", "means_len", "velocity_len", "crc32", "offset", "velocity", "value"]
+    ),
+    value=st.integers(0, 2**32 - 1),
+)
+def test_policy_init_refuses_a_bad_descriptor_changing_nothing(m, field, value):
+    """Each descriptor field set to a random value (a pointer field to NULL, or one data value
+    changed): refused with its own status and *self byte-identical, or accepted only when the
+    descriptor is still the good one."""
+    ffi, lib = m.ffi, m.lib
+    good = _policy_data(m)
+    pol = ffi.new("nav_policy_t *")
+    assert lib.nav_policy_init(pol, good.data) == lib.NAV_OK
+    v = ffi.new("float *")
+    assert lib.nav_policy_lookup(pol, math.nan, 0.0, -10.0, v) == lib.NAV_E_NONFINITE
+    d = ffi.new("nav_policy_data_t *", good.data[0])
+    if field in ("offset", "velocity"):
+        setattr(d, field, ffi.NULL)
+    elif field == "value":  # one data word changed (a copy of the arrays: good stays good)
+        means = ffi.new("float[]", list(good.data.means[0 : good.data.means_len]))
+        means[value % good.data.means_len] += 1.0 + value % 7
+        d.means = means
+    else:
+        setattr(d, field, value)
+    before = _bytes(m, pol)
+    status = lib.nav_policy_init(pol, d)
+    assert lib.nav_policy_check(d) == status  # check and init agree, check binds nothing
+    if status == lib.NAV_OK:
+        assert bytes(ffi.buffer(d)) == bytes(ffi.buffer(good.data))
+    else:
+        assert _bytes(m, pol) == before
+        expected = {
+            "version": lib.NAV_E_VERSION,
+            "count": lib.NAV_E_RANGE,
+            "means_len": lib.NAV_E_RANGE,
+            "velocity_len": lib.NAV_E_RANGE,
+            "crc32": lib.NAV_E_CRC,
+            "offset": lib.NAV_E_ARG,
+            "velocity": lib.NAV_E_ARG,
+            "value": lib.NAV_E_CRC,
+        }[field]
+        assert status == expected
+    assert lib.nav_policy_init(ffi.NULL, good.data) == lib.NAV_E_ARG
+    assert lib.nav_policy_init(pol, ffi.NULL) == lib.NAV_E_ARG and _bytes(m, pol) == before

@@ -1,16 +1,20 @@
-"""The generated policy header and the C lookup, against the Python cluster policy."""
+"""The generated policy header and the C lookup, against the Python cluster policy. The lookup
+runs on the pip-built runtime (float, as on the target), the policy bound at run time; headers
+are compiled by the tests only (strict flags, and under ASan + UBSan)."""
 
 import json
 import math
 import re
 import shutil
+import subprocess
 
 import numpy as np
 import pytest
 
-from blurnav.runtime_py.cbuild import build_policy_module, compile_objects
+from blurnav.runtime_py.c_core import CClusterPolicy, CPolicyData, c_module
+from blurnav.runtime_py.cbuild import C_DIR, compile_objects
 from blurnav.runtime_py.policies.clusters import ClusterPolicy
-from blurnav.trainer.cgen import policy_crc32, policy_header
+from blurnav.trainer.cgen import HEADER_FORMAT_VERSION, policy_crc32, policy_header
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 
@@ -24,8 +28,8 @@ FIXTURE_CMD = (
 
 
 @pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    return build_policy_module(FIXTURE_H, tmp_path_factory.mktemp("cpol"))
+def lib():
+    return c_module(False)
 
 
 @pytest.fixture(scope="module")
@@ -33,9 +37,15 @@ def py_policy():
     return ClusterPolicy.load(FIXTURE_JSON)
 
 
-def _init(mod):
+_KEEP = []  # the bound arrays outlive the test module
+
+
+def _init(mod, data=None):
+    if data is None:
+        data = CPolicyData(mod, ClusterPolicy.load(FIXTURE_JSON))
+        _KEEP.append(data)
     p = mod.ffi.new("nav_policy_t *")
-    return p, mod.lib.nav_policy_init(p)
+    return p, mod.lib.nav_policy_init(p, data.data)
 
 
 def _lookup(mod, p, d, phi, h):
@@ -102,30 +112,82 @@ def test_non_finite_inputs_are_rejected_and_counted(lib):
     assert p.rejected == 3 and v[0] == 7.0
     assert lib.lib.nav_policy_lookup(lib.ffi.NULL, 1.0, 0.0, -10.0, v) == lib.lib.NAV_E_ARG
     assert lib.lib.nav_policy_lookup(p, 1.0, 0.0, -10.0, lib.ffi.NULL) == lib.lib.NAV_E_ARG
-    assert lib.lib.nav_policy_init(lib.ffi.NULL) == lib.lib.NAV_E_ARG
+    assert lib.lib.nav_policy_init(lib.ffi.NULL, lib.ffi.NULL) == lib.lib.NAV_E_ARG
 
 
-def _damaged(tmp_path, edit):
+PROBE = """#include <stdio.h>
+#include NAV_POLICY_DATA
+int main(void)
+{
+    nav_policy_t p = {0};
+    float v = 0.0f;
+    nav_policy_data_t d = nav_policy_data;
+    const nav_status_t st = nav_policy_init(&p, &d);
+    d.count = 5u; /* a descriptor whose count disagrees with its arrays */
+    printf("%s %s %d\\n", nav_status_name(st), nav_status_name(nav_policy_check(&d)),
+           (int)nav_policy_lookup(&p, 1.0f, 0.0f, -10.0f, &v));
+    return 0;
+}
+"""
+
+
+def _probe(tmp_path, edit=lambda t: t):
+    """The header (edited) in a program built with ASan + UBSan that binds it; returns
+    (compiler result, program result or None)."""
     text = FIXTURE_H.read_text()
-    new = edit(text)
-    assert new != text
-    path = tmp_path / "nav_policy_data.h"
-    path.write_text(new)
-    return build_policy_module(path, tmp_path / "build")
+    header = tmp_path / "nav_policy_data.h"
+    header.write_text(edit(text))
+    (tmp_path / "probe.c").write_text(PROBE)
+    exe = tmp_path / "probe"
+    srcs = [C_DIR / "src" / f for f in ("nav_policy.c", "nav_crc32.c", "nav_status.c")]
+    cmd = ["gcc", "-std=c99", "-O1", "-g", "-fsanitize=address,undefined",
+           "-fno-sanitize-recover=all", f"-I{C_DIR / 'include'}", f'-DNAV_POLICY_DATA="{header}"',
+           str(tmp_path / "probe.c"), *map(str, srcs), "-lm", "-o", str(exe)]  # fmt: skip
+    built = subprocess.run(cmd, capture_output=True, text=True)
+    if built.returncode != 0:
+        return built, None
+    return built, subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
 
 
-def test_one_changed_byte_in_the_data_fails_init(tmp_path):
-    mod = _damaged(tmp_path, lambda t: t.replace("{0.21f, 0.26f,", "{0.21f, 0.27f,"))
-    p, status = _init(mod)
-    assert status == mod.lib.NAV_E_CRC and p.ready == 0
-    v = mod.ffi.new("float *")
-    assert mod.lib.nav_policy_lookup(p, 1.0, 0.0, -10.0, v) == mod.lib.NAV_E_NOT_READY
+def test_the_header_binds_and_a_count_disagreeing_with_the_arrays_is_refused_unread(tmp_path):
+    built, run = _probe(tmp_path)
+    assert built.returncode == 0, built.stderr
+    assert run.returncode == 0 and run.stderr == "", run.stderr  # no sanitizer report
+    assert run.stdout.split() == ["NAV_OK", "NAV_E_RANGE", "0"]
 
 
-def test_wrong_format_version_fails_init(tmp_path):
-    mod = _damaged(tmp_path, lambda t: t.replace("FORMAT_VERSION 1u", "FORMAT_VERSION 2u"))
-    p, status = _init(mod)
-    assert status == mod.lib.NAV_E_VERSION and p.ready == 0
+def test_an_edited_cluster_count_does_not_compile(tmp_path):
+    for k in ("5u", "3u"):
+        edit = f"NAV_POLICY_CLUSTERS {k}"
+        built, run = _probe(tmp_path, lambda t, e=edit: t.replace("NAV_POLICY_CLUSTERS 4u", e))
+        assert run is None and built.returncode != 0
+        assert "nav_policy_means_check" in built.stderr, built.stderr
+
+
+def test_one_changed_byte_in_the_data_fails_init(tmp_path, lib):
+    built, run = _probe(tmp_path, lambda t: t.replace("{0.21f, 0.26f,", "{0.21f, 0.27f,"))
+    assert run.returncode == 0 and run.stderr == "", run.stderr
+    assert run.stdout.split() == ["NAV_E_CRC", "NAV_E_RANGE", str(lib.lib.NAV_E_NOT_READY)]
+
+
+def test_wrong_format_version_fails_init(tmp_path, lib):
+    old = f"    {HEADER_FORMAT_VERSION}u, NAV_POLICY_CLUSTERS,"
+    built, run = _probe(
+        tmp_path, lambda t: t.replace(old, old.replace(f"{HEADER_FORMAT_VERSION}u", "1u"))
+    )
+    assert run.returncode == 0 and run.stderr == "", run.stderr
+    assert run.stdout.split()[:1] == ["NAV_E_VERSION"]
+
+
+def test_the_c_lookup_of_a_policy_bound_at_run_time_equals_python(py_policy):
+    c = CClusterPolicy(py_policy)
+    rng = np.random.default_rng(1)
+    from blurnav.runtime_py.features import Features
+
+    states = rng.uniform([0, -3, -16], [9, 3, -6], (500, 3))
+    for d, phi, h in states:
+        f = Features(d=d, phi=phi, h=h)
+        assert c(f) == py_policy(f)
 
 
 def test_status_names_line_up_with_the_enum(lib):
@@ -141,14 +203,44 @@ def test_status_names_line_up_with_the_enum(lib):
 def test_header_compiles_alone_with_warnings_as_errors(tmp_path):
     src = tmp_path / "probe.c"
     src.write_text(
-        f'#include "{FIXTURE_H}"\nfloat probe(void);\n'
-        "float probe(void) { return nav_policy_velocity[0] + nav_policy_means[0][0]"
-        " + nav_policy_offset[0] + nav_policy_scale[0]; }\n"
+        f'#include "{FIXTURE_H}"\nconst nav_policy_data_t *probe(void);\n'
+        "const nav_policy_data_t *probe(void) { return &nav_policy_data; }\n"
     )
     compile_objects([src], tmp_path)
 
 
+def test_two_headers_of_different_names_in_one_program(tmp_path):
+    """`blurnav header --name`: two policies compiled into one program, each bound in turn."""
+    doc = json.loads(FIXTURE_JSON.read_text())
+    other = dict(doc, velocities=[0.5, 0.6, 0.7, 0.8])
+    for name, d in (("pol_a", doc), ("pol_b", other)):
+        text = policy_header(d, "test", guard=name.upper() + "_H", prefix=name)
+        (tmp_path / f"{name}.h").write_text(text)
+    src = tmp_path / "two.c"
+    src.write_text(
+        '#include <stdio.h>\n#include "pol_a.h"\n#include "pol_b.h"\nint main(void)\n{\n'
+        "    nav_policy_t a, b;\n    float va = 0.0f, vb = 0.0f;\n"
+        "    if (nav_policy_init(&a, &pol_a_data) != NAV_OK || "
+        "nav_policy_init(&b, &pol_b_data) != NAV_OK) {\n        return 1;\n    }\n"
+        "    (void)nav_policy_lookup(&a, 8.0f, 0.0f, -9.0f, &va);\n"
+        "    (void)nav_policy_lookup(&b, 8.0f, 0.0f, -9.0f, &vb);\n"
+        '    printf("%.9g %.9g\\n", (double)va, (double)vb);\n    return 0;\n}\n'
+    )
+    objs = compile_objects([src, *(C_DIR / "src" / f for f in ("nav_policy.c", "nav_crc32.c"))],
+                           tmp_path, includes=[tmp_path])  # fmt: skip
+    exe = tmp_path / "two"
+    subprocess.run(["gcc", *map(str, objs), "-lm", "-o", str(exe)], check=True)
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    j = ClusterPolicy.load(FIXTURE_JSON).nearest(8.0, 0.0, -9.0)
+    assert [float(np.float32(x)) for x in out] == [
+        float(np.float32(doc["velocities"][j])),
+        float(np.float32(other["velocities"][j])),
+    ]
+
+
 def test_python_crc_equals_the_header_crc():
     doc = json.loads(FIXTURE_JSON.read_text())
-    crc = policy_crc32(1, doc["offset"], doc["scale"], doc["means"], doc["velocities"])
+    crc = policy_crc32(
+        HEADER_FORMAT_VERSION, doc["offset"], doc["scale"], doc["means"], doc["velocities"]
+    )
     assert f"0x{crc:08X}u" in FIXTURE_H.read_text()

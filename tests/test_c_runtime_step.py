@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from blurnav.runtime_py.c_core import runtime_params
-from blurnav.runtime_py.cbuild import build_runtime_module
+from blurnav.runtime_py.c_core import CPolicyData, c_module, runtime_params
 from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.loop import make_navigator
@@ -21,15 +20,18 @@ DATA = ROOT / "tests" / "data"
 
 
 @pytest.fixture(scope="module")
-def mod(tmp_path_factory):
-    return build_runtime_module(
-        ROOT / "runtime_c" / "fixtures" / "nav_policy_data.h", tmp_path_factory.mktemp("rt")
-    )
+def mod():
+    return c_module(True)
 
 
-def _c_runtime(mod, cfg, scenario, trace):
+@pytest.fixture(scope="module")
+def policy_data(mod):
+    return CPolicyData(mod, ClusterPolicy.load(DATA / "clusters_fixture.json"))
+
+
+def _c_runtime(mod, cfg, scenario, trace, policy_data):
     ffi, lib = mod.ffi, mod.lib
-    p = runtime_params(mod, cfg)
+    p = runtime_params(mod, cfg, policy_data)
     rt = ffi.new("nav_runtime_t *")
     wps = ffi.new("double[][2]", [list(w) for w in scenario.waypoints])
     status = lib.nav_runtime_init(
@@ -40,12 +42,12 @@ def _c_runtime(mod, cfg, scenario, trace):
 
 
 @pytest.mark.parametrize("name", TRACES)
-def test_c_runtime_step_equals_the_python_navigator(mod, cfg, name):
+def test_c_runtime_step_equals_the_python_navigator(mod, cfg, name, policy_data):
     trace = json.loads((DATA / name).read_text())
     scenario = load_scenario("hallway")
     policy = ClusterPolicy.load(DATA / "clusters_fixture.json")
     nav = make_navigator(cfg, scenario, policy)
-    rt = _c_runtime(mod, cfg, scenario, trace)
+    rt = _c_runtime(mod, cfg, scenario, trace, policy_data)
     cmd = mod.ffi.new("nav_wheel_cmd_t *")
     speeds = set()
     for tick in trace["ticks"]:
@@ -63,10 +65,10 @@ def test_c_runtime_step_equals_the_python_navigator(mod, cfg, name):
     assert len(speeds) >= 2, "the replay exercises more than one cluster"
 
 
-def test_c_runtime_refuses_bad_setup_and_input(mod, cfg):
+def test_c_runtime_refuses_bad_setup_and_input(mod, cfg, policy_data):
     trace = json.loads((DATA / TRACES[0]).read_text())
     scenario = load_scenario("hallway")
-    rt = _c_runtime(mod, cfg, scenario, trace)
+    rt = _c_runtime(mod, cfg, scenario, trace, policy_data)
     lib, ffi = mod.lib, mod.ffi
     cmd = ffi.new("nav_wheel_cmd_t *", (7.0, 7.0, 7.0, 7.0))
     assert lib.nav_runtime_step(rt, float("nan"), 0.0, ffi.NULL, 0, cmd) == lib.NAV_E_NONFINITE
@@ -90,12 +92,12 @@ def _bytes_but_counters(mod, rt) -> tuple[bytes, int, int]:
     return bytes(ffi.buffer(copy)), *counts
 
 
-def test_a_refused_input_leaves_the_whole_runtime_state_unchanged(mod, cfg):
+def test_a_refused_input_leaves_the_whole_runtime_state_unchanged(mod, cfg, policy_data):
     """nav_runtime.h: a refused sensor input is returned as its status with nothing changed
     (but the one counter that counts it) and *cmd untouched. Each field of each argument, bad
     in each way, after a few valid ticks (so x, P, the goal and the held velocity are live)."""
     trace = json.loads((DATA / TRACES[0]).read_text())
-    rt = _c_runtime(mod, cfg, load_scenario("hallway"), trace)
+    rt = _c_runtime(mod, cfg, load_scenario("hallway"), trace, policy_data)
     lib, ffi = mod.lib, mod.ffi
     cmd = ffi.new("nav_wheel_cmd_t *")
     for tick in trace["ticks"][:12]:

@@ -18,11 +18,12 @@ from blurnav.protocol.codec import (
     crc8_h2f,
     e2e_crc,
 )
-from blurnav.runtime_py.can_node import CanControllerNode, node_module
+from blurnav.runtime_py.c_core import c_module
+from blurnav.runtime_py.can_node import CanControllerNode
 from blurnav.runtime_py.cbuild import C_DIR, STRICT, can_codec, compile_objects
 from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.hil import header_for, run_hil_episode
+from blurnav.trainer.hil import run_hil_episode
 from blurnav.trainer.loop import run_episode
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
@@ -31,13 +32,13 @@ FIXTURE = ROOT / "tests" / "data" / "clusters_fixture.json"
 
 
 @pytest.fixture(scope="module")
-def header():
-    return header_for(FIXTURE)
+def fixture_policy():
+    return ClusterPolicy.load(FIXTURE)
 
 
 @pytest.fixture(scope="module")
-def mod(header):
-    return node_module(header, double=True)
+def mod(fixture_policy):
+    return c_module(True)
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +118,7 @@ def _node(mod, cfg):
         def recv(self, timeout=None):
             return None
 
-    return CanControllerNode(_NoBus(), cfg, header_for(FIXTURE), double=True)
+    return CanControllerNode(_NoBus(), cfg, ClusterPolicy.load(FIXTURE), double=True)
 
 
 def test_c_node_counts_refused_frames_by_reason(mod, cfg):
@@ -149,9 +150,11 @@ def test_c_node_counts_refused_frames_by_reason(mod, cfg):
     assert sig["Enable"] == 0 and sig["WheelSpeed"] == 0
 
 
-def test_hil_episode_reaches_the_goal_like_eval_and_logs_replay(cfg, hallway, header, tmp_path):
+def test_hil_episode_reaches_the_goal_like_eval_and_logs_replay(
+    cfg, hallway, fixture_policy, tmp_path
+):
     log = tmp_path / "run.asc"
-    r = run_hil_episode(cfg, hallway, header, 1, log_path=log)
+    r = run_hil_episode(cfg, hallway, fixture_policy, 1, log_path=log)
     e = run_episode(cfg, hallway, ClusterPolicy.load(FIXTURE), 1)
     assert r.success and e.success
     assert abs(r.time_s - e.time_s) / e.time_s < 0.1, (r.time_s, e.time_s)
@@ -172,10 +175,10 @@ def test_hil_episode_reaches_the_goal_like_eval_and_logs_replay(cfg, hallway, he
 
 
 @pytest.mark.parametrize("kind", ["loss", "delay"])
-def test_hil_reaches_the_goal_with_lost_or_delayed_frames(cfg, hallway, header, kind):
+def test_hil_reaches_the_goal_with_lost_or_delayed_frames(cfg, hallway, fixture_policy, kind):
     nodes = ("sync", "motor_l", "motor_r", "camera", "mission", "nav")
     faults = {n: {kind: 0.1} for n in nodes}
-    r = run_hil_episode(cfg, hallway, header, 3, faults=faults)
+    r = run_hil_episode(cfg, hallway, fixture_policy, 3, faults=faults)
     assert r.success, r
     hit = sum(v["dropped" if kind == "loss" else "delayed"] for v in r.link.injected.values())
     assert hit > 0.05 * r.link.frames  # about 10 % of the frames sent
@@ -185,7 +188,7 @@ def test_hil_reaches_the_goal_with_lost_or_delayed_frames(cfg, hallway, header, 
         assert r.link.refused["stale"] > 0
 
 
-def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, header, bus):
+def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, fixture_policy, bus):
     """The controller falls silent after tick 60: the drivers brake one watchdog period after
     its last command, and the wheels stand still (rim speeds < 1 mm/s) at the latest watchdog_s +
     v / max_accel + one tick after it (the speed it had, shed at the acceleration limit), and
@@ -206,7 +209,7 @@ def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, he
         if "last" in seen:
             speed[world.t] = max(abs(w) for w in world.wheel_speed)
 
-    r = run_hil_episode(cfg, hallway, header, 2, faults={"nav": {}}, on_tick=cut, **bus)
+    r = run_hil_episode(cfg, hallway, fixture_policy, 2, faults={"nav": {}}, on_tick=cut, **bus)
     assert not r.success
     # both times are read after a world step: the last valid command came in tick 60, and the
     # drivers brake from the tick its age reaches the watchdog period, not earlier or later
@@ -218,7 +221,9 @@ def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, he
     assert all(v < 1e-3 for t, v in speed.items() if t >= still)
 
 
-def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway, header, bus):
+def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(
+    cfg, hallway, fixture_policy, bus
+):
     log = {}
 
     def cut(k, nodes):
@@ -229,7 +234,7 @@ def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway,
         log[k] = (nav.mode, sig["WheelSpeed"], sig["Enable"])
 
     faults = {"motor_l": {}, "motor_r": {}}
-    r = run_hil_episode(cfg, hallway, header, 4, faults=faults, on_tick=cut, **bus)
+    r = run_hil_episode(cfg, hallway, fixture_policy, 4, faults=faults, on_tick=cut, **bus)
     T = cfg.can.feedback_timeout_ticks
     # feedback of tick 40 is missing: the fault stands at tick 40 + T - 1, command zero
     assert log[40 + T - 2][0] == "run"
@@ -243,7 +248,9 @@ def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(cfg, hallway,
     assert r.link.controller["feedback_faults"] == 1 and r.success
 
 
-def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway, header, bus):
+def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(
+    cfg, hallway, fixture_policy, bus
+):
     """A faulty transmitter on the controller's side: every 7th left command frame repeats the
     previous one, every 11th carries a wheel speed of 3 m/s (beyond the DBC's [-2, 2] m/s)
     with a valid CRC and alive counter, every 13th has a bit flipped (a bad CRC). The left
@@ -277,7 +284,7 @@ def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(cfg, hallway,
         seen["left"], seen["right"] = nodes["motor_l"].refused, nodes["motor_r"].refused
 
     r = run_hil_episode(
-        cfg, hallway, header, 5, faults={"nav": {"mutate": faulty}}, on_tick=count, **bus
+        cfg, hallway, fixture_policy, 5, faults={"nav": {"mutate": faulty}}, on_tick=count, **bus
     )
     assert r.success
     left, right = seen["left"].counts, seen["right"].counts
@@ -296,20 +303,24 @@ def test_generated_codec_and_socketcan_program_compile_strictly(tmp_path):
 
 
 @pytest.mark.parametrize("interface,channel", [("bogus", "vcan0"), ("socketcan", "blurnav_none0")])
-def test_a_bus_that_cannot_open_is_one_clear_error(cfg, hallway, header, interface, channel):
+def test_a_bus_that_cannot_open_is_one_clear_error(
+    cfg, hallway, fixture_policy, interface, channel
+):
     # an unknown python-can interface; a SocketCAN device that does not exist (on this kernel,
     # one without SocketCAN at all: errno 97)
     with pytest.raises(ValueError, match=f"cannot open CAN bus {interface}:{channel}"):
-        run_hil_episode(cfg, hallway, header, 1, interface=interface, channel=channel)
+        run_hil_episode(cfg, hallway, fixture_policy, 1, interface=interface, channel=channel)
 
 
-def test_a_failed_hil_setup_closes_the_buses_it_opened(cfg, hallway, header, tmp_path, caplog):
+def test_a_failed_hil_setup_closes_the_buses_it_opened(
+    cfg, hallway, fixture_policy, tmp_path, caplog
+):
     import gc
 
     with pytest.raises(ValueError, match="unknown log format"):
-        run_hil_episode(cfg, hallway, header, 1, log_path=tmp_path / "bus.weird")
+        run_hil_episode(cfg, hallway, fixture_policy, 1, log_path=tmp_path / "bus.weird")
     with pytest.raises(TypeError):  # a fault the FaultyBus does not know, after the buses opened
-        run_hil_episode(cfg, hallway, header, 1, faults={"camera": {"warp": 1}})
+        run_hil_episode(cfg, hallway, fixture_policy, 1, faults={"camera": {"warp": 1}})
     gc.collect()
     assert "not properly shut down" not in caplog.text
 
@@ -385,7 +396,7 @@ def test_plausible_traffic_with_rare_corruption_keeps_the_state_sound(tmp_path):
 
 
 def test_replayed_commands_after_the_controller_falls_silent_do_not_feed_the_watchdog(
-    cfg, hallway, header, bus
+    cfg, hallway, fixture_policy, bus
 ):
     """The controller falls silent after tick 60; an attacker (or a stuck gateway) replays its
     last 16 command frames in order, one tick's worth per tick. The 4-bit alive counter follows
@@ -409,7 +420,7 @@ def test_replayed_commands_after_the_controller_falls_silent_do_not_feed_the_wat
         if "brake" not in seen and all(m.braking for m in motors):
             seen["brake"] = nodes["world"].t
 
-    r = run_hil_episode(cfg, hallway, header, 2, faults={"nav": {}}, on_tick=attack, **bus)
+    r = run_hil_episode(cfg, hallway, fixture_policy, 2, faults={"nav": {}}, on_tick=attack, **bus)
     assert "brake" in seen, "the replayed commands kept the wheels driving"
     assert seen["brake"] - seen["last"] == pytest.approx(cfg.can.watchdog_s)
     assert r.link.refused["stale"] >= 2 * 15

@@ -16,9 +16,10 @@ from canopen.profiles.p402 import State402
 
 from blurnav.protocol.codec import cia402_collisions
 from blurnav.runtime_py.can_node import cia402_params
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.sim.cia402 import EDS_PATH, STATUSWORD, Cia402Drive, drive_state
 from blurnav.trainer.config import ConfigError, load_drives
-from blurnav.trainer.hil import header_for, run_hil_episode
+from blurnav.trainer.hil import run_hil_episode
 
 DRIVES = load_drives()
 
@@ -28,15 +29,15 @@ FIXTURE = Path(__file__).resolve().parent / "data" / "clusters_fixture.json"
 
 
 @pytest.fixture(scope="module")
-def header():
-    return header_for(FIXTURE)
+def fixture_policy():
+    return ClusterPolicy.load(FIXTURE)
 
 
 @pytest.fixture(scope="module")
-def lib(header):
-    from blurnav.runtime_py.can_node import node_module
+def lib():
+    from blurnav.runtime_py.c_core import c_module
 
-    return node_module(header)
+    return c_module(True)
 
 
 # -- the drive model against the library's master ------------------------------------------
@@ -271,17 +272,19 @@ class _Stop(Exception):
     """Ends an episode from its tick hook once the test has seen what it needs."""
 
 
-def _episode(cfg, hallway, header, seed=1, on_tick=None, **kw):
-    return run_hil_episode(cfg, hallway, header, seed, on_tick=on_tick, drives=DRIVES, **kw)
+def _episode(cfg, hallway, fixture_policy, seed=1, on_tick=None, **kw):
+    return run_hil_episode(cfg, hallway, fixture_policy, seed, on_tick=on_tick, drives=DRIVES, **kw)
 
 
-def test_hil_with_cia402_drives_reaches_the_goal_as_with_blurnavs_drives(cfg, hallway, header, bus):
+def test_hil_with_cia402_drives_reaches_the_goal_as_with_blurnavs_drives(
+    cfg, hallway, fixture_policy, bus
+):
     """Same episode, same seed: the encoder counts differ from blurnav's 10 um position units,
     so a decision at a threshold may flip; the time stays within two decision periods (the
     100-episode paired comparison is `make hil-cia402`). On vcan0 too, where the kernel has it."""
     for seed in (1, 2) if bus["interface"] == "virtual" else (1,):
-        a = _episode(cfg, hallway, header, seed, **bus)
-        b = run_hil_episode(cfg, hallway, header, seed, **bus)
+        a = _episode(cfg, hallway, fixture_policy, seed, **bus)
+        b = run_hil_episode(cfg, hallway, fixture_policy, seed, **bus)
         assert a.outcome == b.outcome == "goal"
         assert abs(a.time_s - b.time_s) <= 2 * cfg.policy.decision_period + 1e-9
         master = a.link.drives["master"]
@@ -289,7 +292,9 @@ def test_hil_with_cia402_drives_reaches_the_goal_as_with_blurnavs_drives(cfg, ha
         assert a.link.controller["wrong_length"] == 0 and sum(a.link.refused.values()) == 0
 
 
-def test_a_drive_fault_mid_run_stops_both_wheels_until_the_fault_is_reset(cfg, hallway, header):
+def test_a_drive_fault_mid_run_stops_both_wheels_until_the_fault_is_reset(
+    cfg, hallway, fixture_policy
+):
     """Over-current on the left drive at tick 40 for 0.3 s: the drive faults and sends EMCY; the
     controller zeroes both wheels, resets the fault once the cause is gone, steps the drive back
     to operation enabled and drives on to the goal."""
@@ -301,7 +306,7 @@ def test_a_drive_fault_mid_run_stops_both_wheels_until_the_fault_is_reset(cfg, h
             left.inject_fault(0x2310, hold_s=0.3)
         speeds[k] = (left.wheel_speed(), right.wheel_speed(), left.state)
 
-    r = _episode(cfg, hallway, header, on_tick=hook)
+    r = _episode(cfg, hallway, fixture_policy, on_tick=hook)
     assert r.outcome == "goal"
     m = r.link.drives["master"]
     assert m["emcy"] >= 1 and m["faults"] == 1 and m["fault_resets"] >= 1
@@ -313,7 +318,7 @@ def test_a_drive_fault_mid_run_stops_both_wheels_until_the_fault_is_reset(cfg, h
 
 
 def test_a_silent_controller_makes_the_drives_stop_by_their_heartbeat_consumer(
-    cfg, hallway, header
+    cfg, hallway, fixture_policy
 ):
     """The controller falls silent after tick 40: each drive's heartbeat consumer (0x1016, 250
     ms) expires and its abort-connection option (0x6007 = 1) puts it in FAULT with EMCY 0x8130,
@@ -328,7 +333,7 @@ def test_a_silent_controller_makes_the_drives_stop_by_their_heartbeat_consumer(
             raise _Stop
 
     with pytest.raises(_Stop):
-        _episode(cfg, hallway, header, on_tick=hook, faults={"nav": {}})
+        _episode(cfg, hallway, fixture_policy, on_tick=hook, faults={"nav": {}})
     assert seen[40][0] == ("OPERATION ENABLED", seen[40][0][1]) and seen[40][0][1] > 0
     first = min(k for k in seen if seen[k][0][0] == "FAULT")
     assert 42 <= first <= 44  # 0.25 s of silence, checked at each tick
@@ -336,7 +341,7 @@ def test_a_silent_controller_makes_the_drives_stop_by_their_heartbeat_consumer(
 
 
 def test_a_drive_whose_heartbeat_stops_is_taken_for_lost_and_driven_again_when_it_returns(
-    cfg, hallway, header
+    cfg, hallway, fixture_policy
 ):
     seen = {}
 
@@ -348,7 +353,7 @@ def test_a_drive_whose_heartbeat_stops_is_taken_for_lost_and_driven_again_when_i
             left.node.nmt.start_heartbeat(DRIVES.drive_heartbeat_ms)
         seen[k] = (nodes["nav"].drive_status(0)["enabled"], nodes["motor_r"].wheel_speed())
 
-    r = _episode(cfg, hallway, header, on_tick=hook)
+    r = _episode(cfg, hallway, fixture_policy, on_tick=hook)
     assert r.outcome == "goal" and r.link.drives["master"]["heartbeat_lost"] == 1
     lost = [k for k in range(40, 70) if not seen[k][0]]
     assert lost[0] == 40 + DRIVES.drive_timeout_ticks and max(lost) >= 60
@@ -356,7 +361,7 @@ def test_a_drive_whose_heartbeat_stops_is_taken_for_lost_and_driven_again_when_i
     assert all(seen[k][1] == 0.0 for k in lost[1:])
 
 
-def test_an_nmt_stop_of_a_drive_is_undone_by_the_controller(cfg, hallway, header):
+def test_an_nmt_stop_of_a_drive_is_undone_by_the_controller(cfg, hallway, fixture_policy):
     """Another master stops the left drive (NMT stop): it leaves operational, its abort-connection
     reaction faults it, its heartbeat reports STOPPED; the controller sends NMT start, resets the
     fault, re-enables and reaches the goal."""
@@ -372,7 +377,7 @@ def test_an_nmt_stop_of_a_drive_is_undone_by_the_controller(cfg, hallway, header
 
     bus["channel"] = f"nmt-{uuid.uuid4().hex}"
     try:
-        r = _episode(cfg, hallway, header, on_tick=hook, channel=bus["channel"])
+        r = _episode(cfg, hallway, fixture_policy, on_tick=hook, channel=bus["channel"])
     finally:
         if "b" in bus:
             bus["b"].shutdown()
@@ -382,7 +387,7 @@ def test_an_nmt_stop_of_a_drive_is_undone_by_the_controller(cfg, hallway, header
 
 
 @pytest.mark.parametrize("who", ["nav", "motor_l"])
-def test_pdos_of_the_wrong_length_are_refused_and_counted(cfg, hallway, header, who):
+def test_pdos_of_the_wrong_length_are_refused_and_counted(cfg, hallway, fixture_policy, who):
     """Every 10th RPDO to the left drive (or TPDO1 from it) loses its last byte: the drive (the
     controller) refuses it by its length and counts it; a drive answers with EMCY 0x8210, and the
     controller zeroes that tick's command. The robot still reaches the goal."""
@@ -396,7 +401,7 @@ def test_pdos_of_the_wrong_length_are_refused_and_counted(cfg, hallway, header, 
                 return can.Message(arbitration_id=target, data=msg.data[:-1], is_extended_id=False)
         return msg
 
-    r = _episode(cfg, hallway, header, faults={who: {"mutate": mutate}})
+    r = _episode(cfg, hallway, fixture_policy, faults={who: {"mutate": mutate}})
     assert r.outcome == "goal"
     shortened = count["n"] // 10
     if who == "nav":

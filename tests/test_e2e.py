@@ -94,9 +94,6 @@ def test_bursts_of_up_to_eight_bits_pass_only_across_the_crc_byte():
 
 @pytest.fixture(scope="module")
 def mod():
-    from pathlib import Path
+    from blurnav.runtime_py.c_core import c_module
 
-    from blurnav.runtime_py.can_node import node_module
-    from blurnav.trainer.hil import header_for
-
-    return node_module(header_for(Path(__file__).parent / "data" / "clusters_fixture.json"))
+    return c_module(True)

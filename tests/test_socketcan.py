@@ -7,7 +7,8 @@ from pathlib import Path
 import can
 import pytest
 
-from blurnav.trainer.hil import header_for, run_hil_episode
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
+from blurnav.trainer.hil import run_hil_episode
 from tools.socketcan import FIXTURE, NAV_IDS, ProgramController, program_path
 
 VCAN = Path("/sys/class/net/vcan0").exists()
@@ -22,8 +23,8 @@ WINDOW_MS = 100
 
 
 @pytest.fixture(scope="module")
-def header():
-    return header_for(FIXTURE)
+def fixture_policy():
+    return ClusterPolicy.load(FIXTURE)
 
 
 def _frames(path: Path) -> list[tuple[int, bytes]]:
@@ -31,13 +32,13 @@ def _frames(path: Path) -> list[tuple[int, bytes]]:
 
 
 @pytest.mark.parametrize("seed", SEEDS)
-def test_hil_over_socketcan_is_the_virtual_bus_episode_frame_for_frame(cfg, hallway, header,
+def test_hil_over_socketcan_is_the_virtual_bus_episode_frame_for_frame(cfg, hallway, fixture_policy,
                                                                        seed, tmp_path):  # fmt: skip
     runs = {}
     for interface, channel in (("virtual", None), ("socketcan", "vcan0")):
         log = tmp_path / f"{interface}.asc"
         r = run_hil_episode(
-            cfg, hallway, header, seed, interface=interface, channel=channel, log_path=log
+            cfg, hallway, fixture_policy, seed, interface=interface, channel=channel, log_path=log
         )
         runs[interface] = (r, _frames(log))
     (v, v_frames), (s, s_frames) = runs["virtual"], runs["socketcan"]
@@ -49,7 +50,7 @@ def test_hil_over_socketcan_is_the_virtual_bus_episode_frame_for_frame(cfg, hall
     assert s.link.controller == v.link.controller
 
 
-def test_the_c_socketcan_program_drives_the_robot_to_the_goal(cfg, hallway, header):
+def test_the_c_socketcan_program_drives_the_robot_to_the_goal(cfg, hallway, fixture_policy):
     """The program (runtime_c/linux/nav_socketcan.c, float build) as the controller on vcan0,
     against the simulated devices: it reaches the goal, commands only after its timer (WINDOW_MS
     after each SYNC), misses no frame of its window, and sends the frames the same C runtime in
@@ -65,7 +66,8 @@ def test_the_c_socketcan_program_drives_the_robot_to_the_goal(cfg, hallway, head
         return seen["c"]
 
     r = run_hil_episode(
-        cfg, hallway, header, 1, interface="socketcan", channel="vcan0", controller=controller,
+        cfg, hallway, fixture_policy, 1, interface="socketcan", channel="vcan0",
+        controller=controller,
         on_tick=lambda k, n: program_frames.append([bytes(m.data) for m in n["nav"].sent]),
     )  # fmt: skip
     assert r.success, r
@@ -77,7 +79,7 @@ def test_the_c_socketcan_program_drives_the_robot_to_the_goal(cfg, hallway, head
     assert {k: r.link.controller[k] for k in faults} == dict.fromkeys(faults, 0)
     host: list[list[bytes]] = []
     h = run_hil_episode(
-        cfg, hallway, header, 1, double=False,
+        cfg, hallway, fixture_policy, 1, double=False,
         on_tick=lambda k, n: host.append([bytes(m.data) for m in n["nav"].sent]),
     )  # fmt: skip
     assert (h.outcome, h.ticks) == (r.outcome, r.ticks)

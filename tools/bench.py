@@ -44,8 +44,8 @@ def bench_step(cfg, steps: int = 2000, rounds: int = 7) -> dict[str, list[float]
     import shutil
     import subprocess
 
-    from blurnav.runtime_py.c_core import ukf_params
-    from blurnav.runtime_py.cbuild import build_policy_module, build_ukf_module, can_codec
+    from blurnav.runtime_py.c_core import CPolicyData, c_module, ukf_params
+    from blurnav.runtime_py.cbuild import can_codec
     from blurnav.runtime_py.features import pose_entropy
     from blurnav.runtime_py.policies.clusters import ClusterPolicy
     from blurnav.runtime_py.ukf import PoseUKF
@@ -66,24 +66,25 @@ def bench_step(cfg, steps: int = 2000, rounds: int = 7) -> dict[str, list[float]
             pol.nearest(5.0, 0.0, h)
         return 1e9 * (time.perf_counter() - t0) / steps
 
-    def cffi_run(mod, pmod, double: bool):
+    def cffi_run(mod, double: bool):
         ffi, lib = mod.ffi, mod.lib
+        data = CPolicyData(mod, pol)
         params = ukf_params(mod, cfg.filter, cfg.robot.wheel_base)
         obs = [ffi.new("nav_obs_t[]", [tuple(r) for r in rows]) for rows in inputs]
         hv = ffi.new("double *" if double else "float *")
-        v = pmod.ffi.new("float *")
+        v = ffi.new("float *")
 
         def run() -> float:
             u = ffi.new("nav_ukf_t *")
             lib.nav_ukf_init(u, params, x0, list(P0.ravel()))
-            p = pmod.ffi.new("nav_policy_t *")
-            pmod.lib.nav_policy_init(p)
+            p = ffi.new("nav_policy_t *")
+            lib.nav_policy_init(p, data.data)
             t0 = time.perf_counter()
             for o in obs:
                 lib.nav_ukf_predict(u, 0.01, 0.0101)
                 lib.nav_ukf_update(u, o, 5)
                 lib.nav_ukf_entropy(u, hv)
-                pmod.lib.nav_policy_lookup(p, 5.0, 0.0, hv[0], v)
+                lib.nav_policy_lookup(p, 5.0, 0.0, hv[0], v)
             return 1e9 * (time.perf_counter() - t0) / steps
 
         return run
@@ -96,14 +97,10 @@ def bench_step(cfg, steps: int = 2000, rounds: int = 7) -> dict[str, list[float]
         return run
 
     runs = {"filterpy": filterpy_run}
+    for double in (True, False):  # the pip-built runtime, the fixture policy bound at run time
+        runs[f"C via cffi ({'double' if double else 'float'})"] = cffi_run(c_module(double), double)
     with tempfile.TemporaryDirectory() as d:
         if shutil.which("gcc") is not None:
-            for double in (True, False):
-                mod = build_ukf_module(Path(d) / f"u{double}", double)
-                pmod = build_policy_module(fixture_h, Path(d) / f"p{double}")
-                runs[f"C via cffi ({'double' if double else 'float'})"] = cffi_run(
-                    mod, pmod, double
-                )
             codec = can_codec()
             for double in (True, False):
                 exe = Path(d) / f"bench_{double}"
@@ -258,12 +255,13 @@ def bench_startup(runs: int = 5) -> None:
 
 def bench_hil(cfg, scenario, seed: int, episodes: int = 5) -> None:
     """HIL control ticks per second on the virtual bus, and the bus load per tick."""
-    from blurnav.trainer.hil import header_for, run_hil_episode
+    from blurnav.runtime_py.policies.clusters import ClusterPolicy
+    from blurnav.trainer.hil import run_hil_episode
 
     fixture = Path(__file__).resolve().parent.parent / "tests" / "data" / "clusters_fixture.json"
-    header = header_for(fixture)
-    run_hil_episode(cfg, scenario, header, seed)  # builds the module outside the timing
-    rs = [run_hil_episode(cfg, scenario, header, seed + i) for i in range(episodes)]
+    policy = ClusterPolicy.load(fixture)
+    run_hil_episode(cfg, scenario, policy, seed)  # loads the module outside the timing
+    rs = [run_hil_episode(cfg, scenario, policy, seed + i) for i in range(episodes)]
     ticks = sum(r.ticks for r in rs)
     wall = sum(r.link.wall_s for r in rs)
     frames, bits = sum(r.link.frames for r in rs) / ticks, sum(r.link.bits for r in rs) / ticks
@@ -280,7 +278,7 @@ def bench_hil(cfg, scenario, seed: int, episodes: int = 5) -> None:
     from blurnav.trainer.config import load_drives
 
     drives = load_drives()
-    rc = [run_hil_episode(cfg, scenario, header, seed + i, drives=drives) for i in range(episodes)]
+    rc = [run_hil_episode(cfg, scenario, policy, seed + i, drives=drives) for i in range(episodes)]
     ticks_c, wall_c = sum(r.ticks for r in rc), sum(r.link.wall_s for r in rc)
     bits_c = sum(r.link.bits for r in rc) / ticks_c
     print(

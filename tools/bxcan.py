@@ -19,6 +19,7 @@ from blurnav.runtime_py.can_node import CanControllerNode
 from blurnav.runtime_py.cbuild import (
     C_DIR,
     NODE_CDEF,
+    POLICY_CDEF,
     ROOT,
     RUNTIME_CDEF,
     UKF_CDEF,
@@ -67,12 +68,11 @@ void bxcan_model_set_error_counters(uint32_t tec, uint32_t rec);
 """
 
 
-def bxcan_module(header: Path, out_dir: Path | None = None):
+def bxcan_module(out_dir: Path | None = None):
     """The runtime (double), the driver and the model in one cffi module, cached by hash."""
-    header = Path(header).resolve()
     codec = can_codec()
     srcs = [*sorted((C_DIR / "src").glob("*.c")), codec / "nav_can.c", MODEL]
-    h = hashlib.sha256(header.read_bytes() + core_source_hash().encode())
+    h = hashlib.sha256(core_source_hash().encode())
     for p in [
         *srcs,
         BOARD / "nav_bxcan.c",
@@ -84,10 +84,11 @@ def bxcan_module(header: Path, out_dir: Path | None = None):
     includes = [codec, BOARD, C_DIR / "tests"]
 
     def build(tmp: Path) -> cffi.FFI:
-        defines = [f'-DNAV_POLICY_DATA="{header}"', *real_defines(True)]
+        defines = real_defines(True)
         objs = compile_objects(srcs, tmp, defines, includes=includes)
         ffi = cffi.FFI()
-        ffi.cdef((UKF_CDEF + RUNTIME_CDEF + NODE_CDEF).replace("REAL", "double") + BXCAN_CDEF)
+        cdef = UKF_CDEF + POLICY_CDEF + RUNTIME_CDEF + NODE_CDEF
+        ffi.cdef(cdef.replace("REAL", "double") + BXCAN_CDEF)
         ffi.set_source(
             name,
             '#include "nav_runtime.h"\n#include "nav_node.h"\n#include "bxcan_model.h"\n',
@@ -104,9 +105,9 @@ class BxcanController(CanControllerNode):
     """The C controller node reaching the bus only through the bxCAN driver and the modelled
     peripheral (one model per process: the module's registers)."""
 
-    def __init__(self, bus: can.BusABC, cfg, header: Path):
-        module = bxcan_module(header)
-        super().__init__(bus, cfg, header, module=module)
+    def __init__(self, bus: can.BusABC, cfg, policy):
+        module = bxcan_module()
+        super().__init__(bus, cfg, policy, module=module)
         ffi, lib = module.ffi, module.lib
         lib.bxcan_model_reset()
         self.drv = ffi.new("nav_bxcan_t *")

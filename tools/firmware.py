@@ -9,6 +9,7 @@ qemu-system-arm and checks the recorded traces against the host float build.
 """
 
 import argparse
+import hashlib
 import json
 import re
 import shlex
@@ -25,7 +26,7 @@ import numpy as np
 
 from blurnav.protocol.codec import Codec
 from blurnav.runtime_py.can_node import MODES
-from blurnav.runtime_py.cbuild import C_DIR, ROOT, STRICT, build_runtime_module, can_codec
+from blurnav.runtime_py.cbuild import C_DIR, ROOT, STRICT, can_codec
 from blurnav.trainer.config import load_config
 
 __all__ = ["INSTALL_HINT", "build_firmware", "memory_report", "run_firmware_tests", "toolchain"]
@@ -33,6 +34,8 @@ __all__ = ["INSTALL_HINT", "build_firmware", "memory_report", "run_firmware_test
 BOARD = C_DIR / "board" / "mps2_an386"
 OUT = ROOT / "build" / "firmware"
 FIXTURE_H = C_DIR / "fixtures" / "nav_policy_data.h"
+FIXTURE_JSON = ROOT / "tests" / "data" / "clusters_fixture.json"
+"""The cluster policy FIXTURE_H is generated from."""
 TRACES = ["trace_hallway_dual.json", "trace_hallway_fast.json"]
 CPU = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]
 # the host build's strict flags (runtime_py.cbuild.STRICT), without -fPIC, with dead-code sections
@@ -125,6 +128,7 @@ def params_header(cfg, drives=None) -> str:
             "#ifndef NAV_PARAMS_H",
             "#define NAV_PARAMS_H",
             '#include "nav_node.h"',
+            "#include NAV_POLICY_DATA /* the policy header the build names */",
             "static const nav_runtime_params_t fw_params = {",
             f"  {{{f.alpha!r}f, {f.beta!r}f, {f.kappa!r}f, {f.wheel_noise_rel!r}f, "
             f"{f.wheel_noise_abs!r}f, {f.yaw_noise_per_m!r}f, {f.range_std!r}f, "
@@ -132,7 +136,7 @@ def params_header(cfg, drives=None) -> str:
             f"{f.recover_frames}u, {f.recover_std_xy!r}f, {f.recover_std_theta!r}f}},",
             f"  {{{c.k_heading!r}f, {c.max_turn_rate!r}f, {c.hold_radius!r}f, {g.wheel_base!r}f, "
             f"{g.camera_offset!r}f, {g.max_wheel_speed!r}f}},",
-            f"  {c.waypoint_reach!r}f, {cfg.decision_ticks}u}};",
+            f"  {c.waypoint_reach!r}f, {cfg.decision_ticks}u, &nav_policy_data}};",
             f"#define FW_P0 {{{_c_array(P0)}}}",
             f"#define FW_MAX_DELTA_COUNTER {k.max_delta_counter}u",
             f"#define FW_FEEDBACK_TIMEOUT_TICKS {k.feedback_timeout_ticks}u",
@@ -254,9 +258,10 @@ def build_firmware(cfg=None, prop_steps: int = 20000) -> dict:
     }
 
 
-def runtime_objects(out: Path, defines: list[str], policy_h: Path = FIXTURE_H) -> list[Path]:
+def runtime_objects(out: Path, defines: list[str]) -> list[Path]:
     """The runtime objects alone, strict flags with stack usage, built with `defines` (the
-    memory report of another build configuration, e.g. the CiA 402 profile compiled in)."""
+    memory report of another build configuration, e.g. the CiA 402 profile compiled in). They
+    hold no policy: the program that links them binds one (nav_params.h's fw_params)."""
     out.mkdir(parents=True, exist_ok=True)
     codec = can_codec()
     objs = []
@@ -272,7 +277,6 @@ def runtime_objects(out: Path, defines: list[str], policy_h: Path = FIXTURE_H) -
                 f"-I{C_DIR / 'include'}",
                 f"-I{codec}",
                 f"-I{OUT}",
-                f'-DNAV_POLICY_DATA="{policy_h}"',
                 *defines,
                 "-c",
                 src,
@@ -422,7 +426,26 @@ def _worst_stack(objs: list[Path]) -> tuple[int, list[str]]:
     return worst, [c.rsplit(":", 1)[-1] for c in chain]  # "path/file.c:static_fn" -> "static_fn"
 
 
-def memory_report(objs: list[Path]) -> dict:
+def policy_rodata(header: Path) -> int:
+    """Flash of one policy's data (its arrays and its nav_policy_data_t descriptor): a unit that
+    includes the generated `header` and keeps the descriptor, built as the firmware is."""
+    OUT.mkdir(parents=True, exist_ok=True)
+    tag = hashlib.sha256(str(header).encode()).hexdigest()[:8]
+    src, obj = OUT / f"policy_{tag}.c", OUT / f"policy_{tag}.o"
+    src.write_text(
+        "#include NAV_POLICY_DATA\n"
+        "extern const nav_policy_data_t *const nav_policy_keep;\n"
+        "const nav_policy_data_t *const nav_policy_keep = &nav_policy_data;\n"
+    )
+    inc = [f"-I{C_DIR / 'include'}", f'-DNAV_POLICY_DATA="{header}"']
+    _run(["arm-none-eabi-gcc", *CPU, *CFLAGS, *inc, "-c", src, "-o", obj])
+    keep = 4  # the pointer that keeps the descriptor: not policy data
+    return sum(v for k, v in _sections(obj).items() if k.startswith(".rodata")) - keep
+
+
+def memory_report(objs: list[Path], policy_h: Path = FIXTURE_H) -> dict:
+    """Flash and RAM per runtime object, the worst-case stack, and the policy data of `policy_h`
+    (and of the main job's header, when it exists)."""
     per = {o.stem: _sections(o) for o in objs}
 
     def total(keys):
@@ -434,25 +457,9 @@ def memory_report(objs: list[Path]) -> dict:
     flash = total((".text", ".rodata"))
     ram = total((".data", ".bss"))
     stack, chain = _worst_stack(objs)
-    policy = sum(v for k, v in per["nav_policy"].items() if k.startswith(".rodata"))
-    main_policy = None
+    policy = policy_rodata(policy_h)
     main_h = ROOT / "runtime_c" / "generated" / "nav_policy_data.h"
-    if main_h.exists():  # the main job's header (make compress), compiled the same way
-        o = OUT / "nav_policy_main.o"
-        _run(
-            [
-                "arm-none-eabi-gcc",
-                *CPU,
-                *CFLAGS,
-                f"-I{C_DIR / 'include'}",
-                f'-DNAV_POLICY_DATA="{main_h}"',
-                "-c",
-                C_DIR / "src" / "nav_policy.c",
-                "-o",
-                o,
-            ]
-        )
-        main_policy = sum(v for k, v in _sections(o).items() if k.startswith(".rodata"))
+    main_policy = policy_rodata(main_h) if main_h.exists() else None  # the main job's (compress)
     return {
         "flash": flash,
         "ram": ram,
@@ -507,17 +514,19 @@ def host_reference(cfg=None) -> dict[str, list]:
     """The same traces through the host float build (cffi), per tick: status, x, h, P00,
     v_target, v_left, v_right, goal."""
     cfg = cfg or load_config()
-    from blurnav.runtime_py.c_core import runtime_params
+    from blurnav.runtime_py.c_core import CPolicyData, c_module, runtime_params
+    from blurnav.runtime_py.policies.clusters import ClusterPolicy
 
-    m = build_runtime_module(FIXTURE_H, ROOT / "build" / "cffi" / "node", double=False)
+    m = c_module(False)
     ffi, lib = m.ffi, m.lib
+    data = CPolicyData(m, ClusterPolicy.load(FIXTURE_JSON))
     out = {}
     for name in TRACES:
         t = json.loads((ROOT / "tests" / "data" / name).read_text())
         from blurnav.sim.scenario import load_scenario
 
         sc = load_scenario(t["scenario"])
-        p = runtime_params(m, cfg)
+        p = runtime_params(m, cfg, data)
         rt = ffi.new("nav_runtime_t *")
         f32 = lambda a: [float(np.float32(v)) for v in a]  # noqa: E731 - the target's inputs
         wps = ffi.new("float[][2]", [f32(w) for w in sc.waypoints])
@@ -555,11 +564,13 @@ def closed_loop(node_elf: Path, seed: int = 1, cfg=None) -> dict:
     """One hallway HIL episode with the firmware as the controller, and the same seed with the C
     runtime in process (float build, the fixture policy both): outcomes, times, and how many of
     the controller's frames are byte-identical tick by tick."""
+    from blurnav.runtime_py.policies.clusters import ClusterPolicy
     from blurnav.sim.scenario import load_scenario
     from blurnav.trainer.hil import run_hil_episode
 
     cfg = cfg or load_config()
     sc = load_scenario("hallway")
+    policy = ClusterPolicy.load(FIXTURE_JSON)
     out = {}
     firmware = {"controller": lambda bus: FirmwareController(bus, node_elf)}
     for name, kw in (("firmware", firmware), ("host", {"double": False})):
@@ -567,7 +578,7 @@ def closed_loop(node_elf: Path, seed: int = 1, cfg=None) -> dict:
         r = run_hil_episode(
             cfg,
             sc,
-            FIXTURE_H,
+            policy,
             seed,
             **kw,
             on_tick=lambda k, n, s=sent: s.extend(bytes(m.data) for m in n["nav"].sent),
@@ -616,7 +627,10 @@ def _report_runtime(rep: dict, policy: str = "fixture header", header: bool = Tr
     print(
         f"  worst-case stack: {rep['stack']} B (target <= 1024): " + " -> ".join(rep["stack_chain"])
     )
-    print(f"  policy data (nav_policy .rodata, {policy}): {rep['policy_rodata']} B (target <= 256)")
+    print(
+        f"  policy data (not in the runtime objects: arrays + descriptor, {policy}): "
+        f"{rep['policy_rodata']} B (target <= 256)"
+    )
     if rep["main_policy_rodata"] is not None and policy == "fixture header":
         print(
             f"  policy data of the main policy (runtime_c/generated/nav_policy_data.h): "
@@ -629,7 +643,7 @@ def _stm32(what: str, drives=None) -> int:
     print(f"firmware {b['elf'].relative_to(ROOT)} (STM32F405/407, Cortex-M4F, -O2, float; "
           f"policy {b['policy'].relative_to(ROOT)})")  # fmt: skip
     shipped = "the main policy" if b["policy"] != FIXTURE_H else "fixture header"
-    _report_runtime(memory_report(b["objects"]), shipped)
+    _report_runtime(memory_report(b["objects"], b["policy"]), shipped)
     board = {o.stem.removeprefix("b_"): sum(v for k, v in _sections(o).items()
                                              if k.startswith((".text", ".rodata")))
              for o in b["board_objects"]}  # fmt: skip

@@ -9,9 +9,9 @@ SYNC they came (`latencies_ms`, from the kernel's receive timestamps).
 
     python -m tools.socketcan prepare    # on the host, before `make socketcan` boots the guest
 
-`prepare` builds what the guest would otherwise compile under emulation (the program, the
-policy header and the cffi node module of the HIL tests), into build/ where the guest's
-read-only view of the host finds them by the same hashes.
+`prepare` builds what the guest would otherwise compile under emulation (the program, into
+build/ where the guest's read-only view of the host finds it by the same hash) and checks that
+the pip-built runtime extensions the guest's HIL tests load are current.
 """
 
 import hashlib
@@ -23,10 +23,10 @@ from pathlib import Path
 import can
 
 from blurnav.protocol.codec import Codec
-from blurnav.runtime_py.can_node import MODES, node_module
+from blurnav.runtime_py.c_core import c_module
+from blurnav.runtime_py.can_node import MODES
 from blurnav.runtime_py.cbuild import C_DIR, ROOT, STRICT_WARNINGS, can_codec
 from blurnav.trainer.config import load_config
-from blurnav.trainer.hil import header_for
 from tools.firmware import params_header
 
 __all__ = ["FIXTURE", "NAV_IDS", "ProgramController", "build_program", "program_path"]
@@ -156,9 +156,8 @@ class ProgramController:
 
 def prepare() -> list[Path]:
     """Build, on the host, what the guest's tests would otherwise compile under emulation."""
-    header = header_for(FIXTURE)
-    modules = [Path(node_module(header, double=d).__file__) for d in (True, False)]
-    return [build_program(), header, *modules]
+    modules = [Path(c_module(double=d).__file__) for d in (True, False)]  # pip-built: checked
+    return [build_program(), *modules]
 
 
 def main(argv=None) -> int:

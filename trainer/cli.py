@@ -141,6 +141,12 @@ def _parser() -> argparse.ArgumentParser:
     hp = sub.add_parser("header", help="write the C header of a cluster policy")
     hp.add_argument("--clusters", required=True, help="cluster policy (JSON)")
     hp.add_argument("--out", required=True, help="C header to write")
+    hp.add_argument(
+        "--name",
+        default="nav_policy",
+        help="prefix of the C names (<name>_data is the descriptor nav_policy_init binds); "
+        "headers of different names can be included in one program (default nav_policy)",
+    )
     hp.add_argument("--debug", action="store_true")
 
     cm = sub.add_parser("compare", help="ratio and Welch t-test of two `eval --json` outputs")
@@ -188,8 +194,9 @@ def _cmd_hil(args) -> int:
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
+    from blurnav.runtime_py.policies.clusters import ClusterPolicy
     from blurnav.trainer.evaluate import summarize
-    from blurnav.trainer.hil import check_fits_protocol, header_for, run_hil_episode
+    from blurnav.trainer.hil import check_fits_protocol, run_hil_episode
 
     if not args.policy.startswith("clusters:"):
         raise ValueError(
@@ -205,7 +212,7 @@ def _cmd_hil(args) -> int:
     drives = load_drives(args.drives) if args.motor_profile == "cia402" else None
     scenario = load_scenario(args.scenario)
     check_fits_protocol(scenario)
-    header = header_for(args.policy.split(":", 1)[1])
+    policy = ClusterPolicy.load(args.policy.split(":", 1)[1])
     faults = (
         {n: {"loss": args.loss} for n in ("sync", "motor_l", "motor_r", "camera", "mission", "nav")}
         if args.loss
@@ -217,7 +224,7 @@ def _cmd_hil(args) -> int:
         run(
             cfg,
             scenario,
-            header,
+            policy,
             s,
             interface=args.interface,
             channel=args.channel,
@@ -409,7 +416,11 @@ def _cmd_header(args) -> int:
     ClusterPolicy.load(args.clusters)  # verifies format, version and hash
     doc = json.loads(Path(args.clusters).read_text())
     cmd = f"blurnav header --clusters {args.clusters} --out {args.out}"
-    write_header(policy_header(doc, cmd), args.out)
+    guard = "NAV_POLICY_DATA_H"
+    if args.name != "nav_policy":
+        cmd += f" --name {args.name}"
+        guard = args.name.upper() + "_DATA_H"
+    write_header(policy_header(doc, cmd, guard=guard, prefix=args.name), args.out)
     print(f"wrote {args.out}")
     return 0
 

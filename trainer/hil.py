@@ -22,29 +22,17 @@ import numpy as np
 from blurnav.protocol.codec import Codec
 from blurnav.protocol.params import Cia402Params
 from blurnav.runtime_py.can_node import CanControllerNode
-from blurnav.runtime_py.policies.artifact import load_artifact
-from blurnav.runtime_py.policies.clusters import CLUSTER_FORMAT, CLUSTER_VERSION
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.sim.can_nodes import CameraNode, MissionNode, MotorDriverNode, SyncMaster
 from blurnav.sim.cia402 import Cia402Drive, SimClockNetwork
 from blurnav.sim.scenario import Scenario
 from blurnav.sim.world import Readings
-from blurnav.trainer.cgen import policy_header, write_header
 from blurnav.trainer.config import Config
 from blurnav.trainer.loop import Episode, EpisodeResult
 
-__all__ = ["CanTransport", "FaultyBus", "LinkStats", "frame_bits", "header_for", "run_hil_episode"]
+__all__ = ["CanTransport", "FaultyBus", "LinkStats", "frame_bits", "run_hil_episode"]
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def header_for(clusters_path: str | Path) -> Path:
-    """The generated policy header of a cluster artifact, cached under build/hil/ by its hash."""
-    doc = load_artifact(clusters_path, CLUSTER_FORMAT, CLUSTER_VERSION)
-    out = ROOT / "build" / "hil" / doc["sha256"][:16] / "nav_policy_data.h"
-    if not out.exists():
-        text = policy_header(doc, f"blurnav hil --policy clusters:{clusters_path}")
-        write_header(text, out)
-    return out
 
 
 def check_fits_protocol(scenario: Scenario) -> None:
@@ -221,7 +209,7 @@ class CanTransport:
         self,
         cfg: Config,
         scenario: Scenario,
-        header: Path,
+        policy: ClusterPolicy,
         seed: int,
         interface: str = "virtual",
         channel: str | None = None,
@@ -266,7 +254,7 @@ class CanTransport:
             if controller is not None:
                 self.nav = controller(self.buses["nav"])
             else:
-                self.nav = CanControllerNode(self.buses["nav"], cfg, header, double, drives=drives)
+                self.nav = CanControllerNode(self.buses["nav"], cfg, policy, double, drives=drives)
         except BaseException:
             _close(self.buses, self.log)
             raise
@@ -412,16 +400,17 @@ class CanTransport:
 
 
 def run_hil_episode(
-    cfg: Config, scenario: Scenario, header: Path, seed: int, on_tick=None, **transport
+    cfg: Config, scenario: Scenario, policy: ClusterPolicy, seed: int, on_tick=None, **transport
 ) -> EpisodeResult:
-    """One episode with the C controller node on a CAN bus: trainer.loop's Episode with the
+    """One episode with the C controller node, bound to the cluster `policy`, on a CAN bus:
+    trainer.loop's Episode with the
     CanTransport, whose keyword arguments `transport` passes on (interface, channel, faults,
     log_path, double, controller, drives). `faults` maps a node name ('nav', 'motor_l', 'motor_r',
     'camera', 'mission', 'sync') to FaultyBus keyword arguments; the fault draws come from
     their own stream of `seed`. `on_tick(k, nodes)` is called after each tick with the nodes
     and the world (tests use it to cut a link or inspect the nodes). The result's `link` is
     its LinkStats."""
-    link = CanTransport(cfg, scenario, header, seed, **transport)
+    link = CanTransport(cfg, scenario, policy, seed, **transport)
     hook = None
     if on_tick is not None:
         hook = lambda k, ep: on_tick(k, link.nodes | {"world": ep.world})  # noqa: E731

@@ -6,6 +6,7 @@
 
 #include "nav_policy.h"
 #include "nav_ukf.h"
+#include NAV_POLICY_DATA
 
 int main(void)
 {
@@ -23,7 +24,7 @@ int main(void)
     float v = 0.0f, sink = 0.0f;
     struct timespec t0, t1;
     double ns;
-    if (nav_ukf_init(&ukf, &p, x0, P0) != NAV_OK || nav_policy_init(&pol) != NAV_OK) {
+    if (nav_ukf_init(&ukf, &p, x0, P0) != NAV_OK || nav_policy_init(&pol, &nav_policy_data) != NAV_OK) {
         return 1;
     }
     clock_gettime(CLOCK_MONOTONIC, &t0);

@@ -23,6 +23,7 @@ typedef struct nav_runtime_params {
     nav_controller_params_t controller;
     nav_real_t waypoint_reach; ///< m: the next waypoint becomes the goal this close (estimate)
     uint32_t decision_ticks;   ///< ticks per policy decision, >= 1
+    const nav_policy_data_t *policy; ///< bound at init; not copied, must outlive the runtime
 } nav_runtime_params_t;
 
 /// Caller-owned runtime state.
@@ -39,8 +40,10 @@ typedef struct nav_runtime {
     uint32_t ready;
 } nav_runtime_t;
 
-/// Initialize: the policy data (CRC and version checked), the filter, the waypoints (1..max).
-/// Returns the first failing status of nav_policy_init / nav_ukf_init, or NAV_E_ARG.
+/// Initialize: bind params->policy (checked by nav_policy_init), the filter, the waypoints
+/// (1..NAV_MAX_WAYPOINTS, finite). Returns NAV_E_ARG, NAV_E_NONFINITE or the first failing status
+/// of nav_policy_init / nav_ukf_init; a refused init leaves *self byte-identical.
+/// Cost: the policy's CRC and one Cholesky factorization of P0.
 nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *params,
                               const nav_real_t (*waypoints)[2], uint32_t n_waypoints,
                               const nav_real_t x0[3], const nav_real_t P0[9]);

@@ -40,7 +40,6 @@ static void reset_mission_and_links(nav_node_t *self)
 
 nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params)
 {
-    nav_policy_t check;
 #if NAV_CIA402
     nav_cia402_t cia; /* checked here, copied in once nothing can refuse */
 #endif
@@ -68,7 +67,7 @@ nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params)
     }
 #endif
     reset_mission_and_links(self);
-    self->policy_status = (uint32_t)nav_policy_init(&check);
+    self->policy_status = (uint32_t)nav_policy_check(params->runtime.policy);
     self->mode = self->policy_status == (uint32_t)NAV_OK ? (uint32_t)NAV_MODE_WAIT_MISSION
                                                           : (uint32_t)NAV_MODE_REFUSED;
     self->ready = 1u;

@@ -6,14 +6,6 @@
 
 #include "nav_crc32.h"
 
-#ifndef NAV_POLICY_DATA
-#define NAV_POLICY_DATA "nav_policy_data.h"
-#endif
-#include NAV_POLICY_DATA
-
-#if NAV_POLICY_CLUSTERS < 1 || NAV_POLICY_CLUSTERS > 64
-#error "NAV_POLICY_CLUSTERS must be in 1..64"
-#endif
 
 static uint32_t crc_floats(uint32_t crc, const float *x, size_t n)
 {
@@ -37,27 +29,43 @@ uint32_t nav_policy_data_crc(uint32_t version, uint32_t count, const float *offs
     return crc_floats(crc, velocity, (size_t)count);
 }
 
-nav_status_t nav_policy_init(nav_policy_t *self)
+nav_status_t nav_policy_check(const nav_policy_data_t *data)
 {
-    uint32_t crc;
+    if (data == NULL || data->offset == NULL || data->scale == NULL || data->means == NULL ||
+        data->velocity == NULL) {
+        return NAV_E_ARG;
+    }
+    if (data->version != NAV_POLICY_EXPECTED_VERSION) {
+        return NAV_E_VERSION;
+    }
+    /* the lengths before any read of the arrays: a count that disagrees with them is refused */
+    if (data->count < 1u || data->count > NAV_POLICY_MAX_CLUSTERS ||
+        data->means_len != 3u * data->count || data->velocity_len != data->count) {
+        return NAV_E_RANGE;
+    }
+    if (nav_policy_data_crc(data->version, data->count, data->offset, data->scale, data->means,
+                            data->velocity) != data->crc32) {
+        return NAV_E_CRC;
+    }
+    return NAV_OK;
+}
+
+nav_status_t nav_policy_init(nav_policy_t *self, const nav_policy_data_t *data)
+{
+    nav_status_t st;
     if (self == NULL) {
         return NAV_E_ARG;
     }
-    self->ready = 0u;
+    st = nav_policy_check(data);
+    if (st != NAV_OK) {
+        return st;
+    }
+    self->offset = data->offset;
+    self->scale = data->scale;
+    self->means = data->means;
+    self->velocity = data->velocity;
+    self->count = data->count;
     self->rejected = 0u;
-    self->offset = nav_policy_offset;
-    self->scale = nav_policy_scale;
-    self->means = &nav_policy_means[0][0];
-    self->velocity = nav_policy_velocity;
-    self->count = NAV_POLICY_CLUSTERS;
-    if (NAV_POLICY_FORMAT_VERSION != NAV_POLICY_EXPECTED_VERSION) {
-        return NAV_E_VERSION;
-    }
-    crc = nav_policy_data_crc(NAV_POLICY_FORMAT_VERSION, self->count, self->offset, self->scale,
-                              self->means, self->velocity);
-    if (crc != (uint32_t)NAV_POLICY_CRC32) {
-        return NAV_E_CRC;
-    }
     self->ready = 1u;
     return NAV_OK;
 }

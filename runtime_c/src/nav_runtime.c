@@ -20,7 +20,7 @@ nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *p
         }
     }
     /* checks first, writes after: a refused init leaves *self as it was */
-    st = nav_policy_init(&policy);
+    st = nav_policy_init(&policy, params->policy);
     if (st != NAV_OK) {
         return st;
     }

@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "nav_node.h"
+#include NAV_POLICY_DATA /* the build names the policy header (the fixture's) */
 
 /* xorshift64: the harnesses' one random stream, seeded by the caller */
 static uint64_t rng_state;
@@ -39,6 +40,7 @@ static void fuzz_node_params(nav_node_params_t *p)
     p->runtime.controller.max_wheel_speed = 1.2f;
     p->runtime.waypoint_reach = 0.3f;
     p->runtime.decision_ticks = 5u;
+    p->runtime.policy = &nav_policy_data;
     p->P0[0] = p->P0[4] = 0.0025f;
     p->P0[8] = 0.0012f;
     p->max_delta_counter = 3u;

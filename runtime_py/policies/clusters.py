@@ -5,6 +5,8 @@ cluster: n_i = (x_i - offset_i) * scale_i, dist^2 = sum_i (n_i - m_ji)^2 summed 
 d, phi, h, the first smallest distance wins.
 """
 
+import struct
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -13,12 +15,23 @@ from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.policies.artifact import load_artifact
 from blurnav.runtime_py.policies.base import PolicyError
 
-__all__ = ["CLUSTER_FORMAT", "CLUSTER_VERSION", "MAX_CLUSTERS", "ClusterPolicy", "cluster_data"]
+__all__ = [
+    "CLUSTER_FORMAT",
+    "CLUSTER_VERSION",
+    "MAX_CLUSTERS",
+    "POLICY_DATA_VERSION",
+    "ClusterPolicy",
+    "cluster_data",
+    "policy_crc32",
+]
 
 CLUSTER_FORMAT = "blurnav-cluster-policy"
 CLUSTER_VERSION = 1
 MAX_CLUSTERS = 64
 """The most clusters a policy file may hold (the C header generator's limit too)."""
+POLICY_DATA_VERSION = 2
+"""The C policy data's format version (nav_policy_data_t.version, NAV_POLICY_EXPECTED_VERSION):
+what a generated header and a host loader (runtime_py.c_core.CPolicyData) both write."""
 _F32_MAX = float(np.finfo(np.float32).max)
 
 
@@ -67,6 +80,15 @@ def cluster_data(doc: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndar
     if not np.all(velocities > 0):
         raise PolicyError("cluster policy: 'velocities' must all be > 0 m/s")
     return offset, scale, means, velocities
+
+
+def policy_crc32(version: int, offset, scale, means, velocities) -> int:
+    """CRC-32 over version, count (uint32 LE) and the float32 data (LE), as nav_policy.c does."""
+    means = np.asarray(means, dtype=np.float32).reshape(-1, 3)
+    data = struct.pack("<II", version, len(means))
+    for arr in (offset, scale, means.ravel(), velocities):
+        data += np.asarray(arr, dtype="<f4").tobytes()
+    return zlib.crc32(data) & 0xFFFFFFFF
 
 
 class ClusterPolicy:

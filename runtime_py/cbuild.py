@@ -316,13 +316,16 @@ int nav_cia402_enabled(const nav_cia402_t *self, uint32_t wheel);
 int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *position);
 nav_status_t nav_cia402_tick(nav_cia402_t *self, const REAL speed[2], int run,
                              nav_can_frame_t out[5], uint32_t *n_out);
+typedef enum nav_node_mode {
+    NAV_MODE_WAIT_MISSION = 0, NAV_MODE_RUN = 1, NAV_MODE_FEEDBACK_LOST = 2, NAV_MODE_REFUSED = 3
+} nav_node_mode_t;
 typedef struct nav_node_params {
     nav_runtime_params_t runtime;
     REAL P0[9];
     uint8_t max_delta_counter;
     uint32_t feedback_timeout_ticks;
     uint32_t feedback_recover_ticks;
-    uint32_t motor_profile;
+    nav_motor_profile_t motor_profile;
     nav_cia402_params_t cia402;
 } nav_node_params_t;
 typedef struct nav_node_counters {
@@ -331,7 +334,8 @@ typedef struct nav_node_counters {
 } nav_node_counters_t;
 typedef struct nav_node {
     nav_runtime_t rt;
-    uint32_t mode, policy_status;
+    nav_node_mode_t mode;
+    nav_status_t policy_status;
     uint32_t missing_ticks;
     nav_wheel_cmd_t cmd;
     nav_node_counters_t counters;

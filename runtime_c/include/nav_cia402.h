@@ -86,26 +86,34 @@ typedef struct nav_cia402 {
 
 /// Check params (NAV_E_ARG, nothing changed, if one is out of its range) and reset the drives'
 /// state to "nothing heard". Cost: constant.
+/// Pre: none (NULL and every parameter checked). Changes: *self only on NAV_OK. Cost: constant.
 nav_status_t nav_cia402_init(nav_cia402_t *self, const nav_cia402_params_t *params);
 
 /// 1 when `id` is one of the drives' frames this profile takes (TPDO1, TPDO2, EMCY, heartbeat),
 /// else 0 (also for NULL or an uninitialized self). Changes nothing. Cost: constant.
+/// Pre: none (NULL gives 0). Changes: nothing. Cost: constant.
 int nav_cia402_owns(const nav_cia402_t *self, uint32_t id);
 
 /// Take one frame of a drive. NAV_OK when used; NAV_E_RANGE for an id it does not own (nothing
 /// changed) or a frame of the wrong length (only counters.wrong_length changes). Cost: constant.
+/// Pre: none (NULL gives NAV_E_ARG). Changes: the owning drive's state and counters. Cost:
+/// constant.
 nav_status_t nav_cia402_rx(nav_cia402_t *self, const nav_can_frame_t *frame);
 
 /// The CiA 402 state of a statusword. Pure, constant cost.
+/// Pre: none. Changes: nothing. Cost: constant.
 nav_cia402_state_t nav_cia402_state_of(uint16_t statusword);
 
 /// 1 when drive `wheel` (0 left, 1 right) drives: operational, operation enabled, its heartbeat
 /// current and no EMCY since the last tick; else 0. Changes nothing. Cost: constant.
+/// Pre: none (NULL, not ready or wheel > 1 give 0). Changes: nothing. Cost: constant.
 int nav_cia402_enabled(const nav_cia402_t *self, uint32_t wheel);
 
 /// If a TPDO2 of drive `wheel` arrived since the last call, write its position in the
 /// controller's sense (polarity applied, wrapping as INTEGER32) to *position, clear the flag
 /// and return 1; else return 0 and change nothing. Cost: constant.
+/// Pre: none (NULL, not ready or wheel > 1 give 0). Changes: *position and the flag, on 1 only.
+/// Cost: constant.
 int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *position);
 
 /// End of the sync window: the frames for this tick in out[0..*n_out-1] — an NMT start for
@@ -115,6 +123,7 @@ int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *positi
 /// nonzero and the drive is enabled, else 0; then the controller heartbeat. A speed that is not
 /// finite or does not fit INTEGER32 increments is sent as 0. Ages the heartbeats and clears the
 /// EMCY flags. NAV_E_ARG for NULL pointers (nothing changed). Cost: constant.
+/// Pre: out has NAV_CIA402_MAX_TX frames. Changes: *self, out, *n_out. Cost: constant.
 nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int run,
                              nav_can_frame_t out[NAV_CIA402_MAX_TX], uint32_t *n_out);
 

@@ -30,6 +30,7 @@ typedef struct nav_wheel_cmd {
 /// scaled together so that |(v, a omega)| = v_target. Wheel speeds scaled down together past
 /// max_wheel_speed. Returns NAV_E_ARG (NULL, v_target < 0, bad params) or NAV_E_NONFINITE
 /// (*out untouched), else NAV_OK. Constant time.
+/// Pre: none (NULL and every value checked). Changes: *out on NAV_OK only. Cost: constant.
 nav_status_t nav_steer(const nav_controller_params_t *p, nav_real_t phi, nav_real_t d,
                        nav_real_t v_target, int final_goal, nav_wheel_cmd_t *out);
 

@@ -35,21 +35,30 @@ typedef struct nav_e2e_rx {
 } nav_e2e_rx_t;
 
 /// CRC-8H2F register update over len bytes (no start value or final XOR applied).
+/// Pre: data holds len bytes (NULL returns crc). Changes: nothing. Cost: 8 shifts per byte.
 uint8_t nav_crc8_update(uint8_t crc, const uint8_t *data, size_t len);
 
 /// The protection CRC of an 8-byte frame for data_id (byte 0 of the frame is not covered).
+/// Pre: none (NULL gives NAV_E_ARG). Changes: *crc on NAV_OK only. Cost: 9 bytes of CRC-8.
 nav_status_t nav_e2e_crc(uint16_t data_id, const uint8_t frame[8], uint8_t *crc);
 
+/// Pre: none (NULL gives NAV_E_ARG). Changes: *self (counter 0). Cost: constant.
 nav_status_t nav_e2e_tx_init(nav_e2e_tx_t *self);
 /// Write the alive counter into the low nibble of frame[1] and the CRC into frame[0], then
 /// advance the counter. Bytes 1 (high nibble) .. 7 are the caller's payload.
+/// Pre: frame holds 8 bytes (NULL gives NAV_E_ARG). Changes: frame[0], the low nibble of frame[1],
+/// self->counter. Cost: 9 bytes of CRC-8.
 nav_status_t nav_e2e_protect(nav_e2e_tx_t *self, uint16_t data_id, uint8_t frame[8]);
 
 /// max_delta in 1..14.
+/// Pre: none (NULL or max_delta outside 1..14 give NAV_E_ARG, nothing changed). Changes: *self.
+/// Cost: constant.
 nav_status_t nav_e2e_rx_init(nav_e2e_rx_t *self, uint8_t max_delta);
 /// Check one frame of len bytes; *result says why it is refused (and the matching counter in
 /// the state is incremented). After WRONG_SEQ the receiver resyncs to that frame's counter, so
 /// one long gap costs one frame, not the link.
+/// Pre: frame holds len bytes (NULL gives NAV_E_ARG, nothing changed). Changes: *result, the
+/// counter of the outcome, last/synced when the CRC holds. Cost: 9 bytes of CRC-8.
 nav_status_t nav_e2e_check(nav_e2e_rx_t *self, uint16_t data_id, const uint8_t *frame, size_t len,
                            nav_e2e_result_t *result);
 

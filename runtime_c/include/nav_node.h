@@ -36,7 +36,7 @@ typedef struct nav_node_params {
     uint8_t max_delta_counter;         ///< E2E: accepted alive-counter step, 1..14
     uint32_t feedback_timeout_ticks;   ///< ticks without fresh feedback of a wheel -> fault
     uint32_t feedback_recover_ticks;   ///< ticks of fresh feedback of both wheels to re-enable
-    uint32_t motor_profile;            ///< nav_motor_profile_t
+    nav_motor_profile_t motor_profile; ///< how the wheels are commanded
     nav_cia402_params_t cia402;        ///< the drives, when motor_profile is NAV_MOTOR_CIA402
 } nav_node_params_t;
 
@@ -58,8 +58,8 @@ typedef struct nav_node_counters {
 typedef struct nav_node {
     nav_runtime_t rt;
     nav_node_params_t p;
-    uint32_t mode;
-    uint32_t policy_status;     ///< nav_status_t of the start-up policy check
+    nav_node_mode_t mode;
+    nav_status_t policy_status; ///< the start-up check of the policy data
     /* mission */
     nav_real_t start[3];
     uint32_t have_start;
@@ -94,6 +94,8 @@ typedef struct nav_node {
 /// Check the policy data (mode REFUSED if they fail) and reset everything; the node then waits
 /// for MISSION_START and the waypoints. NAV_E_ARG (nothing changed) for a parameter out of its
 /// range, including the CiA 402 parameters with that profile.
+/// Pre: params->runtime.policy outlives the node. Changes: *self, except on NAV_E_ARG. Cost: the
+/// policy's CRC check.
 nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
 
 /// Take one received frame (with the CiA 402 profile, the drives' frames go to nav_cia402_rx and
@@ -101,12 +103,16 @@ nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
 /// NAV_E_RANGE (unknown ID, wrong length, a signal out of range), NAV_E_CRC (bad CRC), NAV_E_STALE (repeated
 /// or out-of-sequence counter) and increments its counter. Never changes the pose estimate:
 /// that happens in nav_node_tick.
+/// Pre: none (NULL gives NAV_E_ARG). Changes: the mission, link and feedback state the frame is
+/// for, and counters. Cost: constant (one unpack, one CRC-8).
 nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame);
 
 /// End of the sync window: one runtime step on what arrived (or zero commands while waiting,
 /// refused, without feedback, or, with CiA 402 drives, while a drive is not enabled), then the
 /// frames to send in out[0..*n_out-1]: MOTOR_CMD_L, MOTOR_CMD_R (blurnav profile) or those of
 /// nav_cia402_tick (CiA 402 profile), then NAV_POSE, NAV_STATUS.
+/// Pre: out has NAV_NODE_MAX_TX frames. Changes: *self, out, *n_out. Cost: one nav_runtime_step
+/// while running, else constant.
 nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX],
                            uint32_t *n_out);
 

@@ -53,6 +53,7 @@ typedef struct nav_policy {
 nav_status_t nav_policy_init(nav_policy_t *self, const nav_policy_data_t *data);
 
 /// Check `data` as nav_policy_init does, binding nothing. Same statuses; changes nothing.
+/// Pre: none. Changes: nothing. Cost: one CRC over 4 * (8 + 4 * count) bytes.
 nav_status_t nav_policy_check(const nav_policy_data_t *data);
 
 /// Target velocity (m/s) of the cluster nearest to (d m, phi rad, h nats); ties go to the

@@ -44,6 +44,7 @@ typedef struct nav_runtime {
 /// (1..NAV_MAX_WAYPOINTS, finite). Returns NAV_E_ARG, NAV_E_NONFINITE or the first failing status
 /// of nav_policy_init / nav_ukf_init; a refused init leaves *self byte-identical.
 /// Cost: the policy's CRC and one Cholesky factorization of P0.
+/// Pre: params->policy outlives the runtime. Changes: *self on NAV_OK only.
 nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *params,
                               const nav_real_t (*waypoints)[2], uint32_t n_waypoints,
                               const nav_real_t x0[3], const nav_real_t P0[9]);
@@ -52,6 +53,7 @@ nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *p
 /// sensor input (NaN, out of range: nav_ukf_check_inputs) is returned as its status with nothing
 /// changed but the fault counter that counts it, and *cmd untouched: the caller decides (a robot
 /// would stop). Cost: one predict and update, one lookup.
+/// Pre: obs holds n_obs observations (NULL only with 0). Changes: *self and *cmd on NAV_OK.
 nav_status_t nav_runtime_step(nav_runtime_t *self, nav_real_t d_left, nav_real_t d_right,
                               const nav_obs_t *obs, uint32_t n_obs, nav_wheel_cmd_t *cmd);
 

@@ -19,6 +19,7 @@ typedef enum nav_status {
 } nav_status_t;
 
 /// Name of a status code ("NAV_OK", ...), or "NAV_E_UNKNOWN". Constant time.
+/// Pre: none. Changes: nothing. Cost: constant.
 const char *nav_status_name(nav_status_t status);
 
 #endif /* NAV_STATUS_H */

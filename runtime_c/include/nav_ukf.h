@@ -105,6 +105,7 @@ typedef struct nav_ukf {
 
 /// Initialize with parameters and the initial belief (x0, P0 row-major). Checks every argument.
 /// Returns NAV_OK, NAV_E_ARG or NAV_E_NONFINITE. Cost: one sigma-point generation.
+/// Pre: none (NULL and every value checked). Changes: *self on NAV_OK only.
 nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
                           const nav_real_t x0[NAV_UKF_N], const nav_real_t P0[NAV_UKF_N * NAV_UKF_N]);
 
@@ -114,6 +115,7 @@ nav_status_t nav_ukf_init(nav_ukf_t *self, const nav_ukf_params_t *params,
 /// else NAV_OK. A refusal changes one thing, its fault counter (rejected_nonfinite or
 /// rejected_range); nothing else is read or written. nav_ukf_predict and nav_ukf_update refuse
 /// exactly these (the observation checks with zero travel). Cost: O(n).
+/// Pre: obs holds n observations (NULL only with 0).
 nav_status_t nav_ukf_check_inputs(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right,
                                   const nav_obs_t *obs, uint32_t n);
 
@@ -138,11 +140,13 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
 /// counted). n = 0 is a no-op. A non-finite value anywhere: NAV_E_NONFINITE, counted, state
 /// unchanged; a map coordinate beyond NAV_MAX_COORD or a range outside [0, NAV_MAX_RANGE]:
 /// NAV_E_RANGE, counted, state unchanged. Cost: O(7 (2k)^2 + (2k)^3 / 3) for k fused landmarks.
+/// Pre: obs holds n observations (NULL only with 0). Changes: x, P, the counters, the work arrays.
 nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n);
 
 /// Differential entropy of the pose, eq. 9: 1/2 ln((2 pi e)^3 det P), nats, via Cholesky.
 /// Returns NAV_E_ARG for NULL pointers or if P is not positive definite (*h unchanged). Changes
 /// nothing in self. Cost: one 3x3 Cholesky factorization.
+/// Pre: none (NULL gives NAV_E_ARG).
 nav_status_t nav_ukf_entropy(const nav_ukf_t *self, nav_real_t *h);
 
 #endif /* NAV_UKF_H */

@@ -46,13 +46,13 @@ nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params)
     if (self == NULL || params == NULL || params->max_delta_counter < 1u ||
         params->max_delta_counter > 14u || params->feedback_timeout_ticks < 1u ||
         params->feedback_recover_ticks < 1u ||
-        (params->motor_profile != (uint32_t)NAV_MOTOR_BLURNAV &&
-         (NAV_CIA402 == 0 || params->motor_profile != (uint32_t)NAV_MOTOR_CIA402))) {
+        (params->motor_profile != NAV_MOTOR_BLURNAV &&
+         (NAV_CIA402 == 0 || params->motor_profile != NAV_MOTOR_CIA402))) {
         return NAV_E_ARG; /* NAV_MOTOR_CIA402 too, when built without the profile */
     }
 #if NAV_CIA402
     (void)memset(&cia, 0, sizeof(cia));
-    if (params->motor_profile == (uint32_t)NAV_MOTOR_CIA402 &&
+    if (params->motor_profile == NAV_MOTOR_CIA402 &&
         nav_cia402_init(&cia, &params->cia402) != NAV_OK) {
         return NAV_E_ARG;
     }
@@ -62,14 +62,14 @@ nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params)
     self->pos_scale = POS_SCALE;
 #if NAV_CIA402
     self->cia = cia;
-    if (params->motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
+    if (params->motor_profile == NAV_MOTOR_CIA402) {
         self->pos_scale = NAV_R(1.0) / params->cia402.counts_per_m;
     }
 #endif
     reset_mission_and_links(self);
-    self->policy_status = (uint32_t)nav_policy_check(params->runtime.policy);
-    self->mode = self->policy_status == (uint32_t)NAV_OK ? (uint32_t)NAV_MODE_WAIT_MISSION
-                                                          : (uint32_t)NAV_MODE_REFUSED;
+    self->policy_status = nav_policy_check(params->runtime.policy);
+    self->mode = self->policy_status == NAV_OK ? NAV_MODE_WAIT_MISSION
+                                                          : NAV_MODE_REFUSED;
     self->ready = 1u;
     return NAV_OK;
 }
@@ -205,17 +205,17 @@ static nav_status_t try_start(nav_node_t *self)
 {
     nav_status_t st;
     uint32_t n = self->wp_last;
-    if (self->mode != (uint32_t)NAV_MODE_WAIT_MISSION || self->have_start == 0u || n == 0u ||
+    if (self->mode != NAV_MODE_WAIT_MISSION || self->have_start == 0u || n == 0u ||
         self->wp_mask != ((1u << n) - 1u)) {
         return NAV_OK;
     }
     st = nav_runtime_init(&self->rt, &self->p.runtime, (const nav_real_t(*)[2])self->wp, n,
                           self->start, self->p.P0);
     if (st != NAV_OK) {
-        self->mode = (uint32_t)NAV_MODE_REFUSED;
+        self->mode = NAV_MODE_REFUSED;
         return st;
     }
-    self->mode = (uint32_t)NAV_MODE_RUN;
+    self->mode = NAV_MODE_RUN;
     return NAV_OK;
 }
 
@@ -225,7 +225,7 @@ static nav_status_t rx_mission(nav_node_t *self, const nav_can_frame_t *f)
         self->counters.wrong_length++;
         return NAV_E_RANGE;
     }
-    if (self->mode != (uint32_t)NAV_MODE_WAIT_MISSION) {
+    if (self->mode != NAV_MODE_WAIT_MISSION) {
         return NAV_OK; /* repeats of the mission while driving are ignored */
     }
     if (f->id == NAV_CAN_MISSION_START_FRAME_ID) {
@@ -273,7 +273,7 @@ nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame)
         return NAV_E_RANGE;
     }
 #if NAV_CIA402
-    if (self->p.motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
+    if (self->p.motor_profile == NAV_MOTOR_CIA402) {
         if (nav_cia402_owns(&self->cia, frame->id) != 0) {
             return rx_drive(self, frame);
         }
@@ -352,15 +352,15 @@ static void update_feedback_health(nav_node_t *self)
     } else {
         self->missing_ticks++;
     }
-    if (self->mode == (uint32_t)NAV_MODE_RUN &&
+    if (self->mode == NAV_MODE_RUN &&
         self->missing_ticks >= self->p.feedback_timeout_ticks) {
-        self->mode = (uint32_t)NAV_MODE_FEEDBACK_LOST;
+        self->mode = NAV_MODE_FEEDBACK_LOST;
         self->counters.feedback_faults++;
         self->recover_ticks = 0u;
-    } else if (self->mode == (uint32_t)NAV_MODE_FEEDBACK_LOST) {
+    } else if (self->mode == NAV_MODE_FEEDBACK_LOST) {
         self->recover_ticks = both ? self->recover_ticks + 1u : 0u;
         if (self->recover_ticks >= self->p.feedback_recover_ticks) {
-            self->mode = (uint32_t)NAV_MODE_RUN;
+            self->mode = NAV_MODE_RUN;
         }
     }
 }
@@ -379,7 +379,7 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
         return NAV_E_NOT_READY;
     }
     update_feedback_health(self);
-    if (self->mode == (uint32_t)NAV_MODE_RUN || self->mode == (uint32_t)NAV_MODE_FEEDBACK_LOST) {
+    if (self->mode == NAV_MODE_RUN || self->mode == NAV_MODE_FEEDBACK_LOST) {
         /* integrate all travel reported so far: nothing is lost with a dropped frame */
         nav_real_t dl = (nav_real_t)travel_raw(self->pos_raw[0], self->used_raw[0]) * self->pos_scale;
         nav_real_t dr = (nav_real_t)travel_raw(self->pos_raw[1], self->used_raw[1]) * self->pos_scale;
@@ -389,9 +389,9 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
         self->used_raw[1] = self->pos_raw[1];
         if (st == NAV_OK) {
             self->cmd = cmd;
-            drive = self->mode == (uint32_t)NAV_MODE_RUN;
+            drive = self->mode == NAV_MODE_RUN;
 #if NAV_CIA402
-            if (self->p.motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
+            if (self->p.motor_profile == NAV_MOTOR_CIA402) {
                 drive = drive && nav_cia402_enabled(&self->cia, 0u) != 0 &&
                         nav_cia402_enabled(&self->cia, 1u) != 0;
             }
@@ -405,9 +405,9 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
         self->cmd.v = self->cmd.omega = self->cmd.v_left = self->cmd.v_right = NAV_R(0.0);
     }
 #if NAV_CIA402
-    if (self->p.motor_profile == (uint32_t)NAV_MOTOR_CIA402) {
+    if (self->p.motor_profile == NAV_MOTOR_CIA402) {
         const nav_real_t speed[2] = {self->cmd.v_left, self->cmd.v_right};
-        int run = self->mode != (uint32_t)NAV_MODE_REFUSED;
+        int run = self->mode != NAV_MODE_REFUSED;
         (void)nav_cia402_tick(&self->cia, speed, run, out, &n);
     } else
 #endif
@@ -418,7 +418,7 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
     }
 
     (void)nav_can_nav_pose_init(&pose);
-    if (self->mode == (uint32_t)NAV_MODE_RUN || self->mode == (uint32_t)NAV_MODE_FEEDBACK_LOST) {
+    if (self->mode == NAV_MODE_RUN || self->mode == NAV_MODE_FEEDBACK_LOST) {
         float x = (float)self->rt.ukf.x[0], y = (float)self->rt.ukf.x[1];
         float th = (float)self->rt.ukf.x[2], h = (float)self->rt.h;
         pose.x = nav_can_nav_pose_x_is_in_phys_range(x) ? nav_can_nav_pose_x_encode(x) : 0;

@@ -409,37 +409,12 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
     return guard(self, &before);
 }
 
-nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
+/* Step 1 of an update: the indices of the nearest max_observations observations by measured
+ * range, ties in input order (a stable insertion sort); returns how many. Cost: n * max. */
+static uint32_t select_nearest(const nav_ukf_t *self, const nav_obs_t *obs, uint32_t n,
+                               uint32_t idx[NAV_MAX_OBS])
 {
-    uint32_t idx[NAV_MAX_OBS];
-    uint32_t used = 0u, i, j;
-    size_t zd, a, b, c;
-    nav_real_t zp[ZMAX], y[ZMAX], z[ZMAX], dx[N];
-    nav_real_t(*h)[ZMAX], *S, *U, *Pxz, *K, *W;
-    nav_status_t st;
-    saved_t before;
-    if (self == NULL || (obs == NULL && n > 0u)) {
-        return NAV_E_ARG;
-    }
-    if (self->ready != 1u) {
-        return NAV_E_NOT_READY;
-    }
-    h = self->work.h;
-    S = self->work.S;
-    U = self->work.S;
-    Pxz = self->work.Pxz;
-    K = self->work.K;
-    W = self->work.W;
-    st = nav_ukf_check_inputs(self, NAV_R(0.0), NAV_R(0.0), obs, n);
-    if (st != NAV_OK) {
-        return st;
-    }
-    self->last_fused = 0u;
-    if (n == 0u) {
-        return NAV_OK;
-    }
-    save(self, &before);
-    /* the nearest max_observations by measured range, ties in input order (a stable sort) */
+    uint32_t used = 0u, i;
     for (i = 0; i < n; ++i) {
         uint32_t pos = used;
         if (used == self->p.max_observations && !(obs[i].range < obs[idx[used - 1u]].range)) {
@@ -458,13 +433,21 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
             used++;
         }
     }
-    zd = 2u * (size_t)used;
+    return used;
+}
+
+/* Step 2: z, the measured (range, bearing) of each selected landmark, and h, the measurement of
+ * each from every sigma point x + o (the landmark taken relative to x first: small numbers).
+ * Cost: NS * used hypot + atan2. */
+static void measure_sigmas(nav_ukf_t *self, const nav_obs_t *obs, const uint32_t *idx,
+                           uint32_t used, nav_real_t *z)
+{
+    nav_real_t(*h)[ZMAX] = self->work.h;
+    uint32_t i, j;
     for (j = 0; j < used; ++j) {
         z[2u * j] = obs[idx[j]].range;
         z[2u * j + 1u] = obs[idx[j]].bearing;
     }
-    /* measurement sigma points: range and wrapped bearing of each landmark from each sigma
-     * point x + o, with the landmark taken relative to x first (small numbers) */
     for (i = 0; i < NS; ++i) {
         for (j = 0; j < used; ++j) {
             const nav_real_t ex = (obs[idx[j]].lx - self->x[0]) - self->sigmas_f[i][0];
@@ -474,7 +457,15 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
                 nav_wrap(nav_atan2(ey, ex) - nav_wrap(self->x[2] + self->sigmas_f[i][2]));
         }
     }
-    /* predicted measurement: weighted mean of ranges, circular mean of bearings */
+}
+
+/* Step 3: the predicted measurement zp, the weighted mean of the ranges and the circular mean
+ * of the bearings. Cost: NS * zd sin/cos pairs. */
+static void predict_measurement(const nav_ukf_t *self, size_t zd, nav_real_t *zp)
+{
+    const nav_real_t(*h)[ZMAX] = (const nav_real_t(*)[ZMAX])self->work.h;
+    size_t a;
+    uint32_t i;
     for (a = 0; a < zd; a += 2u) {
         nav_real_t m = NAV_R(0.0), ss = NAV_R(0.0), cs = NAV_R(0.0);
         for (i = 0; i < NS; ++i) {
@@ -485,51 +476,59 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
         zp[a] = m;
         zp[a + 1u] = nav_atan2(ss, cs);
     }
-    /* the gate: landmark j alone, d2 = y_j^T S_j^-1 y_j with S_j its 2x2 block of S */
-    if (self->p.gate_chi2 > NAV_R(0.0)) {
-        const uint32_t seen = used;
-        uint32_t kept = 0u;
-        for (j = 0; j < used; ++j) {
-            const size_t r = 2u * (size_t)j;
-            nav_real_t s00 = self->p.range_std * self->p.range_std, s01 = NAV_R(0.0);
-            nav_real_t s11 = self->p.bearing_std * self->p.bearing_std, y0, y1, det, d2;
+}
+
+/* Step 4: the chi^2 gate, landmark j alone: d2 = y_j^T S_j^-1 y_j with S_j its 2x2 block of S.
+ * Kept landmarks are compacted to the front of h, zp, z (refused ones counted); returns how many
+ * are kept. Cost: used * NS. */
+static uint32_t gate(nav_ukf_t *self, uint32_t used, nav_real_t *zp, nav_real_t *z)
+{
+    nav_real_t(*h)[ZMAX] = self->work.h;
+    uint32_t kept = 0u, i, j;
+    for (j = 0; j < used; ++j) {
+        const size_t r = 2u * (size_t)j;
+        nav_real_t s00 = self->p.range_std * self->p.range_std, s01 = NAV_R(0.0);
+        nav_real_t s11 = self->p.bearing_std * self->p.bearing_std, y0, y1, det, d2;
+        for (i = 0; i < NS; ++i) {
+            const nav_real_t e0 = h[i][r] - zp[r];
+            const nav_real_t e1 = nav_wrap(h[i][r + 1u] - zp[r + 1u]);
+            s00 += self->Wc[i] * e0 * e0;
+            s01 += self->Wc[i] * e0 * e1;
+            s11 += self->Wc[i] * e1 * e1;
+        }
+        y0 = z[r] - zp[r];
+        y1 = nav_wrap(z[r + 1u] - zp[r + 1u]);
+        det = s00 * s11 - s01 * s01;
+        d2 = (s11 * y0 * y0 - NAV_R(2.0) * s01 * y0 * y1 + s00 * y1 * y1) / det;
+        if (!(d2 <= self->p.gate_chi2)) {
+            self->rejected_gate++;
+            continue;
+        }
+        if (kept != j) { /* compact the kept landmark into slot `kept` */
+            const size_t q = 2u * (size_t)kept;
             for (i = 0; i < NS; ++i) {
-                const nav_real_t e0 = h[i][r] - zp[r];
-                const nav_real_t e1 = nav_wrap(h[i][r + 1u] - zp[r + 1u]);
-                s00 += self->Wc[i] * e0 * e0;
-                s01 += self->Wc[i] * e0 * e1;
-                s11 += self->Wc[i] * e1 * e1;
+                h[i][q] = h[i][r];
+                h[i][q + 1u] = h[i][r + 1u];
             }
-            y0 = z[r] - zp[r];
-            y1 = nav_wrap(z[r + 1u] - zp[r + 1u]);
-            det = s00 * s11 - s01 * s01;
-            d2 = (s11 * y0 * y0 - NAV_R(2.0) * s01 * y0 * y1 + s00 * y1 * y1) / det;
-            if (!(d2 <= self->p.gate_chi2)) {
-                self->rejected_gate++;
-                continue;
-            }
-            if (kept != j) { /* compact the kept landmark into slot `kept` */
-                const size_t q = 2u * (size_t)kept;
-                for (i = 0; i < NS; ++i) {
-                    h[i][q] = h[i][r];
-                    h[i][q + 1u] = h[i][r + 1u];
-                }
-                zp[q] = zp[r];
-                zp[q + 1u] = zp[r + 1u];
-                z[q] = z[r];
-                z[q + 1u] = z[r + 1u];
-            }
-            kept++;
+            zp[q] = zp[r];
+            zp[q + 1u] = zp[r + 1u];
+            z[q] = z[r];
+            z[q + 1u] = z[r + 1u];
         }
-        used = kept;
-        zd = 2u * (size_t)used;
-        if (used == 0u) {
-            refused_frame(self, obs, idx, seen); /* nothing was compacted: idx is intact */
-            return NAV_OK;
-        }
-        self->refused_frames = 0u;
+        kept++;
     }
-    /* S = sum Wc dz dz^T + R, Pxz = sum Wc dx dz^T */
+    return kept;
+}
+
+/* Step 5: the innovation covariance S = sum Wc dz dz^T + R and the cross covariance
+ * Pxz = sum Wc dx dz^T, into the work arrays. Cost: NS * (zd^2 + N zd). */
+static void innovation_covariances(nav_ukf_t *self, size_t zd, const nav_real_t *zp)
+{
+    const nav_real_t(*h)[ZMAX] = (const nav_real_t(*)[ZMAX])self->work.h;
+    nav_real_t *S = self->work.S, *Pxz = self->work.Pxz;
+    nav_real_t dx[N];
+    size_t a, b;
+    uint32_t i;
     for (a = 0; a < zd * zd; ++a) {
         S[a] = NAV_R(0.0);
     }
@@ -562,11 +561,17 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
         S[a * zd + a] += self->p.range_std * self->p.range_std;
         S[(a + 1u) * zd + a + 1u] += self->p.bearing_std * self->p.bearing_std;
     }
-    /* K = Pxz S^-1: solve S K^T = Pxz^T with S = U^T U, through W = Pxz U^-1 */
-    if (!cholesky_upper(S, U, zd)) { /* U is S: factored in place */
-        self->cholesky_failures++;
-        self->rejected_numeric++;
-        return NAV_E_NUMERIC;
+}
+
+/* Step 6: the gain K = Pxz S^-1, solving S K^T = Pxz^T with S = U^T U (factored in place)
+ * through W = Pxz U^-1; returns 0 if S is not positive definite. Cost: zd^3 / 6 + 2 N zd^2. */
+static int kalman_gain(nav_ukf_t *self, size_t zd)
+{
+    const nav_real_t *Pxz = self->work.Pxz;
+    nav_real_t *U = self->work.S, *K = self->work.K, *W = self->work.W;
+    size_t a, b, c;
+    if (!cholesky_upper(U, U, zd)) {
+        return 0;
     }
     for (a = 0; a < N; ++a) {
         nav_real_t *w = &W[a * zd];
@@ -585,8 +590,16 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
             K[a * zd + b] = t / U[b * zd + b];
         }
     }
-    /* x = x (+) K y, y = residual(z, zp); P = P - K S K^T = P - W W^T (fewer roundings: the
-     * float build loses less to the cancellation of a strong update) */
+    return 1;
+}
+
+/* Step 7: x = x (+) K y with y = residual(z, zp); P = P - K S K^T = P - W W^T (fewer roundings:
+ * the float build loses less to the cancellation of a strong update). Cost: N^2 zd. */
+static void correct(nav_ukf_t *self, size_t zd, const nav_real_t *z, const nav_real_t *zp)
+{
+    const nav_real_t *K = self->work.K, *W = self->work.W;
+    nav_real_t y[ZMAX], dx[N];
+    size_t a, b, c;
     for (a = 0; a < zd; ++a) {
         y[a] = z[a] - zp[a];
         if (a % 2u == 1u) {
@@ -613,6 +626,49 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
     self->x[1] += dx[1];
     self->x[2] = nav_wrap(self->x[2] + dx[2]);
     symmetrize(self->P);
+}
+
+nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n)
+{
+    uint32_t idx[NAV_MAX_OBS];
+    uint32_t used;
+    nav_real_t zp[ZMAX], z[ZMAX];
+    nav_status_t st;
+    saved_t before;
+    if (self == NULL || (obs == NULL && n > 0u)) {
+        return NAV_E_ARG;
+    }
+    if (self->ready != 1u) {
+        return NAV_E_NOT_READY;
+    }
+    st = nav_ukf_check_inputs(self, NAV_R(0.0), NAV_R(0.0), obs, n);
+    if (st != NAV_OK) {
+        return st;
+    }
+    self->last_fused = 0u;
+    if (n == 0u) {
+        return NAV_OK;
+    }
+    save(self, &before);
+    used = select_nearest(self, obs, n, idx);
+    measure_sigmas(self, obs, idx, used, z);
+    predict_measurement(self, 2u * (size_t)used, zp);
+    if (self->p.gate_chi2 > NAV_R(0.0)) {
+        const uint32_t seen = used;
+        used = gate(self, used, zp, z);
+        if (used == 0u) {
+            refused_frame(self, obs, idx, seen); /* nothing was compacted: idx is intact */
+            return NAV_OK;
+        }
+        self->refused_frames = 0u;
+    }
+    innovation_covariances(self, 2u * (size_t)used, zp);
+    if (!kalman_gain(self, 2u * (size_t)used)) {
+        self->cholesky_failures++;
+        self->rejected_numeric++;
+        return NAV_E_NUMERIC;
+    }
+    correct(self, 2u * (size_t)used, z, zp);
     self->last_fused = used;
     /* the posterior's sigma points: update regenerates none (filterpy neither), but the guard
      * must see the new P factor */

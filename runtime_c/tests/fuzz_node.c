@@ -65,7 +65,7 @@ int main(int argc, char **argv)
     rng_state = 0x9E3779B97F4A7C15ull ^ strtoull(argv[2], NULL, 10);
     fuzz_node_params(&p);
     if (cia402) {
-        p.motor_profile = (uint32_t)NAV_MOTOR_CIA402;
+        p.motor_profile = NAV_MOTOR_CIA402;
         p.cia402.node_id[0] = 3u;
         p.cia402.node_id[1] = 4u;
         p.cia402.controller_id = 1u;

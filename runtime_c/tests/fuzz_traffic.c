@@ -118,7 +118,7 @@ int main(int argc, char **argv)
         nav_can_frame_t f;
         uint32_t k, n_obs, n_out = 0u;
         nav_can_frame_t out[NAV_NODE_MAX_TX];
-        int arrived = n_wp > 0u && node.mode == (uint32_t)NAV_MODE_RUN &&
+        int arrived = n_wp > 0u && node.mode == NAV_MODE_RUN &&
                       node.rt.goal_index + 1u == n_wp &&
                       hypot(x - wp[n_wp - 1u][0], y - wp[n_wp - 1u][1]) <= 0.3;
         if (n_wp == 0u || mission_ticks >= 600u || arrived) {
@@ -146,7 +146,7 @@ int main(int argc, char **argv)
         f.len = 2u;
         put(f.data, 0u, 16u, (long long)(t & 0xFFFFu));
         deliver(&f);
-        if (node.mode == (uint32_t)NAV_MODE_WAIT_MISSION) {
+        if (node.mode == NAV_MODE_WAIT_MISSION) {
             memset(&f, 0, sizeof(f));
             f.id = 0x301u;
             f.len = 8u;
@@ -204,11 +204,11 @@ int main(int argc, char **argv)
             fprintf(stderr, "tick %lu: nav_node_tick failed\n", t);
             return 1;
         }
-        if (node.mode == (uint32_t)NAV_MODE_RUN || node.mode == (uint32_t)NAV_MODE_FEEDBACK_LOST) {
+        if (node.mode == NAV_MODE_RUN || node.mode == NAV_MODE_FEEDBACK_LOST) {
             if (!check_state(t)) {
                 return 1;
             }
-            if (node.mode == (uint32_t)NAV_MODE_RUN) {
+            if (node.mode == NAV_MODE_RUN) {
                 steps++;
                 fused += node.rt.ukf.last_fused;
             }

@@ -175,7 +175,7 @@ static void defaults(nav_node_params_t *p)
     p->feedback_timeout_ticks = FW_FEEDBACK_TIMEOUT_TICKS;
     p->feedback_recover_ticks = FW_FEEDBACK_RECOVER_TICKS;
 #ifdef FW_MOTOR_CIA402
-    p->motor_profile = (uint32_t)NAV_MOTOR_CIA402;
+    p->motor_profile = NAV_MOTOR_CIA402;
     p->cia402 = fw_cia402;
 #endif
 }

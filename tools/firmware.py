@@ -745,10 +745,6 @@ def main(argv=None) -> int:
     return 0 if ok else 1
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
-
-
 class FirmwareController:
     """The controller node as firmware on QEMU's MPS2-AN386: the image's UART0 speaks SLCAN on a
     loopback TCP port, and python-can's `slcan` interface bridges it to the HIL bus. Same
@@ -841,3 +837,7 @@ class FirmwareController:
         except Exception:
             self.qemu.kill()
             raise
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -101,8 +101,8 @@ def test_sweep_writes_tables_and_charts(tmp_path, capsys):
     assert "Best constant" in (out / "sweep.md").read_text()
 
 
-def test_compare_prints_ratio_and_welch(tmp_path, capsys):
-    for seed, name in ((1, "a"), (1, "b")):
+def test_compare_pairs_runs_over_the_same_worlds_and_falls_back_to_welch(tmp_path, capsys):
+    for seed, name in ((1, "a"), (1, "b"), (4, "d")):
         assert (
             main(
                 [
@@ -122,6 +122,12 @@ def test_compare_prints_ratio_and_welch(tmp_path, capsys):
     assert main(["compare", str(tmp_path / "a.json"), str(tmp_path / "b.json")]) == 0
     out = capsys.readouterr().out
     assert "ratio 1.000" in out and "not significant" in out
+    assert "paired t = 0.00, p = 1" in out and "Wilcoxon signed-rank p = 1" in out
+    assert main(["compare", str(tmp_path / "a.json"), str(tmp_path / "d.json")]) == 0
+    out = capsys.readouterr().out
+    assert "Welch's t-test (the runs met different worlds: seeds 1.. and 4..)" in out
+    assert "paired" not in out
+    assert main(["compare", "--paired", str(tmp_path / "a.json"), str(tmp_path / "d.json")]) == 2
     (tmp_path / "bad.json").write_text("{")
     assert main(["compare", str(tmp_path / "bad.json"), str(tmp_path / "b.json")]) == 2
     other = json.loads((tmp_path / "b.json").read_text()) | {"scenario": "hallway_2m"}

@@ -56,7 +56,11 @@ def test_paired_matches_scipys_ttest_rel_and_counts_identical_pairs():
     assert r.t == pytest.approx(ref.statistic, rel=1e-12)
     assert r.p == pytest.approx(ref.pvalue, rel=1e-9)
     assert r.identical == 30 and r.ratio == pytest.approx(a.mean() / b.mean())
+    d = a - b
+    assert r.p_wilcoxon == pytest.approx(st.wilcoxon(d[d != 0]).pvalue, rel=1e-12)
+    assert r.p_wilcoxon < 0.05  # a shift of 0.05 s in 70 of 100 pairs
     same = paired(b, b + 1e-12)  # rounding noise only
     assert (same.t, same.p, same.significant, same.identical) == (0.0, 1.0, False, 100)
+    assert same.p_wilcoxon == 1.0
     with pytest.raises(ValueError, match="equal length"):
         paired(a, b[:-1])

@@ -149,14 +149,19 @@ def _parser() -> argparse.ArgumentParser:
     )
     hp.add_argument("--debug", action="store_true")
 
-    cm = sub.add_parser("compare", help="ratio and Welch t-test of two `eval --json` outputs")
+    cm = sub.add_parser(
+        "compare",
+        help="ratio and significance of two `eval --json` outputs: paired tests (t and Wilcoxon) "
+        "when both ran the same seeds, else Welch's t-test",
+    )
     cm.add_argument("a", help="eval JSON of policy A")
     cm.add_argument("b", help="eval JSON of policy B (or a sweep.json: its best constant/dual)")
     cm.add_argument("--pick", choices=["best_constant", "best_dual"], default=None)
     cm.add_argument(
         "--paired",
         action="store_true",
-        help="paired t-test episode by episode (both runs over the same seeds)",
+        help="require the paired tests (refuse runs over different seeds); without it they are "
+        "used whenever the seeds agree",
     )
     cm.add_argument("--debug", action="store_true")
 
@@ -458,26 +463,31 @@ def _cmd_compare(args) -> int:
             f"{args.a} is on {a.get('scenario')!r} and {args.b} on {b.get('scenario')!r}: "
             "times on different scenarios do not compare"
         )
-    if args.paired:
-        if (a.get("seed"), a.get("episodes")) != (b.get("seed"), b.get("episodes")):
-            raise ValueError(
-                f"--paired needs the same episodes: {args.a} has seeds {a.get('seed')}.. x "
-                f"{a.get('episodes')}, {args.b} {b.get('seed')}.. x {b.get('episodes')}"
-            )
+    # episode i of a run has the world of seed S + i: the same (seed, episodes) = the same worlds
+    same_worlds = (a.get("seed"), a.get("episodes")) == (b.get("seed"), b.get("episodes"))
+    same_worlds = same_worlds and len(a["times_s"]) == len(b["times_s"]) >= 2
+    if args.paired and not same_worlds:
+        raise ValueError(
+            f"--paired needs the same episodes: {args.a} has seeds {a.get('seed')}.. x "
+            f"{a.get('episodes')}, {args.b} {b.get('seed')}.. x {b.get('episodes')}"
+        )
+    if same_worlds:
         r = paired(a["times_s"], b["times_s"])
         print(
             f"{a['policy']}: {a['time_mean_s']:.2f} s; {b['policy']}: {b['time_mean_s']:.2f} s "
-            f"({a['episodes']} paired episodes, {r.identical} identical)\n"
-            f"ratio {r.ratio:.3f}, mean difference {r.mean_diff:+.3f} {_pm(r.ci95_diff)} s, "
-            f"paired t = {r.t:.2f}, p = {r.p:.2g}: "
-            f"{'significant' if r.significant else 'not significant'} at 95 %"
+            f"({a['episodes']} paired episodes, seeds {a['seed']}.., {r.identical} identical)\n"
+            f"ratio {r.ratio:.3f}, mean difference {r.mean_diff:+.3f} {_pm(r.ci95_diff)} s\n"
+            f"paired tests (the same worlds): paired t = {r.t:.2f}, p = {r.p:.2g}; "
+            f"Wilcoxon signed-rank p = {r.p_wilcoxon:.2g}: "
+            f"{'significant' if r.significant else 'not significant'} at 95 % (paired t)"
         )
         return 0
     w = welch(a["times_s"], b["times_s"])
     print(
         f"{a['policy']}: {a['time_mean_s']:.2f} {_pm(a['time_ci95_s'])} s; "
         f"{b['policy']}: {b['time_mean_s']:.2f} {_pm(b['time_ci95_s'])} s\n"
-        f"ratio {w.ratio:.3f}, Welch t = {w.t:.2f}, p = {w.p:.2g}: "
+        f"ratio {w.ratio:.3f}; Welch's t-test (the runs met different worlds: seeds "
+        f"{a.get('seed')}.. and {b.get('seed')}..): t = {w.t:.2f}, p = {w.p:.2g}: "
         f"{'significant' if w.significant else 'not significant'} at 95 %"
     )
     return 0

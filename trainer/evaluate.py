@@ -5,7 +5,6 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from tqdm import tqdm
 
 from blurnav.runtime_py.policies import PolicyFactory, parse_policy
 from blurnav.sim.scenario import Scenario
@@ -77,6 +76,8 @@ def run_many(
         it = Parallel(n_jobs=workers, return_as="generator")(
             delayed(_run)(cfg, scenario, spec, s, runtime, kinds) for s in seeds
         )
+    from tqdm import tqdm  # on first use: its import (importlib.metadata) costs a start
+
     return list(tqdm(it, total=len(seeds), desc=desc or spec, disable=not progress, leave=False))
 
 

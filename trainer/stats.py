@@ -85,12 +85,16 @@ class PairedResult:
     """half-width of the 95 % confidence interval of mean(a - b) (Student t)"""
     identical: int
     """pairs whose difference is rounding noise"""
+    p_wilcoxon: float
+    """two-sided p of the Wilcoxon signed-rank test of the same differences (zero differences
+    dropped, as Wilcoxon proposed; 1 when every difference is zero)"""
 
 
 def paired(a, b, alpha: float = 0.05) -> PairedResult:
     """Paired t-test of a against b, episode by episode (the same seeds in the same order),
-    two-sided. Differences that are rounding noise count as zero; when every difference is
-    zero, t = 0 and p = 1."""
+    two-sided, and the Wilcoxon signed-rank test of the same differences (which does not assume
+    they are normal: episode times are skewed by the slow re-localizations). Differences that are
+    rounding noise count as zero; when every difference is zero, t = 0 and both p = 1."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if a.shape != b.shape or a.ndim != 1 or a.size < 2:
         raise ValueError(f"paired needs two samples of equal length >= 2, got {a.shape}, {b.shape}")
@@ -100,12 +104,23 @@ def paired(a, b, alpha: float = 0.05) -> PairedResult:
     identical = int(np.count_nonzero(d == 0.0))
     ratio = float(a.mean() / b.mean())
     mean, ci = mean_ci95(d)
+    p_w = _wilcoxon(d)
     if np.ptp(d) == 0.0:
         t = 0.0 if d[0] == 0.0 else math.copysign(math.inf, d[0])
         p = 1.0 if d[0] == 0.0 else 0.0
-        return PairedResult(t, p, p < alpha, ratio, float(mean), 0.0, identical)
+        return PairedResult(t, p, p < alpha, ratio, float(mean), 0.0, identical, p_w)
     t = float(mean / (d.std(ddof=1) / math.sqrt(d.size)))
     from scipy import special
 
     p = float(2.0 * special.stdtr(d.size - 1, -abs(t)))
-    return PairedResult(t, p, bool(p < alpha), ratio, float(mean), ci, identical)
+    return PairedResult(t, p, bool(p < alpha), ratio, float(mean), ci, identical, p_w)
+
+
+def _wilcoxon(d: np.ndarray) -> float:
+    """Two-sided p of the Wilcoxon signed-rank test (scipy.stats.wilcoxon, zero differences
+    dropped); 1 when no difference is left."""
+    if np.count_nonzero(d) == 0:
+        return 1.0
+    from scipy import stats  # on first use: importing it costs a command's start-up
+
+    return float(stats.wilcoxon(d[d != 0.0]).pvalue)

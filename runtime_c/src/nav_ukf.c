@@ -304,40 +304,39 @@ nav_status_t nav_ukf_check_inputs(nav_ukf_t *self, nav_real_t d_left, nav_real_t
     return NAV_OK;
 }
 
-nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right)
+/* One tick's odometry, midpoint rule: ds forward, dth turn, m = th + dth/2 and its cos, sin. */
+typedef struct motion {
+    nav_real_t ds, dth, m, c, s;
+} motion_t;
+
+static motion_t odometry_motion(const nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right)
 {
-    nav_real_t sig[NS][N], f[NS][N], x[N], P[N * N], Q[N * N], J[N][2], var[2];
-    nav_real_t ss, cs, ds, dth, m, c, s, k;
-    nav_status_t st;
-    saved_t before;
-    size_t i, a, b2;
-    const nav_real_t b = self != NULL ? self->p.wheel_base : NAV_R(1.0);
-    if (self == NULL) {
-        return NAV_E_ARG;
-    }
-    if (self->ready != 1u) {
-        return NAV_E_NOT_READY;
-    }
-    st = nav_ukf_check_inputs(self, d_left, d_right, NULL, 0u);
-    if (st != NAV_OK) {
-        return st;
-    }
-    save(self, &before);
-    /* Q = J diag(var_l, var_r) J^T (+ yaw random walk), J = d(x', y', th') / d(dl, dr) at x */
+    motion_t mo;
+    mo.ds = NAV_R(0.5) * (d_left + d_right);
+    mo.dth = (d_right - d_left) / self->p.wheel_base;
+    mo.m = self->x[2] + NAV_R(0.5) * mo.dth;
+    mo.c = nav_cos(mo.m);
+    mo.s = nav_sin(mo.m);
+    return mo;
+}
+
+/* Step 1 of a predict: Q = J diag(var_l, var_r) J^T (+ the yaw random walk), J = d(x', y', th') /
+ * d(dl, dr) at x. Cost: constant. */
+static void process_noise(const nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right,
+                          const motion_t *mo, nav_real_t Q[N * N])
+{
+    const nav_real_t b = self->p.wheel_base;
+    const nav_real_t k = mo->ds / (NAV_R(2.0) * b);
+    nav_real_t J[N][2], var[2];
+    size_t a, b2;
     var[0] = self->p.wheel_noise_rel * nav_fabs(d_left);
     var[0] = var[0] * var[0] + self->p.wheel_noise_abs * self->p.wheel_noise_abs;
     var[1] = self->p.wheel_noise_rel * nav_fabs(d_right);
     var[1] = var[1] * var[1] + self->p.wheel_noise_abs * self->p.wheel_noise_abs;
-    ds = NAV_R(0.5) * (d_left + d_right);
-    dth = (d_right - d_left) / b;
-    m = self->x[2] + NAV_R(0.5) * dth;
-    c = nav_cos(m);
-    s = nav_sin(m);
-    k = ds / (NAV_R(2.0) * b);
-    J[0][0] = NAV_R(0.5) * c + k * s;
-    J[0][1] = NAV_R(0.5) * c - k * s;
-    J[1][0] = NAV_R(0.5) * s - k * c;
-    J[1][1] = NAV_R(0.5) * s + k * c;
+    J[0][0] = NAV_R(0.5) * mo->c + k * mo->s;
+    J[0][1] = NAV_R(0.5) * mo->c - k * mo->s;
+    J[1][0] = NAV_R(0.5) * mo->s - k * mo->c;
+    J[1][1] = NAV_R(0.5) * mo->s + k * mo->c;
     J[2][0] = NAV_R(-1.0) / b;
     J[2][1] = NAV_R(1.0) / b;
     for (a = 0; a < N; ++a) {
@@ -345,26 +344,32 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
             Q[a * N + b2] = J[a][0] * var[0] * J[b2][0] + J[a][1] * var[1] * J[b2][1];
         }
     }
-    Q[8] += self->p.yaw_noise_per_m * self->p.yaw_noise_per_m * nav_fabs(ds);
+    Q[8] += self->p.yaw_noise_per_m * self->p.yaw_noise_per_m * nav_fabs(mo->ds);
+}
 
-    if (!sigma_offsets(self, self->P, sig)) {
-        self->cholesky_failures++;
-        return NAV_E_NUMERIC;
-    }
-    /* Odometry motion, midpoint rule, of the mean: x' = x + ds cos(m), y' = y + ds sin(m),
-     * th' = wrap(th + dth), m = th + dth/2. Of a sigma point x + o, as an offset from that:
-     * e = (o_x + ds (cos(m + o_th) - cos m), o_y + ds (sin(m + o_th) - sin m), o_th), with the
-     * differences of cos and sin written as products, exact for small o_th. */
+/* Step 2: the motion of each sigma point x + o as an offset from the mean's motion:
+ * e = (o_x + ds (cos(m + o_th) - cos m), o_y + ds (sin(m + o_th) - sin m), o_th), the differences
+ * of cos and sin written as products, exact for small o_th. Cost: NS sin/cos pairs. */
+static void propagate_sigmas(const motion_t *mo, const nav_real_t (*sig)[N], nav_real_t (*f)[N])
+{
+    size_t i;
     for (i = 0; i < NS; ++i) {
         const nav_real_t half = NAV_R(0.5) * sig[i][2];
         const nav_real_t sh = nav_sin(half);
-        f[i][0] = sig[i][0] - NAV_R(2.0) * ds * nav_sin(m + half) * sh;
-        f[i][1] = sig[i][1] + NAV_R(2.0) * ds * nav_cos(m + half) * sh;
+        f[i][0] = sig[i][0] - NAV_R(2.0) * mo->ds * nav_sin(mo->m + half) * sh;
+        f[i][1] = sig[i][1] + NAV_R(2.0) * mo->ds * nav_cos(mo->m + half) * sh;
         f[i][2] = sig[i][2];
     }
-    /* prior mean: weighted mean of the offsets in x, y; circular mean of the heading offsets */
+}
+
+/* Step 3: the prior mean offset (weighted mean in x, y; circular mean of the headings) and
+ * P = sum_i Wc_i r_i r_i^T + Q, r_i = e_i - mean offset, heading wrapped. Cost: NS N^2. */
+static void prior_moments(const nav_ukf_t *self, const nav_real_t (*f)[N], const nav_real_t *Q,
+                          nav_real_t x[N], nav_real_t P[N * N])
+{
+    nav_real_t ss = NAV_R(0.0), cs = NAV_R(0.0);
+    size_t i, a, b2;
     x[0] = x[1] = NAV_R(0.0);
-    ss = cs = NAV_R(0.0);
     for (i = 0; i < NS; ++i) {
         x[0] += self->Wm[i] * f[i][0];
         x[1] += self->Wm[i] * f[i][1];
@@ -372,7 +377,6 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
         cs += self->Wm[i] * nav_cos(f[i][2]);
     }
     x[2] = nav_atan2(ss, cs);
-    /* P = sum_i Wc_i r_i r_i^T + Q, r_i = e_i - mean offset, heading wrapped */
     for (a = 0; a < N * N; ++a) {
         P[a] = NAV_R(0.0);
     }
@@ -390,10 +394,39 @@ nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_ri
     for (a = 0; a < N * N; ++a) {
         P[a] += Q[a];
     }
-    /* the mean itself: the motion of x plus the mean offset */
-    x[0] += self->x[0] + ds * c;
-    x[1] += self->x[1] + ds * s;
-    x[2] = nav_wrap(nav_wrap(self->x[2] + dth) + x[2]);
+}
+
+nav_status_t nav_ukf_predict(nav_ukf_t *self, nav_real_t d_left, nav_real_t d_right)
+{
+    nav_real_t sig[NS][N], f[NS][N], x[N], P[N * N], Q[N * N];
+    motion_t mo;
+    nav_status_t st;
+    saved_t before;
+    size_t a;
+    if (self == NULL) {
+        return NAV_E_ARG;
+    }
+    if (self->ready != 1u) {
+        return NAV_E_NOT_READY;
+    }
+    st = nav_ukf_check_inputs(self, d_left, d_right, NULL, 0u);
+    if (st != NAV_OK) {
+        return st;
+    }
+    save(self, &before);
+    mo = odometry_motion(self, d_left, d_right);
+    process_noise(self, d_left, d_right, &mo, Q);
+    if (!sigma_offsets(self, self->P, sig)) {
+        self->cholesky_failures++;
+        return NAV_E_NUMERIC;
+    }
+    propagate_sigmas(&mo, (const nav_real_t(*)[N])sig, f);
+    prior_moments(self, (const nav_real_t(*)[N])f, Q, x, P);
+    /* the mean itself: the motion of x (x' = x + ds cos m, y' = y + ds sin m,
+     * th' = wrap(th + dth)) plus the mean offset */
+    x[0] += self->x[0] + mo.ds * mo.c;
+    x[1] += self->x[1] + mo.ds * mo.s;
+    x[2] = nav_wrap(nav_wrap(self->x[2] + mo.dth) + x[2]);
     /* the prior's sigma points, from P before symmetrization (as filterpy) */
     if (!all_finite(P, N * N) || !sigma_offsets(self, P, self->sigmas_f)) {
         self->cholesky_failures++;

@@ -101,6 +101,10 @@ class ProgramController:
         self.pending: dict[int, can.Message] = {}
         self.sent: list[can.Message] = []
         self.latencies_ms: list[float] = []
+        self.late_frames = 0
+        """Device frames that came after the program had answered their SYNC: it closed its
+        window without them (a timing miss, not a difference in the code)."""
+        self._answered = False
         self.status: dict = {"Mode": 0}
 
     def poll(self) -> int:
@@ -131,11 +135,14 @@ class ProgramController:
         times are the kernel's receive timestamps on this one socket (SocketCAN stamps each
         frame as it arrives), so the delay is the frames' own, not when Python polled."""
         if msg.arbitration_id == 0x80:
-            self.sync_at = msg.timestamp
+            self.sync_at, self._answered = msg.timestamp, False
         elif msg.arbitration_id in NAV_IDS:
             if msg.arbitration_id not in self.pending and self.sync_at is not None:
                 self.latencies_ms.append(1e3 * (msg.timestamp - self.sync_at))
             self.pending[msg.arbitration_id] = msg
+            self._answered = True
+        elif self._answered:
+            self.late_frames += 1
 
     @property
     def mode(self) -> str:

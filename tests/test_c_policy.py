@@ -244,3 +244,48 @@ def test_python_crc_equals_the_header_crc():
         HEADER_FORMAT_VERSION, doc["offset"], doc["scale"], doc["means"], doc["velocities"]
     )
     assert f"0x{crc:08X}u" in FIXTURE_H.read_text()
+
+
+def _edge_policy() -> ClusterPolicy:
+    """Two clusters alike in d and h: a slow one whose heading mean sits just above -pi
+    (normalized 0.02), a fast one at phi = 0 (normalized 0.5); the fixture's scales."""
+    fx = ClusterPolicy.load(FIXTURE_JSON)
+    means = [[0.5, 0.02, 0.5], [0.5, 0.5, 0.5]]
+    return ClusterPolicy(fx.offset, fx.scale, means, [0.25, 1.0])
+
+
+@pytest.mark.parametrize("phi", [math.pi, math.pi - 0.05, -math.pi, -math.pi + 0.05])
+def test_phi_near_plus_and_minus_pi_takes_the_cluster_across_the_seam(phi):
+    """At phi = pi - 0.05 the slow cluster (mean at -pi + 0.13 rad) is 0.18 rad away round the
+    circle and the fast one (phi = 0) 3.09 rad: both lookups, Python and C, take the slow one,
+    as the learner's RBF grid (periodic in phi) would. Measured linearly, the fast one would win."""
+    from blurnav.runtime_py.features import Features
+
+    policy = _edge_policy()
+    f = Features(d=4.5, phi=phi, h=-11.0)
+    assert policy(f) == 0.25
+    assert CClusterPolicy(policy)(f) == 0.25
+    if phi > 0:  # the case the wrap decides: linearly, the fast mean is the nearer
+        n = (np.float32(phi) - policy.offset[1]) * policy.scale[1]
+        assert abs(n - 0.02) > abs(n - 0.5)
+
+
+def test_the_periodic_lookup_equals_python_all_round_the_circle():
+    """Random states over the whole heading range against means near both ends of it: C and
+    Python take the same cluster, and both sides of the seam are reached."""
+    from blurnav.runtime_py.features import Features
+
+    fx = ClusterPolicy.load(FIXTURE_JSON)
+    rng = np.random.default_rng(2)
+    means = np.column_stack(
+        [rng.uniform(0, 1, 6), [0.0, 0.01, 0.3, 0.7, 0.99, 1.0], rng.uniform(0, 1, 6)]
+    )
+    policy = ClusterPolicy(fx.offset, fx.scale, means, np.linspace(0.2, 1.2, 6))
+    c = CClusterPolicy(policy)
+    seen = set()
+    for d, phi, h in rng.uniform([0, -math.pi, -16], [9, math.pi, -6], (3000, 3)):
+        f = Features(d=float(d), phi=float(phi), h=float(h))
+        v = c(f)
+        assert v == policy(f), (d, phi, h)
+        seen.add(v)
+    assert len(seen) == 6

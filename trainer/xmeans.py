@@ -13,10 +13,18 @@ Pitfalls avoided: the penalty is not counted once per cluster; s2 is floored at 
 so duplicate points do not give log 0; every KMeans call and every split is seeded, so the same
 data and seed give the same clusters.
 
-Algorithm: start from k_min clusters; repeat (1) improve-params: KMeans from the current centres;
-(2) improve-structure: split each cluster into two (2-means on its points, started at the centre
-+- its principal direction) and keep the split where the children's BIC beats the parent's, both
-computed on the parent's points; until no split is kept or k_max is reached.
+Algorithm (Pelleg & Moore, sec. 3): start from k_min clusters; repeat (1) improve-params: KMeans
+from the current centres, and note the model's BIC; (2) improve-structure: split each cluster into
+two (2-means on its points, started at the centre +- its principal direction) and keep the splits
+where the children's BIC beats the parent's, both computed on the parent's points. When more
+splits win than k_max leaves room for, the largest BIC gains are taken first. Stop when no split
+wins or k_max is reached, and return the model of best BIC among all those visited (not the last).
+
+What K means here: on data with structure at every scale, such as the visited states of a
+trajectory (a curve through the space, cut into pieces by any number of centres), every split
+raises the BIC once there are a few thousand points, and X-means then runs to k_max: the cap,
+not the criterion, sets K. On well-separated blobs it stops at their number
+(tests/test_xmeans.py shows both).
 """
 
 import math
@@ -51,6 +59,8 @@ class XMeansResult:
     centres: np.ndarray
     labels: np.ndarray
     bic: float
+    path: tuple[tuple[int, float], ...] = ()
+    """(K, BIC) of every model improve-params produced, in order; the result is the best."""
 
 
 def _kmeans(X, init, seed):
@@ -72,10 +82,29 @@ def _split(points: np.ndarray, centre: np.ndarray, seed: int):
     return _kmeans(points, np.array([centre + off, centre - off]), seed)
 
 
+def _winning_splits(X, centres, labels, seed, min_variance) -> list[tuple[float, int, np.ndarray]]:
+    """(BIC gain, cluster index, the two child centres) of every split that raises the BIC on
+    the parent's points, largest gain first (ties by index)."""
+    wins = []
+    for j, c in enumerate(centres):
+        pts = X[labels == j]
+        child = _split(pts, c, seed) if len(pts) >= 4 else None
+        if child is None:
+            continue
+        cc, cl = child
+        parent = bic(pts, np.zeros(len(pts), dtype=int), c[None, :], min_variance)
+        gain = bic(pts, cl, cc, min_variance) - parent
+        if gain > 0:
+            wins.append((gain, j, cc))
+    wins.sort(key=lambda w: (-w[0], w[1]))
+    return wins
+
+
 def xmeans(
     X: np.ndarray, k_min: int = 1, k_max: int = 20, seed: int = 0, min_variance: float = 1e-6
 ) -> XMeansResult:
-    """Cluster X (R x M), choosing the number of clusters in [k_min, k_max] by BIC."""
+    """Cluster X (R x M), choosing the number of clusters in [k_min, k_max] by BIC: the best-BIC
+    model X-means visits (see the module docstring)."""
     X = np.asarray(X, dtype=float)
     if X.ndim != 2 or len(X) < 2:
         raise ValueError(f"xmeans needs a 2-D array of at least 2 points, got shape {X.shape}")
@@ -87,23 +116,17 @@ def xmeans(
         raise ValueError(f"xmeans: fewer distinct points than k_min = {k_min}")
     km = KMeans(n_clusters=k_min, n_init=10, random_state=seed).fit(X)
     centres = km.cluster_centers_
+    best, path = None, []
     while True:
         centres, labels = _kmeans(X, centres, seed)  # improve-params
-        if len(centres) >= k_max:
+        score = bic(X, labels, centres, min_variance)
+        path.append((len(centres), score))
+        if best is None or score > best[2]:
+            best = (centres, labels, score)
+        room = k_max - len(centres)
+        wins = _winning_splits(X, centres, labels, seed, min_variance) if room > 0 else []
+        if not wins:  # improve-structure found nothing to split, or k_max is reached
             break
-        new, split_any = [], False
-        for j, c in enumerate(centres):  # improve-structure
-            pts = X[labels == j]
-            child = _split(pts, c, seed) if len(pts) >= 4 else None
-            if child is not None and len(new) + 2 + (len(centres) - j - 1) <= k_max:
-                cc, cl = child
-                parent = bic(pts, np.zeros(len(pts), dtype=int), c[None, :], min_variance)
-                if bic(pts, cl, cc, min_variance) > parent:
-                    new.extend(cc)
-                    split_any = True
-                    continue
-            new.append(c)
-        if not split_any:
-            break
-        centres = np.array(new)
-    return XMeansResult(centres, labels, bic(X, labels, centres, min_variance))
+        split = {j: cc for _, j, cc in wins[:room]}
+        centres = np.array([c for j, c0 in enumerate(centres) for c in split.get(j, [c0])])
+    return XMeansResult(best[0], best[1], best[2], tuple(path))

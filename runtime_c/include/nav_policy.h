@@ -13,8 +13,12 @@
 
 #include "nav_status.h"
 
-/// The format version of policy data this runtime reads.
-#define NAV_POLICY_EXPECTED_VERSION 2u
+/// The format version of policy data this runtime reads (3: phi is measured around the circle).
+#define NAV_POLICY_EXPECTED_VERSION 3u
+
+/// 2 pi as a float: phi's period in radians. The lookup measures the heading difference to a
+/// mean the shorter way round, over the period NAV_POLICY_TWO_PI * |scale[1]| in normalized units.
+#define NAV_POLICY_TWO_PI 6.28318531f
 
 /// The largest cluster count a descriptor may declare.
 #define NAV_POLICY_MAX_CLUSTERS 64u
@@ -57,9 +61,10 @@ nav_status_t nav_policy_init(nav_policy_t *self, const nav_policy_data_t *data);
 nav_status_t nav_policy_check(const nav_policy_data_t *data);
 
 /// Target velocity (m/s) of the cluster nearest to (d m, phi rad, h nats); ties go to the
-/// lowest index. Preconditions: none. Returns NAV_E_ARG (NULL), NAV_E_NOT_READY, NAV_E_NONFINITE
+/// lowest index. The heading difference is taken the shorter way round the circle (phi = -pi and
+/// pi are one heading), exactly for phi in [-pi, pi] and means in phi's range. Preconditions: none. Returns NAV_E_ARG (NULL), NAV_E_NOT_READY, NAV_E_NONFINITE
 /// (counted in self->rejected, nothing else changed, *v_target untouched) or NAV_OK (writes
-/// *v_target only). Cost: 3 * count multiply-adds.
+/// *v_target only). Cost: 3 * count multiply-adds and up to 2 * count compares.
 nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, float *v_target);
 
 /// CRC-32 of the policy data as the generator computes it: version, count (uint32, LSB first),

@@ -2,7 +2,9 @@
 
 Computed in float32 exactly as the C lookup does (runtime_c/src/nav_policy.c), so both pick the same
 cluster: n_i = (x_i - offset_i) * scale_i, dist^2 = sum_i (n_i - m_ji)^2 summed in the order
-d, phi, h, the first smallest distance wins.
+d, phi, h, the first smallest distance wins. phi is an angle, as in the learner's RBF grid: its
+difference n_phi - m_phi is taken the shorter way round, over the period p = 2 pi |scale_phi|
+(one subtraction or addition of p when it exceeds p / 2), so -pi and pi are one heading.
 """
 
 import struct
@@ -23,16 +25,20 @@ __all__ = [
     "ClusterPolicy",
     "cluster_data",
     "policy_crc32",
+    "wrap_period",
 ]
 
 CLUSTER_FORMAT = "blurnav-cluster-policy"
-CLUSTER_VERSION = 1
+CLUSTER_VERSION = 2
+"""2: phi is measured around the circle (clustered on it, its means circular, looked up wrapped)."""
 MAX_CLUSTERS = 64
 """The most clusters a policy file may hold (the C header generator's limit too)."""
-POLICY_DATA_VERSION = 2
+POLICY_DATA_VERSION = 3
 """The C policy data's format version (nav_policy_data_t.version, NAV_POLICY_EXPECTED_VERSION):
 what a generated header and a host loader (runtime_py.c_core.CPolicyData) both write."""
 _F32_MAX = float(np.finfo(np.float32).max)
+TWO_PI_F32 = np.float32(2.0 * np.pi)
+"""NAV_POLICY_TWO_PI: 2 pi rounded to float32, phi's period in radians."""
 
 
 def _numbers(doc: dict, key: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -91,6 +97,13 @@ def policy_crc32(version: int, offset, scale, means, velocities) -> int:
     return zlib.crc32(data) & 0xFFFFFFFF
 
 
+def wrap_period(e: np.ndarray, p: np.float32) -> np.ndarray:
+    """e (float32) moved by one period p to its nearer image, as nav_policy.c's wrap_period."""
+    e = np.asarray(e, dtype=np.float32)
+    half = np.float32(0.5) * p
+    return np.where(e > half, e - p, np.where(e < -half, e + p, e)).astype(np.float32)
+
+
 class ClusterPolicy:
     def __init__(self, offset, scale, means, velocities, spec: str = "clusters"):
         self.offset = np.asarray(offset, dtype=np.float32)
@@ -108,6 +121,7 @@ class ClusterPolicy:
         x = np.array([d, phi, h], dtype=np.float32)
         n = (x - self.offset) * self.scale
         diff = n[None, :] - self.means
+        diff[:, 1] = wrap_period(diff[:, 1], TWO_PI_F32 * np.abs(self.scale[1]))
         sq = diff * diff
         dist = (sq[:, 0] + sq[:, 1]) + sq[:, 2]  # the C loop's summation order
         return int(np.argmin(dist))

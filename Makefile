@@ -19,7 +19,7 @@ C_OBJ    := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 CODEC_DIR := runtime_c/generated
 CODEC_ARGS := --database-name nav_can --use-float --use-round --node NAV
 
-.PHONY: venv lint test research-test train compress sweep reproduce results hil hil-cia402 socketcan bench \
+.PHONY: venv lint test research-test train compress sweep reproduce results hil hil-cia402 socketcan compression bench \
   runtime-c c-check firmware firmware-test flash clean
 
 # The install builds the C runtime extension (setup.py), so it reruns when the C sources or the DBC change.
@@ -46,9 +46,9 @@ train: $(STAMP)  ## learn the hallway policy; run again after an interruption, i
 	$(BIN)/blurnav train --config $(CONFIG) --episodes $(EPISODES) --seed $(SEED) --out $(POLICY_OUT) \
 	  $(if $(wildcard $(POLICY_OUT).ckpt),--resume)
 
-compress: $(STAMP)  ## cluster the learned policy and generate the C header
+compress: $(STAMP)  ## cluster the learned policy (the fewest clusters, <= 8, within 1 % of its time) and generate the C header
 	$(BIN)/blurnav compress --policy $(POLICY_OUT) --episodes 100 --seed $(SEED) --h-weight $(H_WEIGHT) \
-	  --out $(CLUSTERS_OUT) --header $(NAV_POLICY_HEADER) --plot results/clusters.png
+	  --workers 2 --runtime c --out $(CLUSTERS_OUT) --header $(NAV_POLICY_HEADER) --plot results/clusters.png
 
 sweep: $(STAMP)  ## constant and dual-mode baselines on hallway (Fig. 7a, 7c)
 	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) \
@@ -65,6 +65,11 @@ results: $(STAMP)  ## every main-job figure the README quotes, its tables and re
 	$(MAKE) compress
 	$(BIN)/blurnav eval --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed $(SEED) --workers 2 \
 	  --json > results/eval_clusters.json
+	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --episodes 100 --seed 101 --workers 2 \
+	  --json > results/eval_learned_101.json
+	$(BIN)/blurnav eval --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed 101 --workers 2 \
+	  --json > results/eval_clusters_101.json
+	$(BIN)/blurnav compare results/eval_clusters_101.json results/eval_learned_101.json
 	$(BIN)/python -m tools.consistency > results/consistency.txt
 	$(BIN)/python -m tools.parity > results/parity.txt
 	$(MAKE) -s bench > results/bench.txt
@@ -93,6 +98,9 @@ GUEST_PYTEST := .venv/bin/python -m pytest -p no:cacheprovider -o addopts= -q -r
 socketcan: $(STAMP)  ## the SocketCAN tests in a Linux guest with vcan0 (needs qemu-system-x86, linux-image-amd64, busybox-static)
 	$(BIN)/python -m tools.socketcan prepare
 	$(BIN)/python -m tools.guest run --timeout 1800 -- $(GUEST_PYTEST) tests/test_socketcan.py tests/test_can.py tests/test_cia402.py
+
+compression: $(STAMP)  ## the default compression of policies learned with 8 seeds, on held-out worlds (a benchmark)
+	$(BIN)/python -m tools.compression --seeds 1-8 --out results/compression.md
 
 bench: $(STAMP)  ## throughput of the simulation, training and the runtime step
 	$(BIN)/python -m tools.bench --config $(CONFIG)

@@ -75,7 +75,7 @@ midpoint: $(STAMP)  ## the main job's policy and its compression on two sets of 
 	  --episodes 100 --seed $$s --workers 2 --json > results/midpoint/eval_learned_$$s.json || exit 1; done
 	for w in 1 3; do \
 	  $(BIN)/blurnav compress --config $(CONFIG) $(H135) --policy $(MID)/policy_hallway.json --episodes 100 \
-	    --seed $(SEED) --h-weight $$w --out $(MID)/clusters_h$$w.json || exit 1; \
+	    --seed $(SEED) --h-weight $$w --clusters 12 --out $(MID)/clusters_h$$w.json || exit 1; \
 	  for s in 1 101; do $(BIN)/blurnav eval --config $(CONFIG) $(H135) --policy clusters:$(MID)/clusters_h$$w.json \
 	    --episodes 100 --seed $$s --workers 2 --json > results/midpoint/eval_clusters_h$${w}_$$s.json || exit 1; done; \
 	done

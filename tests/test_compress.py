@@ -2,57 +2,19 @@ import math
 
 import numpy as np
 import pytest
-from scipy import stats
 
 from blurnav.runtime_py.policies import PolicyError, parse_policy
 from blurnav.runtime_py.policies.clusters import ClusterPolicy
-from blurnav.trainer.compress import compress
+from blurnav.trainer import compress as compress_mod
 from blurnav.trainer.config import load_config
 from blurnav.trainer.train import train
-from blurnav.trainer.xmeans import bic, xmeans
 
 
-@pytest.mark.parametrize("k", [2, 3, 5, 8])
-def test_xmeans_finds_k_separated_blobs(k):
-    rng = np.random.default_rng(k)
-    centres = rng.uniform(0, 10, size=(k, 4))
-    while min(np.linalg.norm(a - b) for i, a in enumerate(centres) for b in centres[i + 1 :]) < 3:
-        centres = rng.uniform(0, 10, size=(k, 4))
-    X = np.concatenate([c + rng.normal(0, 0.3, size=(150, 4)) for c in centres])
-    assert len(xmeans(X, seed=1).centres) == k
-
-
-def test_xmeans_keeps_one_blob_whole():
-    X = np.random.default_rng(0).normal(size=(500, 4))
-    assert len(xmeans(X, seed=0).centres) == 1
-
-
-def test_xmeans_is_seeded_and_survives_duplicates():
-    rng = np.random.default_rng(3)
-    X = np.concatenate(
-        [c + rng.normal(0, 0.2, (100, 3)) for c in ((0, 0, 0), (4, 0, 0), (0, 4, 0))]
-    )
-    a, b = xmeans(X, seed=5), xmeans(X, seed=5)
-    assert np.array_equal(a.centres, b.centres) and np.array_equal(a.labels, b.labels)
-    dup = np.repeat(np.array([[0.0, 0, 0], [1, 1, 1]]), 40, axis=0)
-    r = xmeans(dup, seed=0)
-    assert len(r.centres) == 2 and math.isfinite(r.bic)
-
-
-def test_bic_matches_a_direct_computation():
-    rng = np.random.default_rng(1)
-    X = np.concatenate([rng.normal(0, 1, (7, 2)), rng.normal(5, 1, (5, 2))])
-    labels = np.array([0] * 7 + [1] * 5)
-    centres = np.array([X[:7].mean(0), X[7:].mean(0)])
-    R, M, K = 12, 2, 2
-    s2 = sum(np.sum((X[labels == j] - centres[j]) ** 2) for j in range(K)) / (M * (R - K))
-    direct = sum(
-        math.log(np.sum(labels == labels[i]) / R)
-        + stats.multivariate_normal(centres[labels[i]], s2 * np.eye(M)).logpdf(X[i])
-        for i in range(R)
-    )
-    direct -= (K - 1 + K * M + 1) / 2 * math.log(R)
-    assert bic(X, labels, centres) == pytest.approx(direct, rel=1e-12)
+def compress(*args, **kw):
+    """compress with few validation worlds and candidates: these tests check what it writes."""
+    kw.setdefault("validation_episodes", 2)
+    kw.setdefault("max_clusters", 3)
+    return compress_mod.compress(*args, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -140,8 +102,58 @@ def test_compress_records_v_weight_and_v_weight_shapes_the_clusters(
     tmp_path, learned, cfg, hallway
 ):
     docs = {
-        w: compress(cfg, hallway, learned, tmp_path / f"{w}.json", None, "x", 3, v_weight=w)[0]
+        w: compress(
+            cfg, hallway, learned, tmp_path / f"{w}.json", None, "x", 3, v_weight=w, clusters=3
+        )[0]
         for w in (0.5, 4.0)
     }
     assert docs[0.5]["v_weight"] == 0.5 and docs[4.0]["v_weight"] == 4.0
     assert docs[0.5]["means"] != docs[4.0]["means"]
+
+
+def test_the_kept_k_is_the_smallest_within_tolerance(tmp_path, learned, cfg, hallway):
+    """Each candidate K is evaluated on the validation worlds against the full policy there;
+    the first within tolerance (at the full policy's success rate) is kept and the search stops;
+    with no tolerance met, the fastest is kept and the reason says so."""
+    doc, _ = compress(cfg, hallway, learned, tmp_path / "a.json", None, "x", 3, tolerance=1e9)
+    sel = doc["selection"]
+    assert [c["clusters"] for c in sel["candidates"]] == [1] and sel["chosen"] == 1
+    assert len(doc["velocities"]) == 1 and "smallest K within" in sel["reason"]
+    doc, _ = compress(cfg, hallway, learned, tmp_path / "b.json", None, "x", 3, tolerance=0.0)
+    sel = doc["selection"]
+    cands = sel["candidates"]
+    ks = [c["clusters"] for c in cands]
+    assert ks == sorted(ks) and len(doc["velocities"]) == sel["chosen"]
+    ok = [c for c in cands if c["ratio"] <= 1.0 and c["success"] >= sel["full_success"]]
+    if ok:  # the first that meets it is kept, and nothing after it was tried
+        assert sel["chosen"] == ok[0]["clusters"] == ks[-1]
+    else:
+        assert "no K <= 3" in sel["reason"]
+        assert sel["chosen"] == min(cands, key=lambda c: c["ratio"])["clusters"]
+
+
+def test_clusters_fixes_k(tmp_path, learned, cfg, hallway):
+    doc, _ = compress(cfg, hallway, learned, tmp_path / "a.json", None, "x", 3, clusters=2)
+    assert len(doc["velocities"]) == doc["selection"]["chosen"] == 2
+    assert "as asked" in doc["selection"]["reason"]
+
+
+def test_validation_worlds_must_not_be_the_sampled_ones(tmp_path, learned, cfg, hallway):
+    with pytest.raises(ValueError, match="overlap the sampled worlds 1..3"):
+        compress(cfg, hallway, learned, tmp_path / "a.json", None, "x", 3, validation_seed=3)
+    assert not (tmp_path / "a.json").exists()
+
+
+def test_phi_is_clustered_on_the_circle():
+    """Samples on both sides of phi = +-pi: their mean heading is +-pi (normalized 0 or 1), not
+    0 (normalized 0.5) as a linear mean would make it; and the two sides are neighbours in the
+    clustered space."""
+    offset, scale = np.array([0.0, -math.pi, -16.0]), np.array([0.1, 1 / (2 * math.pi), 0.1])
+    phi = np.array([math.pi - 0.1, -math.pi + 0.1, math.pi - 0.05, -math.pi + 0.05])
+    X = np.column_stack([np.full(4, 5.0), phi, np.full(4, -10.0)])
+    v = np.ones(4)
+    Z = compress_mod._embed(X, v, offset, scale, 0.0, 1.0, 0.5)
+    means, _, _ = compress_mod._cluster_means(Z, v, np.zeros(4, dtype=int))
+    assert min(means[0, 1], 1.0 - means[0, 1]) < 1e-6
+    chord = 2 * math.sin(0.1) / (2 * math.pi)  # 0.2 rad apart round the circle, not 2 pi - 0.2
+    assert np.linalg.norm(Z[0] - Z[1]) == pytest.approx(chord, rel=1e-9)

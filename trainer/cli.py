@@ -113,12 +113,34 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--episodes", type=positive_int, default=100)
     cp.add_argument("--seed", type=seed_int, default=1)
     cp.add_argument(
-        "--k-max",
+        "--max-clusters",
         type=positive_int,
-        default=12,
-        help="most clusters (default 12: 12 x 16 B + 24 B = 216 B of policy data, inside the "
-        "MCU budget of 256 B; X-means here always reaches k_max)",
+        default=8,
+        help="the most clusters compress may keep (default 8: 8 x 16 B + 24 B = 152 B of "
+        "policy data); it keeps the smallest K whose time on the validation worlds is within "
+        "--tolerance of the full policy's",
     )
+    cp.add_argument(
+        "--clusters",
+        type=positive_int,
+        default=None,
+        help="keep K clusters (the best-BIC X-means model with at most K) instead of choosing "
+        "by time; X-means alone would split these trajectory-shaped samples up to any cap",
+    )
+    cp.add_argument(
+        "--tolerance",
+        type=float,
+        default=0.01,
+        help="the time a cluster policy may cost over the full policy, as a fraction (0.01)",
+    )
+    cp.add_argument(
+        "--validation-seed",
+        type=seed_int,
+        default=1001,
+        help="validation worlds: seeds S..S+N-1 (default 1001: apart from the sampled worlds "
+        "and from those the results report)",
+    )
+    cp.add_argument("--validation-episodes", type=positive_int, default=100)
     cp.add_argument(
         "--v-weight",
         type=float,
@@ -375,8 +397,15 @@ def _cmd_compress(args) -> int:
     scenario = load_scenario(args.scenario)
     command = (
         f"blurnav compress --policy {args.policy} --episodes {args.episodes} --seed {args.seed}"
-        f" --v-weight {args.v_weight:g} --h-weight {args.h_weight:g} --out {args.out}"
-        + (f" --header {args.header}" if args.header else "")
+        f" --v-weight {args.v_weight:g} --h-weight {args.h_weight:g}"
+        + (
+            f" --clusters {args.clusters}"
+            if args.clusters
+            else f" --max-clusters {args.max_clusters}"
+        )
+        + f" --tolerance {args.tolerance:g} --validation-seed {args.validation_seed}"
+        f" --validation-episodes {args.validation_episodes} --runtime {args.runtime}"
+        f" --out {args.out}" + (f" --header {args.header}" if args.header else "")
     )
     doc, samples = compress(
         cfg,
@@ -387,10 +416,30 @@ def _cmd_compress(args) -> int:
         command,
         args.episodes,
         args.seed,
-        args.k_max,
-        args.v_weight,
-        args.h_weight,
+        max_clusters=args.max_clusters,
+        v_weight=args.v_weight,
+        h_weight=args.h_weight,
+        clusters=args.clusters,
+        tolerance=args.tolerance,
+        validation_seed=args.validation_seed,
+        validation_episodes=args.validation_episodes,
+        workers=args.workers,
+        runtime=args.runtime,
     )
+    sel = doc["selection"]
+    v0, v1 = sel["validation_seed"], sel["validation_seed"] + sel["validation_episodes"] - 1
+    print(
+        f"  validation worlds {v0}..{v1}: full learned policy {sel['full_time_s']:.3f} s, "
+        f"success {100 * sel['full_success']:.0f} %"
+    )
+    print("     K   time [s]  success  ratio   paired p  Wilcoxon p")
+    for c in sel["candidates"]:
+        mark = "  <- kept" if c["clusters"] == sel["chosen"] else ""
+        print(
+            f"  {c['clusters']:4d}  {c['time_s']:8.3f}  {100 * c['success']:6.0f} %  "
+            f"{c['ratio']:.3f}  {c['p_paired']:9.2g}  {c['p_wilcoxon']:10.2g}{mark}"
+        )
+    print(f"  kept K = {sel['chosen']}: {sel['reason']}")
     k = len(doc["velocities"])
     vel = ", ".join(f"{v:.3f}" for v in doc["velocities"])
     print(f"wrote {args.out}" + (f" and {args.header}" if args.header else ""))

@@ -49,15 +49,16 @@ def scored_times(results: list[EpisodeResult], scenario: Scenario) -> np.ndarray
 
 
 def _run(
-    cfg: Config, scenario: Scenario, spec: str, seed: int, runtime: str, kinds: dict | None
+    cfg: Config, scenario: Scenario, spec, seed: int, runtime: str, kinds: dict | None
 ) -> EpisodeResult:
-    return run_episode(cfg, scenario, parse_policy(spec, cfg.policy, kinds), seed, runtime=runtime)
+    policy = parse_policy(spec, cfg.policy, kinds) if isinstance(spec, str) else spec
+    return run_episode(cfg, scenario, policy, seed, runtime=runtime)
 
 
 def run_many(
     cfg: Config,
     scenario: Scenario,
-    spec: str,
+    spec,
     seeds: list[int],
     workers: int = 1,
     progress: bool = False,
@@ -66,8 +67,10 @@ def run_many(
     kinds: dict[str, PolicyFactory] | None = None,
 ) -> list[EpisodeResult]:
     """Episodes for each seed, in seed order, on `workers` processes (same results for any
-    number of workers). `kinds`: the caller's own policy kinds (see parse_policy)."""
-    parse_policy(spec, cfg.policy, kinds)  # refuse a bad spec before starting workers
+    number of workers). `spec`: a policy spec (see parse_policy; `kinds`, the caller's own
+    policy kinds) or a policy object (a callable Features -> m/s that pickles)."""
+    if isinstance(spec, str):
+        parse_policy(spec, cfg.policy, kinds)  # refuse a bad spec before starting workers
     if workers <= 1:
         it = (_run(cfg, scenario, spec, s, runtime, kinds) for s in seeds)
     else:
@@ -78,7 +81,8 @@ def run_many(
         )
     from tqdm import tqdm  # on first use: its import (importlib.metadata) costs a start
 
-    return list(tqdm(it, total=len(seeds), desc=desc or spec, disable=not progress, leave=False))
+    desc = desc or (spec if isinstance(spec, str) else getattr(spec, "spec", "policy"))
+    return list(tqdm(it, total=len(seeds), desc=desc, disable=not progress, leave=False))
 
 
 def summarize(

@@ -1,0 +1,152 @@
+"""`make compression`: does the default compression hold for every learned policy?
+
+Learns the hallway policy with several seeds (`blurnav train --episodes 500 --seed S --runtime c`),
+compresses each with the main job's command (`make compress`: the fewest clusters, at most 8,
+within 1 % of the full policy on validation worlds 1001..1100), and evaluates the full and the
+cluster policy on held-out worlds (101..200, neither sampled nor used for the choice): cluster
+time / full time, paired over the same worlds, and both success rates. Writes a Markdown table.
+The learned policies and cluster files are caches (build/cache/compression); a rerun reuses them.
+
+    python -m tools.compression --seeds 1-8 --out results/compression.md
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+
+from blurnav.runtime_py.policies import PolicyError
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
+from blurnav.runtime_py.policies.learned import LearnedPolicy
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.argtypes import positive_int
+from blurnav.trainer.compress import compress
+from blurnav.trainer.config import load_config
+from blurnav.trainer.evaluate import run_many, summarize
+from blurnav.trainer.stats import paired
+from blurnav.trainer.train import train
+
+__all__ = ["main"]
+
+ROOT = Path(__file__).resolve().parent.parent
+CACHE = ROOT / "build" / "cache" / "compression"
+H_WEIGHT = 3.0
+"""The main job's (Makefile H_WEIGHT)."""
+TARGET_MEAN, TARGET_MAX = 1.02, 1.04
+
+
+def _seeds(text: str) -> list[int]:
+    """'1-8' or '1,3,5'."""
+    try:
+        if "-" in text:
+            a, b = (int(x) for x in text.split("-", 1))
+            seeds = list(range(a, b + 1))
+        else:
+            seeds = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds: '1-8' or '1,3,5', got {text!r}") from None
+    if not seeds or min(seeds) < 0:
+        raise argparse.ArgumentTypeError(f"seeds: at least one, none negative, got {text!r}")
+    return seeds
+
+
+def _learned(cfg, scenario, seed: int, episodes: int) -> tuple[Path, bool]:
+    """The policy learned with `seed` (from the cache if it is there), and whether it was
+    learned in this run."""
+    out = CACHE / f"policy_s{seed}_e{episodes}.json"
+    try:
+        LearnedPolicy.load(out)
+        return out, False
+    except (OSError, PolicyError):
+        pass
+    resume = out.with_name(out.name + ".ckpt").exists()
+    train(cfg, scenario, episodes, seed, out, resume=resume, runtime="c")
+    return out, True
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=_seeds, default=_seeds("1-8"), help="training seeds (1-8)")
+    ap.add_argument("--episodes", type=positive_int, default=500, help="training episodes")
+    ap.add_argument("--eval-seed", type=int, default=101, help="held-out worlds: S..S+N-1")
+    ap.add_argument("--eval-episodes", type=positive_int, default=100)
+    ap.add_argument("--workers", type=positive_int, default=2)
+    ap.add_argument("--out", type=Path, default=None, help="Markdown table to write")
+    args = ap.parse_args(argv)
+    if args.eval_episodes < 2:
+        ap.error("--eval-episodes must be >= 2 for a paired test")
+    t0 = time.monotonic()
+    cfg = load_config()
+    scenario = load_scenario("hallway")
+    CACHE.mkdir(parents=True, exist_ok=True)
+    learned = Parallel(n_jobs=args.workers)(
+        delayed(_learned)(cfg, scenario, s, args.episodes) for s in args.seeds
+    )
+    policies = [p for p, _ in learned]
+    trained = sum(t for _, t in learned)
+    seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
+    rows = []
+    for s, path in zip(args.seeds, policies, strict=True):
+        doc, _ = compress(
+            cfg, scenario, path, CACHE / f"clusters_s{s}.json", None, "tools.compression",
+            episodes=100, seed=1, h_weight=H_WEIGHT, workers=args.workers, runtime="c",
+        )  # fmt: skip
+        full = summarize("learned", scenario, args.eval_seed, run_many(
+            cfg, scenario, LearnedPolicy.load(path), seeds, args.workers, runtime="c"))  # fmt: skip
+        clus = summarize("clusters", scenario, args.eval_seed, run_many(
+            cfg, scenario, ClusterPolicy.load(CACHE / f"clusters_s{s}.json"), seeds,
+            args.workers, runtime="c"))  # fmt: skip
+        pr = paired(clus.times_s, full.times_s)
+        sel = doc["selection"]
+        val = next(c for c in sel["candidates"] if c["clusters"] == sel["chosen"])
+        within = "no K" not in sel["reason"]
+        rows.append((s, sel["chosen"], val["ratio"], within, full, clus, pr))
+        print(f"seed {s}: K = {sel['chosen']}, held-out ratio {pr.ratio:.3f}", file=sys.stderr)
+    ratios = np.array([r[6].ratio for r in rows])
+    ok_mean, ok_max = ratios.mean() <= TARGET_MEAN, ratios.max() <= TARGET_MAX
+    ok_success = all(r[5].success_rate == 1.0 for r in rows)
+    e0, e1 = args.eval_seed, args.eval_seed + args.eval_episodes - 1
+    lines = [
+        "# Compression across learned policies",
+        "",
+        f"`make compression` (`python -m tools.compression --seeds {args.seeds[0]}-"
+        f"{args.seeds[-1]}`), wall time {time.monotonic() - t0:.0f} s on {args.workers} workers, "
+        f"{trained} of {len(args.seeds)} policies learned in the run (the others from "
+        "build/cache/compression).",
+        f"Each policy: `blurnav train --episodes {args.episodes} --seed S --runtime c`, compressed "
+        f"as `make compress` does (h weight {H_WEIGHT:g}, at most 8 clusters, the fewest within "
+        f"1 % on validation worlds 1001..1100), evaluated on worlds {e0}..{e1}; ratio = cluster "
+        "time / full time, paired over the same worlds (paired t and Wilcoxon signed-rank).",
+        "",
+        "| seed | K | validation ratio | K kept as | full [s] | clusters [s] | held-out ratio "
+        "| mean diff [s] (95 % CI) | paired p | Wilcoxon p | success full / clusters |",
+        "|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for s, k, vr, within, full, clus, pr in rows:
+        how = "the fewest within 1 %" if within else "the fastest (none within 1 %)"
+        lines.append(
+            f"| {s} | {k} | {vr:.3f} | {how} | {full.time_mean_s:.2f} | {clus.time_mean_s:.2f} | "
+            f"{pr.ratio:.3f} | {pr.mean_diff:+.3f} ± {pr.ci95_diff:.3f} | {pr.p:.2g} | "
+            f"{pr.p_wilcoxon:.2g} | {100 * full.success_rate:.0f} % / "
+            f"{100 * clus.success_rate:.0f} % |"
+        )
+    lines += [
+        "",
+        f"Held-out ratio: mean **{ratios.mean():.3f}** (target <= {TARGET_MEAN}: "
+        f"{'met' if ok_mean else 'NOT met'}), largest **{ratios.max():.3f}** (target <= "
+        f"{TARGET_MAX}: {'met' if ok_max else 'NOT met'}); cluster success 100 % in every row: "
+        f"{'yes' if ok_success else 'NO'}. K kept: {', '.join(str(r[1]) for r in rows)}.",
+    ]
+    text = "\n".join(lines) + "\n"
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+    print(text)
+    return 0 if ok_mean and ok_max and ok_success else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -65,8 +65,7 @@ def hallway() -> list[str]:
     sweep = _load("sweep_hallway/sweep.json")
     learned, clusters = _load("eval_learned.json"), _load("eval_clusters.json")
     c, d = sweep["best_constant"], sweep["best_dual"]
-    rc = learned["time_mean_s"] / c["time_mean_s"]
-    rd = learned["time_mean_s"] / d["time_mean_s"]
+    pc, pd = (_paired(learned, b) for b in (c, d))
     return [
         "| policy (100 episodes, seeds 1..100) | ours [s] | success | paper [s] |",
         "|---|---|---|---|",
@@ -76,29 +75,56 @@ def hallway() -> list[str]:
         f"{_p(PAPER['dual'])} (h = −2) |",
         f"| learned (the main policy) | {_t(learned)} | {learned['success_rate']:.0%} | "
         f"{_p(PAPER['learned'])} |",
-        f"| **learned / best constant** | **{rc:.3f}** | | {PAPER['ratio_constant']} |",
-        f"| **learned / best dual-mode** | **{rd:.3f}** | | {PAPER['ratio_dual']} |",
+        f"| **learned / best constant** | **{pc.ratio:.3f}** ({_pp(pc)}) | | "
+        f"{PAPER['ratio_constant']} |",
+        f"| **learned / best dual-mode** | **{pd.ratio:.3f}** ({_pp(pd)}) | | "
+        f"{PAPER['ratio_dual']} |",
         f"| its cluster policy (sec. 4) | {_t(clusters)} | {clusters['success_rate']:.0%} | "
         f"{_p(PAPER['clusters'])} |",
     ]
 
 
+def _paired(a: dict, b: dict):
+    """Paired test of two evaluations over the same worlds (they must share seed and count)."""
+    from blurnav.trainer.stats import paired
+
+    if (a["seed"], a["episodes"]) != (b["seed"], b["episodes"]):
+        raise ValueError(f"{a['policy']} and {b['policy']} ran on different worlds")
+    return paired(a["times_s"], b["times_s"])
+
+
+def _pp(r) -> str:
+    """'paired p = 0.0005, Wilcoxon p = 5e-11'"""
+    return f"paired p = {r.p:.2g}, Wilcoxon p = {r.p_wilcoxon:.2g}"
+
+
 def compression() -> list[str]:
-    """Section 5.6: the cluster policy beside the full one."""
+    """Section 5.6: the cluster policy beside the full one, on the sampled worlds and on held-out
+    ones, and how many clusters were kept and why."""
     doc = _load("policy_hallway.clusters.json")
     learned, clusters = _load("eval_learned.json"), _load("eval_clusters.json")
+    learned_h, clusters_h = _load("eval_learned_101.json"), _load("eval_clusters_101.json")
+    sel = doc["selection"]
     v = ", ".join(f"{x:.2f}" for x in sorted(doc["velocities"]))
-    r = clusters["time_mean_s"] / learned["time_mean_s"]
+    r, rh = _paired(clusters, learned), _paired(clusters_h, learned_h)
+    tried = ", ".join(f"{c['clusters']}: {c['ratio']:.3f}" for c in sel["candidates"])
+    v0 = sel["validation_seed"]
+    v1 = v0 + sel["validation_episodes"] - 1
     return [
         "| | ours | paper |",
         "|---|---|---|",
-        f"| clusters (X-means) | {len(doc['velocities'])} | 4 |",
+        f"| clusters kept | {len(doc['velocities'])} (of at most {sel['max_clusters']}: the "
+        f"fewest within {100 * sel['tolerance']:g} % of the full policy on worlds {v0}..{v1}; "
+        f"K: ratio there {tried}) | 4 |",
         f"| cluster velocities [m/s] | {v} | 0.21, 0.26, 1, 1 |",
         f"| policy data (float32 offset, scale, means, velocities) | "
         f"{4 * (6 + 4 * len(doc['velocities']))} B | — |",
-        f"| time, cluster policy [s] | {_t(clusters)} | {_p(PAPER['clusters'])} |",
-        f"| time, full policy [s] | {_t(learned)} | {_p(PAPER['learned'])} |",
-        f"| **cluster / full** | **{r:.3f}** | 1.08 |",
+        f"| time, cluster / full policy, worlds 1..100 [s] | {_t(clusters)} / {_t(learned)} | "
+        f"{_p(PAPER['clusters'])} / {_p(PAPER['learned'])} |",
+        f"| **cluster / full**, worlds 1..100 (sampled) | **{r.ratio:.3f}** ({_pp(r)}) | 1.08 |",
+        f"| time, cluster / full policy, worlds 101..200 [s] | {_t(clusters_h)} / "
+        f"{_t(learned_h)} | — |",
+        f"| **cluster / full**, worlds 101..200 (held out) | **{rh.ratio:.3f}** ({_pp(rh)}) | — |",
     ]
 
 
@@ -158,7 +184,8 @@ def reproduction() -> list[str]:
 def _transfer(table: str, rel: str) -> list[str]:
     r = _load(rel)
     rows = [
-        "| test cell | learned at 40 /m², 8 m [s] | learned at the test cell [s] | Welch | "
+        "| test cell | learned at 40 /m², 8 m [s] | learned at the test cell [s] | "
+        "Welch (policy means) | "
         "paper: learned at 40, 8 m | paper: at the test cell |",
         "|---|---|---|---|---|---|",
     ]

@@ -25,7 +25,7 @@ from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import evaluate
 from blurnav.trainer.jobs import Backend, inputs_digest, progress_bar, run_jobs
-from blurnav.trainer.stats import mean_ci95, welch
+from blurnav.trainer.stats import mean_ci95, paired, welch
 
 __all__ = [
     "CELLS",
@@ -244,6 +244,12 @@ def _refuse_other_runtime(paths, runtime: str) -> None:
             )
 
 
+def _vs(a, b) -> dict:
+    """One policy against a baseline on the same worlds (episode i, seed 1 + i, for both):
+    the paired t-test, with the Wilcoxon signed-rank p beside it."""
+    return {"test": "paired", **vars(paired(a, b))}
+
+
 def _best(by: dict, keys: list[str]) -> dict:
     k = min(keys, key=lambda k: by[k]["time_mean_s"])
     return {"policy": by[k]["policy"], **{f: by[k][f] for f in ("time_mean_s", "time_ci95_s")}}
@@ -263,9 +269,9 @@ def _tables(by: dict, K: int, constants, thresholds) -> dict:
         "learned": base,
         "best_constant": bc,
         "best_dual": bd,
-        # each learned policy's 100 episodes against the baseline's 100, Welch
-        "vs_constant": [vars(welch(s["times_s"], bc_times)) for s in learned("base", "hallway")],
-        "vs_dual": [vars(welch(s["times_s"], bd_times)) for s in learned("base", "hallway")],
+        # each learned policy's episodes against the baseline's on the same worlds: paired
+        "vs_constant": [_vs(s["times_s"], bc_times) for s in learned("base", "hallway")],
+        "vs_dual": [_vs(s["times_s"], bd_times) for s in learned("base", "hallway")],
     }
     for cell in ("multi", "outdoor"):
         b = _best(by, [f"constant{v:g}@{cell}" for v in constants])
@@ -273,7 +279,7 @@ def _tables(by: dict, K: int, constants, thresholds) -> dict:
         res[cell] = {
             "learned": pooled_over_policies(learned("base", cell)),
             "best_constant": b,
-            "vs_constant": [vars(welch(s["times_s"], times)) for s in learned("base", cell)],
+            "vs_constant": [_vs(s["times_s"], times) for s in learned("base", cell)],
         }
     for table, cells in (
         ("table1", ("density10", "hallway", "density70")),
@@ -284,6 +290,7 @@ def _tables(by: dict, K: int, constants, thresholds) -> dict:
             a = learned("base", cell)
             b = a if cell == "hallway" else learned(cell, cell)
             pa, pb = pooled_over_policies(a), pooled_over_policies(b)
+            # two sets of independently learned policies: not paired, Welch over their means
             sig = None if cell == "hallway" else vars(welch(pa["per_policy_s"], pb["per_policy_s"]))
             rows[cell] = {"learned_at_8m_40": pa, "learned_at_test": pb, "welch": sig}
         res[table] = rows
@@ -292,6 +299,11 @@ def _tables(by: dict, K: int, constants, thresholds) -> dict:
 
 def _fmt(m: float, ci: float) -> str:
     return f"{m:.2f} ± {ci:.2f}"
+
+
+def _test(ws: list[dict]) -> str:
+    """Which test the per-policy comparisons used (a table without a 'test' field: Welch's)."""
+    return "paired t-test" if ws and ws[0].get("test") == "paired" else "Welch"
 
 
 def _sig(ws: list[dict]) -> str:
@@ -328,7 +340,8 @@ def report(res: dict, command: str) -> str:
         f"(paper {P['learned'][0] / P['best_constant'][0]:.2f}); learned / best dual-mode = "
         f"{L['time_mean_s'] / D['time_mean_s']:.3f} "
         f"(paper {P['learned'][0] / P['best_dual'][0]:.2f}). "
-        f"Per policy, Welch at 95 % over {res['eval_episodes']} episodes: against the best "
+        f"Per policy, {_test(f7['vs_constant'])} at 95 % over the same {res['eval_episodes']} "
+        "worlds: against the best "
         f"constant {_sig(f7['vs_constant'])}; against the best dual-mode {_sig(f7['vs_dual'])}. "
         f"Per-policy means: {', '.join(f'{t:.2f}' for t in L['per_policy_s'])} s.",
     ]
@@ -345,7 +358,8 @@ def report(res: dict, command: str) -> str:
             f"success {r['learned']['success_rate']:.0%}; best constant "
             f"{r['best_constant']['policy']}: "
             f"{_fmt(r['best_constant']['time_mean_s'], r['best_constant']['time_ci95_s'])} s. "
-            f"Per policy against that constant: {_sig(r['vs_constant'])}.",
+            f"Per policy against that constant ({_test(r['vs_constant'])}): "
+            f"{_sig(r['vs_constant'])}.",
         ]
     for table, title, cells, label in (
         ("table1", "Table 1: landmark density", ("density10", "hallway", "density70"), "density"),

@@ -12,7 +12,7 @@ from blurnav.trainer.config import Config
 from blurnav.trainer.evaluate import EvalSummary, evaluate
 from blurnav.trainer.jobs import Backend, run_jobs
 from blurnav.trainer.plots import plot_bars
-from blurnav.trainer.stats import welch
+from blurnav.trainer.stats import paired
 
 __all__ = ["DEFAULT_CONSTANTS", "DEFAULT_THRESHOLDS", "read_sweep", "run_sweep", "write_sweep"]
 
@@ -57,8 +57,8 @@ def run_sweep(
     if dual:
         out["best_dual"] = min(dual, key=lambda r: r.time_mean_s)
     if const and dual:
-        w = welch(out["best_dual"].times_s, out["best_constant"].times_s)
-        out["dual_vs_constant"] = w
+        # every policy meets the same worlds (episode i, seed S + i): a paired test
+        out["dual_vs_constant"] = paired(out["best_dual"].times_s, out["best_constant"].times_s)
     return out
 
 
@@ -102,8 +102,10 @@ def write_sweep(result: dict, out_dir: str | Path) -> list[Path]:
             "",
             f"Best constant: {bc.policy}, {bc.time_mean_s:.2f} ± {bc.time_ci95_s:.2f} s. "
             f"Best dual-mode: {bd.policy}, {bd.time_mean_s:.2f} ± {bd.time_ci95_s:.2f} s. "
-            f"Ratio {wr.ratio:.3f}, Welch t = {wr.t:.2f}, p = {wr.p:.2g} "
-            f"({'significant' if wr.significant else 'not significant'} at 95 %).",
+            f"Ratio {wr.ratio:.3f}; over the same worlds, mean difference "
+            f"{wr.mean_diff:+.3f} ± {wr.ci95_diff:.3f} s, paired t = {wr.t:.2f}, p = {wr.p:.2g} "
+            f"({'significant' if wr.significant else 'not significant'} at 95 %), "
+            f"Wilcoxon signed-rank p = {wr.p_wilcoxon:.2g}.",
         ]
     write_text_atomic(out / "sweep.md", "\n".join(lines) + "\n")
     doc = {k: (v.to_json() if isinstance(v, EvalSummary) else v) for k, v in result.items()}

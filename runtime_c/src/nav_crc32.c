@@ -16,10 +16,12 @@ uint32_t nav_crc32_update(uint32_t crc, const uint8_t *data, size_t len)
 
 uint32_t nav_crc32_u32(uint32_t crc, uint32_t word)
 {
-    uint8_t b[4];
-    b[0] = (uint8_t)(word & 0xFFu);
-    b[1] = (uint8_t)((word >> 8) & 0xFFu);
-    b[2] = (uint8_t)((word >> 16) & 0xFFu);
-    b[3] = (uint8_t)((word >> 24) & 0xFFu);
-    return nav_crc32_update(crc, b, 4u);
+    /* the word's four bytes, LSB first: in the reflected CRC that is the whole word XORed in at
+       once, then 32 shifts (each byte's bits reach bit 0 in the order its own 8 shifts would) */
+    int bit;
+    crc = ~crc ^ word;
+    for (bit = 0; bit < 32; ++bit) {
+        crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+    }
+    return ~crc;
 }

@@ -70,19 +70,14 @@ nav_status_t nav_policy_init(nav_policy_t *self, const nav_policy_data_t *data)
     return NAV_OK;
 }
 
-/* e wrapped to the nearer image of a period p (> 0): phi is an angle, so -pi and pi are one
-   heading, as in the learner's RBF grid. Exact for |e| <= 1.5 p: phi in [-pi, pi] and means in
-   the phi range, as blurnav compress writes them. */
-static float wrap_period(float e, float p)
+/* |e| measured the shorter way round a period p (> 0): phi is an angle, so -pi and pi are one
+   heading, as in the learner's RBF grid. p - |e| is the size of e wrapped by one period, so the
+   square is that of the wrapped difference. Exact for |e| <= 1.5 p: phi in [-pi, pi] and means
+   in the phi range, as blurnav compress writes them. */
+static float wrapped_size(float e, float p)
 {
-    const float half = 0.5f * p;
-    if (e > half) {
-        return e - p;
-    }
-    if (e < -half) {
-        return e + p;
-    }
-    return e;
+    const float a = fabsf(e);
+    return a > 0.5f * p ? p - a : a;
 }
 
 nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, float *v_target)
@@ -109,7 +104,7 @@ nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, 
     for (j = 0u; j < self->count; ++j) {
         const float *m = &self->means[3u * j];
         const float e0 = n[0] - m[0];
-        const float e1 = wrap_period(n[1] - m[1], period);
+        const float e1 = wrapped_size(n[1] - m[1], period);
         const float e2 = n[2] - m[2];
         /* dist^2 = (e0^2 + e1^2) + e2^2, in this order (the Python policy sums the same way) */
         const float dist = (e0 * e0 + e1 * e1) + e2 * e2;

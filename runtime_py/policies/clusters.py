@@ -4,7 +4,7 @@ Computed in float32 exactly as the C lookup does (runtime_c/src/nav_policy.c), s
 cluster: n_i = (x_i - offset_i) * scale_i, dist^2 = sum_i (n_i - m_ji)^2 summed in the order
 d, phi, h, the first smallest distance wins. phi is an angle, as in the learner's RBF grid: its
 difference n_phi - m_phi is taken the shorter way round, over the period p = 2 pi |scale_phi|
-(one subtraction or addition of p when it exceeds p / 2), so -pi and pi are one heading.
+(its size |e|, or p - |e| when that exceeds p / 2), so -pi and pi are one heading.
 """
 
 import struct
@@ -25,7 +25,7 @@ __all__ = [
     "ClusterPolicy",
     "cluster_data",
     "policy_crc32",
-    "wrap_period",
+    "wrapped_size",
 ]
 
 CLUSTER_FORMAT = "blurnav-cluster-policy"
@@ -97,11 +97,10 @@ def policy_crc32(version: int, offset, scale, means, velocities) -> int:
     return zlib.crc32(data) & 0xFFFFFFFF
 
 
-def wrap_period(e: np.ndarray, p: np.float32) -> np.ndarray:
-    """e (float32) moved by one period p to its nearer image, as nav_policy.c's wrap_period."""
-    e = np.asarray(e, dtype=np.float32)
-    half = np.float32(0.5) * p
-    return np.where(e > half, e - p, np.where(e < -half, e + p, e)).astype(np.float32)
+def wrapped_size(e: np.ndarray, p: np.float32) -> np.ndarray:
+    """|e| (float32) the shorter way round a period p, as nav_policy.c's wrapped_size."""
+    a = np.abs(np.asarray(e, dtype=np.float32))
+    return np.where(a > np.float32(0.5) * p, p - a, a).astype(np.float32)
 
 
 class ClusterPolicy:
@@ -121,7 +120,7 @@ class ClusterPolicy:
         x = np.array([d, phi, h], dtype=np.float32)
         n = (x - self.offset) * self.scale
         diff = n[None, :] - self.means
-        diff[:, 1] = wrap_period(diff[:, 1], TWO_PI_F32 * np.abs(self.scale[1]))
+        diff[:, 1] = wrapped_size(diff[:, 1], TWO_PI_F32 * np.abs(self.scale[1]))
         sq = diff * diff
         dist = (sq[:, 0] + sq[:, 1]) + sq[:, 2]  # the C loop's summation order
         return int(np.argmin(dist))

@@ -4,13 +4,15 @@ Learns the hallway policy with several seeds (`blurnav train --episodes 500 --se
 compresses each with the main job's command (`make compress`: the fewest clusters, at most 8,
 within 1 % of the full policy on validation worlds 1001..1100), and evaluates the full and the
 cluster policy on held-out worlds (101..200, neither sampled nor used for the choice): cluster
-time / full time, paired over the same worlds, and both success rates. Writes a Markdown table.
+time / full time, paired over the same worlds, and both success rates. Writes a Markdown table
+(OUT) and its numbers (OUT with .json).
 The learned policies and cluster files are caches (build/cache/compression); a rerun reuses them.
 
     python -m tools.compression --seeds 1-8 --out results/compression.md
 """
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -144,6 +146,20 @@ def main(argv=None) -> int:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text)
+        doc = {
+            "eval_seed": args.eval_seed,
+            "eval_episodes": args.eval_episodes,
+            "rows": [
+                {
+                    "seed": s, "clusters": k, "validation_ratio": vr, "within_tolerance": within,
+                    "full_time_s": full.time_mean_s, "clusters_time_s": clus.time_mean_s,
+                    "ratio": pr.ratio, "p_paired": pr.p, "p_wilcoxon": pr.p_wilcoxon,
+                    "success_full": full.success_rate, "success_clusters": clus.success_rate,
+                }
+                for s, k, vr, within, full, clus, pr in rows
+            ],
+        }  # fmt: skip
+        args.out.with_suffix(".json").write_text(json.dumps(doc, indent=1) + "\n")
     print(text)
     return 0 if ok_mean and ok_max and ok_success else 1
 

@@ -107,15 +107,18 @@ def compression() -> list[str]:
     sel = doc["selection"]
     v = ", ".join(f"{x:.2f}" for x in sorted(doc["velocities"]))
     r, rh = _paired(clusters, learned), _paired(clusters_h, learned_h)
-    tried = ", ".join(f"{c['clusters']}: {c['ratio']:.3f}" for c in sel["candidates"])
+    tried = ", ".join(f"{c['ratio']:.3f}" for c in sel["candidates"])
+    ks = [c["clusters"] for c in sel["candidates"]]
     v0 = sel["validation_seed"]
     v1 = v0 + sel["validation_episodes"] - 1
+    across = _load("compression.json")["rows"]
+    ratios = [r["ratio"] for r in across]
     return [
         "| | ours | paper |",
         "|---|---|---|",
-        f"| clusters kept | {len(doc['velocities'])} (of at most {sel['max_clusters']}: the "
-        f"fewest within {100 * sel['tolerance']:g} % of the full policy on worlds {v0}..{v1}; "
-        f"K: ratio there {tried}) | 4 |",
+        f"| clusters kept | {len(doc['velocities'])} (≤ {sel['max_clusters']}, the fewest within "
+        f"{100 * sel['tolerance']:g} % on worlds {v0}..{v1}; K = {ks[0]}..{ks[-1]} gave "
+        f"{tried}) | 4 |",
         f"| cluster velocities [m/s] | {v} | 0.21, 0.26, 1, 1 |",
         f"| policy data (float32 offset, scale, means, velocities) | "
         f"{4 * (6 + 4 * len(doc['velocities']))} B | — |",
@@ -125,6 +128,10 @@ def compression() -> list[str]:
         f"| time, cluster / full policy, worlds 101..200 [s] | {_t(clusters_h)} / "
         f"{_t(learned_h)} | — |",
         f"| **cluster / full**, worlds 101..200 (held out) | **{rh.ratio:.3f}** ({_pp(rh)}) | — |",
+        f"| policies learned with seeds {across[0]['seed']}..{across[-1]['seed']} (`make "
+        f"compression`): K kept, cluster / full on held-out worlds | K {min(r['clusters'] for r in across)}.."
+        f"{max(r['clusters'] for r in across)}; mean {sum(ratios) / len(ratios):.3f}, largest "
+        f"{max(ratios):.3f}; success {min(r['success_clusters'] for r in across):.0%} | — |",
     ]
 
 

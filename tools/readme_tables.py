@@ -113,6 +113,7 @@ def compression() -> list[str]:
     v1 = v0 + sel["validation_episodes"] - 1
     across = _load("compression.json")["rows"]
     ratios = [r["ratio"] for r in across]
+    kept = [r["clusters"] for r in across]
     return [
         "| | ours | paper |",
         "|---|---|---|",
@@ -129,9 +130,9 @@ def compression() -> list[str]:
         f"{_t(learned_h)} | — |",
         f"| **cluster / full**, worlds 101..200 (held out) | **{rh.ratio:.3f}** ({_pp(rh)}) | — |",
         f"| policies learned with seeds {across[0]['seed']}..{across[-1]['seed']} (`make "
-        f"compression`): K kept, cluster / full on held-out worlds | K {min(r['clusters'] for r in across)}.."
-        f"{max(r['clusters'] for r in across)}; mean {sum(ratios) / len(ratios):.3f}, largest "
-        f"{max(ratios):.3f}; success {min(r['success_clusters'] for r in across):.0%} | — |",
+        f"compression`): K kept, cluster / full on held-out worlds | K {min(kept)}..{max(kept)}; "
+        f"mean {sum(ratios) / len(ratios):.3f}, largest {max(ratios):.3f}; success "
+        f"{min(r['success_clusters'] for r in across):.0%} | — |",
     ]
 
 

@@ -282,33 +282,45 @@ def test_an_interrupt_in_the_middle_of_an_episode_resumes_to_the_same_policy(
 
 
 def test_sigint_at_a_random_moment_resumes_to_the_same_policy(tmp_path, hallway):
-    """A real SIGINT from a timer thread, at a random moment within the run's duration."""
+    """A real SIGINT from a timer thread, at a random moment within a warm run's duration, with
+    Python's own SIGINT handler in place (whatever an earlier test or library installed). A
+    run that ends before its timer is cancelled, so the signal never lands outside training;
+    trials continue until three signals have landed."""
     import os
     import signal
     import threading
     import time
 
     cfg = _small_cfg(3)
-    t0 = time.perf_counter()
     ref = train(cfg, hallway, 5, 3, tmp_path / "ref.json")
+    t0 = time.perf_counter()
+    train(cfg, hallway, 5, 3, tmp_path / "warm.json")  # timed warm: imports and caches done
     duration = time.perf_counter() - t0
     rng = np.random.default_rng(11)
-    landed = 0
-    for trial in range(3):
-        out = tmp_path / f"run{trial}.json"
-        timer = threading.Timer(
-            float(rng.uniform(0.1, 0.8)) * duration, os.kill, (os.getpid(), signal.SIGINT)
-        )
-        timer.start()
-        try:
-            got = train(cfg, hallway, 5, 3, out)
-        except KeyboardInterrupt:
-            landed += 1
-            got = _resume_until_done(cfg, hallway, out, 5)
-        finally:
+    landed, trials = 0, 0
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        while landed < 3 and trials < 12:
+            out = tmp_path / f"run{trials}.json"
+            trials += 1
+            timer = threading.Timer(
+                float(rng.uniform(0.1, 0.8)) * duration, os.kill, (os.getpid(), signal.SIGINT)
+            )
+            timer.start()
+            try:
+                try:
+                    got = train(cfg, hallway, 5, 3, out)
+                finally:
+                    timer.cancel()  # the run ended first: no signal after it
+            except KeyboardInterrupt:
+                landed += 1
+                got = _resume_until_done(cfg, hallway, out, 5)
             timer.join()
-        assert got["sha256"] == ref["sha256"], trial
-    assert landed >= 1  # at least one signal landed inside training
+            assert got["sha256"] == ref["sha256"], trials
+            assert not checkpoint_path(out).exists()
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert landed == 3, f"{landed} of {trials} signals landed inside training"
 
 
 def test_resume_refuses_another_runs_checkpoint(tmp_path, hallway):

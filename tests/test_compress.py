@@ -157,3 +157,18 @@ def test_phi_is_clustered_on_the_circle():
     assert min(means[0, 1], 1.0 - means[0, 1]) < 1e-6
     chord = 2 * math.sin(0.1) / (2 * math.pi)  # 0.2 rad apart round the circle, not 2 pi - 0.2
     assert np.linalg.norm(Z[0] - Z[1]) == pytest.approx(chord, rel=1e-9)
+
+
+def test_the_compression_benchmark_refuses_bad_arguments_before_any_work(capsys):
+    """`make compression`'s seeds and evaluation size are checked before anything is learned."""
+    import argparse
+
+    from tools import compression as bench
+
+    assert bench._seeds("1-8") == list(range(1, 9)) and bench._seeds("3,5") == [3, 5]
+    for bad in ("x", "1-", "", "-2"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            bench._seeds(bad)
+    with pytest.raises(SystemExit) as e:
+        bench.main(["--eval-episodes", "1"])
+    assert e.value.code == 2 and "--eval-episodes must be >= 2" in capsys.readouterr().err

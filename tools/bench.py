@@ -49,10 +49,10 @@ def bench_step(cfg, steps: int = 2000, rounds: int = 7) -> dict[str, list[float]
     from blurnav.runtime_py.features import pose_entropy
     from blurnav.runtime_py.policies.clusters import ClusterPolicy
     from blurnav.runtime_py.ukf import PoseUKF
+    from tools.firmware import FIXTURE_H as fixture_h
+    from tools.firmware import FIXTURE_JSON
 
-    fixture_json = ROOT / "tests" / "data" / "clusters_fixture.json"
-    fixture_h = ROOT / "runtime_c" / "fixtures" / "nav_policy_data.h"
-    pol = ClusterPolicy.load(fixture_json)
+    pol = ClusterPolicy.load(FIXTURE_JSON)
     x0, P0 = [1.0, 0.0, 0.0], np.diag([0.05**2, 0.05**2, 0.035**2])
     inputs = [_step_inputs(k) for k in range(steps)]
 
@@ -257,9 +257,9 @@ def bench_hil(cfg, scenario, seed: int, episodes: int = 5) -> None:
     """HIL control ticks per second on the virtual bus, and the bus load per tick."""
     from blurnav.runtime_py.policies.clusters import ClusterPolicy
     from blurnav.trainer.hil import run_hil_episode
+    from tools.firmware import FIXTURE_JSON
 
-    fixture = Path(__file__).resolve().parent.parent / "tests" / "data" / "clusters_fixture.json"
-    policy = ClusterPolicy.load(fixture)
+    policy = ClusterPolicy.load(FIXTURE_JSON)
     run_hil_episode(cfg, scenario, policy, seed)  # loads the module outside the timing
     rs = [run_hil_episode(cfg, scenario, policy, seed + i) for i in range(episodes)]
     ticks = sum(r.ticks for r in rs)
@@ -268,7 +268,7 @@ def bench_hil(cfg, scenario, seed: int, episodes: int = 5) -> None:
     stuffed = sum(r.link.bits_stuffed for r in rs) / ticks
     rate = 1.0 / cfg.world.dt
     load, load_st = 100 * bits * rate / cfg.can.bitrate, 100 * stuffed * rate / cfg.can.bitrate
-    print(f"HIL on the virtual bus ({episodes} hallway episodes, {fixture.name}):")
+    print(f"HIL on the virtual bus ({episodes} hallway episodes, {FIXTURE_JSON.name}):")
     print(f"  {ticks / wall:.0f} control ticks/s ({ticks} ticks in {wall:.1f} s)")
     print(
         f"  bus load: {frames:.2f} frames/tick, {bits:.0f} bits/tick ({stuffed:.0f} with worst-case"

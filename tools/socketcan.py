@@ -27,12 +27,12 @@ from blurnav.runtime_py.c_core import c_module
 from blurnav.runtime_py.can_node import MODES
 from blurnav.runtime_py.cbuild import C_DIR, ROOT, STRICT_WARNINGS, can_codec
 from blurnav.trainer.config import load_config
-from tools.firmware import params_header
+from tools.firmware import FIXTURE_H, FIXTURE_JSON, params_header
 
 __all__ = ["FIXTURE", "NAV_IDS", "ProgramController", "build_program", "program_path"]
 
-FIXTURE = ROOT / "tests" / "data" / "clusters_fixture.json"
-FIXTURE_H = C_DIR / "fixtures" / "nav_policy_data.h"
+FIXTURE = FIXTURE_JSON
+"""The cluster policy the program is built with (its header FIXTURE_H), as the firmware's."""
 NAV_IDS = (0x101, 0x102, 0x401, 0x402)
 """The frames the controller sends each tick: MOTOR_CMD_L, MOTOR_CMD_R, NAV_POSE, NAV_STATUS."""
 

@@ -22,9 +22,9 @@ CODEC_ARGS := --database-name nav_can --use-float --use-round --node NAV
 .PHONY: venv lint test research-test train compress sweep reproduce results hil hil-cia402 socketcan compression bench \
   runtime-c c-check firmware firmware-test flash clean
 
-# The install builds the C runtime extension (setup.py), so it reruns when the C sources or the DBC change.
-$(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py runtime_c/strict.flags protocol/blurnav.dbc \
-  $(wildcard runtime_c/src/*.c runtime_c/include/*.h)
+# The install builds the C extensions (setup.py), so it reruns when their C sources or the DBC change.
+$(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py sim/cbuild.py runtime_c/strict.flags \
+  protocol/blurnav.dbc $(wildcard runtime_c/src/*.c runtime_c/include/*.h sim/csrc/*.c sim/csrc/*.h)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q -r requirements.txt
 	$(BIN)/python -m pip install -q --no-deps --no-build-isolation -e .

@@ -61,6 +61,19 @@ class LandmarkMap:
     def __len__(self) -> int:
         return len(self.positions)
 
+    def max_in_box(self, half: float) -> int:
+        """The most landmarks `in_box` can return for any box of half side `half`: the fullest
+        window of the cells such a box can touch (with a cell to spare for rounding)."""
+        if not len(self.positions):
+            return 0
+        k = math.ceil(2.0 * half / self.cell) + 2
+        counts = np.diff(self._start).reshape(int(self.shape[0]), int(self.shape[1]))
+        grid = np.pad(counts, ((k, k), (k, k)))
+        s = np.zeros((grid.shape[0] + 1, grid.shape[1] + 1), dtype=np.int64)
+        s[1:, 1:] = grid.cumsum(axis=0).cumsum(axis=1)
+        window = s[k:, k:] - s[:-k, k:] - s[k:, :-k] + s[:-k, :-k]
+        return int(window.max())
+
     def in_box(self, xmin: float, ymin: float, xmax: float, ymax: float) -> np.ndarray:
         """Indices of landmarks in the cells overlapping the axis-aligned box (a superset)."""
         # floats, not arrays: the same operations, once a tick without numpy's call overhead

@@ -2,6 +2,8 @@
 
 Frames: world frame (x, y, theta), robot frame with x forward from the wheel-axis centre, y left.
 One `World` is one episode. Per control tick the caller reads `sense()`, then calls `step()`.
+The work of a tick around the physics (the substeps, the obstacle probe, the camera footprint)
+runs in C (sim/tick.py, sim/csrc); sim/reference.py is the same tick in Python alone.
 """
 
 import math
@@ -14,15 +16,12 @@ from blurnav.sim.blur import detection_probability
 from blurnav.sim.landmarks import LandmarkMap, draw_landmarks
 from blurnav.sim.params import BlurParams, RobotParams, WorldParams
 from blurnav.sim.scenario import Scenario
+from blurnav.sim.tick import WorldTick
 
 __all__ = ["Observation", "Readings", "World"]
 
 _WALL = 0b01
 _ROBOT = 0b10
-
-
-_SET_VELOCITY = pymunk.Body.velocity.fset
-_SET_ANGULAR_VELOCITY = pymunk.Body.angular_velocity.fset
 
 
 @dataclass(frozen=True)
@@ -104,6 +103,8 @@ class World:
         self._view_half = math.hypot(
             robot.camera_offset + robot.camera_depth / 2, robot.camera_width / 2
         )
+        # every front probe of the obstacle stop lies within this of the centre
+        self._reach = math.hypot(robot.length / 2, robot.width / 2) + world.stop_distance + 1e-6
 
         self.t = 0.0
         self.wheel_speed = (0.0, 0.0)  # rim speed at the nominal radius, m/s (left, right)
@@ -113,6 +114,7 @@ class World:
         self._pushed_s = 0.0  # s, pushing at a wall since the last stop reaction ended
         self.stops = 0
         self.distance_travelled = 0.0
+        self._tick = WorldTick(self)
 
     # --- state -------------------------------------------------------------------------------
     @property
@@ -121,10 +123,10 @@ class World:
         return np.array(self._pose())
 
     def _pose(self) -> tuple[float, float, float]:
-        # the pose as Python floats, for the per-tick sensors (no array built three times a tick)
-        x, y = self.body.position
-        th = (self.body.angle + math.pi) % (2.0 * math.pi) - math.pi
-        return x, y, th
+        # the pose as Python floats, theta wrapped as (theta + pi) % 2 pi - pi (in C)
+        c = self._tick.c
+        self._tick.lib.sim_pose(c)
+        return c.x, c.y, c.th
 
     def body_velocity(self) -> tuple[float, float]:
         """True forward speed v (m/s, robot frame) and yaw rate omega (rad/s)."""
@@ -167,63 +169,45 @@ class World:
         )
 
     def _camera_frame(self) -> Observation:
-        r = self.robot
-        x, y, th = self._pose()
-        c, s = math.cos(th), math.sin(th)
-        half = self._view_half
-        idx = self.landmarks.in_box(x - half, y - half, x + half, y + half)
-        if len(idx) == 0:
-            return Observation(np.empty((0, 4)))
-        lm = self.landmarks.positions[idx]
-        dx, dy = lm[:, 0] - x, lm[:, 1] - y
-        fx, fy = c * dx + s * dy, -s * dx + c * dy  # robot frame
-        in_view = (np.abs(fx - r.camera_offset) <= r.camera_depth / 2) & (
-            np.abs(fy) <= r.camera_width / 2
-        )
-        lm, fx, fy = lm[in_view], fx[in_view], fy[in_view]
-        n = len(lm)
+        # C: the footprint's landmarks; here: the draws, the bearings, the blur model
+        tick = self._tick
+        n = tick.lib.sim_view(tick.c)
+        if n < 0:
+            if n == -1:  # no landmark in the cells around the footprint: nothing drawn
+                return Observation(np.empty((0, 4)))
+            if n == -2:
+                raise ValueError(f"the true pose is not finite: {self._pose()}")
+            raise RuntimeError(f"more than {tick.capacity} landmarks in the camera's view")
         # fixed draws per landmark in view: one uniform, two normals, whatever the outcome
-        u = self._camera_rng.random(n)
-        noise = self._camera_rng.normal(0.0, 1.0, size=(n, 2))
-        detected = u < detection_probability(self.camera_speed(), self.blur)
-        rows = np.empty((n, 4))
-        rows[:, :2] = lm
-        rows[:, 2] = np.hypot(fx, fy) + self.p.range_std * noise[:, 0]
-        rows[:, 3] = np.arctan2(fy, fx) + self.p.bearing_std * noise[:, 1]
-        rows = rows[detected]
-        if self.p.mismatch_rate > 0.0 and len(rows):
+        rng = self._camera_rng
+        rng.random(out=tick.u[:n])
+        rng.standard_normal(out=tick.noise[:n])
+        np.arctan2(tick.view[3, :n], tick.view[2, :n], out=tick.bearing[:n])
+        speed = math.hypot(tick.c.v, self.robot.camera_offset * tick.c.w)
+        p_detect = detection_probability(speed, self.blur)
+        mismatch = self.p.mismatch_rate > 0.0
+        m = tick.lib.sim_detect(
+            tick.c, n, p_detect, self.p.range_std, self.p.bearing_std, not mismatch
+        )
+        rows = tick.rows[:m].copy()
+        if mismatch and m:
             # a wrong data association: the map position of another, random landmark
-            wrong = self._camera_rng.random(len(rows)) < self.p.mismatch_rate
-            other = self._camera_rng.integers(0, len(self.landmarks), size=len(rows))
+            wrong = rng.random(m) < self.p.mismatch_rate
+            other = rng.integers(0, len(self.landmarks), size=m)
             rows[wrong, :2] = self.landmarks.positions[other[wrong]]
-        if len(rows) < 2:
-            return Observation(rows)  # already sorted
-        return Observation(rows[np.argsort(rows[:, 2], kind="stable")])
+            if m >= 2:
+                rows = rows[np.argsort(rows[:, 2], kind="stable")]
+        return Observation(rows)
 
     def forward_blocked(self) -> bool:
         """Laser-like check: a wall within stop_distance of the front edge, and the heading has a
         component toward it. Only motion toward a wall is blocked, so a robot that has turned
         away from the wall it touched drives on.
+
+        Five probe points along the front edge; every one lies within `_reach` of the centre,
+        so with no wall that near the centre one query answers (sim/csrc/world_tick.c).
         """
-        r = self.robot
-        x, y, th = self._pose()
-        filt = self._wall_filter
-        hl, hw = r.length / 2, r.width / 2
-        # Every probe point lies within hypot(hl, hw) of the centre: with no wall that near the
-        # centre plus stop_distance, no probe can find one (one query a tick instead of five).
-        reach = math.hypot(hl, hw) + self.p.stop_distance + 1e-6
-        if self.space.point_query_nearest((x, y), reach, filt) is None:
-            return False
-        c, s = math.cos(th), math.sin(th)
-        for oy in (-hw, -hw / 2, 0.0, hw / 2, hw):
-            front = (x + c * hl - s * oy, y + s * hl + c * oy)
-            hit = self.space.point_query_nearest(front, self.p.stop_distance, filt)
-            if hit is None:
-                continue
-            gx, gy = hit.gradient  # points away from the wall
-            if -(c * gx + s * gy) > 0.0:
-                return True
-        return False
+        return bool(self._tick.lib.sim_forward_blocked(self._tick.c))
 
     # --- actuation ---------------------------------------------------------------------------
     def step(self, v_left: float, v_right: float) -> None:
@@ -265,41 +249,19 @@ class World:
         rel = self._motion_rng.normal(0.0, p.wheel_slip_rel, size=2)
         add = self._motion_rng.normal(0.0, p.wheel_slip_abs, size=2)
 
-        h = p.dt / p.substeps
-        dv_max, dw_max = r.max_accel * h, r.max_rot_accel * h
-        b = r.wheel_base
-        v_cmd, w_cmd = 0.5 * (cmd_l + cmd_r), (cmd_r - cmd_l) / b
-        wl, wr = self.wheel_speed
-        scale_l, scale_r = self.wheel_scale
-        slip_l, slip_r = 1.0 + float(rel[0]), 1.0 + float(rel[1])
-        add_l, add_r = float(add[0]) / p.dt, float(add[1]) / p.dt
-        travel_l = travel_r = 0.0
-        body, space = self.body, self.space
-        # the property setters themselves (pymunk's public Body properties), without the
-        # attribute hook of its typing mixin on every assignment, twenty times a tick
-        set_velocity, set_rate = _SET_VELOCITY, _SET_ANGULAR_VELOCITY
-        bx, by = body.position
-        for _ in range(p.substeps):
-            # the drive limits translational and rotational acceleration separately (as a
-            # Pioneer's firmware does); limiting each wheel alone would distort the curvature
-            v_now = 0.5 * (wl + wr)
-            w_now = (wr - wl) / b
-            v_now += min(dv_max, max(-dv_max, v_cmd - v_now))
-            w_now += min(dw_max, max(-dw_max, w_cmd - w_now))
-            wl, wr = v_now - 0.5 * w_now * b, v_now + 0.5 * w_now * b
-            travel_l += wl * h
-            travel_r += wr * h
-            contact_l = wl * scale_l * slip_l + add_l
-            contact_r = wr * scale_r * slip_r + add_r
-            v = 0.5 * (contact_l + contact_r)
-            w = (contact_r - contact_l) / b
-            th = body.angle
-            set_velocity(body, (v * math.cos(th), v * math.sin(th)))
-            set_rate(body, w)
-            space.step(h)
-            ax, ay = body.position
-            self.distance_travelled += math.sqrt((ax - bx) ** 2 + (ay - by) ** 2)
-            bx, by = ax, ay
-        self.wheel_speed = (wl, wr)
-        self._odometry = (travel_l, travel_r)
+        self._drive(cmd_l, cmd_r, rel, add)
         self.t += p.dt
+
+    def _drive(self, cmd_l: float, cmd_r: float, rel, add) -> None:
+        """The substeps of one period (sim/csrc/world_tick.c): the drive's acceleration limits
+        toward the commanded rim speeds, each wheel's slip, the body's velocity set and the
+        space stepped every substep; the encoder travel and the true path length summed."""
+        c = self._tick.c
+        c.wheel_l, c.wheel_r = self.wheel_speed
+        c.distance = self.distance_travelled
+        self._tick.lib.sim_substeps(
+            c, cmd_l, cmd_r, float(rel[0]), float(rel[1]), float(add[0]), float(add[1])
+        )
+        self.wheel_speed = (c.wheel_l, c.wheel_r)
+        self._odometry = (c.travel_l, c.travel_r)
+        self.distance_travelled = c.distance

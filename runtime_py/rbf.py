@@ -43,6 +43,12 @@ class RBFGrid:
                 raise ValueError(f"RBF {name} must have high > low, got {(lo, hi)}")
         if not self.width > 0:
             raise ValueError(f"RBF width must be > 0, got {self.width}")
+        # the centres and the Gaussians' widths, once (features() runs every decision)
+        cd, cphi, ch = self.centres()
+        sd = self.width * (cd[1] - cd[0])
+        sphi = self.width * 2.0 * math.pi / len(cphi)
+        sh = self.width * (ch[1] - ch[0])
+        object.__setattr__(self, "_axes", (cd, cphi, ch, sd, sphi, sh))
 
     @property
     def n_features(self) -> int:
@@ -67,10 +73,7 @@ class RBFGrid:
 
     def features(self, d: float, phi: float, h: float) -> np.ndarray:
         """Normalized activations (sum 1) of all centres, flattened in (d, phi, h) order."""
-        cd, cphi, ch = self.centres()
-        sd = self.width * (cd[1] - cd[0])
-        sphi = self.width * 2.0 * math.pi / len(cphi)
-        sh = self.width * (ch[1] - ch[0])
+        cd, cphi, ch, sd, sphi, sh = self._axes
         d = min(max(d, self.d_range[0]), self.d_range[1])
         h = min(max(h, self.h_range[0]), self.h_range[1])
         dphi = (phi - cphi + math.pi) % (2.0 * math.pi) - math.pi

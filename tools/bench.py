@@ -2,7 +2,9 @@
 
 Prints simulated control ticks per second for the whole loop on the filterpy runtime, and the
 split between the world (pymunk, sensors) and the onboard runtime (UKF predict + update,
-features, policy, controller).
+features, policy, controller); the world's C tick against its Python reference on the same
+episodes; the runtime step of each implementation; the learner's own cost per decision; training,
+HIL and start-up times.
 """
 
 import argparse
@@ -18,7 +20,7 @@ from blurnav.trainer.argtypes import positive_int, seed_int
 from blurnav.trainer.config import load_config
 from blurnav.trainer.loop import make_navigator, make_world
 
-__all__ = ["bench_loop", "bench_step", "main"]
+__all__ = ["bench_learner", "bench_loop", "bench_step", "bench_world", "main"]
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -154,6 +156,94 @@ def bench_loop(cfg, scenario, spec: str, episodes: int, seed: int) -> dict:
     }
 
 
+def bench_world(cfg, scenario, episodes: int, seed: int, rounds: int = 3) -> dict:
+    """World microseconds per control tick of the C tick (sim.world.World) and of the Python
+    reference (sim.reference.ReferenceWorld): the same hallway episodes of dual:-10 on the C
+    runtime, world.sense + world.step + world.ended timed per tick. Each round runs both, one
+    after the other; the fastest round of each counts. Also whether every episode ended alike
+    (ticks, simulated time, stops, path length)."""
+    from blurnav.sim.reference import ReferenceWorld
+    from blurnav.sim.world import World
+
+    policy = parse_policy("dual:-10", cfg.policy)
+    max_ticks = int(scenario.timeout_s / cfg.world.dt)
+
+    def run(cls) -> tuple[float, list]:
+        t_world, ticks, ends = 0.0, 0, []
+        for s in range(seed, seed + episodes):
+            world = cls(cfg.world, cfg.blur, cfg.robot, scenario, s)
+            nav = make_navigator(cfg, scenario, policy, "c")
+            k, end = 0, None
+            while end is None and k < max_ticks:
+                t0 = time.perf_counter()
+                r = world.sense()
+                t1 = time.perf_counter()
+                out = nav.step(r.odometry[0], r.odometry[1], r.observation.rows)
+                t2 = time.perf_counter()
+                world.step(out.command.v_left, out.command.v_right)
+                end = world.ended()
+                t3 = time.perf_counter()
+                t_world += (t1 - t0) + (t3 - t2)
+                k += 1
+            ticks += k
+            ends.append((k, world.t, world.stops, world.distance_travelled))
+        return 1e6 * t_world / ticks, ends
+
+    best = {"reference": float("inf"), "c": float("inf")}
+    ends = {}
+    for _ in range(rounds):
+        for name, cls in (("reference", ReferenceWorld), ("c", World)):
+            us, ends[name] = run(cls)
+            best[name] = min(best[name], us)
+    return {
+        "reference_us": best["reference"],
+        "c_us": best["c"],
+        "ratio": best["reference"] / best["c"],
+        "same": ends["reference"] == ends["c"],
+        "ticks": sum(e[0] for e in ends["c"]),
+    }
+
+
+def bench_learner(cfg, scenario, episodes: int, seed: int) -> dict:
+    """The learner's own cost in a real training run (C runtime): wall time of the RBF features,
+    the epsilon-greedy choice and the Sarsa(lambda) update per decision, against the whole
+    decision (its control ticks of world and runtime included)."""
+    from blurnav.trainer.sarsa import SarsaLambda
+    from blurnav.trainer.train import train
+
+    spent = {"features": 0.0, "act": 0.0, "update": 0.0}
+    calls = {"update": 0}
+    originals = {name: getattr(SarsaLambda, name) for name in spent}
+
+    def timed(name):
+        f = originals[name]
+
+        def wrapper(*a, **kw):
+            t0 = time.perf_counter()
+            try:
+                return f(*a, **kw)
+            finally:
+                spent[name] += time.perf_counter() - t0
+                if name == "update":
+                    calls["update"] += 1
+
+        return wrapper
+
+    try:
+        for name in spent:
+            setattr(SarsaLambda, name, timed(name))
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            train(cfg, scenario, episodes, seed, Path(d) / "p.json", runtime="c")
+            wall = time.perf_counter() - t0
+    finally:
+        for name, f in originals.items():
+            setattr(SarsaLambda, name, f)
+    n = calls["update"]
+    per = {name: 1e6 * t / n for name, t in spent.items()}
+    return {"decisions": n, "wall_s": wall, "decision_us": 1e6 * wall / n, **per}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.bench")
     ap.add_argument("--config", default=None)
@@ -177,6 +267,16 @@ def main(argv=None) -> int:
             f"{r['runtime_us_per_tick']:>16.1f} {r['world_us_per_tick']:>14.1f}"
         )
     print("runtime = filterpy UKF predict + stacked update, features, policy, controller")
+    print()
+    w = bench_world(cfg, scenario, args.episodes, args.seed)
+    print(
+        f"world tick, C (sim/csrc) against its Python reference (sim/reference.py): "
+        f"{args.episodes} hallway episodes of dual:-10 on the C runtime, {w['ticks']} ticks; "
+        "sense + step + ended per tick, the fastest of 3 interleaved rounds:"
+    )
+    print(f"  Python reference  {w['reference_us']:8.1f} us/tick")
+    print(f"  C tick            {w['c_us']:8.1f} us/tick   reference / C = {w['ratio']:.2f}x")
+    print(f"  every episode alike (ticks, time, stops, path length): {w['same']}")
     print()
     steps = bench_step(cfg, rounds=args.rounds)
     best = {name: min(ns) for name, ns in steps.items()}
@@ -217,6 +317,14 @@ def main(argv=None) -> int:
         f"training (C core, --runtime c): {n} episodes in {wall_c:.1f} s: "
         f"{wall / wall_c:.2f}x the filterpy path; same learning curve: {same}"
     )
+    lrn = bench_learner(cfg, scenario, 100, args.seed)
+    print(
+        f"learner per decision (100 training episodes, C runtime, {lrn['decisions']} decisions, "
+        f"{lrn['decision_us']:.0f} us each in all):"
+    )
+    for name in ("features", "act", "update"):
+        share = 100 * lrn[name] / lrn["decision_us"]
+        print(f"  {name:<9} {lrn[name]:7.1f} us  ({share:4.1f} % of a decision)")
     print()
     bench_hil(cfg, scenario, args.seed)
     print()

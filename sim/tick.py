@@ -16,7 +16,7 @@ import pymunk
 from pymunk._chipmunk import ffi as _cp_ffi
 from pymunk._chipmunk import lib as _cp_lib
 
-from blurnav.sim.cbuild import MODULE, source_hash
+from blurnav.sim.cbuild import CSRC, MODULE, source_hash
 
 __all__ = ["WorldTick", "WorldTickError", "tick_module"]
 
@@ -55,7 +55,9 @@ def tick_module():
             f"the world's C extension {MODULE} is not built ({e}); {rebuild}"
         ) from None
     built = mod.ffi.string(mod.lib.sim_world_tick_source_hash()).decode()
-    if built != source_hash():
+    # from a checkout the sources are at hand and a stale build is refused; an installed wheel
+    # carries the module alone
+    if CSRC.is_dir() and built != source_hash():
         raise WorldTickError(
             f"the world's C extension {MODULE} was built from other sources than sim/csrc holds "
             f"now (built {built}, sources {source_hash()}); {rebuild}"

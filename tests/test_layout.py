@@ -146,3 +146,4 @@ def test_the_wheel_installs_only_the_blurnav_namespace(tmp_path):
     assert tops == {"blurnav"}, tops
     assert "blurnav/protocol/blurnav.dbc" in names
     assert any(n.startswith("blurnav/runtime_py/_nav_core_d") for n in names)
+    assert any(n.startswith("blurnav/sim/_world_tick") for n in names)

@@ -91,16 +91,11 @@ deep: $(STAMP)  ## DQN against Sarsa(lambda) on the same environment (installs t
 	$(BIN)/python -m pip install -q -r requirements-deep.txt
 	$(R).deep --sarsa $(POLICY_OUT) --out results/deep
 
-SCALE_ARGS := --policies 2 --episodes 50 --eval-episodes 10 --runtime c
-scaling: $(STAMP)  ## a small reproduction on 1 and 2 workers and a 2-worker dask cluster
-	rm -rf build/scaling && : > results/scaling.txt
-	for mode in "--workers 1" "--workers 2" "--backend dask --workers 2"; do \
-	  d=build/scaling/$$(echo $$mode | tr -d ' -'); \
-	  $(BIN)/blurnav reproduce $(SCALE_ARGS) --out $$d --cache $$d $$mode 2>&1 >/dev/null \
-	    | tr "\r" "\n" | grep -a "wall time" | sed "s|^|$$mode: |" >> results/scaling.txt; \
-	  sha256sum $$d/reproduce.json >> results/scaling.txt; \
-	done
-	cat results/scaling.txt
+# after a reproduction: its cache gives the projection's work (make reproduce's by default)
+SCALING_CACHE ?= build/cache/reproduce
+SCALING_K ?= 50
+scaling: $(STAMP)  ## ticks/s per worker and parallel efficiency on 1 and 2 workers and dask; make reproduce's projected wall time on N machines
+	$(BIN)/python -m tools.scaling --cache $(SCALING_CACHE) --policies $(SCALING_K)
 
 all-results: $(STAMP)  ## every result the docs quote, in dependency order (many hours)
 	$(MAKE) results hil robustness frontier oracle midpoint budget ablation iterates deep \

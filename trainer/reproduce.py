@@ -29,8 +29,11 @@ from blurnav.trainer.stats import mean_ci95, paired, welch
 
 __all__ = [
     "CELLS",
+    "CONSTANTS",
     "PAPER",
+    "THRESHOLDS",
     "eval_file",
+    "plan",
     "policy_file",
     "pooled_over_policies",
     "report",
@@ -74,6 +77,11 @@ PAPER = {
         "length2": ((4.20, 0.25), (3.27, 0.19)),
     },
 }
+
+CONSTANTS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+"""The constant velocities evaluated on hallway, multi and outdoor, m/s."""
+THRESHOLDS = tuple(float(h) for h in range(-14, -3))
+"""The dual-mode entropy thresholds evaluated on hallway, nats."""
 
 EVAL_SEED = 1  # evaluation episodes use seeds 1..episodes, the same worlds for every policy
 
@@ -153,37 +161,25 @@ def pooled_over_policies(summaries: list[dict]) -> dict:
     }
 
 
-def reproduce(
+def plan(
     config_path,
     policies: int,
     cache_dir: str | Path,
-    workers: "int | Backend" = 1,
-    train_episodes: int | None = None,
-    eval_episodes: int = 100,
-    constants=(0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0),
-    thresholds=tuple(float(h) for h in range(-14, -3)),
+    episodes: int,
+    eval_episodes: int,
+    constants,
+    thresholds,
     runtime: str = "py",
-    progress: bool = True,
-) -> dict:
-    """Train K policies per learning cell, evaluate them and the baselines, return the tables.
-    Policies and evaluations are cached in `cache_dir`, named by their inputs (a rerun reuses
-    them). `workers`: a number of local processes, or a Backend (joblib or dask)."""
-    if policies < 2:
-        raise ValueError(
-            f"reproduce needs at least 2 policies per cell for its t-tests, got {policies}"
-        )
+) -> tuple[list, list[tuple[str, str, str]], list]:
+    """The jobs of a reproduction: (learning jobs, evaluations as (key, spec, test cell), their
+    jobs); every job's last argument but the runtime is the file it writes in `cache_dir`."""
     out = Path(cache_dir)
-    (out / "policies").mkdir(parents=True, exist_ok=True)
-    (out / "evals").mkdir(parents=True, exist_ok=True)
-    cfg = load_config(config_path)
-    episodes = train_episodes or cfg.learning.episodes
 
     paths = {
         (c, k): policy_file(out, config_path, c, k, episodes)
         for c in LEARN_CELLS
         for k in range(policies)
     }
-    _refuse_other_runtime(paths.values(), runtime)
     train_jobs = [
         (_train_job, (config_path, c, k, episodes, p, runtime)) for (c, k), p in paths.items()
     ]
@@ -213,6 +209,36 @@ def reproduce(
         (_eval_job, (config_path, spec, cell, eval_episodes, eval_path(key, spec, cell), runtime))
         for key, spec, cell in evals
     ]
+    return train_jobs, evals, eval_jobs
+
+
+def reproduce(
+    config_path,
+    policies: int,
+    cache_dir: str | Path,
+    workers: "int | Backend" = 1,
+    train_episodes: int | None = None,
+    eval_episodes: int = 100,
+    constants=CONSTANTS,
+    thresholds=THRESHOLDS,
+    runtime: str = "py",
+    progress: bool = True,
+) -> dict:
+    """Train K policies per learning cell, evaluate them and the baselines, return the tables.
+    Policies and evaluations are cached in `cache_dir`, named by their inputs (a rerun reuses
+    them). `workers`: a number of local processes, or a Backend (joblib or dask)."""
+    if policies < 2:
+        raise ValueError(
+            f"reproduce needs at least 2 policies per cell for its t-tests, got {policies}"
+        )
+    for sub in ("policies", "evals"):
+        (Path(cache_dir) / sub).mkdir(parents=True, exist_ok=True)
+    cfg = load_config(config_path)
+    episodes = train_episodes or cfg.learning.episodes
+    train_jobs, evals, eval_jobs = plan(
+        config_path, policies, cache_dir, episodes, eval_episodes, constants, thresholds, runtime
+    )
+    _refuse_other_runtime([args[4] for _, args in train_jobs], runtime)
     # one bar over both phases: the evaluations need every policy trained first
     with progress_bar(len(train_jobs) + len(eval_jobs), "reproduce", progress) as bar:
         _run(train_jobs, workers, "train", bar)

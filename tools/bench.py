@@ -15,10 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from blurnav.runtime_py.policies import parse_policy
+from blurnav.sim.reference import ReferenceWorld
 from blurnav.sim.scenario import load_scenario
+from blurnav.sim.world import World
 from blurnav.trainer.argtypes import positive_int, seed_int
 from blurnav.trainer.config import load_config
-from blurnav.trainer.loop import make_navigator, make_world
+from blurnav.trainer.loop import make_navigator
 
 __all__ = ["bench_learner", "bench_loop", "bench_step", "bench_world", "main"]
 
@@ -123,78 +125,63 @@ def bench_step(cfg, steps: int = 2000, rounds: int = 7) -> dict[str, list[float]
     return out
 
 
-def bench_loop(cfg, scenario, spec: str, episodes: int, seed: int) -> dict:
-    """Run whole episodes, timing the world and the runtime parts of each tick separately."""
-    policy = parse_policy(spec, cfg.policy)
+def _timed_episodes(world_cls, cfg, scenario, policy, runtime: str, seeds) -> dict:
+    """Whole episodes of `policy`, the world's part of each tick (sense, step, ended) and the
+    runtime's (navigator step) timed apart; also how each episode ended."""
     t_world = t_nav = 0.0
-    ticks = 0
+    ticks, ends = 0, []
     max_ticks = int(scenario.timeout_s / cfg.world.dt)
-    for s in range(seed, seed + episodes):
-        world = make_world(cfg, scenario, s)
-        nav = make_navigator(cfg, scenario, policy)
-        for _ in range(max_ticks):
+    for s in seeds:
+        world = world_cls(cfg.world, cfg.blur, cfg.robot, scenario, s)
+        nav = make_navigator(cfg, scenario, policy, runtime)
+        k, end = 0, None
+        while end is None and k < max_ticks:
             t0 = time.perf_counter()
             r = world.sense()
             t1 = time.perf_counter()
             out = nav.step(r.odometry[0], r.odometry[1], r.observation.rows)
             t2 = time.perf_counter()
             world.step(out.command.v_left, out.command.v_right)
+            end = world.ended()
             t3 = time.perf_counter()
             t_world += (t1 - t0) + (t3 - t2)
             t_nav += t2 - t1
-            ticks += 1
-            if world.at_goal():
-                break
-    total = t_world + t_nav
+            k += 1
+        ticks += k
+        ends.append((k, world.t, world.stops, world.distance_travelled))
+    return {"t_world": t_world, "t_nav": t_nav, "ticks": ticks, "ends": ends}
+
+
+def bench_loop(cfg, scenario, spec: str, episodes: int, seed: int) -> dict:
+    """Run whole episodes on the filterpy runtime, timing the world and the runtime parts of
+    each tick separately."""
+    policy = parse_policy(spec, cfg.policy)
+    r = _timed_episodes(World, cfg, scenario, policy, "py", range(seed, seed + episodes))
+    ticks, total = r["ticks"], r["t_world"] + r["t_nav"]
     return {
         "policy": spec,
         "episodes": episodes,
         "ticks": ticks,
         "ticks_per_s": ticks / total,
-        "runtime_us_per_tick": 1e6 * t_nav / ticks,
-        "world_us_per_tick": 1e6 * t_world / ticks,
+        "runtime_us_per_tick": 1e6 * r["t_nav"] / ticks,
+        "world_us_per_tick": 1e6 * r["t_world"] / ticks,
     }
 
 
 def bench_world(cfg, scenario, episodes: int, seed: int, rounds: int = 3) -> dict:
     """World microseconds per control tick of the C tick (sim.world.World) and of the Python
     reference (sim.reference.ReferenceWorld): the same hallway episodes of dual:-10 on the C
-    runtime, world.sense + world.step + world.ended timed per tick. Each round runs both, one
-    after the other; the fastest round of each counts. Also whether every episode ended alike
-    (ticks, simulated time, stops, path length)."""
-    from blurnav.sim.reference import ReferenceWorld
-    from blurnav.sim.world import World
-
+    runtime. Each round runs both, one after the other; the fastest round of each counts. Also
+    whether every episode ended alike (ticks, simulated time, stops, path length)."""
     policy = parse_policy("dual:-10", cfg.policy)
-    max_ticks = int(scenario.timeout_s / cfg.world.dt)
-
-    def run(cls) -> tuple[float, list]:
-        t_world, ticks, ends = 0.0, 0, []
-        for s in range(seed, seed + episodes):
-            world = cls(cfg.world, cfg.blur, cfg.robot, scenario, s)
-            nav = make_navigator(cfg, scenario, policy, "c")
-            k, end = 0, None
-            while end is None and k < max_ticks:
-                t0 = time.perf_counter()
-                r = world.sense()
-                t1 = time.perf_counter()
-                out = nav.step(r.odometry[0], r.odometry[1], r.observation.rows)
-                t2 = time.perf_counter()
-                world.step(out.command.v_left, out.command.v_right)
-                end = world.ended()
-                t3 = time.perf_counter()
-                t_world += (t1 - t0) + (t3 - t2)
-                k += 1
-            ticks += k
-            ends.append((k, world.t, world.stops, world.distance_travelled))
-        return 1e6 * t_world / ticks, ends
-
+    seeds = range(seed, seed + episodes)
     best = {"reference": float("inf"), "c": float("inf")}
     ends = {}
     for _ in range(rounds):
         for name, cls in (("reference", ReferenceWorld), ("c", World)):
-            us, ends[name] = run(cls)
-            best[name] = min(best[name], us)
+            r = _timed_episodes(cls, cfg, scenario, policy, "c", seeds)
+            best[name] = min(best[name], 1e6 * r["t_world"] / r["ticks"])
+            ends[name] = r["ends"]
     return {
         "reference_us": best["reference"],
         "c_us": best["c"],

@@ -183,6 +183,7 @@ class CPoseUKF:
     def __init__(self, params: FilterParams, wheel_base: float, x0, P0, double: bool = True):
         self._m = c_module(double)
         ffi, lib = self._m.ffi, self._m.lib
+        self._real = np.float64 if double else np.float32  # nav_obs_t's scalar
         self.params = params
         p = ukf_params(self._m, params, wheel_base)
         self._u = ffi.new("nav_ukf_t *")
@@ -227,7 +228,11 @@ class CPoseUKF:
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or (len(rows) and rows.shape[1] != 4):
             raise SensorError(f"observation rows must be (N, 4), got shape {rows.shape}")
-        obs = self._m.ffi.new("nav_obs_t[]", [tuple(r) for r in rows] or 1)
+        if len(rows):  # nav_obs_t is four REALs: the rows as they are, in the build's scalar
+            packed = np.ascontiguousarray(rows, dtype=self._real)
+            obs = self._m.ffi.from_buffer("nav_obs_t[]", packed)
+        else:
+            obs = self._m.ffi.new("nav_obs_t[]", 1)
         self._check(self._m.lib.nav_ukf_update(self._u, obs, len(rows)), "observation")
         return self.last_fused
 

@@ -9,6 +9,19 @@ __all__ = ["Features", "compute_features", "pose_entropy", "wrap_angle"]
 
 _LOG_2PIE = math.log(2.0 * math.pi * math.e)
 
+try:  # the LAPACK kernel np.linalg.slogdet calls, without its per-call checks (every tick)
+    from numpy.linalg import _umath_linalg
+
+    def _slogdet(P: np.ndarray):
+        if not (isinstance(P, np.ndarray) and P.dtype == np.float64 and P.ndim == 2):
+            return np.linalg.slogdet(P)
+        if P.shape[0] != P.shape[1]:
+            return np.linalg.slogdet(P)  # its error
+        return _umath_linalg.slogdet(P, signature="d->dd")
+
+except ImportError:  # another numpy: the public function
+    _slogdet = np.linalg.slogdet
+
 
 def wrap_angle(a: float) -> float:
     """Wrap an angle to [-pi, pi)."""
@@ -21,7 +34,7 @@ def pose_entropy(P: np.ndarray) -> float:
     Uses the log-determinant, so tiny covariances do not underflow to -inf.
     """
     n = P.shape[0]
-    sign, logdet = np.linalg.slogdet(P)
+    sign, logdet = _slogdet(P)
     if sign == 0 or not math.isfinite(logdet):
         raise ValueError("pose covariance is singular: entropy undefined")
     return 0.5 * (n * _LOG_2PIE + logdet)

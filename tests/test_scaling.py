@@ -29,13 +29,13 @@ def test_the_work_of_a_reproduction_is_every_file_of_its_cache(tiny_reproduction
 def test_projection_divides_the_work_over_the_machines_down_to_one_job_after_another():
     work = {"learn_per_policy": 1000.0, "learned_eval_per_policy": 500.0, "baseline_eval": 5000.0,
             "longest_learn": 400, "longest_eval": 200}  # fmt: skip
-    rates = {"learn": 10.0, "eval": 50.0}
+    rates = {"learn": 10.0, "learned": 25.0, "baseline": 50.0}
     p = scaling.projection(work, rates, efficiency=0.5, target=10, cores=2, machines=(1, 2, 1000))
-    worker_s = 10 * 1000 / 10.0 + (10 * 500 + 5000) / 50.0  # 1000 s + 200 s
+    worker_s = 10 * 1000 / 10.0 + 10 * 500 / 25.0 + 5000 / 50.0  # 1000 s + 200 s + 100 s
     assert p["worker_s"] == pytest.approx(worker_s)
     assert p["wall_s"][1] == pytest.approx(worker_s / (1 * 2 * 0.5))
     assert p["wall_s"][2] == pytest.approx(worker_s / (2 * 2 * 0.5))
-    assert p["wall_s"][1000] == pytest.approx(400 / 10.0 + 200 / 50.0)  # the floor
+    assert p["wall_s"][1000] == pytest.approx(400 / 10.0 + 200 / 25.0)  # the floor
 
 
 def test_a_missing_reproduction_is_refused_before_any_measuring(tmp_path, monkeypatch, capsys):

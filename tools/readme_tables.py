@@ -266,6 +266,35 @@ def parity() -> list[str]:
     return rows
 
 
+def _wall(s: float) -> str:
+    return f"{s / 3600:.1f} h" if s >= 5400 else f"{s / 60:.0f} min"
+
+
+def scaling() -> list[str]:
+    """Ticks/s per worker and the efficiency per backend, and the projected wall time of a
+    reproduction on N machines (python -m tools.scaling)."""
+    d = _load("scaling.json")
+    rows = ["| backend | ticks/s per worker | efficiency | busy efficiency |", "|---|---|---|---|"]
+    from tools.scaling import BACKENDS
+
+    for name in (n for n, _ in BACKENDS):
+        r = d["runs"][name]
+        rows.append(
+            f"| {name} | {r['ticks_per_s_per_worker']:.0f} | {r['efficiency']:.2f} "
+            f"| {r['busy_efficiency']:.2f} |"
+        )
+    cores = int(d["args"]["cores"])
+    walls = d["projection"]["wall_s"]
+    rows += [
+        "",
+        f"| `make reproduce` (K = {d['args']['target_policies']}) on N machines of {cores} "
+        f"workers | " + " | ".join(f"N = {n}" for n in walls) + " |",
+        "|---|" + "---|" * len(walls),
+        "| projected wall time | " + " | ".join(_wall(s) for s in walls.values()) + " |",
+    ]
+    return rows
+
+
 TABLES: dict[str, Callable[[], list[str]]] = {
     "hallway": hallway,
     "reproduction": reproduction,
@@ -274,6 +303,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "compression": compression,
     "hil": hil,
     "parity": parity,
+    "scaling": scaling,
 }
 
 

@@ -284,7 +284,7 @@ def scaling() -> list[str]:
             f"| {r['busy_efficiency']:.2f} |"
         )
     cores = int(d["args"]["cores"])
-    walls = d["projection"]["wall_s"]
+    walls = dict(sorted(d["projection"]["wall_s"].items(), key=lambda kv: int(kv[0])))
     rows += [
         "",
         f"| `make reproduce` (K = {d['args']['target_policies']}) on N machines of {cores} "

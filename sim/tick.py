@@ -134,12 +134,9 @@ class WorldTick:
         self.noise = np.zeros((cap, 2))
         self.bearing = np.zeros(cap)
         self.rows = np.zeros((cap, 4))
-        for name, arr in (("view_x", self.view[0]), ("view_y", self.view[1])):
+        buffers = {"view_x": self.view[0], "view_y": self.view[1], "fx": self.view[2],
+                   "fy": self.view[3], "u": self.u, "noise": self.noise,
+                   "bearing": self.bearing, "rows": self.rows}  # fmt: skip
+        for name, arr in buffers.items():
             setattr(c, name, ffi.cast("double *", arr.ctypes.data))
-        c.fx = ffi.cast("double *", self.view[2].ctypes.data)
-        c.fy = ffi.cast("double *", self.view[3].ctypes.data)
-        c.u = ffi.cast("double *", self.u.ctypes.data)
-        c.noise = ffi.cast("double *", self.noise.ctypes.data)
-        c.bearing = ffi.cast("double *", self.bearing.ctypes.data)
-        c.rows = ffi.cast("double *", self.rows.ctypes.data)
         self.c = c

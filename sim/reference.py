@@ -53,7 +53,7 @@ class ReferenceWorld(World):
         rows[:, :2] = lm
         rows[:, 2] = np.hypot(fx, fy) + self.p.range_std * noise[:, 0]
         rows[:, 3] = np.arctan2(fy, fx) + self.p.bearing_std * noise[:, 1]
-        rows = rows[detected]
+        rows = rows[detected & (rows[:, 2] >= 0.0)]  # a negative distance is not reported
         if self.p.mismatch_rate > 0.0 and len(rows):
             # a wrong data association: the map position of another, random landmark
             wrong = self._camera_rng.random(len(rows)) < self.p.mismatch_rate

@@ -108,3 +108,21 @@ def test_a_non_finite_pose_is_one_clear_error(cfg, hallway):
     w.body.position = (math.nan, 0.0)
     with pytest.raises(ValueError, match="not finite"):
         w.sense()
+
+
+def test_a_noisy_range_below_zero_is_not_reported(hallway):
+    # 0.3 m range noise at 0.2..0.55 m ranges: about a tenth of the draws fall below zero. The
+    # draws are the same whatever the noise, so the noiseless run sees every one of those rows.
+    rows = {}
+    for std in (0.0, 0.3):
+        fast, _ = _pair(load_config(overrides=[f"world.range_std={std}"]), hallway, 4)
+        frames = []
+        for _ in range(200):
+            frames.append(fast.sense().observation.rows)
+            fast.step(0.3, 0.3)
+        rows[std] = np.concatenate(frames)
+    assert rows[0.3].shape[0] > 0 and np.all(rows[0.3][:, 2] >= 0.0)
+    assert rows[0.3].shape[0] < rows[0.0].shape[0]  # the negative ones were dropped
+    # and the reference drops the same rows, bit for bit
+    cfg = load_config(overrides=["world.range_std=0.3"])
+    _assert_same_run(cfg, hallway, 4, 200, lambda k, pose: (0.3, 0.3))

@@ -133,11 +133,12 @@ uint32_t sim_detect(sim_world_t *w, uint32_t n, double p_detect, double range_st
                     double bearing_std, int sort) {
     uint32_t i, m = 0;
     for (i = 0; i < n; ++i) {
-        if (w->u[i] < p_detect) {
+        double range = hypot(w->fx[i], w->fy[i]) + range_std * w->noise[2 * i];
+        if (w->u[i] < p_detect && range >= 0.0) { /* a distance is never negative: not reported */
             double *row = w->rows + 4 * m;
             row[0] = w->view_x[i];
             row[1] = w->view_y[i];
-            row[2] = hypot(w->fx[i], w->fy[i]) + range_std * w->noise[2 * i];
+            row[2] = range;
             row[3] = w->bearing[i] + bearing_std * w->noise[2 * i + 1];
             ++m;
         }

@@ -85,7 +85,8 @@ int32_t sim_view(sim_world_t *w);
 
 /* Of the n landmarks of the last sim_view, those with u[i] < p_detect as rows (map x, map y,
  * range + noise, bearing + noise), range = hypot(fx, fy) and bearing as filled in by the caller;
- * nearest first (a stable sort) when `sort` is set. Returns the number of rows. */
+ * a row whose noisy range is negative is not reported (a distance is not negative). Nearest
+ * first (a stable sort) when `sort` is set. Returns the number of rows. */
 uint32_t sim_detect(sim_world_t *w, uint32_t n, double p_detect, double range_std,
                     double bearing_std, int sort);
 

@@ -295,6 +295,32 @@ def scaling() -> list[str]:
     return rows
 
 
+def sensitivity() -> list[str]:
+    """Learned / best dual-mode (and / best constant) per sensor cell (python -m
+    research.sensitivity), noise down, footprint across."""
+    cells = _load("sensitivity/sensitivity.json")["cells"]
+    noises = sorted({c["noise"] for c in cells})
+    areas = sorted({c["area"] for c in cells}, reverse=True)
+    at = {(c["noise"], c["area"]): c for c in cells}
+    head = [f"{at[noises[0], a]['footprint_m2']:.2g} m² footprint" for a in areas]
+    rows = [
+        "| range, bearing noise | " + " | ".join(head) + " |",
+        "|---|" + "---|" * len(areas),
+    ]
+    for n in noises:
+        c0 = at[n, areas[0]]
+        out = []
+        for a in areas:
+            v = at[n, a]["learned_vs"]
+            out.append(
+                f"{v['dual']['ratio']:.3f} × dual (p = {v['dual']['p']:.2g}), "
+                f"{v['constant']['ratio']:.3f} × constant"
+            )
+        label = f"×{n:g}: {100 * c0['range_std_m']:.0f} cm, {c0['bearing_std_rad']:.2f} rad"
+        rows.append(f"| {label} | " + " | ".join(out) + " |")
+    return rows
+
+
 TABLES: dict[str, Callable[[], list[str]]] = {
     "hallway": hallway,
     "reproduction": reproduction,
@@ -304,6 +330,7 @@ TABLES: dict[str, Callable[[], list[str]]] = {
     "hil": hil,
     "parity": parity,
     "scaling": scaling,
+    "sensitivity": sensitivity,
 }
 
 

@@ -14,7 +14,7 @@ from blurnav.runtime_py.fileio import write_bytes_atomic  # noqa: E402
 from blurnav.sim.scenario import Scenario  # noqa: E402
 from blurnav.trainer.loop import EpisodeResult  # noqa: E402
 
-__all__ = ["plot_bars", "plot_clusters", "plot_curve", "plot_episode"]
+__all__ = ["plot_bars", "plot_clusters", "plot_curve", "plot_episode", "plot_ratio_maps"]
 
 
 def _ellipse(x: np.ndarray, P: np.ndarray, n_std: float = 2.0) -> Ellipse:
@@ -115,6 +115,35 @@ def plot_clusters(X: np.ndarray, v: np.ndarray, labels: np.ndarray, doc: dict, p
         ax.set_ylabel("phi [rad]")
         ax.set_zlabel("h [nats]")
         ax.set_title("visited states by " + title if i == 0 else f"{len(means)} X-means clusters")
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def plot_ratio_maps(maps, rows, cols, path, xlabel: str, ylabel: str, title: str) -> None:
+    """Side-by-side heat maps of time ratios around 1 (blue: below, red: above). `maps`: a list
+    of (panel title, ratio grid [row][col], text grid [row][col])."""
+    fig, axes = plt.subplots(1, len(maps), figsize=(5 * len(maps), 3.8), squeeze=False)
+    for ax, (panel, grid, text) in zip(axes[0], maps, strict=True):
+        im = ax.imshow(
+            np.asarray(grid, dtype=float),
+            cmap="RdBu_r",
+            vmin=0.7,
+            vmax=1.3,
+            origin="lower",
+            aspect="auto",
+        )
+        for i, row in enumerate(text):
+            for j, t in enumerate(row):
+                dark = abs(grid[i][j] - 1.0) > 0.18  # white on the deep colours
+                ax.text(j, i, t, ha="center", va="center", fontsize=9, color="w" if dark else "k")
+        ax.set_xticks(range(len(cols)), cols)
+        ax.set_yticks(range(len(rows)), rows)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(panel)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.suptitle(title)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)

@@ -198,7 +198,7 @@ def main(argv=None) -> int:
     rows.sort(key=lambda r: r["time_mean_s"])
     best = rows[0]
     cfg = load_config(None)
-    gamma, period = cfg.learning.gamma, cfg.policy.decision_period
+    gamma, period = cfg.learning_per_decision.gamma, cfg.policy.decision_period
 
     def ret(r: dict) -> str:
         g = [discounted_return(t, gamma, period, GOAL_REWARD) for t in r["times_s"]]

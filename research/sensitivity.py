@@ -43,7 +43,7 @@ from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.runtime_py.policies import parse_policy
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import positive_int, workers_int
-from blurnav.trainer.config import load_config
+from blurnav.trainer.config import ConfigError, load_config
 from blurnav.trainer.evaluate import scored_times
 from blurnav.trainer.jobs import inputs_digest
 from blurnav.trainer.loop import run_episode
@@ -298,7 +298,10 @@ def main(argv=None) -> int:
     noises, areas = sorted(set(args.noise)), sorted(set(args.areas), reverse=True)
     cells = [Cell(base, n, a) for n in noises for a in areas]
     for c in cells:  # every cell's config is valid before anything runs
-        load_config(args.config, c.overrides)
+        try:
+            load_config(args.config, c.overrides)
+        except ConfigError as e:
+            ap.error(f"{c.name}: {e}")
     runs = Path(args.cache or default_cache(args.out)) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()

@@ -390,3 +390,49 @@ def test_missing_artifact(cfg, tmp_path):
 def test_out_of_range_hyperparameters_are_refused(override, msg):
     with pytest.raises(ConfigError, match=msg):
         load_config(overrides=[override])
+
+
+def test_a_discount_per_second_keeps_the_problem_when_the_decision_period_changes():
+    per_s = ["learning.discount_period=0.5"]
+    L5 = load_config(overrides=[*per_s, "policy.decision_period=0.5"]).learning_per_decision
+    L1 = load_config(overrides=[*per_s, "policy.decision_period=0.1"]).learning_per_decision
+    base = load_config().learning
+    assert (L5.gamma, L5.lambda_) == (base.gamma, base.lambda_)  # at its own period: the same
+    # one second of time is discounted and decayed alike, whatever the period
+    assert L1.gamma**10 == pytest.approx(L5.gamma**2, rel=1e-12)
+    assert L1.lambda_**10 == pytest.approx(L5.lambda_**2, rel=1e-12)
+    assert L1.gamma > base.gamma and L1.discount_period == 0.0
+    # per decision (0, the shipped value): the period leaves gamma as it is
+    tied = load_config(overrides=["policy.decision_period=0.1"]).learning_per_decision
+    assert (tied.gamma, tied.lambda_) == (base.gamma, base.lambda_)
+    # and a switched-off discount period does not rename cached results
+    assert "discount_period" not in load_config().cache_raw["learning"]
+    assert load_config(overrides=per_s).cache_raw["learning"]["discount_period"] == 0.5
+
+
+def _per_second(period: float):
+    return load_config(
+        overrides=[
+            "learning.checkpoint_every=2",
+            "learning.average_last=0",
+            "learning.discount_period=0.5",
+            f"policy.decision_period={period}",
+        ]
+    )
+
+
+def test_training_per_second_at_the_reference_period_learns_the_same_weights(tmp_path, hallway):
+    a = train(_small_cfg(), hallway, 3, 7, tmp_path / "a.json")
+    b = train(_per_second(0.5), hallway, 3, 7, tmp_path / "b.json")
+    assert a["weights"] == b["weights"]
+    # at another period the per-second discount is another gamma per decision: other weights
+    per_decision = load_config(
+        overrides=[
+            "learning.checkpoint_every=2",
+            "learning.average_last=0",
+            "policy.decision_period=0.1",
+        ]
+    )
+    c = train(per_decision, hallway, 3, 7, tmp_path / "c.json")
+    d = train(_per_second(0.1), hallway, 3, 7, tmp_path / "d.json")
+    assert c["weights"] != d["weights"]

@@ -67,6 +67,11 @@ class Config:
         return raw
 
     @property
+    def learning_per_decision(self) -> LearningParams:
+        """[learning] with gamma and lambda per policy decision (learning.discount_period)."""
+        return self.learning.per_decision(self.policy.decision_period)
+
+    @property
     def decision_ticks(self) -> int:
         """Control ticks per policy decision."""
         return round(self.policy.decision_period / self.world.dt)
@@ -83,6 +88,7 @@ ADDED_OFF = (
     ("filter", "recover_frames", 0, ("recover_std_xy", "recover_std_theta")),
     ("learning", "average_last", 0, ()),
     ("learning", "traces", "replacing", ()),
+    ("learning", "discount_period", 0.0, ()),
 )
 
 SECTIONS: dict[str, type] = {

@@ -1,6 +1,6 @@
 """Hyperparameters of the learner (section [learning] of the config)."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 __all__ = ["TRACES", "LearningParams"]
 
@@ -13,9 +13,13 @@ class LearningParams:
     alpha: float = field(metadata={"min": 0.0, "min_open": True, "max": 1.0})
     """Step size of Sarsa(lambda), per unit of normalized activation."""
     gamma: float = field(metadata=UNIT)
-    """Discount factor per control tick."""
+    """Discount factor per policy decision, or per `discount_period` seconds when that is set."""
     lambda_: float = field(metadata=UNIT)
-    """Trace decay."""
+    """Trace decay, per decision or per `discount_period` seconds, as gamma."""
+    discount_period: float = field(metadata={"min": 0.0, "max": 60.0})
+    """s: gamma and lambda are per this much time, so a decision of P seconds discounts by
+    gamma^(P / discount_period) and decays its traces by lambda^(P / discount_period), and the
+    decision period can change without changing the problem; 0: per decision (the paper)."""
     epsilon: float = field(metadata=UNIT)
     """Exploration probability: a non-greedy action, uniformly, with probability epsilon."""
     episodes: int = field(metadata={"min": 1, "max": 10000000})
@@ -38,6 +42,14 @@ class LearningParams:
     traces: str = field(metadata={})
     """Eligibility traces: "replacing" (the paper's era) or "true_online" (dutch traces of true
     online Sarsa(lambda)); trainer/sarsa.py says what each does."""
+
+    def per_decision(self, decision_period: float) -> "LearningParams":
+        """These parameters with gamma and lambda per decision of `decision_period` seconds (the
+        learner's own units): themselves when they are already per decision."""
+        if self.discount_period == 0.0:
+            return self
+        k = decision_period / self.discount_period
+        return replace(self, gamma=self.gamma**k, lambda_=self.lambda_**k, discount_period=0.0)
 
     def __post_init__(self):
         if self.traces not in TRACES:

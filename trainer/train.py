@@ -109,7 +109,7 @@ def train(
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     env = BlurNavEnv(scenario, cfg, runtime=runtime)
     grid = grid_of(cfg)
-    learner = SarsaLambda(grid, len(cfg.policy.actions), cfg.learning)
+    learner = SarsaLambda(grid, len(cfg.policy.actions), cfg.learning_per_decision)
     run_id = {
         "seed": seed,
         "scenario": scenario.name,

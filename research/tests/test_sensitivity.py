@@ -78,6 +78,16 @@ def test_sensitivity_maps_every_cell_and_reads_its_cache_on_a_rerun(tmp_path):
     assert again == doc
 
 
+def test_sensitivity_refuses_a_cell_the_config_cannot_hold(tmp_path, capsys):
+    noisy = tmp_path / "noisy.toml"
+    base = load_config().source
+    noisy.write_text(f'base = "{base}"\n[world]\nrange_std = 0.5\n')
+    with pytest.raises(SystemExit) as e:  # x3: 1.5 m, beyond the 1 m range_std allows
+        sens.main(["--config", str(noisy), "--noise", "1", "3", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "noise x3" in err and "range_std" in err, err
+
+
 def test_sensitivity_refuses_bad_arguments_before_running(tmp_path, capsys):
     for extra, msg in (
         (["--policies", "1"], "at least 2"),

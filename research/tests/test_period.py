@@ -1,0 +1,52 @@
+import json
+
+import pytest
+
+import research.period as period
+
+ARGV = ["--periods", "0.5", "0.1", "--seeds", "2", "--episodes", "3", "--train-episodes", "3"]
+ARGV += ["--thresholds", "-7", "-6", "--workers", "1"]
+
+
+def test_period_learns_each_row_against_the_dual_mode_at_its_period(tmp_path):
+    out = tmp_path / "period"
+    assert period.main([*ARGV, "--out", str(out)]) == 0
+    doc = json.loads((out / "period.json").read_text())
+    rows = {(r["decision_period_s"], r["discount_period_s"]): r for r in doc["rows"]}
+    assert set(rows) == {(0.5, 0.5), (0.1, 0.5), (0.1, 0.0)}
+    # per second: the shipped gamma at 0.5 s, its fifth root at 0.1 s; per decision: unchanged
+    assert rows[0.5, 0.5]["gamma_per_decision"] == 0.95
+    assert rows[0.1, 0.5]["gamma_per_decision"] == pytest.approx(0.95**0.2)
+    assert rows[0.1, 0.0]["gamma_per_decision"] == 0.95
+    for r in rows.values():
+        assert len(r["per_policy_s"]) == 2 and r["best_dual"]["policy"] in ("dual:-7", "dual:-6")
+        assert r["vs_dual"]["ratio"] == pytest.approx(
+            r["time_mean_s"] / r["best_dual"]["time_mean_s"]
+        )
+    assert rows[0.5, 0.5]["vs_first"]["ratio"] == 1.0
+    # the dual-mode rule at 0.1 s decides every tick: other times than at 0.5 s
+    assert rows[0.1, 0.5]["best_dual"]["time_mean_s"] != rows[0.5, 0.5]["best_dual"]["time_mean_s"]
+
+    def refuse(*a, **k):
+        raise AssertionError("trained or ran an episode again")
+
+    orig = period.train, period.run_episode
+    period.train = period.run_episode = refuse
+    try:
+        assert period.main([*ARGV, "--out", str(out)]) == 0
+    finally:
+        period.train, period.run_episode = orig
+    assert json.loads((out / "period.json").read_text())["rows"] == doc["rows"]
+
+
+def test_period_refuses_bad_arguments_before_running(tmp_path, capsys):
+    for extra, msg in (
+        (["--seeds", "1"], "at least 2"),
+        (["--discount-period", "0"], "must be > 0"),
+        (["--periods", "0.5", "--per-decision", "0.1"], "not one of --periods"),
+        (["--periods", "0.15", "--per-decision"], "whole"),
+    ):
+        with pytest.raises(SystemExit) as e:
+            period.main([*extra, "--out", str(tmp_path)])
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and msg in err, err

@@ -31,6 +31,9 @@ class Scenario:
     """Rectangles (xmin, ymin, xmax, ymax) covered by floor landmarks."""
     leaving_map_fails: bool
     """If true, leaving the mapped area (beyond world.lost_margin) ends the episode as a failure."""
+    landmark_density: float | None = None
+    """Landmarks per m² of this world (optional key; the generated worlds set it); None: the
+    config's world.landmark_density."""
 
     @property
     def path_length(self) -> float:
@@ -51,6 +54,9 @@ MAX_TIMEOUT_S = 86_400.0
 """A day of simulated time: a longer episode is a typo (an infinite one would never end)."""
 
 _KEYS = {"name", "timeout_s", "start", "waypoints", "walls", "mapped", "leaving_map_fails"}
+_OPTIONAL = {"landmark_density"}
+MAX_DENSITY = 1000.0
+"""Landmarks per m², world.landmark_density's own bound."""
 
 
 def _floats(value, n: int, what: str, where: str) -> tuple[float, ...]:
@@ -78,7 +84,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ScenarioError(f"{where}: not valid TOML: {e}") from None
-    unknown = set(data) - _KEYS
+    unknown = set(data) - _KEYS - _OPTIONAL
     if unknown:
         raise ScenarioError(f"{where}: unknown key(s) {sorted(unknown)}")
     missing = _KEYS - set(data)
@@ -120,6 +126,16 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                 f"{where}: mapped rectangle {r!r} must have xmax > xmin, ymax > ymin"
             )
         mapped.append((x0, y0, x1, y1))
+    density = data.get("landmark_density")
+    if density is not None and (
+        isinstance(density, bool)
+        or not isinstance(density, int | float)
+        or not 0 < density <= MAX_DENSITY
+    ):
+        raise ScenarioError(
+            f"{where}: landmark_density must be a number in (0, {MAX_DENSITY:g}] per m², "
+            f"got {density!r}"
+        )
     return Scenario(
         name=data["name"],
         timeout_s=float(timeout),
@@ -128,4 +144,5 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         walls=tuple(walls),  # type: ignore[arg-type]
         mapped=tuple(mapped),
         leaving_map_fails=data["leaving_map_fails"],
+        landmark_density=None if density is None else float(density),
     )

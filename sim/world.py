@@ -73,9 +73,10 @@ class World:
         self._motion_rng = np.random.default_rng(motion_ss)
         self._camera_rng = np.random.default_rng(camera_ss)
 
-        self.landmarks = LandmarkMap(
-            draw_landmarks(scenario.mapped, world.landmark_density, world_rng)
-        )
+        density = scenario.landmark_density
+        if density is None:  # the scenario does not fix it: the config's
+            density = world.landmark_density
+        self.landmarks = LandmarkMap(draw_landmarks(scenario.mapped, density, world_rng))
         self.yaw_sign = 1.0 if world_rng.random() < 0.5 else -1.0
         # A tyre effectively smaller on one side: reported straight travel turns the robot by
         # yaw_sign * yaw_error per metre, and the translation itself is unbiased.

@@ -98,7 +98,14 @@ def _parser() -> argparse.ArgumentParser:
     _common(hl)
 
     tr = sub.add_parser("train", help="learn a velocity policy with Sarsa(lambda)")
-    tr.add_argument("--scenario", default="hallway")
+    where = tr.add_mutually_exclusive_group()
+    where.add_argument("--scenario", default="hallway")
+    where.add_argument(
+        "--family",
+        default=None,
+        help="learn over a family of generated worlds (configs/families/NAME.toml or a path), "
+        "a world per episode drawn from the episode's seed",
+    )
     tr.add_argument(
         "--episodes", type=positive_int, default=None, help="default: learning.episodes"
     )
@@ -361,7 +368,12 @@ def _cmd_train(args) -> int:
             "deleting it starts over"
         )
     cfg = load_config(args.config, args.set)
-    scenario = load_scenario(args.scenario)
+    if args.family is not None:
+        from blurnav.sim.generator import load_family
+
+        scenario = load_family(args.family)
+    else:
+        scenario = load_scenario(args.scenario)
     episodes = args.episodes if args.episodes is not None else cfg.learning.episodes
     try:
         doc = train(

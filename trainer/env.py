@@ -50,8 +50,7 @@ class BlurNavEnv(gym.Env):
             high=np.array([1000.0, math.pi, 1000.0], dtype=np.float32),
             dtype=np.float32,
         )
-        max_ticks = math.ceil(self.scenario.timeout_s / self.cfg.world.dt)
-        self._max_steps = math.ceil(max_ticks / self.cfg.decision_ticks)
+        self._set_scenario(self.scenario)
         self.runtime = runtime
         self.world = None
         self.nav = None
@@ -61,8 +60,21 @@ class BlurNavEnv(gym.Env):
         obs = np.array([f.d, f.phi, f.h], dtype=np.float32)
         return np.clip(obs, self.observation_space.low, self.observation_space.high)
 
+    def _set_scenario(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        max_ticks = math.ceil(scenario.timeout_s / self.cfg.world.dt)
+        self._max_steps = math.ceil(max_ticks / self.cfg.decision_ticks)
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """A new episode; `options={"scenario": s}` runs it, and those after it, in scenario
+        `s` (training over a family of worlds)."""
         super().reset(seed=seed)
+        if options and "scenario" in options:
+            if not isinstance(options["scenario"], Scenario):
+                raise TypeError(
+                    f"options['scenario'] must be a Scenario, got {options['scenario']!r}"
+                )
+            self._set_scenario(options["scenario"])
         episode_seed = seed if seed is not None else int(self.np_random.integers(0, 2**31 - 1))
         self.episode_seed = episode_seed
         nav = make_navigator(self.cfg, self.scenario, None, self.runtime)

@@ -13,6 +13,7 @@ Averaging the iterates (Polyak and Juditsky 1992) leaves the learning itself unc
 "Which weights to ship").
 """
 
+import dataclasses
 import importlib.metadata
 from collections.abc import Callable
 from pathlib import Path
@@ -24,6 +25,7 @@ from blurnav.runtime_py.policies import PolicyError
 from blurnav.runtime_py.policies.artifact import content_hash, load_artifact, write_artifact
 from blurnav.runtime_py.policies.learned import LEARNED_FORMAT, LEARNED_VERSION
 from blurnav.runtime_py.rbf import RBFGrid
+from blurnav.sim.generator import Family, generate
 from blurnav.sim.scenario import Scenario
 from blurnav.trainer.config import Config
 from blurnav.trainer.env import BlurNavEnv
@@ -45,6 +47,14 @@ def _explore_rng(seed: int, k: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, k, 1]))
 
 
+def scenario_name(scenario) -> str:
+    """What a policy artifact names as its training world: the scenario's name, or for a
+    family `family:NAME:DIGEST` (the digest of its ranges, so an edited family is another)."""
+    if isinstance(scenario, Family):
+        return f"family:{scenario.name}:{content_hash(dataclasses.asdict(scenario))[:12]}"
+    return scenario.name
+
+
 def grid_of(cfg: Config) -> RBFGrid:
     L = cfg.learning
     return RBFGrid(tuple(L.rbf_counts), tuple(L.d_range), tuple(L.h_range), L.rbf_width)
@@ -62,9 +72,14 @@ def _package_version() -> str:
         return "unknown"
 
 
-def run_training_episode(env: BlurNavEnv, learner: SarsaLambda, seed: int, k: int, eps: float):
-    """One learning episode; returns (time_s, return, success, steps, stops)."""
-    obs, _ = env.reset(seed=episode_seed(seed, k))
+def run_training_episode(
+    env: BlurNavEnv, learner: SarsaLambda, seed: int, k: int, eps: float, family=None
+):
+    """One learning episode; returns (time_s, return, success, steps, stops). With a `family`
+    (sim.generator.Family) the episode's world is the family's world of the episode's seed."""
+    s = episode_seed(seed, k)
+    options = None if family is None else {"scenario": generate(family, s)}
+    obs, _ = env.reset(seed=s, options=options)
     rng = _explore_rng(seed, k)
     learner.reset_traces()
     phi = learner.features(obs)
@@ -88,7 +103,7 @@ def run_training_episode(env: BlurNavEnv, learner: SarsaLambda, seed: int, k: in
 
 def train(
     cfg: Config,
-    scenario: Scenario,
+    scenario: Scenario | Family,
     episodes: int,
     seed: int,
     out: str | Path,
@@ -107,12 +122,16 @@ def train(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    env = BlurNavEnv(scenario, cfg, runtime=runtime)
+    family = scenario if isinstance(scenario, Family) else None
+    if family is not None:  # a world per episode, drawn from the family
+        env = BlurNavEnv(generate(family, episode_seed(seed, 0)), cfg, runtime=runtime)
+    else:
+        env = BlurNavEnv(scenario, cfg, runtime=runtime)
     grid = grid_of(cfg)
     learner = SarsaLambda(grid, len(cfg.policy.actions), cfg.learning_per_decision)
     run_id = {
         "seed": seed,
-        "scenario": scenario.name,
+        "scenario": scenario_name(scenario),
         "config": content_hash(cfg.raw),
         "runtime": runtime,
         # the averaging window is the last episodes of *this* length: resuming a checkpoint
@@ -167,7 +186,7 @@ def train(
     done = finished(k)
     try:
         while k < episodes:
-            t, ret, ok, steps, stops = run_training_episode(env, learner, seed, k, eps)
+            t, ret, ok, steps, stops = run_training_episode(env, learner, seed, k, eps, family)
             for key, v in zip(CURVE_KEYS, (t, ret, ok, steps, stops), strict=True):
                 curve[key].append(round(v, 9) if isinstance(v, float) else v)
             if k + 1 > episodes - n_avg:
@@ -190,7 +209,7 @@ def train(
         "format": LEARNED_FORMAT,
         "format_version": LEARNED_VERSION,
         "package_version": _package_version(),
-        "scenario": scenario.name,
+        "scenario": scenario_name(scenario),
         "seed": seed,
         "episodes": episodes,
         "runtime": runtime,

@@ -1,0 +1,226 @@
+"""Worlds drawn from a family: a TOML of ranges (corridor width, leg lengths, landmark density,
+number of waypoints, walls or open mapped bands) and a seed give the same scenario every time.
+
+A world is a path of straight, axis-aligned legs from the start, each turning 90° left or right
+from the one before. Around each leg lies a band of the family's width, carrying landmarks; in a
+`corridor` family the band's outline is walled (the outline of the union of the bands), in an
+`open` family there are no walls and leaving the bands by more than world.lost_margin fails, as
+outdoors. A leg that would come within `MIN_GAP` of a band other than its neighbours is drawn
+again, so corridors never merge; the path runs along the bands' centre lines, so every waypoint
+is reachable with the band's half width of room on each side.
+
+Family file keys: name, kind ("corridor" or "open"), legs [min, max] (integers: the waypoints
+after the start), leg_length [min, max] m, width [min, max] m, landmark_density [min, max] /m²;
+each range is drawn uniformly per world (the width and density once per world, a length per leg).
+"""
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from blurnav.sim.scenario import MAX_DENSITY, Scenario, ScenarioError
+
+__all__ = [
+    "FAMILY_DIR",
+    "MIN_GAP",
+    "Family",
+    "generate",
+    "load_family",
+    "scenario_toml",
+]
+
+FAMILY_DIR = Path(__file__).resolve().parent.parent / "configs" / "families"
+MIN_GAP = 1.0
+"""m: the least distance between two bands that are not neighbours along the path."""
+END_MARGIN = 1.0
+"""m of band behind the start and beyond the goal."""
+MIN_WIDTH = 1.2
+"""m: room for the 0.38 m robot, its stop distance and its heading error on both sides."""
+MAX_TRIES = 200
+"""Draws of one leg before its path is drawn again, and of a path before the family is refused
+as too crowded to draw from."""
+SLOWEST = 0.1
+"""m/s, the slowest action: the timeout leaves room to drive the path at it."""
+
+_KINDS = ("corridor", "open")
+_KEYS = {"name", "kind", "legs", "leg_length", "width", "landmark_density"}
+
+
+@dataclass(frozen=True)
+class Family:
+    name: str
+    kind: str
+    legs: tuple[int, int]
+    leg_length: tuple[float, float]
+    width: tuple[float, float]
+    landmark_density: tuple[float, float]
+
+
+def _range(data, key: str, where: str, lo: float, hi: float, integer: bool = False):
+    v = data[key]
+    ok = isinstance(v, list) and len(v) == 2
+    ok = ok and all(not isinstance(x, bool) and isinstance(x, int | float) for x in v)
+    if ok and integer:
+        ok = all(isinstance(x, int) for x in v)
+    if not ok or not all(math.isfinite(x) for x in v) or not (lo <= v[0] <= v[1] <= hi):
+        kind = "integers" if integer else "numbers"
+        raise ScenarioError(
+            f"{where}: {key} must be [min, max], {kind} with {lo:g} <= min <= max <= {hi:g}, "
+            f"got {v!r}"
+        )
+    return (int(v[0]), int(v[1])) if integer else (float(v[0]), float(v[1]))
+
+
+def load_family(name_or_path: str | Path) -> Family:
+    """A family by name (a file in configs/families/) or by path; one ScenarioError line for a
+    missing, malformed or out-of-range file."""
+    text = str(name_or_path)
+    path = Path(text) if text.endswith(".toml") else FAMILY_DIR / f"{text}.toml"
+    if not path.is_file():
+        known = ", ".join(sorted(p.stem for p in FAMILY_DIR.glob("*.toml")))
+        raise ScenarioError(f"family file not found: {path} (known families: {known})")
+    where = str(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{where}: not valid TOML: {e}") from None
+    if set(data) != _KEYS:
+        extra, missing = sorted(set(data) - _KEYS), sorted(_KEYS - set(data))
+        raise ScenarioError(f"{where}: unknown key(s) {extra}, missing key(s) {missing}")
+    if not isinstance(data["name"], str) or not data["name"]:
+        raise ScenarioError(f"{where}: name must be a non-empty string")
+    if data["kind"] not in _KINDS:
+        raise ScenarioError(f"{where}: kind must be one of {', '.join(_KINDS)}")
+    return Family(
+        name=data["name"],
+        kind=data["kind"],
+        legs=_range(data, "legs", where, 1, 20, integer=True),
+        leg_length=_range(data, "leg_length", where, 1.0, 100.0),
+        width=_range(data, "width", where, MIN_WIDTH, 20.0),
+        landmark_density=_range(data, "landmark_density", where, 1.0, MAX_DENSITY),
+    )
+
+
+def _band(a, b, half: float, start: bool, end: bool) -> tuple[float, float, float, float]:
+    """The rectangle around the leg a -> b: half wide on each side, reaching half past each end
+    (END_MARGIN at the path's start and end)."""
+    (x0, y0), (x1, y1) = a, b
+    m0 = END_MARGIN if start else half
+    m1 = END_MARGIN if end else half
+    if y0 == y1:  # along x
+        lo, hi = (x0 - m0, x1 + m1) if x1 > x0 else (x1 - m1, x0 + m0)
+        return (lo, y0 - half, hi, y0 + half)
+    lo, hi = (y0 - m0, y1 + m1) if y1 > y0 else (y1 - m1, y0 + m0)
+    return (x0 - half, lo, x0 + half, hi)
+
+
+def _gap(r, q) -> float:
+    dx = max(q[0] - r[2], r[0] - q[2], 0.0)
+    dy = max(q[1] - r[3], r[1] - q[3], 0.0)
+    return math.hypot(dx, dy)
+
+
+def _outline(rects) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """The walls around the union of axis-aligned rectangles: each edge, less its parts inside
+    another rectangle; an edge two rectangles share is kept once."""
+    walls = set()
+    for i, (x0, y0, x1, y1) in enumerate(rects):
+        edges = [("h", y0, x0, x1), ("h", y1, x0, x1), ("v", x0, y0, y1), ("v", x1, y0, y1)]
+        for axis, c, lo, hi in edges:
+            pieces = [(lo, hi)]
+            for j, (a0, b0, a1, b1) in enumerate(rects):
+                if j == i:
+                    continue
+                # the other's open interior along this edge, if the edge line crosses it
+                inside = b0 < c < b1 if axis == "h" else a0 < c < a1
+                if not inside:
+                    continue
+                s, e = (a0, a1) if axis == "h" else (b0, b1)
+                pieces = [
+                    p for lo_, hi_ in pieces for p in ((lo_, min(hi_, s)), (max(lo_, e), hi_))
+                ]
+                pieces = [(p, q) for p, q in pieces if q - p > 1e-9]
+            for p, q in pieces:
+                seg = ((p, c), (q, c)) if axis == "h" else ((c, p), (c, q))
+                walls.add(tuple(tuple(round(v, 9) for v in pt) for pt in seg))
+    return sorted(walls)
+
+
+def _path(rng, legs: int, lengths, half: float):
+    """Points of a path of `legs` legs whose bands keep MIN_GAP from every band but their
+    neighbours, or None when a leg found no room in MAX_TRIES draws (a spiral into itself)."""
+    heading = 0  # quarter turns from +x; the first leg runs along +x
+    points = [(0.0, 0.0)]
+    for k in range(legs):
+        earlier = [
+            _band(points[i], points[i + 1], half, i == 0, False) for i in range(len(points) - 2)
+        ]
+        for _ in range(MAX_TRIES):
+            h = (heading + (0 if k == 0 else int(rng.choice((-1, 1))))) % 4
+            length = float(rng.uniform(*lengths))
+            dx, dy = ((1, 0), (0, 1), (-1, 0), (0, -1))[h]
+            x, y = points[-1]
+            nxt = (round(x + dx * length, 6), round(y + dy * length, 6))
+            band = _band(points[-1], nxt, max(half, END_MARGIN), k == 0, False)
+            if all(_gap(band, r) >= MIN_GAP for r in earlier):
+                break
+        else:
+            return None
+        heading = h
+        points.append(nxt)
+    return points
+
+
+def generate(family: Family, seed: int) -> Scenario:
+    """The world `seed` of `family`: the same seed, the same world."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x6E6176]))
+    width = float(rng.uniform(*family.width))
+    density = float(rng.uniform(*family.landmark_density))
+    legs = int(rng.integers(family.legs[0], family.legs[1] + 1))
+    half = width / 2.0
+    for _ in range(MAX_TRIES):  # a path that spiralled into itself is drawn again
+        points = _path(rng, legs, family.leg_length, half)
+        if points is not None:
+            break
+    else:
+        raise ScenarioError(
+            f"family {family.name!r}: no room for {legs} legs in world {seed} "
+            f"(legs too short for the width, MIN_GAP {MIN_GAP:g} m between bands)"
+        )
+    n = len(points) - 1
+    mapped = tuple(_band(points[i], points[i + 1], half, i == 0, i == n - 1) for i in range(n))
+    path = sum(math.dist(a, b) for a, b in zip(points, points[1:], strict=False))
+    return Scenario(
+        name=f"{family.name}-{seed}",
+        timeout_s=float(math.ceil(1.5 * path / SLOWEST + 30.0)),
+        start=(0.0, 0.0, 0.0),
+        waypoints=tuple(points[1:]),
+        walls=tuple(_outline(mapped)) if family.kind == "corridor" else (),
+        mapped=mapped,
+        leaving_map_fails=family.kind == "open",
+        landmark_density=density,
+    )
+
+
+def scenario_toml(s: Scenario) -> str:
+    """`s` as a scenario file that load_scenario reads back to the same scenario."""
+
+    def pt(p) -> str:
+        return "[" + ", ".join(repr(float(v)) for v in p) + "]"
+
+    walls = ",\n".join(f"  [{pt(a)}, {pt(b)}]" for a, b in s.walls)
+    lines = [
+        f"name = {s.name!r}".replace("'", '"'),
+        f"timeout_s = {s.timeout_s!r}",
+        f"start = {pt(s.start)}",
+        "waypoints = [" + ", ".join(pt(w) for w in s.waypoints) + "]",
+        "walls = [\n" + walls + ",\n]" if s.walls else "walls = []",
+        "mapped = [" + ", ".join(pt(r) for r in s.mapped) + "]",
+        f"leaving_map_fails = {'true' if s.leaving_map_fails else 'false'}",
+    ]
+    if s.landmark_density is not None:
+        lines.append(f"landmark_density = {s.landmark_density!r}")
+    return "\n".join(lines) + "\n"

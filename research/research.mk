@@ -5,7 +5,7 @@ R := $(BIN)/python -m research
 K_SHIPPED ?= 50
 
 .PHONY: reproduce-shipped transfer density ablation frontier budget oracle iterates iterates-grid \
-  midpoint robustness deep scaling sensitivity period all-results
+  midpoint robustness deep scaling sensitivity period family all-results
 
 reproduce-shipped: $(STAMP)  ## section 5 with the shipped config, K = 50 (about 45 min)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
@@ -27,6 +27,9 @@ budget: $(STAMP)  ## the shipped learner at 500, 1000 and 2000 episodes, 8 seeds
 
 oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per-tick rules (after sweep)
 	$(R).oracle --workers 2
+
+family: $(STAMP)  ## policies learned over the generated families against hallway-only ones and the per-family baselines (about 10 min)
+	$(R).family --policies 8 --workers 2
 
 period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds (about 13 min)
 	$(R).period --seeds 8 --workers 2
@@ -104,5 +107,5 @@ scaling: $(STAMP)  ## ticks/s per worker and parallel efficiency on 1 and 2 work
 	$(BIN)/python -m tools.scaling --cache $(SCALING_CACHE) --policies $(SCALING_K)
 
 all-results: $(STAMP)  ## every result the docs quote, in dependency order (many hours)
-	$(MAKE) results hil robustness frontier oracle midpoint budget ablation iterates deep sensitivity period \
+	$(MAKE) results hil robustness frontier oracle midpoint budget ablation iterates deep sensitivity period family \
 	  firmware-test scaling reproduce reproduce-shipped transfer density

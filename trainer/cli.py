@@ -102,9 +102,10 @@ def _parser() -> argparse.ArgumentParser:
     where.add_argument("--scenario", default="hallway")
     where.add_argument(
         "--family",
+        nargs="+",
         default=None,
-        help="learn over a family of generated worlds (configs/families/NAME.toml or a path), "
-        "a world per episode drawn from the episode's seed",
+        help="learn over families of generated worlds (configs/families/NAME.toml or paths): "
+        "episode k in a world of family k mod their number, drawn from the episode's seed",
     )
     tr.add_argument(
         "--episodes", type=positive_int, default=None, help="default: learning.episodes"
@@ -371,7 +372,7 @@ def _cmd_train(args) -> int:
     if args.family is not None:
         from blurnav.sim.generator import load_family
 
-        scenario = load_family(args.family)
+        scenario = tuple(load_family(f) for f in args.family)
     else:
         scenario = load_scenario(args.scenario)
     episodes = args.episodes if args.episodes is not None else cfg.learning.episodes
@@ -390,7 +391,7 @@ def _cmd_train(args) -> int:
         print(f"blurnav: interrupted; resume with --resume (checkpoint {ckpt})")
         return 130
     png = Path(args.out).with_suffix(".curve.png")
-    plot_curve(doc["curve"], png, f"{scenario.name}, seed {args.seed}")
+    plot_curve(doc["curve"], png, f"{doc['scenario']}, seed {args.seed}")
     c = doc["curve"]
     last = c["time_s"][-50:]
     print(

@@ -49,9 +49,14 @@ def _explore_rng(seed: int, k: int) -> np.random.Generator:
 
 def scenario_name(scenario) -> str:
     """What a policy artifact names as its training world: the scenario's name, or for a
-    family `family:NAME:DIGEST` (the digest of its ranges, so an edited family is another)."""
+    family `family:NAME:DIGEST` (the digest of its ranges, so an edited family is another), for
+    several families `family:A+B:DIGEST`."""
     if isinstance(scenario, Family):
-        return f"family:{scenario.name}:{content_hash(dataclasses.asdict(scenario))[:12]}"
+        scenario = (scenario,)
+    if isinstance(scenario, tuple):
+        names = "+".join(f.name for f in scenario)
+        digest = content_hash({"families": [dataclasses.asdict(f) for f in scenario]})[:12]
+        return f"family:{names}:{digest}"
     return scenario.name
 
 
@@ -73,12 +78,13 @@ def _package_version() -> str:
 
 
 def run_training_episode(
-    env: BlurNavEnv, learner: SarsaLambda, seed: int, k: int, eps: float, family=None
+    env: BlurNavEnv, learner: SarsaLambda, seed: int, k: int, eps: float, families=()
 ):
-    """One learning episode; returns (time_s, return, success, steps, stops). With a `family`
-    (sim.generator.Family) the episode's world is the family's world of the episode's seed."""
+    """One learning episode; returns (time_s, return, success, steps, stops). With `families`
+    (sim.generator.Family, a tuple of them) episode k's world is family k mod their number's
+    world of the episode's seed."""
     s = episode_seed(seed, k)
-    options = None if family is None else {"scenario": generate(family, s)}
+    options = None if not families else {"scenario": generate(families[k % len(families)], s)}
     obs, _ = env.reset(seed=s, options=options)
     rng = _explore_rng(seed, k)
     learner.reset_traces()
@@ -103,7 +109,7 @@ def run_training_episode(
 
 def train(
     cfg: Config,
-    scenario: Scenario | Family,
+    scenario: Scenario | Family | tuple[Family, ...],
     episodes: int,
     seed: int,
     out: str | Path,
@@ -122,10 +128,13 @@ def train(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    family = scenario if isinstance(scenario, Family) else None
-    if family is not None:  # a world per episode, drawn from the family
-        env = BlurNavEnv(generate(family, episode_seed(seed, 0)), cfg, runtime=runtime)
+    families = (scenario,) if isinstance(scenario, Family) else scenario
+    if isinstance(families, tuple):  # a world per episode, drawn from the families in turn
+        if not families or not all(isinstance(f, Family) for f in families):
+            raise ValueError(f"train: expected a Scenario, a Family or Families, got {scenario!r}")
+        env = BlurNavEnv(generate(families[0], episode_seed(seed, 0)), cfg, runtime=runtime)
     else:
+        families = ()
         env = BlurNavEnv(scenario, cfg, runtime=runtime)
     grid = grid_of(cfg)
     learner = SarsaLambda(grid, len(cfg.policy.actions), cfg.learning_per_decision)
@@ -186,7 +195,7 @@ def train(
     done = finished(k)
     try:
         while k < episodes:
-            t, ret, ok, steps, stops = run_training_episode(env, learner, seed, k, eps, family)
+            t, ret, ok, steps, stops = run_training_episode(env, learner, seed, k, eps, families)
             for key, v in zip(CURVE_KEYS, (t, ret, ok, steps, stops), strict=True):
                 curve[key].append(round(v, 9) if isinstance(v, float) else v)
             if k + 1 > episodes - n_avg:

@@ -1,0 +1,289 @@
+"""`make family`: one policy for a family of worlds, against the hallway-only policy and the
+baselines swept per family.
+
+The shipped policy is learned in one 2 m hallway; its state (d, phi, h) carries nothing of how
+much room there is. This probe learns K policies over the generated families (`--families`,
+configs/families/; learning episode k in a world of family k mod their number, drawn from the
+episode's seed) and K on the hallway alone (the shipped main job's setting, training seeds 1..K),
+both with the shipped config. It evaluates them greedily, with the constants and the dual-mode
+thresholds of `make sweep` swept per family:
+- on `--worlds` held-out worlds per family (world seeds 1..N, one episode each with that seed;
+  no learning episode's world seed is among them, checked);
+- on every shipped scenario (seeds 1..`--episodes`).
+
+Per family and scenario: family policies / best constant and / best dual-mode, and family /
+hallway-only policies, each by the paired t-test over the worlds (the K policies' mean per
+world) with the Wilcoxon test beside it; success rates. The best baselines are picked on the
+worlds they are compared on, which favours them. Jobs are cached under `<cache>/runs`, named by
+their inputs. Writes `<out>/family.md` (and .json).
+"""
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from joblib import Parallel, delayed
+from tqdm import tqdm
+
+from blurnav.runtime_py.fileio import write_text_atomic
+from blurnav.runtime_py.policies import parse_policy
+from blurnav.sim.generator import generate, load_family
+from blurnav.sim.scenario import SCENARIO_DIR, ScenarioError, load_scenario
+from blurnav.trainer.argtypes import positive_int, workers_int
+from blurnav.trainer.config import load_config
+from blurnav.trainer.jobs import inputs_digest
+from blurnav.trainer.loop import run_episode
+from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
+from blurnav.trainer.stats import mean_ci95, paired
+from blurnav.trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS
+from blurnav.trainer.train import episode_seed, train
+
+__all__ = ["HALLWAY_LOSS", "main", "shipped_scenarios"]
+
+HALLWAY_LOSS = 0.02
+"""The family policies may lose at most this much against the hallway-only ones on the hallway."""
+
+
+def shipped_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def _episodes(where: tuple[str, str], n: int):
+    """(scenario, seed) of each evaluation episode: a family's held-out worlds 1..n, one
+    episode each, or a shipped scenario's seeds 1..n."""
+    kind, name = where
+    if kind == "family":
+        f = load_family(name)
+        return [(generate(f, w), w) for w in range(1, n + 1)]
+    s = load_scenario(name)
+    return [(s, k) for k in range(1, n + 1)]
+
+
+def _evaluate(config, spec: str, where, n: int, path: Path) -> dict:
+    if path.is_file():
+        return json.loads(path.read_text())
+    cfg = load_config(config)
+    policy = parse_policy(spec, cfg.policy)
+    times, success = [], []
+    for scenario, seed in _episodes(where, n):
+        r = run_episode(cfg, scenario, policy, seed, runtime="c")
+        times.append(r.time_s if r.success else scenario.timeout_s)
+        success.append(bool(r.success))
+    out = {"policy": spec, "where": list(where), "times_s": times, "success": success}
+    write_text_atomic(path, json.dumps(out))
+    return out
+
+
+def _train(config, families: tuple[str, ...], seed: int, episodes: int, path: Path) -> str:
+    if not path.is_file():
+        cfg = load_config(config)
+        world = tuple(load_family(f) for f in families) if families else load_scenario("hallway")
+        train(cfg, world, episodes, seed, path, runtime="c")
+    return str(path)
+
+
+def _parallel(workers: int, desc: str, calls: list) -> list:
+    it = Parallel(n_jobs=workers, return_as="generator")(delayed(f)(*a) for f, a in calls)
+    return list(tqdm(it, total=len(calls), desc=desc))
+
+
+def _test(a, b) -> dict:
+    p = paired(a, b)
+    return {"ratio": p.ratio, "p": p.p, "p_wilcoxon": p.p_wilcoxon, "significant": p.significant}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m research.family")
+    ap.add_argument("--config", default=None, help="the config (default configs/blurnav.toml)")
+    ap.add_argument("--families", nargs="+", default=["office", "narrow", "yard"])
+    ap.add_argument("--policies", type=positive_int, default=8, help="K per kind of policy")
+    ap.add_argument("--worlds", type=positive_int, default=40, help="held-out worlds per family")
+    ap.add_argument("--episodes", type=positive_int, default=50, help="per shipped scenario")
+    ap.add_argument("--scenarios", nargs="*", default=None, help="default: every shipped one")
+    ap.add_argument("--train-episodes", type=positive_int, default=None, help="the config's")
+    ap.add_argument("--constants", type=float, nargs="+", default=list(DEFAULT_CONSTANTS))
+    ap.add_argument("--thresholds", type=float, nargs="+", default=list(DEFAULT_THRESHOLDS))
+    ap.add_argument("--workers", type=workers_int, default=2)
+    ap.add_argument("--out", default="results/family")
+    add_cache_argument(ap)
+    args = ap.parse_args(argv)
+    if args.policies < 2 or args.worlds < 2 or args.episodes < 2:
+        ap.error("--policies, --worlds and --episodes must be at least 2 (the tests)")
+    scenarios = shipped_scenarios() if args.scenarios is None else args.scenarios
+    if "hallway" not in scenarios:
+        ap.error("--scenarios must include hallway (the hallway-only policies' own world)")
+    try:  # every family and scenario loads, and its first world draws, before any run
+        fams = {f: load_family(f) for f in args.families}
+        for f in fams.values():
+            generate(f, 1)
+        for s in scenarios:
+            load_scenario(s)
+    except ScenarioError as e:
+        ap.error(str(e))
+    cfg = load_config(args.config)
+    train_episodes = args.train_episodes or cfg.learning.episodes
+    seeds = range(1, args.policies + 1)
+    held_out = set(range(1, args.worlds + 1))
+    clash = [(s, k) for s in seeds for k in range(train_episodes) if episode_seed(s, k) in held_out]
+    if clash:  # never true for 32-bit hashed seeds in practice; refuse rather than leak
+        ap.error(f"a learning episode's world seed is a held-out world: {clash[0]}")
+    runs = Path(args.cache or default_cache(args.out)) / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+
+    def policy_path(families: tuple[str, ...], seed: int) -> Path:
+        world = [json.loads(json.dumps(vars(fams[f]))) for f in families] or "hallway"
+        doc = {"config": cfg.cache_raw, "world": world, "seed": seed, "episodes": train_episodes}
+        label = "+".join(families) or "hallway"
+        return runs / f"policy-{label}-{seed}-{inputs_digest(doc)}.json"
+
+    kinds = {"family": tuple(args.families), "hallway-only": ()}
+    calls = [
+        (_train, (args.config, fs, s, train_episodes, policy_path(fs, s)))
+        for fs in kinds.values()
+        for s in seeds
+    ]
+    places = [("family", f) for f in args.families] + [("scenario", s) for s in scenarios]
+
+    def n_of(where) -> int:
+        return args.worlds if where[0] == "family" else args.episodes
+
+    def eval_call(spec: str, where, key: str):
+        doc = {"config": cfg.cache_raw, "spec": key, "where": list(where), "n": n_of(where)}
+        if where[0] == "family":
+            doc["family"] = vars(fams[where[1]])
+        path = runs / f"eval-{inputs_digest(json.loads(json.dumps(doc)))}.json"
+        return _evaluate, (args.config, spec, where, n_of(where), path)
+
+    specs = [f"constant:{v:g}" for v in args.constants] + [f"dual:{t:g}" for t in args.thresholds]
+    base_calls = [eval_call(s, w, s) for w in places for s in specs]
+    flat = _parallel(args.workers, "family, learning and baselines", calls + base_calls)
+    paths = {
+        name: flat[i * args.policies : (i + 1) * args.policies] for i, name in enumerate(kinds)
+    }
+    baselines = flat[len(calls) :]
+    calls = [
+        eval_call(f"learned:{p}", w, Path(p).name)
+        for name in kinds
+        for p in paths[name]
+        for w in places
+    ]
+    flat = _parallel(args.workers, "family, evaluations", calls)
+    learned, i = {}, 0
+    for name in kinds:
+        for _ in paths[name]:
+            for w in places:
+                learned.setdefault((name, w), []).append(flat[i])
+                i += 1
+    wall = time.monotonic() - t0
+    rows = []
+    for w in places:
+        base = [r for r in baselines if tuple(r["where"]) == w]
+        const = min(
+            (r for r in base if r["policy"].startswith("constant:")),
+            key=lambda r: np.mean(r["times_s"]),
+        )
+        dual = min(
+            (r for r in base if r["policy"].startswith("dual:")),
+            key=lambda r: np.mean(r["times_s"]),
+        )
+        fam = learned["family", w]
+        hall = learned["hallway-only", w]
+        per_world = {
+            k: np.mean([r["times_s"] for r in v], axis=0).tolist()
+            for k, v in (("family", fam), ("hallway-only", hall))
+        }
+        summary = {}
+        for k, v in (("family", fam), ("hallway-only", hall)):
+            per_policy = [float(np.mean(r["times_s"])) for r in v]
+            m, ci = mean_ci95(per_policy)
+            summary[k] = {
+                "time_mean_s": m,
+                "time_ci95_s": ci,
+                "per_policy_s": per_policy,
+                "success_rate": float(np.mean([r["success"] for r in v])),
+                "vs_dual": _test(per_world[k], dual["times_s"]),
+                "vs_constant": _test(per_world[k], const["times_s"]),
+            }
+        rows.append(
+            {
+                "where": list(w),
+                "episodes": n_of(w),
+                "best_constant": _base(const),
+                "best_dual": _base(dual),
+                **summary,
+                "family_vs_hallway_only": _test(per_world["family"], per_world["hallway-only"]),
+            }
+        )
+    doc = {"families": args.families, "hallway_loss": HALLWAY_LOSS, "rows": rows}
+    write_tables(args.out, "family", _lines(args, rows, train_episodes, wall), doc)
+    return 0
+
+
+def _base(r: dict) -> dict:
+    return {
+        "policy": r["policy"],
+        "time_mean_s": float(np.mean(r["times_s"])),
+        "success_rate": float(np.mean(r["success"])),
+    }
+
+
+def _cmp(t: dict) -> str:
+    return f"{t['ratio']:.3f} ({t['p']:.2g}; {t['p_wilcoxon']:.2g})"
+
+
+def _lines(args, rows: list[dict], train_episodes: int, wall: float) -> list[str]:
+    config = f" --config {args.config}" if args.config else ""
+    fams = " ".join(args.families)
+    lines = [
+        f"`python -m research.family{config} --families {fams} --policies {args.policies} "
+        f"--worlds {args.worlds} --episodes {args.episodes}`: {args.policies} policies learned "
+        f"over the families ({train_episodes} episodes, a world per episode, family k mod "
+        f"{len(args.families)}) and {args.policies} on the hallway alone (training seeds "
+        f"1..{args.policies}); evaluated greedily, C core, on held-out worlds 1..{args.worlds} "
+        f"per family and seeds 1..{args.episodes} per shipped scenario, beside the constants "
+        "and dual-mode thresholds swept there. Ratios: the paired t-test over the worlds of the "
+        "K policies' mean per world (p; Wilcoxon p). The best baselines are picked on these "
+        "same worlds.",
+        "",
+        f"Wall time of this run: {wall / 60:.1f} min on {args.workers} workers (cached jobs are "
+        "read, not rerun).",
+        "",
+        "| worlds | best constant [s] | best dual-mode [s] | family policies [s] | / dual | "
+        "/ constant | hallway-only policies [s] | / dual | family / hallway-only | success: "
+        "family, hallway-only, dual |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        kind, name = r["where"]
+        label = f"family {name} ({r['episodes']} worlds)" if kind == "family" else name
+        f, h, c, d = r["family"], r["hallway-only"], r["best_constant"], r["best_dual"]
+        lines.append(
+            f"| {label} | {c['policy']}: {c['time_mean_s']:.2f} | {d['policy']}: "
+            f"{d['time_mean_s']:.2f} | {f['time_mean_s']:.2f} ± {f['time_ci95_s']:.2f} "
+            f"| {_cmp(f['vs_dual'])} | {_cmp(f['vs_constant'])} | {h['time_mean_s']:.2f} ± "
+            f"{h['time_ci95_s']:.2f} | {_cmp(h['vs_dual'])} | **{_cmp(r['family_vs_hallway_only'])}"
+            f"** | {100 * f['success_rate']:.0f} %, {100 * h['success_rate']:.0f} %, "
+            f"{100 * d['success_rate']:.0f} % |"
+        )
+    slower = [
+        r["where"][1]
+        for r in rows
+        if r["family"]["vs_dual"]["significant"] and r["family"]["vs_dual"]["ratio"] > 1.0
+    ]
+    hall = next(r for r in rows if r["where"] == ["scenario", "hallway"])
+    loss = hall["family_vs_hallway_only"]["ratio"] - 1.0
+    lines += [
+        "",
+        "Targets: no worlds where the family policies are significantly slower than the best "
+        "dual-mode: " + ("met." if not slower else f"not met ({', '.join(slower)}).") + " On "
+        f"the hallway, family / hallway-only {1 + loss:.3f}, a loss of at most "
+        f"{100 * HALLWAY_LOSS:.0f} %: {'met' if loss <= HALLWAY_LOSS else 'not met'}.",
+    ]
+    return lines
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,60 @@
+import json
+
+import pytest
+
+import research.family as family
+
+ARGV = ["--families", "office", "yard", "--policies", "2", "--worlds", "3", "--episodes", "3"]
+ARGV += ["--train-episodes", "3", "--constants", "0.5", "1", "--thresholds", "-7", "-6"]
+ARGV += ["--scenarios", "hallway", "hallway_2m", "--workers", "1"]
+
+
+def test_family_compares_both_kinds_of_policy_on_every_world_and_reads_its_cache(tmp_path):
+    out = tmp_path / "family"
+    assert family.main([*ARGV, "--out", str(out)]) == 0
+    doc = json.loads((out / "family.json").read_text())
+    where = [tuple(r["where"]) for r in doc["rows"]]
+    assert where == [
+        ("family", "office"),
+        ("family", "yard"),
+        ("scenario", "hallway"),
+        ("scenario", "hallway_2m"),
+    ]
+    for r in doc["rows"]:
+        for kind in ("family", "hallway-only"):
+            assert len(r[kind]["per_policy_s"]) == 2
+        t = r["family_vs_hallway_only"]
+        assert t["ratio"] == pytest.approx(
+            r["family"]["time_mean_s"] / r["hallway-only"]["time_mean_s"]
+        )
+        assert r["best_dual"]["policy"] in ("dual:-7", "dual:-6")
+    md = (out / "family.md").read_text()
+    assert "| family office (3 worlds) |" in md and "Targets:" in md
+    # the two kinds were learned apart: a family policy and a hallway one per seed
+    runs = out / "cache" / "runs"
+    assert len(list(runs.glob("policy-office+yard-*.json"))) == 2
+    assert len(list(runs.glob("policy-hallway-*.json"))) == 2
+
+    def refuse(*a, **k):
+        raise AssertionError("trained or ran an episode again")
+
+    orig = family.train, family.run_episode
+    family.train = family.run_episode = refuse
+    try:
+        assert family.main([*ARGV, "--out", str(out)]) == 0
+    finally:
+        family.train, family.run_episode = orig
+    assert json.loads((out / "family.json").read_text()) == doc
+
+
+def test_family_refuses_bad_arguments_before_running(tmp_path, capsys):
+    for extra, msg in (
+        (["--policies", "1"], "at least 2"),
+        (["--families", "nosuch"], "family file not found"),
+        (["--scenarios", "multi"], "must include hallway"),
+        (["--scenarios", "hallway", "nosuch"], "scenario file not found"),
+    ):
+        with pytest.raises(SystemExit) as e:
+            family.main([*extra, "--out", str(tmp_path)])
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and msg in err, err

@@ -84,8 +84,12 @@ def _learn(config, overrides, seed: int, episodes: int, eval_episodes: int, runs
     return {**r, "seed": seed}
 
 
-def _overrides(period: float, discount_period: float) -> list[str]:
-    return [f"policy.decision_period={period!r}", f"learning.discount_period={discount_period!r}"]
+def _overrides(period: float, discount_period: float, extra=()) -> list[str]:
+    return [
+        *extra,
+        f"policy.decision_period={period!r}",
+        f"learning.discount_period={discount_period!r}",
+    ]
 
 
 def _parallel(workers: int, desc: str, calls: list) -> list:
@@ -113,6 +117,12 @@ def main(argv=None) -> int:
     ap.add_argument("--thresholds", type=float, nargs="+", default=list(DEFAULT_THRESHOLDS))
     ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--oracle", default="results/oracle/oracle.json", help="the floor's table")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        help="a config override for every row, e.g. learning.rbf_counts=[10,3,8] (repeatable)",
+    )
     ap.add_argument("--out", default="results/period")
     add_cache_argument(ap)
     args = ap.parse_args(argv)
@@ -129,17 +139,17 @@ def main(argv=None) -> int:
     rows_in += [(p, 0.0) for p in args.per_decision]
     for p, dp in rows_in:  # a period that is no whole number of ticks fails here, before any run
         try:
-            load_config(args.config, _overrides(p, dp))
+            load_config(args.config, _overrides(p, dp, args.set))
         except ConfigError as e:
             ap.error(str(e))
-    base = load_config(args.config)
+    base = load_config(args.config, args.set)
     train_episodes = args.train_episodes or base.learning.episodes
     runs = Path(args.cache or default_cache(args.out)) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
 
     def dual_call(p: float, t: float):
-        ov = _overrides(p, 0.0)
+        ov = _overrides(p, 0.0, args.set)
         cfg = load_config(args.config, ov)
         spec = f"dual:{t:g}"
         doc = {"config": cfg.cache_raw, "spec": spec, "episodes": args.episodes}
@@ -159,7 +169,7 @@ def main(argv=None) -> int:
         for i, p in enumerate(args.periods)
     }
     calls = [
-        (_learn, (args.config, _overrides(p, dp), s, train_episodes, args.episodes, runs))
+        (_learn, (args.config, _overrides(p, dp, args.set), s, train_episodes, args.episodes, runs))
         for p, dp in rows_in
         for s in range(1, args.seeds + 1)
     ]
@@ -172,7 +182,7 @@ def main(argv=None) -> int:
     first = learned[rows_in[0]]
     table = []
     for (p, dp), rs in learned.items():
-        cfg = load_config(args.config, _overrides(p, dp))
+        cfg = load_config(args.config, _overrides(p, dp, args.set))
         per_policy = [float(np.mean(r["times_s"])) for r in rs]
         mean, ci = mean_ci95(per_policy)
         per_world = np.mean([r["times_s"] for r in rs], axis=0)
@@ -214,6 +224,7 @@ def _ratio(x) -> str:
 
 def _lines(args, table, train_episodes, floor, wall) -> list[str]:
     config = f" --config {args.config}" if args.config else ""
+    config += "".join(f" --set {o}" for o in args.set)
     periods = " ".join(f"{p:g}" for p in args.periods)
     lines = [
         f"`python -m research.period{config} --periods {periods} --seeds {args.seeds} "

@@ -33,6 +33,8 @@ family: $(STAMP)  ## policies learned over the generated families against hallwa
 
 period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds (about 13 min)
 	$(R).period --seeds 8 --workers 2
+	$(R).period --seeds 8 --workers 2 --periods 0.2 --per-decision \
+	  --set 'learning.rbf_counts=[10,3,10]' --out results/period/h10
 
 sensitivity: $(STAMP)  ## learned against the re-swept baselines over sensor noise x camera footprint (about 15 min)
 	$(R).sensitivity --policies 8 --workers 2

@@ -50,3 +50,16 @@ def test_period_refuses_bad_arguments_before_running(tmp_path, capsys):
             period.main([*extra, "--out", str(tmp_path)])
         err = capsys.readouterr().err
         assert e.value.code == 2 and msg in err, err
+
+
+def test_period_passes_its_overrides_to_every_row(tmp_path):
+    out = tmp_path / "h"
+    argv = ["--periods", "0.5", "--per-decision", "--seeds", "2", "--episodes", "2"]
+    argv += ["--train-episodes", "2", "--thresholds", "-6", "--workers", "1"]
+    argv += ["--set", "learning.rbf_counts=[10,3,10]", "--out", str(out)]
+    assert period.main(argv) == 0
+    policies = [p for p in (out / "cache" / "runs").glob("policy-*.json") if ".eval" not in p.name]
+    assert len(policies) == 2
+    for p in policies:
+        assert json.loads(p.read_text())["rbf"]["counts"] == [10, 3, 10]
+    assert "--set learning.rbf_counts=[10,3,10]" in (out / "period.md").read_text()

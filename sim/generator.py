@@ -15,13 +15,12 @@ each range is drawn uniformly per world (the width and density once per world, a
 """
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from blurnav.sim.scenario import MAX_DENSITY, Scenario, ScenarioError
+from blurnav.sim.scenario import MAX_DENSITY, Scenario, ScenarioError, read_named_toml
 
 __all__ = [
     "FAMILY_DIR",
@@ -77,16 +76,7 @@ def _range(data, key: str, where: str, lo: float, hi: float, integer: bool = Fal
 def load_family(name_or_path: str | Path) -> Family:
     """A family by name (a file in configs/families/) or by path; one ScenarioError line for a
     missing, malformed or out-of-range file."""
-    text = str(name_or_path)
-    path = Path(text) if text.endswith(".toml") else FAMILY_DIR / f"{text}.toml"
-    if not path.is_file():
-        known = ", ".join(sorted(p.stem for p in FAMILY_DIR.glob("*.toml")))
-        raise ScenarioError(f"family file not found: {path} (known families: {known})")
-    where = str(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{where}: not valid TOML: {e}") from None
+    where, data = read_named_toml(name_or_path, FAMILY_DIR, "family", "families")
     if set(data) != _KEYS:
         extra, missing = sorted(set(data) - _KEYS), sorted(_KEYS - set(data))
         raise ScenarioError(f"{where}: unknown key(s) {extra}, missing key(s) {missing}")

@@ -70,20 +70,25 @@ def _floats(value, n: int, what: str, where: str) -> tuple[float, ...]:
     return tuple(out)
 
 
+def read_named_toml(
+    name_or_path: str | Path, folder: Path, what: str, plural: str
+) -> tuple[str, dict]:
+    """The tables of a TOML file named NAME (folder/NAME.toml) or given by path, and the path
+    as text; one ScenarioError line for a missing file (naming the known ones) or bad TOML."""
+    text = str(name_or_path)
+    path = Path(text) if text.endswith(".toml") else folder / f"{text}.toml"
+    if not path.is_file():
+        known = ", ".join(sorted(p.stem for p in folder.glob("*.toml")))
+        raise ScenarioError(f"{what} file not found: {path} (known {plural}: {known})")
+    try:
+        return str(path), tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a scenario by name (a file in configs/scenarios/) or by path to a TOML file."""
-    text = str(name_or_path)
-    path = Path(text)
-    if not text.endswith(".toml"):
-        path = SCENARIO_DIR / f"{text}.toml"
-    if not path.is_file():
-        known = ", ".join(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
-        raise ScenarioError(f"scenario file not found: {path} (known scenarios: {known})")
-    where = str(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{where}: not valid TOML: {e}") from None
+    where, data = read_named_toml(name_or_path, SCENARIO_DIR, "scenario", "scenarios")
     unknown = set(data) - _KEYS - _OPTIONAL
     if unknown:
         raise ScenarioError(f"{where}: unknown key(s) {sorted(unknown)}")

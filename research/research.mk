@@ -30,6 +30,8 @@ oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per
 
 family: $(STAMP)  ## policies learned over the generated families against hallway-only ones and the per-family baselines (about 10 min)
 	$(R).family --policies 8 --workers 2
+	$(R).family --policies 8 --workers 2 --train-episodes 1500 --cache build/cache/family \
+	  --out results/family/e1500
 
 period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds (about 13 min)
 	$(R).period --seeds 8 --workers 2

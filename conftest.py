@@ -27,12 +27,22 @@ def hallway():
 @pytest.fixture(scope="module")
 def tiny_reproduction(tmp_path_factory):
     """One small `reproduce` run on one worker (2 policies per cell, 1 learning episode, 2
-    evaluation episodes), shared by the tests that read its files: its directory `out`, its
-    `tables`, the progress `bars` it opened and its keyword arguments `kw`. Tests that change
-    its files work on a copy."""
-    if "tiny" not in _RUN:
-        _RUN["tiny"] = _tiny_reproduction(tmp_path_factory)
-    return _RUN["tiny"]
+    evaluation episodes) on the Python runtime, shared by the tests that read its files: its
+    directory `out`, its `tables`, the progress `bars` it opened and its keyword arguments `kw`.
+    Tests that change its files work on a copy."""
+    return _tiny("py", tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def tiny_c_reproduction(tmp_path_factory):
+    """The same small run on the C runtime, the one `make reproduce` uses (`kw` has it)."""
+    return _tiny("c", tmp_path_factory)
+
+
+def _tiny(runtime: str, tmp_path_factory):
+    if runtime not in _RUN:
+        _RUN[runtime] = _tiny_reproduction(tmp_path_factory, runtime)
+    return _RUN[runtime]
 
 
 _RUN: dict = {}
@@ -49,7 +59,7 @@ def _hallway():
     return load_scenario("hallway")
 
 
-def _tiny_reproduction(tmp_path_factory):
+def _tiny_reproduction(tmp_path_factory, runtime: str):
     import blurnav.trainer.jobs
     from blurnav.trainer.reproduce import reproduce
 
@@ -61,7 +71,8 @@ def _tiny_reproduction(tmp_path_factory):
             bars.append(self)
 
     kw = dict(train_episodes=1, eval_episodes=2, constants=(1.0,), thresholds=(-10.0,))
-    out = tmp_path_factory.mktemp("reproduction")
+    kw["runtime"] = runtime
+    out = tmp_path_factory.mktemp(f"reproduction_{runtime}")
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(blurnav.trainer.jobs, "tqdm", Recording)
         tables = reproduce(None, 2, out, workers=1, **kw)

@@ -11,8 +11,10 @@ from blurnav.trainer.train import train
 
 
 def compress(*args, **kw):
-    """compress with few validation worlds and candidates: these tests check what it writes."""
+    """compress with few validation worlds and candidates, on the C core as `make compress`
+    runs it: these tests check what it writes."""
     kw.setdefault("validation_episodes", 2)
+    kw.setdefault("runtime", "c")
     kw.setdefault("max_clusters", 3)
     return compress_mod.compress(*args, **kw)
 

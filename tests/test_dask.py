@@ -14,8 +14,6 @@ from blurnav.trainer.reproduce import reproduce
 
 distributed = pytest.importorskip("distributed")
 
-KW = dict(train_episodes=1, eval_episodes=2, constants=(1.0,), thresholds=(-10.0,))
-
 
 @pytest.fixture(scope="module")
 def cluster():
@@ -32,13 +30,15 @@ def cluster():
 
 
 @pytest.fixture(scope="module")
-def serial(tmp_path_factory):
-    return reproduce(None, 2, tmp_path_factory.mktemp("serial"), workers=1, **KW)
+def serial(tiny_c_reproduction):
+    """The run on one local worker, and its arguments."""
+    return tiny_c_reproduction.tables, tiny_c_reproduction.kw
 
 
 def test_tables_on_a_local_cluster_equal_the_serial_ones(cluster, serial, tmp_path):
-    res = reproduce(None, 2, tmp_path, Backend("dask", scheduler=cluster.scheduler_address), **KW)
-    assert json.dumps(res, sort_keys=True) == json.dumps(serial, sort_keys=True)
+    tables, kw = serial
+    res = reproduce(None, 2, tmp_path, Backend("dask", scheduler=cluster.scheduler_address), **kw)
+    assert json.dumps(res, sort_keys=True) == json.dumps(tables, sort_keys=True)
 
 
 def test_a_worker_killed_mid_run_loses_only_its_job(cluster, serial, tmp_path):
@@ -60,10 +60,11 @@ def test_a_worker_killed_mid_run_loses_only_its_job(cluster, serial, tmp_path):
 
     t = threading.Thread(target=kill_when_busy)
     t.start()
-    res = reproduce(None, 2, tmp_path, Backend("dask", scheduler=cluster.scheduler_address), **KW)
+    tables, kw = serial
+    res = reproduce(None, 2, tmp_path, Backend("dask", scheduler=cluster.scheduler_address), **kw)
     t.join()
     assert killed, "the run ended before a worker could be killed"
-    assert json.dumps(res, sort_keys=True) == json.dumps(serial, sort_keys=True)
+    assert json.dumps(res, sort_keys=True) == json.dumps(tables, sort_keys=True)
 
 
 def test_the_dask_backend_without_its_extra_says_what_to_install(monkeypatch):

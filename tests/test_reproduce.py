@@ -6,9 +6,9 @@ from blurnav.trainer.reproduce import report, reproduce
 
 
 def test_tables_are_the_same_on_one_and_two_workers_and_resume_recomputes_nothing(
-    tmp_path, tiny_reproduction
+    tmp_path, tiny_c_reproduction
 ):
-    r = tiny_reproduction
+    r = tiny_c_reproduction
     a_dir, a, bars, kw = r.out, r.tables, r.bars, r.kw
     # one progress bar for the whole run: 2 policies x 6 learning cells, then per policy
     # 13 evaluations, 3 constants and 1 threshold
@@ -25,20 +25,21 @@ def test_tables_are_the_same_on_one_and_two_workers_and_resume_recomputes_nothin
     assert "Table 1" in md and "Table 2" in md and "Fig. 7b" in md
 
 
-def test_a_cache_learned_on_the_other_runtime_is_refused(tiny_reproduction):
-    r = tiny_reproduction  # learned on the Python runtime
-    with pytest.raises(ValueError, match="learned on the 'py' runtime.*use --runtime py"):
-        reproduce(None, 2, r.out, workers=1, progress=False, runtime="c", **r.kw)
+def test_a_cache_learned_on_the_other_runtime_is_refused(tiny_c_reproduction):
+    r = tiny_c_reproduction  # learned on the C runtime
+    kw = {**r.kw, "runtime": "py"}
+    with pytest.raises(ValueError, match="learned on the 'c' runtime.*use --runtime c"):
+        reproduce(None, 2, r.out, workers=1, progress=False, **kw)
 
 
-def test_an_interrupted_reproduction_resumes_to_the_same_tables(tmp_path, tiny_reproduction):
+def test_an_interrupted_reproduction_resumes_to_the_same_tables(tmp_path, tiny_c_reproduction):
     """Ctrl-C inside a world tick (a KeyboardInterrupt from World.step, where SIGINT lands in
     the middle of the arithmetic) twice, in the learning and in the evaluation phase; each rerun
     on the same folder continues from the files the interrupted one finished, and the last gives
     the tables of the uninterrupted run."""
     from blurnav.sim import world
 
-    r = tiny_reproduction
+    r = tiny_c_reproduction
     out = tmp_path / "r"
     step = world.World.step
     for at in (1500, 6000):

@@ -8,8 +8,8 @@ import pytest
 from tools import scaling
 
 
-def test_the_work_of_a_reproduction_is_every_file_of_its_cache(tiny_reproduction):
-    t = tiny_reproduction
+def test_the_work_of_a_reproduction_is_every_file_of_its_cache(tiny_c_reproduction):
+    t = tiny_c_reproduction
     kw = t.kw
     work = scaling.reproduction_ticks(
         t.out, None, 2, kw["train_episodes"], kw["eval_episodes"], kw["constants"],

@@ -8,7 +8,14 @@ from blurnav.trainer.sweep import run_sweep
 @pytest.mark.slow
 def test_constant_and_dual_sweep_have_the_papers_shape(cfg, hallway):
     res = run_sweep(
-        cfg, hallway, 20, 1000, (0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0), (-11.0, -10.0, -9.0), workers=2
+        cfg,
+        hallway,
+        20,
+        1000,
+        (0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0),
+        (-11.0, -10.0, -9.0),
+        workers=2,
+        runtime="c",  # the C core: episode times equal to the Python runtime's, five times faster
     )
     by = {r.policy: r for r in res["rows"]}
     t = [by[f"constant:{v:g}"].time_mean_s for v in (0.1, 0.2, 0.3, 0.4)]

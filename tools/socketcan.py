@@ -3,9 +3,9 @@
 `build_program()` compiles it with the strict flags against the kept fixture policy and the
 config's parameters (`tools.firmware.params_header`). `ProgramController` runs it as the
 controller node of a HIL episode on a SocketCAN interface: the program reads the bus itself,
-closes its sync window on a timer WINDOW_MS after each SYNC, as a robot would, and writes its
-commands; the controller object only watches the bus for them, and records how long after each
-SYNC they came (`latencies_ms`, from the kernel's receive timestamps).
+closes its sync window on a timer WINDOW_MS after each SYNC's kernel stamp, as a robot would,
+and writes its commands; the controller object only watches the bus for them, and records how
+long after each SYNC they came (`latencies_ms`, from the kernel's receive timestamps).
 
     python -m tools.socketcan prepare    # on the host, before `make socketcan` boots the guest
 
@@ -102,8 +102,9 @@ class ProgramController:
         self.sent: list[can.Message] = []
         self.latencies_ms: list[float] = []
         self.late_frames = 0
-        """Device frames that came after the program had answered their SYNC: it closed its
-        window without them (a timing miss, not a difference in the code)."""
+        """Device frames the program's window closed without: stamped more than window_ms after
+        their SYNC (the program windows by the kernel's stamps, which this socket shares), or
+        seen here after the program had answered (a timing miss, not a difference in the code)."""
         self._answered = False
         self.status: dict = {"Mode": 0}
 
@@ -141,7 +142,9 @@ class ProgramController:
                 self.latencies_ms.append(1e3 * (msg.timestamp - self.sync_at))
             self.pending[msg.arbitration_id] = msg
             self._answered = True
-        elif self._answered:
+        elif self.sync_at is not None and (
+            self._answered or msg.timestamp > self.sync_at + self.window_ms / 1e3 - 1e-6
+        ):  # 1 us below the deadline: a float stamp's rounding counts as late, never as in time
             self.late_frames += 1
 
     @property

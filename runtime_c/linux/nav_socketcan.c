@@ -3,9 +3,14 @@
  *   nav_socketcan IFNAME [WINDOW_MS]
  *
  * Frames from the bus go to nav_node_rx; WINDOW_MS (default 20) after each SYNC the sync window
- * ends and nav_node_tick's frames are written back. The parameters come from nav_params.h,
- * generated from configs/blurnav.toml by tools.firmware.params_header. Exit 2 on a usage error, 1 on a
- * socket error. Built by the tests wherever linux/can.h exists; run it where the kernel has CAN. */
+ * ends and nav_node_tick's frames are written back. A frame belongs to the window by the kernel's
+ * receive time stamp (SO_TIMESTAMPNS), not by when this program got round to reading it: the
+ * window holds every frame stamped within WINDOW_MS of its SYNC's stamp, so a program scheduled
+ * late still ticks on the frames that came in time, and a frame stamped later goes to the next
+ * window. Any other socket on the bus sees the same stamps, so a test can tell exactly which
+ * frames were late. The parameters come from nav_params.h, generated from configs/blurnav.toml by
+ * tools.firmware.params_header. Exit 2 on a usage error, 1 on a socket error. Built by the tests
+ * wherever linux/can.h exists; run it where the kernel has CAN. */
 #include <errno.h>
 #include <linux/can.h>
 #include <linux/can/raw.h>
@@ -16,6 +21,7 @@
 #include <string.h>
 #include <sys/ioctl.h>
 #include <sys/socket.h>
+#include <sys/uio.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -38,11 +44,62 @@ static void defaults(nav_node_params_t *p)
     p->feedback_recover_ticks = FW_FEEDBACK_RECOVER_TICKS;
 }
 
-static long long now_us(void)
+#define SETTLE_NS 1000000LL
+/* after its deadline the window stays open this long (1 ms) for the frames stamped before the
+   deadline to reach the socket's queue: stamping and queueing are two steps in the kernel */
+
+static long long now_ns(void) /* the clock of the kernel's receive stamps */
 {
     struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (long long)ts.tv_sec * 1000000LL + (long long)ts.tv_nsec / 1000LL;
+    clock_gettime(CLOCK_REALTIME, &ts);
+    return (long long)ts.tv_sec * 1000000000LL + (long long)ts.tv_nsec;
+}
+
+/* One frame from the socket and its receive stamp (ns); 0 on success. */
+static int read_frame(int s, struct can_frame *cf, long long *stamp_ns)
+{
+    union {
+        char buf[CMSG_SPACE(sizeof(struct timespec))];
+        struct cmsghdr align;
+    } ctl;
+    struct iovec iov = {cf, sizeof(*cf)};
+    struct msghdr msg;
+    struct cmsghdr *c;
+    memset(&msg, 0, sizeof(msg));
+    msg.msg_iov = &iov;
+    msg.msg_iovlen = 1;
+    msg.msg_control = ctl.buf;
+    msg.msg_controllen = sizeof(ctl.buf);
+    if (recvmsg(s, &msg, 0) != (ssize_t)sizeof(*cf)) {
+        return -1;
+    }
+    *stamp_ns = now_ns(); /* a frame without a stamp (none requested or truncated): now */
+    for (c = CMSG_FIRSTHDR(&msg); c != NULL; c = CMSG_NXTHDR(&msg, c)) {
+        if (c->cmsg_level == SOL_SOCKET && c->cmsg_type == SCM_TIMESTAMPNS) {
+            struct timespec ts;
+            memcpy(&ts, CMSG_DATA(c), sizeof(ts));
+            *stamp_ns = (long long)ts.tv_sec * 1000000000LL + (long long)ts.tv_nsec;
+        }
+    }
+    return 0;
+}
+
+/* The window ends: the node's tick, its frames written to the bus. */
+static void close_window(int s)
+{
+    nav_can_frame_t out[NAV_NODE_MAX_TX];
+    uint32_t n = 0u, i;
+    (void)nav_node_tick(&node, out, &n);
+    for (i = 0u; i < n; i++) {
+        struct can_frame cf;
+        memset(&cf, 0, sizeof(cf));
+        cf.can_id = out[i].id;
+        cf.can_dlc = out[i].len;
+        memcpy(cf.data, out[i].data, out[i].len);
+        if (write(s, &cf, sizeof(cf)) != (ssize_t)sizeof(cf)) {
+            fprintf(stderr, "write: %s\n", strerror(errno));
+        }
+    }
 }
 
 int main(int argc, char **argv)
@@ -51,8 +108,8 @@ int main(int argc, char **argv)
     struct sockaddr_can addr;
     struct ifreq ifr;
     long window_ms = 20;
-    long long deadline = -1; /* us: the end of the sync window, -1 while none is open */
-    int s;
+    long long deadline = -1; /* ns stamp: the end of the sync window, -1 while none is open */
+    int s, on = 1;
     if (argc < 2 || argc > 3 || strlen(argv[1]) >= IFNAMSIZ) {
         fprintf(stderr, "usage: %s IFNAME [WINDOW_MS]\n", argv[0]);
         return 2;
@@ -87,15 +144,24 @@ int main(int argc, char **argv)
         fprintf(stderr, "bind: %s\n", strerror(errno));
         return 1;
     }
+    if (setsockopt(s, SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof(on)) < 0) {
+        fprintf(stderr, "SO_TIMESTAMPNS: %s\n", strerror(errno));
+        return 1;
+    }
     for (;;) {
         struct pollfd pfd = {s, POLLIN, 0};
-        long long wait_us = deadline < 0 ? 1000000LL : deadline - now_us();
-        int r = poll(&pfd, 1, wait_us <= 0 ? 0 : (int)((wait_us + 999LL) / 1000LL));
+        long long wait_ns = deadline < 0 ? 1000000000LL : deadline + SETTLE_NS - now_ns();
+        int r = poll(&pfd, 1, wait_ns <= 0 ? 0 : (int)((wait_ns + 999999LL) / 1000000LL));
         if (r > 0) {
             struct can_frame cf;
             nav_can_frame_t f;
-            if (read(s, &cf, sizeof(cf)) != (ssize_t)sizeof(cf)) {
+            long long stamp;
+            if (read_frame(s, &cf, &stamp) != 0) {
                 continue;
+            }
+            if (deadline >= 0 && stamp > deadline) { /* stamped after the window: the next one */
+                deadline = -1;
+                close_window(s);
             }
             /* an extended, remote (RTR) or error frame carries none of our data: the node
                counts it as an unknown frame */
@@ -105,25 +171,14 @@ int main(int argc, char **argv)
             f.len = cf.can_dlc;
             memcpy(f.data, cf.data, sizeof(f.data));
             (void)nav_node_rx(&node, &f);
-            if (f.id == 0x80u) { /* the window closes window_ms after SYNC, to the us */
-                deadline = now_us() + 1000LL * window_ms;
+            if (f.id == 0x80u) { /* the window closes window_ms after SYNC's stamp */
+                deadline = stamp + 1000000LL * window_ms;
             }
+            continue; /* every queued frame is read before the clock is looked at */
         }
-        if (deadline >= 0 && now_us() >= deadline) {
-            nav_can_frame_t out[NAV_NODE_MAX_TX];
-            uint32_t n = 0u, i;
+        if (deadline >= 0 && now_ns() >= deadline + SETTLE_NS) {
             deadline = -1;
-            (void)nav_node_tick(&node, out, &n);
-            for (i = 0u; i < n; i++) {
-                struct can_frame cf;
-                memset(&cf, 0, sizeof(cf));
-                cf.can_id = out[i].id;
-                cf.can_dlc = out[i].len;
-                memcpy(cf.data, out[i].data, out[i].len);
-                if (write(s, &cf, sizeof(cf)) != (ssize_t)sizeof(cf)) {
-                    fprintf(stderr, "write: %s\n", strerror(errno));
-                }
-            }
+            close_window(s);
         }
     }
 }

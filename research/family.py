@@ -24,8 +24,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from joblib import Parallel, delayed
-from tqdm import tqdm
 
 from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.runtime_py.policies import parse_policy
@@ -33,7 +31,7 @@ from blurnav.sim.generator import generate, load_family
 from blurnav.sim.scenario import SCENARIO_DIR, ScenarioError, load_scenario
 from blurnav.trainer.argtypes import positive_int, workers_int
 from blurnav.trainer.config import load_config
-from blurnav.trainer.jobs import inputs_digest
+from blurnav.trainer.jobs import Backend, inputs_digest, run_jobs
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
 from blurnav.trainer.stats import mean_ci95, paired
@@ -82,11 +80,6 @@ def _train(config, families: tuple[str, ...], seed: int, episodes: int, path: Pa
         world = tuple(load_family(f) for f in families) if families else load_scenario("hallway")
         train(cfg, world, episodes, seed, path, runtime="c")
     return str(path)
-
-
-def _parallel(workers: int, desc: str, calls: list) -> list:
-    it = Parallel(n_jobs=workers, return_as="generator")(delayed(f)(*a) for f, a in calls)
-    return list(tqdm(it, total=len(calls), desc=desc))
 
 
 def _test(a, b) -> dict:
@@ -159,7 +152,9 @@ def main(argv=None) -> int:
 
     specs = [f"constant:{v:g}" for v in args.constants] + [f"dual:{t:g}" for t in args.thresholds]
     base_calls = [eval_call(s, w, s) for w in places for s in specs]
-    flat = _parallel(args.workers, "family, learning and baselines", calls + base_calls)
+    flat = run_jobs(
+        calls + base_calls, Backend("joblib", args.workers), "family, learning and baselines"
+    )
     paths = {
         name: flat[i * args.policies : (i + 1) * args.policies] for i, name in enumerate(kinds)
     }
@@ -170,7 +165,7 @@ def main(argv=None) -> int:
         for p in paths[name]
         for w in places
     ]
-    flat = _parallel(args.workers, "family, evaluations", calls)
+    flat = run_jobs(calls, Backend("joblib", args.workers), "family, evaluations")
     learned, i = {}, 0
     for name in kinds:
         for _ in paths[name]:

@@ -27,8 +27,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from joblib import Parallel, delayed
-from tqdm import tqdm
 
 from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.runtime_py.policies import parse_policy
@@ -36,7 +34,7 @@ from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import positive_int, workers_int
 from blurnav.trainer.config import ConfigError, load_config
 from blurnav.trainer.evaluate import scored_times
-from blurnav.trainer.jobs import inputs_digest
+from blurnav.trainer.jobs import Backend, inputs_digest, run_jobs
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
 from blurnav.trainer.stats import mean_ci95, paired, welch
@@ -90,11 +88,6 @@ def _overrides(period: float, discount_period: float, extra=()) -> list[str]:
         f"policy.decision_period={period!r}",
         f"learning.discount_period={discount_period!r}",
     ]
-
-
-def _parallel(workers: int, desc: str, calls: list) -> list:
-    it = Parallel(n_jobs=workers, return_as="generator")(delayed(f)(*a) for f, a in calls)
-    return list(tqdm(it, total=len(calls), desc=desc))
 
 
 def main(argv=None) -> int:
@@ -162,7 +155,7 @@ def main(argv=None) -> int:
         )
 
     calls = [dual_call(p, t) for p in args.periods for t in args.thresholds]
-    flat = _parallel(args.workers, "period, dual-mode", calls)
+    flat = run_jobs(calls, Backend("joblib", args.workers), "period, dual-mode")
     n = len(args.thresholds)
     duals = {
         p: min(flat[i * n : (i + 1) * n], key=lambda r: np.mean(r["times_s"]))
@@ -173,7 +166,7 @@ def main(argv=None) -> int:
         for p, dp in rows_in
         for s in range(1, args.seeds + 1)
     ]
-    flat = _parallel(args.workers, "period, learning", calls)
+    flat = run_jobs(calls, Backend("joblib", args.workers), "period, learning")
     learned = {row: flat[i * args.seeds : (i + 1) * args.seeds] for i, row in enumerate(rows_in)}
     wall = time.monotonic() - t0
     floor = None

@@ -36,8 +36,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from joblib import Parallel, delayed
-from tqdm import tqdm
 
 from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.runtime_py.policies import parse_policy
@@ -45,7 +43,7 @@ from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import positive_int, workers_int
 from blurnav.trainer.config import ConfigError, load_config
 from blurnav.trainer.evaluate import scored_times
-from blurnav.trainer.jobs import inputs_digest
+from blurnav.trainer.jobs import Backend, inputs_digest, run_jobs
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
 from blurnav.trainer.stats import mean_ci95, paired
@@ -161,11 +159,6 @@ def _job_path(runs: Path, kind: str, config, overrides, spec, episodes, threshol
     cfg = load_config(config, overrides)
     doc = {"config": cfg.cache_raw, "spec": spec, "episodes": episodes, "threshold": threshold}
     return runs / f"{kind}-{inputs_digest(doc)}.json"
-
-
-def _parallel(workers: int, desc: str, calls: list) -> list:
-    it = Parallel(n_jobs=workers, return_as="generator")(delayed(f)(*a) for f, a in calls)
-    return list(tqdm(it, total=len(calls), desc=desc))
 
 
 def _summary(r: dict) -> dict:
@@ -311,10 +304,10 @@ def main(argv=None) -> int:
         return _evaluate, (args.config, c.overrides, spec, args.episodes, threshold, p)
 
     specs = [f"constant:{v:g}" for v in args.constants]
-    consts = _parallel(
-        args.workers,
-        "sensitivity, constants",
+    consts = run_jobs(
         [evaluation(c, "constant", s, None) for c in cells for s in specs],
+        Backend("joblib", args.workers),
+        "sensitivity, constants",
     )
     consts = {c.key: consts[i * len(specs) : (i + 1) * len(specs)] for i, c in enumerate(cells)}
     spans = {}
@@ -322,7 +315,7 @@ def main(argv=None) -> int:
         cruise = next(r for r in consts[c.key] if r["policy"] == f"constant:{fastest:g}")
         spans[c.key] = threshold_span(cruise["h_p01"], cruise["h_p99"])
     calls = [evaluation(c, "dual", f"dual:{t:g}", t) for c in cells for t in spans[c.key]]
-    flat = _parallel(args.workers, "sensitivity, dual-mode", calls)
+    flat = run_jobs(calls, Backend("joblib", args.workers), "sensitivity, dual-mode")
     duals, i = {}, 0
     for c in cells:
         duals[c.key], i = flat[i : i + len(spans[c.key])], i + len(spans[c.key])
@@ -339,7 +332,7 @@ def main(argv=None) -> int:
             calls.append(
                 (_learn, (args.config, ov, s, train_episodes, args.episodes, best[c.key], runs))
             )
-    flat = _parallel(args.workers, "sensitivity, learning", calls)
+    flat = run_jobs(calls, Backend("joblib", args.workers), "sensitivity, learning")
     table = []
     for i, c in enumerate(cells):
         learned = flat[i * args.policies : (i + 1) * args.policies]

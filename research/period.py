@@ -219,10 +219,16 @@ def _lines(args, table, train_episodes, floor, wall) -> list[str]:
     config = f" --config {args.config}" if args.config else ""
     config += "".join(f" --set {o}" for o in args.set)
     periods = " ".join(f"{p:g}" for p in args.periods)
+    if args.per_decision != [0.1]:
+        config += " --per-decision" + "".join(f" {p:g}" for p in args.per_decision)
+    if args.discount_period != 0.5:
+        config += f" --discount-period {args.discount_period:g}"
+    runs = f" --train-episodes {args.train_episodes}" if args.train_episodes else ""
+    runs += f" --out {args.out}" if args.out != "results/period" else ""
     lines = [
         f"`python -m research.period{config} --periods {periods} --seeds {args.seeds} "
-        f"--episodes {args.episodes}`: hallway, per row {args.seeds} policies ({train_episodes} "
-        f"episodes, training seeds 1..{args.seeds}) evaluated greedily on worlds "
+        f"--episodes {args.episodes}{runs}`: hallway, per row {args.seeds} policies "
+        f"({train_episodes} episodes, training seeds 1..{args.seeds}) evaluated greedily on worlds "
         f"1..{args.episodes}, C core; the dual-mode thresholds "
         f"{args.thresholds[0]:g}..{args.thresholds[-1]:g} swept at the same period. Learned: "
         "mean and 95 % CI over the policies' mean times; / dual: the paired t-test over the "

@@ -33,10 +33,16 @@ family: $(STAMP)  ## policies learned over the generated families against hallwa
 	$(R).family --policies 8 --workers 2 --train-episodes 1500 --cache build/cache/family \
 	  --out results/family/e1500
 
-period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds (about 13 min)
+period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds, and its grid and budget varied (about 35 min)
 	$(R).period --seeds 8 --workers 2
 	$(R).period --seeds 8 --workers 2 --periods 0.2 --per-decision \
 	  --set 'learning.rbf_counts=[10,3,10]' --out results/period/h10
+	$(R).period --seeds 8 --workers 2 --periods 0.5 0.2 0.1 --per-decision \
+	  --set 'learning.rbf_counts=[20,3,4]' --out results/period/d20
+	$(R).period --seeds 8 --workers 2 --periods 0.2 --per-decision \
+	  --set 'learning.rbf_counts=[30,3,4]' --out results/period/d30
+	$(R).period --seeds 8 --workers 2 --periods 0.2 --per-decision --train-episodes 1500 \
+	  --out results/period/e1500
 
 sensitivity: $(STAMP)  ## learned against the re-swept baselines over sensor noise x camera footprint (about 15 min)
 	$(R).sensitivity --policies 8 --workers 2

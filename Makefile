@@ -36,8 +36,8 @@ lint: $(STAMP)  ## ruff check and format check
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: lint  ## lint and the test suite (tests/)
-	$(BIN)/python -m pytest
+test: lint  ## lint and the test suite (tests/), on two processes (pytest-xdist; a test file stays in one)
+	$(BIN)/python -m pytest -n 2 --dist loadfile
 
 research-test: $(STAMP)  ## the research probes' tests (research/tests/)
 	$(BIN)/python -m pytest research/tests

@@ -206,7 +206,8 @@ def main(argv=None) -> int:
                 "meets_target": bool(mean <= TARGET_S and all(all(r["success"]) for r in rs)),
             }
         )
-    lines = _lines(args, table, train_episodes, floor, wall)
+    changed = {k: v for k, v in vars(args).items() if v != ap.get_default(k)}
+    lines = _lines(args, changed, table, train_episodes, floor, wall)
     write_tables(args.out, "period", lines, {"floor_s": floor, "target_s": TARGET_S, "rows": table})
     return 0
 
@@ -215,16 +216,18 @@ def _ratio(x) -> str:
     return "—" if x is None else f"{x:.3f}"
 
 
-def _lines(args, table, train_episodes, floor, wall) -> list[str]:
+def _lines(args, changed: dict, table, train_episodes, floor, wall) -> list[str]:
+    """The table's page; its first line is the command, with every option `changed` from its
+    default."""
     config = f" --config {args.config}" if args.config else ""
     config += "".join(f" --set {o}" for o in args.set)
     periods = " ".join(f"{p:g}" for p in args.periods)
-    if args.per_decision != [0.1]:
+    if "per_decision" in changed:
         config += " --per-decision" + "".join(f" {p:g}" for p in args.per_decision)
-    if args.discount_period != 0.5:
+    if "discount_period" in changed:
         config += f" --discount-period {args.discount_period:g}"
-    runs = f" --train-episodes {args.train_episodes}" if args.train_episodes else ""
-    runs += f" --out {args.out}" if args.out != "results/period" else ""
+    runs = f" --train-episodes {args.train_episodes}" if "train_episodes" in changed else ""
+    runs += f" --out {args.out}" if "out" in changed else ""
     lines = [
         f"`python -m research.period{config} --periods {periods} --seeds {args.seeds} "
         f"--episodes {args.episodes}{runs}`: hallway, per row {args.seeds} policies "

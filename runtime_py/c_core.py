@@ -30,6 +30,7 @@ __all__ = [
     "CClusterPolicy",
     "CPolicyData",
     "CPoseUKF",
+    "CSteer",
     "c_module",
     "c_steer",
     "controller_params",
@@ -237,11 +238,30 @@ class CPoseUKF:
         return self.last_fused
 
 
+class CSteer:
+    """steer() on the C controller (nav_controller.c) for one (ctl, geo): its parameter and
+    output structs made once, so a tick pays for the call alone."""
+
+    def __init__(self, ctl: ControllerParams, geo: RobotGeometry):
+        m = self._m = c_module(True)
+        self._p = controller_params(m, ctl, geo)
+        self._out = m.ffi.new("nav_wheel_cmd_t *")
+        self._nav_steer, self._ok = m.lib.nav_steer, m.lib.NAV_OK
+
+    def __call__(self, phi: float, d: float, v_target: float, final_goal: bool) -> WheelCommand:
+        out = self._out
+        status = self._nav_steer(self._p, phi, d, v_target, int(final_goal), out)
+        if status != self._ok:
+            if not (math.isfinite(phi) and math.isfinite(d) and math.isfinite(v_target)):
+                raise ValueError(f"controller inputs must be finite: phi={phi!r} d={d!r}")
+            name = self._m.ffi.string(self._m.lib.nav_status_name(status)).decode()
+            raise ValueError(f"nav_steer: {name}")
+        return WheelCommand(v=out.v, omega=out.omega, v_left=out.v_left, v_right=out.v_right)
+
+
 @cache
-def _controller_params(ctl: ControllerParams, geo: RobotGeometry):
-    """The C controller's parameter and output structs, made once per (ctl, geo)."""
-    m = c_module(True)
-    return controller_params(m, ctl, geo), m.ffi.new("nav_wheel_cmd_t *")
+def _c_steer(ctl: ControllerParams, geo: RobotGeometry) -> CSteer:
+    return CSteer(ctl, geo)
 
 
 def c_steer(
@@ -252,12 +272,5 @@ def c_steer(
     ctl: ControllerParams,
     geo: RobotGeometry,
 ) -> WheelCommand:
-    """steer() on the C controller (nav_controller.c)."""
-    m = c_module(True)
-    p, out = _controller_params(ctl, geo)
-    status = m.lib.nav_steer(p, phi, d, v_target, int(final_goal), out)
-    if status != m.lib.NAV_OK:
-        if not (math.isfinite(phi) and math.isfinite(d) and math.isfinite(v_target)):
-            raise ValueError(f"controller inputs must be finite: phi={phi!r} d={d!r}")
-        raise ValueError(f"nav_steer: {m.ffi.string(m.lib.nav_status_name(status)).decode()}")
-    return WheelCommand(v=out.v, omega=out.omega, v_left=out.v_left, v_right=out.v_right)
+    """steer() on the C controller (nav_controller.c); a Navigator binds a CSteer instead."""
+    return _c_steer(ctl, geo)(phi, d, v_target, final_goal)

@@ -1,15 +1,16 @@
 """The steering controller of section 3.1, with the camera-speed rule."""
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from blurnav.runtime_py.params import ControllerParams, RobotGeometry
 
 __all__ = ["WheelCommand", "steer"]
 
 
-@dataclass(frozen=True)
-class WheelCommand:
+class WheelCommand(NamedTuple):
+    """One tick's wheel command (immutable; every tick makes one)."""
+
     v: float
     """Forward speed of the wheel-axis centre, m/s."""
     omega: float

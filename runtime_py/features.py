@@ -1,7 +1,7 @@
 """The state features of the augmented MDP (eqs. 7-9)."""
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -40,8 +40,10 @@ def pose_entropy(P: np.ndarray) -> float:
     return 0.5 * (n * _LOG_2PIE + logdet)
 
 
-@dataclass(frozen=True)
-class Features:
+class Features(NamedTuple):
+    """The state (d, phi, h) of one tick; a NamedTuple, immutable and cheap to make (every
+    tick makes one)."""
+
     d: float
     """Distance to the current goal, m (eq. 7)."""
     phi: float

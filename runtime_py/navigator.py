@@ -2,7 +2,8 @@
 controller -> wheel command. Training, evaluation and the Gym env run it."""
 
 import math
-from dataclasses import dataclass
+from functools import partial
+from typing import NamedTuple
 
 import numpy as np
 
@@ -15,8 +16,9 @@ from blurnav.runtime_py.ukf import PoseUKF
 __all__ = ["NavOutput", "Navigator"]
 
 
-@dataclass(frozen=True)
-class NavOutput:
+class NavOutput(NamedTuple):
+    """What the brain made of one tick (immutable; every tick makes one)."""
+
     features: Features
     v_target: float
     command: WheelCommand
@@ -53,16 +55,16 @@ class Navigator:
         self.ticks = 0
         self.v_target = 0.0
         if runtime == "c":
-            from blurnav.runtime_py.c_core import CClusterPolicy, CPoseUKF, c_steer
+            from blurnav.runtime_py.c_core import CClusterPolicy, CPoseUKF, CSteer
             from blurnav.runtime_py.policies.clusters import ClusterPolicy
 
             if isinstance(policy, ClusterPolicy):
                 self.policy = CClusterPolicy(policy)
             self.ukf = CPoseUKF(filt, geo.wheel_base, x0, P0)
-            self._steer = c_steer
+            self._steer = CSteer(ctl, geo)
         else:
             self.ukf = PoseUKF(filt, geo.wheel_base, x0, P0)
-            self._steer = steer
+            self._steer = partial(steer, ctl=ctl, geo=geo)
         self.waypoints = [tuple(map(float, w)) for w in waypoints]
         if not self.waypoints:
             raise ValueError("a navigator needs at least one waypoint")
@@ -90,7 +92,7 @@ class Navigator:
 
     def command(self, f: Features, v_target: float) -> WheelCommand:
         """Wheel command that drives toward the goal with the camera at v_target (m/s)."""
-        return self._steer(f.phi, f.d, v_target, self.final_goal, self.ctl, self.geo)
+        return self._steer(f.phi, f.d, v_target, self.final_goal)
 
     def decide(self, f: Features) -> float:
         """This tick's target velocity, m/s: the navigator's policy, queried every

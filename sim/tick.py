@@ -140,3 +140,18 @@ class WorldTick:
         for name, arr in buffers.items():
             setattr(c, name, ffi.cast("double *", arr.ctypes.data))
         self.c = c
+        self._views: list[tuple | None] = [None] * (cap + 1)
+
+    def views(self, n: int) -> tuple:
+        """The first n entries of the buffers a camera frame draws into and reads: u, noise,
+        robot-frame y and x, bearing (views made once per n, not every frame)."""
+        v = self._views[n]
+        if v is None:
+            v = self._views[n] = (
+                self.u[:n],
+                self.noise[:n],
+                self.view[3, :n],
+                self.view[2, :n],
+                self.bearing[:n],
+            )
+        return v

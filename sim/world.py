@@ -8,6 +8,7 @@ runs in C (sim/tick.py, sim/csrc); sim/reference.py is the same tick in Python a
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pymunk
@@ -21,6 +22,7 @@ from blurnav.sim.tick import WorldTick
 __all__ = ["Observation", "Readings", "World"]
 
 _WALL = 0b01
+_SLIP_BLOCK = 128  # ticks of wheel slip drawn at once (World._slip)
 _ROBOT = 0b10
 
 
@@ -37,9 +39,8 @@ class Observation:
         return len(self.rows)
 
 
-@dataclass(frozen=True)
-class Readings:
-    """What the robot's sensors report at one control tick."""
+class Readings(NamedTuple):
+    """What the robot's sensors report at one control tick (immutable; every tick makes one)."""
 
     t: float
     """Simulated time, s."""
@@ -71,6 +72,8 @@ class World:
         world_ss, motion_ss, camera_ss = np.random.SeedSequence(seed).spawn(3)
         world_rng = np.random.default_rng(world_ss)
         self._motion_rng = np.random.default_rng(motion_ss)
+        self._slip_z: list[float] = []  # standard normals of the wheel slip, drawn ahead
+        self._slip_next = 0
         self._camera_rng = np.random.default_rng(camera_ss)
 
         density = scenario.landmark_density
@@ -181,9 +184,10 @@ class World:
             raise RuntimeError(f"more than {tick.capacity} landmarks in the camera's view")
         # fixed draws per landmark in view: one uniform, two normals, whatever the outcome
         rng = self._camera_rng
-        rng.random(out=tick.u[:n])
-        rng.standard_normal(out=tick.noise[:n])
-        np.arctan2(tick.view[3, :n], tick.view[2, :n], out=tick.bearing[:n])
+        u, noise, fy, fx, bearing = tick.views(n)
+        rng.random(out=u)
+        rng.standard_normal(out=noise)
+        np.arctan2(fy, fx, out=bearing)
         speed = math.hypot(tick.c.v, self.robot.camera_offset * tick.c.w)
         p_detect = detection_probability(speed, self.blur)
         mismatch = self.p.mismatch_rate > 0.0
@@ -246,12 +250,24 @@ class World:
             cmd_l, cmd_r = -half_diff, half_diff
         self._hold_left = max(0.0, self._hold_left - p.dt)
 
-        # wheel slip for this tick: relative and additive, per wheel
-        rel = self._motion_rng.normal(0.0, p.wheel_slip_rel, size=2)
-        add = self._motion_rng.normal(0.0, p.wheel_slip_abs, size=2)
-
-        self._drive(cmd_l, cmd_r, rel, add)
+        rel_l, rel_r, add_l, add_r = self._slip()
+        self._drive(cmd_l, cmd_r, (rel_l, rel_r), (add_l, add_r))
         self.t += p.dt
+
+    def _slip(self) -> tuple[float, float, float, float]:
+        """This tick's wheel slip: relative (left, right), then additive (left, right).
+
+        The values of two `normal(0, std, size=2)` draws per tick of the motion stream, which
+        draws nothing else: numpy computes such a draw as 0 + std * z from one standard normal
+        z, and here the z of _SLIP_BLOCK ticks are drawn at once, in the same order
+        (tests/test_world.py checks the identity)."""
+        i, z = self._slip_next, self._slip_z
+        if i == len(z):
+            z = self._slip_z = self._motion_rng.standard_normal(4 * _SLIP_BLOCK).tolist()
+            i = 0
+        self._slip_next = i + 4
+        rel, add = self.p.wheel_slip_rel, self.p.wheel_slip_abs
+        return 0.0 + rel * z[i], 0.0 + rel * z[i + 1], 0.0 + add * z[i + 2], 0.0 + add * z[i + 3]
 
     def _drive(self, cmd_l: float, cmd_r: float, rel, add) -> None:
         """The substeps of one period (sim/csrc/world_tick.c): the drive's acceleration limits

@@ -187,6 +187,42 @@ def test_epsilon_greedy_explores_only_non_greedy_actions(cfg):
     assert all(learner.act(phi, rng, 0.0) == 2 for _ in range(100))
 
 
+def _act_reference(W, phi, rng, epsilon):
+    """The epsilon-greedy choice as numpy spells it: ties and exploration by rng.choice."""
+    q = W @ phi
+    best = np.flatnonzero(q == q.max())
+    greedy = int(best[0]) if len(best) == 1 else int(rng.choice(best))
+    if epsilon > 0.0 and len(W) > 1 and rng.random() < epsilon:
+        return int(rng.choice([a for a in range(len(W)) if a != greedy]))
+    return greedy
+
+
+def test_act_makes_the_draws_of_rng_choice(cfg):
+    """Same actions and the same generator state as the rng.choice spelling, ties included
+    (weights rounded to a coarse grid, so several actions often share the greatest Q)."""
+    grid = RBFGrid((3, 3, 2), (0.0, 9.0), (-16.0, -6.0), 1.0)
+    learner = SarsaLambda(grid, 5, cfg.learning)
+    rng_w = np.random.default_rng(3)
+    ours, theirs = np.random.default_rng(11), np.random.default_rng(11)
+    ties = 0
+    for _ in range(3000):
+        learner.W = np.round(rng_w.normal(size=learner.W.shape), 0)
+        phi = np.full(grid.n_features, 1.0 / grid.n_features)
+        q = learner.W @ phi
+        ties += int(np.count_nonzero(q == q.max()) > 1)
+        assert learner.act(phi, ours, 0.3) == _act_reference(learner.W, phi, theirs, 0.3)
+    assert ties > 100  # the tie-breaking draw was exercised
+    assert ours.bit_generator.state == theirs.bit_generator.state
+
+
+def test_act_refuses_weights_that_are_not_numbers(cfg):
+    grid = RBFGrid((2, 2, 2), (0.0, 9.0), (-16.0, -6.0), 1.0)
+    learner = SarsaLambda(grid, 5, cfg.learning)
+    learner.W[3, 0] = np.nan
+    with pytest.raises(FloatingPointError, match="not numbers"):
+        learner.act(grid.features(1.0, 0.0, -10.0), np.random.default_rng(0), 0.1)
+
+
 def _small_cfg(average_last=0):
     return load_config(
         overrides=["learning.checkpoint_every=2", f"learning.average_last={average_last}"]

@@ -32,6 +32,20 @@ def test_systematic_yaw_error_is_5_deg_per_metre(hallway, seed):
     assert travelled == pytest.approx(reported, rel=0.01)
 
 
+@pytest.mark.parametrize("seed", [0, 7])
+def test_wheel_slip_is_two_normal_draws_per_tick_of_the_motion_stream(cfg, hallway, seed):
+    """The slip drawn a block ahead equals, tick by tick and to the bit, drawing it each tick
+    as normal(0, std, size=2) twice from the motion stream (past two blocks)."""
+    w = make_world(cfg, hallway, seed)
+    motion = np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[1])
+    p = cfg.world
+    for _ in range(300):
+        rel = motion.normal(0.0, p.wheel_slip_rel, size=2)
+        add = motion.normal(0.0, p.wheel_slip_abs, size=2)
+        expected = np.array([*rel, *add])
+        assert np.array(w._slip()).tobytes() == expected.tobytes()
+
+
 def test_yaw_error_sign_is_random_per_episode(cfg, hallway):
     signs = {make_world(cfg, hallway, s).yaw_sign for s in range(20)}
     assert signs == {-1.0, 1.0}

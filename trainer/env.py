@@ -87,7 +87,8 @@ class BlurNavEnv(gym.Env):
     def step(self, action):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        if not self.action_space.contains(action):
+        fast = type(action) is int and 0 <= action < self.action_space.n  # contains() costs
+        if not fast and not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
         v = self.actions[int(action)]
         ep = self.episode

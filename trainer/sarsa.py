@@ -48,12 +48,17 @@ class SarsaLambda:
         return self.grid.features(float(obs[0]), float(obs[1]), float(obs[2]))
 
     def act(self, phi: np.ndarray, rng: np.random.Generator, epsilon: float) -> int:
-        q = self.W @ phi
-        best = np.flatnonzero(q == q.max())
-        greedy = int(best[0]) if len(best) == 1 else int(rng.choice(best))
+        # Q over a handful of actions: Python floats and lists, not numpy reductions; a random
+        # pick is rng.integers(0, n) into the candidates, the draw rng.choice makes for them
+        q = (self.W @ phi).tolist()
+        if any(v != v for v in q):
+            raise FloatingPointError(f"Q values are not numbers: {q}")
+        q_max = max(q)
+        best = [a for a, v in enumerate(q) if v == q_max]
+        greedy = best[0] if len(best) == 1 else best[int(rng.integers(0, len(best)))]
         if epsilon > 0.0 and self.n_actions > 1 and rng.random() < epsilon:
             others = [a for a in range(self.n_actions) if a != greedy]
-            return int(rng.choice(others))
+            return others[int(rng.integers(0, len(others)))]
         return greedy
 
     def reset_traces(self) -> None:

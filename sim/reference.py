@@ -1,9 +1,9 @@
 """The world's tick in Python alone: the reference the C tick of sim/world.py reproduces.
 
-`ReferenceWorld` is a `World` whose pose, obstacle probe, camera frame and substeps are the
-Python (pymunk's wrappers, numpy per frame) that the C in sim/csrc repeats operation for
-operation. `make bench` times the two side by side; tests/test_world_tick.py holds them to
-bit-identical steps. Nothing else uses it.
+`ReferenceWorld` is a `World` whose pose, obstacle probe, camera frame and step (the obstacle
+stop, the substeps) are the Python (pymunk's wrappers, numpy per frame) that the C in sim/csrc
+repeats operation for operation. `make bench` times the two side by side;
+tests/test_world_tick.py holds them to bit-identical steps. Nothing else uses it.
 """
 
 import math
@@ -81,6 +81,44 @@ class ReferenceWorld(World):
             if -(c * gx + s * gy) > 0.0:
                 return True
         return False
+
+    def step(self, v_left: float, v_right: float) -> None:
+        """World.step in Python: the same clamping, obstacle stop and slip, then the substeps."""
+        if not (math.isfinite(v_left) and math.isfinite(v_right)):
+            raise ValueError(f"wheel command must be finite, got ({v_left!r}, {v_right!r})")
+        p, r = self.p, self.robot
+        vmax = r.max_wheel_speed
+        cmd_l, cmd_r = min(max(v_left, -vmax), vmax), min(max(v_right, -vmax), vmax)
+
+        v_cmd = 0.5 * (cmd_l + cmd_r)
+        blocked = self.forward_blocked()
+        pushing = blocked and v_cmd > 0.0
+        if pushing and self._hold_left <= 0.0:
+            if not self._blocked_prev:
+                self.stops += 1
+                self._hold_left = p.stop_hold_s
+            elif p.stop_refire_s > 0.0:
+                # pushed at the wall for stop_refire_s since the reaction ended: it fires again
+                if self._pushed_s >= p.stop_refire_s - 1e-9:
+                    self.stops += 1
+                    self._hold_left = p.stop_hold_s
+                else:
+                    self._pushed_s += p.dt
+        if not pushing or self._hold_left > 0.0:
+            self._pushed_s = 0.0
+        self._blocked_prev = pushing
+        if self._hold_left > 0.0:
+            # the stop reaction owns the motors: back off straight, slowly
+            cmd_l = cmd_r = -p.stop_backoff_speed
+        elif blocked and v_cmd > 0.0:
+            # toward a wall: forward motion removed, rotation kept
+            half_diff = 0.5 * (cmd_r - cmd_l)
+            cmd_l, cmd_r = -half_diff, half_diff
+        self._hold_left = max(0.0, self._hold_left - p.dt)
+
+        rel_l, rel_r, add_l, add_r = self._slip()
+        self._drive(cmd_l, cmd_r, (rel_l, rel_r), (add_l, add_r))
+        self.t += p.dt
 
     def _drive(self, cmd_l: float, cmd_r: float, rel, add) -> None:
         p, r = self.p, self.robot

@@ -126,6 +126,10 @@ class WorldTick:
         c.dt, c.substeps = p.dt, p.substeps
         c.max_accel, c.max_rot_accel, c.wheel_base = r.max_accel, r.max_rot_accel, r.wheel_base
         c.scale_l, c.scale_r = world.wheel_scale
+        c.max_wheel_speed, c.stop_hold_s = r.max_wheel_speed, p.stop_hold_s
+        c.stop_refire_s, c.stop_backoff_speed = p.stop_refire_s, p.stop_backoff_speed
+        # the state of a new episode (ffi.new zeroes the rest: wheel speeds, travel, stops)
+        c.t = c.hold_left = c.pushed_s = c.distance = 0.0
         # the camera's buffers: room for every landmark one footprint query can return
         cap = max(1, lms.max_in_box(world._view_half))
         self.capacity = c.capacity = cap

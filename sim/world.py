@@ -110,17 +110,83 @@ class World:
         # every front probe of the obstacle stop lies within this of the centre
         self._reach = math.hypot(robot.length / 2, robot.width / 2) + world.stop_distance + 1e-6
 
-        self.t = 0.0
-        self.wheel_speed = (0.0, 0.0)  # rim speed at the nominal radius, m/s (left, right)
-        self._odometry = (0.0, 0.0)
-        self._hold_left = 0.0
-        self._blocked_prev = False
-        self._pushed_s = 0.0  # s, pushing at a wall since the last stop reaction ended
-        self.stops = 0
-        self.distance_travelled = 0.0
+        # the episode's state (time, wheel speeds, odometry, the obstacle stop's, the path
+        # length) lives in the C tick's struct: the properties below read and write it
         self._tick = WorldTick(self)
 
     # --- state -------------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulated time, s."""
+        return self._tick.c.t
+
+    @t.setter
+    def t(self, value: float) -> None:
+        self._tick.c.t = value
+
+    @property
+    def stops(self) -> int:
+        """Obstacle stops so far."""
+        return self._tick.c.stops
+
+    @stops.setter
+    def stops(self, value: int) -> None:
+        self._tick.c.stops = value
+
+    @property
+    def wheel_speed(self) -> tuple[float, float]:
+        """Rim speeds at the nominal radius, m/s (left, right)."""
+        c = self._tick.c
+        return c.wheel_l, c.wheel_r
+
+    @wheel_speed.setter
+    def wheel_speed(self, value: tuple[float, float]) -> None:
+        self._tick.c.wheel_l, self._tick.c.wheel_r = value
+
+    @property
+    def _odometry(self) -> tuple[float, float]:
+        c = self._tick.c
+        return c.travel_l, c.travel_r
+
+    @_odometry.setter
+    def _odometry(self, value: tuple[float, float]) -> None:
+        self._tick.c.travel_l, self._tick.c.travel_r = value
+
+    @property
+    def distance_travelled(self) -> float:
+        """Length of the true path so far, m."""
+        return self._tick.c.distance
+
+    @distance_travelled.setter
+    def distance_travelled(self, value: float) -> None:
+        self._tick.c.distance = value
+
+    @property
+    def _hold_left(self) -> float:
+        """s, left of the stop reaction."""
+        return self._tick.c.hold_left
+
+    @_hold_left.setter
+    def _hold_left(self, value: float) -> None:
+        self._tick.c.hold_left = value
+
+    @property
+    def _pushed_s(self) -> float:
+        """s, pushing at a wall since the last stop reaction ended."""
+        return self._tick.c.pushed_s
+
+    @_pushed_s.setter
+    def _pushed_s(self, value: float) -> None:
+        self._tick.c.pushed_s = value
+
+    @property
+    def _blocked_prev(self) -> bool:
+        return bool(self._tick.c.blocked_prev)
+
+    @_blocked_prev.setter
+    def _blocked_prev(self, value: bool) -> None:
+        self._tick.c.blocked_prev = int(value)
+
     @property
     def pose(self) -> np.ndarray:
         """True pose (x, y, theta), world frame; theta wrapped to [-pi, pi)."""
@@ -216,43 +282,17 @@ class World:
 
     # --- actuation ---------------------------------------------------------------------------
     def step(self, v_left: float, v_right: float) -> None:
-        """Advance one control period with the commanded wheel rim speeds (m/s, nominal radius)."""
+        """Advance one control period with the commanded wheel rim speeds (m/s, nominal radius):
+        clamped to the drive's limit; the obstacle stop, where a wall is ahead (a stop reaction
+        backs off straight for stop_hold_s; pushing on, it fires again after stop_refire_s
+        when that is > 0; toward a wall the forward motion is removed, the rotation kept); the
+        physics substeps with this tick's wheel slip (sim/csrc/world_tick.c: sim_step; the
+        same step in Python: sim/reference.py)."""
         if not (math.isfinite(v_left) and math.isfinite(v_right)):
             raise ValueError(f"wheel command must be finite, got ({v_left!r}, {v_right!r})")
-        p, r = self.p, self.robot
-        vmax = r.max_wheel_speed
-        # Python floats, not arrays of two: the same IEEE operations without numpy's call cost
-        cmd_l, cmd_r = min(max(v_left, -vmax), vmax), min(max(v_right, -vmax), vmax)
-
-        v_cmd = 0.5 * (cmd_l + cmd_r)
-        blocked = self.forward_blocked()
-        pushing = blocked and v_cmd > 0.0
-        if pushing and self._hold_left <= 0.0:
-            if not self._blocked_prev:
-                self.stops += 1
-                self._hold_left = p.stop_hold_s
-            elif p.stop_refire_s > 0.0:
-                # pushed at the wall for stop_refire_s since the reaction ended: it fires again
-                if self._pushed_s >= p.stop_refire_s - 1e-9:
-                    self.stops += 1
-                    self._hold_left = p.stop_hold_s
-                else:
-                    self._pushed_s += p.dt
-        if not pushing or self._hold_left > 0.0:
-            self._pushed_s = 0.0
-        self._blocked_prev = pushing
-        if self._hold_left > 0.0:
-            # the stop reaction owns the motors: back off straight, slowly
-            cmd_l = cmd_r = -p.stop_backoff_speed
-        elif blocked and v_cmd > 0.0:
-            # toward a wall: forward motion removed, rotation kept
-            half_diff = 0.5 * (cmd_r - cmd_l)
-            cmd_l, cmd_r = -half_diff, half_diff
-        self._hold_left = max(0.0, self._hold_left - p.dt)
-
         rel_l, rel_r, add_l, add_r = self._slip()
-        self._drive(cmd_l, cmd_r, (rel_l, rel_r), (add_l, add_r))
-        self.t += p.dt
+        tick = self._tick
+        tick.lib.sim_step(tick.c, v_left, v_right, rel_l, rel_r, add_l, add_r)
 
     def _slip(self) -> tuple[float, float, float, float]:
         """This tick's wheel slip: relative (left, right), then additive (left, right).
@@ -268,17 +308,3 @@ class World:
         self._slip_next = i + 4
         rel, add = self.p.wheel_slip_rel, self.p.wheel_slip_abs
         return 0.0 + rel * z[i], 0.0 + rel * z[i + 1], 0.0 + add * z[i + 2], 0.0 + add * z[i + 3]
-
-    def _drive(self, cmd_l: float, cmd_r: float, rel, add) -> None:
-        """The substeps of one period (sim/csrc/world_tick.c): the drive's acceleration limits
-        toward the commanded rim speeds, each wheel's slip, the body's velocity set and the
-        space stepped every substep; the encoder travel and the true path length summed."""
-        c = self._tick.c
-        c.wheel_l, c.wheel_r = self.wheel_speed
-        c.distance = self.distance_travelled
-        self._tick.lib.sim_substeps(
-            c, cmd_l, cmd_r, float(rel[0]), float(rel[1]), float(add[0]), float(add[1])
-        )
-        self.wheel_speed = (c.wheel_l, c.wheel_r)
-        self._odometry = (c.travel_l, c.travel_r)
-        self.distance_travelled = c.distance

@@ -39,6 +39,8 @@ def _assert_same_run(cfg, scenario, seed, ticks, command):
         assert fast.distance_travelled == ref.distance_travelled, k
         assert fast.wheel_speed == ref.wheel_speed, k
         assert (fast.stops, fast.forward_blocked()) == (ref.stops, ref.forward_blocked()), k
+        state = ("t", "_hold_left", "_pushed_s", "_blocked_prev")  # the obstacle stop's too
+        assert [getattr(fast, a) for a in state] == [getattr(ref, a) for a in state], k
     return fast, seen
 
 

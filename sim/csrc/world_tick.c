@@ -208,3 +208,43 @@ void sim_substeps(sim_world_t *w, double cmd_l, double cmd_r, double rel_l, doub
     w->travel_l = travel_l;
     w->travel_r = travel_r;
 }
+
+void sim_step(sim_world_t *w, double v_left, double v_right, double rel_l, double rel_r,
+              double add_l, double add_r) {
+    double vmax = w->max_wheel_speed;
+    double cmd_l = py_min(py_max(v_left, -vmax), vmax);
+    double cmd_r = py_min(py_max(v_right, -vmax), vmax);
+    double v_cmd = 0.5 * (cmd_l + cmd_r);
+    int blocked = sim_forward_blocked(w);
+    int pushing = blocked && v_cmd > 0.0;
+    if (pushing && w->hold_left <= 0.0) {
+        if (!w->blocked_prev) {
+            w->stops += 1;
+            w->hold_left = w->stop_hold_s;
+        } else if (w->stop_refire_s > 0.0) {
+            /* pushed at the wall for stop_refire_s since the reaction ended: it fires again */
+            if (w->pushed_s >= w->stop_refire_s - 1e-9) {
+                w->stops += 1;
+                w->hold_left = w->stop_hold_s;
+            } else {
+                w->pushed_s += w->dt;
+            }
+        }
+    }
+    if (!pushing || w->hold_left > 0.0) {
+        w->pushed_s = 0.0;
+    }
+    w->blocked_prev = pushing;
+    if (w->hold_left > 0.0) {
+        /* the stop reaction owns the motors: back off straight, slowly */
+        cmd_l = cmd_r = -w->stop_backoff_speed;
+    } else if (blocked && v_cmd > 0.0) {
+        /* toward a wall: forward motion removed, rotation kept */
+        double half_diff = 0.5 * (cmd_r - cmd_l);
+        cmd_l = -half_diff;
+        cmd_r = half_diff;
+    }
+    w->hold_left = py_max(0.0, w->hold_left - w->dt);
+    sim_substeps(w, cmd_l, cmd_r, rel_l, rel_r, add_l, add_r);
+    w->t += w->dt;
+}

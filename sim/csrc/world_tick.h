@@ -59,6 +59,13 @@ typedef struct sim_world {
     double half_length, half_width, stop_distance, reach;
     double dt, max_accel, max_rot_accel, wheel_base, scale_l, scale_r;
     int32_t substeps;
+    /* the obstacle stop's constants (sim_step) */
+    double max_wheel_speed, stop_hold_s, stop_refire_s, stop_backoff_speed;
+
+    /* state of sim_step: simulated time, the stop reaction's time left, the time pushed at a
+     * wall since the reaction ended, whether the last period pushed, the stops so far */
+    double t, hold_left, pushed_s;
+    int32_t blocked_prev, stops;
 
     /* state: wheel rim speeds, the last period's encoder travel, the odometer of the true path */
     double wheel_l, wheel_r, travel_l, travel_r, distance;
@@ -94,5 +101,12 @@ uint32_t sim_detect(sim_world_t *w, uint32_t n, double p_detect, double range_st
  * period's relative slip and additive travel error per wheel. */
 void sim_substeps(sim_world_t *w, double cmd_l, double cmd_r, double rel_l, double rel_r,
                   double add_l, double add_r);
+
+/* One control period as sim/reference.py's ReferenceWorld.step: the commanded rim speeds
+ * clamped to max_wheel_speed, the obstacle stop (a stop reaction backs off for stop_hold_s; it
+ * fires again after stop_refire_s of pushing, when that is > 0), the substeps with this
+ * period's slip, and t advanced by dt. The commands are finite (the caller checks). */
+void sim_step(sim_world_t *w, double v_left, double v_right, double rel_l, double rel_r,
+              double add_l, double add_r);
 
 #endif

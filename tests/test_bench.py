@@ -9,7 +9,7 @@ from tools.bench import bench_step
 
 
 def test_bench_step_times_every_implementation_in_every_round():
-    out = bench_step(load_config(None), steps=20, rounds=3)
+    out = bench_step(load_config(None), steps=20, rounds=3, c_steps=2000)
     names = ["filterpy"]
     if shutil.which("gcc") is not None:
         names += [f"C via cffi ({k})" for k in ("double", "float")]

@@ -36,9 +36,12 @@ def _step_inputs(k: int):
     return rows
 
 
-def bench_step(cfg, steps: int = 2000, rounds: int = 7) -> dict[str, list[float]]:
+def bench_step(
+    cfg, steps: int = 2000, rounds: int = 7, c_steps: int = 200_000
+) -> dict[str, list[float]]:
     """Nanoseconds per runtime step (predict + update with 5 landmarks + entropy + policy lookup):
-    filterpy, the C core through cffi (double and float builds), and C alone.
+    filterpy and the C core through cffi (double and float builds) over `steps` steps, and C
+    alone (runtime_c/bench/bench_ukf.c) over `c_steps`.
 
     Each of the `rounds` times every implementation once, one after another, so a burst of load
     on a shared machine lands in one round of all of them rather than in all rounds of one; the
@@ -95,7 +98,9 @@ def bench_step(cfg, steps: int = 2000, rounds: int = 7) -> dict[str, list[float]
 
     def exe_run(exe: Path):
         def run() -> float:
-            out = subprocess.run([str(exe)], capture_output=True, text=True, check=True)
+            out = subprocess.run(
+                [str(exe), str(c_steps)], capture_output=True, text=True, check=True
+            )
             return float(out.stdout.split()[0])
 
         return run

@@ -1,14 +1,16 @@
 /* Nanoseconds per runtime step in C alone: UKF predict + update with 5 landmarks + entropy +
- * policy lookup. Build: see trainer/bench.py (it compiles and runs this program). POSIX timer. */
+ * policy lookup, over argv[1] steps (default 200000). Build: see tools/bench.py (it compiles
+ * and runs this program). POSIX timer. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
+#include <stdlib.h>
 #include <time.h>
 
 #include "nav_policy.h"
 #include "nav_ukf.h"
 #include NAV_POLICY_DATA
 
-int main(void)
+int main(int argc, char **argv)
 {
     nav_ukf_t ukf;
     nav_policy_t pol;
@@ -17,13 +19,17 @@ int main(void)
     const nav_real_t x0[3] = {NAV_R(1.0), NAV_R(0.0), NAV_R(0.0)};
     const nav_real_t P0[9] = {NAV_R(0.0025), 0, 0, 0, NAV_R(0.0025), 0, 0, 0, NAV_R(0.001225)};
     nav_obs_t obs[5];
-    const long steps = 200000;
+    const long steps = argc > 1 ? strtol(argv[1], NULL, 10) : 200000L;
     long i;
     int j;
     nav_real_t h = 0;
     float v = 0.0f, sink = 0.0f;
     struct timespec t0, t1;
     double ns;
+    if (steps < 1) {
+        fprintf(stderr, "usage: %s [steps >= 1]\n", argv[0]);
+        return 2;
+    }
     if (nav_ukf_init(&ukf, &p, x0, P0) != NAV_OK || nav_policy_init(&pol, &nav_policy_data) != NAV_OK) {
         return 1;
     }

@@ -1,11 +1,12 @@
 """The world's per-tick C (sim/csrc/world_tick.c) bound to one World's pymunk space.
 
 `WorldTick` owns a sim_world_t: the chipmunk entry points taken from pymunk's own cffi module,
-the space and body pymunk built, the landmark grid's arrays and the camera's buffers. The C
-repeats the reference Python (sim/reference.py) operation for operation; what it does not
-take over stays in sim/world.py: every random draw (the same generators, the same order), the
-arctan2 of the bearings (numpy's, which is not libm's on every CPU), the blur model and the
-obstacle stop's state machine.
+the space and body pymunk built, the landmark grid's arrays, the camera's buffers and the
+episode's state (time, wheel speeds, odometry, the obstacle stop's). The C repeats the reference
+Python (sim/reference.py) operation for operation: the step (the command's clamp, the obstacle
+stop, the substeps), the probe and the camera footprint. What it does not take over stays in
+sim/world.py: every random draw (numpy's generators, in the same order), the arctan2 of the
+bearings (numpy's, which is not libm's on every CPU) and the blur model.
 """
 
 import importlib

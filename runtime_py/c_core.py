@@ -188,6 +188,8 @@ class CPoseUKF:
         self.params = params
         p = ukf_params(self._m, params, wheel_base)
         self._u = ffi.new("nav_ukf_t *")
+        self._no_obs = ffi.new("nav_obs_t[]", 1)  # what a frame without detections passes
+        self._ok, self._predict, self._update = lib.NAV_OK, lib.nav_ukf_predict, lib.nav_ukf_update
         status = lib.nav_ukf_init(self._u, p, list(map(float, x0)), list(np.ravel(P0)))
         if status != lib.NAV_OK:
             raise ValueError(f"nav_ukf_init: {ffi.string(lib.nav_status_name(status)).decode()}")
@@ -223,18 +225,23 @@ class CPoseUKF:
             raise SensorError(f"{what} refused by the C filter: {name}")
 
     def predict(self, d_left: float, d_right: float) -> None:
-        self._check(self._m.lib.nav_ukf_predict(self._u, d_left, d_right), "odometry")
+        status = self._predict(self._u, d_left, d_right)
+        if status != self._ok:
+            self._check(status, "odometry")
 
     def update(self, rows: np.ndarray) -> int:
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or (len(rows) and rows.shape[1] != 4):
             raise SensorError(f"observation rows must be (N, 4), got shape {rows.shape}")
-        if len(rows):  # nav_obs_t is four REALs: the rows as they are, in the build's scalar
+        n = len(rows)
+        if n:  # nav_obs_t is four REALs: the rows as they are, in the build's scalar
             packed = np.ascontiguousarray(rows, dtype=self._real)
             obs = self._m.ffi.from_buffer("nav_obs_t[]", packed)
         else:
-            obs = self._m.ffi.new("nav_obs_t[]", 1)
-        self._check(self._m.lib.nav_ukf_update(self._u, obs, len(rows)), "observation")
+            obs = self._no_obs
+        status = self._update(self._u, obs, n)
+        if status != self._ok:
+            self._check(status, "observation")
         return self.last_fused
 
 

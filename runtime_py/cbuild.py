@@ -16,11 +16,12 @@ blurnav.
 import hashlib
 import importlib.util
 import os
-import subprocess
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cffi
+if TYPE_CHECKING:  # the builders import cffi when they run: loading the built core needs none of it
+    import cffi
 
 ROOT = Path(__file__).resolve().parent.parent
 __all__ = [
@@ -78,6 +79,8 @@ def can_codec(out_dir: Path | None = None) -> Path:
     """The controller's C pack/unpack code, generated from protocol/blurnav.dbc by cantools
     (`cantools generate_c_source`, CODEC_ARGS) into `out_dir` (default build/can/<DBC hash>/);
     returns the directory holding nav_can.c and nav_can.h."""
+    import subprocess  # when it builds: loading the built core needs none of it
+
     if out_dir is None:
         tag = hashlib.sha256(DBC.read_bytes() + " ".join(CODEC_ARGS).encode()).hexdigest()[:12]
         out_dir = ROOT / "build" / "can" / tag
@@ -97,6 +100,8 @@ def can_codec(out_dir: Path | None = None) -> Path:
 
 def compile_objects(sources, out_dir: Path, defines=(), flags=STRICT, includes=()) -> list[Path]:
     """gcc each source to an object with `flags`; raises CalledProcessError with gcc's output."""
+    import subprocess  # when it builds: loading the built core needs none of it
+
     objs = []
     inc = [f"-I{C_DIR / 'include'}", *(f"-I{d}" for d in includes)]
     for src in sources:
@@ -203,8 +208,10 @@ def core_source_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def _ukf_ffi(name: str, double: bool, extra_objects=()) -> cffi.FFI:
+def _ukf_ffi(name: str, double: bool, extra_objects=()) -> "cffi.FFI":
     real = "double" if double else "float"
+    import cffi
+
     ffi = cffi.FFI()
     ffi.cdef(UKF_CDEF.replace("REAL", real))
     ffi.set_source(
@@ -217,8 +224,10 @@ def _ukf_ffi(name: str, double: bool, extra_objects=()) -> cffi.FFI:
     return ffi
 
 
-def _core_ffi(name: str, double: bool) -> cffi.FFI:
+def _core_ffi(name: str, double: bool) -> "cffi.FFI":
     real = "double" if double else "float"
+    import cffi
+
     ffi = cffi.FFI()
     cdef = UKF_CDEF + POLICY_CDEF + RUNTIME_CDEF + NODE_CDEF
     ffi.cdef(cdef.replace("REAL", real) + "const char *nav_core_source_hash(void);\n")
@@ -233,12 +242,12 @@ def _core_ffi(name: str, double: bool) -> cffi.FFI:
     return ffi
 
 
-def core_ffi_double() -> cffi.FFI:
+def core_ffi_double() -> "cffi.FFI":
     """The pip-built double (parity) runtime; setup.py's build_ext adds the strict objects."""
     return _core_ffi("blurnav.runtime_py._nav_core_d", True)
 
 
-def core_ffi_float() -> cffi.FFI:
+def core_ffi_float() -> "cffi.FFI":
     """The pip-built float (target) runtime."""
     return _core_ffi("blurnav.runtime_py._nav_core_f", False)
 

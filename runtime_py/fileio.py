@@ -3,7 +3,6 @@ output path that is not a regular file (a device, a FIFO, a folder) is refused, 
 
 import os
 import stat
-import tempfile
 from pathlib import Path
 
 __all__ = ["OutputError", "check_output", "write_bytes_atomic", "write_text_atomic"]
@@ -51,6 +50,8 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     gets the permissions a plain open() would give it (0666 less the umask). On any error (an
     unwritable folder, an interrupt) the old file, if any, stays as it was and no partial file
     is left behind. Returns the path written."""
+    import tempfile  # on first write: its import (random, shutil) costs a reader's start
+
     target = check_output(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)

@@ -9,8 +9,10 @@ blurnav.
 
 import hashlib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cffi
+if TYPE_CHECKING:  # world_ffi imports cffi when it runs: loading the built tick needs none of it
+    import cffi
 
 ROOT = Path(__file__).resolve().parent.parent
 CSRC = ROOT / "sim" / "csrc"
@@ -36,8 +38,10 @@ def source_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def world_ffi() -> cffi.FFI:
+def world_ffi() -> "cffi.FFI":
     """The pip-built module; setup.py's build_ext adds the objects of SOURCES."""
+    import cffi
+
     ffi = cffi.FFI()
     ffi.cdef(_cdef())
     ffi.set_source(

@@ -52,6 +52,30 @@ class Readings(NamedTuple):
     """The obstacle stop is blocking forward motion."""
 
 
+class _CState:
+    """A World attribute kept in the C tick's struct (sim_world_t): one field, or a pair of
+    fields read and written as a tuple (left, right)."""
+
+    def __init__(self, *fields: str, doc: str):
+        self.fields, self.__doc__ = fields, doc
+
+    def __get__(self, world, owner=None):
+        if world is None:
+            return self
+        c = world._tick.c
+        if len(self.fields) == 1:
+            return getattr(c, self.fields[0])
+        return tuple(getattr(c, f) for f in self.fields)
+
+    def __set__(self, world, value) -> None:
+        c = world._tick.c
+        if len(self.fields) == 1:
+            setattr(c, self.fields[0], value)
+        else:
+            for f, v in zip(self.fields, value, strict=True):
+                setattr(c, f, v)
+
+
 class World:
     """A differential-drive robot in a pymunk space, for one episode drawn from `seed`.
 
@@ -115,77 +139,14 @@ class World:
         self._tick = WorldTick(self)
 
     # --- state -------------------------------------------------------------------------------
-    @property
-    def t(self) -> float:
-        """Simulated time, s."""
-        return self._tick.c.t
-
-    @t.setter
-    def t(self, value: float) -> None:
-        self._tick.c.t = value
-
-    @property
-    def stops(self) -> int:
-        """Obstacle stops so far."""
-        return self._tick.c.stops
-
-    @stops.setter
-    def stops(self, value: int) -> None:
-        self._tick.c.stops = value
-
-    @property
-    def wheel_speed(self) -> tuple[float, float]:
-        """Rim speeds at the nominal radius, m/s (left, right)."""
-        c = self._tick.c
-        return c.wheel_l, c.wheel_r
-
-    @wheel_speed.setter
-    def wheel_speed(self, value: tuple[float, float]) -> None:
-        self._tick.c.wheel_l, self._tick.c.wheel_r = value
-
-    @property
-    def _odometry(self) -> tuple[float, float]:
-        c = self._tick.c
-        return c.travel_l, c.travel_r
-
-    @_odometry.setter
-    def _odometry(self, value: tuple[float, float]) -> None:
-        self._tick.c.travel_l, self._tick.c.travel_r = value
-
-    @property
-    def distance_travelled(self) -> float:
-        """Length of the true path so far, m."""
-        return self._tick.c.distance
-
-    @distance_travelled.setter
-    def distance_travelled(self, value: float) -> None:
-        self._tick.c.distance = value
-
-    @property
-    def _hold_left(self) -> float:
-        """s, left of the stop reaction."""
-        return self._tick.c.hold_left
-
-    @_hold_left.setter
-    def _hold_left(self, value: float) -> None:
-        self._tick.c.hold_left = value
-
-    @property
-    def _pushed_s(self) -> float:
-        """s, pushing at a wall since the last stop reaction ended."""
-        return self._tick.c.pushed_s
-
-    @_pushed_s.setter
-    def _pushed_s(self, value: float) -> None:
-        self._tick.c.pushed_s = value
-
-    @property
-    def _blocked_prev(self) -> bool:
-        return bool(self._tick.c.blocked_prev)
-
-    @_blocked_prev.setter
-    def _blocked_prev(self, value: bool) -> None:
-        self._tick.c.blocked_prev = int(value)
+    t = _CState("t", doc="Simulated time, s.")
+    stops = _CState("stops", doc="Obstacle stops so far.")
+    wheel_speed = _CState("wheel_l", "wheel_r", doc="Rim speeds at the nominal radius, m/s.")
+    _odometry = _CState("travel_l", "travel_r", doc="Encoder travel of the last period, m.")
+    distance_travelled = _CState("distance", doc="Length of the true path so far, m.")
+    _hold_left = _CState("hold_left", doc="s left of the obstacle stop's reaction.")
+    _pushed_s = _CState("pushed_s", doc="s pushing at a wall since the last reaction ended.")
+    _blocked_prev = _CState("blocked_prev", doc="The last period pushed at a wall (0 or 1).")
 
     @property
     def pose(self) -> np.ndarray:

@@ -22,8 +22,8 @@ from blurnav.sim.tick import WorldTick
 __all__ = ["Observation", "Readings", "World"]
 
 _WALL = 0b01
-_SLIP_BLOCK = 128  # ticks of wheel slip drawn at once (World._slip)
 _ROBOT = 0b10
+_SLIP_BLOCK = 128  # ticks of wheel slip drawn at once (World._slip)
 
 
 @dataclass(frozen=True)
@@ -135,7 +135,7 @@ class World:
         self._reach = math.hypot(robot.length / 2, robot.width / 2) + world.stop_distance + 1e-6
 
         # the episode's state (time, wheel speeds, odometry, the obstacle stop's, the path
-        # length) lives in the C tick's struct: the properties below read and write it
+        # length) lives in the C tick's struct: the _CState attributes below read and write it
         self._tick = WorldTick(self)
 
     # --- state -------------------------------------------------------------------------------

@@ -1,6 +1,10 @@
 """Fixtures shared by both test lanes (tests/ and research/tests/). Each is made once per test
 process: the fixtures are module-scoped over builders cached for the whole run."""
 
+from blurnav.trainer.kernels import pin_kernels
+
+pin_kernels()  # before numpy loads, as the `blurnav` command does (trainer/kernels.py)
+
 import functools
 import io
 from pathlib import Path

@@ -1,5 +1,9 @@
 """The `blurnav` command line."""
 
+from blurnav.trainer.kernels import pin_kernels
+
+pin_kernels()  # before anything loads numpy: one set of kernels on AVX2 CPUs (trainer/kernels.py)
+
 import argparse
 import json
 import math

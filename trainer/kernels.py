@@ -1,0 +1,53 @@
+"""One set of numeric kernels on every x86-64 CPU with AVX2 and FMA, so that one seed gives the
+same bytes on any of them.
+
+numpy and OpenBLAS pick their kernels when they load, by the CPU: on a CPU with AVX-512, numpy's
+exp and arctan2 of float64 run SIMD kernels whose last bits differ from libm's, and OpenBLAS runs
+its SkylakeX dot products and matrix-vector products, which sum in another order than its
+Haswell ones. Learning amplifies such last bits: a Q value that ties or nearly ties goes the
+other way, and from there the episode differs. Measured (`make reproduce`, K = 50): the tables
+made on an Intel CPU with AVX-512 and those made on an AMD EPYC with AVX2 agree on every
+baseline, while about a third of the learned policies differ (106 of 300).
+
+`pin_kernels()` caps both libraries at the AVX2 and FMA kernels (numpy's x86-64-v3 targets,
+OpenBLAS's Haswell core) through their own environment variables, which they read when they
+load. So it acts only before numpy is imported in the process: the `blurnav` command, the
+research probes and the tests call it first. Its child processes (joblib and dask workers)
+inherit the variables. Where the user set either variable, or on another CPU (without AVX2 and
+FMA, or not x86-64), it changes nothing.
+"""
+
+import os
+import platform
+import sys
+
+__all__ = ["KERNEL_PINS", "pin_kernels"]
+
+KERNEL_PINS = {
+    # numpy 2.4's dispatch targets above x86-64-v3 (numpy.show_config() lists them)
+    "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
+    "OPENBLAS_CORETYPE": "Haswell",
+}
+
+
+def _has_avx2_fma(cpuinfo: str = "/proc/cpuinfo") -> bool:
+    try:
+        with open(cpuinfo, encoding="ascii", errors="replace") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    flags = set(line.split(":", 1)[1].split())
+                    return {"avx2", "fma"} <= flags
+    except OSError:
+        pass
+    return False
+
+
+def pin_kernels(environ=os.environ, cpuinfo: str = "/proc/cpuinfo") -> dict[str, str]:
+    """Set KERNEL_PINS in `environ` where they apply; returns what it set (empty when numpy is
+    already loaded, the CPU is another, or the user chose the kernels)."""
+    if "numpy" in sys.modules or platform.machine() not in ("x86_64", "AMD64"):
+        return {}
+    if any(k in environ for k in KERNEL_PINS) or not _has_avx2_fma(cpuinfo):
+        return {}
+    environ.update(KERNEL_PINS)
+    return dict(KERNEL_PINS)

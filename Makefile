@@ -54,7 +54,7 @@ sweep: $(STAMP)  ## constant and dual-mode baselines on hallway (Fig. 7a, 7c)
 	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) \
 	  --workers 2 --out results/sweep_hallway
 
-reproduce: $(STAMP)  ## section 5 with K = 50 policies per cell, the paper's method (hours)
+reproduce: $(STAMP)  ## section 5 with K = 50 policies per cell, the paper's method (30 to 60 min on 2 cores)
 	$(BIN)/blurnav reproduce --config $(PAPER_CONFIG) --policies 50 --workers 2 --runtime c \
 	  --out results/reproduce
 

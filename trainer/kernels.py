@@ -18,7 +18,6 @@ FMA, or not x86-64), it changes nothing.
 """
 
 import os
-import platform
 import sys
 
 __all__ = ["KERNEL_PINS", "pin_kernels"]
@@ -45,7 +44,8 @@ def _has_avx2_fma(cpuinfo: str = "/proc/cpuinfo") -> bool:
 def pin_kernels(environ=os.environ, cpuinfo: str = "/proc/cpuinfo") -> dict[str, str]:
     """Set KERNEL_PINS in `environ` where they apply; returns what it set (empty when numpy is
     already loaded, the CPU is another, or the user chose the kernels)."""
-    if "numpy" in sys.modules or platform.machine() not in ("x86_64", "AMD64"):
+    uname = getattr(os, "uname", None)  # (the platform module costs 4 ms of start-up)
+    if "numpy" in sys.modules or uname is None or uname().machine != "x86_64":
         return {}
     if any(k in environ for k in KERNEL_PINS) or not _has_avx2_fma(cpuinfo):
         return {}

@@ -7,7 +7,7 @@ K_SHIPPED ?= 50
 .PHONY: reproduce-shipped transfer density ablation frontier budget oracle iterates iterates-grid \
   midpoint robustness deep scaling sensitivity period family all-results
 
-reproduce-shipped: $(STAMP)  ## section 5 with the shipped config, K = 50 (about 45 min)
+reproduce-shipped: $(STAMP)  ## section 5 with the shipped config, K = 50 (30 to 60 min on 2 cores)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
 
 transfer: $(STAMP)  ## where reproduce-shipped's hallway policies lose in Tables 1-2 (after it)

@@ -326,10 +326,18 @@ def main(argv=None) -> int:
 
 def bench_startup(runs: int = 5) -> None:
     """Wall time of a command's start in a fresh interpreter, the median of `runs`: `blurnav
-    --help`, and the imports `blurnav eval --runtime c` makes before its first episode."""
+    --help`, and the imports `blurnav eval --runtime c` makes before its first episode.
+
+    Measured as every start after the first runs: with Python's bytecode cache written. The
+    processes run without PYTHONDONTWRITEBYTECODE, and one start before the timed ones writes
+    the cache; with that variable set and no cache, each start compiles blurnav's sources again
+    (about 30 ms here)."""
+    import os
     import statistics
     import subprocess
     import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
     exe = Path(sys.executable).with_name("blurnav")
     eval_imports = (
@@ -337,17 +345,19 @@ def bench_startup(runs: int = 5) -> None:
         "blurnav.trainer.evaluate, blurnav.trainer.loop, blurnav.runtime_py.policies, "
         "blurnav.runtime_py.c_core; print(time.perf_counter() - t)"
     )
+    subprocess.run([str(exe), "--help"], capture_output=True, check=True, env=env)  # the cache
+    subprocess.run([sys.executable, "-c", eval_imports], capture_output=True, check=True, env=env)
     walls = []
     for _ in range(runs):
         t0 = time.perf_counter()
-        subprocess.run([str(exe), "--help"], capture_output=True, check=True)
+        subprocess.run([str(exe), "--help"], capture_output=True, check=True, env=env)
         walls.append(time.perf_counter() - t0)
     imports = [
         float(subprocess.run([sys.executable, "-c", eval_imports], capture_output=True,
-                             text=True, check=True).stdout)
+                             text=True, check=True, env=env).stdout)
         for _ in range(runs)
     ]  # fmt: skip
-    print(f"start-up, median of {runs} fresh processes:")
+    print(f"start-up, median of {runs} fresh processes (bytecode cache written):")
     print(f"  blurnav --help: {statistics.median(walls):.3f} s (the whole process)")
     print(f"  blurnav eval --runtime c, its imports before the first episode: "
           f"{statistics.median(imports):.3f} s")  # fmt: skip

@@ -48,8 +48,9 @@ def test_the_command_line_pins_numpy_and_openblas_before_they_load():
 
 
 @needs_avx2
-def test_the_research_probes_pin_the_kernels_too():
-    got = _probe("import research", env=_env_without_pins())
+@pytest.mark.parametrize("package", ["research", "tools"])
+def test_the_research_probes_and_the_tools_pin_the_kernels_too(package):
+    got = _probe(f"import {package}", env=_env_without_pins())
     assert got["env"] == KERNEL_PINS and got["v4"] is False
 
 

@@ -12,7 +12,8 @@ baseline, while about a third of the learned policies differ (106 of 300).
 `pin_kernels()` caps both libraries at the AVX2 and FMA kernels (numpy's x86-64-v3 targets,
 OpenBLAS's Haswell core) through their own environment variables, which they read when they
 load. So it acts only before numpy is imported in the process: the `blurnav` command, the
-research probes and the tests call it first. Its child processes (joblib and dask workers)
+research probes, the developer tools (`python -m tools.NAME`: the bench, scaling, compression)
+and the tests call it first. Its child processes (joblib and dask workers)
 inherit the variables. Where the user set either variable, or on another CPU (without AVX2 and
 FMA, or not x86-64), it changes nothing.
 """
@@ -44,7 +45,7 @@ def _has_avx2_fma(cpuinfo: str = "/proc/cpuinfo") -> bool:
 def pin_kernels(environ=os.environ, cpuinfo: str = "/proc/cpuinfo") -> dict[str, str]:
     """Set KERNEL_PINS in `environ` where they apply; returns what it set (empty when numpy is
     already loaded, the CPU is another, or the user chose the kernels)."""
-    uname = getattr(os, "uname", None)  # (the platform module costs 4 ms of start-up)
+    uname = getattr(os, "uname", None)  # (absent on Windows)
     if "numpy" in sys.modules or uname is None or uname().machine != "x86_64":
         return {}
     if any(k in environ for k in KERNEL_PINS) or not _has_avx2_fma(cpuinfo):

@@ -12,6 +12,8 @@ At each decision period (`--periods`), on the hallway's worlds 1..episodes (C co
 - K policies learned with the shipped config at that period (training seeds 1..K), their
   discount per `--discount-period` seconds; and, at the periods in `--per-decision`, K policies
   whose gamma and lambda stay per decision (the discount tied to the period), for comparison.
+`--first-seed` and `--first-world` move the training seeds and the worlds, so that a variant
+chosen on the first ones can be confirmed on seeds and worlds that took no part in choosing it.
 
 Per row: the policies' mean time and 95 % CI, success, learned / best dual-mode at the same period
 (paired t-test over the worlds of the policies' mean per world; the policies one by one, paired
@@ -48,13 +50,13 @@ TARGET_S = 10.7
 """The time-consistent learner's target on the hallway, s (1.28 x the blur-free floor)."""
 
 
-def _evaluate(config, overrides, spec: str, episodes: int, path: Path) -> dict:
+def _evaluate(config, overrides, spec: str, worlds: range, path: Path) -> dict:
     if path.is_file():
         return json.loads(path.read_text())
     cfg = load_config(config, overrides)
     scenario = load_scenario(SCENARIO)
     policy = parse_policy(spec, cfg.policy)
-    results = [run_episode(cfg, scenario, policy, s, runtime="c") for s in range(1, episodes + 1)]
+    results = [run_episode(cfg, scenario, policy, s, runtime="c") for s in worlds]
     out = {
         "policy": spec,
         "times_s": scored_times(results, scenario).tolist(),
@@ -65,17 +67,22 @@ def _evaluate(config, overrides, spec: str, episodes: int, path: Path) -> dict:
     return out
 
 
-def _learn(config, overrides, seed: int, episodes: int, eval_episodes: int, runs: Path) -> dict:
+def _worlds_tag(worlds: range) -> str:
+    """The evaluation's part of a cache name: the number of worlds, and the first if not 1."""
+    return f"{len(worlds)}" if worlds.start == 1 else f"{len(worlds)}from{worlds.start}"
+
+
+def _learn(config, overrides, seed: int, episodes: int, worlds: range, runs: Path) -> dict:
     cfg = load_config(config, overrides)
     doc = {"config": cfg.cache_raw, "scenario": SCENARIO, "seed": seed, "episodes": episodes}
     policy = runs / f"policy-{seed}-{inputs_digest(doc)}.json"
-    result = policy.with_suffix(f".eval{eval_episodes}.json")
+    result = policy.with_suffix(f".eval{_worlds_tag(worlds)}.json")
     if not result.is_file():
         art = train(cfg, load_scenario(SCENARIO), episodes, seed, policy, runtime="c")
         tail = float(np.mean(art["curve"]["time_s"][-100:]))
     else:
         tail = None
-    r = _evaluate(config, overrides, f"learned:{policy}", eval_episodes, result)
+    r = _evaluate(config, overrides, f"learned:{policy}", worlds, result)
     if tail is not None:
         r["learning_tail_s"] = tail
         write_text_atomic(result, json.dumps(r))
@@ -105,7 +112,9 @@ def main(argv=None) -> int:
         help="periods also learned with gamma and lambda per decision",
     )
     ap.add_argument("--seeds", type=positive_int, default=8, help="policies per row")
+    ap.add_argument("--first-seed", type=positive_int, default=1, help="the first training seed")
     ap.add_argument("--episodes", type=positive_int, default=100, help="worlds per evaluation")
+    ap.add_argument("--first-world", type=positive_int, default=1, help="the first world's seed")
     ap.add_argument("--train-episodes", type=positive_int, default=None, help="the config's")
     ap.add_argument("--thresholds", type=float, nargs="+", default=list(DEFAULT_THRESHOLDS))
     ap.add_argument("--workers", type=workers_int, default=2)
@@ -139,6 +148,8 @@ def main(argv=None) -> int:
     train_episodes = args.train_episodes or base.learning.episodes
     runs = Path(args.cache or default_cache(args.out)) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
+    worlds = range(args.first_world, args.first_world + args.episodes)
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
     t0 = time.monotonic()
 
     def dual_call(p: float, t: float):
@@ -146,13 +157,9 @@ def main(argv=None) -> int:
         cfg = load_config(args.config, ov)
         spec = f"dual:{t:g}"
         doc = {"config": cfg.cache_raw, "spec": spec, "episodes": args.episodes}
-        return _evaluate, (
-            args.config,
-            ov,
-            spec,
-            args.episodes,
-            runs / f"dual-{inputs_digest(doc)}.json",
-        )
+        if worlds.start != 1:
+            doc["first_world"] = worlds.start
+        return _evaluate, (args.config, ov, spec, worlds, runs / f"dual-{inputs_digest(doc)}.json")
 
     calls = [dual_call(p, t) for p in args.periods for t in args.thresholds]
     flat = run_jobs(calls, Backend("joblib", args.workers), "period, dual-mode")
@@ -162,9 +169,9 @@ def main(argv=None) -> int:
         for i, p in enumerate(args.periods)
     }
     calls = [
-        (_learn, (args.config, _overrides(p, dp, args.set), s, train_episodes, args.episodes, runs))
+        (_learn, (args.config, _overrides(p, dp, args.set), s, train_episodes, worlds, runs))
         for p, dp in rows_in
-        for s in range(1, args.seeds + 1)
+        for s in seeds
     ]
     flat = run_jobs(calls, Backend("joblib", args.workers), "period, learning")
     learned = {row: flat[i * args.seeds : (i + 1) * args.seeds] for i, row in enumerate(rows_in)}
@@ -226,13 +233,17 @@ def _lines(args, changed: dict, table, train_episodes, floor, wall) -> list[str]
         config += " --per-decision" + "".join(f" {p:g}" for p in args.per_decision)
     if "discount_period" in changed:
         config += f" --discount-period {args.discount_period:g}"
-    runs = f" --train-episodes {args.train_episodes}" if "train_episodes" in changed else ""
+    seeds = f"{args.first_seed}..{args.first_seed + args.seeds - 1}"
+    worlds = f"{args.first_world}..{args.first_world + args.episodes - 1}"
+    runs = f" --first-seed {args.first_seed}" if "first_seed" in changed else ""
+    runs += f" --first-world {args.first_world}" if "first_world" in changed else ""
+    runs += f" --train-episodes {args.train_episodes}" if "train_episodes" in changed else ""
     runs += f" --out {args.out}" if "out" in changed else ""
     lines = [
         f"`python -m research.period{config} --periods {periods} --seeds {args.seeds} "
         f"--episodes {args.episodes}{runs}`: hallway, per row {args.seeds} policies "
-        f"({train_episodes} episodes, training seeds 1..{args.seeds}) evaluated greedily on worlds "
-        f"1..{args.episodes}, C core; the dual-mode thresholds "
+        f"({train_episodes} episodes, training seeds {seeds}) evaluated greedily on worlds "
+        f"{worlds}, C core; the dual-mode thresholds "
         f"{args.thresholds[0]:g}..{args.thresholds[-1]:g} swept at the same period. Learned: "
         "mean and 95 % CI over the policies' mean times; / dual: the paired t-test over the "
         "worlds of the policies' mean per world, and the policies one by one (paired, 95 %); "

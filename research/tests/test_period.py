@@ -63,3 +63,31 @@ def test_period_passes_its_overrides_to_every_row(tmp_path):
     for p in policies:
         assert json.loads(p.read_text())["rbf"]["counts"] == [10, 3, 10]
     assert "--set learning.rbf_counts=[10,3,10]" in (out / "period.md").read_text()
+
+
+def test_period_learns_from_the_first_seed_and_evaluates_from_the_first_world(tmp_path):
+    """A confirmation on fresh seeds and worlds: seeds 2..3 on worlds 3..4 are the same policies
+    and the same episodes as those seeds and worlds inside a run from seed 1 on worlds 1..4."""
+    common = ["--periods", "0.5", "--per-decision", "--train-episodes", "2", "--thresholds", "-6"]
+    common += ["--workers", "1"]
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert period.main([*common, "--seeds", "3", "--episodes", "4", "--out", str(a)]) == 0
+    argv = ["--seeds", "2", "--first-seed", "2", "--episodes", "2", "--first-world", "3"]
+    assert period.main([*common, *argv, "--out", str(b)]) == 0
+
+    def evals(out):
+        runs = out / "cache" / "runs"
+        learned = {p.name.split("-")[1]: p for p in runs.glob("policy-*.eval*.json")}
+        (dual,) = runs.glob("dual-*.json")
+        return learned, json.loads(dual.read_text())["times_s"]
+
+    (la, da), (lb, db) = evals(a), evals(b)
+    assert sorted(lb) == ["2", "3"] and sorted(la) == ["1", "2", "3"]
+    assert db == da[2:4]
+    for seed in lb:
+        assert json.loads(lb[seed].read_text())["times_s"] == json.loads(
+            la[seed].read_text()
+        )["times_s"][2:4]
+    md = (b / "period.md").read_text()
+    assert "--first-seed 2 --first-world 3" in md and "training seeds 2..3" in md
+    assert "on worlds 3..4" in md

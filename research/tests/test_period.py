@@ -85,9 +85,10 @@ def test_period_learns_from_the_first_seed_and_evaluates_from_the_first_world(tm
     assert sorted(lb) == ["2", "3"] and sorted(la) == ["1", "2", "3"]
     assert db == da[2:4]
     for seed in lb:
-        assert json.loads(lb[seed].read_text())["times_s"] == json.loads(
-            la[seed].read_text()
-        )["times_s"][2:4]
+        assert (
+            json.loads(lb[seed].read_text())["times_s"]
+            == json.loads(la[seed].read_text())["times_s"][2:4]
+        )
     md = (b / "period.md").read_text()
     assert "--first-seed 2 --first-world 3" in md and "training seeds 2..3" in md
     assert "on worlds 3..4" in md

@@ -33,18 +33,36 @@ family: $(STAMP)  ## policies learned over the generated families against hallwa
 	$(R).family --policies 8 --workers 2 --train-episodes 1500 --cache build/cache/family \
 	  --out results/family/e1500
 
-period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds, and its grid and budget varied (about 35 min)
-	$(R).period --seeds 8 --workers 2
-	$(R).period --seeds 8 --workers 2 --periods 0.2 --per-decision \
-	  --set 'learning.rbf_counts=[10,3,10]' --out results/period/h10
-	$(R).period --seeds 8 --workers 2 --periods 0.5 0.2 0.1 --per-decision \
-	  --set 'learning.rbf_counts=[20,3,4]' --out results/period/d20
-	$(R).period --seeds 8 --workers 2 --periods 0.2 --per-decision \
-	  --set 'learning.rbf_counts=[30,3,4]' --out results/period/d30
-	$(R).period --seeds 8 --workers 2 --periods 0.2 --per-decision --train-episodes 1500 \
-	  --out results/period/e1500
+# the shipped learner, and the paper's 10 centres along d, on the seeds and worlds every variant
+# was chosen on (training seeds 1..8, worlds 1..100) and on two sets that took no part in it
+P := $(R).period --seeds 8 --workers 2
+P_FRESH := --first-seed 9 --first-world 101
+P_THIRD := --first-seed 17 --first-world 201
+P_D10 := --set 'learning.rbf_counts=[10,3,4]'
+period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds on three sets of seeds and worlds, and its grid, exploration and budget varied (15 to 40 min)
+	$(P)
+	$(P) $(P_FRESH) --out results/period/fresh
+	$(P) $(P_THIRD) --out results/period/third
+	$(P) $(P_D10) --out results/period/d10
+	$(P) $(P_D10) $(P_FRESH) --out results/period/d10_fresh
+	$(P) $(P_D10) $(P_THIRD) --out results/period/d10_third
+	$(P) --periods 0.2 --per-decision --set 'learning.rbf_counts=[10,3,10]' --out results/period/h10
+	$(P) --periods 0.2 --per-decision --set 'learning.rbf_counts=[30,3,4]' --out results/period/d30
+	$(P) --periods 0.2 --per-decision --train-episodes 1500 --out results/period/e1500
+	$(P) --periods 0.2 0.1 --per-decision --set 'learning.rbf_counts=[20,5,4]' --out results/period/p5
+	$(P) --periods 0.2 0.1 --per-decision --set 'learning.rbf_counts=[20,5,4]' $(P_FRESH) \
+	  --out results/period/p5_fresh
+	$(P) --periods 0.2 0.1 --per-decision --set 'learning.rbf_counts=[20,3,8]' --out results/period/h8
+	$(P) --periods 0.2 0.1 --per-decision --set 'learning.rbf_counts=[20,3,8]' $(P_FRESH) \
+	  --out results/period/h8_fresh
+	$(P) --periods 0.2 0.1 --per-decision --set learning.rbf_width=0.75 --out results/period/w75
+	$(P) --periods 0.2 0.1 --per-decision --set learning.rbf_width=0.75 $(P_FRESH) \
+	  --out results/period/w75_fresh
+	$(P) --periods 0.2 --per-decision --set learning.epsilon=0.0413 --out results/period/eps
+	$(P) --periods 0.2 --per-decision --set learning.epsilon=0.0413 $(P_FRESH) \
+	  --out results/period/eps_fresh
 
-sensitivity: $(STAMP)  ## learned against the re-swept baselines over sensor noise x camera footprint (about 15 min)
+sensitivity: $(STAMP)  ## learned against the re-swept baselines over sensor noise x camera footprint (3 to 15 min)
 	$(R).sensitivity --policies 8 --workers 2
 
 # which weights of a run to ship (last, or the mean of the last N), at RBF width 1 and 0.5, from the

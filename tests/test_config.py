@@ -78,7 +78,7 @@ def test_cache_names_ignore_added_keys_only_while_switched_off():
     assert off.raw["filter"]["recover_frames"] == 0, "cache_raw copies, it does not mutate raw"
 
 
-def test_paper_config_is_the_default_with_only_the_six_switches_changed():
+def test_paper_config_is_the_default_with_only_the_nine_switches_changed():
     from blurnav.trainer.config import DEFAULT_CONFIG
 
     paper = load_config(DEFAULT_CONFIG.parent / "paper.toml")
@@ -89,6 +89,9 @@ def test_paper_config_is_the_default_with_only_the_six_switches_changed():
     assert changed == {
         ("world", "stop_refire_s"),
         ("filter", "recover_frames"),
+        ("policy", "decision_period"),
+        ("learning", "discount_period"),
+        ("learning", "rbf_counts"),
         ("learning", "rbf_width"),
         ("learning", "average_last"),
         ("learning", "traces"),
@@ -97,12 +100,15 @@ def test_paper_config_is_the_default_with_only_the_six_switches_changed():
     assert paper.filter.recover_frames == 0 and paper.learning.average_last == 0
     assert paper.learning.rbf_width == 1.0 and paper.world.stop_refire_s == 0.0
     assert paper.learning.traces == "replacing" and paper.learning.h_range == (-16.0, -2.0)
+    assert paper.policy.decision_period == 0.5 and paper.learning.rbf_counts == (10, 3, 4)
+    assert paper.learning_per_decision == paper.learning  # gamma and lambda per decision
     # the results cached before the switches existed (the reproduction, the ablation) keep
     # their names under the paper's config: the switched-off keys are not in the name
     assert "stop_refire_s" not in paper.cache_raw["world"]
     assert "recover_frames" not in paper.cache_raw["filter"]
     assert "average_last" not in paper.cache_raw["learning"]
     assert "traces" not in paper.cache_raw["learning"], "replacing: the only kind before the key"
+    assert "discount_period" not in paper.cache_raw["learning"]
 
 
 def test_base_config_is_read_first_and_overlaid(tmp_path):

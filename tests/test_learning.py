@@ -438,11 +438,15 @@ def test_a_discount_per_second_keeps_the_problem_when_the_decision_period_change
     assert L1.gamma**10 == pytest.approx(L5.gamma**2, rel=1e-12)
     assert L1.lambda_**10 == pytest.approx(L5.lambda_**2, rel=1e-12)
     assert L1.gamma > base.gamma and L1.discount_period == 0.0
-    # per decision (0, the shipped value): the period leaves gamma as it is
-    tied = load_config(overrides=["policy.decision_period=0.1"]).learning_per_decision
+    # the shipped config: per 0.5 s, deciding every 0.2 s
+    shipped = load_config().learning_per_decision
+    assert shipped.gamma == pytest.approx(base.gamma**0.4, rel=1e-12)
+    # per decision (0, the paper's): the period leaves gamma as it is
+    per_d = ["learning.discount_period=0"]
+    tied = load_config(overrides=[*per_d, "policy.decision_period=0.1"]).learning_per_decision
     assert (tied.gamma, tied.lambda_) == (base.gamma, base.lambda_)
     # and a switched-off discount period does not rename cached results
-    assert "discount_period" not in load_config().cache_raw["learning"]
+    assert "discount_period" not in load_config(overrides=per_d).cache_raw["learning"]
     assert load_config(overrides=per_s).cache_raw["learning"]["discount_period"] == 0.5
 
 
@@ -457,18 +461,22 @@ def _per_second(period: float):
     )
 
 
-def test_training_per_second_at_the_reference_period_learns_the_same_weights(tmp_path, hallway):
-    a = train(_small_cfg(), hallway, 3, 7, tmp_path / "a.json")
-    b = train(_per_second(0.5), hallway, 3, 7, tmp_path / "b.json")
-    assert a["weights"] == b["weights"]
-    # at another period the per-second discount is another gamma per decision: other weights
-    per_decision = load_config(
+def _per_decision(period: float):
+    return load_config(
         overrides=[
             "learning.checkpoint_every=2",
             "learning.average_last=0",
-            "policy.decision_period=0.1",
+            "learning.discount_period=0",
+            f"policy.decision_period={period}",
         ]
     )
-    c = train(per_decision, hallway, 3, 7, tmp_path / "c.json")
+
+
+def test_training_per_second_at_the_reference_period_learns_the_same_weights(tmp_path, hallway):
+    a = train(_per_decision(0.5), hallway, 3, 7, tmp_path / "a.json")
+    b = train(_per_second(0.5), hallway, 3, 7, tmp_path / "b.json")
+    assert a["weights"] == b["weights"]
+    # at another period the per-second discount is another gamma per decision: other weights
+    c = train(_per_decision(0.1), hallway, 3, 7, tmp_path / "c.json")
     d = train(_per_second(0.1), hallway, 3, 7, tmp_path / "d.json")
     assert c["weights"] != d["weights"]

@@ -51,6 +51,7 @@ def test_two_cluster_policies_in_one_process_without_a_compiler(tmp_path):
         p.stdout.splitlines()[-1]
     )
     assert a_eval == a_hil == b_eval == b_hil == "goal"
-    assert b_time > a_time + 1.0 and b_hil_time > a_hil_time + 1.0  # each ran its own policy
+    # each ran its own policy: half speed everywhere is slower, in process and over CAN
+    assert b_time > a_time and b_hil_time > a_hil_time
     calls = re.findall(r'execve\("([^"]+)"', trace.read_text())
     assert calls == [sys.executable], calls  # the interpreter itself, nothing after it

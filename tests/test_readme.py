@@ -12,9 +12,10 @@ def test_every_results_table_in_the_readme_is_made_from_results():
 
 def test_an_edited_figure_is_caught():
     text = readme_tables.README.read_text()
-    edited = text.replace(
-        "| learned (the main policy) | 11.", "| learned (the main policy) | 10.", 1
-    )
+    # the main policy's time with its first digit after the decimal point changed
+    row = "| learned (the main policy) | "
+    at = text.index(row) + len(row) + text[text.index(row) + len(row) :].index(".") + 1
+    edited = text[:at] + str((int(text[at]) + 1) % 10) + text[at + 1 :]
     assert edited != text
     assert readme_tables.check(edited) == ["hallway"]
     with pytest.raises(SystemExit, match="no <!-- table:hallway -->"):

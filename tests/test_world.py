@@ -207,9 +207,9 @@ def test_mismatch_rate_attaches_wrong_map_positions(hallway):
 def test_the_simulator_still_produces_the_kept_sensor_logs(name):
     """Change indication for the simulator: re-recording a kept trace (same scenario, policy and
     seed) gives its wheel travel and detections again. The kept logs were recorded before the
-    gate and the heading margin became the filter's defaults; the filter steers the robot, so
-    they are re-recorded with both off. Regenerate with `python -m tools.record` when a change
-    to the world is intended."""
+    gate and the heading margin became the filter's defaults, and with a decision every 0.5 s;
+    the filter and the policy steer the robot, so they are re-recorded as then. Regenerate with
+    `python -m tools.record` when a change to the world is intended."""
     import json
     from pathlib import Path
 
@@ -217,7 +217,8 @@ def test_the_simulator_still_produces_the_kept_sensor_logs(name):
     from tools.record import record
 
     kept = json.loads((Path(__file__).parent / "data" / f"trace_hallway_{name}.json").read_text())
-    cfg = load_config(overrides=["filter.gate_chi2=0", "filter.yaw_noise_per_m=0"])
+    overrides = ["filter.gate_chi2=0", "filter.yaw_noise_per_m=0", "policy.decision_period=0.5"]
+    cfg = load_config(overrides=overrides)
     scenario = load_scenario(kept["scenario"])
     new = record(cfg, scenario, kept["policy"], kept["seed"], len(kept["ticks"]))
     assert len(new["ticks"]) == len(kept["ticks"])

@@ -1,8 +1,8 @@
 """`make period`: does the learner gain from deciding more often, once its discount is per second?
 
-The shipped learner decides every 0.5 s with gamma = 0.95 per decision. Deciding every 0.1 s with
+The paper's learner decides every 0.5 s with gamma = 0.95 per decision. Deciding every 0.1 s with
 the same gamma per decision would shorten its horizon fivefold (about 2 s), a different problem.
-With `learning.discount_period` = 0.5 s, gamma and lambda are per 0.5 s of time instead: a
+With `learning.discount_period` = 0.5 s (the shipped value), gamma and lambda are per 0.5 s: a
 decision of length P discounts by gamma^(P / 0.5) and decays its traces by lambda^(P / 0.5), so
 the decision period changes without changing the problem. The reward is the paper's (-P per
 decision, +100 at the goal).

@@ -38,10 +38,29 @@ from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.sweep import read_sweep
 
-__all__ = ["PERFECT_CAMERA", "OraclePolicy", "PulsePolicy", "main", "pulse_fixes", "slow_spells"]
+__all__ = [
+    "PERFECT_CAMERA",
+    "PULSE_AT_S",
+    "PULSE_LENGTHS",
+    "OraclePolicy",
+    "PulsePolicy",
+    "main",
+    "pulse_fixes",
+    "pulse_start",
+    "slow_spells",
+]
 
-PULSE_AT = 5
-"""The pulse spells start at the 6th decision, 2.5 s in, cruising at 1.0 m/s."""
+PULSE_AT_S = 2.5
+"""s: the pulse spells start at the first decision from this time on, cruising at 1.0 m/s."""
+
+PULSE_LENGTHS = (1, 2, 3, 5, 8)
+"""Slow decisions per pulse spell."""
+
+
+def pulse_start(decision_period: float) -> int:
+    """The first decision at or after PULSE_AT_S."""
+    return math.ceil(PULSE_AT_S / decision_period - 1e-9)
+
 
 PERFECT_CAMERA = ("blur.s1=0", "blur.s4=1")
 """Config overrides that make eq. 13 give p(z|v) = 1 at every speed."""
@@ -118,11 +137,11 @@ def slow_spells(v: np.ndarray, fast: float, dt: float) -> list[float]:
     return [float((b - a) * dt) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
-def pulse_fixes(spec: str, episodes: int, seed: int) -> dict:
+def pulse_fixes(spec: str, episodes: int, seed: int, overrides=()) -> dict:
     """For `pulse:K,N,LOW` on hallway: the share of episodes with a landmark fused between the
     first slow decision and the end of the decision after the last, and the entropy change over
-    that window (mean; negative: h fell)."""
-    cfg = load_config(None)
+    that window (mean; negative: h fell). `overrides`: config overrides (the decision period)."""
+    cfg = load_config(None, list(overrides))
     scenario = load_scenario("hallway")
     policy = parse_policy(spec, cfg.policy, KINDS)
     a = policy.k0 * cfg.decision_ticks
@@ -191,10 +210,12 @@ def main(argv=None) -> int:
         delayed(_eval)(spec, tick, perfect, args.episodes, args.seed)
         for spec, tick, perfect in jobs
     )
+    period = load_config(None).policy.decision_period
+    k0 = pulse_start(period)
     pulses = Parallel(n_jobs=args.workers)(
-        delayed(pulse_fixes)(f"pulse:{PULSE_AT},{n},{low:g}", args.pulse_episodes, args.seed)
+        delayed(pulse_fixes)(f"pulse:{k0},{n},{low:g}", args.pulse_episodes, args.seed)
         for low in (0.1, 0.2, 0.3)
-        for n in (1, 2, 3)
+        for n in PULSE_LENGTHS
     )
     floor, dual = rows[0], rows[1]
     target = 0.90 * best_dual["time_mean_s"]
@@ -247,18 +268,20 @@ def main(argv=None) -> int:
         )
     lines += [
         "",
-        f"One spell from cruising: `pulse:{PULSE_AT},N,LOW` drives the fastest action but for N "
-        f"decisions at LOW from decision {PULSE_AT} on ({args.pulse_episodes} episodes from seed "
-        f"{args.seed}); a fix: a landmark fused from the first slow decision to the end of the "
-        "decision after the last; h change over the same window.",
+        f"One spell from cruising: `pulse:{k0},N,LOW` drives the fastest action but for N "
+        f"decisions of {period:g} s at LOW from decision {k0} on ({k0 * period:g} s in; "
+        f"{args.pulse_episodes} episodes from seed {args.seed}); a fix: a landmark fused from the "
+        "first slow decision to the end of the decision after the last; h change over the same "
+        "window.",
         "",
-        "| policy | slow decisions | episodes with a fix | h change [nats] |",
-        "|---|---|---|---|",
+        "| policy | slow decisions | slow [s] | episodes with a fix | h change [nats] |",
+        "|---|---|---|---|---|",
     ]
     for r in pulses:
-        n = r["policy"].split(",")[1]
+        n = int(r["policy"].split(",")[1])
         lines.append(
-            f"| {r['policy']} | {n} | {100 * r['fix_rate']:.0f} % | {r['h_change']:+.2f} |"
+            f"| {r['policy']} | {n} | {n * period:g} | {100 * r['fix_rate']:.0f} % "
+            f"| {r['h_change']:+.2f} |"
         )
     write_tables(args.out, "oracle", lines, {"target_s": target, "rows": rows, "pulses": pulses})
     return 0

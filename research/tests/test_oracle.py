@@ -10,7 +10,7 @@ from blurnav.runtime_py.policies import PolicyError, parse_policy
 from blurnav.sim.blur import detection_probability
 from blurnav.trainer.config import load_config
 from blurnav.trainer.loop import run_episode
-from research.oracle import KINDS, PERFECT_CAMERA, main, slow_spells
+from research.oracle import KINDS, PERFECT_CAMERA, PULSE_AT_S, main, pulse_start, slow_spells
 
 
 def test_oracle_slows_exactly_while_the_estimate_is_off(cfg, hallway):
@@ -72,10 +72,14 @@ def test_oracle_main_writes_its_table(tmp_path):
     assert floor["spells_per_episode"] == 0.0 and floor["success_rate"] == 1.0
     assert all(math.isfinite(r["time_mean_s"]) for r in out["rows"])
     assert "Floor (perfect camera, constant:1)" in (tmp_path / "oracle.md").read_text()
+    # the pulses start at the first decision from 2.5 s on: decision 13 of 0.2 s
+    period = load_config().policy.decision_period
+    k0 = pulse_start(period)
+    assert (k0 - 1) * period < PULSE_AT_S <= k0 * period
     assert [p["policy"] for p in out["pulses"]][:3] == [
-        "pulse:5,1,0.1",
-        "pulse:5,2,0.1",
-        "pulse:5,3,0.1",
+        f"pulse:{k0},1,0.1",
+        f"pulse:{k0},2,0.1",
+        f"pulse:{k0},3,0.1",
     ]
 
 
@@ -90,9 +94,11 @@ def test_pulse_slows_for_its_decisions_only(cfg, hallway):
     assert np.all(v[: 2 * k] == 1.0) and np.all(v[2 * k : 5 * k] == 0.2) and v[5 * k] == 1.0
     # the first decision starts at rest, where every frame fuses landmarks
     assert pulse_fixes("pulse:0,0,0.2", 1, 1)["fix_rate"] == 1.0
-    # from 1 m/s one slow decision is too short to slow down enough to see; two are not
-    assert pulse_fixes("pulse:5,1,0.1", 5, 1)["fix_rate"] == 0.0
-    assert pulse_fixes("pulse:5,2,0.1", 5, 1)["fix_rate"] >= 0.8
+    # from 1 m/s half a second slow is too short to slow down enough to see; a second is not
+    # (decisions of 0.5 s from 2.5 s in)
+    half = ["policy.decision_period=0.5"]
+    assert pulse_fixes("pulse:5,1,0.1", 5, 1, half)["fix_rate"] == 0.0
+    assert pulse_fixes("pulse:5,2,0.1", 5, 1, half)["fix_rate"] >= 0.8
     for bad in ("pulse:1,2", "pulse:-1,2,0.2", "pulse:1,2,0", "pulse:1.5,2,0.2"):
         with pytest.raises(PolicyError, match="K,N,LOW"):
             parse_policy(bad, cfg.policy, KINDS)

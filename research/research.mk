@@ -61,6 +61,9 @@ period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its
 	$(P) --periods 0.2 --per-decision --set learning.epsilon=0.0413 --out results/period/eps
 	$(P) --periods 0.2 --per-decision --set learning.epsilon=0.0413 $(P_FRESH) \
 	  --out results/period/eps_fresh
+	$(P) --periods 0.2 --per-decision --set 'learning.h_range=[-13.0,-4.0]' --out results/period/h134
+	$(P) --periods 0.2 --per-decision --set 'learning.h_range=[-13.0,-4.0]' $(P_FRESH) \
+	  --out results/period/h134_fresh
 
 sensitivity: $(STAMP)  ## learned against the re-swept baselines over sensor noise x camera footprint (3 to 15 min)
 	$(R).sensitivity --policies 8 --workers 2

@@ -39,7 +39,7 @@ print(json.dumps(out))
 def test_two_cluster_policies_in_one_process_without_a_compiler(tmp_path):
     doc = json.loads(FIXTURE.read_text())
     slow = {k: v for k, v in doc.items() if k != "sha256"}
-    slow["velocities"] = [0.5] * len(doc["velocities"])  # another policy: half speed everywhere
+    slow["velocities"] = [0.3] * len(doc["velocities"])  # another policy: 0.3 m/s everywhere
     other = tmp_path / "slow.clusters.json"
     write_artifact(slow, other)
     trace = tmp_path / "execve.txt"
@@ -51,7 +51,6 @@ def test_two_cluster_policies_in_one_process_without_a_compiler(tmp_path):
         p.stdout.splitlines()[-1]
     )
     assert a_eval == a_hil == b_eval == b_hil == "goal"
-    # each ran its own policy: half speed everywhere is slower, in process and over CAN
-    assert b_time > a_time and b_hil_time > a_hil_time
+    assert b_time > a_time + 1.0 and b_hil_time > a_hil_time + 1.0  # each ran its own policy
     calls = re.findall(r'execve\("([^"]+)"', trace.read_text())
     assert calls == [sys.executable], calls  # the interpreter itself, nothing after it

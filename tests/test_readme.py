@@ -1,5 +1,7 @@
 """The README's results tables are the summaries under results/, not figures typed by hand."""
 
+import re
+
 import pytest
 
 from tools import readme_tables
@@ -12,10 +14,13 @@ def test_every_results_table_in_the_readme_is_made_from_results():
 
 def test_an_edited_figure_is_caught():
     text = readme_tables.README.read_text()
-    # the main policy's time with its first digit after the decimal point changed
-    row = "| learned (the main policy) | "
-    at = text.index(row) + len(row) + text[text.index(row) + len(row) :].index(".") + 1
-    edited = text[:at] + str((int(text[at]) + 1) % 10) + text[at + 1 :]
+    # the main policy's time with its first decimal changed
+    edited = re.sub(
+        r"(\| learned \(the main policy\) \| \d+\.)(\d)",
+        lambda m: m[1] + str((int(m[2]) + 1) % 10),
+        text,
+        count=1,
+    )
     assert edited != text
     assert readme_tables.check(edited) == ["hallway"]
     with pytest.raises(SystemExit, match="no <!-- table:hallway -->"):

@@ -5,7 +5,7 @@ R := $(BIN)/python -m research
 K_SHIPPED ?= 50
 
 .PHONY: reproduce-shipped transfer density ablation frontier budget oracle iterates iterates-grid \
-  midpoint robustness deep scaling sensitivity period family all-results
+  midpoint robustness deep scaling sensitivity period family sweep-fine all-results
 
 reproduce-shipped: $(STAMP)  ## section 5 with the shipped config, K = 50 (30 to 60 min on 2 cores)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
@@ -18,6 +18,15 @@ density: $(STAMP)  ## the baselines swept at each landmark density of Table 1 (a
 
 ablation: $(STAMP)  ## the learner's open choices, 3 seeds each, from the paper's method
 	$(R).ablation --config $(PAPER_CONFIG) --seeds 3 --workers 2
+
+# the dual-mode thresholds every 0.1 nats, on the sweep's worlds and on held-out ones: does the
+# sweep's 0.2-nat step find the best threshold?
+FINE = $(shell $(BIN)/python -c "print(','.join(f'{-14 + 0.1 * i:.1f}' for i in range(101)))")
+sweep-fine: $(STAMP)  ## the dual-mode thresholds every 0.1 nats on worlds 1..100 and 101..200 (12 min)
+	$(BIN)/blurnav sweep --scenario hallway --episodes 100 --seed 1 --constants 1 --thresholds=$(FINE) \
+	  --workers 2 --runtime c --out results/sweep_fine/worlds1
+	$(BIN)/blurnav sweep --scenario hallway --episodes 100 --seed 101 --constants 1 \
+	  --thresholds=$(FINE) --workers 2 --runtime c --out results/sweep_fine/worlds101
 
 frontier: $(STAMP)  ## hand-made policies over (d, phi, h) around the best dual-mode one (after sweep)
 	$(R).frontier --workers 2
@@ -39,7 +48,7 @@ P := $(R).period --seeds 8 --workers 2
 P_FRESH := --first-seed 9 --first-world 101
 P_THIRD := --first-seed 17 --first-world 201
 P_D10 := --set 'learning.rbf_counts=[10,3,4]'
-period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds on three sets of seeds and worlds, and its grid, exploration and budget varied (15 to 40 min)
+period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds on three sets of seeds and worlds, and its grid, exploration and budget varied (25 to 60 min)
 	$(P)
 	$(P) $(P_FRESH) --out results/period/fresh
 	$(P) $(P_THIRD) --out results/period/third
@@ -138,5 +147,5 @@ scaling: $(STAMP)  ## ticks/s per worker and parallel efficiency on 1 and 2 work
 	$(BIN)/python -m tools.scaling --cache $(SCALING_CACHE) --policies $(SCALING_K)
 
 all-results: $(STAMP)  ## every result the docs quote, in dependency order (many hours)
-	$(MAKE) results hil robustness frontier oracle midpoint budget ablation iterates deep sensitivity period family \
+	$(MAKE) results sweep-fine hil robustness frontier oracle midpoint budget ablation iterates deep sensitivity period family \
 	  firmware-test scaling reproduce reproduce-shipped transfer density

@@ -108,8 +108,8 @@ def test_the_rbf_h_grid_can_switch_speed_at_the_best_dual_mode_threshold(cfg):
     """h is clamped to learning.h_range, and the grid's centres along h are spread evenly over
     it. At rbf_width 0.5 (grid spacings) each centre dominates its neighbourhood (a normalized
     activation of 0.79 at the centre), so a greedy policy keeps one speed around a centre and
-    switches near the midpoints between centres: the best dual-mode
-    threshold of `make sweep` must lie on one (a centre on it, as [-12, -3] puts one, and the
+    switches near the midpoints between centres: the best dual-mode threshold of `make sweep`
+    must lie within a quarter spacing of one (a centre on it, as [-12, -3] puts one, and the
     learned policies slow down late; docs/choices.md). The range must also reach down to every
     threshold at which a dual-mode rule beats the best constant (-10 to -4)."""
     import json

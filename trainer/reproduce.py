@@ -26,6 +26,7 @@ from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import evaluate
 from blurnav.trainer.jobs import Backend, inputs_digest, progress_bar, run_jobs
 from blurnav.trainer.stats import mean_ci95, paired, welch
+from blurnav.trainer.sweep import DEFAULT_THRESHOLDS
 
 __all__ = [
     "CELLS",
@@ -80,8 +81,8 @@ PAPER = {
 
 CONSTANTS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 """The constant velocities evaluated on hallway, multi and outdoor, m/s."""
-THRESHOLDS = tuple(float(h) for h in range(-14, -3))
-"""The dual-mode entropy thresholds evaluated on hallway, nats."""
+THRESHOLDS = DEFAULT_THRESHOLDS
+"""The dual-mode entropy thresholds evaluated on hallway, nats: those of `blurnav sweep`."""
 
 EVAL_SEED = 1  # evaluation episodes use seeds 1..episodes, the same worlds for every policy
 

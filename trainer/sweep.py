@@ -14,13 +14,25 @@ from blurnav.trainer.jobs import Backend, run_jobs
 from blurnav.trainer.plots import plot_bars
 from blurnav.trainer.stats import paired
 
-__all__ = ["DEFAULT_CONSTANTS", "DEFAULT_THRESHOLDS", "read_sweep", "run_sweep", "write_sweep"]
+__all__ = [
+    "DEFAULT_CONSTANTS",
+    "DEFAULT_THRESHOLDS",
+    "THRESHOLD_STEP",
+    "read_sweep",
+    "run_sweep",
+    "write_sweep",
+]
 
 DEFAULT_CONSTANTS = tuple(round(0.1 * k, 1) for k in range(1, 11))
+THRESHOLD_STEP = 0.2
+"""nats between the swept dual-mode thresholds. The time is not smooth in the threshold: on the
+hallway at the shipped 0.2 s decisions, dual:-6 takes 11.68 s, dual:-5.4 10.61 s and dual:-5
+12.27 s, so a sweep over whole nats misses the best rule by 10 %; a sweep every 0.1 nats finds
+the same best threshold as this one (`make sweep-fine`, docs/choices.md)."""
 # Our entropy scale (nats) sits lower than the paper's, since our range noise is 1 cm: the
 # thresholds span the h seen in our runs (about -16 at rest to -2.5 after blind driving at
 # 1 m/s, `python -m tools.consistency`); from -5 up the robot starts to get lost and stop.
-DEFAULT_THRESHOLDS = tuple(float(h) for h in range(-14, -3))
+DEFAULT_THRESHOLDS = tuple(round(-14.0 + THRESHOLD_STEP * i, 1) for i in range(51))
 
 
 def run_sweep(

@@ -36,7 +36,7 @@ from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import summarize
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import write_tables
-from blurnav.trainer.sweep import read_sweep
+from blurnav.trainer.sweep import DEFAULT_THRESHOLDS, read_sweep
 
 __all__ = [
     "PERFECT_CAMERA",
@@ -193,7 +193,11 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--lows", type=float, nargs="+", default=[0.1, 0.2, 0.3, 0.4])
     ap.add_argument(
-        "--duals", type=float, nargs="+", default=[-7.0, -6.5, -6.0, -5.5, -5.0, -4.5, -4.0]
+        "--duals",
+        type=float,
+        nargs="+",
+        default=[t for t in DEFAULT_THRESHOLDS if t >= -8.0],
+        help="dual-mode thresholds decided every tick (default: the sweep's from -8 up)",
     )
     ap.add_argument(
         "--pulse-episodes", type=positive_int, default=40, help="episodes per pulse spell"

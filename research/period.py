@@ -156,7 +156,10 @@ def main(argv=None) -> int:
         ov = _overrides(p, 0.0, args.set)
         cfg = load_config(args.config, ov)
         spec = f"dual:{t:g}"
-        doc = {"config": cfg.cache_raw, "spec": spec, "episodes": args.episodes}
+        # a dual-mode rule does not learn: its name leaves [learning] out, so that variants of
+        # the learner share their baselines
+        raw = {k: v for k, v in cfg.cache_raw.items() if k != "learning"}
+        doc = {"config": raw, "spec": spec, "episodes": args.episodes}
         if worlds.start != 1:
             doc["first_world"] = worlds.start
         return _evaluate, (args.config, ov, spec, worlds, runs / f"dual-{inputs_digest(doc)}.json")

@@ -10,9 +10,10 @@ filter together, with the re-localization's stds, which are margins over that no
 
 In each cell, on the hallway's worlds (seeds 1..episodes, C core, every episode recorded):
 1. the constant policies of `make sweep`;
-2. the dual-mode thresholds re-swept for the cell: every integer from the 1st to the 99th
-   percentile of the entropy seen at the fastest constant (a threshold beyond that span is never
-   or always crossed while cruising), the rule that gave `make sweep` its span;
+2. the dual-mode thresholds re-swept for the cell: every 0.2 nats (the sweep's step) from the
+   1st to the 99th percentile of the entropy seen at the fastest constant, in whole nats (a
+   threshold beyond that span is never or always crossed while cruising), the rule that gave
+   `make sweep` its span;
 3. K policies learned in the cell (training seeds 1..K, the config's episodes), their RBF grid's
    entropy range shifted by the cell's best threshold minus the reference cell's (noise x1, full
    footprint: the shipped config), so a grid midpoint stays on the best threshold as in the
@@ -47,7 +48,7 @@ from blurnav.trainer.jobs import Backend, inputs_digest, run_jobs
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
 from blurnav.trainer.stats import mean_ci95, paired
-from blurnav.trainer.sweep import DEFAULT_CONSTANTS
+from blurnav.trainer.sweep import DEFAULT_CONSTANTS, THRESHOLD_STEP
 from blurnav.trainer.train import train
 
 __all__ = [
@@ -106,9 +107,12 @@ def excursions(h: np.ndarray, threshold: float) -> list[int]:
 
 
 def threshold_span(h_p01: float, h_p99: float) -> list[float]:
-    """The dual-mode thresholds swept in a cell: every integer from the 1st to the 99th
-    percentile of the entropy at the fastest constant, rounded outwards."""
-    return [float(t) for t in range(math.floor(h_p01), math.ceil(h_p99) + 1)]
+    """The dual-mode thresholds swept in a cell: every THRESHOLD_STEP nats (the sweep's) from
+    the 1st to the 99th percentile of the entropy at the fastest constant, rounded outwards to
+    whole nats."""
+    lo, hi = math.floor(h_p01), math.ceil(h_p99)
+    n = round((hi - lo) / THRESHOLD_STEP)
+    return [round(lo + THRESHOLD_STEP * i, 1) for i in range(n + 1)]
 
 
 def _evaluate(config, overrides, spec: str, episodes: int, threshold, path: Path) -> dict:
@@ -354,7 +358,8 @@ def _lines(args, table: list[dict], train_episodes: int, wall: float) -> list[st
     lines = [
         f"`python -m research.sensitivity{config}{opts}`: the hallway at each sensor; per cell "
         f"the constants {min(args.constants):g}..{max(args.constants):g} m/s, the dual-mode "
-        "thresholds re-swept (integers over the entropy seen at the fastest constant), and "
+        f"thresholds re-swept (every {THRESHOLD_STEP:g} nats over the entropy seen at the fastest "
+        "constant), and "
         f"{args.policies} policies learned in the cell "
         f"({train_episodes} episodes, training seeds 1..{args.policies}); every one evaluated "
         f"greedily on worlds 1..{args.episodes}, C core. Noise: range and bearing std in the "

@@ -18,9 +18,11 @@ def test_excursions_count_the_frames_until_h_is_back_under_the_threshold():
     assert sens.excursions(np.array([-1.0, -9.0]), -6.0) == [1]  # from the first frame on
 
 
-def test_threshold_span_takes_every_integer_of_the_entropy_seen():
-    assert sens.threshold_span(-14.15, -2.96) == [float(t) for t in range(-15, -1)]
-    assert sens.threshold_span(-7.0, -6.0) == [-7.0, -6.0]
+def test_threshold_span_steps_over_the_entropy_seen_in_whole_nats():
+    span = sens.threshold_span(-14.15, -2.96)
+    assert span[0] == -15.0 and span[-1] == -2.0 and len(span) == 66
+    assert sens.threshold_span(-7.0, -6.0) == [-7.0, -6.8, -6.6, -6.4, -6.2, -6.0]
+    assert -5.4 in span  # the shipped config's best dual-mode threshold on the hallway
 
 
 def test_a_cell_scales_the_filter_and_the_simulator_together():

@@ -24,9 +24,12 @@ ablation: $(STAMP)  ## the learner's open choices, 3 seeds each, from the paper'
 FINE = $(shell $(BIN)/python -c "print(','.join(f'{-14 + 0.1 * i:.1f}' for i in range(101)))")
 sweep-fine: $(STAMP)  ## the dual-mode thresholds every 0.1 nats on worlds 1..100 and 101..200 (12 min)
 	$(BIN)/blurnav sweep --scenario hallway --episodes 100 --seed 1 --constants 1 --thresholds=$(FINE) \
-	  --workers 2 --runtime c --out results/sweep_fine/worlds1
+	  --workers 2 --runtime c --out build/cache/sweep_fine/worlds1
 	$(BIN)/blurnav sweep --scenario hallway --episodes 100 --seed 101 --constants 1 \
-	  --thresholds=$(FINE) --workers 2 --runtime c --out results/sweep_fine/worlds101
+	  --thresholds=$(FINE) --workers 2 --runtime c --out build/cache/sweep_fine/worlds101
+	mkdir -p results/sweep_fine
+	cp build/cache/sweep_fine/worlds1/sweep.md results/sweep_fine/worlds1.md
+	cp build/cache/sweep_fine/worlds101/sweep.md results/sweep_fine/worlds101.md
 
 frontier: $(STAMP)  ## hand-made policies over (d, phi, h) around the best dual-mode one (after sweep)
 	$(R).frontier --workers 2

@@ -6,7 +6,8 @@ much room there is. This probe learns K policies over the generated families (`-
 configs/families/; learning episode k in a world of family k mod their number, drawn from the
 episode's seed) and K on the hallway alone (the shipped main job's setting, training seeds 1..K),
 both with the shipped config. It evaluates them greedily, with the constants and the dual-mode
-thresholds of `make sweep` swept per family:
+thresholds swept per family (THRESHOLDS: `make sweep`'s, and on up to -2 nats, since on open
+worlds the best threshold lies at the sweep's top, -4):
 - on `--worlds` held-out worlds per family (world seeds 1..N, one episode each with that seed;
   no learning episode's world seed is among them, checked);
 - on every shipped scenario (seeds 1..`--episodes`).
@@ -35,13 +36,18 @@ from blurnav.trainer.jobs import Backend, inputs_digest, run_jobs
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
 from blurnav.trainer.stats import mean_ci95, paired
-from blurnav.trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS
+from blurnav.trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, THRESHOLD_STEP
 from blurnav.trainer.train import episode_seed, train
 
 __all__ = ["HALLWAY_LOSS", "main", "shipped_scenarios"]
 
 HALLWAY_LOSS = 0.02
 """The family policies may lose at most this much against the hallway-only ones on the hallway."""
+
+THRESHOLDS = DEFAULT_THRESHOLDS + tuple(
+    round(DEFAULT_THRESHOLDS[-1] + THRESHOLD_STEP * i, 1) for i in range(1, 11)
+)
+"""The dual-mode thresholds swept per family and scenario: `make sweep`'s, up to -2 nats."""
 
 
 def shipped_scenarios() -> list[str]:
@@ -97,7 +103,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", nargs="*", default=None, help="default: every shipped one")
     ap.add_argument("--train-episodes", type=positive_int, default=None, help="the config's")
     ap.add_argument("--constants", type=float, nargs="+", default=list(DEFAULT_CONSTANTS))
-    ap.add_argument("--thresholds", type=float, nargs="+", default=list(DEFAULT_THRESHOLDS))
+    ap.add_argument("--thresholds", type=float, nargs="+", default=list(THRESHOLDS))
     ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--out", default="results/family")
     add_cache_argument(ap)

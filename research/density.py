@@ -11,17 +11,19 @@ density, each from the reproduction's own evaluation file (the same worlds). Per
 t-test of its episodes against the best dual-mode's, as in the reproduction's Fig. 7c row.
 
 Reads `<reproduction>/policies` and `<reproduction>/evals` (run `make reproduce-shipped` first);
-writes `<out>/density.md` (and .json) and each density's sweep under `<out>/sweep_<cell>/`.
+writes `<out>/density.md` (and .json) and each density's sweep table as `<out>/sweep_<cell>.md`;
+the sweeps' JSON, CSV and plots go to `--cache` (build/cache/density).
 """
 
 import argparse
 import json
 from pathlib import Path
 
+from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import positive_int, workers_int
 from blurnav.trainer.config import load_config
-from blurnav.trainer.report import write_tables
+from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
 from blurnav.trainer.reproduce import CELLS, EVAL_SEED, eval_file, policy_file, pooled_over_policies
 from blurnav.trainer.stats import welch
 from blurnav.trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, run_sweep, write_sweep
@@ -58,6 +60,7 @@ def main(argv=None) -> int:
     ap.add_argument("--thresholds", type=float, nargs="+", default=list(DEFAULT_THRESHOLDS))
     ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--out", default="results/density")
+    add_cache_argument(ap, "the full sweeps")
     args = ap.parse_args(argv)
     if args.policies < 2:
         ap.error("--policies must be at least 2 (the CI over policies)")
@@ -73,7 +76,7 @@ def main(argv=None) -> int:
         f"`python -m research.density{f' --config {args.config}' if args.config else ''} "
         f"--policies {args.policies} --episodes {args.episodes}`: at each landmark density of "
         f"Table 1, the sweep's best constant and best dual-mode (seeds {EVAL_SEED}.."
-        f"{EVAL_SEED + args.episodes - 1}, C core; sweeps in `sweep_<cell>/`) and the first "
+        f"{EVAL_SEED + args.episodes - 1}, C core; sweeps in `sweep_<cell>.md`) and the first "
         f"{args.policies} policies per cell of `{args.reproduction}` on the same worlds (their "
         "evaluation files). Learned: mean and 95 % CI over the policies' mean times. Per policy: "
         "Welch's t-test of its episodes against the best dual-mode's, at 95 %.",
@@ -99,7 +102,9 @@ def main(argv=None) -> int:
             progress=True,
             runtime="c",
         )
-        write_sweep(sweep, Path(args.out) / f"sweep_{cell}")
+        full = Path(args.cache or default_cache(args.out)) / f"sweep_{cell}"
+        write_sweep(sweep, full)
+        write_text_atomic(Path(args.out) / f"sweep_{cell}.md", (full / "sweep.md").read_text())
         bc, bd = sweep["best_constant"], sweep["best_dual"]
         doc[cell] = {"density": cfg.world.landmark_density, "best_constant": bc.to_json()}
         doc[cell]["best_dual"] = bd.to_json()

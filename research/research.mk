@@ -55,6 +55,7 @@ period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its
 	$(P)
 	$(P) $(P_FRESH) --out results/period/fresh
 	$(P) $(P_THIRD) --out results/period/third
+	$(P) --seeds 48 --periods 0.2 --per-decision --out results/period/k48
 	$(P) $(P_D10) --out results/period/d10
 	$(P) $(P_D10) $(P_FRESH) --out results/period/d10_fresh
 	$(P) $(P_D10) $(P_THIRD) --out results/period/d10_third

@@ -34,7 +34,8 @@ def test_density_sets_the_reproductions_policies_beside_each_densitys_baselines(
         assert d10[kind]["to_best_dual"] == pytest.approx(
             t1[key]["time_mean_s"] / d10["best_dual"]["time_mean_s"]
         )
-    assert (out / "sweep_density10" / "sweep.json").is_file()
+    assert (out / "sweep_density10.md").read_text().startswith("# Sweep on `hallway`")
+    assert not (out / "sweep_density10").exists(), "the full sweeps go to the cache"
     md = (out / "density.md").read_text()
     assert md.count("| 10 /m², ") == 2 and md.count("| 40 /m², ") == 1
 

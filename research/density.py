@@ -1,8 +1,8 @@
-"""`make density`: does the learned policies' lead over the dual-mode controller depend on the
-landmark density?
+"""`make density`: does the learned policies' standing against the dual-mode controller depend
+on the landmark density?
 
-The learner's dual-mode target (learned <= 0.90 x the best dual-mode; the paper has 0.81) is not met
-on the 40 /m² hallway (README, "What is met"). Table 1 tests the learned policies at 10 and 70 /m²
+The learner does not beat the best dual-mode controller on the 40 /m² hallway (the paper: 0.81 x;
+README, "What is met"). Table 1 tests the learned policies at 10 and 70 /m²
 too, but only against each other. This probe sweeps the constant and dual-mode baselines at each of
 Table 1's densities (`make sweep`'s sweep on the same worlds, seeds 1..episodes, with the cell's
 `world.landmark_density`, on the C core) and sets beside them the K policies of `make reproduce-

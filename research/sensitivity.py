@@ -1,8 +1,9 @@
 """`make sensitivity`: for which camera does a learned speed policy pay over the threshold rule?
 
 On the shipped hallway the learned policy is as fast as the best dual-mode controller of the
-0.2-nat sweep (the paper's is 19 % faster); `make oracle` shows re-localizing is nearly free in the shipped sensor model (about five
-landmarks in view, 1 cm range and 0.02 rad bearing noise). This probe maps the comparison over the
+0.2-nat sweep (the paper's is 19 % faster); `make oracle` shows re-localizing is nearly free in
+the shipped sensor model (about five landmarks in view, 1 cm range and 0.02 rad bearing noise).
+This probe maps the comparison over the
 sensor's open choices: the measurement noise (range and bearing, in the simulator and in the
 filter together, with the re-localization's stds, which are margins over that noise) times
 `NOISE_SCALES`, and the camera's floor footprint (depth and width times the square root of

@@ -3,11 +3,10 @@
 On the shipped hallway the learned policy is as fast as the best dual-mode controller of the
 0.2-nat sweep (the paper's is 19 % faster); `make oracle` shows re-localizing is nearly free in
 the shipped sensor model (about five landmarks in view, 1 cm range and 0.02 rad bearing noise).
-This probe maps the comparison over the
-sensor's open choices: the measurement noise (range and bearing, in the simulator and in the
-filter together, with the re-localization's stds, which are margins over that noise) times
-`NOISE_SCALES`, and the camera's floor footprint (depth and width times the square root of
-`AREA_SCALES`: today's 0.12 m² and a quarter of it).
+This probe maps the comparison over the sensor's open choices: the measurement noise (range and
+bearing, in the simulator and in the filter together, with the re-localization's stds, which are
+margins over that noise) times `NOISE_SCALES`, and the camera's floor footprint (depth and width
+times the square root of `AREA_SCALES`: today's 0.12 m² and a quarter of it).
 
 In each cell, on the hallway's worlds (seeds 1..episodes, C core, every episode recorded):
 1. the constant policies of `make sweep`;

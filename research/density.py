@@ -2,8 +2,8 @@
 on the landmark density?
 
 The learner does not beat the best dual-mode controller on the 40 /m² hallway (the paper: 0.81 x;
-README, "What is met"). Table 1 tests the learned policies at 10 and 70 /m²
-too, but only against each other. This probe sweeps the constant and dual-mode baselines at each of
+README, "What is met"). Table 1 tests the learned policies at 10 and 70 /m² too, but only against
+each other. This probe sweeps the constant and dual-mode baselines at each of
 Table 1's densities (`make sweep`'s sweep on the same worlds, seeds 1..episodes, with the cell's
 `world.landmark_density`, on the C core) and sets beside them the K policies of `make reproduce-
 shipped`: the hallway policies (learned at 40 /m²) and, at 10 and 70 /m², those learned at the test

@@ -36,7 +36,7 @@ from blurnav.trainer.jobs import Backend, inputs_digest, run_jobs
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
 from blurnav.trainer.stats import mean_ci95, paired
-from blurnav.trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, THRESHOLD_STEP
+from blurnav.trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, threshold_grid
 from blurnav.trainer.train import episode_seed, train
 
 __all__ = ["HALLWAY_LOSS", "main", "shipped_scenarios"]
@@ -44,9 +44,7 @@ __all__ = ["HALLWAY_LOSS", "main", "shipped_scenarios"]
 HALLWAY_LOSS = 0.02
 """The family policies may lose at most this much against the hallway-only ones on the hallway."""
 
-THRESHOLDS = DEFAULT_THRESHOLDS + tuple(
-    round(DEFAULT_THRESHOLDS[-1] + THRESHOLD_STEP * i, 1) for i in range(1, 11)
-)
+THRESHOLDS = threshold_grid(DEFAULT_THRESHOLDS[0], -2.0)
 """The dual-mode thresholds swept per family and scenario: `make sweep`'s, up to -2 nats."""
 
 

@@ -21,7 +21,8 @@ ablation: $(STAMP)  ## the learner's open choices, 3 seeds each, from the paper'
 
 # the dual-mode thresholds every 0.1 nats, on the sweep's worlds and on held-out ones: does the
 # sweep's 0.2-nat step find the best threshold?
-FINE = $(shell $(BIN)/python -c "print(','.join(f'{-14 + 0.1 * i:.1f}' for i in range(101)))")
+FINE = $(shell $(BIN)/python -c "from blurnav.trainer.sweep import threshold_grid as g; \
+  print(','.join(f'{t:g}' for t in g(-14, -4, 0.1)))")
 sweep-fine: $(STAMP)  ## the dual-mode thresholds every 0.1 nats on worlds 1..100 and 101..200 (12 min)
 	$(BIN)/blurnav sweep --scenario hallway --episodes 100 --seed 1 --constants 1 --thresholds=$(FINE) \
 	  --workers 2 --runtime c --out build/cache/sweep_fine/worlds1

@@ -16,8 +16,8 @@ In each cell, on the hallway's worlds (seeds 1..episodes, C core, every episode 
    `make sweep` its span;
 3. K policies learned in the cell (training seeds 1..K, the config's episodes), their RBF grid's
    entropy range shifted by the cell's best threshold minus the reference cell's (noise x1, full
-   footprint: the shipped config), so a grid midpoint stays on the best threshold as in the
-   shipped config (docs/choices.md); nothing else of the learner changes.
+   footprint: the shipped config), so a grid midpoint keeps its place next to the best threshold
+   as in the shipped config (docs/choices.md); nothing else of the learner changes.
 
 Per cell: learned / best dual-mode and learned / best constant, the paired t-test over the worlds
 (the mean over the K policies on world i against the baseline's time on world i), the policies
@@ -48,7 +48,7 @@ from blurnav.trainer.jobs import Backend, inputs_digest, run_jobs
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
 from blurnav.trainer.stats import mean_ci95, paired
-from blurnav.trainer.sweep import DEFAULT_CONSTANTS, THRESHOLD_STEP
+from blurnav.trainer.sweep import DEFAULT_CONSTANTS, THRESHOLD_STEP, threshold_grid
 from blurnav.trainer.train import train
 
 __all__ = [
@@ -110,9 +110,7 @@ def threshold_span(h_p01: float, h_p99: float) -> list[float]:
     """The dual-mode thresholds swept in a cell: every THRESHOLD_STEP nats (the sweep's) from
     the 1st to the 99th percentile of the entropy at the fastest constant, rounded outwards to
     whole nats."""
-    lo, hi = math.floor(h_p01), math.ceil(h_p99)
-    n = round((hi - lo) / THRESHOLD_STEP)
-    return [round(lo + THRESHOLD_STEP * i, 1) for i in range(n + 1)]
+    return list(threshold_grid(math.floor(h_p01), math.ceil(h_p99)))
 
 
 def _evaluate(config, overrides, spec: str, episodes: int, threshold, path: Path) -> dict:

@@ -19,6 +19,7 @@ __all__ = [
     "DEFAULT_THRESHOLDS",
     "THRESHOLD_STEP",
     "read_sweep",
+    "threshold_grid",
     "run_sweep",
     "write_sweep",
 ]
@@ -32,7 +33,16 @@ the same best threshold as this one (`make sweep-fine`, docs/choices.md)."""
 # Our entropy scale (nats) sits lower than the paper's, since our range noise is 1 cm: the
 # thresholds span the h seen in our runs (about -16 at rest to -2.5 after blind driving at
 # 1 m/s, `python -m tools.consistency`); from -5 up the robot starts to get lost and stop.
-DEFAULT_THRESHOLDS = tuple(round(-14.0 + THRESHOLD_STEP * i, 1) for i in range(51))
+
+
+def threshold_grid(low: float, high: float, step: float = THRESHOLD_STEP) -> tuple[float, ...]:
+    """Dual-mode thresholds from `low` to `high` (both included) every `step` nats, each rounded
+    to one decimal so that its spec names it exactly (`dual:-5.4`, not `dual:-5.3999…`)."""
+    n = round((high - low) / step)
+    return tuple(round(low + step * i, 1) for i in range(n + 1))
+
+
+DEFAULT_THRESHOLDS = threshold_grid(-14.0, -4.0)
 
 
 def run_sweep(

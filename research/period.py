@@ -14,6 +14,8 @@ At each decision period (`--periods`), on the hallway's worlds 1..episodes (C co
   whose gamma and lambda stay per decision (the discount tied to the period), for comparison.
 `--first-seed` and `--first-world` move the training seeds and the worlds, so that a variant
 chosen on the first ones can be confirmed on seeds and worlds that took no part in choosing it.
+`--d-centres` repeats the rows for each number of RBF centres along d (the config's along phi
+and h), against the same baselines.
 
 Per row: the policies' mean time and 95 % CI, success, learned / best dual-mode at the same period
 (paired t-test over the worlds of the policies' mean per world; the policies one by one, paired
@@ -89,9 +91,13 @@ def _learn(config, overrides, seed: int, episodes: int, worlds: range, runs: Pat
     return {**r, "seed": seed}
 
 
-def _overrides(period: float, discount_period: float, extra=()) -> list[str]:
+def _overrides(period: float, discount_period: float, extra=(), counts=None) -> list[str]:
+    """The overrides of a row: `extra` (--set), its period and discount, and with `counts` its
+    RBF grid."""
+    grid = [] if counts is None else [f"learning.rbf_counts={list(counts)!r}"]
     return [
         *extra,
+        *grid,
         f"policy.decision_period={period!r}",
         f"learning.discount_period={discount_period!r}",
     ]
@@ -125,6 +131,13 @@ def main(argv=None) -> int:
         default=[],
         help="a config override for every row, e.g. learning.rbf_counts=[10,3,8] (repeatable)",
     )
+    ap.add_argument(
+        "--d-centres",
+        type=positive_int,
+        nargs="+",
+        default=None,
+        help="the rows for each of these numbers of RBF centres along d (default: the config's)",
+    )
     ap.add_argument("--out", default="results/period")
     add_cache_argument(ap)
     args = ap.parse_args(argv)
@@ -137,14 +150,21 @@ def main(argv=None) -> int:
     for p in args.per_decision:
         if p not in args.periods:
             ap.error(f"--per-decision {p:g} is not one of --periods")
-    rows_in = [(p, args.discount_period) for p in args.periods]
-    rows_in += [(p, 0.0) for p in args.per_decision]
-    for p, dp in rows_in:  # a period that is no whole number of ticks fails here, before any run
+    try:
+        base = load_config(args.config, args.set)
+    except ConfigError as e:
+        ap.error(str(e))
+    grids = [None]
+    if args.d_centres is not None:
+        _, n_phi, n_h = base.learning.rbf_counts
+        grids = [(n, n_phi, n_h) for n in args.d_centres]
+    rows_in = [(p, args.discount_period, g) for g in grids for p in args.periods]
+    rows_in += [(p, 0.0, g) for g in grids for p in args.per_decision]
+    for p, dp, g in rows_in:  # a period that is no whole number of ticks fails here, before any run
         try:
-            load_config(args.config, _overrides(p, dp, args.set))
+            load_config(args.config, _overrides(p, dp, args.set, g))
         except ConfigError as e:
             ap.error(str(e))
-    base = load_config(args.config, args.set)
     train_episodes = args.train_episodes or base.learning.episodes
     runs = Path(args.cache or default_cache(args.out)) / "runs"
     runs.mkdir(parents=True, exist_ok=True)
@@ -172,8 +192,8 @@ def main(argv=None) -> int:
         for i, p in enumerate(args.periods)
     }
     calls = [
-        (_learn, (args.config, _overrides(p, dp, args.set), s, train_episodes, worlds, runs))
-        for p, dp in rows_in
+        (_learn, (args.config, _overrides(p, dp, args.set, g), s, train_episodes, worlds, runs))
+        for p, dp, g in rows_in
         for s in seeds
     ]
     flat = run_jobs(calls, Backend("joblib", args.workers), "period, learning")
@@ -184,8 +204,8 @@ def main(argv=None) -> int:
         floor = json.loads(Path(args.oracle).read_text())["rows"][0]["time_mean_s"]
     first = learned[rows_in[0]]
     table = []
-    for (p, dp), rs in learned.items():
-        cfg = load_config(args.config, _overrides(p, dp, args.set))
+    for (p, dp, g), rs in learned.items():
+        cfg = load_config(args.config, _overrides(p, dp, args.set, g))
         per_policy = [float(np.mean(r["times_s"])) for r in rs]
         mean, ci = mean_ci95(per_policy)
         per_world = np.mean([r["times_s"] for r in rs], axis=0)
@@ -197,6 +217,7 @@ def main(argv=None) -> int:
             {
                 "decision_period_s": p,
                 "discount_period_s": dp,
+                "rbf_counts": list(cfg.learning.rbf_counts),
                 "gamma_per_decision": cfg.learning_per_decision.gamma,
                 "lambda_per_decision": cfg.learning_per_decision.lambda_,
                 "time_mean_s": mean,
@@ -236,6 +257,8 @@ def _lines(args, changed: dict, table, train_episodes, floor, wall) -> list[str]
         config += " --per-decision" + "".join(f" {p:g}" for p in args.per_decision)
     if "discount_period" in changed:
         config += f" --discount-period {args.discount_period:g}"
+    if "d_centres" in changed:
+        config += " --d-centres" + "".join(f" {n}" for n in args.d_centres)
     seeds = f"{args.first_seed}..{args.first_seed + args.seeds - 1}"
     worlds = f"{args.first_world}..{args.first_world + args.episodes - 1}"
     runs = f" --first-seed {args.first_seed}" if "first_seed" in changed else ""
@@ -257,10 +280,11 @@ def _lines(args, changed: dict, table, train_episodes, floor, wall) -> list[str]
         f"Wall time of this run: {wall / 60:.1f} min on {args.workers} workers (cached jobs are "
         "read, not rerun).",
         "",
-        "| decision period [s] | gamma, lambda per decision | learned [s] | per policy [s] "
-        "| success | best dual-mode at the period [s] | learned / dual (p; Wilcoxon) "
-        "| faster, slower of K | / first row (p) | / floor | target met |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| decision period [s] | gamma, lambda per decision | RBF grid (d, phi, h) | learned [s] "
+        "| per policy [s] | success | best dual-mode at the period [s] "
+        "| learned / dual (p; Wilcoxon) | faster, slower of K | / first row (p) | / floor "
+        "| target met |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in table:
         dp = r["discount_period_s"]
@@ -268,7 +292,8 @@ def _lines(args, changed: dict, table, train_episodes, floor, wall) -> list[str]
         d = r["best_dual"]
         lines.append(
             f"| {r['decision_period_s']:g} | {r['gamma_per_decision']:.4f}, "
-            f"{r['lambda_per_decision']:.4f} ({kind}) | {r['time_mean_s']:.2f} ± "
+            f"{r['lambda_per_decision']:.4f} ({kind}) | {' × '.join(map(str, r['rbf_counts']))} "
+            f"| {r['time_mean_s']:.2f} ± "
             f"{r['time_ci95_s']:.2f} | {', '.join(f'{x:.2f}' for x in r['per_policy_s'])} "
             f"| {100 * r['success_rate']:.0f} % | {d['policy']}: {d['time_mean_s']:.2f} "
             f"| **{r['vs_dual']['ratio']:.3f}** ({r['vs_dual']['p']:.2g}; "

@@ -92,3 +92,25 @@ def test_period_learns_from_the_first_seed_and_evaluates_from_the_first_world(tm
     md = (b / "period.md").read_text()
     assert "--first-seed 2 --first-world 3" in md and "training seeds 2..3" in md
     assert "on worlds 3..4" in md
+
+
+def test_period_repeats_its_rows_for_each_grid_along_d(tmp_path):
+    out = tmp_path / "d"
+    argv = ["--periods", "0.5", "--per-decision", "--seeds", "2", "--episodes", "2"]
+    argv += ["--train-episodes", "2", "--thresholds", "-6", "--workers", "1"]
+    argv += ["--set", "learning.rbf_counts=[10,3,5]", "--d-centres", "4", "6", "--out", str(out)]
+    assert period.main(argv) == 0
+    rows = json.loads((out / "period.json").read_text())["rows"]
+    assert [r["rbf_counts"] for r in rows] == [[4, 3, 5], [6, 3, 5]]
+    assert rows[0]["best_dual"] == rows[1]["best_dual"]  # one baseline per period
+    policies = [p for p in (out / "cache" / "runs").glob("policy-*.json") if ".eval" not in p.name]
+    counts = sorted(json.loads(p.read_text())["rbf"]["counts"] for p in policies)
+    assert counts == [[4, 3, 5], [4, 3, 5], [6, 3, 5], [6, 3, 5]]
+    md = (out / "period.md").read_text()
+    assert "--d-centres 4 6" in md and "| 4 × 3 × 5 |" in md and "| 6 × 3 × 5 |" in md
+
+
+def test_period_refuses_a_grid_of_one_centre(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        period.main(["--d-centres", "1", "--out", str(tmp_path)])
+    assert e.value.code == 2 and "rbf_counts" in capsys.readouterr().err

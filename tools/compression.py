@@ -6,7 +6,8 @@ within 1 % of the full policy on validation worlds 1001..1100), and evaluates th
 cluster policy on held-out worlds (101..200, neither sampled nor used for the choice): cluster
 time / full time, paired over the same worlds, and both success rates. Writes a Markdown table
 (OUT) and its numbers (OUT with .json).
-The learned policies and cluster files are caches (build/cache/compression); a rerun reuses them.
+The learned policies and cluster files are caches (build/cache/compression), named by their
+inputs (the config, the seed, the episodes): a rerun reuses them, a changed config learns anew.
 
     python -m tools.compression --seeds 1-8 --out results/compression.md
 """
@@ -28,10 +29,11 @@ from blurnav.trainer.argtypes import positive_int
 from blurnav.trainer.compress import compress
 from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import run_many, summarize
+from blurnav.trainer.jobs import inputs_digest
 from blurnav.trainer.stats import paired
 from blurnav.trainer.train import train
 
-__all__ = ["main"]
+__all__ = ["main", "policy_path"]
 
 ROOT = Path(__file__).resolve().parent.parent
 CACHE = ROOT / "build" / "cache" / "compression"
@@ -55,10 +57,16 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+def policy_path(cfg, scenario, seed: int, episodes: int) -> Path:
+    """Where the policy learned with `seed` is cached: named by everything it is learned from."""
+    doc = {"config": cfg.cache_raw, "scenario": scenario.name, "seed": seed, "episodes": episodes}
+    return CACHE / f"policy_s{seed}_e{episodes}-{inputs_digest(doc)}.json"
+
+
 def _learned(cfg, scenario, seed: int, episodes: int) -> tuple[Path, bool]:
     """The policy learned with `seed` (from the cache if it is there), and whether it was
     learned in this run."""
-    out = CACHE / f"policy_s{seed}_e{episodes}.json"
+    out = policy_path(cfg, scenario, seed, episodes)
     try:
         LearnedPolicy.load(out)
         return out, False
@@ -93,13 +101,13 @@ def main(argv=None) -> int:
     rows = []
     for s, path in zip(args.seeds, policies, strict=True):
         doc, _ = compress(
-            cfg, scenario, path, CACHE / f"clusters_s{s}.json", None, "tools.compression",
+            cfg, scenario, path, path.with_name(f"clusters_s{s}.json"), None, "tools.compression",
             episodes=100, seed=1, h_weight=H_WEIGHT, workers=args.workers, runtime="c",
         )  # fmt: skip
         full = summarize("learned", scenario, args.eval_seed, run_many(
             cfg, scenario, LearnedPolicy.load(path), seeds, args.workers, runtime="c"))  # fmt: skip
         clus = summarize("clusters", scenario, args.eval_seed, run_many(
-            cfg, scenario, ClusterPolicy.load(CACHE / f"clusters_s{s}.json"), seeds,
+            cfg, scenario, ClusterPolicy.load(path.with_name(f"clusters_s{s}.json")), seeds,
             args.workers, runtime="c"))  # fmt: skip
         pr = paired(clus.times_s, full.times_s)
         sel = doc["selection"]

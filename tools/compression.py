@@ -27,7 +27,7 @@ from blurnav.runtime_py.policies.learned import LearnedPolicy
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import positive_int
 from blurnav.trainer.compress import compress
-from blurnav.trainer.config import load_config
+from blurnav.trainer.config import ConfigError, load_config
 from blurnav.trainer.evaluate import run_many, summarize
 from blurnav.trainer.jobs import inputs_digest
 from blurnav.trainer.stats import paired
@@ -85,11 +85,22 @@ def main(argv=None) -> int:
     ap.add_argument("--eval-episodes", type=positive_int, default=100)
     ap.add_argument("--workers", type=positive_int, default=2)
     ap.add_argument("--out", type=Path, default=None, help="Markdown table to write")
+    ap.add_argument(
+        "--set", action="append", default=[], help="a config override (repeatable), e.g. "
+        "learning.rbf_counts=[14,3,4]: another learner compressed the same way",
+    )  # fmt: skip
+    ap.add_argument(
+        "--compare", action="store_true",
+        help="exit 0 whether or not the targets are met: a comparison, not the benchmark",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     if args.eval_episodes < 2:
         ap.error("--eval-episodes must be >= 2 for a paired test")
     t0 = time.monotonic()
-    cfg = load_config()
+    try:
+        cfg = load_config(None, args.set)
+    except ConfigError as e:
+        ap.error(str(e))
     scenario = load_scenario("hallway")
     CACHE.mkdir(parents=True, exist_ok=True)
     learned = Parallel(n_jobs=args.workers)(
@@ -119,11 +130,13 @@ def main(argv=None) -> int:
     ok_mean, ok_max = ratios.mean() <= TARGET_MEAN, ratios.max() <= TARGET_MAX
     ok_success = all(r[5].success_rate == 1.0 for r in rows)
     e0, e1 = args.eval_seed, args.eval_seed + args.eval_episodes - 1
+    sets = "".join(f" --set {o}" for o in args.set)
     lines = [
         "# Compression across learned policies",
         "",
         f"`make compression` (`python -m tools.compression --seeds {args.seeds[0]}-"
-        f"{args.seeds[-1]}`), wall time {time.monotonic() - t0:.0f} s on {args.workers} workers, "
+        f"{args.seeds[-1]}{sets}`), wall time {time.monotonic() - t0:.0f} s on {args.workers} "
+        "workers, "
         f"{trained} of {len(args.seeds)} policies learned in the run (the others from "
         "build/cache/compression).",
         f"Each policy: `blurnav train --episodes {args.episodes} --seed S --runtime c`, compressed "
@@ -169,7 +182,7 @@ def main(argv=None) -> int:
         }  # fmt: skip
         args.out.with_suffix(".json").write_text(json.dumps(doc, indent=1) + "\n")
     print(text)
-    return 0 if ok_mean and ok_max and ok_success else 1
+    return 0 if args.compare or (ok_mean and ok_max and ok_success) else 1
 
 
 if __name__ == "__main__":

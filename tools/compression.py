@@ -111,15 +111,16 @@ def main(argv=None) -> int:
     seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
     rows = []
     for s, path in zip(args.seeds, policies, strict=True):
+        clusters = path.with_name("clusters" + path.name.removeprefix("policy"))  # named as it
         doc, _ = compress(
-            cfg, scenario, path, path.with_name(f"clusters_s{s}.json"), None, "tools.compression",
+            cfg, scenario, path, clusters, None, "tools.compression",
             episodes=100, seed=1, h_weight=H_WEIGHT, workers=args.workers, runtime="c",
         )  # fmt: skip
         full = summarize("learned", scenario, args.eval_seed, run_many(
             cfg, scenario, LearnedPolicy.load(path), seeds, args.workers, runtime="c"))  # fmt: skip
         clus = summarize("clusters", scenario, args.eval_seed, run_many(
-            cfg, scenario, ClusterPolicy.load(path.with_name(f"clusters_s{s}.json")), seeds,
-            args.workers, runtime="c"))  # fmt: skip
+            cfg, scenario, ClusterPolicy.load(clusters), seeds, args.workers,
+            runtime="c"))  # fmt: skip
         pr = paired(clus.times_s, full.times_s)
         sel = doc["selection"]
         val = next(c for c in sel["candidates"] if c["clusters"] == sel["chosen"])

@@ -192,3 +192,70 @@ def test_the_compression_benchmark_caches_a_policy_under_its_config():
     assert len({shipped, bench.policy_path(other, hallway, 1, 500),
                 bench.policy_path(load_config(), hallway, 2, 500),
                 bench.policy_path(load_config(), hallway, 1, 400)}) == 4  # fmt: skip
+
+
+def test_cells_is_the_runtime_lookup():
+    """The refinement's objective looks clusters up as ClusterPolicy (and nav_policy.c) does,
+    phi the shorter way round included."""
+    rng = np.random.default_rng(5)
+    offset = np.array([0.0, -math.pi, -16.0], np.float32)
+    scale = np.array([0.1, 1 / (2 * math.pi), 0.3], np.float32)
+    means = rng.uniform(0, 1, (6, 3)).astype(np.float32)
+    pol = ClusterPolicy(offset, scale, means, np.ones(6))
+    X = np.column_stack(
+        [rng.uniform(0, 10, 400), rng.uniform(-math.pi, math.pi, 400), rng.uniform(-16, -13, 400)]
+    )
+    N = (X.astype(np.float32) - offset) * scale
+    got = compress_mod.cells(N, means, compress_mod.TWO_PI_F32 * abs(scale[1]))
+    assert list(got) == [pol.nearest(*x) for x in X]
+
+
+def test_refine_finds_the_policys_threshold_from_a_bad_start():
+    """Samples whose regret says: slow (action 0) above h = 0.6, fast (action 1) below. Two
+    means that split the samples along d instead (the wrong axis), both cells mostly fast: the
+    search moves them until the lookup makes (almost) no regret, and never ends above its start
+    (both fast)."""
+    rng = np.random.default_rng(1)
+    N = rng.uniform(0, 1, (500, 3)).astype(np.float32)
+    slow = N[:, 2] > 0.6
+    R = np.column_stack([np.where(slow, 0.0, 1.0), np.where(slow, 1.0, 0.0)])
+    start = np.array([[0.25, 0.5, 0.5], [0.75, 0.5, 0.5]], np.float32)
+    a0 = np.array([1, 1])
+    start_cost = R[np.arange(500), a0[compress_mod.cells(N, start, np.float32(1.0))]].sum()
+    means, actions, cost = compress_mod.refine(N, R, np.float32(1.0), start)
+    assert cost <= start_cost and start_cost == slow.sum()
+    assert cost <= 0.02 * len(N), f"{cost} of {len(N)} samples on the wrong side"
+    lookup = actions[compress_mod.cells(N, means, np.float32(1.0))]
+    assert cost == R[np.arange(500), lookup].sum(), "the returned cost is the lookup's"
+    assert sorted(actions) == [0, 1]
+    again = compress_mod.refine(N, R, np.float32(1.0), start)
+    assert np.array_equal(again[0], means) and np.array_equal(again[1], actions), "deterministic"
+
+
+def test_refined_clusters_hold_actions_and_no_more_regret_than_x_means(
+    tmp_path, learned, cfg, hallway
+):
+    """The default refinement stores one of the learned policy's actions per cluster, counts the
+    samples as the lookup assigns them, and never leaves more Q-regret than X-means' model of the
+    same K (whose velocities count as the nearest actions)."""
+    docs = {
+        r: compress(
+            cfg, hallway, learned, tmp_path / f"{r}.json", None, "x", 3, clusters=2, refine_with=r
+        )
+        for r in ("q_regret", "none")
+    }
+    (doc, (X, _, labels)), (plain, _) = docs["q_regret"], docs["none"]
+    assert doc["refine"] == "q_regret" and plain["refine"] == "none"
+    actions = set(np.float32(cfg.policy.actions).tolist())
+    assert set(doc["velocities"]) <= actions
+    pol = ClusterPolicy.load(tmp_path / "q_regret.json")
+    assert list(labels) == [pol.nearest(*x) for x in X] or len(set(labels)) < 2
+    assert doc["counts"] == np.bincount([pol.nearest(*x) for x in X], minlength=2).tolist()
+    (c,), (p,) = doc["selection"]["candidates"], plain["selection"]["candidates"]
+    assert c["regret"] <= p["regret"]
+
+
+def test_compress_refuses_an_unknown_refinement(tmp_path, learned, cfg, hallway):
+    with pytest.raises(ValueError, match="refine must be one of q_regret, none"):
+        compress(cfg, hallway, learned, tmp_path / "c.json", None, "x", 3, refine_with="greedy")
+    assert not (tmp_path / "c.json").exists()

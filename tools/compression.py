@@ -26,7 +26,7 @@ from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.runtime_py.policies.learned import LearnedPolicy
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import positive_int
-from blurnav.trainer.compress import compress
+from blurnav.trainer.compress import REFINE, compress
 from blurnav.trainer.config import ConfigError, load_config
 from blurnav.trainer.evaluate import run_many, summarize
 from blurnav.trainer.jobs import inputs_digest
@@ -90,6 +90,10 @@ def main(argv=None) -> int:
         "learning.rbf_counts=[14,3,4]: another learner compressed the same way",
     )  # fmt: skip
     ap.add_argument(
+        "--refine", choices=REFINE, default=REFINE[0],
+        help="how the X-means models are refined (blurnav compress --refine; default q_regret)",
+    )  # fmt: skip
+    ap.add_argument(
         "--compare", action="store_true",
         help="exit 0 whether or not the targets are met: a comparison, not the benchmark",
     )  # fmt: skip
@@ -111,10 +115,13 @@ def main(argv=None) -> int:
     seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
     rows = []
     for s, path in zip(args.seeds, policies, strict=True):
-        clusters = path.with_name("clusters" + path.name.removeprefix("policy"))  # named as it
+        clusters = path.with_name(  # named as the policy it compresses, and how
+            f"clusters_{args.refine}" + path.name.removeprefix("policy")
+        )
         doc, _ = compress(
             cfg, scenario, path, clusters, None, "tools.compression",
-            episodes=100, seed=1, h_weight=H_WEIGHT, workers=args.workers, runtime="c",
+            episodes=100, seed=1, h_weight=H_WEIGHT, refine_with=args.refine,
+            workers=args.workers, runtime="c",
         )  # fmt: skip
         full = summarize("learned", scenario, args.eval_seed, run_many(
             cfg, scenario, LearnedPolicy.load(path), seeds, args.workers, runtime="c"))  # fmt: skip
@@ -132,6 +139,8 @@ def main(argv=None) -> int:
     ok_success = all(r[5].success_rate == 1.0 for r in rows)
     e0, e1 = args.eval_seed, args.eval_seed + args.eval_episodes - 1
     sets = "".join(f" --set {o}" for o in args.set)
+    if args.refine != REFINE[0]:
+        sets += f" --refine {args.refine}"
     lines = [
         "# Compression across learned policies",
         "",
@@ -141,7 +150,8 @@ def main(argv=None) -> int:
         f"{trained} of {len(args.seeds)} policies learned in the run (the others from "
         "build/cache/compression).",
         f"Each policy: `blurnav train --episodes {args.episodes} --seed S --runtime c`, compressed "
-        f"as `make compress` does (h weight {H_WEIGHT:g}, at most 8 clusters, the fewest within "
+        f"as `make compress` does (h weight {H_WEIGHT:g}, refined by {args.refine}, at most 8 "
+        "clusters, the fewest within "
         f"1 % on validation worlds 1001..1100), evaluated on worlds {e0}..{e1}; ratio = cluster "
         "time / full time, paired over the same worlds (paired t and Wilcoxon signed-rank).",
         "",

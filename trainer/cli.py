@@ -158,14 +158,22 @@ def _parser() -> argparse.ArgumentParser:
         type=float,
         default=0.5,
         help="v's span in the clustered space, against 1 for d, phi and h (default 0.5; the "
-        "paper's normalization is 1, README C)",
+        "paper's normalization is 1; docs/choices.md)",
     )
     cp.add_argument(
         "--h-weight",
         type=float,
         default=1.0,
         help="h's span in the clustered and lookup space, against 1 for d and phi (default 1, "
-        "the paper's normalization; README B, make midpoint)",
+        "the paper's normalization; docs/research/midpoint.md)",
+    )
+    cp.add_argument(
+        "--refine",
+        choices=("q_regret", "none"),
+        default="q_regret",
+        help="q_regret (default): move the X-means means and choose each cluster's velocity "
+        "among the actions to lower the samples' Q-regret under the nearest-mean lookup; none: "
+        "X-means' means and mean velocities, the paper's (docs/choices.md)",
     )
     cp.add_argument("--out", required=True, help="cluster policy to write (JSON)")
     cp.add_argument("--header", default=None, help="C header to write")
@@ -414,7 +422,7 @@ def _cmd_compress(args) -> int:
     scenario = load_scenario(args.scenario)
     command = (
         f"blurnav compress --policy {args.policy} --episodes {args.episodes} --seed {args.seed}"
-        f" --v-weight {args.v_weight:g} --h-weight {args.h_weight:g}"
+        f" --v-weight {args.v_weight:g} --h-weight {args.h_weight:g} --refine {args.refine}"
         + (
             f" --clusters {args.clusters}"
             if args.clusters
@@ -436,6 +444,7 @@ def _cmd_compress(args) -> int:
         max_clusters=args.max_clusters,
         v_weight=args.v_weight,
         h_weight=args.h_weight,
+        refine_with=args.refine,
         clusters=args.clusters,
         tolerance=args.tolerance,
         validation_seed=args.validation_seed,

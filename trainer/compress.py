@@ -16,6 +16,17 @@ phi is an angle, periodic as in the learner's RBF grid: it is clustered on the c
 point (cos, sin) of 2 pi phi_n, over 2 pi so that small differences keep their size), each
 cluster's phi is the circular mean, and the lookup measures phi differences the shorter way round.
 
+Refinement (refine="q_regret", the default): X-means places the means by where the samples
+lie, not by where the policy's velocity changes, and a few nearest-mean cells then cut the
+entropy threshold at the wrong places (with 14 RBF centres along d the cluster policies took
+1.05 x the full policy's time). So each X-means model is then refined against the learned
+policy itself: every sample's Q-regret (max_a Q(s, a) - Q(s, a'), from the learned Q-function,
+for each action a') says what choosing a' there costs; each cluster's velocity is the action of
+least summed regret over the samples it looks up, and a deterministic pattern search moves the
+means (steps REFINE_STEPS in the normalized lookup space) while that sum falls. The
+lookup, the file and the C runtime are unchanged; the velocities are then actions.
+refine="none" keeps X-means' means and mean velocities (the paper's).
+
 How many clusters: X-means on these samples splits every cluster the cap leaves room for (the
 samples lie along trajectories; see trainer/xmeans.py), so K is chosen by measurement: for
 K = 1, 2, ... up to `max_clusters`, the best-BIC model with at most K clusters is evaluated on
@@ -32,13 +43,16 @@ from pathlib import Path
 
 import numpy as np
 
+from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.policies import PolicyError
 from blurnav.runtime_py.policies.artifact import write_artifact
 from blurnav.runtime_py.policies.clusters import (
     CLUSTER_FORMAT,
     CLUSTER_VERSION,
     MAX_CLUSTERS,
+    TWO_PI_F32,
     ClusterPolicy,
+    wrapped_size,
 )
 from blurnav.runtime_py.policies.learned import LearnedPolicy
 from blurnav.sim.scenario import Scenario
@@ -49,10 +63,28 @@ from blurnav.trainer.loop import run_episode
 from blurnav.trainer.stats import paired
 from blurnav.trainer.xmeans import xmeans
 
-__all__ = ["MIN_SAMPLES", "Candidate", "collect_samples", "compress", "table_sizes"]
+__all__ = [
+    "MIN_SAMPLES",
+    "REFINE",
+    "REFINE_STEPS",
+    "Candidate",
+    "cells",
+    "collect_samples",
+    "compress",
+    "q_regret",
+    "refine",
+    "table_sizes",
+]
 
 MIN_SAMPLES = 20
 TWO_PI = 2.0 * math.pi
+REFINE = ("q_regret", "none")
+REFINE_STEPS = (0.2, 0.1, 0.05, 0.02, 0.01)
+"""The refinement's step sizes, largest first, in the normalized lookup space (d and phi span
+1, h spans h_weight)."""
+REFINE_SWEEPS = 50
+"""At most this many sweeps over the clusters per step size (a sweep that improves nothing ends
+the step size earlier)."""
 
 
 def collect_samples(
@@ -92,6 +124,71 @@ def _cluster_means(Z: np.ndarray, v: np.ndarray, labels: np.ndarray):
     return np.array(means, dtype=np.float32), np.array(vel, dtype=np.float32), counts
 
 
+def q_regret(learned: LearnedPolicy, X: np.ndarray) -> np.ndarray:
+    """n x A: at each sample (d, phi, h), what the learned Q-function says each action loses
+    against the greedy one (0 for the greedy action, >= 0 for the others)."""
+    if len(X) == 0:
+        return np.empty((0, len(learned.actions)))
+    Q = np.array([learned.q(Features(*x)) for x in X])
+    return Q.max(axis=1, keepdims=True) - Q
+
+
+def cells(N: np.ndarray, means: np.ndarray, period: np.float32) -> np.ndarray:
+    """The nearest mean of each normalized sample (n x 3, float32) as the runtime looks it up:
+    squared distance, phi the shorter way round `period`, summed in the C loop's order."""
+    diff = N[:, None, :] - means[None, :, :]
+    diff[..., 1] = wrapped_size(diff[..., 1], period)
+    sq = diff * diff
+    return np.argmin((sq[..., 0] + sq[..., 1]) + sq[..., 2], axis=1)
+
+
+def refine(
+    N: np.ndarray,
+    regret: np.ndarray,
+    period: np.float32,
+    means: np.ndarray,
+    steps=REFINE_STEPS,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Pattern search on the summed regret of the nearest-mean lookup. For given means each
+    cluster's action is the one of least summed regret over its cell (so a move is judged with
+    the velocities it calls for); per cluster, each mean coordinate is tried one step up and
+    down, and a change that lowers the sum is kept; sweeps repeat until none does, then the next,
+    smaller step. Deterministic; never ends above where it started. Returns (means, action
+    indices, summed regret)."""
+    k, n_actions = len(means), regret.shape[1]
+
+    def best_actions(m):
+        per_cell = np.zeros((k, n_actions))
+        np.add.at(per_cell, cells(N, m, period), regret)
+        return per_cell.argmin(axis=1), float(per_cell.min(axis=1).sum())
+
+    means = np.array(means, dtype=np.float32)
+    action, best = best_actions(means)
+    for step in steps:
+        for _ in range(REFINE_SWEEPS):
+            improved = False
+            for j in range(k):
+                for dim in range(3):
+                    for sign in (1.0, -1.0):
+                        m = means.copy()
+                        m[j, dim] += np.float32(sign * step)
+                        if dim == 1:
+                            m[j, 1] %= period
+                        a, c = best_actions(m)
+                        if c < best:
+                            best, means, action, improved = c, m, a, True
+            if not improved:
+                break
+    return means, action, best
+
+
+def _mean_regret(R, N, means, vel, actions, period) -> float:
+    """Mean Q-regret per sample of a cluster lookup; a velocity that is not an action (an X-means
+    mean) counts as the nearest action."""
+    nearest = np.abs(actions[None, :] - vel[:, None]).argmin(axis=1)
+    return float(R[np.arange(len(N)), nearest[cells(N, means, period)]].mean())
+
+
 @dataclass(frozen=True)
 class Candidate:
     clusters: int
@@ -101,6 +198,8 @@ class Candidate:
     """mean time / the full learned policy's on the same validation worlds"""
     p_paired: float
     p_wilcoxon: float
+    regret: float
+    """mean Q-regret per sample of the cluster lookup (see q_regret)"""
 
 
 def compress(
@@ -115,6 +214,7 @@ def compress(
     max_clusters: int = 8,
     v_weight: float = 0.5,
     h_weight: float = 1.0,
+    refine_with: str = "q_regret",
     clusters: int | None = None,
     tolerance: float = 0.01,
     validation_seed: int = 1001,
@@ -132,6 +232,10 @@ def compress(
         raise ValueError(f"compress: v_weight must be a finite number > 0, got {v_weight!r}")
     if not (h_weight > 0 and np.isfinite(h_weight)):
         raise ValueError(f"compress: h_weight must be a finite number > 0, got {h_weight!r}")
+    if refine_with not in REFINE:
+        raise ValueError(
+            f"compress: refine must be one of {', '.join(REFINE)}, got {refine_with!r}"
+        )
     if not (tolerance >= 0 and np.isfinite(tolerance)):
         raise ValueError(f"compress: tolerance must be a finite number >= 0, got {tolerance!r}")
     if not 1 <= max_clusters <= MAX_CLUSTERS:
@@ -165,6 +269,10 @@ def compress(
     v_lo, v_span = acts.min(), max(acts.max() - acts.min(), 1e-9)
     Z = _embed(X, v, offset, scale, v_lo, v_span, v_weight)
     off32, scale32 = np.asarray(offset, np.float32), np.asarray(scale, np.float32)
+    N = (X.astype(np.float32) - off32) * scale32  # as the lookup normalizes
+    period = TWO_PI_F32 * np.abs(scale32[1])
+    R = q_regret(learned, X)
+    act32 = np.asarray(learned.actions, dtype=np.float32)
 
     seeds = list(validation)
 
@@ -182,10 +290,17 @@ def compress(
         k = len(vel)
         if k in tried:  # the cap did not bind: the same best-BIC model as a smaller cap
             continue
+        labels = res.labels
+        if refine_with == "q_regret":
+            means, a, _ = refine(N, R, period, means)
+            vel = act32[a]
+            labels = cells(N, means, period)
+            counts = [int(n) for n in np.bincount(labels, minlength=k)]
+        regret = _mean_regret(R, N, means, vel, act32, period)
         ev = scored(ClusterPolicy(off32, scale32, means, vel, f"clusters(K={k})"))
         pr = paired(ev.times_s, full.times_s)
-        c = Candidate(k, ev.time_mean_s, ev.success_rate, pr.ratio, pr.p, pr.p_wilcoxon)
-        tried[k] = (res, means, vel, counts)
+        c = Candidate(k, ev.time_mean_s, ev.success_rate, pr.ratio, pr.p, pr.p_wilcoxon, regret)
+        tried[k] = (res, means, vel, counts, labels)
         candidates.append(c)
         if clusters is None and c.ratio <= 1.0 + tolerance and c.success >= full.success_rate:
             chosen = c
@@ -204,7 +319,7 @@ def compress(
             f"no K <= {max_clusters} came within {100 * tolerance:g} % of the full policy; kept "
             f"the fastest"
         )
-    res, means, vel, counts = tried[chosen.clusters]
+    res, means, vel, counts, labels = tried[chosen.clusters]
     doc = {
         "format": CLUSTER_FORMAT,
         "format_version": CLUSTER_VERSION,
@@ -214,6 +329,7 @@ def compress(
         "samples": len(X),
         "v_weight": v_weight,
         "h_weight": h_weight,
+        "refine": refine_with,
         "bic": res.bic,
         "selection": {
             "reason": reason,
@@ -240,8 +356,7 @@ def compress(
     doc["sha256"] = write_artifact(doc, out)
     if header is not None:
         write_header(policy_header(doc, command), header)
-    labels = np.unique(res.labels, return_inverse=True)[1]
-    return doc, (X, v, labels)
+    return doc, (X, v, np.unique(labels, return_inverse=True)[1])
 
 
 def table_sizes(learned: LearnedPolicy, clusters: int) -> dict:

@@ -46,38 +46,39 @@ family: $(STAMP)  ## policies learned over the generated families against hallwa
 	$(R).family --policies 8 --workers 2 --train-episodes 1500 --cache build/cache/family \
 	  --out results/family/e1500
 
-# the shipped learner with 20 centres along d, 14 and the paper's 10, on the seeds and worlds the
-# variants were chosen on (training seeds 1..8, worlds 1..100) and on two sets that took no part
-# in it; the grid along d on make reproduce-shipped's training seeds
+# the shipped learner with 14 centres along d, the paper's 10 and the earlier 20, on the seeds and
+# worlds the variants were chosen on (training seeds 1..8, worlds 1..100) and on two sets that
+# took no part in it; the grid along d on make reproduce-shipped's training seeds
 P := $(R).period --seeds 8 --workers 2
 P_FRESH := --first-seed 9 --first-world 101
 P_THIRD := --first-seed 17 --first-world 201
-P_GRIDS := --d-centres 20 14 10
+P_GRIDS := --d-centres 14 10 20
+P_D20 := --set 'learning.rbf_counts=[20,3,4]'
 K50 := --seeds 50 --first-seed 1000 --periods 0.2 --per-decision
 period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds on three sets of seeds and worlds, and its grid, exploration and budget varied (25 to 60 min)
 	$(P) $(P_GRIDS)
 	$(P) $(P_GRIDS) $(P_FRESH) --out results/period/fresh
 	$(P) $(P_GRIDS) $(P_THIRD) --out results/period/third
-	$(P) --seeds 48 --periods 0.2 --per-decision --d-centres 20 14 --out results/period/k48
+	$(P) --seeds 48 --periods 0.2 --per-decision --d-centres 14 20 --out results/period/k48
 	$(P) $(K50) --d-centres 12 14 16 18 20 --out results/period/dgrid
-	$(P) $(K50) --d-centres 20 14 --first-world 101 --out results/period/dgrid_101
+	$(P) $(K50) --d-centres 14 20 --first-world 101 --out results/period/dgrid_101
 	$(P) --periods 0.2 --per-decision --set 'learning.rbf_counts=[10,3,10]' --out results/period/h10
 	$(P) --periods 0.2 --per-decision --set 'learning.rbf_counts=[30,3,4]' --out results/period/d30
-	$(P) --periods 0.2 --per-decision --train-episodes 1500 --out results/period/e1500
+	$(P) $(P_D20) --periods 0.2 --per-decision --train-episodes 1500 --out results/period/e1500
 	$(P) --periods 0.2 0.1 --per-decision --set 'learning.rbf_counts=[20,5,4]' --out results/period/p5
 	$(P) --periods 0.2 0.1 --per-decision --set 'learning.rbf_counts=[20,5,4]' $(P_FRESH) \
 	  --out results/period/p5_fresh
 	$(P) --periods 0.2 0.1 --per-decision --set 'learning.rbf_counts=[20,3,8]' --out results/period/h8
 	$(P) --periods 0.2 0.1 --per-decision --set 'learning.rbf_counts=[20,3,8]' $(P_FRESH) \
 	  --out results/period/h8_fresh
-	$(P) --periods 0.2 0.1 --per-decision --set learning.rbf_width=0.75 --out results/period/w75
-	$(P) --periods 0.2 0.1 --per-decision --set learning.rbf_width=0.75 $(P_FRESH) \
+	$(P) $(P_D20) --periods 0.2 0.1 --per-decision --set learning.rbf_width=0.75 --out results/period/w75
+	$(P) $(P_D20) --periods 0.2 0.1 --per-decision --set learning.rbf_width=0.75 $(P_FRESH) \
 	  --out results/period/w75_fresh
-	$(P) --periods 0.2 --per-decision --set learning.epsilon=0.0413 --out results/period/eps
-	$(P) --periods 0.2 --per-decision --set learning.epsilon=0.0413 $(P_FRESH) \
+	$(P) $(P_D20) --periods 0.2 --per-decision --set learning.epsilon=0.0413 --out results/period/eps
+	$(P) $(P_D20) --periods 0.2 --per-decision --set learning.epsilon=0.0413 $(P_FRESH) \
 	  --out results/period/eps_fresh
-	$(P) --periods 0.2 --per-decision --set 'learning.h_range=[-13.0,-4.0]' --out results/period/h134
-	$(P) --periods 0.2 --per-decision --set 'learning.h_range=[-13.0,-4.0]' $(P_FRESH) \
+	$(P) $(P_D20) --periods 0.2 --per-decision --set 'learning.h_range=[-13.0,-4.0]' --out results/period/h134
+	$(P) $(P_D20) --periods 0.2 --per-decision --set 'learning.h_range=[-13.0,-4.0]' $(P_FRESH) \
 	  --out results/period/h134_fresh
 
 sensitivity: $(STAMP)  ## learned against the re-swept baselines over sensor noise x camera footprint (3 to 15 min)

@@ -175,6 +175,9 @@ def test_the_compression_benchmark_refuses_bad_arguments_before_any_work(capsys)
         bench.main(["--eval-episodes", "1"])
     assert e.value.code == 2 and "--eval-episodes must be >= 2" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
+        bench.main(["--h-weight", "0"])
+    assert e.value.code == 2 and "--h-weight must be a finite number > 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
         bench.main(["--set", "learning.rbf_counts=[1,3,4]"])
     assert e.value.code == 2 and "rbf_counts" in capsys.readouterr().err
 
@@ -188,7 +191,7 @@ def test_the_compression_benchmark_caches_a_policy_under_its_config():
     hallway = load_scenario("hallway")
     shipped = bench.policy_path(load_config(), hallway, 1, 500)
     assert shipped == bench.policy_path(load_config(), hallway, 1, 500)
-    other = load_config(None, ["learning.rbf_counts=[14,3,4]"])
+    other = load_config(None, ["learning.rbf_counts=[20,3,4]"])
     assert len({shipped, bench.policy_path(other, hallway, 1, 500),
                 bench.policy_path(load_config(), hallway, 2, 500),
                 bench.policy_path(load_config(), hallway, 1, 400)}) == 4  # fmt: skip

@@ -9,7 +9,7 @@ time / full time, paired over the same worlds, and both success rates. Writes a 
 The learned policies and cluster files are caches (build/cache/compression), named by their
 inputs (the config, the seed, the episodes): a rerun reuses them, a changed config learns anew.
 
-    python -m tools.compression --seeds 1-8 --out results/compression.md
+    python -m tools.compression --seeds 1-16 --out results/compression.md
 """
 
 import argparse
@@ -57,6 +57,14 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+def _mean_ci(values) -> str:
+    """'10.731 ± 0.030 s' (normal 95 % CI of the mean; the mean alone for one value)."""
+    x = np.asarray(values, dtype=float)
+    if len(x) < 2:
+        return f"{x.mean():.3f} s"
+    return f"{x.mean():.3f} ± {1.96 * x.std(ddof=1) / np.sqrt(len(x)):.3f} s"
+
+
 def policy_path(cfg, scenario, seed: int, episodes: int) -> Path:
     """Where the policy learned with `seed` is cached: named by everything it is learned from."""
     doc = {"config": cfg.cache_raw, "scenario": scenario.name, "seed": seed, "episodes": episodes}
@@ -87,7 +95,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="Markdown table to write")
     ap.add_argument(
         "--set", action="append", default=[], help="a config override (repeatable), e.g. "
-        "learning.rbf_counts=[14,3,4]: another learner compressed the same way",
+        "learning.rbf_counts=[20,3,4]: another learner compressed the same way",
+    )  # fmt: skip
+    ap.add_argument(
+        "--h-weight", type=float, default=H_WEIGHT,
+        help=f"h's weight in the compression (blurnav compress --h-weight; default {H_WEIGHT:g}, "
+        "the main job's)",
     )  # fmt: skip
     ap.add_argument(
         "--refine", choices=REFINE, default=REFINE[0],
@@ -100,6 +113,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.eval_episodes < 2:
         ap.error("--eval-episodes must be >= 2 for a paired test")
+    if not (args.h_weight > 0 and np.isfinite(args.h_weight)):
+        ap.error(f"--h-weight must be a finite number > 0, got {args.h_weight:g}")
     t0 = time.monotonic()
     try:
         cfg = load_config(None, args.set)
@@ -116,11 +131,11 @@ def main(argv=None) -> int:
     rows = []
     for s, path in zip(args.seeds, policies, strict=True):
         clusters = path.with_name(  # named as the policy it compresses, and how
-            f"clusters_{args.refine}" + path.name.removeprefix("policy")
+            f"clusters_{args.refine}_h{args.h_weight:g}" + path.name.removeprefix("policy")
         )
         doc, _ = compress(
             cfg, scenario, path, clusters, None, "tools.compression",
-            episodes=100, seed=1, h_weight=H_WEIGHT, refine_with=args.refine,
+            episodes=100, seed=1, h_weight=args.h_weight, refine_with=args.refine,
             workers=args.workers, runtime="c",
         )  # fmt: skip
         full = summarize("learned", scenario, args.eval_seed, run_many(
@@ -141,16 +156,17 @@ def main(argv=None) -> int:
     sets = "".join(f" --set {o}" for o in args.set)
     if args.refine != REFINE[0]:
         sets += f" --refine {args.refine}"
+    if args.h_weight != H_WEIGHT:
+        sets += f" --h-weight {args.h_weight:g}"
     lines = [
         "# Compression across learned policies",
         "",
-        f"`make compression` (`python -m tools.compression --seeds {args.seeds[0]}-"
-        f"{args.seeds[-1]}{sets}`), wall time {time.monotonic() - t0:.0f} s on {args.workers} "
-        "workers, "
+        f"`python -m tools.compression --seeds {args.seeds[0]}-{args.seeds[-1]}{sets}`, wall "
+        f"time {time.monotonic() - t0:.0f} s on {args.workers} workers, "
         f"{trained} of {len(args.seeds)} policies learned in the run (the others from "
         "build/cache/compression).",
         f"Each policy: `blurnav train --episodes {args.episodes} --seed S --runtime c`, compressed "
-        f"as `make compress` does (h weight {H_WEIGHT:g}, refined by {args.refine}, at most 8 "
+        f"as `make compress` does (h weight {args.h_weight:g}, refined by {args.refine}, at most 8 "
         "clusters, the fewest within "
         f"1 % on validation worlds 1001..1100), evaluated on worlds {e0}..{e1}; ratio = cluster "
         "time / full time, paired over the same worlds (paired t and Wilcoxon signed-rank).",
@@ -173,6 +189,9 @@ def main(argv=None) -> int:
         f"{'met' if ok_mean else 'NOT met'}), largest **{ratios.max():.3f}** (target <= "
         f"{TARGET_MAX}: {'met' if ok_max else 'NOT met'}); cluster success 100 % in every row: "
         f"{'yes' if ok_success else 'NO'}. K kept: {', '.join(str(r[1]) for r in rows)}.",
+        f"Mean time over the {len(rows)} policies on worlds {e0}..{e1}: full "
+        f"{_mean_ci([r[4].time_mean_s for r in rows])}, clusters "
+        f"{_mean_ci([r[5].time_mean_s for r in rows])} (95 % CI over policies).",
     ]
     text = "\n".join(lines) + "\n"
     if args.out is not None:

@@ -112,8 +112,14 @@ def compression() -> list[str]:
     v0 = sel["validation_seed"]
     v1 = v0 + sel["validation_episodes"] - 1
     across = _load("compression.json")["rows"]
-    ratios = [r["ratio"] for r in across]
-    kept = [r["clusters"] for r in across]
+
+    def spread(rows) -> str:
+        ratios, kept = [r["ratio"] for r in rows], [r["clusters"] for r in rows]
+        return (
+            f"K {min(kept)}..{max(kept)}; mean {sum(ratios) / len(ratios):.3f}, largest "
+            f"{max(ratios):.3f}; success {min(r['success_clusters'] for r in rows):.0%}"
+        )
+
     return [
         "| | ours | paper |",
         "|---|---|---|",
@@ -130,9 +136,9 @@ def compression() -> list[str]:
         f"{_t(learned_h)} | — |",
         f"| **cluster / full**, worlds 101..200 (held out) | **{rh.ratio:.3f}** ({_pp(rh)}) | — |",
         f"| policies learned with seeds {across[0]['seed']}..{across[-1]['seed']} (`make "
-        f"compression`): K kept, cluster / full on held-out worlds | K {min(kept)}..{max(kept)}; "
-        f"mean {sum(ratios) / len(ratios):.3f}, largest {max(ratios):.3f}; success "
-        f"{min(r['success_clusters'] for r in across):.0%} | — |",
+        f"compression`): K kept, cluster / full on held-out worlds | {spread(across)} | — |",
+        f"| the same policies, X-means alone (`--refine none`, the paper's) | "
+        f"{spread(_load('compression_xmeans.json')['rows'])} | — |",
     ]
 
 

@@ -123,7 +123,7 @@ iterates-grid: $(STAMP)  ## trace kinds x entropy ranges of the RBF grid
 # the main job with the shipped entropy range named explicitly; its policy and its cluster
 # policies at h weight 1 and 3, evaluated on worlds 1..100 and 101..200 (policies are caches)
 MID := build/cache/midpoint
-midpoint: $(STAMP)  ## the main job's policy and its compression on two sets of worlds
+midpoint: $(STAMP)  ## the main job's policy and its compression on two sets of worlds; make compression's policies at h weight 1
 	@mkdir -p $(MID) results/midpoint
 	$(BIN)/blurnav train --config $(CONFIG) $(H135) --episodes $(EPISODES) --seed $(SEED) \
 	  --out $(MID)/policy_hallway.json
@@ -135,6 +135,7 @@ midpoint: $(STAMP)  ## the main job's policy and its compression on two sets of 
 	  for s in 1 101; do $(BIN)/blurnav eval --config $(CONFIG) $(H135) --policy clusters:$(MID)/clusters_h$$w.json \
 	    --episodes 100 --seed $$s --workers 2 --json > results/midpoint/eval_clusters_h$${w}_$$s.json || exit 1; done; \
 	done
+	$(BIN)/python -m tools.compression --seeds 1-16 --h-weight 1 --compare --out results/midpoint/compression_h1.md
 
 robustness: $(STAMP)  ## the main policy under 10 % landmark mismatches, with and without the gate
 	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --episodes 100 --seed $(SEED) --workers 2 \

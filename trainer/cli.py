@@ -458,12 +458,14 @@ def _cmd_compress(args) -> int:
         f"  validation worlds {v0}..{v1}: full learned policy {sel['full_time_s']:.3f} s, "
         f"success {100 * sel['full_success']:.0f} %"
     )
-    print("     K   time [s]  success  ratio   paired p  Wilcoxon p")
+    print(f"  refined: {doc['refine']}; regret = mean Q-regret per sample of the lookup")
+    print("     K   time [s]  success  ratio   paired p  Wilcoxon p  regret")
     for c in sel["candidates"]:
         mark = "  <- kept" if c["clusters"] == sel["chosen"] else ""
         print(
             f"  {c['clusters']:4d}  {c['time_s']:8.3f}  {100 * c['success']:6.0f} %  "
-            f"{c['ratio']:.3f}  {c['p_paired']:9.2g}  {c['p_wilcoxon']:10.2g}{mark}"
+            f"{c['ratio']:.3f}  {c['p_paired']:9.2g}  {c['p_wilcoxon']:10.2g}  "
+            f"{c['regret']:6.3f}{mark}"
         )
     print(f"  kept K = {sel['chosen']}: {sel['reason']}")
     k = len(doc["velocities"])

@@ -18,13 +18,14 @@ cluster's phi is the circular mean, and the lookup measures phi differences the 
 
 Refinement (refine="q_regret", the default): X-means places the means by where the samples
 lie, not by where the policy's velocity changes, and a few nearest-mean cells then cut the
-entropy threshold at the wrong places (with 14 RBF centres along d the cluster policies took
-1.05 x the full policy's time). So each X-means model is then refined against the learned
-policy itself: every sample's Q-regret (max_a Q(s, a) - Q(s, a'), from the learned Q-function,
-for each action a') says what choosing a' there costs; each cluster's velocity is the action of
-least summed regret over the samples it looks up, and a deterministic pattern search moves the
-means (steps REFINE_STEPS in the normalized lookup space) while that sum falls. The
-lookup, the file and the C runtime are unchanged; the velocities are then actions.
+entropy threshold at the wrong places (`make compression`: X-means alone leaves 14-centre
+policies 1.033 x slower on held-out worlds, up to 1.156 x). So each X-means model is then
+refined against the learned policy itself: every sample's Q-regret (max_a Q(s, a) - Q(s, a'),
+from the learned Q-function, for each action a') says what choosing a' there costs; each
+cluster's velocity is the action of least summed regret over the samples it looks up, and a
+deterministic pattern search moves the means (steps REFINE_STEPS in the normalized lookup space)
+while that sum falls. The lookup, the file and the C runtime are unchanged; the velocities are
+then actions.
 refine="none" keeps X-means' means and mean velocities (the paper's).
 
 How many clusters: X-means on these samples splits every cluster the cap leaves room for (the

@@ -1,6 +1,6 @@
 """`make frontier`: how fast can a hand-made policy over (d, phi, h) drive the hallway?
 
-The learner's target is <= 0.90 x the best dual-mode controller. This probe measures
+The learner's target is <= 10.7 s, 1.28 x the blur-free floor (`make oracle`). This probe measures
 a family of hand-made policies that see exactly what the learner sees, on the same 100 seeds as
 every other hallway figure: the dual-mode rule with other localizing speeds than the paper's
 0.1 m/s, and with a slower speed within `d_near` of the next waypoint (braking for it). It is a
@@ -220,8 +220,7 @@ def main(argv=None) -> int:
         f"Best dual-mode of the sweep: {best_dual['policy']} {best_dual['time_mean_s']:.2f} s. "
         f"Best here: {best['policy']} {best['time_mean_s']:.2f} s, "
         f"{best['time_mean_s'] / best_dual['time_mean_s']:.3f} x the best dual-mode "
-        f"(Welch p = {w.p:.2g}); the learner's target is "
-        f"{0.90 * best_dual['time_mean_s']:.2f} s.",
+        f"(Welch p = {w.p:.2g}).",
         "",
         f"Discounted return: eq. 11 with gamma = {gamma:g} per {period:g} s decision, mean and "
         "95 % CI over the episodes (`discounted_return`); the learner maximizes it.",

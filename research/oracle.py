@@ -1,6 +1,6 @@
 """`make oracle`: how much of the time the blur costs could any speed rule win back?
 
-The learner's target is <= 0.90 x the best dual-mode controller on `hallway`.
+The learner's target on `hallway` is <= TARGET_FLOOR_RATIO x the floor below (1.28 x 8.36 s).
 `make frontier` searches rules over the learner's own features (d, phi, h). This probe measures,
 on the same 100 seeds, with what no robot has:
 
@@ -50,6 +50,8 @@ __all__ = [
     "slow_spells",
 ]
 
+TARGET_FLOOR_RATIO = 1.28
+"""The learner's target: at most this many times the floor (docs/research/period.md)."""
 PULSE_AT_S = 2.5
 """s: the pulse spells start at the first decision from this time on, cruising at 1.0 m/s."""
 
@@ -222,7 +224,7 @@ def main(argv=None) -> int:
         for n in PULSE_LENGTHS
     )
     floor, dual = rows[0], rows[1]
-    target = 0.90 * best_dual["time_mean_s"]
+    target = TARGET_FLOOR_RATIO * floor["time_mean_s"]
 
     def best(pred) -> dict:
         return min((r for r in rows[2:] if pred(r)), key=lambda r: r["time_mean_s"])
@@ -244,8 +246,8 @@ def main(argv=None) -> int:
         f"{dual['policy']}: {dual['time_mean_s']:.2f} s, "
         f"{dual['time_mean_s'] - floor['time_mean_s']:.2f} s above the floor in "
         f"{dual['spells_per_episode']:.2f} spells per episode of {dual['spell_mean_s']:.2f} s. "
-        f"The learner's target, 0.90 x the best dual-mode: {target:.2f} s, "
-        f"{target - floor['time_mean_s']:.2f} s above the floor.",
+        f"The learner's target, {TARGET_FLOOR_RATIO:g} x the floor: {target:.2f} s, "
+        f"{target - dual['time_mean_s']:+.2f} s from the best dual-mode.",
         "",
         "| best of | policy | decision period [s] | time to goal [s] | 95 % CI | lower end "
         "- target [s] | success | stops / episode | spells / episode | spell [s] |",

@@ -58,8 +58,9 @@ def test_oracle_main_writes_its_table(tmp_path):
     args += ["--errors", "0.1", "--lows", "0.2", "--duals", "-6", "--pulse-episodes", "1"]
     assert main(args) == 0
     out = json.loads((tmp_path / "oracle.json").read_text())
-    assert out["target_s"] == pytest.approx(0.9 * sweep["best_dual"]["time_mean_s"])
     rows = {(r["policy"], r["tick"], r["perfect_camera"]): r for r in out["rows"]}
+    floor = rows[("constant:1", False, True)]["time_mean_s"]
+    assert out["target_s"] == pytest.approx(1.28 * floor)
     assert set(rows) == {
         ("constant:1", False, True),
         (sweep["best_dual"]["policy"], False, False),

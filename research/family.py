@@ -26,8 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.runtime_py.policies import parse_policy
+from blurnav.runtime_py.policies.learned import LearnedPolicy
 from blurnav.sim.generator import generate, load_family
 from blurnav.sim.scenario import SCENARIO_DIR, ScenarioError, load_scenario
 from blurnav.trainer.argtypes import positive_int, workers_int
@@ -42,6 +44,10 @@ from blurnav.trainer.train import episode_seed, train
 __all__ = ["HALLWAY_LOSS", "main", "shipped_scenarios"]
 
 HALLWAY_LOSS = 0.02
+SLOW_D = (1.0, 2.0, 4.0, 7.0)
+"""Goal distances (m) at which the table of slow-down entropies reads the policies."""
+SLOW_H_STEP = 0.1
+"""The entropy grid (nats) the slow-down entropy is read on, over the learner's h range."""
 """The family policies may lose at most this much against the hallway-only ones on the hallway."""
 
 THRESHOLDS = threshold_grid(DEFAULT_THRESHOLDS[0], -2.0)
@@ -216,9 +222,37 @@ def main(argv=None) -> int:
                 "family_vs_hallway_only": _test(per_world["family"], per_world["hallway-only"]),
             }
         )
-    doc = {"families": args.families, "hallway_loss": HALLWAY_LOSS, "rows": rows}
-    write_tables(args.out, "family", _lines(args, rows, train_episodes, wall), doc)
+    slow = _slowdowns(paths, cfg.learning.h_range)
+    doc = {"families": args.families, "hallway_loss": HALLWAY_LOSS, "rows": rows, "slowdown": slow}
+    write_tables(args.out, "family", _lines(args, rows, train_episodes, wall, slow), doc)
     return 0
+
+
+def slowdown_entropy(policy, d: float, h_range: tuple[float, float]) -> float | None:
+    """The entropy from which on `policy`, heading straight for a goal d m away, drives below
+    its fastest action up to the top of h_range (the start of its last slow run on a
+    SLOW_H_STEP grid); None if it drives at the fastest action at the top."""
+    n = int(round((h_range[1] - h_range[0]) / SLOW_H_STEP))
+    hs = h_range[0] + SLOW_H_STEP * np.arange(n + 1)
+    fastest = max(policy.actions)
+    slow = [policy(Features(d, 0.0, float(h))) < fastest for h in hs]
+    if not slow[-1]:
+        return None
+    i = len(slow) - 1
+    while i > 0 and slow[i - 1]:
+        i -= 1
+    return round(float(hs[i]), 6)
+
+
+def _slowdowns(paths: dict, h_range) -> dict:
+    """Per kind of policy, per d in SLOW_D: each policy's slow-down entropy."""
+    return {
+        kind: {
+            f"{d:g}": [slowdown_entropy(LearnedPolicy.load(p), d, h_range) for p in ps]
+            for d in SLOW_D
+        }
+        for kind, ps in paths.items()
+    }
 
 
 def _base(r: dict) -> dict:
@@ -233,7 +267,7 @@ def _cmp(t: dict) -> str:
     return f"{t['ratio']:.3f} ({t['p']:.2g}; {t['p_wilcoxon']:.2g})"
 
 
-def _lines(args, rows: list[dict], train_episodes: int, wall: float) -> list[str]:
+def _lines(args, rows: list[dict], train_episodes: int, wall: float, slow: dict) -> list[str]:
     config = f" --config {args.config}" if args.config else ""
     fams = " ".join(args.families)
     lines = [
@@ -280,7 +314,24 @@ def _lines(args, rows: list[dict], train_episodes: int, wall: float) -> list[str
         "dual-mode: " + ("met." if not slower else f"not met ({', '.join(slower)}).") + " On "
         f"the hallway, family / hallway-only {1 + loss:.3f}, a loss of at most "
         f"{100 * HALLWAY_LOSS:.0f} %: {'met' if loss <= HALLWAY_LOSS else 'not met'}.",
+        "",
+        "Where the policies slow down: heading straight for a goal d m away (phi = 0), the "
+        "entropy h [nats] from which on each policy drives below its fastest action (read every "
+        f"{SLOW_H_STEP:g} nats up to the top of the learner's h range); median and range over the "
+        "policies, and how many never slow there. The best dual-mode thresholds per world set "
+        "are in the table above.",
+        "",
+        "| policies | " + " | ".join(f"d = {d:g} m" for d in SLOW_D) + " |",
+        "|---|" + "---|" * len(SLOW_D),
     ]
+    for kind, per_d in slow.items():
+        cells = []
+        for d in SLOW_D:
+            hs = [h for h in per_d[f"{d:g}"] if h is not None]
+            never = len(per_d[f"{d:g}"]) - len(hs)
+            text = f"{np.median(hs):.1f} ({min(hs):.1f}..{max(hs):.1f})" if hs else "—"
+            cells.append(text + (f", {never} never" if never else ""))
+        lines.append(f"| {kind} | " + " | ".join(cells) + " |")
     return lines
 
 

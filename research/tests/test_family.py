@@ -58,3 +58,23 @@ def test_family_refuses_bad_arguments_before_running(tmp_path, capsys):
             family.main([*extra, "--out", str(tmp_path)])
         err = capsys.readouterr().err
         assert e.value.code == 2 and msg in err, err
+
+
+def test_slowdown_entropy_is_where_the_last_slow_run_starts():
+    from research.family import slowdown_entropy
+
+    class Rule:
+        actions = (0.1, 1.0)
+
+        def __init__(self, slow):
+            self.slow = slow
+
+        def __call__(self, f):
+            return 0.1 if self.slow(f.h) else 1.0
+
+    h_range = (-13.5, -4.5)
+    assert slowdown_entropy(Rule(lambda h: h > -5.95), 2.0, h_range) == -5.9
+    assert slowdown_entropy(Rule(lambda h: h > -5.95 or h < -12), 2.0, h_range) == -5.9
+    assert slowdown_entropy(Rule(lambda h: True), 2.0, h_range) == -13.5
+    assert slowdown_entropy(Rule(lambda h: False), 2.0, h_range) is None
+    assert slowdown_entropy(Rule(lambda h: -9 < h < -7), 2.0, h_range) is None, "fast at the top"

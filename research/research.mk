@@ -45,6 +45,8 @@ family: $(STAMP)  ## policies learned over the generated families against hallwa
 	$(R).family --policies 8 --workers 2
 	$(R).family --policies 8 --workers 2 --train-episodes 1500 --cache build/cache/family \
 	  --out results/family/e1500
+	$(R).family --policies 8 --workers 2 --families office narrow --cache build/cache/family \
+	  --out results/family/walled
 
 # the shipped learner with 14 centres along d, the paper's 10 and the earlier 20, on the seeds and
 # worlds the variants were chosen on (training seeds 1..8, worlds 1..100) and on two sets that

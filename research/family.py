@@ -44,11 +44,11 @@ from blurnav.trainer.train import episode_seed, train
 __all__ = ["HALLWAY_LOSS", "main", "shipped_scenarios"]
 
 HALLWAY_LOSS = 0.02
+"""The family policies may lose at most this much against the hallway-only ones on the hallway."""
 SLOW_D = (1.0, 2.0, 4.0, 7.0)
 """Goal distances (m) at which the table of slow-down entropies reads the policies."""
 SLOW_H_STEP = 0.1
 """The entropy grid (nats) the slow-down entropy is read on, over the learner's h range."""
-"""The family policies may lose at most this much against the hallway-only ones on the hallway."""
 
 THRESHOLDS = threshold_grid(DEFAULT_THRESHOLDS[0], -2.0)
 """The dual-mode thresholds swept per family and scenario: `make sweep`'s, up to -2 nats."""

@@ -1,6 +1,6 @@
 """`make oracle`: how much of the time the blur costs could any speed rule win back?
 
-The learner's target on `hallway` is <= TARGET_FLOOR_RATIO x the floor below (1.28 x 8.36 s).
+The learner's target on `hallway` is at most TARGET_FLOOR_RATIO x the floor measured below.
 `make frontier` searches rules over the learner's own features (d, phi, h). This probe measures,
 on the same 100 seeds, with what no robot has:
 

@@ -47,6 +47,10 @@ family: $(STAMP)  ## policies learned over the generated families against hallwa
 	  --out results/family/e1500
 	$(R).family --policies 8 --workers 2 --families office narrow --cache build/cache/family \
 	  --out results/family/walled
+	$(R).family --policies 8 --workers 2 --families straight --cache build/cache/family \
+	  --out results/family/straight
+	$(R).family --policies 8 --workers 2 --families turns --cache build/cache/family \
+	  --out results/family/turns
 
 # the shipped learner with 14 centres along d, the paper's 10 and the earlier 20, on the seeds and
 # worlds the variants were chosen on (training seeds 1..8, worlds 1..100) and on two sets that

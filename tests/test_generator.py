@@ -44,7 +44,7 @@ def test_every_world_loads_back_and_keeps_its_room(family, tmp_path):
         assert f.landmark_density[0] <= w.landmark_density <= f.landmark_density[1]
         pts = [w.start[:2], *w.waypoints]
         width = min(min(r[2] - r[0], r[3] - r[1]) for r in w.mapped)
-        assert f.width[0] <= width <= f.width[1] + 1e-9
+        assert f.width[0] - 1e-9 <= width <= f.width[1] + 1e-9  # the bands' corners in float
         # every point of the path is in a band; no wall nearer than half the width (the wall
         # behind the start and beyond the goal: END_MARGIN)
         room = min(width / 2, END_MARGIN)

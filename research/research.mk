@@ -41,7 +41,7 @@ budget: $(STAMP)  ## the shipped learner at 500, 1000 and 2000 episodes, 8 seeds
 oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per-tick rules (after sweep)
 	$(R).oracle --workers 2
 
-family: $(STAMP)  ## policies learned over the generated families against hallway-only ones and the per-family baselines (about 10 min)
+family: $(STAMP)  ## policies learned over the generated families against hallway-only ones and the per-family baselines (10 to 15 min)
 	$(R).family --policies 8 --workers 2
 	$(R).family --policies 8 --workers 2 --train-episodes 1500 --cache build/cache/family \
 	  --out results/family/e1500

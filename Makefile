@@ -100,8 +100,9 @@ socketcan: $(STAMP)  ## the SocketCAN tests in a Linux guest with vcan0 (needs q
 	$(BIN)/python -m tools.guest run --timeout 1800 -- $(GUEST_PYTEST) tests/test_socketcan.py tests/test_can.py tests/test_cia402.py
 
 compression: $(STAMP)  ## the shipped compression of policies learned with 16 seeds, on held-out worlds (a benchmark); X-means alone and 20 centres along d beside it, each both ways
-	$(BIN)/python -m tools.compression --seeds 1-16 --out results/compression.md
-	$(BIN)/python -m tools.compression --seeds 1-16 --refine none --compare --out results/compression_xmeans.md
+	$(BIN)/python -m tools.compression --seeds 1-16 --json --out results/compression.md
+	$(BIN)/python -m tools.compression --seeds 1-16 --refine none --compare --json \
+	  --out results/compression_xmeans.md
 	$(BIN)/python -m tools.compression --seeds 1-16 --set 'learning.rbf_counts=[20,3,4]' --compare \
 	  --out results/compression_d20.md
 	$(BIN)/python -m tools.compression --seeds 1-16 --set 'learning.rbf_counts=[20,3,4]' --refine none \

@@ -175,6 +175,9 @@ def test_the_compression_benchmark_refuses_bad_arguments_before_any_work(capsys)
         bench.main(["--eval-episodes", "1"])
     assert e.value.code == 2 and "--eval-episodes must be >= 2" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
+        bench.main(["--json"])
+    assert e.value.code == 2 and "--json writes beside --out" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
         bench.main(["--h-weight", "0"])
     assert e.value.code == 2 and "--h-weight must be a finite number > 0" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:

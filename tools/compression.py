@@ -5,11 +5,11 @@ compresses each with the main job's command (`make compress`: the fewest cluster
 within 1 % of the full policy on validation worlds 1001..1100), and evaluates the full and the
 cluster policy on held-out worlds (101..200, neither sampled nor used for the choice): cluster
 time / full time, paired over the same worlds, and both success rates. Writes a Markdown table
-(OUT) and its numbers (OUT with .json).
+(OUT) and, with --json, its numbers (OUT with .json) for a table made from them.
 The learned policies and cluster files are caches (build/cache/compression), named by their
 inputs (the config, the seed, the episodes): a rerun reuses them, a changed config learns anew.
 
-    python -m tools.compression --seeds 1-16 --out results/compression.md
+    python -m tools.compression --seeds 1-16 --json --out results/compression.md
 """
 
 import argparse
@@ -93,6 +93,7 @@ def main(argv=None) -> int:
     ap.add_argument("--eval-episodes", type=positive_int, default=100)
     ap.add_argument("--workers", type=positive_int, default=2)
     ap.add_argument("--out", type=Path, default=None, help="Markdown table to write")
+    ap.add_argument("--json", action="store_true", help="also write its numbers, OUT with .json")
     ap.add_argument(
         "--set", action="append", default=[], help="a config override (repeatable), e.g. "
         "learning.rbf_counts=[20,3,4]: another learner compressed the same way",
@@ -113,6 +114,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.eval_episodes < 2:
         ap.error("--eval-episodes must be >= 2 for a paired test")
+    if args.json and args.out is None:
+        ap.error("--json writes beside --out; name the table to write")
     if not (args.h_weight > 0 and np.isfinite(args.h_weight)):
         ap.error(f"--h-weight must be a finite number > 0, got {args.h_weight:g}")
     t0 = time.monotonic()
@@ -197,6 +200,7 @@ def main(argv=None) -> int:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text)
+    if args.json:
         doc = {
             "eval_seed": args.eval_seed,
             "eval_episodes": args.eval_episodes,

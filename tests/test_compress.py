@@ -255,8 +255,9 @@ def test_refined_clusters_hold_actions_and_no_more_regret_than_x_means(
     actions = set(np.float32(cfg.policy.actions).tolist())
     assert set(doc["velocities"]) <= actions
     pol = ClusterPolicy.load(tmp_path / "q_regret.json")
-    assert list(labels) == [pol.nearest(*x) for x in X] or len(set(labels)) < 2
-    assert doc["counts"] == np.bincount([pol.nearest(*x) for x in X], minlength=2).tolist()
+    nearest = [pol.nearest(*x) for x in X]
+    assert list(labels) == list(np.unique(nearest, return_inverse=True)[1]), "the lookup's cells"
+    assert doc["counts"] == np.bincount(nearest, minlength=2).tolist()
     (c,), (p,) = doc["selection"]["candidates"], plain["selection"]["candidates"]
     assert c["regret"] <= p["regret"]
 
@@ -265,3 +266,11 @@ def test_compress_refuses_an_unknown_refinement(tmp_path, learned, cfg, hallway)
     with pytest.raises(ValueError, match="refine must be one of q_regret, none"):
         compress(cfg, hallway, learned, tmp_path / "c.json", None, "x", 3, refine_with="greedy")
     assert not (tmp_path / "c.json").exists()
+
+
+def test_the_cli_offers_the_refinements_compress_knows():
+    from blurnav.trainer import cli
+
+    sub = next(a for a in cli._parser()._actions if a.dest == "cmd").choices["compress"]
+    refine = next(a for a in sub._actions if a.dest == "refine")
+    assert tuple(refine.choices) == compress_mod.REFINE and refine.default == compress_mod.REFINE[0]

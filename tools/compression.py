@@ -30,7 +30,7 @@ from blurnav.trainer.compress import REFINE, compress
 from blurnav.trainer.config import ConfigError, load_config
 from blurnav.trainer.evaluate import run_many, summarize
 from blurnav.trainer.jobs import inputs_digest
-from blurnav.trainer.stats import paired
+from blurnav.trainer.stats import mean_ci95, paired
 from blurnav.trainer.train import train
 
 __all__ = ["main", "policy_path"]
@@ -58,11 +58,9 @@ def _seeds(text: str) -> list[int]:
 
 
 def _mean_ci(values) -> str:
-    """'10.731 ± 0.030 s' (normal 95 % CI of the mean; the mean alone for one value)."""
-    x = np.asarray(values, dtype=float)
-    if len(x) < 2:
-        return f"{x.mean():.3f} s"
-    return f"{x.mean():.3f} ± {1.96 * x.std(ddof=1) / np.sqrt(len(x)):.3f} s"
+    """'10.731 ± 0.034 s': the mean and its 95 % CI over policies (trainer.stats.mean_ci95)."""
+    m, ci = mean_ci95(values)
+    return f"{m:.3f} ± {ci:.3f} s"
 
 
 def policy_path(cfg, scenario, seed: int, episodes: int) -> Path:

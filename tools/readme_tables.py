@@ -65,7 +65,7 @@ def hallway() -> list[str]:
     sweep = _load("sweep_hallway/sweep.json")
     learned, clusters = _load("eval_learned.json"), _load("eval_clusters.json")
     c, d = sweep["best_constant"], sweep["best_dual"]
-    pc, pd = (_paired(learned, b) for b in (c, d))
+    pc, pd, cd = _paired(learned, c), _paired(learned, d), _paired(clusters, d)
     return [
         "| policy (100 episodes, seeds 1..100) | ours [s] | success | paper [s] |",
         "|---|---|---|---|",
@@ -81,6 +81,7 @@ def hallway() -> list[str]:
         f"{PAPER['ratio_dual']} |",
         f"| its cluster policy (sec. 4) | {_t(clusters)} | {clusters['success_rate']:.0%} | "
         f"{_p(PAPER['clusters'])} |",
+        f"| **cluster policy / best dual-mode** | **{cd.ratio:.3f}** ({_pp(cd)}) | | — |",
     ]
 
 

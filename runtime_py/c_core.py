@@ -33,6 +33,7 @@ __all__ = [
     "CSteer",
     "c_module",
     "c_steer",
+    "check_c_goal_distance",
     "controller_params",
     "runtime_params",
     "ukf_params",
@@ -164,10 +165,23 @@ class CClusterPolicy:
         return float(self._v[0])
 
 
+def check_c_goal_distance(cfg) -> None:
+    """Refuse, with one ValueError line, a config whose feature d the C runtime does not compute:
+    nav_runtime.c measures d to the current waypoint (eq. 7), learning.goal_distance "waypoint"."""
+    goal = getattr(getattr(cfg, "learning", None), "goal_distance", "waypoint")
+    if goal != "waypoint":
+        raise ValueError(
+            f"learning.goal_distance = {goal!r}: the C runtime (nav_runtime.c) computes d to the "
+            "current waypoint only (eq. 7, 'waypoint')"
+        )
+
+
 def runtime_params(mod, cfg, policy: CPolicyData | None = None):
     """A nav_runtime_params_t of the cffi module `mod` from a config with the sections filter,
     controller and robot (blurnav.trainer.config.Config), bound to `policy` (keep that alive as
-    long as the params and what is initialized from them) or to no policy (NULL)."""
+    long as the params and what is initialized from them) or to no policy (NULL). A config whose
+    d is not eq. 7's (learning.goal_distance) is refused: nav_runtime.c computes only that one."""
+    check_c_goal_distance(cfg)
     p = mod.ffi.new("nav_runtime_params_t *")
     if policy is not None:
         p.policy = policy.data

@@ -5,7 +5,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Features", "compute_features", "pose_entropy", "wrap_angle"]
+__all__ = ["GOAL_DISTANCES", "Features", "compute_features", "pose_entropy", "wrap_angle"]
+
+GOAL_DISTANCES = ("waypoint", "path")
+"""What the feature d measures: the distance to the current waypoint (eq. 7), or that plus the
+lengths of the mission's legs after it (the distance to the destination along the path)."""
 
 _LOG_2PIE = math.log(2.0 * math.pi * math.e)
 
@@ -45,21 +49,29 @@ class Features(NamedTuple):
     tick makes one)."""
 
     d: float
-    """Distance to the current goal, m (eq. 7)."""
+    """Distance to the current goal, m (eq. 7); with goal distance "path" (GOAL_DISTANCES) plus
+    the legs after it."""
     phi: float
     """Bearing of the goal relative to the heading, rad in [-pi, pi) (eq. 8)."""
     h: float
     """Pose entropy, nats (eq. 9)."""
+    last: bool = True
+    """The current goal is the destination (the mission's last waypoint). Not one of the
+    paper's features: only a learner with learning.last_leg reads it."""
 
     def as_array(self) -> np.ndarray:
         return np.array([self.d, self.phi, self.h])
 
 
-def compute_features(x: np.ndarray, P: np.ndarray, goal: tuple[float, float]) -> Features:
-    """Features from the most-likely pose x = (x, y, theta) and its covariance P."""
+def compute_features(
+    x: np.ndarray, P: np.ndarray, goal: tuple[float, float], last: bool = True
+) -> Features:
+    """Features from the most-likely pose x = (x, y, theta) and its covariance P, heading for
+    `goal` (`last`: the destination)."""
     dx, dy = goal[0] - x[0], goal[1] - x[1]
     return Features(
         d=math.hypot(dx, dy),
         phi=wrap_angle(math.atan2(dy, dx) - x[2]),
         h=pose_entropy(P),
+        last=last,
     )

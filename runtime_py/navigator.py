@@ -8,9 +8,10 @@ from typing import NamedTuple
 import numpy as np
 
 from blurnav.runtime_py.controller import WheelCommand, steer
-from blurnav.runtime_py.features import Features, compute_features
+from blurnav.runtime_py.features import GOAL_DISTANCES, Features, compute_features
 from blurnav.runtime_py.params import ControllerParams, FilterParams, RobotGeometry
 from blurnav.runtime_py.policies import Policy
+from blurnav.runtime_py.policies.base import PolicyError
 from blurnav.runtime_py.ukf import PoseUKF
 
 __all__ = ["NavOutput", "Navigator"]
@@ -31,7 +32,10 @@ class Navigator:
 
     `waypoints` are the goals after the start (world frame, m); `x0`, `P0` the initial belief.
     `runtime="c"` runs the UKF, the controller and a cluster policy's lookup on the C core
-    (blurnav.runtime_py.c_core); other policies stay Python.
+    (blurnav.runtime_py.c_core); other policies stay Python. `goal_distance` is what the feature
+    d measures: "waypoint", the distance to the current waypoint (eq. 7), or "path", that plus
+    the legs after it (the distance to the destination along the path); the controller always
+    steers by the waypoint's distance.
     """
 
     def __init__(
@@ -45,6 +49,7 @@ class Navigator:
         policy: Policy | None = None,
         decision_ticks: int = 1,
         runtime: str = "py",
+        goal_distance: str = "waypoint",
     ):
         if decision_ticks < 1:
             raise ValueError(f"decision_ticks must be >= 1, got {decision_ticks}")
@@ -69,6 +74,25 @@ class Navigator:
         if not self.waypoints:
             raise ValueError("a navigator needs at least one waypoint")
         self.goal_index = 0
+        if goal_distance not in GOAL_DISTANCES:
+            raise ValueError(
+                f"goal_distance must be one of {', '.join(GOAL_DISTANCES)}, got {goal_distance!r}"
+            )
+        learned_with = getattr(policy, "goal_distance", goal_distance)
+        if learned_with != goal_distance:
+            raise PolicyError(
+                f"{getattr(policy, 'spec', 'the policy')} reads d as the {learned_with} distance, "
+                f"this navigator computes the {goal_distance} distance (learning.goal_distance)"
+            )
+        self.goal_distance = goal_distance
+        ahead = [0.0] * len(self.waypoints)  # ahead[i]: path length from waypoint i to the last
+        if goal_distance == "path":
+            for i in range(len(self.waypoints) - 2, -1, -1):
+                (ax, ay), (bx, by) = self.waypoints[i], self.waypoints[i + 1]
+                ahead[i] = ahead[i + 1] + math.hypot(bx - ax, by - ay)
+        self._ahead = ahead
+        self.d_goal = 0.0
+        """Distance to the current waypoint by the last estimate, m (what the controller reads)."""
 
     @property
     def goal(self) -> tuple[float, float]:
@@ -88,11 +112,16 @@ class Navigator:
             if math.hypot(gx - x[0], gy - x[1]) > self.ctl.waypoint_reach:
                 break
             self.goal_index += 1
-        return compute_features(x, self.ukf.P, self.goal)
+        f = compute_features(x, self.ukf.P, self.goal, self.final_goal)
+        self.d_goal = f.d
+        ahead = self._ahead[self.goal_index]
+        return f._replace(d=f.d + ahead) if ahead else f
 
     def command(self, f: Features, v_target: float) -> WheelCommand:
-        """Wheel command that drives toward the goal with the camera at v_target (m/s)."""
-        return self._steer(f.phi, f.d, v_target, self.final_goal)
+        """Wheel command that drives toward the goal with the camera at v_target (m/s); the
+        distance it steers by is the current waypoint's (observe's), whatever d measures."""
+        d = f.d if self.goal_distance == "waypoint" else self.d_goal
+        return self._steer(f.phi, d, v_target, self.final_goal)
 
     def decide(self, f: Features) -> float:
         """This tick's target velocity, m/s: the navigator's policy, queried every

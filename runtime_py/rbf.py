@@ -23,6 +23,10 @@ class RBFGrid:
     """nats; states outside are clipped to it."""
     width: float
     """Gaussian standard deviation in units of the grid spacing."""
+    last_leg: bool = False
+    """One block of activations for states heading for the destination (the last waypoint) and
+    one for states heading for an intermediate waypoint: the state carries which (a fourth,
+    binary feature), so a corner and the goal are learned apart."""
 
     def __post_init__(self):
         if len(self.counts) != 3 or not all(
@@ -43,6 +47,8 @@ class RBFGrid:
                 raise ValueError(f"RBF {name} must have high > low, got {(lo, hi)}")
         if not self.width > 0:
             raise ValueError(f"RBF width must be > 0, got {self.width}")
+        if not isinstance(self.last_leg, bool):
+            raise ValueError(f"RBF last_leg must be true or false, got {self.last_leg!r}")
         # the centres and the Gaussians' widths, once (features() runs every decision)
         cd, cphi, ch = self.centres()
         sd = self.width * (cd[1] - cd[0])
@@ -52,7 +58,8 @@ class RBFGrid:
 
     @property
     def n_features(self) -> int:
-        return self.counts[0] * self.counts[1] * self.counts[2]
+        n = self.counts[0] * self.counts[1] * self.counts[2]
+        return 2 * n if self.last_leg else n
 
     @property
     def lows(self) -> np.ndarray:
@@ -71,8 +78,10 @@ class RBFGrid:
         h = np.linspace(self.h_range[0], self.h_range[1], nh)
         return d, phi, h
 
-    def features(self, d: float, phi: float, h: float) -> np.ndarray:
-        """Normalized activations (sum 1) of all centres, flattened in (d, phi, h) order."""
+    def features(self, d: float, phi: float, h: float, last: bool = True) -> np.ndarray:
+        """Normalized activations (sum 1) of all centres, flattened in (d, phi, h) order; with
+        last_leg, in the first block when `last` (the current waypoint is the destination), else
+        in the second, the other block zero."""
         cd, cphi, ch, sd, sphi, sh = self._axes
         d = min(max(d, self.d_range[0]), self.d_range[1])
         h = min(max(h, self.h_range[0]), self.h_range[1])
@@ -81,4 +90,8 @@ class RBFGrid:
         gphi = np.exp(-0.5 * (dphi / sphi) ** 2)
         gh = np.exp(-0.5 * ((h - ch) / sh) ** 2)
         g = np.einsum("i,j,k->ijk", gd, gphi, gh).ravel()
-        return g / g.sum()
+        g /= g.sum()
+        if not self.last_leg:
+            return g
+        z = np.zeros_like(g)
+        return np.concatenate((g, z) if last else (z, g))

@@ -10,7 +10,12 @@ from pathlib import Path
 import numpy as np
 
 from blurnav.runtime_py.fileio import write_text_atomic
-from blurnav.runtime_py.policies.clusters import POLICY_DATA_VERSION, cluster_data, policy_crc32
+from blurnav.runtime_py.policies.clusters import (
+    POLICY_DATA_VERSION,
+    cluster_data,
+    goal_distance_of,
+    policy_crc32,
+)
 
 __all__ = ["HEADER_FORMAT_VERSION", "policy_crc32", "policy_header", "write_header"]
 
@@ -57,6 +62,11 @@ def policy_header(
         if not isinstance(doc.get(key), str) or not _SHA256.match(doc[key]):
             raise ValueError(f"cluster policy: {key!r} is not 64 hex digits: {doc.get(key)!r}")
     offset, scale, means, vel = cluster_data(doc)
+    if goal_distance_of(doc) != "waypoint":
+        raise ValueError(
+            f"cluster policy: learned with goal_distance = {goal_distance_of(doc)!r}; the C "
+            "runtime computes d to the current waypoint (nav_runtime.c, eq. 7)"
+        )
     k = len(vel)
     crc = policy_crc32(HEADER_FORMAT_VERSION, offset, scale, means, vel)
     rows = ",\n".join("    {" + ", ".join(_f32(x) for x in m) + "}" for m in means)
@@ -83,7 +93,7 @@ def policy_header(
         f"static const float {p}_means[][3] = {{",
         rows,
         "};",
-        "/* cluster velocities, m/s: the mean v_target of each cluster's samples */",
+        "/* cluster velocities, m/s: the target velocity of each cluster's cell */",
         f"static const float {p}_velocity[] = {{" + ", ".join(map(_f32, vel)) + "};",
         "",
         "/* the count agrees with both arrays, or this does not compile */",

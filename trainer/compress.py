@@ -259,6 +259,16 @@ def compress(
     if len(outputs) == 2 and outputs[0].resolve() == outputs[1].resolve():
         raise ValueError(f"compress: the cluster policy and the header are both {out}")
     learned = LearnedPolicy.load(policy_path)  # refuses anything that is not a learned policy
+    if learned.grid.last_leg:
+        raise ValueError(
+            f"compress: {policy_path} was learned with learning.last_leg (a state of four "
+            "features); the cluster lookup reads (d, phi, h) only"
+        )
+    if header is not None and learned.goal_distance != "waypoint":
+        raise ValueError(
+            f"compress: {policy_path} was learned with goal_distance = {learned.goal_distance!r};"
+            " the C runtime computes d to the current waypoint (eq. 7): no header for it"
+        )
     source = json.loads(Path(policy_path).read_text())
     X, v = collect_samples(cfg, scenario, learned, episodes, seed, runtime)
     if len(X) < MIN_SAMPLES:
@@ -298,7 +308,9 @@ def compress(
             labels = cells(N, means, period)
             counts = [int(n) for n in np.bincount(labels, minlength=k)]
         regret = _mean_regret(R, N, means, vel, act32, period)
-        ev = scored(ClusterPolicy(off32, scale32, means, vel, f"clusters(K={k})"))
+        ev = scored(
+            ClusterPolicy(off32, scale32, means, vel, f"clusters(K={k})", learned.goal_distance)
+        )
         pr = paired(ev.times_s, full.times_s)
         c = Candidate(k, ev.time_mean_s, ev.success_rate, pr.ratio, pr.p, pr.p_wilcoxon, regret)
         tried[k] = (res, means, vel, counts, labels)
@@ -350,6 +362,8 @@ def compress(
         "velocities": vel.tolist(),
         "counts": counts,
     }
+    if learned.goal_distance != "waypoint":  # absent means eq. 7's distance
+        doc["goal_distance"] = learned.goal_distance
     if header is not None:
         # refuse bad data or an unusable folder before writing anything
         policy_header(dict(doc, sha256="0" * 64), command)

@@ -89,6 +89,8 @@ ADDED_OFF = (
     ("learning", "average_last", 0, ()),
     ("learning", "traces", "replacing", ()),
     ("learning", "discount_period", 0.0, ()),
+    ("learning", "goal_distance", "waypoint", ()),
+    ("learning", "last_leg", False, ()),
 )
 
 SECTIONS: dict[str, type] = {

@@ -1,6 +1,7 @@
 """A Gymnasium environment over the simulator and the onboard runtime (the augmented MDP, sec. 3).
 
-Observation: (d, phi, h) from the UKF's most-likely pose and covariance, float32.
+Observation: (d, phi, h) from the UKF's most-likely pose and covariance, float32; with
+learning.last_leg a fourth entry, 1 while the current waypoint is the destination, else 0.
 Action: index into the action set A of target velocities (Discrete(5) for the paper's A), held
 for one decision period (policy.decision_period: several control ticks of world.dt, during which
 the UKF and the steering run every tick).
@@ -45,9 +46,13 @@ class BlurNavEnv(gym.Env):
         self.action_space = spaces.Discrete(len(self.actions))
         # finite bounds far outside anything physical (a km away, e^1000 covariance ratios);
         # observations are clipped into them
+        low, high = [0.0, -math.pi, -1000.0], [1000.0, math.pi, 1000.0]
+        self._last_leg = self.cfg.learning.last_leg
+        if self._last_leg:  # a fourth entry: 1 heading for the destination, 0 for a corner
+            low, high = low + [0.0], high + [1.0]
         self.observation_space = spaces.Box(
-            low=np.array([0.0, -math.pi, -1000.0], dtype=np.float32),
-            high=np.array([1000.0, math.pi, 1000.0], dtype=np.float32),
+            low=np.array(low, dtype=np.float32),
+            high=np.array(high, dtype=np.float32),
             dtype=np.float32,
         )
         self._set_scenario(self.scenario)
@@ -57,7 +62,8 @@ class BlurNavEnv(gym.Env):
 
     def _obs(self) -> np.ndarray:
         f = self.features
-        obs = np.array([f.d, f.phi, f.h], dtype=np.float32)
+        obs = [f.d, f.phi, f.h, float(f.last)] if self._last_leg else [f.d, f.phi, f.h]
+        obs = np.array(obs, dtype=np.float32)
         return np.clip(obs, self.observation_space.low, self.observation_space.high)
 
     def _set_scenario(self, scenario: Scenario) -> None:

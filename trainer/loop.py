@@ -96,6 +96,7 @@ def make_navigator(
         policy,
         cfg.decision_ticks,
         runtime,
+        cfg.learning.goal_distance,
     )
 
 

@@ -2,6 +2,8 @@
 
 from dataclasses import dataclass, field, replace
 
+from blurnav.runtime_py.features import GOAL_DISTANCES
+
 __all__ = ["TRACES", "LearningParams"]
 
 UNIT = {"min": 0.0, "max": 1.0}
@@ -42,6 +44,14 @@ class LearningParams:
     traces: str = field(metadata={})
     """Eligibility traces: "replacing" (the paper's era) or "true_online" (dutch traces of true
     online Sarsa(lambda)); trainer/sarsa.py says what each does."""
+    last_leg: bool = field(metadata={})
+    """The state carries whether the current waypoint is the destination (a fourth, binary
+    feature beside the paper's three): the RBF grid holds one block of weights for each, so the
+    corners and the goal of a mission are learned apart (runtime_py.rbf.RBFGrid.last_leg)."""
+    goal_distance: str = field(metadata={})
+    """The feature d: "waypoint", the distance to the current waypoint (eq. 7, the paper's), or
+    "path", that distance plus the lengths of the legs still ahead after it, the distance to the
+    destination along the mission's path. The steering always reads the waypoint's distance."""
 
     def per_decision(self, decision_period: float) -> "LearningParams":
         """These parameters with gamma and lambda per decision of `decision_period` seconds (the
@@ -54,6 +64,11 @@ class LearningParams:
     def __post_init__(self):
         if self.traces not in TRACES:
             raise ValueError(f"traces must be one of {', '.join(TRACES)}, got {self.traces!r}")
+        if self.goal_distance not in GOAL_DISTANCES:
+            raise ValueError(
+                f"goal_distance must be one of {', '.join(GOAL_DISTANCES)}, "
+                f"got {self.goal_distance!r}"
+            )
         if len(self.rbf_counts) != 3:
             raise ValueError(f"rbf_counts must have 3 entries (d, phi, h), got {self.rbf_counts}")
         for name in ("d_range", "h_range"):

@@ -45,7 +45,8 @@ class SarsaLambda:
         self.q_old = 0.0  # true online: Q(s', a') of the previous step, 0 at an episode start
 
     def features(self, obs) -> np.ndarray:
-        return self.grid.features(float(obs[0]), float(obs[1]), float(obs[2]))
+        last = len(obs) < 4 or bool(obs[3])  # (d, phi, h[, last]): see BlurNavEnv
+        return self.grid.features(float(obs[0]), float(obs[1]), float(obs[2]), last)
 
     def act(self, phi: np.ndarray, rng: np.random.Generator, epsilon: float) -> int:
         # Q over a handful of actions: Python floats and lists, not numpy reductions; a random

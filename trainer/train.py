@@ -62,7 +62,7 @@ def scenario_name(scenario) -> str:
 
 def grid_of(cfg: Config) -> RBFGrid:
     L = cfg.learning
-    return RBFGrid(tuple(L.rbf_counts), tuple(L.d_range), tuple(L.h_range), L.rbf_width)
+    return RBFGrid(tuple(L.rbf_counts), tuple(L.d_range), tuple(L.h_range), L.rbf_width, L.last_leg)
 
 
 def checkpoint_path(out: str | Path) -> Path:
@@ -235,6 +235,10 @@ def train(
     }
     if n_avg:
         artifact["averaged_episodes"] = n_avg
+    if cfg.learning.goal_distance != "waypoint":  # absent means eq. 7's distance
+        artifact["rbf"]["goal_distance"] = cfg.learning.goal_distance
+    if cfg.learning.last_leg:  # absent means the state (d, phi, h) alone
+        artifact["rbf"]["last_leg"] = True
     artifact["sha256"] = write_artifact(artifact, out)
     ckpt.unlink(missing_ok=True)
     return artifact

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from blurnav.runtime_py.features import Features
+from blurnav.runtime_py.features import GOAL_DISTANCES, Features
 from blurnav.runtime_py.policies.artifact import load_artifact
 from blurnav.runtime_py.policies.base import PolicyError
 
@@ -24,6 +24,7 @@ __all__ = [
     "POLICY_DATA_VERSION",
     "ClusterPolicy",
     "cluster_data",
+    "goal_distance_of",
     "policy_crc32",
     "wrapped_size",
 ]
@@ -103,8 +104,28 @@ def wrapped_size(e: np.ndarray, p: np.float32) -> np.ndarray:
     return np.where(a > np.float32(0.5) * p, p - a, a).astype(np.float32)
 
 
+def goal_distance_of(doc: dict) -> str:
+    """What a policy document's d measures (runtime_py.features.GOAL_DISTANCES): its
+    "goal_distance" key, absent meaning the distance to the current waypoint (eq. 7)."""
+    goal = doc.get("goal_distance", "waypoint")
+    if goal not in GOAL_DISTANCES:
+        raise PolicyError(
+            f"cluster policy: 'goal_distance' must be one of {', '.join(GOAL_DISTANCES)}, "
+            f"got {goal!r}"
+        )
+    return goal
+
+
 class ClusterPolicy:
-    def __init__(self, offset, scale, means, velocities, spec: str = "clusters"):
+    def __init__(
+        self,
+        offset,
+        scale,
+        means,
+        velocities,
+        spec: str = "clusters",
+        goal_distance: str = "waypoint",
+    ):
         self.offset = np.asarray(offset, dtype=np.float32)
         self.scale = np.asarray(scale, dtype=np.float32)
         self.means = np.asarray(means, dtype=np.float32)
@@ -115,6 +136,8 @@ class ClusterPolicy:
         if k < 1 or not (np.all(np.isfinite(self.means)) and np.all(self.velocities > 0)):
             raise PolicyError("cluster policy: needs >= 1 cluster, finite means, velocities > 0")
         self.spec = spec
+        self.goal_distance = goal_distance_of({"goal_distance": goal_distance})
+        """What d measured where it was learned (runtime_py.features.GOAL_DISTANCES)."""
 
     def nearest(self, d: float, phi: float, h: float) -> int:
         x = np.array([d, phi, h], dtype=np.float32)
@@ -132,6 +155,6 @@ class ClusterPolicy:
     def load(cls, path: str | Path) -> "ClusterPolicy":
         doc = load_artifact(path, CLUSTER_FORMAT, CLUSTER_VERSION)
         try:
-            return cls(*cluster_data(doc), f"clusters:{path}")
+            return cls(*cluster_data(doc), f"clusters:{path}", goal_distance_of(doc))
         except PolicyError as e:
             raise PolicyError(f"{path}: {e}") from None

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from blurnav.runtime_py.features import Features
+from blurnav.runtime_py.features import GOAL_DISTANCES, Features
 from blurnav.runtime_py.policies.artifact import load_artifact
 from blurnav.runtime_py.policies.base import PolicyError
 from blurnav.runtime_py.rbf import RBFGrid
@@ -18,7 +18,20 @@ LEARNED_VERSION = 1
 class LearnedPolicy:
     """v_target = actions[argmax_a W[a] . phi(d, phi, h)]; ties go to the first action."""
 
-    def __init__(self, grid: RBFGrid, weights: np.ndarray, actions, spec: str = "learned"):
+    def __init__(
+        self,
+        grid: RBFGrid,
+        weights: np.ndarray,
+        actions,
+        spec: str = "learned",
+        goal_distance: str = "waypoint",
+    ):
+        if goal_distance not in GOAL_DISTANCES:
+            raise PolicyError(
+                f"goal_distance must be one of {', '.join(GOAL_DISTANCES)}, got {goal_distance!r}"
+            )
+        self.goal_distance = goal_distance
+        """What its d measured while it learned (runtime_py.features.GOAL_DISTANCES)."""
         self.grid = grid
         raw = np.asarray(weights, dtype=object)
         if raw.dtype == object and not all(
@@ -41,7 +54,7 @@ class LearnedPolicy:
         self.spec = spec
 
     def q(self, f: Features) -> np.ndarray:
-        return self.weights @ self.grid.features(f.d, f.phi, f.h)
+        return self.weights @ self.grid.features(f.d, f.phi, f.h, f.last)
 
     def __call__(self, f: Features) -> float:
         return self.actions[int(np.argmax(self.q(f)))]
@@ -51,8 +64,15 @@ class LearnedPolicy:
         doc = load_artifact(path, LEARNED_FORMAT, LEARNED_VERSION)
         try:
             r = doc["rbf"]
-            grid = RBFGrid(tuple(r["counts"]), tuple(r["d_range"]), tuple(r["h_range"]), r["width"])
-            return cls(grid, doc["weights"], doc["actions"], f"learned:{path}")
+            grid = RBFGrid(
+                tuple(r["counts"]),
+                tuple(r["d_range"]),
+                tuple(r["h_range"]),
+                r["width"],
+                r.get("last_leg", False),  # absent: the state (d, phi, h) alone
+            )
+            goal = r.get("goal_distance", "waypoint")  # absent: eq. 7's, as before it existed
+            return cls(grid, doc["weights"], doc["actions"], f"learned:{path}", goal)
         except PolicyError as e:
             raise PolicyError(f"{path}: malformed learned policy ({e})") from None
         except (KeyError, TypeError, ValueError, IndexError) as e:

@@ -5,8 +5,10 @@ The shipped policy is learned in one 2 m hallway; its state (d, phi, h) carries 
 much room there is. This probe learns K policies over the generated families (`--families`,
 configs/families/; learning episode k in a world of family k mod their number, drawn from the
 episode's seed) and K on the hallway alone (the shipped main job's setting, training seeds 1..K),
-both with the shipped config. It evaluates them greedily, with the constants and the dual-mode
-thresholds swept per family (THRESHOLDS: `make sweep`'s, and on up to -2 nats, since on open
+both with the shipped config, or the family policies with `--family-set` changes to [learning]
+(e.g. learning.goal_distance="path"; the hallway-only policies and the baselines keep the
+config). It evaluates them greedily, with the constants and the dual-mode thresholds swept per
+family (THRESHOLDS: `make sweep`'s, and on up to -2 nats, since on open
 worlds the best threshold lies at the sweep's top, -4):
 - on `--worlds` held-out worlds per family (world seeds 1..N, one episode each with that seed;
   no learning episode's world seed is among them, checked);
@@ -16,7 +18,7 @@ Per family and scenario: family policies / best constant and / best dual-mode, a
 hallway-only policies, each by the paired t-test over the worlds (the K policies' mean per
 world) with the Wilcoxon test beside it; success rates. The best baselines are picked on the
 worlds they are compared on, which favours them. Jobs are cached under `<cache>/runs`, named by
-their inputs. Writes `<out>/family.md` (and .json).
+their inputs. Writes `<out>/family.md` (and with `--json` its numbers, family.json).
 """
 
 import argparse
@@ -33,7 +35,7 @@ from blurnav.runtime_py.policies.learned import LearnedPolicy
 from blurnav.sim.generator import generate, load_family
 from blurnav.sim.scenario import SCENARIO_DIR, ScenarioError, load_scenario
 from blurnav.trainer.argtypes import positive_int, workers_int
-from blurnav.trainer.config import load_config
+from blurnav.trainer.config import ConfigError, load_config
 from blurnav.trainer.jobs import Backend, inputs_digest, run_jobs
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
@@ -72,7 +74,7 @@ def _episodes(where: tuple[str, str], n: int):
 def _evaluate(config, spec: str, where, n: int, path: Path) -> dict:
     if path.is_file():
         return json.loads(path.read_text())
-    cfg = load_config(config)
+    cfg = load_config(*config)
     policy = parse_policy(spec, cfg.policy)
     times, success = [], []
     for scenario, seed in _episodes(where, n):
@@ -86,7 +88,7 @@ def _evaluate(config, spec: str, where, n: int, path: Path) -> dict:
 
 def _train(config, families: tuple[str, ...], seed: int, episodes: int, path: Path) -> str:
     if not path.is_file():
-        cfg = load_config(config)
+        cfg = load_config(*config)
         world = tuple(load_family(f) for f in families) if families else load_scenario("hallway")
         train(cfg, world, episodes, seed, path, runtime="c")
     return str(path)
@@ -100,6 +102,14 @@ def _test(a, b) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m research.family")
     ap.add_argument("--config", default=None, help="the config (default configs/blurnav.toml)")
+    ap.add_argument(
+        "--family-set",
+        action="append",
+        default=[],
+        metavar="learning.KEY=VALUE",
+        help="override a [learning] value for the family policies only (repeatable); the "
+        "hallway-only policies and the baselines keep the config",
+    )
     ap.add_argument("--families", nargs="+", default=["office", "narrow", "yard"])
     ap.add_argument("--policies", type=positive_int, default=8, help="K per kind of policy")
     ap.add_argument("--worlds", type=positive_int, default=40, help="held-out worlds per family")
@@ -110,6 +120,7 @@ def main(argv=None) -> int:
     ap.add_argument("--thresholds", type=float, nargs="+", default=list(THRESHOLDS))
     ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--out", default="results/family")
+    ap.add_argument("--json", action="store_true", help="also write the numbers, family.json")
     add_cache_argument(ap)
     args = ap.parse_args(argv)
     if args.policies < 2 or args.worlds < 2 or args.episodes < 2:
@@ -125,7 +136,18 @@ def main(argv=None) -> int:
             load_scenario(s)
     except ScenarioError as e:
         ap.error(str(e))
-    cfg = load_config(args.config)
+    for o in args.family_set:
+        if not o.strip().startswith("learning."):
+            ap.error(f"--family-set changes the learner only (learning.KEY=VALUE), got {o!r}")
+        if o.strip().startswith("learning.episodes"):
+            ap.error("--family-set: the learning episodes are --train-episodes (both kinds)")
+    try:
+        cfg = load_config(args.config)
+        fam_cfg = load_config(args.config, args.family_set)
+    except ConfigError as e:
+        ap.error(str(e))
+    configs = {"family": (args.config, tuple(args.family_set)), "hallway-only": (args.config, ())}
+    cfgs = {"family": fam_cfg, "hallway-only": cfg}
     train_episodes = args.train_episodes or cfg.learning.episodes
     seeds = range(1, args.policies + 1)
     held_out = set(range(1, args.worlds + 1))
@@ -136,16 +158,21 @@ def main(argv=None) -> int:
     runs.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
 
-    def policy_path(families: tuple[str, ...], seed: int) -> Path:
+    def policy_path(kind: str, families: tuple[str, ...], seed: int) -> Path:
         world = [json.loads(json.dumps(vars(fams[f]))) for f in families] or "hallway"
-        doc = {"config": cfg.cache_raw, "world": world, "seed": seed, "episodes": train_episodes}
+        doc = {
+            "config": cfgs[kind].cache_raw,
+            "world": world,
+            "seed": seed,
+            "episodes": train_episodes,
+        }
         label = "+".join(families) or "hallway"
         return runs / f"policy-{label}-{seed}-{inputs_digest(doc)}.json"
 
     kinds = {"family": tuple(args.families), "hallway-only": ()}
     calls = [
-        (_train, (args.config, fs, s, train_episodes, policy_path(fs, s)))
-        for fs in kinds.values()
+        (_train, (configs[k], fs, s, train_episodes, policy_path(k, fs, s)))
+        for k, fs in kinds.items()
         for s in seeds
     ]
     places = [("family", f) for f in args.families] + [("scenario", s) for s in scenarios]
@@ -153,12 +180,14 @@ def main(argv=None) -> int:
     def n_of(where) -> int:
         return args.worlds if where[0] == "family" else args.episodes
 
-    def eval_call(spec: str, where, key: str):
-        doc = {"config": cfg.cache_raw, "spec": key, "where": list(where), "n": n_of(where)}
+    def eval_call(spec: str, where, key: str, kind: str = "hallway-only"):
+        """A policy evaluated under its kind's config (the baselines: the config's)."""
+        c = cfgs[kind]
+        doc = {"config": c.cache_raw, "spec": key, "where": list(where), "n": n_of(where)}
         if where[0] == "family":
             doc["family"] = vars(fams[where[1]])
         path = runs / f"eval-{inputs_digest(json.loads(json.dumps(doc)))}.json"
-        return _evaluate, (args.config, spec, where, n_of(where), path)
+        return _evaluate, (configs[kind], spec, where, n_of(where), path)
 
     specs = [f"constant:{v:g}" for v in args.constants] + [f"dual:{t:g}" for t in args.thresholds]
     base_calls = [eval_call(s, w, s) for w in places for s in specs]
@@ -170,7 +199,7 @@ def main(argv=None) -> int:
     }
     baselines = flat[len(calls) :]
     calls = [
-        eval_call(f"learned:{p}", w, Path(p).name)
+        eval_call(f"learned:{p}", w, Path(p).name, name)
         for name in kinds
         for p in paths[name]
         for w in places
@@ -222,9 +251,10 @@ def main(argv=None) -> int:
                 "family_vs_hallway_only": _test(per_world["family"], per_world["hallway-only"]),
             }
         )
-    slow = _slowdowns(paths, cfg.learning.h_range)
+    slow = _slowdowns(paths, {k: c.learning.h_range for k, c in cfgs.items()})
     doc = {"families": args.families, "hallway_loss": HALLWAY_LOSS, "rows": rows, "slowdown": slow}
-    write_tables(args.out, "family", _lines(args, rows, train_episodes, wall, slow), doc)
+    lines = _lines(args, rows, train_episodes, wall, slow)
+    write_tables(args.out, "family", lines, doc if args.json else None)
     return 0
 
 
@@ -244,11 +274,12 @@ def slowdown_entropy(policy, d: float, h_range: tuple[float, float]) -> float | 
     return round(float(hs[i]), 6)
 
 
-def _slowdowns(paths: dict, h_range) -> dict:
-    """Per kind of policy, per d in SLOW_D: each policy's slow-down entropy."""
+def _slowdowns(paths: dict, h_ranges: dict) -> dict:
+    """Per kind of policy, per d in SLOW_D: each policy's slow-down entropy, over its kind's
+    entropy range."""
     return {
         kind: {
-            f"{d:g}": [slowdown_entropy(LearnedPolicy.load(p), d, h_range) for p in ps]
+            f"{d:g}": [slowdown_entropy(LearnedPolicy.load(p), d, h_ranges[kind]) for p in ps]
             for d in SLOW_D
         }
         for kind, ps in paths.items()
@@ -269,6 +300,7 @@ def _cmp(t: dict) -> str:
 
 def _lines(args, rows: list[dict], train_episodes: int, wall: float, slow: dict) -> list[str]:
     config = f" --config {args.config}" if args.config else ""
+    config += "".join(f" --family-set {o}" for o in args.family_set)
     fams = " ".join(args.families)
     lines = [
         f"`python -m research.family{config} --families {fams} --policies {args.policies} "

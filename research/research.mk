@@ -41,16 +41,22 @@ budget: $(STAMP)  ## the shipped learner at 500, 1000 and 2000 episodes, 8 seeds
 oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per-tick rules (after sweep)
 	$(R).oracle --workers 2
 
-family: $(STAMP)  ## policies learned over the generated families against hallway-only ones and the per-family baselines (10 to 15 min)
-	$(R).family --policies 8 --workers 2
-	$(R).family --policies 8 --workers 2 --train-episodes 1500 --cache build/cache/family \
-	  --out results/family/e1500
-	$(R).family --policies 8 --workers 2 --families office narrow --cache build/cache/family \
-	  --out results/family/walled
-	$(R).family --policies 8 --workers 2 --families straight --cache build/cache/family \
-	  --out results/family/straight
-	$(R).family --policies 8 --workers 2 --families turns --cache build/cache/family \
-	  --out results/family/turns
+# the family policies' state told more of the mission: d to the destination along the path
+# (over 0..30 m, 42 centres: the families' paths run to 48 m), or the last-leg flag
+F := $(R).family --policies 8 --workers 2 --cache build/cache/family
+F_PATH := --family-set 'learning.goal_distance="path"' --family-set 'learning.d_range=[0.0,30.0]' \
+  --family-set 'learning.rbf_counts=[42,3,4]'
+F_LAST := --family-set learning.last_leg=true
+family: $(STAMP)  ## policies learned over the generated families against hallway-only ones and the per-family baselines (12 to 20 min)
+	$(R).family --policies 8 --workers 2 --json
+	$(F) --train-episodes 1500 --out results/family/e1500
+	$(F) --families office narrow --out results/family/walled
+	$(F) --families straight --out results/family/straight
+	$(F) --families turns --out results/family/turns
+	$(F) $(F_PATH) --out results/family/path
+	$(F) $(F_PATH) --families turns --out results/family/path_turns
+	$(F) $(F_LAST) --out results/family/last_leg
+	$(F) $(F_LAST) --families turns --out results/family/last_leg_turns
 
 # the shipped learner with 14 centres along d, the paper's 10 and the earlier 20, on the seeds and
 # worlds the variants were chosen on (training seeds 1..8, worlds 1..100) and on two sets that

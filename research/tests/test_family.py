@@ -11,7 +11,7 @@ ARGV += ["--scenarios", "hallway", "hallway_2m", "--workers", "1"]
 
 def test_family_compares_both_kinds_of_policy_on_every_world_and_reads_its_cache(tmp_path):
     out = tmp_path / "family"
-    assert family.main([*ARGV, "--out", str(out)]) == 0
+    assert family.main([*ARGV, "--out", str(out), "--json"]) == 0
     doc = json.loads((out / "family.json").read_text())
     where = [tuple(r["where"]) for r in doc["rows"]]
     assert where == [
@@ -41,10 +41,24 @@ def test_family_compares_both_kinds_of_policy_on_every_world_and_reads_its_cache
     orig = family.train, family.run_episode
     family.train = family.run_episode = refuse
     try:
-        assert family.main([*ARGV, "--out", str(out)]) == 0
+        assert family.main([*ARGV, "--out", str(out), "--json"]) == 0
     finally:
         family.train, family.run_episode = orig
     assert json.loads((out / "family.json").read_text()) == doc
+
+
+def test_family_set_changes_the_family_policies_only(tmp_path):
+    out = tmp_path / "family"
+    way = ['--family-set=learning.goal_distance="path"']
+    assert family.main([*ARGV, "--out", str(out), *way]) == 0
+    assert not (out / "family.json").exists(), "numbers only with --json"
+    assert '--family-set learning.goal_distance="path"' in (out / "family.md").read_text()
+    runs = out / "cache" / "runs"
+    fam = [json.loads(p.read_text()) for p in runs.glob("policy-office+yard-*.json")]
+    hall = [json.loads(p.read_text()) for p in runs.glob("policy-hallway-*.json")]
+    assert len(fam) == len(hall) == 2
+    assert all(d["rbf"]["goal_distance"] == "path" for d in fam)
+    assert all("goal_distance" not in d["rbf"] for d in hall), "hallway-only: the config's"
 
 
 def test_family_refuses_bad_arguments_before_running(tmp_path, capsys):
@@ -53,6 +67,9 @@ def test_family_refuses_bad_arguments_before_running(tmp_path, capsys):
         (["--families", "nosuch"], "family file not found"),
         (["--scenarios", "multi"], "must include hallway"),
         (["--scenarios", "hallway", "nosuch"], "scenario file not found"),
+        (["--family-set", "world.dt=0.2"], "changes the learner only"),
+        (["--family-set", "learning.episodes=9"], "--train-episodes"),
+        (["--family-set", 'learning.goal_distance="crow"'], "goal_distance must be one of"),
     ):
         with pytest.raises(SystemExit) as e:
             family.main([*extra, "--out", str(tmp_path)])

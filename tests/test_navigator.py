@@ -9,7 +9,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from blurnav.runtime_py.c_core import c_module, runtime_params
+from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.navigator import Navigator
+from blurnav.runtime_py.policies import PolicyError
+from blurnav.runtime_py.policies.artifact import write_artifact
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
+from blurnav.runtime_py.policies.learned import LearnedPolicy
+from blurnav.runtime_py.rbf import RBFGrid
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.compress import compress
+from blurnav.trainer.config import load_config
+from blurnav.trainer.env import BlurNavEnv
+from blurnav.trainer.loop import make_navigator, run_episode
+from blurnav.trainer.train import train
+from tools.firmware import params_header
 
 WAYPOINTS = [(3.0, 0.0), (3.0, 4.0), (0.0, 4.0)]  # legs of 4 m and 3 m after the first
 X0 = [0.0, 0.0, 0.0]
@@ -83,27 +97,24 @@ def test_an_unknown_goal_distance_is_refused(cfg):
 
 @pytest.fixture(scope="module")
 def path_cfg():
-    from blurnav.trainer.config import load_config
-
     return load_config(None, ['learning.goal_distance="path"'])
+
+
+def _trained(tmp_path_factory, cfg, scenario):
+    """A policy of two learning episodes under `cfg` (what the file says, not how good it is)."""
+    p = tmp_path_factory.mktemp("policy") / "p.json"
+    train(cfg, scenario, 2, 1, p, runtime="c")
+    return p
 
 
 @pytest.fixture(scope="module")
 def path_policy(tmp_path_factory, path_cfg, hallway):
-    from blurnav.trainer.train import train
-
-    p = tmp_path_factory.mktemp("path") / "p.json"
-    train(path_cfg, hallway, 2, 1, p, runtime="c")
-    return p
+    return _trained(tmp_path_factory, path_cfg, hallway)
 
 
 def test_a_policy_learned_on_the_path_distance_says_so_and_runs_only_where_d_is_that(
     path_cfg, cfg, hallway, path_policy
 ):
-    from blurnav.runtime_py.policies import PolicyError
-    from blurnav.runtime_py.policies.learned import LearnedPolicy
-    from blurnav.trainer.loop import make_navigator, run_episode
-
     doc = json.loads(path_policy.read_text())
     assert doc["rbf"]["goal_distance"] == "path"
     pol = LearnedPolicy.load(path_policy)
@@ -116,61 +127,44 @@ def test_a_policy_learned_on_the_path_distance_says_so_and_runs_only_where_d_is_
 def test_the_shipped_config_writes_no_goal_distance_and_reads_eq_7(cfg, learned_shipped):
     doc = json.loads(learned_shipped.read_text())
     assert "goal_distance" not in doc["rbf"] and "last_leg" not in doc["rbf"]
-    from blurnav.runtime_py.policies.learned import LearnedPolicy
 
     assert LearnedPolicy.load(learned_shipped).goal_distance == "waypoint"
 
 
 @pytest.fixture(scope="module")
 def learned_shipped(tmp_path_factory, cfg, hallway):
-    from blurnav.trainer.train import train
-
-    p = tmp_path_factory.mktemp("way") / "p.json"
-    train(cfg, hallway, 2, 1, p, runtime="c")
-    return p
+    return _trained(tmp_path_factory, cfg, hallway)
 
 
-def test_a_path_distance_policy_compresses_but_gets_no_c_header(
-    tmp_path, path_cfg, hallway, path_policy
-):
-    from blurnav.runtime_py.policies.clusters import ClusterPolicy
-    from blurnav.trainer.compress import compress
-
-    header = tmp_path / "nav_policy_data.h"
-    with pytest.raises(ValueError, match="no header"):
-        compress(
-            path_cfg,
-            hallway,
-            path_policy,
-            tmp_path / "c.json",
-            header,
-            "x",
-            3,
-            validation_episodes=2,
-            runtime="c",
-            max_clusters=2,
-        )
-    assert list(tmp_path.iterdir()) == [], "refused before any work: nothing written"
-    doc, _ = compress(
-        path_cfg,
-        hallway,
-        path_policy,
-        tmp_path / "c.json",
-        None,
+def _compress(cfg, scenario, policy, out, header):
+    """`blurnav compress` on 3 sampled and 2 validation worlds, K <= 2, on the C core."""
+    return compress(
+        cfg,
+        scenario,
+        policy,
+        out,
+        header,
         "x",
         3,
         validation_episodes=2,
         runtime="c",
         max_clusters=2,
     )
+
+
+def test_a_path_distance_policy_compresses_but_gets_no_c_header(
+    tmp_path, path_cfg, hallway, path_policy
+):
+    header = tmp_path / "nav_policy_data.h"
+    with pytest.raises(ValueError, match="no header"):
+        _compress(path_cfg, hallway, path_policy, tmp_path / "c.json", header)
+    assert list(tmp_path.iterdir()) == [], "refused before any work: nothing written"
+    doc, _ = _compress(path_cfg, hallway, path_policy, tmp_path / "c.json", None)
     assert doc["goal_distance"] == "path"
     assert ClusterPolicy.load(tmp_path / "c.json").goal_distance == "path"
 
 
 def test_the_c_runtime_refuses_a_path_distance_config(path_cfg, cfg):
-    from blurnav.runtime_py.c_core import c_module, runtime_params
-    from tools.firmware import params_header
-
     m = c_module(True)
     with pytest.raises(ValueError, match="goal_distance = 'path'"):
         runtime_params(m, path_cfg)
@@ -180,10 +174,6 @@ def test_the_c_runtime_refuses_a_path_distance_config(path_cfg, cfg):
 
 
 def test_a_cluster_file_with_an_unknown_goal_distance_is_refused(tmp_path):
-    from blurnav.runtime_py.policies import PolicyError
-    from blurnav.runtime_py.policies.artifact import write_artifact
-    from blurnav.runtime_py.policies.clusters import ClusterPolicy
-
     doc = json.loads((Path(__file__).parent / "data" / "clusters_fixture.json").read_text())
     doc.pop("sha256", None)
     doc["goal_distance"] = "crow"
@@ -201,8 +191,6 @@ def test_the_last_leg_flag_follows_the_current_waypoint(cfg):
 
 
 def test_a_last_leg_grid_has_a_block_per_kind_of_goal():
-    from blurnav.runtime_py.rbf import RBFGrid
-
     plain = RBFGrid((4, 3, 3), (0.0, 9.0), (-16.0, -6.0), 1.0)
     split = RBFGrid((4, 3, 3), (0.0, 9.0), (-16.0, -6.0), 1.0, last_leg=True)
     n = plain.n_features
@@ -216,10 +204,6 @@ def test_a_last_leg_grid_has_a_block_per_kind_of_goal():
 
 
 def test_a_last_leg_policy_chooses_by_the_kind_of_goal():
-    from blurnav.runtime_py.features import Features
-    from blurnav.runtime_py.policies.learned import LearnedPolicy
-    from blurnav.runtime_py.rbf import RBFGrid
-
     grid = RBFGrid((4, 3, 3), (0.0, 9.0), (-16.0, -6.0), 1.0, last_leg=True)
     n = grid.n_features // 2
     W = np.zeros((2, 2 * n))
@@ -232,15 +216,10 @@ def test_a_last_leg_policy_chooses_by_the_kind_of_goal():
 
 @pytest.fixture(scope="module")
 def last_cfg():
-    from blurnav.trainer.config import load_config
-
     return load_config(None, ["learning.last_leg=true"])
 
 
 def test_the_environment_shows_the_last_leg_flag_only_when_the_learner_reads_it(cfg, last_cfg):
-    from blurnav.sim.scenario import load_scenario
-    from blurnav.trainer.env import BlurNavEnv
-
     multi = load_scenario("multi")
     assert len(multi.waypoints) > 1
     env = BlurNavEnv(multi, last_cfg, runtime="c")
@@ -253,11 +232,6 @@ def test_the_environment_shows_the_last_leg_flag_only_when_the_learner_reads_it(
 def test_a_last_leg_policy_is_learned_saved_and_refused_by_the_compression(
     tmp_path, last_cfg, hallway
 ):
-    from blurnav.runtime_py.policies.learned import LearnedPolicy
-    from blurnav.sim.scenario import load_scenario
-    from blurnav.trainer.compress import compress
-    from blurnav.trainer.train import train
-
     p = tmp_path / "p.json"
     train(last_cfg, load_scenario("multi"), 2, 1, p, runtime="c")
     doc = json.loads(p.read_text())
@@ -268,16 +242,5 @@ def test_a_last_leg_policy_is_learned_saved_and_refused_by_the_compression(
     W = np.asarray(doc["weights"])
     assert not np.allclose(W[:, n:], last_cfg.learning.initial_q), "the corner block learned"
     with pytest.raises(ValueError, match="last_leg"):
-        compress(
-            last_cfg,
-            hallway,
-            p,
-            tmp_path / "c.json",
-            None,
-            "x",
-            3,
-            validation_episodes=2,
-            runtime="c",
-            max_clusters=2,
-        )
+        _compress(last_cfg, hallway, p, tmp_path / "c.json", None)
     assert sorted(x.name for x in tmp_path.iterdir()) == ["p.json"], "refused before any work"

@@ -11,7 +11,8 @@ config). It evaluates them greedily, with the constants and the dual-mode thresh
 family (THRESHOLDS: `make sweep`'s, and on up to -2 nats, since on open
 worlds the best threshold lies at the sweep's top, -4):
 - on `--worlds` held-out worlds per family (world seeds 1..N, one episode each with that seed;
-  no learning episode's world seed is among them, checked);
+  no learning episode's world seed is among them, checked), and as many of each
+  `--eval-families` family, one the policies never learned over;
 - on every shipped scenario (seeds 1..`--episodes`).
 
 Per family and scenario: family policies / best constant and / best dual-mode, and family /
@@ -111,6 +112,12 @@ def main(argv=None) -> int:
         "hallway-only policies and the baselines keep the config",
     )
     ap.add_argument("--families", nargs="+", default=["office", "narrow", "yard"])
+    ap.add_argument(
+        "--eval-families",
+        nargs="*",
+        default=[],
+        help="families evaluated on (held-out worlds) but not learned over",
+    )
     ap.add_argument("--policies", type=positive_int, default=8, help="K per kind of policy")
     ap.add_argument("--worlds", type=positive_int, default=40, help="held-out worlds per family")
     ap.add_argument("--episodes", type=positive_int, default=50, help="per shipped scenario")
@@ -129,7 +136,10 @@ def main(argv=None) -> int:
     if "hallway" not in scenarios:
         ap.error("--scenarios must include hallway (the hallway-only policies' own world)")
     try:  # every family and scenario loads, and its first world draws, before any run
-        fams = {f: load_family(f) for f in args.families}
+        both = [f for f in args.eval_families if f in args.families]
+        if both:
+            ap.error(f"--eval-families: {both[0]!r} is learned over (--families) already")
+        fams = {f: load_family(f) for f in args.families + args.eval_families}
         for f in fams.values():
             generate(f, 1)
         for s in scenarios:
@@ -175,7 +185,8 @@ def main(argv=None) -> int:
         for k, fs in kinds.items()
         for s in seeds
     ]
-    places = [("family", f) for f in args.families] + [("scenario", s) for s in scenarios]
+    places = [("family", f) for f in args.families + args.eval_families]
+    places += [("scenario", s) for s in scenarios]
 
     def n_of(where) -> int:
         return args.worlds if where[0] == "family" else args.episodes
@@ -252,7 +263,13 @@ def main(argv=None) -> int:
             }
         )
     slow = _slowdowns(paths, {k: c.learning.h_range for k, c in cfgs.items()})
-    doc = {"families": args.families, "hallway_loss": HALLWAY_LOSS, "rows": rows, "slowdown": slow}
+    doc = {
+        "families": args.families,
+        "eval_families": args.eval_families,
+        "hallway_loss": HALLWAY_LOSS,
+        "rows": rows,
+        "slowdown": slow,
+    }
     lines = _lines(args, rows, train_episodes, wall, slow)
     write_tables(args.out, "family", lines, doc if args.json else None)
     return 0
@@ -302,6 +319,8 @@ def _lines(args, rows: list[dict], train_episodes: int, wall: float, slow: dict)
     config = f" --config {args.config}" if args.config else ""
     config += "".join(f" --family-set {o}" for o in args.family_set)
     fams = " ".join(args.families)
+    if args.eval_families:
+        fams += " --eval-families " + " ".join(args.eval_families)
     lines = [
         f"`python -m research.family{config} --families {fams} --policies {args.policies} "
         f"--worlds {args.worlds} --episodes {args.episodes}`: {args.policies} policies learned "
@@ -323,7 +342,10 @@ def _lines(args, rows: list[dict], train_episodes: int, wall: float, slow: dict)
     ]
     for r in rows:
         kind, name = r["where"]
-        label = f"family {name} ({r['episodes']} worlds)" if kind == "family" else name
+        label = name
+        if kind == "family":
+            new = ", not learned over" if name in args.eval_families else ""
+            label = f"family {name}{new} ({r['episodes']} worlds)"
         f, h, c, d = r["family"], r["hallway-only"], r["best_constant"], r["best_dual"]
         lines.append(
             f"| {label} | {c['policy']}: {c['time_mean_s']:.2f} | {d['policy']}: "

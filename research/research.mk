@@ -57,7 +57,8 @@ family: $(STAMP)  ## policies learned over the generated families against hallwa
 	$(F) $(F_PATH) --families turns --out results/family/path_turns
 	$(F) $(F_LAST) --out results/family/last_leg
 	$(F) $(F_LAST) --families turns --out results/family/last_leg_turns
-	$(F) $(F_LAST) --families straight turns --out results/family/last_leg_straight_turns
+	$(F) $(F_LAST) --families straight turns --eval-families office narrow yard \
+	  --out results/family/last_leg_straight_turns
 
 # the shipped learner with 14 centres along d, the paper's 10 and the earlier 20, on the seeds and
 # worlds the variants were chosen on (training seeds 1..8, worlds 1..100) and on two sets that

@@ -61,6 +61,18 @@ def test_family_set_changes_the_family_policies_only(tmp_path):
     assert all("goal_distance" not in d["rbf"] for d in hall), "hallway-only: the config's"
 
 
+def test_eval_families_are_evaluated_not_learned_over(tmp_path):
+    out = tmp_path / "family"
+    argv = [a if a != "yard" else "--eval-families=yard" for a in ARGV]
+    assert family.main([*argv, "--out", str(out), "--json"]) == 0
+    doc = json.loads((out / "family.json").read_text())
+    assert [r["where"] for r in doc["rows"]][:2] == [["family", "office"], ["family", "yard"]]
+    runs = out / "cache" / "runs"
+    assert len(list(runs.glob("policy-office-*.json"))) == 2, "learned over office alone"
+    assert not list(runs.glob("policy-*yard*.json"))
+    assert "| family yard, not learned over (3 worlds) |" in (out / "family.md").read_text()
+
+
 def test_family_refuses_bad_arguments_before_running(tmp_path, capsys):
     for extra, msg in (
         (["--policies", "1"], "at least 2"),
@@ -68,6 +80,8 @@ def test_family_refuses_bad_arguments_before_running(tmp_path, capsys):
         (["--scenarios", "multi"], "must include hallway"),
         (["--scenarios", "hallway", "nosuch"], "scenario file not found"),
         (["--family-set", "world.dt=0.2"], "changes the learner only"),
+        (["--eval-families", "office"], "is learned over"),
+        (["--eval-families", "nosuch"], "family file not found"),
         (["--family-set", "learning.episodes=9"], "--train-episodes"),
         (["--family-set", 'learning.goal_distance="crow"'], "goal_distance must be one of"),
     ):

@@ -8,8 +8,8 @@ episode's seed) and K on the hallway alone (the shipped main job's setting, trai
 both with the shipped config, or the family policies with `--family-set` changes to [learning]
 (e.g. learning.goal_distance="path"; the hallway-only policies and the baselines keep the
 config). It evaluates them greedily, with the constants and the dual-mode thresholds swept per
-family (THRESHOLDS: `make sweep`'s, and on up to -2 nats, since on open
-worlds the best threshold lies at the sweep's top, -4):
+family (THRESHOLDS: `make sweep`'s, and on up to -2 nats, since on open worlds the best threshold
+lies at the sweep's top, -4):
 - on `--worlds` held-out worlds per family (world seeds 1..N, one episode each with that seed;
   no learning episode's world seed is among them, checked), and as many of each
   `--eval-families` family, one the policies never learned over;

@@ -5,11 +5,26 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["GOAL_DISTANCES", "Features", "compute_features", "pose_entropy", "wrap_angle"]
+__all__ = [
+    "GOAL_DISTANCES",
+    "Features",
+    "check_goal_distance",
+    "compute_features",
+    "pose_entropy",
+    "wrap_angle",
+]
 
 GOAL_DISTANCES = ("waypoint", "path")
 """What the feature d measures: the distance to the current waypoint (eq. 7), or that plus the
 lengths of the mission's legs after it (the distance to the destination along the path)."""
+
+
+def check_goal_distance(value, name: str = "goal_distance") -> str:
+    """`value` if it is one of GOAL_DISTANCES, else one ValueError line naming `name`."""
+    if value not in GOAL_DISTANCES:
+        raise ValueError(f"{name} must be one of {', '.join(GOAL_DISTANCES)}, got {value!r}")
+    return value
+
 
 _LOG_2PIE = math.log(2.0 * math.pi * math.e)
 

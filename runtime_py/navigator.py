@@ -8,7 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from blurnav.runtime_py.controller import WheelCommand, steer
-from blurnav.runtime_py.features import GOAL_DISTANCES, Features, compute_features
+from blurnav.runtime_py.features import Features, check_goal_distance, compute_features
 from blurnav.runtime_py.params import ControllerParams, FilterParams, RobotGeometry
 from blurnav.runtime_py.policies import Policy
 from blurnav.runtime_py.policies.base import PolicyError
@@ -74,10 +74,7 @@ class Navigator:
         if not self.waypoints:
             raise ValueError("a navigator needs at least one waypoint")
         self.goal_index = 0
-        if goal_distance not in GOAL_DISTANCES:
-            raise ValueError(
-                f"goal_distance must be one of {', '.join(GOAL_DISTANCES)}, got {goal_distance!r}"
-            )
+        check_goal_distance(goal_distance)
         learned_with = getattr(policy, "goal_distance", goal_distance)
         if learned_with != goal_distance:
             raise PolicyError(

@@ -2,7 +2,7 @@
 
 from dataclasses import dataclass, field, replace
 
-from blurnav.runtime_py.features import GOAL_DISTANCES
+from blurnav.runtime_py.features import check_goal_distance
 
 __all__ = ["TRACES", "LearningParams"]
 
@@ -64,11 +64,7 @@ class LearningParams:
     def __post_init__(self):
         if self.traces not in TRACES:
             raise ValueError(f"traces must be one of {', '.join(TRACES)}, got {self.traces!r}")
-        if self.goal_distance not in GOAL_DISTANCES:
-            raise ValueError(
-                f"goal_distance must be one of {', '.join(GOAL_DISTANCES)}, "
-                f"got {self.goal_distance!r}"
-            )
+        check_goal_distance(self.goal_distance)
         if len(self.rbf_counts) != 3:
             raise ValueError(f"rbf_counts must have 3 entries (d, phi, h), got {self.rbf_counts}")
         for name in ("d_range", "h_range"):

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from blurnav.runtime_py.features import GOAL_DISTANCES, Features
+from blurnav.runtime_py.features import Features, check_goal_distance
 from blurnav.runtime_py.policies.artifact import load_artifact
 from blurnav.runtime_py.policies.base import PolicyError
 
@@ -107,13 +107,10 @@ def wrapped_size(e: np.ndarray, p: np.float32) -> np.ndarray:
 def goal_distance_of(doc: dict) -> str:
     """What a policy document's d measures (runtime_py.features.GOAL_DISTANCES): its
     "goal_distance" key, absent meaning the distance to the current waypoint (eq. 7)."""
-    goal = doc.get("goal_distance", "waypoint")
-    if goal not in GOAL_DISTANCES:
-        raise PolicyError(
-            f"cluster policy: 'goal_distance' must be one of {', '.join(GOAL_DISTANCES)}, "
-            f"got {goal!r}"
-        )
-    return goal
+    try:
+        return check_goal_distance(doc.get("goal_distance", "waypoint"), "'goal_distance'")
+    except ValueError as e:
+        raise PolicyError(f"cluster policy: {e}") from None
 
 
 class ClusterPolicy:

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import numpy as np
 
-from blurnav.runtime_py.features import GOAL_DISTANCES, Features
+from blurnav.runtime_py.features import Features, check_goal_distance
 from blurnav.runtime_py.policies.artifact import load_artifact
 from blurnav.runtime_py.policies.base import PolicyError
 from blurnav.runtime_py.rbf import RBFGrid
@@ -26,11 +26,10 @@ class LearnedPolicy:
         spec: str = "learned",
         goal_distance: str = "waypoint",
     ):
-        if goal_distance not in GOAL_DISTANCES:
-            raise PolicyError(
-                f"goal_distance must be one of {', '.join(GOAL_DISTANCES)}, got {goal_distance!r}"
-            )
-        self.goal_distance = goal_distance
+        try:
+            self.goal_distance = check_goal_distance(goal_distance)
+        except ValueError as e:
+            raise PolicyError(str(e)) from None
         """What its d measured while it learned (runtime_py.features.GOAL_DISTANCES)."""
         self.grid = grid
         raw = np.asarray(weights, dtype=object)

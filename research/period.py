@@ -21,7 +21,7 @@ Per row: the policies' mean time and 95 % CI, success, learned / best dual-mode 
 (paired t-test over the worlds of the policies' mean per world; the policies one by one, paired
 at 95 %), and Welch's t-test of the per-policy means against the first period's; the blur-free
 floor of `make oracle` for the ratio to it. Jobs are cached under `<cache>/runs`, named by their
-inputs. Writes `<out>/period.md` (and .json).
+inputs. Writes `<out>/period.md` (and with `--json` its numbers, period.json).
 """
 
 import argparse
@@ -139,6 +139,7 @@ def main(argv=None) -> int:
         help="the rows for each of these numbers of RBF centres along d (default: the config's)",
     )
     ap.add_argument("--out", default="results/period")
+    ap.add_argument("--json", action="store_true", help="also write the numbers, period.json")
     add_cache_argument(ap)
     args = ap.parse_args(argv)
     if args.seeds < 2:
@@ -239,7 +240,8 @@ def main(argv=None) -> int:
         )
     changed = {k: v for k, v in vars(args).items() if v != ap.get_default(k)}
     lines = _lines(args, changed, table, train_episodes, floor, wall)
-    write_tables(args.out, "period", lines, {"floor_s": floor, "target_s": TARGET_S, "rows": table})
+    doc = {"floor_s": floor, "target_s": TARGET_S, "rows": table}
+    write_tables(args.out, "period", lines, doc if args.json else None)
     return 0
 
 

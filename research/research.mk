@@ -70,7 +70,7 @@ P_GRIDS := --d-centres 14 10 20
 P_D20 := --set 'learning.rbf_counts=[20,3,4]'
 K50 := --seeds 50 --first-seed 1000 --periods 0.2 --per-decision
 period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its discount per second, 8 seeds on three sets of seeds and worlds, and its grid, exploration and budget varied (25 to 60 min)
-	$(P) $(P_GRIDS)
+	$(P) $(P_GRIDS) --json
 	$(P) $(P_GRIDS) $(P_FRESH) --out results/period/fresh
 	$(P) $(P_GRIDS) $(P_THIRD) --out results/period/third
 	$(P) --seeds 48 --periods 0.2 --per-decision --d-centres 14 20 --out results/period/k48

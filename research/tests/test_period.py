@@ -5,6 +5,7 @@ import pytest
 import research.period as period
 
 ARGV = ["--periods", "0.5", "0.1", "--seeds", "2", "--episodes", "3", "--train-episodes", "3"]
+ARGV += ["--json"]
 ARGV += ["--thresholds", "-7", "-6", "--workers", "1"]
 
 
@@ -98,7 +99,8 @@ def test_period_repeats_its_rows_for_each_grid_along_d(tmp_path):
     out = tmp_path / "d"
     argv = ["--periods", "0.5", "--per-decision", "--seeds", "2", "--episodes", "2"]
     argv += ["--train-episodes", "2", "--thresholds", "-6", "--workers", "1"]
-    argv += ["--set", "learning.rbf_counts=[10,3,5]", "--d-centres", "4", "6", "--out", str(out)]
+    argv += ["--set", "learning.rbf_counts=[10,3,5]", "--d-centres", "4", "6", "--json"]
+    argv += ["--out", str(out)]
     assert period.main(argv) == 0
     rows = json.loads((out / "period.json").read_text())["rows"]
     assert [r["rbf_counts"] for r in rows] == [[4, 3, 5], [6, 3, 5]]

@@ -273,5 +273,6 @@ def test_policy_init_refuses_a_bad_descriptor_changing_nothing(m, field, value):
             "value": lib.NAV_E_CRC,
         }[field]
         assert status == expected
+    bound = _bytes(m, pol)  # what the call above left (bound to d when d was still good)
     assert lib.nav_policy_init(ffi.NULL, good.data) == lib.NAV_E_ARG
-    assert lib.nav_policy_init(pol, ffi.NULL) == lib.NAV_E_ARG and _bytes(m, pol) == before
+    assert lib.nav_policy_init(pol, ffi.NULL) == lib.NAV_E_ARG and _bytes(m, pol) == bound

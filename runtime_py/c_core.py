@@ -33,7 +33,7 @@ __all__ = [
     "CSteer",
     "c_module",
     "c_steer",
-    "check_c_goal_distance",
+    "check_c_state",
     "controller_params",
     "runtime_params",
     "ukf_params",
@@ -165,14 +165,21 @@ class CClusterPolicy:
         return float(self._v[0])
 
 
-def check_c_goal_distance(cfg) -> None:
-    """Refuse, with one ValueError line, a config whose feature d the C runtime does not compute:
-    nav_runtime.c measures d to the current waypoint (eq. 7), learning.goal_distance "waypoint"."""
-    goal = getattr(getattr(cfg, "learning", None), "goal_distance", "waypoint")
+def check_c_state(cfg) -> None:
+    """Refuse, with one ValueError line, a config whose features the C runtime does not compute:
+    nav_runtime.c measures d to the current waypoint (eq. 7, learning.goal_distance "waypoint")
+    and h as eq. 9's entropy (learning.room false)."""
+    learning = getattr(cfg, "learning", None)
+    goal = getattr(learning, "goal_distance", "waypoint")
     if goal != "waypoint":
         raise ValueError(
             f"learning.goal_distance = {goal!r}: the C runtime (nav_runtime.c) computes d to the "
             "current waypoint only (eq. 7, 'waypoint')"
+        )
+    if getattr(learning, "room", False):
+        raise ValueError(
+            "learning.room = true: the C runtime (nav_runtime.c) computes h as eq. 9's entropy "
+            "only, not relative to the room"
         )
 
 
@@ -180,8 +187,8 @@ def runtime_params(mod, cfg, policy: CPolicyData | None = None):
     """A nav_runtime_params_t of the cffi module `mod` from a config with the sections filter,
     controller and robot (blurnav.trainer.config.Config), bound to `policy` (keep that alive as
     long as the params and what is initialized from them) or to no policy (NULL). A config whose
-    d is not eq. 7's (learning.goal_distance) is refused: nav_runtime.c computes only that one."""
-    check_c_goal_distance(cfg)
+    features are not the ones nav_runtime.c computes (check_c_state) is refused."""
+    check_c_state(cfg)
     p = mod.ffi.new("nav_runtime_params_t *")
     if policy is not None:
         p.policy = policy.data

@@ -35,7 +35,10 @@ class Navigator:
     (blurnav.runtime_py.c_core); other policies stay Python. `goal_distance` is what the feature
     d measures: "waypoint", the distance to the current waypoint (eq. 7), or "path", that plus
     the legs after it (the distance to the destination along the path); the controller always
-    steers by the waypoint's distance.
+    steers by the waypoint's distance. `rooms`, one per waypoint, is the room beside the leg
+    that ends at it (m, what the mission's map gives: blurnav.sim.scenario.leg_rooms); given, the
+    feature h is the pose entropy with the lateral axis in units of that room, h - ln(room / 1 m),
+    so a pose error counts by the room it has (learning.room). None: eq. 9's h.
     """
 
     def __init__(
@@ -50,6 +53,7 @@ class Navigator:
         decision_ticks: int = 1,
         runtime: str = "py",
         goal_distance: str = "waypoint",
+        rooms=None,
     ):
         if decision_ticks < 1:
             raise ValueError(f"decision_ticks must be >= 1, got {decision_ticks}")
@@ -82,6 +86,28 @@ class Navigator:
                 f"this navigator computes the {goal_distance} distance (learning.goal_distance)"
             )
         self.goal_distance = goal_distance
+        learned_room = getattr(policy, "room", rooms is not None)
+        if learned_room != (rooms is not None):
+            raise PolicyError(
+                f"{getattr(policy, 'spec', 'the policy')} reads h "
+                + (
+                    "relative to the room, this navigator has no rooms"
+                    if learned_room
+                    else "as eq. 9's entropy, this navigator measures it relative to the room"
+                )
+                + " (learning.room)"
+            )
+        self._h_shift = None
+        if rooms is not None:
+            rooms = [float(r) for r in rooms]
+            if len(rooms) != len(self.waypoints) or not all(
+                math.isfinite(r) and r > 0.0 for r in rooms
+            ):
+                raise ValueError(
+                    f"rooms must be one positive room (m) per waypoint ({len(self.waypoints)}), "
+                    f"got {rooms}"
+                )
+            self._h_shift = [math.log(r) for r in rooms]
         ahead = [0.0] * len(self.waypoints)  # ahead[i]: path length from waypoint i to the last
         if goal_distance == "path":
             for i in range(len(self.waypoints) - 2, -1, -1):
@@ -112,7 +138,11 @@ class Navigator:
         f = compute_features(x, self.ukf.P, self.goal, self.final_goal)
         self.d_goal = f.d
         ahead = self._ahead[self.goal_index]
-        return f._replace(d=f.d + ahead) if ahead else f
+        if ahead:
+            f = f._replace(d=f.d + ahead)
+        if self._h_shift is not None:
+            f = f._replace(h=f.h - self._h_shift[self.goal_index])
+        return f
 
     def command(self, f: Features, v_target: float) -> WheelCommand:
         """Wheel command that drives toward the goal with the camera at v_target (m/s); the

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from blurnav.sim.scenario import MAX_DENSITY, Scenario, ScenarioError, read_named_toml
+from blurnav.sim.scenario import MAX_DENSITY, Scenario, ScenarioError, outline, read_named_toml
 
 __all__ = [
     "FAMILY_DIR",
@@ -113,32 +113,6 @@ def _gap(r, q) -> float:
     return math.hypot(dx, dy)
 
 
-def _outline(rects) -> list[tuple[tuple[float, float], tuple[float, float]]]:
-    """The walls around the union of axis-aligned rectangles: each edge, less its parts inside
-    another rectangle; an edge two rectangles share is kept once."""
-    walls = set()
-    for i, (x0, y0, x1, y1) in enumerate(rects):
-        edges = [("h", y0, x0, x1), ("h", y1, x0, x1), ("v", x0, y0, y1), ("v", x1, y0, y1)]
-        for axis, c, lo, hi in edges:
-            pieces = [(lo, hi)]
-            for j, (a0, b0, a1, b1) in enumerate(rects):
-                if j == i:
-                    continue
-                # the other's open interior along this edge, if the edge line crosses it
-                inside = b0 < c < b1 if axis == "h" else a0 < c < a1
-                if not inside:
-                    continue
-                s, e = (a0, a1) if axis == "h" else (b0, b1)
-                pieces = [
-                    p for lo_, hi_ in pieces for p in ((lo_, min(hi_, s)), (max(lo_, e), hi_))
-                ]
-                pieces = [(p, q) for p, q in pieces if q - p > 1e-9]
-            for p, q in pieces:
-                seg = ((p, c), (q, c)) if axis == "h" else ((c, p), (c, q))
-                walls.add(tuple(tuple(round(v, 9) for v in pt) for pt in seg))
-    return sorted(walls)
-
-
 def _path(rng, legs: int, lengths, half: float):
     """Points of a path of `legs` legs whose bands keep MIN_GAP from every band but their
     neighbours, or None when a leg found no room in MAX_TRIES draws (a spiral into itself)."""
@@ -188,7 +162,7 @@ def generate(family: Family, seed: int) -> Scenario:
         timeout_s=float(math.ceil(1.5 * path / SLOWEST + 30.0)),
         start=(0.0, 0.0, 0.0),
         waypoints=tuple(points[1:]),
-        walls=tuple(_outline(mapped)) if family.kind == "corridor" else (),
+        walls=tuple(outline(mapped)) if family.kind == "corridor" else (),
         mapped=mapped,
         leaving_map_fails=family.kind == "open",
         landmark_density=density,

@@ -5,7 +5,17 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["SCENARIO_DIR", "Scenario", "ScenarioError", "load_scenario"]
+import numpy as np
+
+__all__ = [
+    "ROOM_MAX",
+    "SCENARIO_DIR",
+    "Scenario",
+    "ScenarioError",
+    "leg_rooms",
+    "load_scenario",
+    "outline",
+]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
 
@@ -151,3 +161,78 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         leaving_map_fails=data["leaving_map_fails"],
         landmark_density=None if density is None else float(density),
     )
+
+
+def outline(rects) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """The walls around the union of axis-aligned rectangles: each edge, less its parts inside
+    another rectangle; an edge two rectangles share is kept once."""
+    walls = set()
+    for i, (x0, y0, x1, y1) in enumerate(rects):
+        edges = [("h", y0, x0, x1), ("h", y1, x0, x1), ("v", x0, y0, y1), ("v", x1, y0, y1)]
+        for axis, c, lo, hi in edges:
+            pieces = [(lo, hi)]
+            for j, (a0, b0, a1, b1) in enumerate(rects):
+                if j == i:
+                    continue
+                # the other's open interior along this edge, if the edge line crosses it
+                inside = b0 < c < b1 if axis == "h" else a0 < c < a1
+                if not inside:
+                    continue
+                s, e = (a0, a1) if axis == "h" else (b0, b1)
+                pieces = [
+                    p for lo_, hi_ in pieces for p in ((lo_, min(hi_, s)), (max(lo_, e), hi_))
+                ]
+                pieces = [(p, q) for p, q in pieces if q - p > 1e-9]
+            for p, q in pieces:
+                seg = ((p, c), (q, c)) if axis == "h" else ((c, p), (c, q))
+                walls.add(tuple(tuple(round(v, 9) for v in pt) for pt in seg))
+    return sorted(walls)
+
+
+ROOM_MAX = 5.0
+"""m: the room beside a leg with nothing to bound it (no walls, leaving the map allowed)."""
+_ROOM_STEP = 0.1
+"""m between the points along a leg where the room is measured."""
+
+
+def _ray_hits(p: np.ndarray, u: np.ndarray, segments) -> np.ndarray:
+    """Distance from each point p[i] along the unit direction u[i] to the first of `segments`
+    it meets (inf where none), for points (N, 2) and segments [((ax, ay), (bx, by)), ...]."""
+    if not segments:
+        return np.full(len(p), np.inf)
+    seg = np.asarray(segments, dtype=float)  # (M, 2, 2)
+    a, e = seg[:, 0], seg[:, 1] - seg[:, 0]  # (M, 2)
+    den = u[:, None, 0] * e[None, :, 1] - u[:, None, 1] * e[None, :, 0]  # (N, M)
+    w = a[None] - p[:, None]  # (N, M, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (w[..., 0] * e[None, :, 1] - w[..., 1] * e[None, :, 0]) / den  # along the ray
+        s = (w[..., 0] * u[:, None, 1] - w[..., 1] * u[:, None, 0]) / den  # along the segment
+    hit = (np.abs(den) > 1e-12) & (t > 1e-9) & (s >= -1e-9) & (s <= 1.0 + 1e-9)
+    return np.where(hit, t, np.inf).min(axis=1)
+
+
+def leg_rooms(scenario: Scenario, lost_margin: float) -> tuple[float, ...]:
+    """The room beside each leg, m, one per waypoint (the leg that ends at it): the least
+    distance, square to the leg on either side, from the path to a wall, or, where leaving the
+    map fails, to the mapped area's edge plus `lost_margin`; measured every _ROOM_STEP along
+    the leg, capped at ROOM_MAX. A corridor's legs on its centre line get its half width."""
+    edges = outline(scenario.mapped) if scenario.leaving_map_fails else []
+    rooms = []
+    points = [scenario.start[:2], *scenario.waypoints]
+    for a, b in zip(points, points[1:], strict=False):
+        length = math.dist(a, b)
+        if length == 0.0:
+            rooms.append(ROOM_MAX)
+            continue
+        u = np.array([b[0] - a[0], b[1] - a[1]]) / length
+        k = np.linspace(0.0, length, max(1, math.ceil(length / _ROOM_STEP)) + 1)
+        p = np.concatenate([np.asarray(a) + k[:, None] * u] * 2)
+        normal = np.array([-u[1], u[0]])
+        n = np.concatenate([np.tile(normal, (len(k), 1)), np.tile(-normal, (len(k), 1))])
+        room = min(
+            ROOM_MAX,
+            float(_ray_hits(p, n, list(scenario.walls)).min()),
+            float(_ray_hits(p, n, edges).min()) + lost_margin,
+        )
+        rooms.append(room)
+    return tuple(rooms)

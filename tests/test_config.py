@@ -56,6 +56,7 @@ def test_overrides():
         ("world.dt=-1", "must be > 0"),
         ('learning.goal_distance="crow"', "goal_distance must be one of waypoint, path"),
         ("learning.goal_distance=1", "must be a string"),
+        ("learning.room=1", "must be true or false"),
     ]:
         with pytest.raises(ConfigError, match=msg):
             load_config(overrides=[bad])
@@ -112,6 +113,7 @@ def test_paper_config_is_the_default_with_only_the_nine_switches_changed():
     assert "traces" not in paper.cache_raw["learning"], "replacing: the only kind before the key"
     assert "discount_period" not in paper.cache_raw["learning"]
     assert "goal_distance" not in paper.cache_raw["learning"], "waypoint: eq. 7, as before it"
+    assert "room" not in paper.cache_raw["learning"], "false: eq. 9's h, as before it"
 
 
 def test_base_config_is_read_first_and_overlaid(tmp_path):

@@ -118,9 +118,9 @@ def params_header(cfg, drives=None) -> str:
     """nav_params.h: the runtime and node parameters of `cfg` (configs/blurnav.toml) for the
     builds that run without Python: the firmware and the SocketCAN program; with `drives` (a
     Cia402Params) also the CiA 402 motor profile's."""
-    from blurnav.runtime_py.c_core import check_c_goal_distance
+    from blurnav.runtime_py.c_core import check_c_state
 
-    check_c_goal_distance(cfg)
+    check_c_state(cfg)
     f, c = cfg.filter, cfg.controller
     g = cfg.geometry
     w, k = cfg.world, cfg.can

@@ -264,6 +264,11 @@ def compress(
             f"compress: {policy_path} was learned with learning.last_leg (a state of four "
             "features); the cluster lookup reads (d, phi, h) only"
         )
+    if learned.room:
+        raise ValueError(
+            f"compress: {policy_path} was learned with learning.room (h relative to the room); "
+            "the C runtime computes eq. 9's h only"
+        )
     if header is not None and learned.goal_distance != "waypoint":
         raise ValueError(
             f"compress: {policy_path} was learned with goal_distance = {learned.goal_distance!r};"

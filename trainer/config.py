@@ -91,6 +91,7 @@ ADDED_OFF = (
     ("learning", "discount_period", 0.0, ()),
     ("learning", "goal_distance", "waypoint", ()),
     ("learning", "last_leg", False, ()),
+    ("learning", "room", False, ()),
 )
 
 SECTIONS: dict[str, type] = {

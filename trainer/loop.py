@@ -22,7 +22,7 @@ import numpy as np
 from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.navigator import Navigator, NavOutput
 from blurnav.runtime_py.policies import Policy
-from blurnav.sim.scenario import Scenario
+from blurnav.sim.scenario import Scenario, leg_rooms
 from blurnav.sim.world import Readings, World
 from blurnav.trainer.config import Config
 
@@ -97,6 +97,7 @@ def make_navigator(
         cfg.decision_ticks,
         runtime,
         cfg.learning.goal_distance,
+        leg_rooms(scenario, cfg.world.lost_margin) if cfg.learning.room else None,
     )
 
 

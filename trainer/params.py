@@ -52,6 +52,11 @@ class LearningParams:
     """The feature d: "waypoint", the distance to the current waypoint (eq. 7, the paper's), or
     "path", that distance plus the lengths of the legs still ahead after it, the distance to the
     destination along the mission's path. The steering always reads the waypoint's distance."""
+    room: bool = field(metadata={})
+    """The feature h counts the pose error by the room it has: the entropy with the lateral axis
+    in units of the current leg's room (half the corridor's width; outdoors to the mapped edge
+    plus world.lost_margin), h - ln(room / 1 m). The 2 m hallway's h is unchanged
+    (blurnav.sim.scenario.leg_rooms, runtime_py.Navigator's rooms)."""
 
     def per_decision(self, decision_period: float) -> "LearningParams":
         """These parameters with gamma and lambda per decision of `decision_period` seconds (the

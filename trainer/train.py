@@ -239,6 +239,8 @@ def train(
         artifact["rbf"]["goal_distance"] = cfg.learning.goal_distance
     if cfg.learning.last_leg:  # absent means the state (d, phi, h) alone
         artifact["rbf"]["last_leg"] = True
+    if cfg.learning.room:  # absent means eq. 9's h
+        artifact["rbf"]["room"] = True
     artifact["sha256"] = write_artifact(artifact, out)
     ckpt.unlink(missing_ok=True)
     return artifact

@@ -25,12 +25,15 @@ class LearnedPolicy:
         actions,
         spec: str = "learned",
         goal_distance: str = "waypoint",
+        room: bool = False,
     ):
         try:
             self.goal_distance = check_goal_distance(goal_distance)
         except ValueError as e:
             raise PolicyError(str(e)) from None
         """What its d measured while it learned (runtime_py.features.GOAL_DISTANCES)."""
+        self.room = room
+        """It learned h relative to the room (learning.room; runtime_py.Navigator's rooms)."""
         self.grid = grid
         raw = np.asarray(weights, dtype=object)
         if raw.dtype == object and not all(
@@ -71,7 +74,10 @@ class LearnedPolicy:
                 r.get("last_leg", False),  # absent: the state (d, phi, h) alone
             )
             goal = r.get("goal_distance", "waypoint")  # absent: eq. 7's, as before it existed
-            return cls(grid, doc["weights"], doc["actions"], f"learned:{path}", goal)
+            room = r.get("room", False)  # absent: eq. 9's h
+            if not isinstance(room, bool):
+                raise ValueError(f"rbf.room must be true or false, got {room!r}")
+            return cls(grid, doc["weights"], doc["actions"], f"learned:{path}", goal, room)
         except PolicyError as e:
             raise PolicyError(f"{path}: malformed learned policy ({e})") from None
         except (KeyError, TypeError, ValueError, IndexError) as e:

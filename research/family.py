@@ -7,7 +7,9 @@ configs/families/; learning episode k in a world of family k mod their number, d
 episode's seed) and K on the hallway alone (the shipped main job's setting, training seeds 1..K),
 both with the shipped config, or the family policies with `--family-set` changes to [learning]
 (e.g. learning.goal_distance="path"; the hallway-only policies and the baselines keep the
-config). It evaluates them greedily, with the constants and the dual-mode thresholds swept per
+config). With `--ensemble M` each policy of either kind is the mean of M learned policies'
+weights (trainer.train.average_policies), so one run's noise weighs 1/M. It evaluates them
+greedily, with the constants and the dual-mode thresholds swept per
 family (THRESHOLDS: `make sweep`'s, and on up to -2 nats, since on open worlds the best threshold
 lies at the sweep's top, -4):
 - on `--worlds` held-out worlds per family (world seeds 1..N, one episode each with that seed;
@@ -42,7 +44,7 @@ from blurnav.trainer.loop import run_episode
 from blurnav.trainer.report import add_cache_argument, default_cache, write_tables
 from blurnav.trainer.stats import mean_ci95, paired
 from blurnav.trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, threshold_grid
-from blurnav.trainer.train import episode_seed, train
+from blurnav.trainer.train import average_policies, episode_seed, train
 
 __all__ = ["HALLWAY_LOSS", "main", "shipped_scenarios"]
 
@@ -95,6 +97,22 @@ def _train(config, families: tuple[str, ...], seed: int, episodes: int, path: Pa
     return str(path)
 
 
+def _ensembles(runs: Path, label: str, members: list[str], m: int) -> list[str]:
+    """The policies of one kind: each learned run (m = 1), or the mean of each m runs in seed
+    order (runs k*m..k*m+m-1), cached under `runs`."""
+    if m == 1:
+        return members
+    out = []
+    for k in range(len(members) // m):
+        group = members[k * m : (k + 1) * m]
+        digest = inputs_digest({"averaged": [Path(p).name for p in group]})
+        path = runs / f"policy-{label}-mean{m}-{k + 1}-{digest}.json"
+        if not path.is_file():
+            average_policies(group, path)
+        out.append(str(path))
+    return out
+
+
 def _test(a, b) -> dict:
     p = paired(a, b)
     return {"ratio": p.ratio, "p": p.p, "p_wilcoxon": p.p_wilcoxon, "significant": p.significant}
@@ -123,6 +141,14 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=positive_int, default=50, help="per shipped scenario")
     ap.add_argument("--scenarios", nargs="*", default=None, help="default: every shipped one")
     ap.add_argument("--train-episodes", type=positive_int, default=None, help="the config's")
+    ap.add_argument(
+        "--ensemble",
+        type=positive_int,
+        default=1,
+        metavar="M",
+        help="each policy of either kind the mean of M learned policies' weights, training "
+        "seeds (k-1)*M+1..k*M (trainer.train.average_policies); 1: one learned policy each",
+    )
     ap.add_argument("--constants", type=float, nargs="+", default=list(DEFAULT_CONSTANTS))
     ap.add_argument("--thresholds", type=float, nargs="+", default=list(THRESHOLDS))
     ap.add_argument("--workers", type=workers_int, default=2)
@@ -159,7 +185,7 @@ def main(argv=None) -> int:
     configs = {"family": (args.config, tuple(args.family_set)), "hallway-only": (args.config, ())}
     cfgs = {"family": fam_cfg, "hallway-only": cfg}
     train_episodes = args.train_episodes or cfg.learning.episodes
-    seeds = range(1, args.policies + 1)
+    seeds = range(1, args.policies * args.ensemble + 1)  # every learning run's seed
     held_out = set(range(1, args.worlds + 1))
     clash = [(s, k) for s in seeds for k in range(train_episodes) if episode_seed(s, k) in held_out]
     if clash:  # never true for 32-bit hashed seeds in practice; refuse rather than leak
@@ -205,8 +231,11 @@ def main(argv=None) -> int:
     flat = run_jobs(
         calls + base_calls, Backend("joblib", args.workers), "family, learning and baselines"
     )
+    n = len(seeds)
+    runs_of = {name: flat[i * n : (i + 1) * n] for i, name in enumerate(kinds)}
     paths = {
-        name: flat[i * args.policies : (i + 1) * args.policies] for i, name in enumerate(kinds)
+        name: _ensembles(runs, "+".join(fs) or "hallway", runs_of[name], args.ensemble)
+        for name, fs in kinds.items()
     }
     baselines = flat[len(calls) :]
     calls = [
@@ -321,12 +350,20 @@ def _lines(args, rows: list[dict], train_episodes: int, wall: float, slow: dict)
     fams = " ".join(args.families)
     if args.eval_families:
         fams += " --eval-families " + " ".join(args.eval_families)
+    k, m = args.policies, args.ensemble
+    ens = f" --ensemble {m}" if m > 1 else ""
+    seeds = f"training seeds 1..{k}"
+    if m > 1:
+        seeds = (
+            f"policy i the mean of {m} learned policies' weights, training seeds "
+            f"(i-1)*{m}+1..i*{m}, {k * m} runs of each kind"
+        )
     lines = [
-        f"`python -m research.family{config} --families {fams} --policies {args.policies} "
-        f"--worlds {args.worlds} --episodes {args.episodes}`: {args.policies} policies learned "
+        f"`python -m research.family{config} --families {fams} --policies {k}{ens} "
+        f"--worlds {args.worlds} --episodes {args.episodes}`: {k} policies learned "
         f"over the families ({train_episodes} episodes, a world per episode, family k mod "
-        f"{len(args.families)}) and {args.policies} on the hallway alone (training seeds "
-        f"1..{args.policies}); evaluated greedily, C core, on held-out worlds 1..{args.worlds} "
+        f"{len(args.families)}) and {k} on the hallway alone ({seeds}); evaluated greedily, "
+        f"C core, on held-out worlds 1..{args.worlds} "
         f"per family and seeds 1..{args.episodes} per shipped scenario, beside the constants "
         "and dual-mode thresholds swept there. Ratios: the paired t-test over the worlds of the "
         "K policies' mean per world (p; Wilcoxon p). The best baselines are picked on these "

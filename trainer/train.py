@@ -10,7 +10,9 @@ each of the last N episodes (0: the last weights, as in the paper). Sarsa(lambda
 paper's constant alpha = 0.2 never settles: its weights keep moving by about alpha times the TD
 errors, so the greedy policy of the last episode is one noisy draw around what it learned.
 Averaging the iterates (Polyak and Juditsky 1992) leaves the learning itself unchanged (README,
-"Which weights to ship").
+"Which weights to ship"). `average_policies` does the same across runs: the mean of the weights
+of several runs that differ only in their seed, one policy of the same form (Q is linear in the
+weights, so it is the mean of their Q functions).
 """
 
 import dataclasses
@@ -23,7 +25,7 @@ from tqdm import tqdm
 
 from blurnav.runtime_py.policies import PolicyError
 from blurnav.runtime_py.policies.artifact import content_hash, load_artifact, write_artifact
-from blurnav.runtime_py.policies.learned import LEARNED_FORMAT, LEARNED_VERSION
+from blurnav.runtime_py.policies.learned import LEARNED_FORMAT, LEARNED_VERSION, LearnedPolicy
 from blurnav.runtime_py.rbf import RBFGrid
 from blurnav.sim.generator import Family, generate
 from blurnav.sim.scenario import Scenario
@@ -31,7 +33,14 @@ from blurnav.trainer.config import Config
 from blurnav.trainer.env import BlurNavEnv
 from blurnav.trainer.sarsa import SarsaLambda
 
-__all__ = ["CHECKPOINT_FORMAT", "checkpoint_path", "episode_seed", "grid_of", "train"]
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "average_policies",
+    "checkpoint_path",
+    "episode_seed",
+    "grid_of",
+    "train",
+]
 
 CHECKPOINT_FORMAT = "blurnav-train-checkpoint"
 CHECKPOINT_VERSION = 3  # 2: the running weight sum of learning.average_last; 3: run.episodes
@@ -243,4 +252,46 @@ def train(
         artifact["rbf"]["room"] = True
     artifact["sha256"] = write_artifact(artifact, out)
     ckpt.unlink(missing_ok=True)
+    return artifact
+
+
+_SAME = ("actions", "rbf", "config", "episodes", "scenario", "runtime", "averaged_episodes")
+"""What the runs a policy averages must share: everything but the seed (and what it drew)."""
+
+
+def average_policies(paths, out: str | Path) -> dict:
+    """One learned policy whose weights are the mean of the learned policies at `paths`: runs
+    that differ only in their seed (_SAME). Refused, with one PolicyError line and nothing
+    written, for fewer than two, a seed twice, runs that differ otherwise, `out` among them, or
+    a file that is not a sound learned policy. `seeds` names the runs, `averaged_runs` their
+    hashes and `curves` their learning curves."""
+    paths = [Path(p) for p in paths]
+    if len(paths) < 2:
+        raise PolicyError(f"average: needs at least two learned policies, got {len(paths)}")
+    if any(Path(out).resolve() == p.resolve() for p in paths):
+        raise PolicyError(f"average: {out} is one of the policies averaged; name another output")
+    weights = [LearnedPolicy.load(p).weights for p in paths]  # each a sound learned policy
+    docs = [load_artifact(p, LEARNED_FORMAT, LEARNED_VERSION) for p in paths]
+    first = docs[0]
+    for p, d in zip(paths[1:], docs[1:], strict=True):
+        for key in _SAME:
+            if d.get(key) != first.get(key):
+                raise PolicyError(f"average: {p} differs from {paths[0]} in {key!r}")
+    seeds = [d.get("seed") for d in docs]
+    for p, s in zip(paths, seeds, strict=True):
+        if isinstance(s, bool) or not isinstance(s, int):
+            raise PolicyError(f"average: {p} names no training seed (got {s!r})")
+    if len(set(seeds)) != len(seeds):
+        raise PolicyError(
+            f"average: seed(s) {sorted({s for s in seeds if seeds.count(s) > 1})} "
+            "twice; the runs must differ in their seed"
+        )
+    artifact = {k: v for k, v in first.items() if k not in ("seed", "curve", "sha256")}
+    artifact.update(
+        seeds=seeds,
+        averaged_runs=[d["sha256"] for d in docs],
+        weights=np.mean(weights, axis=0).tolist(),
+        curves=[d["curve"] for d in docs],
+    )
+    artifact["sha256"] = write_artifact(artifact, out)
     return artifact

@@ -1,5 +1,6 @@
 import json
 
+import numpy as np
 import pytest
 
 import research.family as family
@@ -109,3 +110,29 @@ def test_slowdown_entropy_is_where_the_last_slow_run_starts():
     assert slowdown_entropy(Rule(lambda h: True), 2.0, h_range) == -13.5
     assert slowdown_entropy(Rule(lambda h: False), 2.0, h_range) is None
     assert slowdown_entropy(Rule(lambda h: -9 < h < -7), 2.0, h_range) is None, "fast at the top"
+
+
+def test_ensemble_makes_each_policy_the_mean_of_its_runs(tmp_path):
+    """--ensemble 2 with 2 policies: runs of seeds 1..4 per kind, policy i the mean of runs
+    2i-1 and 2i; what is evaluated (and tabled) is the mean, not a run."""
+    out = tmp_path / "family"
+    assert family.main([*ARGV, "--ensemble", "2", "--out", str(out), "--json"]) == 0
+    runs = out / "cache" / "runs"
+    for label in ("office+yard", "hallway"):
+        single = {
+            json.loads(p.read_text())["seed"]: p
+            for p in runs.glob(f"policy-{label}-*.json")
+            if "-mean2-" not in p.name
+        }
+        assert sorted(single) == [1, 2, 3, 4]
+        means = sorted(runs.glob(f"policy-{label}-mean2-*.json"))
+        assert [json.loads(p.read_text())["seeds"] for p in means] == [[1, 2], [3, 4]]
+        w = [np.asarray(json.loads(single[s].read_text())["weights"]) for s in (3, 4)]
+        np.testing.assert_allclose(json.loads(means[1].read_text())["weights"], (w[0] + w[1]) / 2)
+    evaluated = {json.loads(p.read_text())["policy"] for p in runs.glob("eval-*.json")}
+    learned = {s for s in evaluated if s.startswith("learned:")}
+    assert len(learned) == 4 and all("-mean2-" in s for s in learned)
+    md = (out / "family.md").read_text()
+    assert "--ensemble 2" in md and "the mean of 2 learned policies' weights" in md
+    doc = json.loads((out / "family.json").read_text())
+    assert all(len(r["family"]["per_policy_s"]) == 2 for r in doc["rows"])

@@ -43,13 +43,13 @@ oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per
 
 # the family policies' state told more of the mission: d to the destination along the path
 # (over 0..30 m, 42 centres: the families' paths run to 48 m), or the last-leg flag; and h
-# counted by the leg's room (open yards beside corridors)
+# counted by the leg's room (open yards beside corridors); and each policy the mean of 8 runs
 F := $(R).family --policies 8 --workers 2 --cache build/cache/family
 F_PATH := --family-set 'learning.goal_distance="path"' --family-set 'learning.d_range=[0.0,30.0]' \
   --family-set 'learning.rbf_counts=[42,3,4]'
 F_LAST := --family-set learning.last_leg=true
 F_ROOM := --family-set learning.room=true
-family: $(STAMP)  ## policies learned over the generated families against hallway-only ones and the per-family baselines (12 to 20 min)
+family: $(STAMP)  ## policies learned over the generated families against hallway-only ones and the per-family baselines (20 to 35 min)
 	$(R).family --policies 8 --workers 2 --json
 	$(F) --train-episodes 1500 --out results/family/e1500
 	$(F) --families office narrow --out results/family/walled
@@ -67,6 +67,10 @@ family: $(STAMP)  ## policies learned over the generated families against hallwa
 	  --out results/family/room_straight_turns
 	$(F) $(F_LAST) $(F_ROOM) --families straight turns yard --eval-families office narrow \
 	  --out results/family/room_straight_turns_yard
+	$(F) --ensemble 8 --families straight turns --eval-families office narrow yard \
+	  --out results/family/mean8_straight_turns
+	$(F) $(F_LAST) --ensemble 8 --families straight turns --eval-families office narrow yard \
+	  --out results/family/mean8_last_leg_straight_turns
 
 # the shipped learner with 14 centres along d, the paper's 10 and the earlier 20, on the seeds and
 # worlds the variants were chosen on (training seeds 1..8, worlds 1..100) and on two sets that

@@ -95,3 +95,18 @@ def test_runs_that_cannot_be_averaged_are_refused_with_nothing_written(tmp_path,
         average_policies(ins, out)
     assert list((tmp_path / "out").iterdir()) == [], "nothing written"
     assert paths[1].read_bytes() == before, "the inputs stay as they were"
+
+
+def test_blurnav_average_writes_the_mean_and_refuses_in_one_line(tmp_path, runs, capsys):
+    from blurnav.trainer.cli import main
+
+    paths, other = runs
+    out = tmp_path / "mean.json"
+    assert main(["average", *map(str, paths), "--out", str(out)]) == 0
+    assert "the mean of seeds [1, 2, 3]" in capsys.readouterr().out
+    assert LearnedPolicy.load(out).weights.shape == LearnedPolicy.load(paths[0]).weights.shape
+    assert main(["average", str(paths[0]), str(other), "--out", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "differs from" in err[0] and not (tmp_path / "x.json").exists()
+    assert main(["average", *map(str, paths), "--out", str(tmp_path)]) == 2  # a folder
+    assert "names a folder" in capsys.readouterr().err

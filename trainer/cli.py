@@ -119,6 +119,14 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--resume", action="store_true", help="continue from OUT.ckpt")
     _common(tr)
 
+    av = sub.add_parser(
+        "average",
+        help="one learned policy from runs that differ only in their seed: their mean weights",
+    )
+    av.add_argument("policies", nargs="+", help="learned policy files (JSON), two or more")
+    av.add_argument("--out", required=True, help="policy artifact to write (JSON)")
+    av.add_argument("--debug", action="store_true")
+
     cp = sub.add_parser("compress", help="X-means compression of a learned policy + C header")
     cp.add_argument("--policy", required=True, help="learned policy artifact (JSON)")
     cp.add_argument("--scenario", default="hallway")
@@ -414,6 +422,14 @@ def _cmd_train(args) -> int:
     return 0
 
 
+def _cmd_average(args) -> int:
+    from blurnav.trainer.train import average_policies
+
+    doc = average_policies(args.policies, args.out)
+    print(f"wrote {args.out} (sha256 {doc['sha256'][:12]}): the mean of seeds {doc['seeds']}")
+    return 0
+
+
 def _cmd_compress(args) -> int:
     from blurnav.runtime_py.policies.learned import LearnedPolicy
     from blurnav.trainer.compress import compress, table_sizes
@@ -624,6 +640,7 @@ def _cmd_sweep(args) -> int:
 
 
 COMMANDS = {
+    "average": _cmd_average,
     "compare": _cmd_compare,
     "compress": _cmd_compress,
     "eval": _cmd_eval,

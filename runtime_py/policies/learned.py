@@ -32,6 +32,8 @@ class LearnedPolicy:
         except ValueError as e:
             raise PolicyError(str(e)) from None
         """What its d measured while it learned (runtime_py.features.GOAL_DISTANCES)."""
+        if not isinstance(room, bool):
+            raise PolicyError(f"rbf.room must be true or false, got {room!r}")
         self.room = room
         """It learned h relative to the room (learning.room; runtime_py.Navigator's rooms)."""
         self.grid = grid
@@ -75,8 +77,6 @@ class LearnedPolicy:
             )
             goal = r.get("goal_distance", "waypoint")  # absent: eq. 7's, as before it existed
             room = r.get("room", False)  # absent: eq. 9's h
-            if not isinstance(room, bool):
-                raise ValueError(f"rbf.room must be true or false, got {room!r}")
             return cls(grid, doc["weights"], doc["actions"], f"learned:{path}", goal, room)
         except PolicyError as e:
             raise PolicyError(f"{path}: malformed learned policy ({e})") from None

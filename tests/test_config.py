@@ -57,6 +57,7 @@ def test_overrides():
         ('learning.goal_distance="crow"', "goal_distance must be one of waypoint, path"),
         ("learning.goal_distance=1", "must be a string"),
         ("learning.room=1", "must be true or false"),
+        ('learning.lost="never"', "lost must be one of timeout, discounted"),
     ]:
         with pytest.raises(ConfigError, match=msg):
             load_config(overrides=[bad])
@@ -114,6 +115,7 @@ def test_paper_config_is_the_default_with_only_the_nine_switches_changed():
     assert "discount_period" not in paper.cache_raw["learning"]
     assert "goal_distance" not in paper.cache_raw["learning"], "waypoint: eq. 7, as before it"
     assert "room" not in paper.cache_raw["learning"], "false: eq. 9's h, as before it"
+    assert "lost" not in paper.cache_raw["learning"], "timeout: the only penalty before the key"
 
 
 def test_base_config_is_read_first_and_overlaid(tmp_path):

@@ -71,6 +71,28 @@ def test_getting_lost_returns_what_running_out_the_timeout_does(cfg):
     assert total == pytest.approx(-dt * decisions)
 
 
+def test_getting_lost_discounted_returns_the_learner_what_running_out_the_timeout_does():
+    # learning.lost = "discounted": the discounted return of a lost episode is the discounted
+    # return of -dt on every decision up to the timeout, less than the undiscounted seconds left
+    cfg = load_config(overrides=['learning.lost="discounted"'])
+    gamma = cfg.learning_per_decision.gamma
+    env = BlurNavEnv("outdoor", cfg)
+    env.reset(seed=2)
+    ret, steps = 0.0, 0
+    while True:
+        _, r, term, trunc, info = env.step(4)
+        ret += gamma**steps * r
+        steps += 1
+        if term or trunc:
+            break
+    dt = cfg.policy.decision_period
+    decisions = math.ceil(env.scenario.timeout_s / dt)
+    assert term and info["lost"] and steps < decisions / 10
+    assert ret == pytest.approx(-dt * (1 - gamma**decisions) / (1 - gamma))
+    left = decisions - (steps - 1)
+    assert -dt * left < r < -dt * 1.5, "discounted: more than a step, less than the seconds left"
+
+
 def test_rbf_features_are_normalized_and_periodic_in_phi():
     g = RBFGrid((10, 6, 8), (0.0, 9.0), (-16.0, -6.0), 1.0)
     f = g.features(3.0, 0.2, -10.0)

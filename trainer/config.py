@@ -92,6 +92,7 @@ ADDED_OFF = (
     ("learning", "goal_distance", "waypoint", ()),
     ("learning", "last_leg", False, ()),
     ("learning", "room", False, ()),
+    ("learning", "lost", "timeout", ()),
 )
 
 SECTIONS: dict[str, type] = {

@@ -11,6 +11,9 @@ when lost outdoors, `truncated` at the scenario timeout. Getting lost (the paper
 it ends an episode) pays on its step the -dt of every decision left until the timeout, so a lost
 episode returns what one that runs out the timeout does, as the evaluation counts it: without
 that, under discounting, leaving the map early would pay better than a long drive to the goal.
+With learning.lost = "discounted" it pays those decisions' -dt discounted by gamma, what running
+out the timeout returns the learner: still worse than any drive to the goal, by the discounted
+goal reward, but no longer the seconds left undiscounted (up to 400 in a long yard).
 `reset(seed=S)` draws the world of episode seed S, the same world `blurnav eval` uses for S.
 """
 
@@ -56,6 +59,9 @@ class BlurNavEnv(gym.Env):
             dtype=np.float32,
         )
         self._set_scenario(self.scenario)
+        self._lost_gamma = (
+            self.cfg.learning_per_decision.gamma if self.cfg.learning.lost == "discounted" else 1.0
+        )
         self.runtime = runtime
         self.world = None
         self.nav = None
@@ -104,12 +110,18 @@ class BlurNavEnv(gym.Env):
             self.features = ep.observe()
         at_goal, lost = ep.outcome == "goal", ep.outcome == "lost"
         dt = self.cfg.policy.decision_period
-        reward = GOAL_REWARD if at_goal else -dt * (self._max_steps - self.steps if lost else 1)
+        reward = GOAL_REWARD if at_goal else -dt * (self._lost_steps() if lost else 1)
         self.steps += 1
         terminated = at_goal or lost
         truncated = ep.outcome == "timeout"
         info = {"t": self.world.t, "stops": self.world.stops, "at_goal": at_goal, "lost": lost}
         return self._obs(), reward, terminated, truncated, info
+
+    def _lost_steps(self) -> float:
+        """The decisions left until the timeout, counting from this one; discounted by gamma per
+        decision with learning.lost = "discounted"."""
+        n, g = self._max_steps - self.steps, self._lost_gamma
+        return float(n) if g == 1.0 else (1.0 - g**n) / (1.0 - g)
 
 
 def register_env() -> None:

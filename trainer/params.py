@@ -4,10 +4,11 @@ from dataclasses import dataclass, field, replace
 
 from blurnav.runtime_py.features import check_goal_distance
 
-__all__ = ["TRACES", "LearningParams"]
+__all__ = ["LOST", "TRACES", "LearningParams"]
 
 UNIT = {"min": 0.0, "max": 1.0}
 TRACES = ("replacing", "true_online")
+LOST = ("timeout", "discounted")
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,11 @@ class LearningParams:
     in units of the current leg's room (half the corridor's width; outdoors to the mapped edge
     plus world.lost_margin), h - ln(room / 1 m). The 2 m hallway's h is unchanged
     (blurnav.sim.scenario.leg_rooms, runtime_py.Navigator's rooms)."""
+    lost: str = field(metadata={})
+    """What the step that gets lost (leaves the mapped area outdoors) pays: "timeout", the -dt
+    of every decision left until the timeout, undiscounted (what the evaluation counts); or
+    "discounted", their sum discounted by gamma, what running out the timeout returns the
+    learner (trainer.env)."""
 
     def per_decision(self, decision_period: float) -> "LearningParams":
         """These parameters with gamma and lambda per decision of `decision_period` seconds (the
@@ -70,6 +76,8 @@ class LearningParams:
         if self.traces not in TRACES:
             raise ValueError(f"traces must be one of {', '.join(TRACES)}, got {self.traces!r}")
         check_goal_distance(self.goal_distance)
+        if self.lost not in LOST:
+            raise ValueError(f"lost must be one of {', '.join(LOST)}, got {self.lost!r}")
         if len(self.rbf_counts) != 3:
             raise ValueError(f"rbf_counts must have 3 entries (d, phi, h), got {self.rbf_counts}")
         for name in ("d_range", "h_range"):

@@ -13,7 +13,7 @@ episode returns what one that runs out the timeout does, as the evaluation count
 that, under discounting, leaving the map early would pay better than a long drive to the goal.
 With learning.lost = "discounted" it pays those decisions' -dt discounted by gamma, what running
 out the timeout returns the learner: still worse than any drive to the goal, by the discounted
-goal reward, but no longer the seconds left undiscounted (up to 400 in a long yard).
+goal reward, but no longer the seconds left undiscounted (up to 600 in a long yard).
 `reset(seed=S)` draws the world of episode seed S, the same world `blurnav eval` uses for S.
 """
 

@@ -1,8 +1,10 @@
 """results/ keeps summaries, not caches, and its manifest matches the files kept."""
 
+import json
 import subprocess
 from pathlib import Path
 
+from blurnav.trainer.config import load_config
 from tools import manifest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -40,3 +42,10 @@ def test_a_changed_result_shows_in_the_manifest(tmp_path, monkeypatch):
     assert manifest.check() == []
     (tmp_path / "a.json").write_text('{"x": 1}\n')
     assert len(manifest.check()) == 2  # the old line and the new one
+
+
+def test_the_shipped_policy_was_learned_with_the_shipped_config():
+    # a config key added or changed without `make train compress` leaves the tracked policy
+    # stale: a fresh clone's main job would rewrite it
+    doc = json.loads((ROOT / "results" / "policy_hallway.json").read_text())
+    assert doc["config"] == json.loads(json.dumps(load_config().raw)), "make train compress"

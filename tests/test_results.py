@@ -1,4 +1,5 @@
-"""results/ keeps summaries, not caches, and its manifest matches the files kept."""
+"""results/ keeps summaries, not caches, its manifest matches the files kept, and the shipped
+policy there was learned with the shipped config."""
 
 import json
 import subprocess

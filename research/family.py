@@ -20,8 +20,11 @@ lies at the sweep's top, -4):
 Per family and scenario: family policies / best constant and / best dual-mode, and family /
 hallway-only policies, each by the paired t-test over the worlds (the K policies' mean per
 world) with the Wilcoxon test beside it; success rates. The best baselines are picked on the
-worlds they are compared on, which favours them. Jobs are cached under `<cache>/runs`, named by
-their inputs. Writes `<out>/family.md` (and with `--json` its numbers, family.json).
+worlds they are compared on, which favours them. Beside them, one rule for every world set (the
+dual-mode threshold least slower than each set's best where it is slowest, `one_rule`): how much
+one threshold loses against one tuned per set, and both kinds of policy against it. Jobs are
+cached under `<cache>/runs`, named by their inputs. Writes `<out>/family.md` (and with `--json`
+its numbers, family.json).
 """
 
 import argparse
@@ -46,7 +49,7 @@ from blurnav.trainer.stats import mean_ci95, paired
 from blurnav.trainer.sweep import DEFAULT_CONSTANTS, DEFAULT_THRESHOLDS, threshold_grid
 from blurnav.trainer.train import average_policies, episode_seed, train
 
-__all__ = ["HALLWAY_LOSS", "main", "shipped_scenarios"]
+__all__ = ["HALLWAY_LOSS", "main", "one_rule", "shipped_scenarios"]
 
 HALLWAY_LOSS = 0.02
 """The family policies may lose at most this much against the hallway-only ones on the hallway."""
@@ -252,6 +255,7 @@ def main(argv=None) -> int:
                 learned.setdefault((name, w), []).append(flat[i])
                 i += 1
     wall = time.monotonic() - t0
+    one = one_rule(baselines, places)
     rows = []
     for w in places:
         base = [r for r in baselines if tuple(r["where"]) == w]
@@ -269,6 +273,7 @@ def main(argv=None) -> int:
             k: np.mean([r["times_s"] for r in v], axis=0).tolist()
             for k, v in (("family", fam), ("hallway-only", hall))
         }
+        rule = next(r for r in base if r["policy"] == one)
         summary = {}
         for k, v in (("family", fam), ("hallway-only", hall)):
             per_policy = [float(np.mean(r["times_s"])) for r in v]
@@ -280,6 +285,7 @@ def main(argv=None) -> int:
                 "success_rate": float(np.mean([r["success"] for r in v])),
                 "vs_dual": _test(per_world[k], dual["times_s"]),
                 "vs_constant": _test(per_world[k], const["times_s"]),
+                "vs_one_rule": _test(per_world[k], rule["times_s"]),
             }
         rows.append(
             {
@@ -287,6 +293,10 @@ def main(argv=None) -> int:
                 "episodes": n_of(w),
                 "best_constant": _base(const),
                 "best_dual": _base(dual),
+                "one_rule": {
+                    **_base(rule),
+                    "vs_best_dual": _test(rule["times_s"], dual["times_s"]),
+                },
                 **summary,
                 "family_vs_hallway_only": _test(per_world["family"], per_world["hallway-only"]),
             }
@@ -332,12 +342,33 @@ def _slowdowns(paths: dict, h_ranges: dict) -> dict:
     }
 
 
+def one_rule(baselines: list[dict], places: list) -> str:
+    """The dual-mode threshold for every world set at once: the one whose worst ratio of mean
+    time to each world set's best threshold is least (the first such in `baselines`' order).
+    Picked on the evaluation worlds, as the per-set best are."""
+    mean = {}
+    for r in baselines:
+        if r["policy"].startswith("dual:"):
+            mean[r["policy"], tuple(r["where"])] = float(np.mean(r["times_s"]))
+    rules = list(dict.fromkeys(spec for spec, _ in mean))
+    best = {w: min(mean[s, w] for s in rules) for w in places}
+    return min(rules, key=lambda s: max(mean[s, w] / best[w] for w in places))
+
+
 def _base(r: dict) -> dict:
     return {
         "policy": r["policy"],
         "time_mean_s": float(np.mean(r["times_s"])),
         "success_rate": float(np.mean(r["success"])),
     }
+
+
+def _sets(names: list[str]) -> str:
+    return f"{len(names)} world sets ({', '.join(names)})." if names else "none."
+
+
+def _slower(t: dict) -> bool:
+    return t["significant"] and t["ratio"] > 1.0
 
 
 def _cmp(t: dict) -> str:
@@ -392,11 +423,9 @@ def _lines(args, rows: list[dict], train_episodes: int, wall: float, slow: dict)
             f"** | {100 * f['success_rate']:.0f} %, {100 * h['success_rate']:.0f} %, "
             f"{100 * d['success_rate']:.0f} % |"
         )
-    slower = [
-        r["where"][1]
-        for r in rows
-        if r["family"]["vs_dual"]["significant"] and r["family"]["vs_dual"]["ratio"] > 1.0
-    ]
+    slower = [r["where"][1] for r in rows if _slower(r["family"]["vs_dual"])]
+    one = rows[0]["one_rule"]["policy"]
+    rule_slower = [r["where"][1] for r in rows if _slower(r["one_rule"]["vs_best_dual"])]
     hall = next(r for r in rows if r["where"] == ["scenario", "hallway"])
     loss = hall["family_vs_hallway_only"]["ratio"] - 1.0
     lines += [
@@ -405,6 +434,21 @@ def _lines(args, rows: list[dict], train_episodes: int, wall: float, slow: dict)
         "dual-mode: " + ("met." if not slower else f"not met ({', '.join(slower)}).") + " On "
         f"the hallway, family / hallway-only {1 + loss:.3f}, a loss of at most "
         f"{100 * HALLWAY_LOSS:.0f} %: {'met' if loss <= HALLWAY_LOSS else 'not met'}.",
+        "",
+        f"One rule for every world set: {one}, the dual-mode threshold whose worst ratio to a "
+        "world set's best threshold is least (picked on these worlds too). It is significantly "
+        "slower than the best dual-mode on " + _sets(rule_slower),
+        "",
+        f"| worlds | {one} [s] | / best dual | family / {one} | hallway-only / {one} |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        o = r["one_rule"]
+        lines.append(
+            f"| {r['where'][1]} | {o['time_mean_s']:.2f} | {_cmp(o['vs_best_dual'])} | "
+            f"{_cmp(r['family']['vs_one_rule'])} | {_cmp(r['hallway-only']['vs_one_rule'])} |"
+        )
+    lines += [
         "",
         "Where the policies slow down: heading straight for a goal d m away (phi = 0), the "
         "entropy h [nats] from which on each policy drives below its fastest action (read every "

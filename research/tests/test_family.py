@@ -29,6 +29,9 @@ def test_family_compares_both_kinds_of_policy_on_every_world_and_reads_its_cache
             r["family"]["time_mean_s"] / r["hallway-only"]["time_mean_s"]
         )
         assert r["best_dual"]["policy"] in ("dual:-7", "dual:-6")
+        assert r["one_rule"]["policy"] == doc["rows"][0]["one_rule"]["policy"], "one for all"
+        if r["one_rule"]["policy"] == r["best_dual"]["policy"]:
+            assert r["one_rule"]["vs_best_dual"]["ratio"] == 1.0
     md = (out / "family.md").read_text()
     assert "| family office (3 worlds) |" in md and "Targets:" in md
     # the two kinds were learned apart: a family policy and a hallway one per seed
@@ -110,6 +113,23 @@ def test_slowdown_entropy_is_where_the_last_slow_run_starts():
     assert slowdown_entropy(Rule(lambda h: True), 2.0, h_range) == -13.5
     assert slowdown_entropy(Rule(lambda h: False), 2.0, h_range) is None
     assert slowdown_entropy(Rule(lambda h: -9 < h < -7), 2.0, h_range) is None, "fast at the top"
+
+
+def test_one_rule_is_the_threshold_least_slower_than_each_sets_best_where_it_is_slowest():
+    a, b = ("family", "office"), ("scenario", "hallway")
+
+    def base(spec, where, t):
+        return {"policy": spec, "where": list(where), "times_s": [t, t], "success": [True] * 2}
+
+    times = {  # per set's best: office -6 (10 s), hallway -5 (20 s)
+        "dual:-7": (10.5, 21.0),  # worst 1.05 on both
+        "dual:-6": (10.0, 22.0),  # worst 1.10 (hallway), though the least total
+        "dual:-5": (12.0, 20.0),  # worst 1.20 (office)
+    }
+    bases = [base(s, w, t) for s, ts in times.items() for w, t in zip((a, b), ts, strict=True)]
+    bases.append(base("constant:1", a, 1.0))  # constants are not rules of the dual kind
+    assert family.one_rule(bases, [a, b]) == "dual:-7"
+    assert family.one_rule(bases, [a]) == "dual:-6", "one world set: its best"
 
 
 def test_ensemble_makes_each_policy_the_mean_of_its_runs(tmp_path):

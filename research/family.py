@@ -66,24 +66,25 @@ def shipped_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
-def _episodes(where: tuple[str, str], n: int):
-    """(scenario, seed) of each evaluation episode: a family's held-out worlds 1..n, one
-    episode each, or a shipped scenario's seeds 1..n."""
+def _episodes(where: tuple[str, str], n: int, first: int = 1):
+    """(scenario, seed) of each evaluation episode: a family's held-out worlds first..first+n-1,
+    one episode each, or a shipped scenario's seeds first..first+n-1."""
     kind, name = where
+    seeds = range(first, first + n)
     if kind == "family":
         f = load_family(name)
-        return [(generate(f, w), w) for w in range(1, n + 1)]
+        return [(generate(f, w), w) for w in seeds]
     s = load_scenario(name)
-    return [(s, k) for k in range(1, n + 1)]
+    return [(s, k) for k in seeds]
 
 
-def _evaluate(config, spec: str, where, n: int, path: Path) -> dict:
+def _evaluate(config, spec: str, where, n: int, path: Path, first: int = 1) -> dict:
     if path.is_file():
         return json.loads(path.read_text())
     cfg = load_config(*config)
     policy = parse_policy(spec, cfg.policy)
     times, success = [], []
-    for scenario, seed in _episodes(where, n):
+    for scenario, seed in _episodes(where, n, first):
         r = run_episode(cfg, scenario, policy, seed, runtime="c")
         times.append(r.time_s if r.success else scenario.timeout_s)
         success.append(bool(r.success))
@@ -142,6 +143,14 @@ def main(argv=None) -> int:
     ap.add_argument("--policies", type=positive_int, default=8, help="K per kind of policy")
     ap.add_argument("--worlds", type=positive_int, default=40, help="held-out worlds per family")
     ap.add_argument("--episodes", type=positive_int, default=50, help="per shipped scenario")
+    ap.add_argument(
+        "--first-world",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="the first held-out world and scenario seed (default 1): N > 1 evaluates the same "
+        "policies on worlds and seeds none of the tables' choices were made on",
+    )
     ap.add_argument("--scenarios", nargs="*", default=None, help="default: every shipped one")
     ap.add_argument("--train-episodes", type=positive_int, default=None, help="the config's")
     ap.add_argument(
@@ -189,7 +198,7 @@ def main(argv=None) -> int:
     cfgs = {"family": fam_cfg, "hallway-only": cfg}
     train_episodes = args.train_episodes or cfg.learning.episodes
     seeds = range(1, args.policies * args.ensemble + 1)  # every learning run's seed
-    held_out = set(range(1, args.worlds + 1))
+    held_out = set(range(args.first_world, args.first_world + args.worlds))
     clash = [(s, k) for s in seeds for k in range(train_episodes) if episode_seed(s, k) in held_out]
     if clash:  # never true for 32-bit hashed seeds in practice; refuse rather than leak
         ap.error(f"a learning episode's world seed is a held-out world: {clash[0]}")
@@ -224,10 +233,12 @@ def main(argv=None) -> int:
         """A policy evaluated under its kind's config (the baselines: the config's)."""
         c = cfgs[kind]
         doc = {"config": c.cache_raw, "spec": key, "where": list(where), "n": n_of(where)}
+        if args.first_world != 1:  # absent from the first worlds' keys, as before the option
+            doc["first"] = args.first_world
         if where[0] == "family":
             doc["family"] = vars(fams[where[1]])
         path = runs / f"eval-{inputs_digest(json.loads(json.dumps(doc)))}.json"
-        return _evaluate, (configs[kind], spec, where, n_of(where), path)
+        return _evaluate, (configs[kind], spec, where, n_of(where), path, args.first_world)
 
     specs = [f"constant:{v:g}" for v in args.constants] + [f"dual:{t:g}" for t in args.thresholds]
     base_calls = [eval_call(s, w, s) for w in places for s in specs]
@@ -389,16 +400,17 @@ def _lines(args, rows: list[dict], train_episodes: int, wall: float, slow: dict)
             f"policy i the mean of {m} learned policies' weights, training seeds "
             f"(i-1)*{m}+1..i*{m}, {k * m} runs of each kind"
         )
+    a = args.first_world
+    first = f" --first-world {a}" if a != 1 else ""
     lines = [
         f"`python -m research.family{config} --families {fams} --policies {k}{ens} "
-        f"--worlds {args.worlds} --episodes {args.episodes}`: {k} policies learned "
+        f"--worlds {args.worlds} --episodes {args.episodes}{first}`: {k} policies learned "
         f"over the families ({train_episodes} episodes, a world per episode, family k mod "
         f"{len(args.families)}) and {k} on the hallway alone ({seeds}); evaluated greedily, "
-        f"C core, on held-out worlds 1..{args.worlds} "
-        f"per family and seeds 1..{args.episodes} per shipped scenario, beside the constants "
-        "and dual-mode thresholds swept there. Ratios: the paired t-test over the worlds of the "
-        "K policies' mean per world (p; Wilcoxon p). The best baselines are picked on these "
-        "same worlds.",
+        f"C core, on held-out worlds {a}..{a + args.worlds - 1} per family and seeds "
+        f"{a}..{a + args.episodes - 1} per shipped scenario, beside the constants and dual-mode "
+        "thresholds swept there. Ratios: the paired t-test over the worlds of the K policies' "
+        "mean per world (p; Wilcoxon p). The best baselines are picked on these same worlds.",
         "",
         f"Wall time of this run: {wall / 60:.1f} min on {args.workers} workers (cached jobs are "
         "read, not rerun).",

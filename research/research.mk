@@ -71,6 +71,8 @@ family: $(STAMP)  ## policies learned over the generated families against hallwa
 	  --out results/family/mean8_straight_turns
 	$(F) $(F_LAST) --ensemble 8 --families straight turns --eval-families office narrow yard \
 	  --out results/family/mean8_last_leg_straight_turns
+	$(F) $(F_LAST) $(F_ROOM) --ensemble 8 --families straight turns \
+	  --eval-families office narrow yard --out results/family/mean8_room_straight_turns
 
 # the shipped learner with 14 centres along d, the paper's 10 and the earlier 20, on the seeds and
 # worlds the variants were chosen on (training seeds 1..8, worlds 1..100) and on two sets that

@@ -15,7 +15,8 @@ lies at the sweep's top, -4):
 - on `--worlds` held-out worlds per family (world seeds 1..N, one episode each with that seed;
   no learning episode's world seed is among them, checked), and as many of each
   `--eval-families` family, one the policies never learned over;
-- on every shipped scenario (seeds 1..`--episodes`).
+- on every shipped scenario (seeds 1..`--episodes`);
+- from `--first-world` on instead of 1, to check a choice made on the first worlds on others.
 
 Per family and scenario: family policies / best constant and / best dual-mode, and family /
 hallway-only policies, each by the paired t-test over the worlds (the K policies' mean per

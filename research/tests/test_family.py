@@ -51,6 +51,29 @@ def test_family_compares_both_kinds_of_policy_on_every_world_and_reads_its_cache
     assert json.loads((out / "family.json").read_text()) == doc
 
 
+def test_first_world_evaluates_the_same_policies_on_later_worlds_and_seeds(tmp_path):
+    out = tmp_path / "family"
+    assert family.main([*ARGV, "--out", str(out)]) == 0
+    seen = []
+    orig = family.train, family.run_episode
+
+    def refuse(*a, **k):
+        raise AssertionError("learned again")
+
+    def spy(cfg, scenario, policy, seed, **k):
+        seen.append(seed)
+        return orig[1](cfg, scenario, policy, seed, **k)
+
+    family.train, family.run_episode = refuse, spy
+    try:
+        assert family.main([*ARGV, "--out", str(out), "--first-world", "5"]) == 0
+    finally:
+        family.train, family.run_episode = orig
+    assert set(seen) == {5, 6, 7}, "worlds and scenario seeds 5..7 only, none of 1..3"
+    md = (out / "family.md").read_text()
+    assert "--first-world 5`" in md and "held-out worlds 5..7" in md and "seeds 5..7" in md
+
+
 def test_family_set_changes_the_family_policies_only(tmp_path):
     out = tmp_path / "family"
     way = ['--family-set=learning.goal_distance="path"']

@@ -49,7 +49,7 @@ F_PATH := --family-set 'learning.goal_distance="path"' --family-set 'learning.d_
   --family-set 'learning.rbf_counts=[42,3,4]'
 F_LAST := --family-set learning.last_leg=true
 F_ROOM := --family-set learning.room=true
-family: $(STAMP)  ## policies learned over the generated families against hallway-only ones and the per-family baselines (20 to 35 min)
+family: $(STAMP)  ## policies learned over the generated families against hallway-only ones and the per-family baselines (30 to 45 min)
 	$(R).family --policies 8 --workers 2 --json
 	$(F) --train-episodes 1500 --out results/family/e1500
 	$(F) --families office narrow --out results/family/walled
@@ -73,6 +73,11 @@ family: $(STAMP)  ## policies learned over the generated families against hallwa
 	  --out results/family/mean8_last_leg_straight_turns
 	$(F) $(F_LAST) $(F_ROOM) --ensemble 8 --families straight turns \
 	  --eval-families office narrow yard --out results/family/mean8_room_straight_turns
+	$(F) $(F_LAST) --ensemble 8 --families straight turns --eval-families office narrow yard \
+	  --first-world 101 --out results/family/mean8_last_leg_straight_turns_101
+	$(F) $(F_LAST) $(F_ROOM) --ensemble 8 --families straight turns \
+	  --eval-families office narrow yard --first-world 101 \
+	  --out results/family/mean8_room_straight_turns_101
 
 # the shipped learner with 14 centres along d, the paper's 10 and the earlier 20, on the seeds and
 # worlds the variants were chosen on (training seeds 1..8, worlds 1..100) and on two sets that

@@ -4,12 +4,14 @@ PY       ?= python3
 VENV     := .venv
 BIN      := $(VENV)/bin
 STAMP    := $(VENV)/.installed
-CONFIG   ?= configs/blurnav.toml
+CONFIG   ?= configs/building.toml
 PAPER_CONFIG ?= configs/paper.toml
 SEED     ?= 1
 EPISODES ?= 500
-POLICY_OUT   ?= results/policy_hallway.json
-CLUSTERS_OUT ?= results/policy_hallway.clusters.json
+FAMILIES ?= building grounds
+RUNS     ?= 2
+POLICY_OUT   ?= results/policy.json
+CLUSTERS_OUT ?= results/policy.clusters.json
 NAV_POLICY_HEADER ?= runtime_c/generated/nav_policy_data.h
 H_WEIGHT ?= 3
 CC       ?= gcc
@@ -19,7 +21,7 @@ C_OBJ    := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 CODEC_DIR := runtime_c/generated
 CODEC_ARGS := --database-name nav_can --use-float --use-round --node NAV
 
-.PHONY: venv lint test research-test train compress sweep reproduce results hil hil-cia402 socketcan compression bench \
+.PHONY: venv lint test research-test train compress building sweep reproduce results hil hil-cia402 socketcan compression bench \
   runtime-c c-check firmware firmware-test flash clean
 
 # The install builds the C extensions (setup.py), so it reruns when their C sources or the DBC change.
@@ -42,13 +44,23 @@ test: lint  ## lint and the test suite (tests/), on two processes (pytest-xdist;
 research-test: $(STAMP)  ## the research probes' tests (research/tests/)
 	$(BIN)/python -m pytest research/tests
 
-train: $(STAMP)  ## learn the hallway policy; run again after an interruption, it resumes
-	$(BIN)/blurnav train --config $(CONFIG) --episodes $(EPISODES) --seed $(SEED) --out $(POLICY_OUT) \
-	  $(if $(wildcard $(POLICY_OUT).ckpt),--resume)
+train: $(STAMP)  ## learn the policy over the FAMILIES' generated worlds, RUNS runs averaged; run again after an interruption, it resumes
+	$(BIN)/blurnav train --config $(CONFIG) --family $(FAMILIES) --episodes $(EPISODES) --seed $(SEED) \
+	  --runs $(RUNS) --workers 2 --runtime c --out $(POLICY_OUT)
 
-compress: $(STAMP)  ## cluster the learned policy (the fewest clusters, <= 8, within 1 % of its time) and generate the C header
-	$(BIN)/blurnav compress --policy $(POLICY_OUT) --episodes 100 --seed $(SEED) --h-weight $(H_WEIGHT) \
-	  --workers 2 --runtime c --out $(CLUSTERS_OUT) --header $(NAV_POLICY_HEADER) --plot results/clusters.png
+compress: $(STAMP)  ## cluster the learned policy on its worlds (the fewest clusters, <= 8 per leg kind, within 1 % of its time) and generate the C header
+	$(BIN)/blurnav compress --config $(CONFIG) --policy $(POLICY_OUT) --episodes 100 --seed $(SEED) \
+	  --h-weight $(H_WEIGHT) --workers 2 --runtime c --out $(CLUSTERS_OUT) --header $(NAV_POLICY_HEADER) \
+	  --plot results/clusters.png
+
+# the headline table: worlds like those learned over, every shipped scenario, and held-out
+# families, 100 episodes each on seeds no learning or compression episode used
+CHECK_FAMILIES ?= building grounds long maze
+CHECK_SCENARIOS ?= hallway hallway_2m hallway_4m hallway_6m multi outdoor
+building: $(STAMP)  ## the shipped cluster policy (C runtime) against the rules swept per world set and one rule for all (results/building)
+	$(BIN)/blurnav check --config $(CONFIG) --clusters $(CLUSTERS_OUT) --family $(CHECK_FAMILIES) \
+	  --scenario $(CHECK_SCENARIOS) --episodes 100 --seed 5001 --also learned:$(POLICY_OUT) \
+	  --also learned:results/policy_hallway.json --workers 2 --out results/building
 
 sweep: $(STAMP)  ## constant and dual-mode baselines on hallway (Fig. 7a, 7c)
 	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) \

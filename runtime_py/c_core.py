@@ -109,23 +109,27 @@ class CPolicyData:
     def __init__(self, mod, policy: ClusterPolicy):
         ffi = mod.ffi
         self.policy = policy
+        arrays = (policy.lo, policy.hi, policy.offset, policy.scale, policy.means)
         self._arrays = [
             ffi.new("float[]", [float(x) for x in np.ravel(a)])
-            for a in (policy.offset, policy.scale, policy.means, policy.velocities)
+            for a in (*arrays, policy.velocities)
         ]
         k = len(policy.velocities)
-        crc = policy_crc32(
-            POLICY_DATA_VERSION, policy.offset, policy.scale, policy.means, policy.velocities
-        )
+        last = k if policy.last_count is None else policy.last_count
+        crc = policy_crc32(POLICY_DATA_VERSION, policy.features, last, *arrays, policy.velocities)
         self.data = ffi.new(
             "nav_policy_data_t *",
             dict(
                 version=POLICY_DATA_VERSION,
+                features=policy.features,
                 count=k,
-                offset=self._arrays[0],
-                scale=self._arrays[1],
-                means=self._arrays[2],
-                velocity=self._arrays[3],
+                last_count=last,
+                lo=self._arrays[0],
+                hi=self._arrays[1],
+                offset=self._arrays[2],
+                scale=self._arrays[3],
+                means=self._arrays[4],
+                velocity=self._arrays[5],
                 means_len=3 * k,
                 velocity_len=k,
                 crc32=crc,
@@ -151,35 +155,32 @@ class CClusterPolicy:
         if status != self._m.lib.NAV_OK:
             raise ValueError(f"nav_policy_init: {_status_name(self._m, status)}")
         self.spec = policy.spec
+        self.room = policy.room
+        self.goal_distance = policy.goal_distance
 
     @property
     def rejected(self) -> int:
         return int(self._p.rejected)
 
     def __call__(self, f: Features) -> float:
-        status = self._m.lib.nav_policy_lookup(self._p, f.d, f.phi, f.h, self._v)
+        status = self._m.lib.nav_policy_lookup(self._p, f.d, f.phi, f.h, int(f.last), self._v)
         if status != self._m.lib.NAV_OK:
             raise ValueError(
-                f"nav_policy_lookup{(f.d, f.phi, f.h)}: {_status_name(self._m, status)}"
+                f"nav_policy_lookup{(f.d, f.phi, f.h, f.last)}: {_status_name(self._m, status)}"
             )
         return float(self._v[0])
 
 
 def check_c_state(cfg) -> None:
     """Refuse, with one ValueError line, a config whose features the C runtime does not compute:
-    nav_runtime.c measures d to the current waypoint (eq. 7, learning.goal_distance "waypoint")
-    and h as eq. 9's entropy (learning.room false)."""
+    nav_runtime.c measures d to the current waypoint (eq. 7, learning.goal_distance "waypoint");
+    h against the room (learning.room) and the last-leg flag it computes as the policy data say."""
     learning = getattr(cfg, "learning", None)
     goal = getattr(learning, "goal_distance", "waypoint")
     if goal != "waypoint":
         raise ValueError(
             f"learning.goal_distance = {goal!r}: the C runtime (nav_runtime.c) computes d to the "
             "current waypoint only (eq. 7, 'waypoint')"
-        )
-    if getattr(learning, "room", False):
-        raise ValueError(
-            "learning.room = true: the C runtime (nav_runtime.c) computes h as eq. 9's entropy "
-            "only, not relative to the room"
         )
 
 

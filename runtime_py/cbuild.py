@@ -56,17 +56,23 @@ const char *nav_status_name(nav_status_t status);
 POLICY_CDEF = """
 #define NAV_POLICY_EXPECTED_VERSION ...
 #define NAV_POLICY_MAX_CLUSTERS ...
+#define NAV_POLICY_F_LAST ...
+#define NAV_POLICY_F_ROOM ...
 typedef struct nav_policy_data {
-    uint32_t version; uint32_t count;
+    uint32_t version; uint32_t features; uint32_t count; uint32_t last_count;
+    const float *lo; const float *hi;
     const float *offset; const float *scale; const float *means; const float *velocity;
     uint32_t means_len; uint32_t velocity_len; uint32_t crc32;
 } nav_policy_data_t;
-typedef struct nav_policy { uint32_t count; uint32_t ready; uint32_t rejected; ...; } nav_policy_t;
+typedef struct nav_policy {
+    uint32_t features; uint32_t count; uint32_t last_count; uint32_t ready; uint32_t rejected;
+    ...;
+} nav_policy_t;
 nav_status_t nav_policy_init(nav_policy_t *self, const nav_policy_data_t *data);
 nav_status_t nav_policy_check(const nav_policy_data_t *data);
-nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, float *v_target);
-uint32_t nav_policy_data_crc(uint32_t version, uint32_t count, const float *offset,
-                             const float *scale, const float *means, const float *velocity);
+nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, uint32_t last,
+                               float *v_target);
+uint32_t nav_policy_data_crc(const nav_policy_data_t *data);
 uint32_t nav_crc32_update(uint32_t crc, const uint8_t *data, size_t len);
 """
 
@@ -272,14 +278,16 @@ typedef struct nav_runtime_params {
 typedef struct nav_runtime {
     nav_ukf_t ukf;
     uint32_t n_waypoints, goal_index, ticks;
-    REAL d, phi, h;
+    REAL h_shift[...];
+    REAL d, phi, h, h_feature;
+    uint32_t last;
     float v_target;
     uint32_t ready;
     ...;
 } nav_runtime_t;
 nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *params,
-                              const REAL (*waypoints)[2], uint32_t n_waypoints,
-                              const REAL x0[3], const REAL P0[9]);
+                              const REAL (*waypoints)[2], const REAL *rooms,
+                              uint32_t n_waypoints, const REAL x0[3], const REAL P0[9]);
 nav_status_t nav_runtime_step(nav_runtime_t *self, REAL d_left, REAL d_right,
                               const nav_obs_t *obs, uint32_t n_obs, nav_wheel_cmd_t *cmd);
 """

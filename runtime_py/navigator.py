@@ -11,7 +11,7 @@ from blurnav.runtime_py.controller import WheelCommand, steer
 from blurnav.runtime_py.features import Features, check_goal_distance, compute_features
 from blurnav.runtime_py.params import ControllerParams, FilterParams, RobotGeometry
 from blurnav.runtime_py.policies import Policy
-from blurnav.runtime_py.policies.base import PolicyError
+from blurnav.runtime_py.policies.base import PolicyError, outside
 from blurnav.runtime_py.ukf import PoseUKF
 
 __all__ = ["NavOutput", "Navigator"]
@@ -62,6 +62,11 @@ class Navigator:
         self.ctl, self.geo, self.policy = ctl, geo, policy
         self.decision_ticks = decision_ticks
         self.ticks = 0
+        self._seen = getattr(policy, "seen", None)
+        self.decisions = 0
+        """Policy decisions made."""
+        self.outside = 0
+        """Decisions in a state outside the ranges the policy learned from (its `seen`)."""
         self.v_target = 0.0
         if runtime == "c":
             from blurnav.runtime_py.c_core import CClusterPolicy, CPoseUKF, CSteer
@@ -157,6 +162,9 @@ class Navigator:
             raise RuntimeError("Navigator.decide needs a policy; use observe() and command()")
         if self.ticks % self.decision_ticks == 0:
             self.v_target = self.policy(f)
+            self.decisions += 1
+            if self._seen is not None and outside(self._seen, f):
+                self.outside += 1
         self.ticks += 1
         return self.v_target
 

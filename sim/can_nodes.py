@@ -151,12 +151,19 @@ class CameraNode(_Node):
 
 
 class MissionNode(_Node):
-    """The waypoint source: sends MISSION_START and the WAYPOINTs on each SYNC until the
-    controller's NAV_STATUS reports that it drives (Mode != 0)."""
+    """The waypoint source: sends MISSION_START and the WAYPOINTs (each with the room beside
+    the leg that ends at it, m: sim.scenario.leg_rooms) on each SYNC until the controller's
+    NAV_STATUS reports that it drives (Mode != 0)."""
 
-    def __init__(self, bus: can.BusABC, start, waypoints):
+    def __init__(self, bus: can.BusABC, start, waypoints, rooms):
         super().__init__(bus)
         self.start, self.waypoints = tuple(map(float, start)), [tuple(w) for w in waypoints]
+        self.rooms = [float(r) for r in rooms]
+        if len(self.rooms) != len(self.waypoints):
+            raise ValueError(
+                f"a mission needs one room per waypoint ({len(self.waypoints)}), "
+                f"got {len(self.rooms)}"
+            )
         self.acknowledged = False
 
     def on_message(self, msg: can.Message) -> None:
@@ -171,6 +178,6 @@ class MissionNode(_Node):
             x, y, th = self.start
             th = math.remainder(th, 2 * math.pi)
             self.send("MISSION_START", {"X": x, "Y": y, "Theta": th})
-            for i, (wx, wy) in enumerate(self.waypoints):
+            for i, ((wx, wy), room) in enumerate(zip(self.waypoints, self.rooms, strict=True)):
                 last = int(i == len(self.waypoints) - 1)
-                self.send("WAYPOINT", {"X": wx, "Y": wy, "Index": i, "Last": last})
+                self.send("WAYPOINT", {"X": wx, "Y": wy, "Index": i, "Last": last, "Room": room})

@@ -26,9 +26,11 @@ __all__ = [
     "FAMILY_DIR",
     "MIN_GAP",
     "Family",
+    "family_from_dict",
     "generate",
     "load_family",
     "scenario_toml",
+    "world_for",
 ]
 
 FAMILY_DIR = Path(__file__).resolve().parent.parent / "configs" / "families"
@@ -36,8 +38,8 @@ MIN_GAP = 1.0
 """m: the least distance between two bands that are not neighbours along the path."""
 END_MARGIN = 1.0
 """m of band behind the start and beyond the goal."""
-MIN_WIDTH = 1.2
-"""m: room for the 0.38 m robot, its stop distance and its heading error on both sides."""
+MIN_WIDTH = 1.0
+"""m: the 0.38 m robot with 0.31 m on each side, about twice its stop distance."""
 MAX_TRIES = 200
 """Draws of one leg before its path is drawn again, and of a path before the family is refused
 as too crowded to draw from."""
@@ -77,6 +79,14 @@ def load_family(name_or_path: str | Path) -> Family:
     """A family by name (a file in configs/families/) or by path; one ScenarioError line for a
     missing, malformed or out-of-range file."""
     where, data = read_named_toml(name_or_path, FAMILY_DIR, "family", "families")
+    return family_from_dict(data, where)
+
+
+def family_from_dict(data, where: str) -> Family:
+    """A family from its keys (a family file's tables, or a policy file's copy of them), checked
+    as load_family checks a file: one ScenarioError line naming `where`."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}: a family must be a table of {', '.join(sorted(_KEYS))}")
     if set(data) != _KEYS:
         extra, missing = sorted(set(data) - _KEYS), sorted(_KEYS - set(data))
         raise ScenarioError(f"{where}: unknown key(s) {extra}, missing key(s) {missing}")
@@ -167,6 +177,17 @@ def generate(family: Family, seed: int) -> Scenario:
         leaving_map_fails=family.kind == "open",
         landmark_density=density,
     )
+
+
+def world_for(worlds: "Scenario | Family | tuple[Family, ...]", seed: int) -> Scenario:
+    """The world of the evaluation episode of `seed`: a scenario itself, or of families the
+    world `seed` of family seed mod their number (one world per episode)."""
+    if isinstance(worlds, Scenario):
+        return worlds
+    families = (worlds,) if isinstance(worlds, Family) else tuple(worlds)
+    if not families or not all(isinstance(f, Family) for f in families):
+        raise ValueError(f"expected a Scenario, a Family or Families, got {worlds!r}")
+    return generate(families[seed % len(families)], seed)
 
 
 def scenario_toml(s: Scenario) -> str:

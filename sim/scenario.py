@@ -9,6 +9,7 @@ import numpy as np
 
 __all__ = [
     "ROOM_MAX",
+    "ROOM_RESOLUTION",
     "SCENARIO_DIR",
     "Scenario",
     "ScenarioError",
@@ -193,6 +194,9 @@ ROOM_MAX = 5.0
 """m: the room beside a leg with nothing to bound it (no walls, leaving the map allowed)."""
 _ROOM_STEP = 0.1
 """m between the points along a leg where the room is measured."""
+ROOM_RESOLUTION = 1.0 / 64.0
+"""m: rooms are rounded to this (at least one step), the resolution of the WAYPOINT frame's Room
+signal (protocol/blurnav.dbc), so the controller on the bus reads the rooms the simulator has."""
 
 
 def _ray_hits(p: np.ndarray, u: np.ndarray, segments) -> np.ndarray:
@@ -215,14 +219,15 @@ def leg_rooms(scenario: Scenario, lost_margin: float) -> tuple[float, ...]:
     """The room beside each leg, m, one per waypoint (the leg that ends at it): the least
     distance, square to the leg on either side, from the path to a wall, or, where leaving the
     map fails, to the mapped area's edge plus `lost_margin`; measured every _ROOM_STEP along
-    the leg, capped at ROOM_MAX. A corridor's legs on its centre line get its half width."""
+    the leg, capped at ROOM_MAX, rounded to ROOM_RESOLUTION. A corridor's legs on its centre line
+    get its half width."""
     edges = outline(scenario.mapped) if scenario.leaving_map_fails else []
     rooms = []
     points = [scenario.start[:2], *scenario.waypoints]
     for a, b in zip(points, points[1:], strict=False):
         length = math.dist(a, b)
         if length == 0.0:
-            rooms.append(ROOM_MAX)
+            rooms.append(ROOM_MAX)  # a multiple of ROOM_RESOLUTION
             continue
         u = np.array([b[0] - a[0], b[1] - a[1]]) / length
         k = np.linspace(0.0, length, max(1, math.ceil(length / _ROOM_STEP)) + 1)
@@ -234,5 +239,5 @@ def leg_rooms(scenario: Scenario, lost_margin: float) -> tuple[float, ...]:
             float(_ray_hits(p, n, list(scenario.walls)).min()),
             float(_ray_hits(p, n, edges).min()) + lost_margin,
         )
-        rooms.append(room)
+        rooms.append(max(1, round(room / ROOM_RESOLUTION)) * ROOM_RESOLUTION)
     return tuple(rooms)

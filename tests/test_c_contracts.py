@@ -68,7 +68,8 @@ def _runtime(m):
     rt = ffi.new("nav_runtime_t *")
     P0 = np.diag([2.5e-3, 2.5e-3, 1.2e-3]).ravel().tolist()
     wps = ffi.new("double[][2]", [[9.0, 0.0]])
-    assert lib.nav_runtime_init(rt, runtime_params(m, CFG), wps, 1, [1.0, 0.0, 0.0], P0) == 0
+    rooms = ffi.NULL  # the fixture policy reads eq. 9's h
+    assert lib.nav_runtime_init(rt, runtime_params(m, CFG), wps, rooms, 1, [1.0, 0.0, 0.0], P0) == 0
     return rt
 
 
@@ -115,7 +116,7 @@ def test_refused_inits_leave_the_state_as_it_was(m, x0, diag, alpha, n_wp):
     wps = ffi.new("double[][2]", [[float(i), 0.0] for i in range(max(n_wp, 1))])
     P0 = np.diag(diag).ravel().tolist()
     before = _bytes(m, rt)
-    status = lib.nav_runtime_init(rt, p, wps, n_wp, x0, P0)
+    status = lib.nav_runtime_init(rt, p, wps, ffi.NULL, n_wp, x0, P0)
     if status != lib.NAV_OK:
         assert _bytes(m, rt) == before, lib.nav_status_name(status)
     u = ffi.new("nav_ukf_t *")  # the filter alone, through its own init
@@ -232,7 +233,20 @@ def test_e2e_refusals_change_only_their_counter(m, frame, max_delta):
 @SETTINGS
 @given(
     field=st.sampled_from(
-        ["version", "count", "means_len", "velocity_len", "crc32", "offset", "velocity", "value"]
+        [
+            "version",
+            "features",
+            "count",
+            "last_count",
+            "means_len",
+            "velocity_len",
+            "crc32",
+            "lo",
+            "hi",
+            "offset",
+            "velocity",
+            "value",
+        ]  # fmt: skip
     ),
     value=st.integers(0, 2**32 - 1),
 )
@@ -245,9 +259,9 @@ def test_policy_init_refuses_a_bad_descriptor_changing_nothing(m, field, value):
     pol = ffi.new("nav_policy_t *")
     assert lib.nav_policy_init(pol, good.data) == lib.NAV_OK
     v = ffi.new("float *")
-    assert lib.nav_policy_lookup(pol, math.nan, 0.0, -10.0, v) == lib.NAV_E_NONFINITE
+    assert lib.nav_policy_lookup(pol, math.nan, 0.0, -10.0, 1, v) == lib.NAV_E_NONFINITE
     d = ffi.new("nav_policy_data_t *", good.data[0])
-    if field in ("offset", "velocity"):
+    if field in ("lo", "hi", "offset", "velocity"):
         setattr(d, field, ffi.NULL)
     elif field == "value":  # one data word changed (a copy of the arrays: good stays good)
         means = ffi.new("float[]", list(good.data.means[0 : good.data.means_len]))
@@ -264,10 +278,15 @@ def test_policy_init_refuses_a_bad_descriptor_changing_nothing(m, field, value):
         assert _bytes(m, pol) == before
         expected = {
             "version": lib.NAV_E_VERSION,
+            # the room flag alone is a sound descriptor of other data: its CRC fails
+            "features": lib.NAV_E_CRC if value == lib.NAV_POLICY_F_ROOM else lib.NAV_E_RANGE,
             "count": lib.NAV_E_RANGE,
+            "last_count": lib.NAV_E_RANGE,
             "means_len": lib.NAV_E_RANGE,
             "velocity_len": lib.NAV_E_RANGE,
             "crc32": lib.NAV_E_CRC,
+            "lo": lib.NAV_E_ARG,
+            "hi": lib.NAV_E_ARG,
             "offset": lib.NAV_E_ARG,
             "velocity": lib.NAV_E_ARG,
             "value": lib.NAV_E_CRC,

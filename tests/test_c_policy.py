@@ -48,9 +48,9 @@ def _init(mod, data=None):
     return p, mod.lib.nav_policy_init(p, data.data)
 
 
-def _lookup(mod, p, d, phi, h):
+def _lookup(mod, p, d, phi, h, last=1):
     v = mod.ffi.new("float *")
-    status = mod.lib.nav_policy_lookup(p, d, phi, h, v)
+    status = mod.lib.nav_policy_lookup(p, d, phi, h, last, v)
     return status, v[0]
 
 
@@ -108,10 +108,10 @@ def test_non_finite_inputs_are_rejected_and_counted(lib):
     p, _ = _init(lib)
     v = lib.ffi.new("float *", 7.0)
     for bad in ((math.nan, 0.0, -10.0), (1.0, math.inf, -10.0), (1.0, 0.0, -math.inf)):
-        assert lib.lib.nav_policy_lookup(p, *bad, v) == lib.lib.NAV_E_NONFINITE
+        assert lib.lib.nav_policy_lookup(p, *bad, 1, v) == lib.lib.NAV_E_NONFINITE
     assert p.rejected == 3 and v[0] == 7.0
-    assert lib.lib.nav_policy_lookup(lib.ffi.NULL, 1.0, 0.0, -10.0, v) == lib.lib.NAV_E_ARG
-    assert lib.lib.nav_policy_lookup(p, 1.0, 0.0, -10.0, lib.ffi.NULL) == lib.lib.NAV_E_ARG
+    assert lib.lib.nav_policy_lookup(lib.ffi.NULL, 1.0, 0.0, -10.0, 1, v) == lib.lib.NAV_E_ARG
+    assert lib.lib.nav_policy_lookup(p, 1.0, 0.0, -10.0, 1, lib.ffi.NULL) == lib.lib.NAV_E_ARG
     assert lib.lib.nav_policy_init(lib.ffi.NULL, lib.ffi.NULL) == lib.lib.NAV_E_ARG
 
 
@@ -125,7 +125,7 @@ int main(void)
     const nav_status_t st = nav_policy_init(&p, &d);
     d.count = 5u; /* a descriptor whose count disagrees with its arrays */
     printf("%s %s %d\\n", nav_status_name(st), nav_status_name(nav_policy_check(&d)),
-           (int)nav_policy_lookup(&p, 1.0f, 0.0f, -10.0f, &v));
+           (int)nav_policy_lookup(&p, 1.0f, 0.0f, -10.0f, 1u, &v));
     return 0;
 }
 """
@@ -171,7 +171,7 @@ def test_one_changed_byte_in_the_data_fails_init(tmp_path, lib):
 
 
 def test_wrong_format_version_fails_init(tmp_path, lib):
-    old = f"    {HEADER_FORMAT_VERSION}u, NAV_POLICY_CLUSTERS,"
+    old = f"    .version = {HEADER_FORMAT_VERSION}u,"
     built, run = _probe(
         tmp_path, lambda t: t.replace(old, old.replace(f"{HEADER_FORMAT_VERSION}u", "1u"))
     )
@@ -222,8 +222,8 @@ def test_two_headers_of_different_names_in_one_program(tmp_path):
         "    nav_policy_t a, b;\n    float va = 0.0f, vb = 0.0f;\n"
         "    if (nav_policy_init(&a, &pol_a_data) != NAV_OK || "
         "nav_policy_init(&b, &pol_b_data) != NAV_OK) {\n        return 1;\n    }\n"
-        "    (void)nav_policy_lookup(&a, 8.0f, 0.0f, -9.0f, &va);\n"
-        "    (void)nav_policy_lookup(&b, 8.0f, 0.0f, -9.0f, &vb);\n"
+        "    (void)nav_policy_lookup(&a, 8.0f, 0.0f, -9.0f, 1u, &va);\n"
+        "    (void)nav_policy_lookup(&b, 8.0f, 0.0f, -9.0f, 1u, &vb);\n"
         '    printf("%.9g %.9g\\n", (double)va, (double)vb);\n    return 0;\n}\n'
     )
     objs = compile_objects([src, *(C_DIR / "src" / f for f in ("nav_policy.c", "nav_crc32.c"))],
@@ -240,9 +240,8 @@ def test_two_headers_of_different_names_in_one_program(tmp_path):
 
 def test_python_crc_equals_the_header_crc():
     doc = json.loads(FIXTURE_JSON.read_text())
-    crc = policy_crc32(
-        HEADER_FORMAT_VERSION, doc["offset"], doc["scale"], doc["means"], doc["velocities"]
-    )
+    keys = ("lo", "hi", "offset", "scale", "means", "velocities")
+    crc = policy_crc32(HEADER_FORMAT_VERSION, 0, 4, *(doc[k] for k in keys))
     assert f"0x{crc:08X}u" in FIXTURE_H.read_text()
 
 
@@ -289,3 +288,92 @@ def test_the_periodic_lookup_equals_python_all_round_the_circle():
         assert v == policy(f), (d, phi, h)
         seen.add(v)
     assert len(seen) == 6
+
+
+def _two_set_policy(room: bool = False) -> ClusterPolicy:
+    """Six clusters in two sets, the first two serving the destination's leg, clamped to the
+    fixture's ranges."""
+    fx = ClusterPolicy.load(FIXTURE_JSON)
+    rng = np.random.default_rng(3)
+    means = rng.uniform(0, 1, (6, 3))
+    return ClusterPolicy(
+        fx.offset, fx.scale, means, [0.1, 1.0, 0.2, 0.3, 0.4, 1.0],
+        lo=fx.lo, hi=fx.hi, last_count=2, room=room,
+    )  # fmt: skip
+
+
+def test_the_last_leg_sets_and_the_clamp_look_up_alike_in_c_and_python():
+    """A two-set policy (learning.last_leg): states of the destination's leg reach only its
+    clusters, the others only theirs, in C as in Python; states far past the learned ranges
+    (d to 1 km, h to +-1e4 nats) look up as at the ranges' edges in both."""
+    from blurnav.runtime_py.features import Features
+
+    policy = _two_set_policy()
+    c = CClusterPolicy(policy)
+    rng = np.random.default_rng(4)
+    picked = {True: set(), False: set()}
+    for d, phi, h in rng.uniform([-5, -math.pi, -40], [1000, math.pi, 1e4], (4000, 3)):
+        for last in (True, False):
+            f = Features(d=float(d), phi=float(phi), h=float(h), last=last)
+            assert c(f) == policy(f), (d, phi, h, last)
+            j = policy.nearest(f.d, f.phi, f.h, last)
+            picked[last].add(j)
+            edge = Features(
+                d=float(np.clip(d, policy.lo[0], policy.hi[0])),
+                phi=f.phi,
+                h=float(np.clip(h, policy.lo[2], policy.hi[2])),
+                last=last,
+            )
+            assert policy.nearest(edge.d, edge.phi, edge.h, last) == j
+    assert picked[True] == {0, 1} and picked[False] == {2, 3, 4, 5}
+
+
+HOSTILE = {
+    "a NaN velocity": ("velocity", 0, math.nan),
+    "a negative velocity": ("velocity", 1, -1.0),
+    "a zero velocity": ("velocity", 1, 0.0),
+    "a velocity over the limit": ("velocity", 2, 10.5),
+    "a zero scale": ("scale", 0, 0.0),
+    "a NaN scale": ("scale", 2, math.nan),
+    "a negative scale": ("scale", 1, -0.1),
+    "an infinite mean": ("means", 4, math.inf),
+    "a NaN offset": ("offset", 1, math.nan),
+    "lo not below hi": ("lo", 0, 9.0),
+    "an infinite hi": ("hi", 2, math.inf),
+}
+
+
+@pytest.mark.parametrize("case", sorted(HOSTILE))
+def test_crc_valid_hostile_numbers_are_refused_and_change_nothing(lib, case):
+    """The CRC says the data arrived as written, not that they make sense: a descriptor whose
+    CRC is recomputed over a NaN, negative or out-of-range number is refused (NAV_E_RANGE), and
+    the nav_policy_t it was to be bound to is left byte for byte as it was."""
+    array, index, value = HOSTILE[case]
+    data = CPolicyData(lib, ClusterPolicy.load(FIXTURE_JSON))
+    _KEEP.append(data)
+    d = data.data
+    getattr(d, array)[index] = value
+    d.crc32 = lib.lib.nav_policy_data_crc(d)
+    p = lib.ffi.new("nav_policy_t *")
+    lib.ffi.memmove(p, b"\xa5" * lib.ffi.sizeof("nav_policy_t"), lib.ffi.sizeof("nav_policy_t"))
+    before = bytes(lib.ffi.buffer(p))
+    assert lib.lib.nav_policy_check(d) == lib.lib.NAV_E_RANGE
+    assert lib.lib.nav_policy_init(p, d) == lib.lib.NAV_E_RANGE
+    assert bytes(lib.ffi.buffer(p)) == before
+
+
+@pytest.mark.parametrize("features, last_count", [(4, 4), (1, 0), (1, 4), (0, 3), (3, 5)], ids=str)
+def test_unknown_features_and_a_last_count_the_flags_do_not_allow_are_refused(
+    lib, features, last_count
+):
+    """An unknown feature bit, a last-leg set that is empty or holds every cluster, a last
+    count without the flag, one past the count: NAV_E_RANGE, before the CRC is read."""
+    data = CPolicyData(lib, ClusterPolicy.load(FIXTURE_JSON))
+    _KEEP.append(data)
+    d = data.data
+    d.features, d.last_count = features, last_count
+    d.crc32 = lib.lib.nav_policy_data_crc(d)
+    assert lib.lib.nav_policy_check(d) == lib.lib.NAV_E_RANGE
+    d.features, d.last_count = 0, 4
+    d.crc32 = lib.lib.nav_policy_data_crc(d)
+    assert lib.lib.nav_policy_check(d) == lib.lib.NAV_OK

@@ -2,6 +2,7 @@
 the recorded sensor logs (open loop: both see the same inputs)."""
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -9,9 +10,11 @@ import numpy as np
 import pytest
 
 from blurnav.runtime_py.c_core import CPolicyData, c_module, runtime_params
+from blurnav.runtime_py.navigator import Navigator
 from blurnav.runtime_py.policies.clusters import ClusterPolicy
-from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.loop import make_navigator
+from blurnav.sim.generator import generate, load_family
+from blurnav.sim.scenario import leg_rooms, load_scenario
+from blurnav.trainer.loop import make_navigator, make_world
 from tools.parity import TRACES
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
@@ -34,11 +37,16 @@ def _c_runtime(mod, cfg, scenario, trace, policy_data):
     p = runtime_params(mod, cfg, policy_data)
     rt = ffi.new("nav_runtime_t *")
     wps = ffi.new("double[][2]", [list(w) for w in scenario.waypoints])
+    rooms = ffi.new("double[]", list(leg_rooms(scenario, cfg.world.lost_margin)))
     status = lib.nav_runtime_init(
-        rt, p, wps, len(scenario.waypoints), trace["x0"], list(np.ravel(trace["P0"]))
+        rt, p, wps, rooms, len(scenario.waypoints), trace["x0"], list(np.ravel(trace["P0"]))
     )
     assert status == lib.NAV_OK
+    _KEEP.extend([p, wps, rooms])
     return rt
+
+
+_KEEP = []  # what the runtimes point at outlives them
 
 
 @pytest.mark.parametrize("name", TRACES)
@@ -77,7 +85,9 @@ def test_c_runtime_refuses_bad_setup_and_input(mod, cfg, policy_data):
     bad = ffi.new("nav_runtime_t *")
     wps = ffi.new("double[][2]", [[9.0, 0.0]])
     assert (
-        lib.nav_runtime_init(bad, p, wps, 1, [0.0] * 3, [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4])
+        lib.nav_runtime_init(
+            bad, p, wps, ffi.NULL, 1, [0.0] * 3, [1e-4, 0, 0, 0, 1e-4, 0, 0, 0, 1e-4]
+        )
         == lib.NAV_E_ARG
     )
 
@@ -138,3 +148,71 @@ def test_a_refused_input_leaves_the_whole_runtime_state_unchanged(mod, cfg, poli
     before = bytes(ffi.buffer(rt))
     assert lib.nav_runtime_step(rt, 0.01, 0.01, ffi.NULL, 2, cmd) == lib.NAV_E_ARG
     assert bytes(ffi.buffer(rt)) == before
+
+
+def _room_policy() -> ClusterPolicy:
+    """The fixture's scales and ranges with two cluster sets (learning.last_leg) and h read
+    against the leg's room (learning.room), velocities spread so that most cells differ."""
+    fx = ClusterPolicy.load(DATA / "clusters_fixture.json")
+    rng = np.random.default_rng(5)
+    means = np.column_stack(
+        [rng.uniform(0, 1, 8), rng.uniform(0.4, 0.6, 8), rng.uniform(0.2, 0.9, 8)]
+    )
+    vel = [0.1, 1.0, 0.3, 0.2, 1.0, 0.4, 0.1, 1.0]
+    return ClusterPolicy(
+        fx.offset, fx.scale, means, vel, lo=fx.lo, hi=fx.hi, last_count=3, room=True
+    )
+
+
+def test_room_and_last_leg_features_are_computed_in_c_as_in_python(mod, cfg):
+    """A generated world of three legs (building family, world 4), driven closed-loop by the
+    Python navigator with a room and last-leg cluster policy and rooms that differ per leg (the
+    mission's; the feature's arithmetic does not depend on where they come from); the C runtime
+    sees the same sensor data and rooms. Each tick: the same goal, the same last-leg flag, ln(room)
+    of each leg bit for bit (glibc's log of the same double, as the navigator takes it), h
+    against the room as Python's within the filter's parity (1e-9), the same target velocity."""
+    scenario = generate(load_family("building"), 4)
+    rooms = (0.5, 1.75, 3.125)  # whole multiples of the mission frame's 1/64 m
+    assert len(scenario.waypoints) == 3
+    policy = _room_policy()
+    w = cfg.world
+    P0 = np.diag([w.init_xy_std**2, w.init_xy_std**2, w.init_theta_std**2])
+    nav = Navigator(
+        cfg.filter, cfg.controller, cfg.geometry, scenario.waypoints, scenario.start, P0, policy,
+        cfg.decision_ticks, "py", "waypoint", rooms,
+    )  # fmt: skip
+    world = make_world(cfg, scenario, 4)
+    data = CPolicyData(mod, policy)
+    ffi, lib = mod.ffi, mod.lib
+    p = runtime_params(mod, cfg, data)
+    rt = ffi.new("nav_runtime_t *")
+    wps = ffi.new("double[][2]", [list(x) for x in scenario.waypoints])
+    c_rooms = ffi.new("double[]", list(rooms))
+    assert (
+        lib.nav_runtime_init(rt, p, wps, c_rooms, 3, list(scenario.start), P0.ravel().tolist()) == 0
+    )
+    assert [rt.h_shift[i] for i in range(3)] == [math.log(r) for r in rooms] == nav._h_shift
+    assert (
+        lib.nav_runtime_init(rt, p, wps, ffi.NULL, 3, list(scenario.start), P0.ravel().tolist())
+        == lib.NAV_E_ARG
+    )
+    cmd = ffi.new("nav_wheel_cmd_t *")
+    lasts, goals, speeds = set(), set(), set()
+    for _ in range(3000):
+        r = world.sense()
+        rows = r.observation.rows
+        out = nav.step(r.odometry[0], r.odometry[1], rows)
+        obs = ffi.new("nav_obs_t[]", [tuple(x) for x in rows] or 1)
+        assert lib.nav_runtime_step(rt, *r.odometry, obs, len(rows), cmd) == 0
+        assert rt.goal_index == nav.goal_index
+        assert bool(rt.last) == out.features.last
+        assert rt.h_feature == pytest.approx(out.features.h, rel=1e-9, abs=1e-12)
+        assert rt.v_target == pytest.approx(out.v_target, abs=1e-7)
+        lasts.add(out.features.last)
+        goals.add(nav.goal_index)
+        speeds.add(round(out.v_target, 3))
+        world.step(out.command.v_left, out.command.v_right)
+        if world.ended() is not None:
+            break
+    assert world.ended() == "goal"
+    assert goals == {0, 1, 2} and lasts == {False, True} and len(speeds) >= 3

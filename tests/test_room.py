@@ -15,12 +15,11 @@ from blurnav.runtime_py.policies import PolicyError, parse_policy
 from blurnav.runtime_py.policies.artifact import write_artifact
 from blurnav.runtime_py.policies.learned import LearnedPolicy
 from blurnav.sim.generator import generate, load_family
-from blurnav.sim.scenario import ROOM_MAX, Scenario, leg_rooms, load_scenario
+from blurnav.sim.scenario import ROOM_MAX, ROOM_RESOLUTION, Scenario, leg_rooms, load_scenario
 from blurnav.trainer.compress import compress
 from blurnav.trainer.config import load_config
 from blurnav.trainer.loop import make_navigator, run_episode
 from blurnav.trainer.train import train
-from tools.firmware import params_header
 
 
 def _open(walls=(), fails=True, waypoints=((6.0, 0.0),)):
@@ -52,12 +51,15 @@ def test_a_generated_world_gives_each_leg_half_its_width(name):
         x0, y0, x1, y1 = s.mapped[0]
         half = min(x1 - x0, y1 - y0) / 2.0  # the first band's width across its leg
         want = half + (1.0 if fam.kind == "open" else 0.0)
-        assert leg_rooms(s, 1.0) == pytest.approx((want,) * len(s.waypoints), abs=1e-9)
+        # rounded to the mission frame's resolution
+        rooms = leg_rooms(s, 1.0)
+        assert rooms == pytest.approx((want,) * len(s.waypoints), abs=ROOM_RESOLUTION / 2)
+        assert all(r / ROOM_RESOLUTION == round(r / ROOM_RESOLUTION) for r in rooms)
 
 
 def test_the_narrowest_point_of_a_leg_sets_its_room():
     pinch = (((3.0, 0.4), (3.5, 0.4)),)  # a 0.5 m wall 0.4 m beside the middle of the leg
-    assert leg_rooms(_open(pinch), 1.0) == pytest.approx((0.4,))
+    assert leg_rooms(_open(pinch), 1.0) == pytest.approx((0.4,), abs=ROOM_RESOLUTION / 2)
     beyond = (((8.0, 0.4), (9.0, 0.4)),)  # beside the line, but past the leg's end
     assert leg_rooms(_open(beyond), 1.0) == pytest.approx((2.5,))
 
@@ -119,11 +121,14 @@ def test_a_room_policy_says_so_and_runs_only_where_h_is_counted_by_the_room(
     nav = make_navigator(room_cfg, outdoor, pol)
     assert nav._h_shift == pytest.approx([math.log(3.0)] * 3)
     assert run_episode(room_cfg, outdoor, pol, 1, runtime="c").ticks > 0
+    # the policy says what it reads: a config without the room still gives it the rooms
+    assert make_navigator(cfg, outdoor, pol)._h_shift == nav._h_shift
     with pytest.raises(PolicyError, match="relative to the room, this navigator has no rooms"):
-        make_navigator(cfg, outdoor, pol)
+        _nav(cfg, None, pol)
     plain = LearnedPolicy(pol.grid, pol.weights, pol.actions)
     with pytest.raises(PolicyError, match="as eq. 9's entropy, this navigator measures it"):
-        make_navigator(room_cfg, outdoor, plain)
+        _nav(cfg, [1.0, 2.0], plain)
+    assert make_navigator(room_cfg, outdoor, plain)._h_shift is None
     # the rules read whatever h the navigator gives them
     assert make_navigator(room_cfg, outdoor, parse_policy("dual:-5", room_cfg.policy))
 
@@ -142,28 +147,29 @@ def test_a_room_value_that_is_not_true_or_false_is_refused(tmp_path, room_policy
         LearnedPolicy.load(tmp_path / "p.json")
 
 
-def test_a_room_policy_is_refused_by_the_compression_before_any_work(
-    tmp_path, room_cfg, room_policy, hallway
-):
-    with pytest.raises(ValueError, match="learning.room"):
-        compress(
-            room_cfg,
-            hallway,
-            room_policy,
-            tmp_path / "c.json",
-            None,
-            "x",
-            3,
-            validation_episodes=2,
-            runtime="c",
-            max_clusters=2,
-        )
-    assert list(tmp_path.iterdir()) == [], "nothing written"
+def test_a_room_policy_compresses_to_a_header_that_says_so(tmp_path, room_cfg, room_policy):
+    """The cluster policy of a room policy reads h against the room ("room" in its file,
+    NAV_POLICY_F_ROOM in its header) and the C runtime binds it only with the rooms."""
+    doc, _ = compress(
+        room_cfg, load_scenario("outdoor"), room_policy, tmp_path / "c.json", tmp_path / "c.h",
+        "x", 3, validation_episodes=2, runtime="c", max_clusters=2,
+    )  # fmt: skip
+    assert doc["room"] is True and "last_count" not in doc
+    assert ".features = NAV_POLICY_F_ROOM," in (tmp_path / "c.h").read_text()
+    from blurnav.runtime_py.c_core import CPolicyData
+    from blurnav.runtime_py.policies.clusters import ClusterPolicy
 
-
-def test_the_c_runtime_refuses_a_room_config(room_cfg):
     m = c_module(True)
-    with pytest.raises(ValueError, match="learning.room = true"):
-        runtime_params(m, room_cfg)
-    with pytest.raises(ValueError, match="learning.room = true"):
-        params_header(room_cfg)
+    data = CPolicyData(m, ClusterPolicy.load(tmp_path / "c.json"))
+    p = runtime_params(m, room_cfg, data)
+    rt = m.ffi.new("nav_runtime_t *")
+    wps = m.ffi.new("double[][2]", [[6.0, 0.0]])
+    P0 = np.diag([1e-3, 1e-3, 1e-3]).ravel().tolist()
+    assert m.lib.nav_runtime_init(rt, p, wps, m.ffi.NULL, 1, [0.0] * 3, P0) == m.lib.NAV_E_ARG
+    for bad, status in ((0.0, m.lib.NAV_E_RANGE), (-1.0, m.lib.NAV_E_RANGE),
+                        (math.nan, m.lib.NAV_E_NONFINITE)):  # fmt: skip
+        rooms = m.ffi.new("double[]", [bad])
+        assert m.lib.nav_runtime_init(rt, p, wps, rooms, 1, [0.0] * 3, P0) == status
+    rooms = m.ffi.new("double[]", [3.0])
+    assert m.lib.nav_runtime_init(rt, p, wps, rooms, 1, [0.0] * 3, P0) == m.lib.NAV_OK
+    assert rt.h_shift[0] == math.log(3.0)

@@ -91,7 +91,7 @@ def bench_step(
                 lib.nav_ukf_predict(u, 0.01, 0.0101)
                 lib.nav_ukf_update(u, o, 5)
                 lib.nav_ukf_entropy(u, hv)
-                lib.nav_policy_lookup(p, 5.0, 0.0, hv[0], v)
+                lib.nav_policy_lookup(p, 5.0, 0.0, hv[0], 1, v)
             return 1e9 * (time.perf_counter() - t0) / steps
 
         return run

@@ -68,7 +68,16 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--policy", required=True, help="constant:V | dual:H | learned:PATH | clusters:PATH"
     )
-    ev.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
+    evw = ev.add_mutually_exclusive_group()
+    evw.add_argument(
+        "--scenario", default=None, help="scenario name or TOML path (default hallway)"
+    )
+    evw.add_argument(
+        "--family",
+        nargs="+",
+        default=None,
+        help="generated worlds instead: episode SEED+i in world SEED+i of family (SEED+i) mod N",
+    )
     ev.add_argument("--episodes", type=positive_int, default=100)
     ev.add_argument("--seed", type=seed_int, default=1, help="episode i uses seed SEED+i")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
@@ -101,6 +110,43 @@ def _parser() -> argparse.ArgumentParser:
     hl.add_argument("--json", action="store_true", help="print one JSON object")
     _common(hl)
 
+    ck = sub.add_parser(
+        "check",
+        help="is the shipped policy worth it on your worlds? its cluster policy on the C runtime "
+        "against the constants and the dual-mode rule swept on them",
+    )
+    ck.add_argument(
+        "--clusters",
+        default="results/policy.clusters.json",
+        help="the cluster policy to check (what the board runs)",
+    )
+    ck.add_argument(
+        "--scenario", nargs="+", default=[], help="scenario names or TOML paths, a set each"
+    )
+    ck.add_argument(
+        "--family", nargs="+", default=[], help="family names or TOML paths, a set of worlds each"
+    )
+    ck.add_argument("--episodes", type=positive_int, default=50, help="episodes per set")
+    ck.add_argument(
+        "--seed",
+        type=seed_int,
+        default=5001,
+        help="episode i uses seed SEED+i (and world SEED+i of a family); the default lies "
+        "apart from the seeds compression samples and validates on",
+    )
+    ck.add_argument(
+        "--also",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="another policy to run beside it on the same episodes (learned:PATH, ...); repeatable",
+    )
+    ck.add_argument(
+        "--out", default=None, help="also write the tables (check.md) and numbers (check.json) here"
+    )
+    ck.add_argument("--json", action="store_true", help="print one JSON object")
+    _common(ck)
+
     tr = sub.add_parser("train", help="learn a velocity policy with Sarsa(lambda)")
     where = tr.add_mutually_exclusive_group()
     where.add_argument("--scenario", default="hallway")
@@ -115,6 +161,18 @@ def _parser() -> argparse.ArgumentParser:
         "--episodes", type=positive_int, default=None, help="default: learning.episodes"
     )
     tr.add_argument("--seed", type=seed_int, default=1)
+    tr.add_argument(
+        "--runs",
+        type=positive_int,
+        default=1,
+        help="learn this many runs (seeds SEED.., on --workers processes) and write their mean "
+        "weights; each run is kept in --runs-dir, an interrupted one resumes on the next call",
+    )
+    tr.add_argument(
+        "--runs-dir",
+        default=None,
+        help="where --runs keeps its runs (default build/runs/<OUT's name>)",
+    )
     tr.add_argument("--out", required=True, help="policy artifact to write (JSON)")
     tr.add_argument("--resume", action="store_true", help="continue from OUT.ckpt")
     _common(tr)
@@ -129,7 +187,18 @@ def _parser() -> argparse.ArgumentParser:
 
     cp = sub.add_parser("compress", help="X-means compression of a learned policy + C header")
     cp.add_argument("--policy", required=True, help="learned policy artifact (JSON)")
-    cp.add_argument("--scenario", default="hallway")
+    cw = cp.add_mutually_exclusive_group()
+    cw.add_argument(
+        "--scenario",
+        default=None,
+        help="sample and validate on this scenario (default: the worlds the policy learned over)",
+    )
+    cw.add_argument(
+        "--family",
+        nargs="+",
+        default=None,
+        help="sample and validate on these families' generated worlds (default: as --scenario)",
+    )
     cp.add_argument("--episodes", type=positive_int, default=100)
     cp.add_argument("--seed", type=seed_int, default=1)
     cp.add_argument(
@@ -341,11 +410,13 @@ def _pm(ci) -> str:
 
 def _cmd_eval(args) -> int:
     from blurnav.runtime_py.policies import parse_policy
+    from blurnav.sim.generator import world_for
     from blurnav.trainer.evaluate import evaluate
     from blurnav.trainer.loop import run_episode
+    from blurnav.trainer.worlds import resolve_worlds
 
     cfg = load_config(args.config, args.set)
-    scenario = load_scenario(args.scenario)
+    scenario, _ = resolve_worlds(args.scenario, args.family)
     parse_policy(args.policy, cfg.policy)
     s = evaluate(
         cfg,
@@ -360,8 +431,9 @@ def _cmd_eval(args) -> int:
     if args.plot:
         from blurnav.trainer.plots import plot_episode
 
-        res = run_episode(cfg, scenario, parse_policy(args.policy, cfg.policy), args.seed, True)
-        plot_episode(res, scenario, args.plot, f"{args.policy} on {scenario.name}")
+        first = world_for(scenario, args.seed)
+        res = run_episode(cfg, first, parse_policy(args.policy, cfg.policy), args.seed, True)
+        plot_episode(res, first, args.plot, f"{args.policy} on {first.name}")
     if args.json:
         print(json.dumps(s.to_json()))
     else:
@@ -369,11 +441,109 @@ def _cmd_eval(args) -> int:
             f"{s.policy} on {s.scenario}, {s.episodes} episodes (seeds {s.seed}..):\n"
             f"  success rate     {s.success_rate:.1%}\n"
             f"  time to goal     {s.time_mean_s:.2f} {_pm(s.time_ci95_s)} s (95 % CI; "
-            f"failures count at the {scenario.timeout_s:g} s timeout)\n"
+            "failures count at their world's timeout)\n"
             f"  stops / episode  {s.stops_mean:.2f}\n"
             f"  timeouts         {s.timeouts}\n"
             f"  lost             {s.lost}"
+            + (
+                f"\n  outside learned {s.outside:.2%} of the decisions in a state beyond the "
+                "ranges it learned from"
+                if s.outside is not None
+                else ""
+            )
         )
+    return 0
+
+
+def _cmd_check(args) -> int:
+    import time
+
+    from blurnav.runtime_py.fileio import write_text_atomic
+    from blurnav.runtime_py.policies import parse_policy
+    from blurnav.runtime_py.policies.clusters import ClusterPolicy
+    from blurnav.sim.generator import family_from_dict, load_family
+    from blurnav.trainer.check import (
+        against,
+        as_json,
+        check_sets,
+        check_unseen,
+        report_lines,
+        verdict,
+    )
+
+    cfg = load_config(args.config, args.set)
+    policy = ClusterPolicy.load(args.clusters)
+    doc = json.loads(Path(args.clusters).read_text())
+    learned = None
+    for spec in args.also:
+        parse_policy(spec, cfg.policy)  # refuse a bad spec before any episode
+    learned_path = Path(args.clusters).with_name(
+        Path(args.clusters).name.replace(".clusters.json", ".json")
+    )
+    if learned_path.is_file() and learned_path != Path(args.clusters):
+        learned = json.loads(learned_path.read_text())
+    unseen = check_unseen(doc, learned, args.seed, args.episodes)
+    learned_over = [family_from_dict(f, args.clusters) for f in doc.get("families", [])]
+    sets, held_out = [], []
+    for name in args.scenario:
+        s = load_scenario(name)
+        sets.append((s.name, s))
+    for name in args.family:
+        f = load_family(name)
+        (sets if f in learned_over else held_out).append((f.name, (f,)))
+    if not sets and not held_out:
+        raise ValueError("check: name your worlds: --scenario FILE ... and/or --family FILE ...")
+    label = f"clusters:{args.clusters}"
+    policies = {label: policy, **{spec: spec for spec in args.also}}
+    t0 = time.monotonic()
+    progress = None if args.json else (lambda m: print(f"  running {m}", file=sys.stderr))
+    groups = []
+    for title, group in (
+        ("worlds like those it learned over, and scenarios", sets),
+        ("held-out families (generalization: none learned over)", held_out),
+    ):
+        if group:
+            res = check_sets(
+                cfg, policies, group, args.episodes, args.seed, args.workers, "c", progress
+            )
+            groups.append((title, res))
+    wall = time.monotonic() - t0
+    out = {
+        "clusters": args.clusters,
+        "unseen": unseen,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "wall_s": round(wall, 1),
+        "groups": [
+            {
+                "title": title,
+                "verdicts": {p: verdict(res, p) for p in policies},
+                "sets": as_json(res),
+            }
+            for title, res in groups
+        ],
+    }
+    lines = [
+        f"blurnav check --clusters {args.clusters}: {args.episodes} episodes per set, {unseen}",
+        f"(wall time {wall / 60:.1f} min, {args.workers} worker(s))",
+    ]
+    for g, (_, res) in zip(out["groups"], groups, strict=True):
+        lines += ["", f"## {g['title']}", ""]
+        for p in policies:
+            lines += report_lines(g["verdicts"][p], f"{p}" + (" (C runtime)" if p == label else ""))
+            lines.append("")
+        g["against"] = {spec: against(res, label, spec) for spec in args.also}
+        for spec, rows in g["against"].items():
+            lines.append(f"{label} against {spec}, paired over the same episodes:")
+            lines += [f"  {r['set']:<16} ratio {r['ratio']:.3f}  p {r['p']:.2g}" for r in rows] + [
+                ""
+            ]
+    if args.out:
+        folder = Path(args.out)
+        folder.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(folder / "check.json", json.dumps(out, indent=1) + "\n")
+        write_text_atomic(folder / "check.md", "\n".join(lines) + "\n")
+    print(json.dumps(out) if args.json else "\n".join(lines))
     return 0
 
 
@@ -396,6 +566,30 @@ def _cmd_train(args) -> int:
     else:
         scenario = load_scenario(args.scenario)
     episodes = args.episodes if args.episodes is not None else cfg.learning.episodes
+    if args.runs > 1:
+        from blurnav.trainer.train import train_runs
+
+        runs_dir = Path(args.runs_dir or Path("build") / "runs" / Path(args.out).stem)
+        try:
+            doc = train_runs(
+                cfg,
+                scenario,
+                episodes,
+                args.seed,
+                args.runs,
+                args.out,
+                runs_dir,
+                args.workers,
+                args.runtime,
+            )
+        except KeyboardInterrupt:
+            print(f"blurnav: interrupted; the same command resumes the runs in {runs_dir}")
+            return 130
+        print(
+            f"wrote {args.out} (sha256 {doc['sha256'][:12]}): the mean of {args.runs} runs, "
+            f"seeds {doc['seeds']}, each of {episodes} episodes (kept in {runs_dir})"
+        )
+        return 0
     try:
         doc = train(
             cfg,
@@ -433,9 +627,11 @@ def _cmd_average(args) -> int:
 def _cmd_compress(args) -> int:
     from blurnav.runtime_py.policies.learned import LearnedPolicy
     from blurnav.trainer.compress import compress, table_sizes
+    from blurnav.trainer.worlds import resolve_worlds
 
     cfg = load_config(args.config, args.set)
-    scenario = load_scenario(args.scenario)
+    scenario, which = resolve_worlds(args.scenario, args.family, args.policy)
+    print(f"compress: sampling and validating on {which}")
     command = (
         f"blurnav compress --policy {args.policy} --episodes {args.episodes} --seed {args.seed}"
         f" --v-weight {args.v_weight:g} --h-weight {args.h_weight:g} --refine {args.refine}"
@@ -642,6 +838,7 @@ def _cmd_sweep(args) -> int:
 COMMANDS = {
     "average": _cmd_average,
     "compare": _cmd_compare,
+    "check": _cmd_check,
     "compress": _cmd_compress,
     "eval": _cmd_eval,
     "header": _cmd_header,
@@ -652,7 +849,7 @@ COMMANDS = {
 }
 
 
-FOLDER_OUTPUTS = {"sweep", "reproduce"}
+FOLDER_OUTPUTS = {"sweep", "reproduce", "check"}
 """Commands whose --out is a folder; every other output option names a file."""
 
 

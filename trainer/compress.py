@@ -2,15 +2,15 @@
 v_target, cluster (d, phi, h, v) with X-means, and keep the cluster means and mean velocities;
 then choose how many clusters to keep by the time they cost.
 
-Normalization: d, phi, h by their discretization ranges (those of the learned policy's RBF grid),
-into [0, 1], as in the paper; v by the range of the action set, into [0, v_weight]. The runtime
-looks up only (d, phi, h), so v's weight sets how far a cluster may reach across states for the
-sake of one velocity: at 1 (the paper's [0, 1]) X-means splits states of like (d, phi, h) by v,
-and the nearest mean in (d, phi, h) then often belongs to a slow cluster (docs/choices.md: 0.5
-was chosen on worlds 101..200). h can be stretched too, into [0, h_weight] (default 1): the lookup
-then weighs entropy differences more, so the boundaries between the clusters' cells turn to
-follow the policy's entropy thresholds (docs/research/midpoint.md). It is folded into the
-stored scale of h, so the lookup (Python and C) is unchanged.
+Normalization: d, phi, h clamped to their discretization ranges (those of the learned policy's RBF
+grid, which clamps them too), then scaled into [0, 1], as in the paper; v by the range of the
+action set, into [0, v_weight]. The runtime looks up only (d, phi, h), so v's weight sets how far a
+cluster may reach across states for the sake of one velocity: at 1 (the paper's [0, 1]) X-means
+splits states of like (d, phi, h) by v, and the nearest mean in (d, phi, h) then often belongs to a
+slow cluster (docs/choices.md: 0.5 was chosen on worlds 101..200). h can be stretched too, into [0,
+h_weight] (default 1): the lookup then weighs entropy differences more, so the boundaries between
+the clusters' cells turn to follow the policy's entropy thresholds (docs/research/midpoint.md). It
+is folded into the stored scale of h, so the lookup (Python and C) is unchanged.
 
 phi is an angle, periodic as in the learner's RBF grid: it is clustered on the circle (as the
 point (cos, sin) of 2 pi phi_n, over 2 pi so that small differences keep their size), each
@@ -35,6 +35,14 @@ validation worlds (seeds disjoint from the sampled worlds, and from those a repo
 smallest K whose mean time is within `tolerance` of the full learned policy's on the same worlds,
 at the same success rate, is kept. `clusters` fixes K instead.
 One sample per policy decision (every policy.decision_period).
+
+The state it clusters is the one the policy reads: a policy learned with learning.room reads h
+against the leg's room (the samples are those features), and one learned with learning.last_leg
+tells the destination's leg from the legs before it, so each of the two is clustered apart (the
+same cap for both; K counts both) and the lookup searches the set of the state's leg. The
+samples come from the worlds the policy learned over: a scenario, or its families' generated
+worlds (world seed+i of each, disjoint from the learning episodes' worlds, whose seeds are drawn
+by trainer.train.episode_seed).
 """
 
 import json
@@ -56,10 +64,11 @@ from blurnav.runtime_py.policies.clusters import (
     wrapped_size,
 )
 from blurnav.runtime_py.policies.learned import LearnedPolicy
+from blurnav.sim.generator import world_for
 from blurnav.sim.scenario import Scenario
 from blurnav.trainer.cgen import policy_header, write_header
 from blurnav.trainer.config import Config
-from blurnav.trainer.evaluate import EvalSummary, run_many, summarize
+from blurnav.trainer.evaluate import EvalSummary, run_many, summarize, worlds_name
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.stats import paired
 from blurnav.trainer.xmeans import xmeans
@@ -88,19 +97,20 @@ REFINE_SWEEPS = 50
 the step size earlier)."""
 
 
-def collect_samples(
-    cfg: Config, scenario: Scenario, policy, episodes: int, seed: int, runtime: str = "py"
-):
-    """(d, phi, h) and v_target at every decision of `episodes` greedy episodes (seeds seed+i)."""
-    X, v = [], []
+def collect_samples(cfg: Config, scenario, policy, episodes: int, seed: int, runtime: str = "py"):
+    """(d, phi, h), the last-leg flag and v_target at every decision of `episodes` greedy
+    episodes (seeds seed+i) on `scenario` or, for families, on world seed+i of each
+    (sim.generator.world_for)."""
+    X, last, v = [], [], []
     n = cfg.decision_ticks
     for s in range(seed, seed + episodes):
-        tr = run_episode(cfg, scenario, policy, s, record=True, runtime=runtime).trace
+        tr = run_episode(cfg, world_for(scenario, s), policy, s, record=True, runtime=runtime).trace
         X.append(np.column_stack([tr["d"], tr["phi"], tr["h"]])[::n])
+        last.append(np.asarray(tr["last"], dtype=bool)[::n])
         v.append(tr["v"][::n])
     if not X:
-        return np.empty((0, 3)), np.empty(0)
-    return np.concatenate(X), np.concatenate(v)
+        return np.empty((0, 3)), np.empty(0, dtype=bool), np.empty(0)
+    return np.concatenate(X), np.concatenate(last), np.concatenate(v)
 
 
 def _embed(X, v, offset, scale, v_lo, v_span, v_weight) -> np.ndarray:
@@ -125,12 +135,14 @@ def _cluster_means(Z: np.ndarray, v: np.ndarray, labels: np.ndarray):
     return np.array(means, dtype=np.float32), np.array(vel, dtype=np.float32), counts
 
 
-def q_regret(learned: LearnedPolicy, X: np.ndarray) -> np.ndarray:
-    """n x A: at each sample (d, phi, h), what the learned Q-function says each action loses
-    against the greedy one (0 for the greedy action, >= 0 for the others)."""
+def q_regret(learned: LearnedPolicy, X: np.ndarray, last=None) -> np.ndarray:
+    """n x A: at each sample (d, phi, h) (heading for the destination where `last`, default
+    all), what the learned Q-function says each action loses against the greedy one (0 for the
+    greedy action, >= 0 for the others)."""
     if len(X) == 0:
         return np.empty((0, len(learned.actions)))
-    Q = np.array([learned.q(Features(*x)) for x in X])
+    last = np.ones(len(X), dtype=bool) if last is None else last
+    Q = np.array([learned.q(Features(*x, bool(f))) for x, f in zip(X, last, strict=True)])
     return Q.max(axis=1, keepdims=True) - Q
 
 
@@ -141,6 +153,17 @@ def cells(N: np.ndarray, means: np.ndarray, period: np.float32) -> np.ndarray:
     diff[..., 1] = wrapped_size(diff[..., 1], period)
     sq = diff * diff
     return np.argmin((sq[..., 0] + sq[..., 1]) + sq[..., 2], axis=1)
+
+
+def _set_cells(N, last, means, period, last_count) -> np.ndarray:
+    """cells() within each sample's cluster set: the first `last_count` means for the samples
+    heading for the destination, the others for the rest (last_count None: one set)."""
+    if last_count is None:
+        return cells(N, means, period)
+    out = np.empty(len(N), dtype=int)
+    out[last] = cells(N[last], means[:last_count], period)
+    out[~last] = last_count + cells(N[~last], means[last_count:], period)
+    return out
 
 
 def refine(
@@ -183,11 +206,12 @@ def refine(
     return means, action, best
 
 
-def _mean_regret(R, N, means, vel, actions, period) -> float:
+def _mean_regret(R, N, last, means, vel, actions, period, last_count) -> float:
     """Mean Q-regret per sample of a cluster lookup; a velocity that is not an action (an X-means
     mean) counts as the nearest action."""
     nearest = np.abs(actions[None, :] - vel[:, None]).argmin(axis=1)
-    return float(R[np.arange(len(N)), nearest[cells(N, means, period)]].mean())
+    picked = nearest[_set_cells(N, last, means, period, last_count)]
+    return float(R[np.arange(len(N)), picked].mean())
 
 
 @dataclass(frozen=True)
@@ -259,25 +283,22 @@ def compress(
     if len(outputs) == 2 and outputs[0].resolve() == outputs[1].resolve():
         raise ValueError(f"compress: the cluster policy and the header are both {out}")
     learned = LearnedPolicy.load(policy_path)  # refuses anything that is not a learned policy
-    if learned.grid.last_leg:
-        raise ValueError(
-            f"compress: {policy_path} was learned with learning.last_leg (a state of four "
-            "features); the cluster lookup reads (d, phi, h) only"
-        )
-    if learned.room:
-        raise ValueError(
-            f"compress: {policy_path} was learned with learning.room (h relative to the room); "
-            "the C runtime computes eq. 9's h only"
-        )
     if header is not None and learned.goal_distance != "waypoint":
         raise ValueError(
             f"compress: {policy_path} was learned with goal_distance = {learned.goal_distance!r};"
             " the C runtime computes d to the current waypoint (eq. 7): no header for it"
         )
     source = json.loads(Path(policy_path).read_text())
-    X, v = collect_samples(cfg, scenario, learned, episodes, seed, runtime)
+    X, last, v = collect_samples(cfg, scenario, learned, episodes, seed, runtime)
     if len(X) < MIN_SAMPLES:
         raise PolicyError(f"compress: {len(X)} samples, need at least {MIN_SAMPLES} to cluster")
+    two_sets = learned.grid.last_leg
+    if two_sets and min(last.sum(), (~last).sum()) < MIN_SAMPLES:
+        raise PolicyError(
+            f"compress: {policy_path} tells the destination's leg from the legs before it "
+            f"(learning.last_leg), but the sampled worlds gave {int(last.sum())} and "
+            f"{int((~last).sum())} samples of each; need {MIN_SAMPLES} of both (worlds with turns)"
+        )
     g = learned.grid
     offset = g.lows
     scale = np.array([1.0, 1.0, h_weight]) / (g.highs - g.lows)
@@ -285,10 +306,13 @@ def compress(
     v_lo, v_span = acts.min(), max(acts.max() - acts.min(), 1e-9)
     Z = _embed(X, v, offset, scale, v_lo, v_span, v_weight)
     off32, scale32 = np.asarray(offset, np.float32), np.asarray(scale, np.float32)
-    N = (X.astype(np.float32) - off32) * scale32  # as the lookup normalizes
-    period = TWO_PI_F32 * np.abs(scale32[1])
-    R = q_regret(learned, X)
+    lo32, hi32 = np.asarray(g.lows, np.float32), np.asarray(g.highs, np.float32)
+    # as the lookup normalizes: clamped to the learner's ranges, then scaled
+    N = (np.minimum(np.maximum(X.astype(np.float32), lo32), hi32) - off32) * scale32
+    period = TWO_PI_F32 * scale32[1]
+    R = q_regret(learned, X, last)
     act32 = np.asarray(learned.actions, dtype=np.float32)
+    sets = [last, ~last] if two_sets else [np.ones(len(X), dtype=bool)]
 
     seeds = list(validation)
 
@@ -296,29 +320,59 @@ def compress(
         rs = run_many(cfg, scenario, policy, seeds, workers, progress, runtime=runtime)
         return summarize(getattr(policy, "spec", "policy"), scenario, validation_seed, rs)
 
+    def model(cap: int):
+        """Each set's X-means model of at most `cap` clusters (refined), joined: means,
+        velocities, counts, labels, the first set's size, the BICs."""
+        parts, bics = [], []
+        for m in sets:
+            res = xmeans(Z[m], k_min=1, k_max=cap, seed=seed)
+            means, vel, counts = _cluster_means(Z[m], v[m], res.labels)
+            labels = res.labels
+            if refine_with == "q_regret":
+                means, a, _ = refine(N[m], R[m], period, means)
+                vel = act32[a]
+                labels = cells(N[m], means, period)
+                counts = [int(n) for n in np.bincount(labels, minlength=len(vel))]
+            parts.append((means, vel, counts, labels))
+            bics.append(res.bic)
+        means = np.concatenate([p[0] for p in parts]).astype(np.float32)
+        vel = np.concatenate([p[1] for p in parts]).astype(np.float32)
+        counts = [c for p in parts for c in p[2]]
+        labels = np.empty(len(X), dtype=int)
+        offset_k = 0
+        for m, p in zip(sets, parts, strict=True):
+            labels[m] = offset_k + np.asarray(p[3])
+            offset_k += len(p[1])
+        return means, vel, counts, labels, (len(parts[0][1]) if two_sets else None), bics
+
+    def policy_of(means, vel, k_last, label: str) -> ClusterPolicy:
+        return ClusterPolicy(
+            off32,
+            scale32,
+            means,
+            vel,
+            label,
+            learned.goal_distance,
+            lo32,
+            hi32,
+            k_last,
+            learned.room,
+        )
+
     full = scored(learned)
     tried: dict[int, tuple] = {}
     candidates: list[Candidate] = []
     chosen = None
     for cap in [clusters] if clusters is not None else range(1, max_clusters + 1):
-        res = xmeans(Z, k_min=1, k_max=cap, seed=seed)
-        means, vel, counts = _cluster_means(Z, v, res.labels)
+        means, vel, counts, labels, k_last, bics = model(cap)
         k = len(vel)
         if k in tried:  # the cap did not bind: the same best-BIC model as a smaller cap
             continue
-        labels = res.labels
-        if refine_with == "q_regret":
-            means, a, _ = refine(N, R, period, means)
-            vel = act32[a]
-            labels = cells(N, means, period)
-            counts = [int(n) for n in np.bincount(labels, minlength=k)]
-        regret = _mean_regret(R, N, means, vel, act32, period)
-        ev = scored(
-            ClusterPolicy(off32, scale32, means, vel, f"clusters(K={k})", learned.goal_distance)
-        )
+        regret = _mean_regret(R, N, last, means, vel, act32, period, k_last)
+        ev = scored(policy_of(means, vel, k_last, f"clusters(K={k})"))
         pr = paired(ev.times_s, full.times_s)
         c = Candidate(k, ev.time_mean_s, ev.success_rate, pr.ratio, pr.p, pr.p_wilcoxon, regret)
-        tried[k] = (res, means, vel, counts, labels)
+        tried[k] = (means, vel, counts, labels, k_last, bics)
         candidates.append(c)
         if clusters is None and c.ratio <= 1.0 + tolerance and c.success >= full.success_rate:
             chosen = c
@@ -334,21 +388,22 @@ def compress(
     else:
         chosen = min(candidates, key=lambda c: (c.success < full.success_rate, c.ratio))
         reason = (
-            f"no K <= {max_clusters} came within {100 * tolerance:g} % of the full policy; kept "
-            f"the fastest"
+            f"no K <= {max_clusters * len(sets)} came within {100 * tolerance:g} % of the full "
+            "policy; kept the fastest"
         )
-    res, means, vel, counts, labels = tried[chosen.clusters]
+    means, vel, counts, labels, k_last, bics = tried[chosen.clusters]
     doc = {
         "format": CLUSTER_FORMAT,
         "format_version": CLUSTER_VERSION,
         "source_policy_sha256": source["sha256"],
+        "worlds": worlds_name(scenario),
         "episodes": episodes,
         "seed": seed,
         "samples": len(X),
         "v_weight": v_weight,
         "h_weight": h_weight,
         "refine": refine_with,
-        "bic": res.bic,
+        "bic": bics[0] if len(bics) == 1 else bics,
         "selection": {
             "reason": reason,
             "tolerance": tolerance,
@@ -361,12 +416,22 @@ def compress(
             "chosen": chosen.clusters,
             "candidates": [asdict(c) for c in candidates],
         },
+        "lo": lo32.tolist(),
+        "hi": hi32.tolist(),
         "offset": off32.tolist(),
         "scale": scale32.tolist(),
         "means": means.tolist(),
         "velocities": vel.tolist(),
         "counts": counts,
     }
+    if k_last is not None:  # absent: one set of clusters for every leg
+        doc["last_count"] = k_last
+    if learned.room:  # absent: eq. 9's h
+        doc["room"] = True
+    if learned.seen is not None:
+        doc["seen"] = {name: list(r) for name, r in learned.seen.items()}
+    if "families" in source:
+        doc["families"] = source["families"]
     if learned.goal_distance != "waypoint":  # absent means eq. 7's distance
         doc["goal_distance"] = learned.goal_distance
     if header is not None:
@@ -386,5 +451,5 @@ def table_sizes(learned: LearnedPolicy, clusters: int) -> dict:
     return {
         "rbf_weights": 4 * learned.weights.size,
         "hand_reduced_120": 4 * 10 * 3 * 4,
-        "cluster_data": 4 * (3 + 3 + 3 * clusters + clusters),
+        "cluster_data": 4 * (4 * 3 + 3 * clusters + clusters),
     }

@@ -1,5 +1,7 @@
 """Evaluate a policy on a scenario over N episodes; episode i uses seed S + i whatever the policy,
-so two policies are compared on the same worlds."""
+so two policies are compared on the same worlds. Where a scenario is expected, families of
+generated worlds (a tuple of sim.generator.Family) serve too: the episode of seed s runs in
+world s of family s mod their number (sim.generator.world_for)."""
 
 import math
 from dataclasses import asdict, dataclass
@@ -7,10 +9,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from blurnav.runtime_py.policies import PolicyFactory, parse_policy
+from blurnav.sim.generator import Family, world_for
 from blurnav.sim.scenario import Scenario
 from blurnav.trainer.config import Config
 from blurnav.trainer.loop import EpisodeResult, run_episode
 from blurnav.trainer.stats import mean_ci95
+from blurnav.trainer.train import scenario_name
 
 __all__ = ["EvalSummary", "evaluate", "run_many", "scored_times", "summarize"]
 
@@ -32,6 +36,9 @@ class EvalSummary:
     lost: int
     times_s: tuple[float, ...]
     """Per-episode scored times, in seed order (for t-tests)."""
+    outside: float | None = None
+    """Share of the policy's decisions in a state outside the ranges it learned from (its
+    file's "seen"); None where the policy keeps none or the decisions were not counted."""
 
     def to_json(self) -> dict:
         """Strict JSON: one episode has no interval (its half-width is inf), written as null."""
@@ -42,17 +49,26 @@ class EvalSummary:
         return d
 
 
-def scored_times(results: list[EpisodeResult], scenario: Scenario) -> np.ndarray:
-    """Time to goal per episode; failures count at the timeout, so a policy cannot look fast by
-    getting lost early."""
-    return np.array([r.time_s if r.success else scenario.timeout_s for r in results])
+def scored_times(results: list[EpisodeResult], scenario) -> np.ndarray:
+    """Time to goal per episode; failures count at the timeout of their world, so a policy cannot
+    look fast by getting lost early."""
+    return np.array(
+        [r.time_s if r.success else world_for(scenario, r.seed).timeout_s for r in results]
+    )
+
+
+def worlds_name(scenario) -> str:
+    """A scenario's name, or families' `family:A+B:DIGEST` (trainer.train.scenario_name)."""
+    if isinstance(scenario, Scenario):
+        return scenario.name
+    return scenario_name(tuple(scenario) if not isinstance(scenario, Family) else scenario)
 
 
 def _run(
     cfg: Config, scenario: Scenario, spec, seed: int, runtime: str, kinds: dict | None
 ) -> EpisodeResult:
     policy = parse_policy(spec, cfg.policy, kinds) if isinstance(spec, str) else spec
-    return run_episode(cfg, scenario, policy, seed, runtime=runtime)
+    return run_episode(cfg, world_for(scenario, seed), policy, seed, runtime=runtime)
 
 
 def run_many(
@@ -86,13 +102,21 @@ def run_many(
 
 
 def summarize(
-    spec: str, scenario: Scenario, seed: int, results: list[EpisodeResult]
+    spec: str,
+    scenario: Scenario,
+    seed: int,
+    results: list[EpisodeResult],
+    seen: bool = False,
 ) -> EvalSummary:
+    """The summary of `results`; `seen`: the policy keeps the ranges it learned from, so the
+    share of decisions outside them is reported."""
     times = scored_times(results, scenario)
     mean, ci = mean_ci95(times)
+    decisions = sum(r.decisions for r in results)
+    share = sum(r.outside for r in results) / decisions if seen and decisions else None
     return EvalSummary(
         policy=spec,
-        scenario=scenario.name,
+        scenario=worlds_name(scenario),
         seed=seed,
         episodes=len(results),
         success_rate=float(np.mean([r.success for r in results])),
@@ -102,6 +126,7 @@ def summarize(
         timeouts=sum(r.outcome == "timeout" for r in results),
         lost=sum(r.outcome == "lost" for r in results),
         times_s=tuple(round(float(t), 6) for t in times),
+        outside=None if share is None else round(share, 6),
     )
 
 
@@ -120,5 +145,6 @@ def evaluate(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     seeds = list(range(seed, seed + episodes))
+    seen = getattr(parse_policy(spec, cfg.policy, kinds), "seen", None) is not None
     results = run_many(cfg, scenario, spec, seeds, workers, progress, runtime=runtime, kinds=kinds)
-    return summarize(spec, scenario, seed, results)
+    return summarize(spec, scenario, seed, results, seen)

@@ -25,7 +25,7 @@ from blurnav.runtime_py.can_node import CanControllerNode
 from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.sim.can_nodes import CameraNode, MissionNode, MotorDriverNode, SyncMaster
 from blurnav.sim.cia402 import Cia402Drive, SimClockNetwork
-from blurnav.sim.scenario import Scenario
+from blurnav.sim.scenario import Scenario, leg_rooms
 from blurnav.sim.world import Readings
 from blurnav.trainer.config import Config
 from blurnav.trainer.loop import Episode, EpisodeResult
@@ -250,7 +250,10 @@ class CanTransport:
                     Cia402Drive(SimClockNetwork(self.buses["motor_r"]), "R", drives),
                 ]
             self.camera = CameraNode(self.buses["camera"])
-            self.mission = MissionNode(self.buses["mission"], scenario.start, scenario.waypoints)
+            rooms = leg_rooms(scenario, cfg.world.lost_margin)
+            self.mission = MissionNode(
+                self.buses["mission"], scenario.start, scenario.waypoints, rooms
+            )
             if controller is not None:
                 self.nav = controller(self.buses["nav"])
             else:

@@ -36,7 +36,7 @@ __all__ = [
     "run_episode",
 ]
 
-TRACE_KEYS = ("t", "true", "est", "P", "d", "phi", "h", "v", "fused", "goal")
+TRACE_KEYS = ("t", "true", "est", "P", "d", "phi", "h", "last", "v", "fused", "goal")
 
 
 @dataclass
@@ -55,6 +55,10 @@ class EpisodeResult:
     link: Any = None
     """What the transport carried and counted (a CAN run: trainer.hil.LinkStats); None in
     process."""
+    decisions: int = 0
+    """Policy decisions the brain made (in process; 0 over a link)."""
+    outside: int = 0
+    """Of them, in a state outside the ranges the policy learned from (its file's "seen")."""
 
 
 class Transport(Protocol):
@@ -86,6 +90,7 @@ def make_navigator(
     covariance of the true initial-pose spread."""
     w = cfg.world
     P0 = np.diag([w.init_xy_std**2, w.init_xy_std**2, w.init_theta_std**2])
+    reads_room = getattr(policy, "room", cfg.learning.room)  # a policy says what it reads
     return Navigator(
         cfg.filter,
         cfg.controller,
@@ -97,7 +102,7 @@ def make_navigator(
         cfg.decision_ticks,
         runtime,
         cfg.learning.goal_distance,
-        leg_rooms(scenario, cfg.world.lost_margin) if cfg.learning.room else None,
+        leg_rooms(scenario, cfg.world.lost_margin) if reads_room else None,
     )
 
 
@@ -184,6 +189,7 @@ class Episode:
         tr["d"].append(out.features.d)
         tr["phi"].append(out.features.phi)
         tr["h"].append(out.features.h)
+        tr["last"].append(out.features.last)
         tr["v"].append(out.v_target)
         tr["fused"].append(out.fused)
         tr["goal"].append(nav.goal_index)
@@ -203,6 +209,7 @@ class Episode:
         if self._trace is not None:
             trace = {k: np.asarray(v) for k, v in self._trace.items()}
             trace["landmarks"] = self.world.landmarks.positions
+        nav = getattr(self.transport, "nav", None)  # the brain, where it runs in process
         return EpisodeResult(
             seed=self.seed,
             success=self.outcome == "goal",
@@ -212,6 +219,8 @@ class Episode:
             ticks=self.ticks,
             trace=trace,
             link=link,
+            decisions=getattr(nav, "decisions", 0),
+            outside=getattr(nav, "outside", 0),
         )
 
 

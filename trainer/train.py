@@ -43,7 +43,9 @@ __all__ = [
 ]
 
 CHECKPOINT_FORMAT = "blurnav-train-checkpoint"
-CHECKPOINT_VERSION = 3  # 2: the running weight sum of learning.average_last; 3: run.episodes
+CHECKPOINT_VERSION = (
+    4  # 2: the running weight sum of learning.average_last; 3: run.episodes; 4: seen
+)
 CURVE_KEYS = ("time_s", "return", "success", "steps", "stops")
 
 
@@ -87,11 +89,12 @@ def _package_version() -> str:
 
 
 def run_training_episode(
-    env: BlurNavEnv, learner: SarsaLambda, seed: int, k: int, eps: float, families=()
+    env: BlurNavEnv, learner: SarsaLambda, seed: int, k: int, eps: float, families=(), seen=None
 ):
     """One learning episode; returns (time_s, return, success, steps, stops). With `families`
     (sim.generator.Family, a tuple of them) episode k's world is family k mod their number's
-    world of the episode's seed."""
+    world of the episode's seed. `seen`, a SEEN dict of [low, high] lists, is widened to every
+    state the learner decided in."""
     s = episode_seed(seed, k)
     options = None if not families else {"scenario": generate(families[k % len(families)], s)}
     obs, _ = env.reset(seed=s, options=options)
@@ -101,6 +104,8 @@ def run_training_episode(
     a = learner.act(phi, rng, eps)
     ret, steps = 0.0, 0
     while True:
+        if seen is not None:
+            _widen(seen, obs)
         obs, r, terminated, truncated, info = env.step(a)
         ret += r
         steps += 1
@@ -114,6 +119,19 @@ def run_training_episode(
             break
         phi, a = phi_next, a_next
     return info["t"], ret, bool(info["at_goal"]), steps, info["stops"]
+
+
+SEEN = {"d": 0, "phi": 1, "h": 2}
+"""The features whose range seen in learning a policy artifact keeps ("seen"), by their index in
+the observation."""
+
+
+def _widen(seen: dict, obs) -> None:
+    """`seen` (empty before the first state) widened to the state `obs`."""
+    for name, i in SEEN.items():
+        x = float(obs[i])
+        lo, hi = seen.get(name, (x, x))
+        seen[name] = [min(lo, x), max(hi, x)]
 
 
 def train(
@@ -157,6 +175,7 @@ def train(
         "episodes": episodes,
     }
     curve: dict[str, list] = {k: [] for k in CURVE_KEYS}
+    seen: dict[str, list[float]] = {}  # the range of each SEEN feature, from the first state on
     n_avg = min(cfg.learning.average_last, episodes)  # the weights after these last episodes
     w_sum = np.zeros_like(learner.W)
     start = 0
@@ -172,13 +191,27 @@ def train(
             )
         if doc["run"] != run_id:
             raise PolicyError(f"--resume: {ckpt} is of another run ({doc['run']}, not {run_id})")
-        learner.W = np.array(doc["weights"], dtype=float)
-        w_sum = np.array(doc["weights_sum"], dtype=float)
-        curve = {k: list(doc["curve"][k]) for k in CURVE_KEYS}
-        start = doc["next_episode"]
+        start = doc.get("next_episode")
+        if isinstance(start, bool) or not isinstance(start, int) or not 0 <= start < episodes:
+            raise PolicyError(f"--resume: {ckpt}: next_episode must be in 0..{episodes - 1}")
+        try:
+            curve = {k: list(doc["curve"][k]) for k in CURVE_KEYS}
+            seen = {name: [float(x) for x in doc["seen"][name]] for name in doc["seen"]}
+            if set(seen) - set(SEEN) or any(len(v) != 2 for v in seen.values()):
+                raise ValueError("seen names unknown features or is not [low, high]")
+            learner.W = np.array(doc["weights"], dtype=float).reshape(learner.W.shape)
+            w_sum = np.array(doc["weights_sum"], dtype=float).reshape(learner.W.shape)
+        except (KeyError, TypeError, ValueError) as e:
+            raise PolicyError(f"--resume: {ckpt} is not a sound checkpoint ({e})") from None
+        if any(len(v) != start for v in curve.values()) or not (
+            np.isfinite(learner.W).all() and np.isfinite(w_sum).all()
+        ):
+            raise PolicyError(
+                f"--resume: {ckpt}: its curve and weights disagree with next_episode {start}"
+            )
 
     def save_checkpoint(done: tuple) -> None:
-        next_episode, W, W_sum, done_curve = done
+        next_episode, W, W_sum, done_curve, done_seen = done
         write_artifact(
             {
                 "format": CHECKPOINT_FORMAT,
@@ -188,6 +221,7 @@ def train(
                 "weights": W.tolist(),
                 "weights_sum": W_sum.tolist(),
                 "curve": done_curve,
+                "seen": done_seen,
             },
             ckpt,
         )
@@ -196,7 +230,13 @@ def train(
         """The state after k whole episodes (copies): what a checkpoint holds. An interrupt in
         the middle of episode k saves the state at its start, so the resumed run learns episode
         k once, from the same weights, and ends byte-identical to an uninterrupted run."""
-        return k, learner.W.copy(), w_sum.copy(), {key: list(v) for key, v in curve.items()}
+        return (
+            k,
+            learner.W.copy(),
+            w_sum.copy(),
+            {key: list(v) for key, v in curve.items()},
+            {key: list(v) for key, v in seen.items()},
+        )
 
     eps = cfg.learning.epsilon
     bar = tqdm(total=episodes, initial=start, desc="train", disable=not progress, leave=False)
@@ -204,7 +244,9 @@ def train(
     done = finished(k)
     try:
         while k < episodes:
-            t, ret, ok, steps, stops = run_training_episode(env, learner, seed, k, eps, families)
+            t, ret, ok, steps, stops = run_training_episode(
+                env, learner, seed, k, eps, families, seen
+            )
             for key, v in zip(CURVE_KEYS, (t, ret, ok, steps, stops), strict=True):
                 curve[key].append(round(v, 9) if isinstance(v, float) else v)
             if k + 1 > episodes - n_avg:
@@ -241,7 +283,10 @@ def train(
         "weights": (w_sum / n_avg if n_avg else learner.W).tolist(),
         "config": cfg.raw,
         "curve": curve,
+        "seen": seen,
     }
+    if families:  # the worlds it learned over, for compression and checks to draw from
+        artifact["families"] = [dataclasses.asdict(f) for f in families]
     if n_avg:
         artifact["averaged_episodes"] = n_avg
     if cfg.learning.goal_distance != "waypoint":  # absent means eq. 7's distance
@@ -255,7 +300,16 @@ def train(
     return artifact
 
 
-_SAME = ("actions", "rbf", "config", "episodes", "scenario", "runtime", "averaged_episodes")
+_SAME = (
+    "actions",
+    "rbf",
+    "config",
+    "episodes",
+    "scenario",
+    "families",
+    "runtime",
+    "averaged_episodes",
+)
 """What the runs a policy averages must share: everything but the seed (and what it drew)."""
 
 
@@ -287,6 +341,11 @@ def average_policies(paths, out: str | Path) -> dict:
             "twice; the runs must differ in their seed"
         )
     artifact = {k: v for k, v in first.items() if k not in ("seed", "curve", "sha256")}
+    if all("seen" in d for d in docs):  # the union of the ranges the runs saw
+        artifact["seen"] = {
+            name: [min(d["seen"][name][0] for d in docs), max(d["seen"][name][1] for d in docs)]
+            for name in SEEN
+        }
     artifact.update(
         seeds=seeds,
         averaged_runs=[d["sha256"] for d in docs],
@@ -295,3 +354,60 @@ def average_policies(paths, out: str | Path) -> dict:
     )
     artifact["sha256"] = write_artifact(artifact, out)
     return artifact
+
+
+def _member_done(path: Path, run: dict) -> bool:
+    """Whether `path` holds the finished run `run` (seed, worlds, config, episodes, runtime)."""
+    if not path.is_file():
+        return False
+    try:
+        doc = load_artifact(path, LEARNED_FORMAT, LEARNED_VERSION)
+    except PolicyError:
+        return False
+    return all(doc.get(k) == v for k, v in run.items())
+
+
+def train_runs(
+    cfg: Config,
+    scenario: Scenario | Family | tuple[Family, ...],
+    episodes: int,
+    seed: int,
+    runs: int,
+    out: str | Path,
+    workdir: str | Path,
+    workers: int = 1,
+    runtime: str = "py",
+) -> dict:
+    """`runs` learning runs of seeds seed..seed+runs-1 (each written to `workdir`/seed-S.json,
+    on `workers` processes) and their mean (average_policies) written to `out`. A run already
+    finished with these inputs is kept, one interrupted resumes from its checkpoint, so running
+    it again after an interruption ends byte-identical to an uninterrupted run."""
+    if runs < 2:
+        raise ValueError(f"train_runs: needs at least 2 runs to average, got {runs}")
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(seed, seed + runs))
+    paths = [workdir / f"seed-{s}.json" for s in seeds]
+    todo = []
+    for s, p in zip(seeds, paths, strict=True):
+        run = {
+            "seed": s,
+            "episodes": episodes,
+            "scenario": scenario_name(scenario),
+            "config": cfg.raw,
+            "runtime": runtime,
+        }
+        if not _member_done(p, run):
+            todo.append((s, p))
+
+    def one(s: int, p: Path) -> None:
+        train(cfg, scenario, episodes, s, p, checkpoint_path(p).is_file(), runtime=runtime)
+
+    if workers <= 1 or len(todo) <= 1:
+        for s, p in todo:
+            one(s, p)
+    else:
+        from joblib import Parallel, delayed  # only with workers: its import costs a start
+
+        Parallel(n_jobs=min(workers, len(todo)))(delayed(one)(s, p) for s, p in todo)
+    return average_policies(paths, out)

@@ -45,7 +45,7 @@ int main(int argc, char **argv)
         }
         (void)nav_ukf_update(&ukf, obs, 5u);
         (void)nav_ukf_entropy(&ukf, &h);
-        (void)nav_policy_lookup(&pol, NAV_R(5.0), NAV_R(0.0), (float)h, &v);
+        (void)nav_policy_lookup(&pol, NAV_R(5.0), NAV_R(0.0), (float)h, 1u, &v);
         sink += v;
     }
     clock_gettime(CLOCK_MONOTONIC, &t1);

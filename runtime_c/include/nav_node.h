@@ -64,6 +64,7 @@ typedef struct nav_node {
     nav_real_t start[3];
     uint32_t have_start;
     nav_real_t wp[NAV_MAX_WAYPOINTS][2];
+    nav_real_t wp_room[NAV_MAX_WAYPOINTS]; ///< m, the room beside the leg to each waypoint
     uint32_t wp_mask;           ///< bit i: waypoint i received
     uint32_t wp_last;           ///< index of the destination + 1; 0 while unknown
     /* wheels: 0 left, 1 right */

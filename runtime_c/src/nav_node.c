@@ -209,8 +209,8 @@ static nav_status_t try_start(nav_node_t *self)
         self->wp_mask != ((1u << n) - 1u)) {
         return NAV_OK;
     }
-    st = nav_runtime_init(&self->rt, &self->p.runtime, (const nav_real_t(*)[2])self->wp, n,
-                          self->start, self->p.P0);
+    st = nav_runtime_init(&self->rt, &self->p.runtime, (const nav_real_t(*)[2])self->wp,
+                          self->wp_room, n, self->start, self->p.P0);
     if (st != NAV_OK) {
         self->mode = NAV_MODE_REFUSED;
         return st;
@@ -244,11 +244,13 @@ static nav_status_t rx_mission(nav_node_t *self, const nav_can_frame_t *f)
         (void)nav_can_waypoint_unpack(&m, f->data, f->len);
         if (!nav_can_waypoint_x_is_in_range(m.x) || !nav_can_waypoint_y_is_in_range(m.y) ||
             !nav_can_waypoint_index_is_in_range(m.index) ||
+            !nav_can_waypoint_room_is_in_range(m.room) ||
             (uint32_t)m.index >= (uint32_t)NAV_MAX_WAYPOINTS) {
             return refuse_range(self);
         }
         self->wp[m.index][0] = (nav_real_t)nav_can_waypoint_x_decode(m.x);
         self->wp[m.index][1] = (nav_real_t)nav_can_waypoint_y_decode(m.y);
+        self->wp_room[m.index] = (nav_real_t)nav_can_waypoint_room_decode(m.room);
         self->wp_mask |= 1u << m.index;
         if (m.last != 0u) {
             self->wp_last = (uint32_t)m.index + 1u;

@@ -18,36 +18,80 @@ static uint32_t crc_floats(uint32_t crc, const float *x, size_t n)
     return crc;
 }
 
-uint32_t nav_policy_data_crc(uint32_t version, uint32_t count, const float *offset,
-                             const float *scale, const float *means, const float *velocity)
+uint32_t nav_policy_data_crc(const nav_policy_data_t *data)
 {
-    uint32_t crc = nav_crc32_u32(0u, version);
-    crc = nav_crc32_u32(crc, count);
-    crc = crc_floats(crc, offset, 3u);
-    crc = crc_floats(crc, scale, 3u);
-    crc = crc_floats(crc, means, 3u * (size_t)count);
-    return crc_floats(crc, velocity, (size_t)count);
+    uint32_t crc = nav_crc32_u32(0u, data->version);
+    crc = nav_crc32_u32(crc, data->features);
+    crc = nav_crc32_u32(crc, data->count);
+    crc = nav_crc32_u32(crc, data->last_count);
+    crc = crc_floats(crc, data->lo, 3u);
+    crc = crc_floats(crc, data->hi, 3u);
+    crc = crc_floats(crc, data->offset, 3u);
+    crc = crc_floats(crc, data->scale, 3u);
+    crc = crc_floats(crc, data->means, 3u * (size_t)data->count);
+    return crc_floats(crc, data->velocity, (size_t)data->count);
+}
+
+static int all_finite(const float *x, size_t n)
+{
+    size_t i;
+    for (i = 0; i < n; ++i) {
+        if (!isfinite(x[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* every number of CRC-valid data within what a lookup can work with: a CRC says the data arrived
+   as written, not that what was written makes sense */
+static int numbers_sound(const nav_policy_data_t *data)
+{
+    uint32_t i;
+    if (!all_finite(data->lo, 3u) || !all_finite(data->hi, 3u) || !all_finite(data->offset, 3u) ||
+        !all_finite(data->scale, 3u) || !all_finite(data->means, 3u * (size_t)data->count)) {
+        return 0;
+    }
+    for (i = 0; i < 3u; ++i) {
+        if (!(data->lo[i] < data->hi[i]) || !(data->scale[i] > 0.0f)) {
+            return 0;
+        }
+    }
+    for (i = 0; i < data->count; ++i) {
+        /* NaN fails both comparisons */
+        if (!(data->velocity[i] > 0.0f && data->velocity[i] <= NAV_POLICY_MAX_VELOCITY)) {
+            return 0;
+        }
+    }
+    return 1;
 }
 
 nav_status_t nav_policy_check(const nav_policy_data_t *data)
 {
-    if (data == NULL || data->offset == NULL || data->scale == NULL || data->means == NULL ||
-        data->velocity == NULL) {
+    uint32_t last_ok;
+    if (data == NULL || data->lo == NULL || data->hi == NULL || data->offset == NULL ||
+        data->scale == NULL || data->means == NULL || data->velocity == NULL) {
         return NAV_E_ARG;
     }
     if (data->version != NAV_POLICY_EXPECTED_VERSION) {
         return NAV_E_VERSION;
     }
-    /* the lengths before any read of the arrays: a count that disagrees with them is refused */
-    if (data->count < 1u || data->count > NAV_POLICY_MAX_CLUSTERS ||
-        data->means_len != 3u * data->count || data->velocity_len != data->count) {
+    /* the counts before any read of the arrays: a count that disagrees with them is refused */
+    if ((data->features & ~NAV_POLICY_F_KNOWN) != 0u || data->count < 1u ||
+        data->count > NAV_POLICY_MAX_CLUSTERS || data->means_len != 3u * data->count ||
+        data->velocity_len != data->count) {
         return NAV_E_RANGE;
     }
-    if (nav_policy_data_crc(data->version, data->count, data->offset, data->scale, data->means,
-                            data->velocity) != data->crc32) {
+    last_ok = (data->features & NAV_POLICY_F_LAST) != 0u
+                  ? (data->last_count >= 1u && data->last_count < data->count)
+                  : (data->last_count == data->count);
+    if (!last_ok) {
+        return NAV_E_RANGE;
+    }
+    if (nav_policy_data_crc(data) != data->crc32) {
         return NAV_E_CRC;
     }
-    return NAV_OK;
+    return numbers_sound(data) ? NAV_OK : NAV_E_RANGE;
 }
 
 nav_status_t nav_policy_init(nav_policy_t *self, const nav_policy_data_t *data)
@@ -60,11 +104,15 @@ nav_status_t nav_policy_init(nav_policy_t *self, const nav_policy_data_t *data)
     if (st != NAV_OK) {
         return st;
     }
+    self->lo = data->lo;
+    self->hi = data->hi;
     self->offset = data->offset;
     self->scale = data->scale;
     self->means = data->means;
     self->velocity = data->velocity;
+    self->features = data->features;
     self->count = data->count;
+    self->last_count = data->last_count;
     self->rejected = 0u;
     self->ready = 1u;
     return NAV_OK;
@@ -80,13 +128,20 @@ static float wrapped_size(float e, float p)
     return a > 0.5f * p ? p - a : a;
 }
 
-nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, float *v_target)
+/* x clamped to [lo, hi] (lo < hi, x finite) */
+static float clamp(float x, float lo, float hi)
+{
+    return x < lo ? lo : (x > hi ? hi : x);
+}
+
+nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, uint32_t last,
+                               float *v_target)
 {
     float n[3];
     float period;
     float best = 0.0f;
-    uint32_t j;
-    uint32_t arg = 0u;
+    uint32_t j, first, end;
+    uint32_t arg;
     if (self == NULL || v_target == NULL) {
         return NAV_E_ARG;
     }
@@ -97,18 +152,28 @@ nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, 
         self->rejected++;
         return NAV_E_NONFINITE;
     }
-    n[0] = (d - self->offset[0]) * self->scale[0];
-    n[1] = (phi - self->offset[1]) * self->scale[1];
-    n[2] = (h - self->offset[2]) * self->scale[2];
-    period = NAV_POLICY_TWO_PI * fabsf(self->scale[1]); /* 2 pi rad, normalized */
-    for (j = 0u; j < self->count; ++j) {
+    n[0] = (clamp(d, self->lo[0], self->hi[0]) - self->offset[0]) * self->scale[0];
+    n[1] = (clamp(phi, self->lo[1], self->hi[1]) - self->offset[1]) * self->scale[1];
+    n[2] = (clamp(h, self->lo[2], self->hi[2]) - self->offset[2]) * self->scale[2];
+    period = NAV_POLICY_TWO_PI * self->scale[1]; /* 2 pi rad, normalized */
+    first = 0u;
+    end = self->count;
+    if ((self->features & NAV_POLICY_F_LAST) != 0u) {
+        if (last != 0u) {
+            end = self->last_count;
+        } else {
+            first = self->last_count;
+        }
+    }
+    arg = first;
+    for (j = first; j < end; ++j) {
         const float *m = &self->means[3u * j];
         const float e0 = n[0] - m[0];
         const float e1 = wrapped_size(n[1] - m[1], period);
         const float e2 = n[2] - m[2];
         /* dist^2 = (e0^2 + e1^2) + e2^2, in this order (the Python policy sums the same way) */
         const float dist = (e0 * e0 + e1 * e1) + e2 * e2;
-        if (j == 0u || dist < best) {
+        if (j == first || dist < best) {
             best = dist;
             arg = j;
         }

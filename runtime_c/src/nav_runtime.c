@@ -3,12 +3,14 @@
 #include <stddef.h>
 
 nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *params,
-                              const nav_real_t (*waypoints)[2], uint32_t n_waypoints,
-                              const nav_real_t x0[3], const nav_real_t P0[9])
+                              const nav_real_t (*waypoints)[2], const nav_real_t *rooms,
+                              uint32_t n_waypoints, const nav_real_t x0[3],
+                              const nav_real_t P0[9])
 {
     nav_status_t st;
     nav_policy_t policy;
     uint32_t i;
+    int by_room;
     if (self == NULL || params == NULL || waypoints == NULL || n_waypoints < 1u ||
         n_waypoints > (uint32_t)NAV_MAX_WAYPOINTS || params->decision_ticks < 1u ||
         !(params->waypoint_reach > NAV_R(0.0))) {
@@ -24,6 +26,20 @@ nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *p
     if (st != NAV_OK) {
         return st;
     }
+    by_room = (policy.features & NAV_POLICY_F_ROOM) != 0u;
+    if (by_room) {
+        if (rooms == NULL) {
+            return NAV_E_ARG;
+        }
+        for (i = 0; i < n_waypoints; ++i) {
+            if (!isfinite(rooms[i])) {
+                return NAV_E_NONFINITE;
+            }
+            if (!(rooms[i] > NAV_R(0.0))) {
+                return NAV_E_RANGE;
+            }
+        }
+    }
     st = nav_ukf_init(&self->ukf, &params->ukf, x0, P0); /* changes nothing when it refuses */
     if (st != NAV_OK) {
         return st;
@@ -32,13 +48,15 @@ nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *p
     for (i = 0; i < n_waypoints; ++i) {
         self->waypoints[i][0] = waypoints[i][0];
         self->waypoints[i][1] = waypoints[i][1];
+        self->h_shift[i] = by_room ? nav_log(rooms[i]) : NAV_R(0.0);
     }
     self->p = *params;
     self->n_waypoints = n_waypoints;
     self->goal_index = 0u;
     self->ticks = 0u;
     self->v_target = 0.0f;
-    self->d = self->phi = self->h = NAV_R(0.0);
+    self->d = self->phi = self->h = self->h_feature = NAV_R(0.0);
+    self->last = 0u;
     self->ready = 1u;
     return NAV_OK;
 }
@@ -87,9 +105,12 @@ nav_status_t nav_runtime_step(nav_runtime_t *self, nav_real_t d_left, nav_real_t
     if (st != NAV_OK) {
         return st;
     }
+    self->h_feature = self->h - self->h_shift[self->goal_index];
+    self->last = final_goal ? 1u : 0u;
     if (self->ticks % self->p.decision_ticks == 0u) {
         float v;
-        st = nav_policy_lookup(&self->policy, (float)self->d, (float)self->phi, (float)self->h, &v);
+        st = nav_policy_lookup(&self->policy, (float)self->d, (float)self->phi,
+                               (float)self->h_feature, self->last, &v);
         if (st != NAV_OK) {
             return st;
         }

@@ -162,6 +162,7 @@ int main(int argc, char **argv)
                 put(f.data, 24u, 24u, scaled(wp[k][1], 0.001));
                 put(f.data, 48u, 6u, (long long)k);
                 put(f.data, 54u, 1u, k + 1u == n_wp ? 1 : 0);
+                put(f.data, 55u, 9u, 64); /* Room: 1 m, in 1/64 m */
                 deliver(&f);
             }
         }

@@ -6,11 +6,35 @@ from typing import Protocol
 
 from blurnav.runtime_py.features import Features
 
-__all__ = ["ConstantPolicy", "DualModePolicy", "Policy", "PolicyError"]
+__all__ = ["ConstantPolicy", "DualModePolicy", "Policy", "PolicyError", "check_seen", "outside"]
+
+SEEN_FEATURES = ("d", "phi", "h")
 
 
 class PolicyError(ValueError):
     """A policy spec or policy file that cannot be used."""
+
+
+def check_seen(value) -> dict[str, tuple[float, float]] | None:
+    """A policy file's "seen" (the range of each feature it learned from, as trainer.train
+    records it: {"d": [low, high], ...}) or None when absent; one PolicyError line otherwise."""
+    if value is None:
+        return None
+    if not isinstance(value, dict) or not set(value) <= set(SEEN_FEATURES):
+        raise PolicyError(f"'seen' must map some of {', '.join(SEEN_FEATURES)} to [low, high]")
+    out = {}
+    for name, r in value.items():
+        ok = isinstance(r, list) and len(r) == 2
+        ok = ok and all(isinstance(x, int | float) and not isinstance(x, bool) for x in r)
+        if not ok or not all(math.isfinite(x) for x in r) or r[0] > r[1]:
+            raise PolicyError(f"'seen'.{name} must be [low, high], finite, low <= high, got {r!r}")
+        out[name] = (float(r[0]), float(r[1]))
+    return out
+
+
+def outside(seen: dict[str, tuple[float, float]], f: Features) -> bool:
+    """Whether the state f lies outside the ranges `seen` in any feature."""
+    return any(not lo <= getattr(f, name) <= hi for name, (lo, hi) in seen.items())
 
 
 class Policy(Protocol):

@@ -6,7 +6,7 @@ import numpy as np
 
 from blurnav.runtime_py.features import Features, check_goal_distance
 from blurnav.runtime_py.policies.artifact import load_artifact
-from blurnav.runtime_py.policies.base import PolicyError
+from blurnav.runtime_py.policies.base import PolicyError, check_seen
 from blurnav.runtime_py.rbf import RBFGrid
 
 __all__ = ["LEARNED_FORMAT", "LEARNED_VERSION", "LearnedPolicy"]
@@ -56,6 +56,9 @@ class LearnedPolicy:
                 f"({len(self.actions)}, {grid.n_features})"
             )
         self.spec = spec
+        self.seen: dict[str, tuple[float, float]] | None = None
+        """The range of each feature in the states it learned from (its file's "seen"), or
+        None where the file does not say."""
 
     def q(self, f: Features) -> np.ndarray:
         return self.weights @ self.grid.features(f.d, f.phi, f.h, f.last)
@@ -77,7 +80,9 @@ class LearnedPolicy:
             )
             goal = r.get("goal_distance", "waypoint")  # absent: eq. 7's, as before it existed
             room = r.get("room", False)  # absent: eq. 9's h
-            return cls(grid, doc["weights"], doc["actions"], f"learned:{path}", goal, room)
+            policy = cls(grid, doc["weights"], doc["actions"], f"learned:{path}", goal, room)
+            policy.seen = check_seen(doc.get("seen"))
+            return policy
         except PolicyError as e:
             raise PolicyError(f"{path}: malformed learned policy ({e})") from None
         except (KeyError, TypeError, ValueError, IndexError) as e:

@@ -35,8 +35,8 @@ static int run_trace(const fw_trace_t *t, int print)
 {
     nav_wheel_cmd_t cmd;
     uint32_t k;
-    if (nav_runtime_init(&rt, &fw_params, (const nav_real_t(*)[2])t->waypoints, t->n_waypoints,
-                         t->x0, t->P0) != NAV_OK) {
+    if (nav_runtime_init(&rt, &fw_params, (const nav_real_t(*)[2])t->waypoints, t->rooms,
+                         t->n_waypoints, t->x0, t->P0) != NAV_OK) {
         printf("trace %s: init failed\n", t->name);
         return 1;
     }
@@ -87,7 +87,7 @@ int main(void)
         const fw_trace_t *t = &fw_traces[0];
         nav_wheel_cmd_t cmd;
         uint32_t start, end, overhead;
-        (void)nav_runtime_init(&rt, &fw_params, (const nav_real_t(*)[2])t->waypoints,
+        (void)nav_runtime_init(&rt, &fw_params, (const nav_real_t(*)[2])t->waypoints, t->rooms,
                                t->n_waypoints, t->x0, t->P0);
         start = SYST_CVR;
         end = SYST_CVR;

@@ -1,0 +1,296 @@
+"""Is the learned policy worth it on these worlds? The cluster policy (what the board runs, on the
+C runtime) against the constants and the dual-mode rule swept on the same worlds, per world set,
+with paired tests; and against the one threshold that serves every set best together.
+
+Per set, every policy runs the same episodes: seeds first..first+n-1, each in its own world for
+families (sim.generator.world_for), the scenario's seeds otherwise. The dual-mode thresholds are
+swept every THRESHOLD_STEP nats (0.2) over SWEEP, widened by whole nats while the best lies at an
+edge. The baselines race: each constant and threshold runs the first RACE episodes, and those
+within RACE_MARGIN of the best of them there run the rest (a rule 25 % slower over 20 worlds is
+not the best over 100), so the best baselines are the best of the full runs. They are picked on
+the worlds they are compared on, which favours them. The one threshold for every set
+(`one_rule`) is the swept threshold of least mean log-ratio to each set's best over the race's
+episodes (where every threshold ran), then run on all episodes of every set: the threshold a
+user would pick knowing only that the building holds all these sets.
+"""
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from blurnav.trainer.config import Config
+from blurnav.trainer.evaluate import run_many, scored_times
+from blurnav.trainer.stats import paired
+from blurnav.trainer.sweep import threshold_grid
+
+__all__ = ["CONSTANTS", "SWEEP", "SetResult", "check_sets", "one_rule", "verdict"]
+
+SWEEP = (-10.0, -2.0)
+"""nats: the first range of dual-mode thresholds swept."""
+SWEEP_LIMITS = (-20.0, 4.0)
+"""nats: the sweep widens no further than this."""
+CONSTANTS = (0.2, 0.3, 0.4, 1.0)
+"""m/s, the constant velocities tried (the action set but its slowest)."""
+ALPHA = 0.05
+"""The paired t-test's level: slower at p < ALPHA is significantly slower."""
+RACE = 20
+"""Episodes every baseline runs before the race drops it."""
+RACE_MARGIN = 1.25
+"""A baseline whose mean over the race's episodes is within this factor of the best one's runs
+all episodes."""
+
+
+@dataclass(frozen=True)
+class SetResult:
+    name: str
+    episodes: int
+    times: dict
+    """policy spec -> scored times per episode (failures at their world's timeout)."""
+    success: dict
+    """policy spec -> success rate."""
+    outside: dict
+    """policy spec -> share of its decisions outside the ranges it learned from, where known."""
+    screen: dict
+    """baseline spec -> its mean time over the race's first episodes (every baseline)."""
+
+    def mean(self, spec: str) -> float:
+        return float(np.mean(self.times[spec]))
+
+    def best(self, kind: str) -> str:
+        """The spec of least mean time among the `kind` ("dual" or "constant") policies run on
+        every episode; ties to the first in the sweep's order."""
+        specs = [s for s in self.times if s.startswith(kind + ":")]
+        return min(specs, key=self.mean)
+
+
+def _run(cfg, worlds, spec, seeds, workers, runtime) -> tuple[list, float, float | None]:
+    rs = run_many(cfg, worlds, spec, seeds, workers, runtime=runtime)
+    decisions = sum(r.decisions for r in rs)
+    seen = getattr(spec, "seen", None) is not None
+    share = sum(r.outside for r in rs) / decisions if seen and decisions else None
+    return (
+        scored_times(rs, worlds).tolist(),
+        float(np.mean([r.success for r in rs])),
+        share,
+    )
+
+
+def check_sets(
+    cfg: Config,
+    policies: dict,
+    sets: list[tuple[str, object]],
+    n: int,
+    first: int,
+    workers: int = 1,
+    runtime: str = "c",
+    progress=None,
+) -> list[SetResult]:
+    """Every policy of `policies` (label -> policy object or spec) on all n episodes from seed
+    `first` of each (name, worlds) of `sets`; the CONSTANTS and the swept dual-mode thresholds
+    raced there (see the module docstring); the one rule run on every episode of every set."""
+    seeds = list(range(first, first + n))
+    race = min(RACE, n)
+    out = []
+
+    def run(r, worlds, label, spec, part):
+        """Run `spec` on the episodes seeds[part] it has not run yet."""
+        have = len(r.times.get(label, []))
+        todo = seeds[have : part.stop]
+        if not todo:
+            return
+        if progress is not None:
+            progress(f"{r.name}: {label} ({len(todo)} episodes)")
+        t, ok, share = _run(cfg, worlds, spec, todo, workers, runtime)
+        r.times[label] = r.times.get(label, []) + t
+        w = len(todo) / len(r.times[label])  # the success rate over every episode run
+        r.success[label] = (1 - w) * r.success.get(label, 0.0) + w * ok
+        r.outside[label] = share
+        if have == 0 and len(r.times[label]) >= race:
+            r.screen[label] = float(np.mean(r.times[label][:race]))
+
+    for name, worlds in sets:
+        r = SetResult(name, n, {}, {}, {}, {})
+        for label, spec in policies.items():
+            run(r, worlds, label, spec, slice(0, n))
+        specs = [f"constant:{v:g}" for v in CONSTANTS]
+        lo, hi = SWEEP
+        while True:
+            grid = [f"dual:{h:g}" for h in threshold_grid(lo, hi)]
+            for spec in specs + grid:
+                run(r, worlds, spec, spec, slice(0, race))
+            best = min((s for s in r.screen if s.startswith("dual:")), key=r.screen.get)
+            h = float(best.split(":")[1])
+            if h <= lo + 1e-9 and lo > SWEEP_LIMITS[0]:
+                lo -= 1.0
+            elif h >= hi - 1e-9 and hi < SWEEP_LIMITS[1]:
+                hi += 1.0
+            else:
+                break
+        for kind in ("constant", "dual"):
+            mine = {s: m for s, m in r.screen.items() if s.startswith(kind + ":")}
+            top = min(mine.values())
+            for spec, m in mine.items():
+                if m <= RACE_MARGIN * top:
+                    run(r, worlds, spec, spec, slice(0, n))
+        out.append(r)
+    if len(out) > 1:
+        rule = one_rule(out)
+        for r, (_, worlds) in zip(out, sets, strict=True):
+            run(r, worlds, rule, rule, slice(0, n))
+    return out
+
+
+def one_rule(results: list[SetResult]) -> str:
+    """The dual-mode threshold raced on every set of least mean log-ratio, over the race's
+    episodes, to each set's best there."""
+    common = set.intersection(*({s for s in r.screen if s.startswith("dual:")} for r in results))
+    order = sorted(common, key=lambda s: float(s.split(":")[1]))
+
+    def cost(spec):
+        return np.mean(
+            [
+                math.log(r.screen[spec] / min(v for k, v in r.screen.items() if k in common))
+                for r in results
+            ]
+        )
+
+    return min(order, key=cost)
+
+
+def verdict(results: list[SetResult], label: str) -> dict:
+    """Per set: `label` against the best constant, the best dual-mode rule and the one rule
+    (paired t-tests over the episodes), and over all sets the geometric mean of its ratio to
+    the one rule; whether it is significantly slower anywhere."""
+    rule = one_rule(results) if len(results) > 1 else None
+    rows = []
+    for r in results:
+        row = {
+            "set": r.name,
+            "episodes": r.episodes,
+            "time_s": r.mean(label),
+            "success": r.success[label],
+            "outside": r.outside[label],
+        }
+        for key, spec in (
+            ("constant", r.best("constant")),
+            ("dual", r.best("dual")),
+            ("one_rule", rule),
+        ):
+            if spec is None:
+                continue
+            t = paired(r.times[label], r.times[spec], ALPHA)
+            row[key] = {
+                "spec": spec,
+                "time_s": r.mean(spec),
+                "success": r.success[spec],
+                "ratio": t.ratio,
+                "p": t.p,
+                "p_wilcoxon": t.p_wilcoxon,
+                "slower": bool(t.significant and t.ratio > 1.0),
+            }
+        rows.append(row)
+    summary = {
+        "policy": label,
+        "one_rule": rule,
+        "slower_than_dual_on": [row["set"] for row in rows if row["dual"]["slower"]],
+        "rows": rows,
+    }
+    if rule is not None:
+        summary["ratio_to_one_rule"] = float(
+            math.exp(np.mean([math.log(row["one_rule"]["ratio"]) for row in rows]))
+        )
+    return summary
+
+
+def as_json(results: list[SetResult]) -> list[dict]:
+    return [asdict(r) for r in results]
+
+
+def report_lines(summary: dict, what: str) -> list[str]:
+    """The check's table and its plain verdict, as `blurnav check` prints them."""
+    lines = [
+        f"{what} against the baselines swept on the same worlds (paired t-test over episodes; "
+        "ratio = its mean time / theirs)",
+        "  set              episodes  time [s]  success  best dual      ratio  p       "
+        "best constant  ratio",
+    ]
+    for row in summary["rows"]:
+        d, c = row["dual"], row["constant"]
+        lines.append(
+            f"  {row['set']:<16} {row['episodes']:8d}  {row['time_s']:8.2f}  "
+            f"{100 * row['success']:6.1f} %  {d['spec']:<13} {d['ratio']:5.3f}  {d['p']:<6.2g}  "
+            f"{c['spec']:<14} {c['ratio']:5.3f}" + ("  slower" if d["slower"] else "")
+        )
+    outside = [r["outside"] for r in summary["rows"] if r["outside"] is not None]
+    if outside:
+        lines.append(
+            f"  decisions in a state beyond the ranges it learned from: "
+            f"{100 * max(outside):.2f} % at most (per set)"
+        )
+    slower = summary["slower_than_dual_on"]
+    rule = summary.get("one_rule")
+    if rule is not None:
+        r = summary["ratio_to_one_rule"]
+        lines.append(
+            f"  one dual-mode threshold for every set: {rule}; the policy takes {r:.3f} x its "
+            "time (geometric mean over the sets)"
+        )
+    if slower:
+        best = ", ".join(
+            f"{row['set']}: {row['dual']['spec']}"
+            for row in summary["rows"]
+            if row["dual"]["slower"]
+        )
+        lines.append(f"verdict: not worth it here: the tuned dual-mode rule is faster ({best})")
+    elif rule is not None and summary["ratio_to_one_rule"] >= 1.0:
+        lines.append(f"verdict: not worth it here: one threshold for every set ({rule}) is as fast")
+    else:
+        lines.append(
+            "verdict: worth it: never significantly slower than the rule tuned per set"
+            + ("" if rule is None else ", and faster than one threshold for all of them")
+        )
+    return lines
+
+
+def used_seeds(clusters_doc: dict, learned_doc: dict | None) -> dict[str, set[int]]:
+    """The world seeds a shipped policy has seen: the learning episodes' worlds of each run it
+    averages (trainer.train.episode_seed), and its compression's sampled and validation worlds."""
+    from blurnav.trainer.train import episode_seed
+
+    used = {}
+    if learned_doc is not None:
+        seeds = learned_doc.get("seeds") or [learned_doc.get("seed")]
+        n = learned_doc.get("episodes", 0)
+        used["learning"] = {
+            episode_seed(s, k) for s in seeds if isinstance(s, int) for k in range(n)
+        }
+    s0, n = clusters_doc.get("seed", 1), clusters_doc.get("episodes", 0)
+    used["compression samples"] = set(range(s0, s0 + n))
+    sel = clusters_doc.get("selection", {})
+    v0, vn = sel.get("validation_seed", 0), sel.get("validation_episodes", 0)
+    used["compression validation"] = set(range(v0, v0 + vn))
+    return used
+
+
+def check_unseen(clusters_doc: dict, learned_doc: dict | None, first: int, n: int) -> str:
+    """One line saying that the evaluation seeds first..first+n-1 are none of used_seeds', or a
+    ValueError naming which they meet."""
+    wanted = set(range(first, first + n))
+    for what, seeds in used_seeds(clusters_doc, learned_doc).items():
+        both = sorted(wanted & seeds)
+        if both:
+            raise ValueError(
+                f"check: seeds {both[0]}.. of {first}..{first + n - 1} are worlds of the policy's "
+                f"{what}; choose --seed elsewhere"
+            )
+    return f"seeds {first}..{first + n - 1}: no world the policy learned on or was compressed on"
+
+
+def against(results: list[SetResult], a: str, b: str) -> list[dict]:
+    """Per set: policy a's mean time over policy b's on the same episodes, with the paired p."""
+    rows = []
+    for r in results:
+        t = paired(r.times[a], r.times[b], ALPHA)
+        rows.append({"set": r.name, "ratio": t.ratio, "p": t.p, "p_wilcoxon": t.p_wilcoxon})
+    return rows

@@ -3,7 +3,7 @@ number of environment steps as the 500 Sarsa(lambda) episodes of the main policy
 that, evaluated greedily on the same 100 seeds. An optional extra (`pip install .[deep]`, CPU
 torch); `make deep` runs it:
 
-    python -m research.deep --sarsa results/policy_hallway.json --out results/deep
+    python -m research.deep --sarsa results/policy.json --out results/deep
 
 The observation is scaled to about unit range (d / 10 m, phi / pi, (h + 10) / 10) before the
 network, as the RBF grid normalizes it for Sarsa.
@@ -69,11 +69,11 @@ def main(argv=None) -> int:
         ) from None
 
     ap = argparse.ArgumentParser(prog="python -m research.deep")
-    ap.add_argument("--sarsa", default="results/policy_hallway.json")
+    ap.add_argument("--sarsa", default="results/policy.json")
     ap.add_argument("--out", default="results/deep")
     add_cache_argument(ap, "the DQN weights")
     ap.add_argument("--seed", type=seed_int, default=1)
-    ap.add_argument("--clusters", default="results/policy_hallway.clusters.json")
+    ap.add_argument("--clusters", default="results/policy.clusters.json")
     ap.add_argument("--multiples", default="1,10", help="budgets in units of the Sarsa steps")
     ap.add_argument(
         "--report-only", action="store_true", help="rebuild deep.md from the saved DQN results"

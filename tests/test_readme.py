@@ -7,13 +7,15 @@ import pytest
 from tools import readme_tables
 
 
-def test_every_results_table_in_the_readme_is_made_from_results():
-    text = readme_tables.README.read_text()
-    assert readme_tables.check(text) == [], "run python -m tools.readme_tables --write"
+@pytest.mark.parametrize("path", [readme_tables.README, readme_tables.DOCS_RESULTS], ids=str)
+def test_every_results_table_is_made_from_results(path):
+    text = path.read_text()
+    assert readme_tables.check(text, path) == [], "run python -m tools.readme_tables --write"
 
 
 def test_an_edited_figure_is_caught():
-    text = readme_tables.README.read_text()
+    path = readme_tables.DOCS_RESULTS
+    text = path.read_text()
     # the main policy's time with its first decimal changed
     edited = re.sub(
         r"(\| learned \(the main policy\) \| \d+\.)(\d)",
@@ -22,9 +24,9 @@ def test_an_edited_figure_is_caught():
         count=1,
     )
     assert edited != text
-    assert readme_tables.check(edited) == ["hallway"]
+    assert readme_tables.check(edited, path) == ["hallway"]
     with pytest.raises(SystemExit, match="no <!-- table:hallway -->"):
-        readme_tables.write(text.replace("<!-- table:hallway -->", ""))
+        readme_tables.write(text.replace("<!-- table:hallway -->", ""), path)
 
 
 def test_readme_is_a_front_door():

@@ -1,9 +1,12 @@
-"""results/ keeps summaries, not caches, its manifest matches the files kept, and the shipped
-policy there was learned with the shipped config."""
+"""results/ keeps summaries, not caches, its manifest matches the files kept, the shipped
+policy there was learned with the shipped config, and it never crawls while localized because a
+state lies beyond the ranges it learned over."""
 
 import json
 import subprocess
 from pathlib import Path
+
+import pytest
 
 from blurnav.trainer.config import load_config
 from tools import manifest
@@ -48,5 +51,43 @@ def test_a_changed_result_shows_in_the_manifest(tmp_path, monkeypatch):
 def test_the_shipped_policy_was_learned_with_the_shipped_config():
     # a config key added or changed without `make train compress` leaves the tracked policy
     # stale: a fresh clone's main job would rewrite it
-    doc = json.loads((ROOT / "results" / "policy_hallway.json").read_text())
-    assert doc["config"] == json.loads(json.dumps(load_config().raw)), "make train compress"
+    doc = json.loads((ROOT / "results" / "policy.json").read_text())
+    building = load_config(ROOT / "configs" / "building.toml")
+    assert doc["config"] == json.loads(json.dumps(building.raw)), "make train compress"
+    clusters = json.loads((ROOT / "results" / "policy.clusters.json").read_text())
+    assert clusters["source_policy_sha256"] == doc["sha256"], "make compress"
+    # the hallway-only reference of the headline table: learned with configs/blurnav.toml
+    ref = json.loads((ROOT / "results" / "policy_hallway.json").read_text())
+    assert ref["config"] == json.loads(json.dumps(load_config().raw))
+
+
+SHIPPED = ("learned:results/policy.json", "clusters:results/policy.clusters.json")
+
+
+@pytest.mark.parametrize("spec", SHIPPED)
+def test_the_shipped_policy_never_crawls_while_localized_beyond_its_learned_range(spec):
+    """Far beyond the goal distances learned over (9 m, the hallway's, to 100 m), heading for
+    the destination or a corner, at the entropies of a well localized robot (h from the bottom
+    of the learned range to -11.5 nats, against the room): never the two slowest actions. The
+    hallway policy of earlier releases, learned on goal distances up to 8 m, fails this: it
+    crawls at 0.2 m/s there (with `learned:results/policy_hallway.json` in SHIPPED it fails). The
+    cluster policy runs on the C lookup, as on the board."""
+    from blurnav.runtime_py.c_core import CClusterPolicy
+    from blurnav.runtime_py.features import Features
+    from blurnav.runtime_py.policies import parse_policy
+
+    cfg = load_config(ROOT / "configs" / "building.toml")
+    kind, _, path = spec.partition(":")
+    policy = parse_policy(f"{kind}:{ROOT / path}", cfg.policy)
+    if kind == "clusters":
+        policy = CClusterPolicy(policy)
+    crawl = sorted(cfg.policy.actions)[1]
+    slow = []
+    for d in (9.0, 12.0, 20.0, 40.0, 100.0):
+        for phi in (-0.3, 0.0, 0.3):
+            for h in (-13.5, -12.5, -11.5):
+                for last in (True, False):
+                    v = policy(Features(d=d, phi=phi, h=h, last=last))
+                    if v <= crawl:
+                        slow.append((d, phi, h, last, v))
+    assert slow == [], f"{len(slow)} localized states far from the goal crawl, e.g. {slow[:3]}"

@@ -1,7 +1,8 @@
-"""The README's results tables, made from the summaries under results/ (never typed by hand).
+"""The results tables of README.md and docs/results.md, made from the summaries under results/
+(never typed by hand).
 
-Each table stands in README.md between `<!-- table:NAME -->` and `<!-- end:NAME -->`.
-`python -m tools.readme_tables` prints them; `--write` puts them into README.md; `--check`
+Each table stands in its file (WHERE) between `<!-- table:NAME -->` and `<!-- end:NAME -->`.
+`python -m tools.readme_tables` prints them; `--write` puts them into their files; `--check`
 exits 1 naming every table that differs from its summaries (tests/test_readme.py runs it).
 """
 
@@ -19,6 +20,7 @@ __all__ = ["TABLES", "check", "render", "write"]
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "results"
 README = ROOT / "README.md"
+DOCS_RESULTS = ROOT / "docs" / "results.md"
 
 # The paper's figures (sec. 5): trainer.reproduce's, and those of sec. 5.6 and the ratios.
 PAPER = {
@@ -58,6 +60,44 @@ def _welch(w: dict | None) -> str:
         return "—"
     word = "significant" if w["significant"] else "not significant"
     return f"{word} (p = {w['p']:.2g})"
+
+
+def building() -> list[str]:
+    """The headline: the shipped cluster policy on the C runtime against the rules swept per
+    world set, and against one threshold for every set (`make building`)."""
+    doc = _load("building/check.json")
+    label = f"clusters:{doc['clusters']}"
+    hallway_only = "learned:results/policy_hallway.json"
+    lines = [
+        f"| world set ({doc['episodes']} episodes each, seeds {doc['seed']}..) | cluster policy, "
+        "C runtime [s] | success | best dual-mode rule of the set | ratio (paired p) | "
+        "ratio to the one rule | ratio to the hallway-only policy |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    notes = []
+    for g in doc["groups"]:
+        v = g["verdicts"][label]
+        ref = {r["set"]: r for r in g.get("against", {}).get(hallway_only, [])}
+        kind = "held out" if g["title"].startswith("held-out") else ""
+        for row in v["rows"]:
+            d, one = row["dual"], row.get("one_rule")
+            r = ref.get(row["set"])
+            mark = "**" if d["slower"] else ""
+            lines.append(
+                f"| {row['set']}{' (held out)' if kind else ''} | {row['time_s']:.2f} | "
+                f"{row['success']:.0%} | `{d['spec']}` {d['time_s']:.2f} s | "
+                f"{mark}{d['ratio']:.3f}{mark} ({d['p']:.2g}) | "
+                + (f"{one['ratio']:.3f} | " if one else "— | ")
+                + (f"{r['ratio']:.3f} ({r['p']:.2g}) |" if r else "— |")
+            )
+        if v.get("one_rule"):
+            notes.append(
+                f"{'held-out families' if kind else 'learned-over families and scenarios'}: "
+                f"one rule `{v['one_rule']}`, the policy {v['ratio_to_one_rule']:.3f} x its time "
+                "(geometric mean), significantly slower than the set's rule on "
+                f"{', '.join(v['slower_than_dual_on']) or 'none'}"
+            )
+    return lines + [""] + [f"- {n}" for n in notes]
 
 
 def hallway() -> list[str]:
@@ -102,7 +142,7 @@ def _pp(r) -> str:
 def compression() -> list[str]:
     """Section 5.6: the cluster policy beside the full one, on the sampled worlds and on held-out
     ones, and how many clusters were kept and why."""
-    doc = _load("policy_hallway.clusters.json")
+    doc = _load("policy.clusters.json")
     learned, clusters = _load("eval_learned.json"), _load("eval_clusters.json")
     learned_h, clusters_h = _load("eval_learned_101.json"), _load("eval_clusters_101.json")
     sel = doc["selection"]
@@ -329,6 +369,7 @@ def sensitivity() -> list[str]:
 
 
 TABLES: dict[str, Callable[[], list[str]]] = {
+    "building": building,
     "hallway": hallway,
     "reproduction": reproduction,
     "table1": table1,
@@ -341,6 +382,14 @@ TABLES: dict[str, Callable[[], list[str]]] = {
 }
 
 
+WHERE = {"building": README, "reproduction": README}
+"""The file each table stands in: the README's headline tables; the others in docs/results.md."""
+
+
+def where(name: str) -> Path:
+    return WHERE.get(name, DOCS_RESULTS)
+
+
 def render(name: str) -> str:
     return "\n".join(TABLES[name]()) + "\n"
 
@@ -349,21 +398,26 @@ def _block(name: str) -> re.Pattern:
     return re.compile(rf"(<!-- table:{name} -->\n)(.*?)(<!-- end:{name} -->)", re.S)
 
 
-def check(text: str) -> list[str]:
-    """Names of the tables that are missing from `text` or differ from their summaries."""
+def check(text: str, path: Path = README) -> list[str]:
+    """Names of the tables of `path` that are missing from `text` or differ from their
+    summaries."""
     bad = []
     for name in TABLES:
+        if where(name) != path:
+            continue
         m = _block(name).search(text)
         if m is None or m.group(2) != render(name):
             bad.append(name)
     return bad
 
 
-def write(text: str) -> str:
+def write(text: str, path: Path = README) -> str:
     for name in TABLES:
+        if where(name) != path:
+            continue
         text, n = _block(name).subn(lambda m, k=name: m.group(1) + render(k) + m.group(3), text)
         if n != 1:
-            raise SystemExit(f"README.md: no <!-- table:{name} --> ... <!-- end:{name} --> block")
+            raise SystemExit(f"{path.name}: no <!-- table:{name} --> ... <!-- end:{name} --> block")
     return text
 
 
@@ -373,13 +427,15 @@ def main(argv=None) -> int:
     g.add_argument("--write", action="store_true", help="put the tables into README.md")
     g.add_argument("--check", action="store_true", help="exit 1 if README.md's tables differ")
     args = ap.parse_args(argv)
+    files = (README, DOCS_RESULTS)
     if args.write:
-        README.write_text(write(README.read_text()))
+        for f in files:
+            f.write_text(write(f.read_text(), f))
         return 0
     if args.check:
-        bad = check(README.read_text())
-        for name in bad:
-            print(f"README.md: table {name!r} differs from results/: run with --write")
+        bad = [(f, name) for f in files for name in check(f.read_text(), f)]
+        for f, name in bad:
+            print(f"{f.name}: table {name!r} differs from results/: run with --write")
         return 1 if bad else 0
     for name in TABLES:
         print(f"<!-- table:{name} -->\n{render(name)}<!-- end:{name} -->\n")

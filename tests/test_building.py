@@ -1,0 +1,177 @@
+"""The main job's chain for a building: runs averaged (resumed after an interruption to the same
+bytes), compression on the families learned over into two cluster sets with h against the room,
+and `blurnav check` on a user's worlds. Small budgets: the properties, not the figures."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from blurnav.runtime_py.policies.clusters import ClusterPolicy
+from blurnav.runtime_py.policies.learned import LearnedPolicy
+from blurnav.sim.generator import load_family
+from blurnav.trainer.cli import main
+from blurnav.trainer.compress import compress
+from blurnav.trainer.config import load_config
+from blurnav.trainer.train import episode_seed, train_runs
+from blurnav.trainer.worlds import policy_worlds
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = ROOT / "configs" / "building.toml"
+
+
+@pytest.fixture(scope="module")
+def building_cfg():
+    return load_config(CONFIG, ["learning.episodes=6", "learning.average_last=3"])
+
+
+@pytest.fixture(scope="module")
+def families():
+    return (load_family("building"), load_family("grounds"))
+
+
+@pytest.fixture(scope="module")
+def mean_policy(tmp_path_factory, building_cfg, families):
+    d = tmp_path_factory.mktemp("runs")
+    train_runs(building_cfg, families, 6, 1, 2, d / "p.json", d / "runs", workers=2, runtime="c")
+    return d / "p.json"
+
+
+def test_runs_average_to_one_policy_that_names_its_worlds_and_ranges(mean_policy, families):
+    doc = json.loads(mean_policy.read_text())
+    assert doc["seeds"] == [1, 2] and len(doc["averaged_runs"]) == 2
+    runs = [
+        json.loads((mean_policy.parent / "runs" / f"seed-{s}.json").read_text()) for s in (1, 2)
+    ]
+    assert np.allclose(doc["weights"], np.mean([r["weights"] for r in runs], axis=0))
+    assert doc["rbf"]["last_leg"] is True and doc["rbf"]["room"] is True
+    worlds, which = policy_worlds(mean_policy)
+    assert worlds == families and "building+grounds" in which
+    for name in ("d", "phi", "h"):  # the union of the runs' ranges
+        lo, hi = doc["seen"][name]
+        assert lo == min(r["seen"][name][0] for r in runs)
+        assert hi == max(r["seen"][name][1] for r in runs)
+    assert LearnedPolicy.load(mean_policy).seen["d"] == tuple(doc["seen"]["d"])
+
+
+def test_an_interrupted_run_of_the_runs_resumes_to_the_same_bytes(
+    tmp_path, building_cfg, families, mean_policy
+):
+    """The second run is cut after its fourth episode (KeyboardInterrupt where an episode ends,
+    as Ctrl-C would land); the same call again keeps the finished first run, resumes the second
+    from its checkpoint, and writes the policy byte for byte as the uninterrupted call did."""
+    import blurnav.trainer.train as tr
+
+    real = tr.train
+
+    def cut(cfg, scenario, episodes, seed, out, resume=False, **kw):
+        def stop(k):
+            if seed == 2 and k == 4 and not resume:
+                raise KeyboardInterrupt
+
+        return real(cfg, scenario, episodes, seed, out, resume, on_episode=stop, **kw)
+
+    tr.train = cut
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            train_runs(
+                building_cfg, families, 6, 1, 2, tmp_path / "p.json", tmp_path / "runs", runtime="c"
+            )
+        assert (tmp_path / "runs" / "seed-1.json").is_file()
+        assert (tmp_path / "runs" / "seed-2.json.ckpt").is_file()
+        assert not (tmp_path / "p.json").exists()
+        train_runs(
+            building_cfg, families, 6, 1, 2, tmp_path / "p.json", tmp_path / "runs", runtime="c"
+        )
+    finally:
+        tr.train = real
+    assert (tmp_path / "p.json").read_bytes() == mean_policy.read_bytes()
+
+
+@pytest.fixture(scope="module")
+def clusters(tmp_path_factory, building_cfg, families, mean_policy):
+    d = tmp_path_factory.mktemp("clusters")
+    doc, _ = compress(
+        building_cfg, families, mean_policy, d / "c.json", d / "c.h", "test", 4,
+        validation_seed=1001, validation_episodes=2, runtime="c", max_clusters=2, workers=2,
+    )  # fmt: skip
+    return d, doc
+
+
+def test_compression_keeps_a_set_per_leg_kind_the_room_and_the_learned_ranges(clusters):
+    d, doc = clusters
+    k, last = len(doc["velocities"]), doc["last_count"]
+    assert 1 <= last < k and doc["room"] is True
+    assert doc["worlds"].startswith("family:building+grounds:")
+    policy = ClusterPolicy.load(d / "c.json")
+    assert policy.last_count == last and policy.room
+    assert policy.lo.tolist() == [0.0, np.float32(-np.pi), -13.5]
+    assert policy.hi.tolist() == [9.0, np.float32(np.pi), -4.5]
+    text = (d / "c.h").read_text()
+    assert ".features = NAV_POLICY_F_LAST | NAV_POLICY_F_ROOM," in text
+    assert f"#define NAV_POLICY_LAST_CLUSTERS {last}u" in text
+
+
+def test_compression_refuses_a_last_leg_policy_on_worlds_without_corners(
+    tmp_path, building_cfg, mean_policy
+):
+    from blurnav.runtime_py.policies import PolicyError
+    from blurnav.sim.scenario import load_scenario
+
+    with pytest.raises(PolicyError, match="worlds with turns"):
+        compress(
+            building_cfg, load_scenario("hallway"), mean_policy, tmp_path / "c.json", None, "x",
+            3, validation_episodes=2, runtime="c", max_clusters=2,
+        )  # fmt: skip
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_evaluation_worlds_are_none_the_policy_learned_on(mean_policy):
+    doc = json.loads(mean_policy.read_text())
+    learned = {episode_seed(s, k) for s in doc["seeds"] for k in range(doc["episodes"])}
+    assert not learned & set(range(5001, 5101))
+
+
+def test_check_prints_a_table_and_a_verdict_on_the_users_worlds(tmp_path, capsys, clusters):
+    d, _ = clusters
+    scenario = tmp_path / "corridor.toml"
+    scenario.write_text((ROOT / "configs" / "scenarios" / "hallway_2m.toml").read_text())
+    argv = ["check", "--clusters", str(d / "c.json"), "--scenario", str(scenario),
+            "--episodes", "3", "--out", str(tmp_path / "out")]  # fmt: skip
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "best dual" in out and "verdict: " in out
+    res = json.loads((tmp_path / "out" / "check.json").read_text())
+    rows = res["groups"][0]["verdicts"][f"clusters:{d / 'c.json'}"]["rows"]
+    assert [r["set"] for r in rows] == ["hallway_2m"] and rows[0]["episodes"] == 3
+    assert rows[0]["dual"]["spec"].startswith("dual:")
+    # the seeds a policy was compressed on are refused as a check's worlds
+    assert main([*argv[:-2], "--seed", "1", "--out", str(tmp_path / "o2")]) == 2
+    assert "compression samples" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("drives", [None, "cia402"])
+def test_the_shipped_cluster_policy_runs_as_a_can_node_on_a_three_leg_world(drives):
+    """The shipped policy (room and last-leg sets) behind the CAN protocol: the mission frames
+    carry each leg's room (WAYPOINT.Room), the C node reads h against it and picks the cluster
+    set of the leg; on a generated three-leg corridor it reaches the goal as the in-process run
+    does (the link delays a command by up to a tick), with blurnav's motor frames and with CiA 402
+    drives, and the node refuses nothing."""
+    from blurnav.sim.generator import generate
+    from blurnav.trainer.config import load_drives
+    from blurnav.trainer.hil import run_hil_episode
+    from blurnav.trainer.loop import run_episode
+
+    cfg = load_config(CONFIG)
+    world = generate(load_family("building"), 4)
+    assert len(world.waypoints) == 3
+    policy = ClusterPolicy.load(ROOT / "results" / "policy.clusters.json")
+    assert policy.room and policy.last_count is not None
+    kw = {} if drives is None else {"drives": load_drives()}
+    r = run_hil_episode(cfg, world, policy, 5001, **kw)
+    e = run_episode(cfg, world, policy, 5001, runtime="c")
+    assert r.success and e.success
+    assert abs(r.time_s - e.time_s) / e.time_s < 0.1, (r.time_s, e.time_s)
+    refused = ("bad_crc", "repeated", "wrong_seq", "out_of_range", "runtime_refused")
+    assert sum(r.link.controller[k] for k in refused) == 0, r.link.controller

@@ -38,6 +38,16 @@ HOSTILE = {
     "four offsets": {"offset": [0.0, 0.0, 0.0, 0.0]},
     "a mean with two numbers": {"means": [[0.1, 0.2], *GOOD["means"][1:]]},
     "a zero scale": {"scale": [0.0, 1.0, 1.0]},
+    "a negative scale": {"scale": [1.0, -1.0, 1.0]},
+    "a velocity of 1e30 m/s": {"velocities": [1e30, *GOOD["velocities"][1:]]},
+    "a velocity past 10 m/s": {"velocities": [10.5, *GOOD["velocities"][1:]]},
+    "a tiny velocity beyond float32": {"velocities": [1e-50, *GOOD["velocities"][1:]]},
+    "lo above hi": {"lo": [10.0, -3.0, -16.0]},
+    "no lo": {"lo": None},
+    "a last count of every cluster": {"last_count": 4},
+    "a last count of zero": {"last_count": 0},
+    "a last count that is true": {"last_count": True},
+    "a room that is a string": {"room": "yes"},
     "a nested list for a number": {"offset": [[0.0], 0.0, 0.0]},
 }
 
@@ -96,3 +106,14 @@ def test_blurnav_header_says_one_line_on_a_hostile_file(tmp_path):
     )
     assert p.returncode == 2 and not out.exists()
     assert len(p.stderr.strip().splitlines()) == 1 and "64 hex digits" in p.stderr
+
+
+@pytest.mark.parametrize("prefix", ["nav_policy_max", "nav_policy_f"])
+def test_a_name_prefix_that_makes_a_name_of_the_runtime_header_is_refused(prefix):
+    """`--name nav_policy_max` would define NAV_POLICY_MAX_CLUSTERS, nav_policy.h's own macro,
+    and fail -Werror; every generated name is checked against the header's."""
+    if prefix == "nav_policy_f":  # makes NAV_POLICY_F_CLUSTERS: not the header's, accepted
+        assert "NAV_POLICY_F_CLUSTERS" in policy_header(GOOD, CMD, prefix=prefix)
+        return
+    with pytest.raises(ValueError, match="NAV_POLICY_MAX_CLUSTERS, a name of nav_policy.h"):
+        policy_header(GOOD, CMD, prefix=prefix)

@@ -399,6 +399,41 @@ def test_resume_refuses_another_runs_checkpoint(tmp_path, hallway):
         train(cfg, hallway, 5, 3, tmp_path / "other.json", resume=True)
 
 
+@pytest.mark.parametrize(
+    "edit",
+    [
+        {"next_episode": 1000},
+        {"next_episode": True},
+        {"next_episode": -1},
+        {"next_episode": 2},  # its curve holds one episode
+        {"seen": {"x": [0.0, 1.0]}},
+        {"weights": [[1.0]]},
+    ],
+    ids=str,
+)
+def test_resume_refuses_an_edited_checkpoint_whose_parts_disagree(tmp_path, hallway, edit):
+    """An edited checkpoint, its hash recomputed: a next episode past the run, a boolean, one
+    its curve disagrees with, unknown ranges, weights of another shape; refused in one line, not
+    resumed into a policy whose curve disagrees with its episode count."""
+    from blurnav.runtime_py.policies.artifact import write_artifact
+
+    cfg = _small_cfg()
+    out = tmp_path / "run.json"
+
+    def interrupt(k):
+        if k == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, hallway, 5, 3, out, on_episode=interrupt)
+    doc = json.loads(checkpoint_path(out).read_text())
+    doc.pop("sha256")
+    doc.update(edit)
+    write_artifact(doc, checkpoint_path(out))
+    with pytest.raises(PolicyError, match="--resume: "):
+        train(cfg, hallway, 5, 3, out, resume=True)
+
+
 @pytest.fixture(scope="module")
 def artifact(tmp_path_factory, hallway):
     p = tmp_path_factory.mktemp("art") / "p.json"

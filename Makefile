@@ -63,7 +63,7 @@ building: $(STAMP)  ## the shipped cluster policy (C runtime) against the rules 
 	  --also learned:results/policy_hallway.json --workers 2 --out results/building
 
 sweep: $(STAMP)  ## constant and dual-mode baselines on hallway (Fig. 7a, 7c)
-	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) \
+	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) --runtime c \
 	  --workers 2 --out results/sweep_hallway
 
 reproduce: $(STAMP)  ## section 5 with K = 50 policies per cell, the paper's method (30 to 60 min on 2 cores)

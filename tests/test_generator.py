@@ -67,11 +67,11 @@ def test_every_world_loads_back_and_keeps_its_room(family, tmp_path):
 
 @pytest.mark.parametrize("family", FAMILIES)
 def test_every_world_is_reachable(family, cfg):
-    # a cautious dual-mode rule (-8 nats) reaches the goal of the first 8 worlds of each family
+    # a cautious dual-mode rule (-10 nats) reaches the goal of the first 8 worlds of each family
     f = load_family(family)
     for s in range(1, 9):
         w = generate(f, s)
-        r = run_episode(cfg, w, parse_policy("dual:-8", cfg.policy), 1, runtime="c")
+        r = run_episode(cfg, w, parse_policy("dual:-10", cfg.policy), 1, runtime="c")
         assert r.success, (w.name, r.outcome)
 
 

@@ -140,8 +140,9 @@ def _pp(r) -> str:
 
 
 def compression() -> list[str]:
-    """Section 5.6: the cluster policy beside the full one, on the sampled worlds and on held-out
-    ones, and how many clusters were kept and why."""
+    """Section 5.6: the cluster policy beside the full one on the hallway's worlds 1..100 and
+    101..200 (compression sampled the policy's own generated worlds), how many clusters were
+    kept and why."""
     doc = _load("policy.clusters.json")
     learned, clusters = _load("eval_learned.json"), _load("eval_clusters.json")
     learned_h, clusters_h = _load("eval_learned_101.json"), _load("eval_clusters_101.json")
@@ -168,14 +169,16 @@ def compression() -> list[str]:
         f"{100 * sel['tolerance']:g} % on worlds {v0}..{v1}; K = {ks[0]}..{ks[-1]} gave "
         f"{tried}) | 4 |",
         f"| cluster velocities [m/s] | {v} | 0.21, 0.26, 1, 1 |",
-        f"| policy data (float32 offset, scale, means, velocities) | "
-        f"{4 * (6 + 4 * len(doc['velocities']))} B | — |",
-        f"| time, cluster / full policy, worlds 1..100 [s] | {_t(clusters)} / {_t(learned)} | "
-        f"{_p(PAPER['clusters'])} / {_p(PAPER['learned'])} |",
-        f"| **cluster / full**, worlds 1..100 (sampled) | **{r.ratio:.3f}** ({_pp(r)}) | 1.08 |",
-        f"| time, cluster / full policy, worlds 101..200 [s] | {_t(clusters_h)} / "
+        f"| policy data (float32 lo, hi, offset, scale, means, velocities) | "
+        f"{4 * (12 + 4 * len(doc['velocities']))} B | — |",
+        f"| sampled and validated on | {doc['worlds'].split(':')[0]} "
+        f"{doc['worlds'].split(':')[1] if ':' in doc['worlds'] else ''} | the hallway |",
+        f"| time, cluster / full policy, hallway worlds 1..100 [s] | {_t(clusters)} / "
+        f"{_t(learned)} | {_p(PAPER['clusters'])} / {_p(PAPER['learned'])} |",
+        f"| **cluster / full**, hallway worlds 1..100 | **{r.ratio:.3f}** ({_pp(r)}) | 1.08 |",
+        f"| time, cluster / full policy, hallway worlds 101..200 [s] | {_t(clusters_h)} / "
         f"{_t(learned_h)} | — |",
-        f"| **cluster / full**, worlds 101..200 (held out) | **{rh.ratio:.3f}** ({_pp(rh)}) | — |",
+        f"| **cluster / full**, hallway worlds 101..200 | **{rh.ratio:.3f}** ({_pp(rh)}) | — |",
         f"| policies learned with seeds {across[0]['seed']}..{across[-1]['seed']} (`make "
         f"compression`): K kept, cluster / full on held-out worlds | {spread(across)} | — |",
         f"| the same policies, X-means alone (`--refine none`, the paper's) | "

@@ -11,7 +11,8 @@ not the best over 100), so the best baselines are the best of the full runs. The
 the worlds they are compared on, which favours them. The one threshold for every set
 (`one_rule`) is the swept threshold of least mean log-ratio to each set's best over the race's
 episodes (where every threshold ran), then run on all episodes of every set: the threshold a
-user would pick knowing only that the building holds all these sets.
+user would pick knowing only that the building holds all these sets. The rules read h as the
+config says (with learning.room, against the leg's room, as a room policy does).
 """
 
 import math

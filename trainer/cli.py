@@ -541,7 +541,7 @@ def _cmd_check(args) -> int:
     if args.out:
         folder = Path(args.out)
         folder.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(folder / "check.json", json.dumps(out, indent=1) + "\n")
+        write_text_atomic(folder / "check.json", json.dumps(out) + "\n")
         write_text_atomic(folder / "check.md", "\n".join(lines) + "\n")
     print(json.dumps(out) if args.json else "\n".join(lines))
     return 0

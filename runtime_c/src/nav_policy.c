@@ -1,5 +1,6 @@
 #include "nav_policy.h"
 
+#include <float.h>
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
@@ -20,45 +21,38 @@ static uint32_t crc_floats(uint32_t crc, const float *x, size_t n)
 
 uint32_t nav_policy_data_crc(const nav_policy_data_t *data)
 {
+    const float *const arrays[6] = {data->lo,    data->hi,    data->offset,
+                                    data->scale, data->means, data->velocity};
+    const size_t lengths[6] = {3u, 3u, 3u, 3u, 3u * (size_t)data->count, (size_t)data->count};
     uint32_t crc = nav_crc32_u32(0u, data->version);
+    size_t k;
     crc = nav_crc32_u32(crc, data->features);
     crc = nav_crc32_u32(crc, data->count);
     crc = nav_crc32_u32(crc, data->last_count);
-    crc = crc_floats(crc, data->lo, 3u);
-    crc = crc_floats(crc, data->hi, 3u);
-    crc = crc_floats(crc, data->offset, 3u);
-    crc = crc_floats(crc, data->scale, 3u);
-    crc = crc_floats(crc, data->means, 3u * (size_t)data->count);
-    return crc_floats(crc, data->velocity, (size_t)data->count);
-}
-
-static int all_finite(const float *x, size_t n)
-{
-    size_t i;
-    for (i = 0; i < n; ++i) {
-        if (!isfinite(x[i])) {
-            return 0;
-        }
+    for (k = 0u; k < 6u; ++k) {
+        crc = crc_floats(crc, arrays[k], lengths[k]);
     }
-    return 1;
+    return crc;
 }
 
 /* every number of CRC-valid data within what a lookup can work with: a CRC says the data arrived
-   as written, not that what was written makes sense */
+   as written, not that what was written makes sense. Comparisons written so that NaN fails. */
 static int numbers_sound(const nav_policy_data_t *data)
 {
     uint32_t i;
-    if (!all_finite(data->lo, 3u) || !all_finite(data->hi, 3u) || !all_finite(data->offset, 3u) ||
-        !all_finite(data->scale, 3u) || !all_finite(data->means, 3u * (size_t)data->count)) {
-        return 0;
-    }
     for (i = 0; i < 3u; ++i) {
-        if (!(data->lo[i] < data->hi[i]) || !(data->scale[i] > 0.0f)) {
+        const float lo = data->lo[i], hi = data->hi[i], sc = data->scale[i];
+        if (!(lo >= -FLT_MAX && hi <= FLT_MAX && lo < hi) || !(sc > 0.0f && sc <= FLT_MAX) ||
+            !isfinite(data->offset[i])) {
+            return 0;
+        }
+    }
+    for (i = 0; i < 3u * data->count; ++i) {
+        if (!isfinite(data->means[i])) {
             return 0;
         }
     }
     for (i = 0; i < data->count; ++i) {
-        /* NaN fails both comparisons */
         if (!(data->velocity[i] > 0.0f && data->velocity[i] <= NAV_POLICY_MAX_VELOCITY)) {
             return 0;
         }
@@ -152,9 +146,12 @@ nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, 
         self->rejected++;
         return NAV_E_NONFINITE;
     }
-    n[0] = (clamp(d, self->lo[0], self->hi[0]) - self->offset[0]) * self->scale[0];
-    n[1] = (clamp(phi, self->lo[1], self->hi[1]) - self->offset[1]) * self->scale[1];
-    n[2] = (clamp(h, self->lo[2], self->hi[2]) - self->offset[2]) * self->scale[2];
+    n[0] = d;
+    n[1] = phi;
+    n[2] = h;
+    for (j = 0u; j < 3u; ++j) {
+        n[j] = (clamp(n[j], self->lo[j], self->hi[j]) - self->offset[j]) * self->scale[j];
+    }
     period = NAV_POLICY_TWO_PI * self->scale[1]; /* 2 pi rad, normalized */
     first = 0u;
     end = self->count;

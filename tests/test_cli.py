@@ -211,3 +211,16 @@ def test_deep_without_its_extra_says_what_to_install():
 
     with pytest.raises(SystemExit, match="pip install -r requirements-deep.txt"):
         research.deep.main([])
+
+
+def test_version_comes_from_the_package_metadata(capsys):
+    import importlib.metadata
+
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"blurnav {importlib.metadata.version('blurnav')}"
+    import tomllib
+
+    pyproject = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())
+    assert importlib.metadata.version("blurnav") == pyproject["project"]["version"]

@@ -60,8 +60,19 @@ def _backend_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", default=None, help="dask scheduler address, tcp://HOST:PORT")
 
 
+def _version() -> str:
+    """The installed distribution's version (its metadata, from pyproject.toml)."""
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("blurnav")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="blurnav", description=__doc__)
+    ap.add_argument("--version", action="version", version=f"blurnav {_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     ev = sub.add_parser("eval", help="evaluate a policy: time to goal, success, stops")

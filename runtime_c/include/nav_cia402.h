@@ -20,6 +20,10 @@
 #include "nav_real.h"
 #include "nav_status.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /// Build switch: 1 compiles the CiA 402 profile in (the default), 0 leaves it out (a firmware
 /// for blurnav's own drives saves its flash; nav_node_init then refuses NAV_MOTOR_CIA402).
 #ifndef NAV_CIA402
@@ -126,5 +130,9 @@ int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *positi
 /// Pre: out has NAV_CIA402_MAX_TX frames. Changes: *self, out, *n_out. Cost: constant.
 nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int run,
                              nav_can_frame_t out[NAV_CIA402_MAX_TX], uint32_t *n_out);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* NAV_CIA402_H */

@@ -5,6 +5,10 @@
 #include "nav_real.h"
 #include "nav_status.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /// Controller gains and the robot's geometry (configs/blurnav.toml [controller] and [robot]).
 typedef struct nav_controller_params {
     nav_real_t k_heading;       ///< 1/s, omega = k * phi before the camera-speed scaling
@@ -33,5 +37,9 @@ typedef struct nav_wheel_cmd {
 /// Pre: none (NULL and every value checked). Changes: *out on NAV_OK only. Cost: constant.
 nav_status_t nav_steer(const nav_controller_params_t *p, nav_real_t phi, nav_real_t d,
                        nav_real_t v_target, int final_goal, nav_wheel_cmd_t *out);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* NAV_CONTROLLER_H */

@@ -6,6 +6,10 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /// Continue a CRC-32 over `len` bytes; start with crc = 0. O(len).
 /// Pre: data holds len bytes (may be NULL only when len is 0). Changes: nothing. Cost: 8 shifts per
 /// byte.
@@ -15,5 +19,9 @@ uint32_t nav_crc32_update(uint32_t crc, const uint8_t *data, size_t len);
 /// (the byte order the generator uses, whatever the host's).
 /// Pre: none. Changes: nothing. Cost: 32 shifts.
 uint32_t nav_crc32_u32(uint32_t crc, uint32_t word);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* NAV_CRC32_H */

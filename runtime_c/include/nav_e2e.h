@@ -10,6 +10,10 @@
 
 #include "nav_status.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #define NAV_E2E_LENGTH 8u ///< protected frames are always 8 bytes
 
 /// Outcome of checking one received frame.
@@ -61,5 +65,9 @@ nav_status_t nav_e2e_rx_init(nav_e2e_rx_t *self, uint8_t max_delta);
 /// counter of the outcome, last/synced when the CRC holds. Cost: 9 bytes of CRC-8.
 nav_status_t nav_e2e_check(nav_e2e_rx_t *self, uint16_t data_id, const uint8_t *frame, size_t len,
                            nav_e2e_result_t *result);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* NAV_E2E_H */

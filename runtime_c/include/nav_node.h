@@ -12,6 +12,10 @@
 #include "nav_e2e.h"
 #include "nav_runtime.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /// Frames nav_node_tick emits at most: the motor profile's (blurnav: two commands; CiA 402: up
 /// to NAV_CIA402_MAX_TX), then pose and status.
 #define NAV_NODE_MAX_TX (NAV_CIA402_MAX_TX + 2u)
@@ -116,5 +120,9 @@ nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame);
 /// while running, else constant.
 nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX],
                            uint32_t *n_out);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* NAV_NODE_H */

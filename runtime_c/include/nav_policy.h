@@ -19,6 +19,10 @@
 
 #include "nav_status.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /// The format version of policy data this runtime reads (4: features flags and learned ranges).
 #define NAV_POLICY_EXPECTED_VERSION 4u
 
@@ -105,5 +109,9 @@ nav_status_t nav_policy_lookup(nav_policy_t *self, float d, float phi, float h, 
 /// words, LSB first. Preconditions: the arrays hold 3, 3, 3, 3, 3 * count and count floats.
 /// Changes nothing. Cost: 4 * (16 + 4 * count) bytes.
 uint32_t nav_policy_data_crc(const nav_policy_data_t *data);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* NAV_POLICY_H */

@@ -5,6 +5,10 @@
 
 #include <math.h>
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #ifdef NAV_REAL_DOUBLE
 typedef double nav_real_t;
 #define NAV_R(x) (x)
@@ -43,5 +47,9 @@ static inline nav_real_t nav_wrap(nav_real_t a)
     }
     return r - NAV_PI;
 }
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* NAV_REAL_H */

@@ -11,6 +11,10 @@
 #include "nav_policy.h"
 #include "nav_ukf.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 #ifndef NAV_MAX_WAYPOINTS
 #define NAV_MAX_WAYPOINTS 8
 #endif
@@ -63,5 +67,9 @@ nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *p
 /// Pre: obs holds n_obs observations (NULL only with 0). Changes: *self and *cmd on NAV_OK.
 nav_status_t nav_runtime_step(nav_runtime_t *self, nav_real_t d_left, nav_real_t d_right,
                               const nav_obs_t *obs, uint32_t n_obs, nav_wheel_cmd_t *cmd);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* NAV_RUNTIME_H */

@@ -2,6 +2,10 @@
 #ifndef NAV_STATUS_H
 #define NAV_STATUS_H
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /// Every public function returns one of these; NAV_OK is zero.
 typedef enum nav_status {
     NAV_OK = 0,          ///< success
@@ -21,5 +25,9 @@ typedef enum nav_status {
 /// Name of a status code ("NAV_OK", ...), or "NAV_E_UNKNOWN". Constant time.
 /// Pre: none. Changes: nothing. Cost: constant.
 const char *nav_status_name(nav_status_t status);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* NAV_STATUS_H */

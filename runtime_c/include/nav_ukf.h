@@ -10,6 +10,10 @@
 #include "nav_real.h"
 #include "nav_status.h"
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /// Landmarks fused per camera frame, nearest first (runtime_py: filter.max_observations).
 #ifndef NAV_MAX_OBS
 #define NAV_MAX_OBS 8
@@ -148,5 +152,9 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n);
 /// nothing in self. Cost: one 3x3 Cholesky factorization.
 /// Pre: none (NULL gives NAV_E_ARG).
 nav_status_t nav_ukf_entropy(const nav_ukf_t *self, nav_real_t *h);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* NAV_UKF_H */

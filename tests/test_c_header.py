@@ -1,0 +1,88 @@
+"""runtime_c/include/nav.h, the one header a firmware includes: it declares the whole API, its
+version is the package's, its static assertion fails when its condition does, and the API
+compiles as C++ (g++ -std=c++17 -Wall -Wextra -Werror) and links against the C objects."""
+
+import re
+import shutil
+import subprocess
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from blurnav.runtime_py.cbuild import C_DIR, can_codec
+
+ROOT = Path(__file__).resolve().parent.parent
+INCLUDE = C_DIR / "include"
+
+CXX = r"""
+#include "nav.h"
+#include <cstdio>
+
+NAV_STATIC_ASSERT(sizeof(nav_can_frame_t) >= 13, frame_holds_id_length_and_data);
+
+int main()
+{
+    nav_policy_t p = nav_policy_t();
+    float v = 7.0f;
+    const nav_status_t st = nav_policy_lookup(&p, 1.0f, 0.0f, -10.0f, 1u, &v);
+    std::printf("%s %s %s\n", NAV_VERSION_STRING, nav_status_name(st),
+                nav_status_name(nav_policy_init(&p, nullptr)));
+    return st == NAV_E_NOT_READY && v == 7.0f ? 0 : 1;
+}
+"""
+
+
+def test_the_header_version_is_the_packages():
+    text = (INCLUDE / "nav.h").read_text()
+    version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    assert f'#define NAV_VERSION_STRING "{version}"' in text
+    parts = [
+        re.search(rf"#define NAV_VERSION_{k} (\d+)", text)[1] for k in ("MAJOR", "MINOR", "PATCH")
+    ]
+    assert ".".join(parts) == version
+
+
+def test_it_includes_every_public_header():
+    text = (INCLUDE / "nav.h").read_text()
+    for h in INCLUDE.glob("nav_*.h"):
+        assert f'#include "{h.name}"' in text, h.name
+
+
+@pytest.mark.skipif(shutil.which("g++") is None, reason="g++ is not installed")
+def test_the_api_compiles_as_cxx17_and_links_to_the_c_objects(tmp_path):
+    codec = can_codec()
+    objs = []
+    for src in [*sorted((C_DIR / "src").glob("*.c")), codec / "nav_can.c"]:
+        o = tmp_path / (src.stem + ".o")
+        subprocess.run(
+            ["gcc", *(C_DIR / "strict.flags").read_text().split(), "-O2", f"-I{INCLUDE}",
+             f"-I{codec}", "-c", str(src), "-o", str(o)],
+            check=True,
+        )  # fmt: skip
+        objs.append(str(o))
+    (tmp_path / "t.cpp").write_text(CXX)
+    exe = tmp_path / "t"
+    built = subprocess.run(
+        ["g++", "-std=c++17", "-Wall", "-Wextra", "-Wpedantic", "-Werror", f"-I{INCLUDE}",
+         f"-I{codec}", str(tmp_path / "t.cpp"), *objs, "-lm", "-o", str(exe)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert built.returncode == 0, built.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0 and out.stdout.split() == ["0.2.0", "NAV_E_NOT_READY", "NAV_E_ARG"]
+
+
+@pytest.mark.parametrize("std, compiler", [("c99", "gcc"), ("c11", "gcc"), ("c++17", "g++")])
+def test_the_static_assertion_fails_the_build_when_its_condition_is_false(tmp_path, std, compiler):
+    if shutil.which(compiler) is None:
+        pytest.skip(f"{compiler} is not installed")
+    src = tmp_path / ("t.cpp" if "+" in std else "t.c")
+    src.write_text('#include "nav.h"\nNAV_STATIC_ASSERT(sizeof(uint32_t) == 4, word);\n'
+                   "NAV_STATIC_ASSERT(sizeof(uint32_t) == 3, three_byte_words);\n")  # fmt: skip
+    r = subprocess.run(
+        [compiler, f"-std={std}", f"-I{INCLUDE}", f"-I{can_codec()}", "-c", str(src), "-o",
+         str(tmp_path / "t.o")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert r.returncode != 0 and "three_byte_words" in r.stderr, r.stderr

@@ -285,6 +285,11 @@ def check_unseen(clusters_doc: dict, learned_doc: dict | None, first: int, n: in
                 f"check: seeds {both[0]}.. of {first}..{first + n - 1} are worlds of the policy's "
                 f"{what}; choose --seed elsewhere"
             )
+    if learned_doc is None:
+        return (
+            f"seeds {first}..{first + n - 1}: no world the policy was compressed on (its learned "
+            "policy is not beside it: its learning worlds are not checked)"
+        )
     return f"seeds {first}..{first + n - 1}: no world the policy learned on or was compressed on"
 
 

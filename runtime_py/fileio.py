@@ -1,6 +1,7 @@
 """Writing output files so that an interrupted or failed write loses nothing, and so that an
 output path that is not a regular file (a device, a FIFO, a folder) is refused, not replaced."""
 
+import errno
 import os
 import stat
 from pathlib import Path
@@ -18,11 +19,15 @@ def check_output(path: str | Path) -> Path:
     block device such as /dev/null, a FIFO, a socket, a folder) raises OutputError naming it,
     before any work: an atomic write would replace it with a plain file. Nothing is created."""
     path = Path(path)
-    target = path.resolve() if path.is_symlink() else path
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
     try:
         st = os.stat(target)
     except FileNotFoundError:
         return target
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            raise OutputError(f"output {path}: a symbolic link loop") from None
+        raise
     if not stat.S_ISREG(st.st_mode):
         kind = (
             "a folder"

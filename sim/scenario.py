@@ -1,11 +1,12 @@
 """Scenarios as data: start pose, waypoints, walls and the mapped floor area (TOML files)."""
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from blurnav.protocol.inputs import InputError, load_toml
 
 __all__ = [
     "ROOM_MAX",
@@ -88,13 +89,13 @@ def read_named_toml(
     as text; one ScenarioError line for a missing file (naming the known ones) or bad TOML."""
     text = str(name_or_path)
     path = Path(text) if text.endswith(".toml") else folder / f"{text}.toml"
-    if not path.is_file():
+    if not path.exists() and not path.is_symlink():
         known = ", ".join(sorted(p.stem for p in folder.glob("*.toml")))
         raise ScenarioError(f"{what} file not found: {path} (known {plural}: {known})")
     try:
-        return str(path), tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+        return str(path), load_toml(path, what)
+    except InputError as e:
+        raise ScenarioError(str(e)) from None
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

@@ -101,15 +101,15 @@ def test_compare_names_the_missing_key_and_the_file(tmp_path, capsys):
     assert f"{a}: no 'policy'" in capsys.readouterr().err
     a.write_bytes(b"\xff\xfe not text")
     assert cli.main(["compare", str(a), str(b)]) == 2
-    assert f"{a}: not JSON" in capsys.readouterr().err
+    assert f"{a}: not UTF-8" in capsys.readouterr().err
 
 
 def test_files_that_are_not_utf8_name_themselves(tmp_path):
     p = tmp_path / "c.toml"
     p.write_bytes(b"[world]\ndt = 0.1 \xff\n")
-    with pytest.raises(ConfigError, match="c.toml: not valid TOML"):
+    with pytest.raises(ConfigError, match="c.toml: not UTF-8"):
         load_config(p)
     s = tmp_path / "s.toml"
     s.write_bytes(b'name = "\xff"\n')
-    with pytest.raises(ScenarioError, match="s.toml: not valid TOML"):
+    with pytest.raises(ScenarioError, match="s.toml: not UTF-8"):
         load_scenario(s)

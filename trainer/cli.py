@@ -11,6 +11,7 @@ import os
 import sys
 from pathlib import Path
 
+from blurnav.protocol.inputs import load_json
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import positive_int, probability, seed_int, workers_int
 from blurnav.trainer.config import load_config, load_drives
@@ -484,7 +485,7 @@ def _cmd_check(args) -> int:
 
     cfg = load_config(args.config, args.set)
     policy = ClusterPolicy.load(args.clusters)
-    doc = json.loads(Path(args.clusters).read_text())
+    doc = load_json(args.clusters, "cluster policy")
     learned = None
     for spec in args.also:
         parse_policy(spec, cfg.policy)  # refuse a bad spec before any episode
@@ -492,7 +493,7 @@ def _cmd_check(args) -> int:
         Path(args.clusters).name.replace(".clusters.json", ".json")
     )
     if learned_path.is_file() and learned_path != Path(args.clusters):
-        learned = json.loads(learned_path.read_text())
+        learned = load_json(learned_path, "learned policy")
     unseen = check_unseen(doc, learned, args.seed, args.episodes)
     learned_over = [family_from_dict(f, args.clusters) for f in doc.get("families", [])]
     sets, held_out = [], []
@@ -711,15 +712,14 @@ def _cmd_compress(args) -> int:
 
 
 def _cmd_header(args) -> int:
-    import json
 
     from blurnav.runtime_py.policies.clusters import ClusterPolicy
     from blurnav.trainer.cgen import policy_header, write_header
 
-    if Path(args.out).resolve() == Path(args.clusters).resolve():
+    if os.path.realpath(args.out) == os.path.realpath(args.clusters):
         raise ValueError(f"{args.out} is the cluster policy itself; name another header")
     ClusterPolicy.load(args.clusters)  # verifies format, version and hash
-    doc = json.loads(Path(args.clusters).read_text())
+    doc = load_json(args.clusters, "cluster policy")
     cmd = f"blurnav header --clusters {args.clusters} --out {args.out}"
     guard = "NAV_POLICY_DATA_H"
     if args.name != "nav_policy":
@@ -731,15 +731,11 @@ def _cmd_header(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    import json
 
     from blurnav.trainer.stats import paired, welch
 
     def read(path, pick=None):
-        try:
-            doc = json.loads(Path(path).read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise ValueError(f"{path}: not JSON ({e})") from None
+        doc = load_json(path, "evaluation result")
         if pick is not None:
             if pick not in doc:
                 raise ValueError(f"{path}: no {pick!r} (is it a sweep.json?)")
@@ -755,6 +751,17 @@ def _cmd_compare(args) -> int:
             for t in times
         ):
             raise ValueError(f"{path}: times_s must be a list of finite numbers")
+        n = doc["episodes"]
+        if not isinstance(n, int) or isinstance(n, bool) or n != len(times) or n < 1:
+            raise ValueError(
+                f"{path}: episodes = {n!r} but times_s holds {len(times)} times: not one run"
+            )
+        mean = doc["time_mean_s"]
+        if not isinstance(mean, int | float) or not abs(mean - math.fsum(times) / n) <= 1e-5:
+            raise ValueError(
+                f"{path}: time_mean_s = {mean!r} is not the mean of its times_s "
+                f"({math.fsum(times) / n:.6f}): not one run"
+            )
         return doc
 
     a, b = read(args.a), read(args.b, args.pick)

@@ -45,13 +45,14 @@ worlds (world seed+i of each, disjoint from the learning episodes' worlds, whose
 by trainer.train.episode_seed).
 """
 
-import json
 import math
+import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from blurnav.protocol.inputs import load_json
 from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.policies import PolicyError
 from blurnav.runtime_py.policies.artifact import write_artifact
@@ -278,9 +279,9 @@ def compress(
         )
     outputs = [Path(out)] + ([Path(header)] if header is not None else [])
     for o in outputs:
-        if o.resolve() == Path(policy_path).resolve():
+        if os.path.realpath(o) == os.path.realpath(policy_path):
             raise ValueError(f"compress: {o} is the learned policy itself; name another output")
-    if len(outputs) == 2 and outputs[0].resolve() == outputs[1].resolve():
+    if len(outputs) == 2 and os.path.realpath(outputs[0]) == os.path.realpath(outputs[1]):
         raise ValueError(f"compress: the cluster policy and the header are both {out}")
     learned = LearnedPolicy.load(policy_path)  # refuses anything that is not a learned policy
     if header is not None and learned.goal_distance != "waypoint":
@@ -288,7 +289,7 @@ def compress(
             f"compress: {policy_path} was learned with goal_distance = {learned.goal_distance!r};"
             " the C runtime computes d to the current waypoint (eq. 7): no header for it"
         )
-    source = json.loads(Path(policy_path).read_text())
+    source = load_json(policy_path, "policy")
     X, last, v = collect_samples(cfg, scenario, learned, episodes, seed, runtime)
     if len(X) < MIN_SAMPLES:
         raise PolicyError(f"compress: {len(X)} samples, need at least {MIN_SAMPLES} to cluster")

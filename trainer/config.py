@@ -6,12 +6,14 @@ names the file, the key and what is wrong; nothing falls back to a silent defaul
 
 import dataclasses
 import math
+import os
 import tomllib
 import types
 import typing
 from dataclasses import dataclass
 from pathlib import Path
 
+from blurnav.protocol.inputs import InputError, load_toml
 from blurnav.protocol.params import CanParams, Cia402Params
 from blurnav.runtime_py.params import (
     ControllerParams,
@@ -180,12 +182,10 @@ def _parse_override(text: str):
 
 def _load_toml(path: Path, what: str) -> dict:
     """The TOML tables of `path`, or one ConfigError line: not found, not TOML, not UTF-8."""
-    if not path.is_file():
-        raise ConfigError(f"{what} file not found: {path}")
     try:
-        return tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: not valid TOML: {e}") from None
+        return load_toml(path, what)
+    except InputError as e:
+        raise ConfigError(str(e)) from None
 
 
 def _read_toml(path: Path, chain: tuple[Path, ...]) -> dict:
@@ -197,10 +197,11 @@ def _read_toml(path: Path, chain: tuple[Path, ...]) -> dict:
     base = data.pop("base")
     if not isinstance(base, str):
         raise ConfigError(f"{path}: base must be a file name, got {base!r}")
-    base_path = (path.parent / base).resolve()
-    if base_path in chain or base_path == path.resolve():
+    base_path = Path(os.path.realpath(path.parent / base))
+    here = Path(os.path.realpath(path))
+    if base_path in chain or base_path == here:
         raise ConfigError(f"{path}: base {base!r} includes itself")
-    merged = _read_toml(base_path, (*chain, path.resolve()))
+    merged = _read_toml(base_path, (*chain, here))
     for section, table in data.items():
         if not isinstance(table, dict) or not isinstance(merged.get(section), dict):
             raise ConfigError(f"{path}: [{section}] is not a section of its base {base_path}")

@@ -5,6 +5,7 @@ import io
 import json
 from pathlib import Path
 
+from blurnav.protocol.inputs import load_json
 from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.runtime_py.policies import parse_policy
 from blurnav.sim.scenario import Scenario
@@ -90,7 +91,7 @@ def read_sweep(ap, path) -> dict:
     path = Path(path)
     if not path.is_file():
         ap.error(f"{path}: no sweep; run `make sweep` first")
-    return json.loads(path.read_text())
+    return load_json(path, "sweep")
 
 
 def write_sweep(result: dict, out_dir: str | Path) -> list[Path]:

@@ -17,6 +17,7 @@ weights, so it is the mean of their Q functions).
 
 import dataclasses
 import importlib.metadata
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -322,7 +323,7 @@ def average_policies(paths, out: str | Path) -> dict:
     paths = [Path(p) for p in paths]
     if len(paths) < 2:
         raise PolicyError(f"average: needs at least two learned policies, got {len(paths)}")
-    if any(Path(out).resolve() == p.resolve() for p in paths):
+    if any(os.path.realpath(out) == os.path.realpath(p) for p in paths):
         raise PolicyError(f"average: {out} is one of the policies averaged; name another output")
     weights = [LearnedPolicy.load(p).weights for p in paths]  # each a sound learned policy
     docs = [load_artifact(p, LEARNED_FORMAT, LEARNED_VERSION) for p in paths]

@@ -1,9 +1,9 @@
 """Which worlds a command runs on: a shipped or user scenario, generated families, or, by default,
 the worlds the policy file says it learned over."""
 
-import json
 from pathlib import Path
 
+from blurnav.protocol.inputs import load_json
 from blurnav.sim.generator import Family, family_from_dict, load_family
 from blurnav.sim.scenario import SCENARIO_DIR, Scenario, load_scenario
 
@@ -15,7 +15,7 @@ def policy_worlds(path: str | Path) -> tuple[Scenario | tuple[Family, ...], str]
     "families" (the generated worlds' ranges, as learned), else its shipped scenario by name,
     else the hallway."""
     try:
-        doc = json.loads(Path(path).read_text())
+        doc = load_json(path, "policy")
     except (OSError, ValueError):
         doc = {}  # the policy's own loader says what is wrong with it
     doc = doc if isinstance(doc, dict) else {}

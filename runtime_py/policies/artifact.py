@@ -9,6 +9,7 @@ import json
 import math
 from pathlib import Path
 
+from blurnav.protocol.inputs import InputError, load_json
 from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.runtime_py.policies.base import PolicyError
 
@@ -61,16 +62,14 @@ def write_artifact(doc: dict, path: str | Path) -> str:
 def load_artifact(path: str | Path, fmt: str, version: int) -> dict:
     """Read and verify a policy file of format `fmt` and version `version`."""
     path = Path(path)
-    if not path.is_file():
-        raise PolicyError(f"policy file not found: {path}")
 
     def non_finite(name: str):
         raise PolicyError(f"{path}: not a valid policy file ({name} in it; blurnav writes none)")
 
     try:
-        doc = json.loads(path.read_text(), parse_constant=non_finite)
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise PolicyError(f"{path}: not a valid policy file (truncated or not JSON: {e})") from None
+        doc = load_json(path, "policy", parse_constant=non_finite)
+    except InputError as e:
+        raise PolicyError(str(e)) from None
     if not isinstance(doc, dict) or "format" not in doc:
         raise PolicyError(f"{path}: not a blurnav policy file (no 'format' field)")
     if doc["format"] != fmt:

@@ -169,9 +169,12 @@ class Codec:
     def message(self, name: str):
         return self.db.get_message_by_name(name)
 
-    def encode(self, name: str, signals: dict, sender: E2ESender | None = None) -> can.Message:
+    def encode(
+        self, name: str, signals: dict, sender: E2ESender | None = None, session: int = 0
+    ) -> can.Message:
         """A frame of message `name`; NaN, infinite or out-of-range values raise FrameError
-        (a sender never puts them on the bus)."""
+        (a sender never puts them on the bus). A protected frame's data ID is its CAN ID XOR
+        `session` (the last SYNC's Session)."""
         m = self.message(name)
         sig = dict(signals)
         for k, v in sig.items():
@@ -187,12 +190,15 @@ class Codec:
         except cantools.database.EncodeError as e:
             raise FrameError("out_of_range", f"{name}: {e}") from None
         if name in E2E_MESSAGES:
-            sender.protect(m.frame_id, data)
+            sender.protect(m.frame_id ^ session, data)
         return can.Message(arbitration_id=m.frame_id, data=bytes(data), is_extended_id=False)
 
-    def decode(self, msg: can.Message, receivers: dict[str, E2EReceiver] | None = None):
+    def decode(
+        self, msg: can.Message, receivers: dict[str, E2EReceiver] | None = None, session: int = 0
+    ):
         """(name, signals) of a received frame, or FrameError: unknown ID, wrong length, E2E
-        (for protected messages, with the receiver from `receivers[name]`), out of range."""
+        (for protected messages, with the receiver from `receivers[name]` and the data ID of
+        `session`), out of range."""
         try:
             m = self.db.get_message_by_frame_id(msg.arbitration_id)
         except KeyError:
@@ -201,7 +207,7 @@ class Codec:
         if msg.is_extended_id or len(data) != m.length:
             raise FrameError("wrong_length", f"{m.name}: {len(data)} bytes, expected {m.length}")
         if m.name in E2E_MESSAGES and receivers is not None:
-            receivers[m.name].check(m.frame_id, data)
+            receivers[m.name].check(m.frame_id ^ session, data)
         sig = m.decode(data, decode_choices=False)
         for s in m.signals:
             v = sig[s.name]

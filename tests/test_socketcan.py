@@ -43,8 +43,9 @@ def test_hil_over_socketcan_is_the_virtual_bus_episode_frame_for_frame(cfg, hall
     for interface, channel in (("virtual", None), ("socketcan", "vcan0")):
         log = tmp_path / f"{interface}.asc"
         r = run_hil_episode(
-            cfg, hallway, fixture_policy, seed, interface=interface, channel=channel, log_path=log
-        )
+            cfg, hallway, fixture_policy, seed, interface=interface, channel=channel, log_path=log,
+            sync_seed=seed,  # the same session and Tick offset on both buses: the same frames
+        )  # fmt: skip
         runs[interface] = (r, _frames(log))
     (v, v_frames), (s, s_frames) = runs["virtual"], runs["socketcan"]
     assert s.success and (s.outcome, s.time_s, s.ticks, s.stops) == (
@@ -90,7 +91,7 @@ def _program_episode(cfg, hallway, fixture_policy, exe, stall: bool):
             mp.setattr(SyncMaster, "sync", stalling_sync)
         r = run_hil_episode(
             cfg, hallway, fixture_policy, 1, interface="socketcan", channel="vcan0",
-            controller=controller,
+            controller=controller, sync_seed=1,
             on_tick=lambda k, n: frames.append([bytes(m.data) for m in n["nav"].sent]),
         )  # fmt: skip
     return r, seen["c"], frames
@@ -109,7 +110,7 @@ def test_the_c_socketcan_program_drives_the_robot_to_the_goal(cfg, hallway, fixt
         pytest.fail(f"{exe} is not built: run python -m tools.socketcan prepare first")
     host: list[list[bytes]] = []
     h = run_hil_episode(
-        cfg, hallway, fixture_policy, 1, double=False,
+        cfg, hallway, fixture_policy, 1, double=False, sync_seed=1,
         on_tick=lambda k, n: host.append([bytes(m.data) for m in n["nav"].sent]),
     )  # fmt: skip
     misses = []

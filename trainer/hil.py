@@ -9,6 +9,7 @@ watchdog has expired) for one world step. The controller sees nothing but frames
 (in-process). Faults are injected on the sending side of chosen nodes (`FaultyBus`).
 """
 
+import random
 import time
 import uuid
 from collections.abc import Callable
@@ -201,7 +202,12 @@ class CanTransport:
     With `drives` (a Cia402Params) the wheels are CiA 402 drives on the canopen stack
     (sim.cia402) and the controller uses its CiA 402 profile; before the first tick the drives
     are brought up (NMT start, the state machine to operation enabled) in SYNC cycles of their
-    own, as a robot powers its drives before it takes a mission."""
+    own, as a robot powers its drives before it takes a mission.
+
+    `sync_seed` seeds the SYNC master's session and Tick offset (sim.can_nodes.SyncMaster);
+    None, the default, draws them from the operating system as a master's power-up does, so no
+    frame of one run is valid in another. The episode's outcome does not depend on them; an
+    integer makes two runs' frames equal byte for byte."""
 
     BRING_UP_CYCLES = 20
 
@@ -218,6 +224,7 @@ class CanTransport:
         double: bool = True,
         controller: Callable[[can.BusABC], Any] | None = None,
         drives: Cia402Params | None = None,
+        sync_seed: int | None = None,
     ):
         self.wall0 = time.perf_counter()
         self.dt = cfg.world.dt
@@ -238,7 +245,8 @@ class CanTransport:
                 self.buses[n] = _open(interface, channel)
             for n, kw in (faults or {}).items():
                 self.faulty[n] = self.buses[n] = FaultyBus(self.buses[n], fault_rng, **kw)
-            self.sync = SyncMaster(self.buses["sync"])
+            rng = None if sync_seed is None else random.Random(sync_seed)
+            self.sync = SyncMaster(self.buses["sync"], rng)
             if drives is None:
                 self.motors = [
                     MotorDriverNode(self.buses["motor_l"], "L", cfg.can, cfg.world.dt),

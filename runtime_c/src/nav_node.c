@@ -34,6 +34,7 @@ static void reset_mission_and_links(nav_node_t *self)
     self->obs_mask = 0u;
     self->n_obs_ready = 0u;
     self->sync_tick = 0u;
+    self->session = 0u;
     self->synced = 0u;
     self->cmd.v = self->cmd.omega = self->cmd.v_left = self->cmd.v_right = NAV_R(0.0);
 }
@@ -74,10 +75,17 @@ nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params)
     return NAV_OK;
 }
 
+/* A protected frame's E2E data ID: its CAN ID and the session of the last SYNC, so that the CRC
+ * of a frame recorded in another session (another run, or before the Tick wrapped) fails. */
+static uint16_t data_id(const nav_node_t *self, uint32_t can_id)
+{
+    return (uint16_t)((can_id ^ self->session) & 0xFFFFu);
+}
+
 static nav_status_t check_e2e(nav_node_t *self, nav_e2e_rx_t *rx, const nav_can_frame_t *f)
 {
     nav_e2e_result_t r = NAV_E2E_OK;
-    (void)nav_e2e_check(rx, (uint16_t)f->id, f->data, f->len, &r);
+    (void)nav_e2e_check(rx, data_id(self, f->id), f->data, f->len, &r);
     switch (r) {
     case NAV_E2E_OK:
         return NAV_OK;
@@ -107,8 +115,11 @@ static nav_status_t rx_feedback(nav_node_t *self, uint32_t wheel, const nav_can_
         !nav_can_wheel_fb_l_position_is_in_range(m.position)) {
         return refuse_range(self);
     }
-    if (self->synced != 0u && m.tick != (uint16_t)self->sync_tick) {
-        self->counters.late_frames++; /* still used: the position is cumulative */
+    if (self->synced == 0u || m.tick != (uint16_t)self->sync_tick) {
+        /* not an answer to the last SYNC: a late or replayed report is not used and does not
+         * count as fresh (the position is cumulative, so the next fresh one loses nothing) */
+        self->counters.late_frames++;
+        return NAV_E_STALE;
     }
     self->pos_raw[wheel] = m.position;
     if (self->pos_valid[wheel] == 0u) {
@@ -294,6 +305,7 @@ nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame)
         }
         (void)nav_can_sync_unpack(&m, frame->data, frame->len);
         self->sync_tick = m.tick;
+        self->session = m.session;
         self->synced = 1u;
         return NAV_OK;
     }
@@ -335,7 +347,7 @@ static void pack_command(nav_node_t *self, uint32_t wheel, nav_real_t speed, int
     out->id = wheel == 0u ? NAV_CAN_MOTOR_CMD_L_FRAME_ID : NAV_CAN_MOTOR_CMD_R_FRAME_ID;
     out->len = NAV_CAN_MOTOR_CMD_L_LENGTH;
     (void)nav_can_motor_cmd_l_pack(out->data, &m, sizeof(out->data));
-    (void)nav_e2e_protect(&self->cmd_tx[wheel], (uint16_t)out->id, out->data);
+    (void)nav_e2e_protect(&self->cmd_tx[wheel], data_id(self, out->id), out->data);
 }
 
 /* now - before of a position counter that wraps as a 32-bit two's-complement integer */

@@ -109,7 +109,12 @@ int main(int argc, char **argv)
             uint32_t w = (r >> 4) & 1u;
             f.id = w ? 0x182u : 0x181u;
             f.len = 8u;
-            (void)nav_e2e_protect(&tx[w], (uint16_t)f.id, f.data);
+            if (r & 0x100u) { /* often an answer to the last SYNC, which the node uses */
+                f.data[6] = (uint8_t)(node.sync_tick & 0xFFu);
+                f.data[7] = (uint8_t)(node.sync_tick >> 8);
+            }
+            (void)nav_e2e_protect(&tx[w], (uint16_t)(f.id ^ ((r & 0x200u) ? node.session : 0u)),
+                                  f.data);
             if ((r & 0xC0u) == 0u) {
                 f.data[(r >> 8) & 7u] ^= (uint8_t)(1u << ((r >> 12) & 7u));
             }
@@ -121,7 +126,7 @@ int main(int argc, char **argv)
             break;
         default: /* SYNC */
             f.id = 0x80u;
-            f.len = (uint8_t)((r & 0x100u) ? 2u : (next32() % 9u));
+            f.len = (uint8_t)((r & 0x100u) ? 4u : (next32() % 9u));
             break;
         }
         if (nav_node_rx(&node, &f) == NAV_OK) {

@@ -49,7 +49,8 @@ def read_input(path: str | Path, what: str = "input", limit: int = MAX_INPUT_BYT
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
-        raise InputError(f"{what} file not found: {path}") from None
+        noun = what if what.endswith("file") else f"{what} file"
+        raise InputError(f"{noun} not found: {path}") from None
     except OSError as e:
         if e.errno == errno.ELOOP:
             raise InputError(f"{what} {path}: a symbolic link loop") from None

@@ -58,6 +58,10 @@ class Cia402Params:
     controller is silent this long stops by its own abort-connection reaction (0x6007)."""
     drive_heartbeat_ms: int = field(metadata={"min": 1, "max": 65535})
     """Producer heartbeat time of the drives (0x1017), ms."""
+    rpdo_timeout_ms: int = field(metadata={"min": 1, "max": 65535})
+    """RPDO1's event timer in the drives (0x1400:05), ms: a drive that receives no command
+    this long stops by its abort-connection reaction (EMCY 0x8250), even while the
+    controller's heartbeat goes on (a stuck gateway repeating it)."""
     drive_timeout_ticks: int = field(metadata={"min": 1, "max": 1000})
     """The controller takes a drive for lost after this many ticks without its heartbeat."""
 

@@ -43,7 +43,8 @@ POWERED = ("READY TO SWITCH ON", "SWITCHED ON", "OPERATION ENABLED", "QUICK STOP
 # EMCY error codes (CiA 301 / CiA 402) the drive sends.
 EMCY_HEARTBEAT = 0x8130  # life guard or heartbeat error: the controller fell silent
 EMCY_PDO_LENGTH = 0x8210  # PDO not processed due to a length error
-EMCY_NMT = 0x8250  # the connection was aborted by an NMT state change while powered
+EMCY_NMT = 0x8100  # communication: the connection was aborted by an NMT state change
+EMCY_RPDO_TIMEOUT = 0x8250  # RPDO timeout: no RPDO1 within its event timer (0x1400:05)
 
 
 def drive_state(statusword: int) -> str:
@@ -138,11 +139,13 @@ class Cia402Drive:
         network.subscribe(0, self._on_nmt)
         self.node.add_write_callback(self._on_write)
         self.node.sdo[0x1016][1].raw = (params.controller_node << 16) | params.drive_consumer_ms
+        self.node.sdo[0x1400][5].raw = params.rpdo_timeout_ms
         self.state = "NOT READY TO SWITCH ON"
         self.position = 0.0  # encoder increments, as counted (the world's odometry)
         self.target = 0  # 0x60FF, increments/s
         self.controlword = 0
         self.last_heartbeat: float | None = None  # consumer starts at the first heartbeat
+        self.last_rpdo: float | None = None  # deadline monitoring starts at the first RPDO1
         self.fault_until: float | None = None  # an injected fault's cause persists until then
         self.now = 0.0
         self.refused: dict[str, int] = {}
@@ -300,6 +303,7 @@ class Cia402Drive:
             self._emcy(EMCY_PDO_LENGTH, 0x11)
             return
         rpdo.data = bytearray(data)
+        self.last_rpdo = self.now
         for var in rpdo:  # mode and target before the controlword acts on them
             if var.index != 0x6040:
                 try:
@@ -355,10 +359,26 @@ class Cia402Drive:
             self.last_heartbeat = None  # one event; monitoring restarts with the next heartbeat
             self._count("heartbeat_lost")
             self._abort_connection(EMCY_HEARTBEAT)
+        deadline_s = self._get_sub(0x1400, 5) / 1000.0
+        if (
+            deadline_s > 0
+            and self.last_rpdo is not None
+            and now - self.last_rpdo > deadline_s + 1e-9
+        ):  # CiA 301 RPDO deadline monitoring: no fresh command, however alive the master seems
+            self.last_rpdo = None  # one event; monitoring restarts with the next RPDO1
+            self._count("rpdo_timeout")
+            if self.node.nmt.state == "OPERATIONAL":
+                was = self.state
+                self._abort_connection(EMCY_RPDO_TIMEOUT)  # a fault sends its EMCY
+                if self.state != "FAULT" or was == "FAULT":
+                    self._emcy(EMCY_RPDO_TIMEOUT, 0x11)
 
     def _get_1016(self) -> int:
-        od = self.node.object_dictionary[0x1016][1]
-        return od.decode_raw(self.node.get_data(0x1016, 1))
+        return self._get_sub(0x1016, 1)
+
+    def _get_sub(self, index: int, subindex: int) -> int:
+        od = self.node.object_dictionary[index][subindex]
+        return od.decode_raw(self.node.get_data(index, subindex))
 
     def poll(self) -> int:
         return self.network.poll()

@@ -340,6 +340,45 @@ def test_a_silent_controller_makes_the_drives_stop_by_their_heartbeat_consumer(
     assert all(s == ("FAULT", 0.0) for k in range(first, 51) for s in seen[k])
 
 
+def test_a_heartbeat_alone_never_keeps_a_wheel_turning(cfg, hallway, fixture_policy):
+    """The controller dies after tick 40 and a stuck gateway repeats its heartbeat (0x701 [05])
+    every tick: the drives' heartbeat consumers stay content, but no RPDO1 comes, and each
+    drive's RPDO1 event timer (0x1400:05, 250 ms, deadline monitoring) expires: EMCY 0x8250,
+    FAULT, wheels at zero. Before, both drives ran on at about 1 m/s for 1,436 ticks."""
+    seen, gateway = {}, {}
+
+    def hook(k, nodes):
+        if k == 40:
+            nodes["nav"].bus.silent = True
+            gateway["bus"] = can.Bus(interface="virtual", channel=gateway["channel"])
+        if k >= 40:
+            hb = can.Message(arbitration_id=0x700 + DRIVES.controller_node, data=[0x05],
+                             is_extended_id=False)  # fmt: skip
+            gateway["bus"].send(hb)
+        seen[k] = [(m.state, m.wheel_speed()) for m in (nodes["motor_l"], nodes["motor_r"])]
+        seen["emcy"] = [m.emcy_sent for m in (nodes["motor_l"], nodes["motor_r"])]
+        seen["hb_lost"] = [m.refused.get("heartbeat_lost", 0) for m in (nodes["motor_l"],)]
+        if k == 60:
+            raise _Stop
+
+    gateway["channel"] = f"gateway-{uuid.uuid4().hex}"
+    try:
+        with pytest.raises(_Stop):
+            _episode(
+                cfg, hallway, fixture_policy, on_tick=hook, faults={"nav": {}},
+                channel=gateway["channel"],
+            )  # fmt: skip
+    finally:
+        if "bus" in gateway:
+            gateway["bus"].shutdown()
+    assert seen[40][0][0] == "OPERATION ENABLED" and seen[40][0][1] > 0
+    assert seen["hb_lost"] == [0]  # the repeated heartbeat kept the consumer content
+    first = min(k for k in range(41, 61) if seen[k][0][0] == "FAULT")
+    assert 42 <= first <= 44  # 0.25 s without a command, checked at each tick
+    assert all(s == ("FAULT", 0.0) for k in range(first, 61) for s in seen[k])
+    assert all(0x8250 in e for e in seen["emcy"])
+
+
 def test_a_drive_whose_heartbeat_stops_is_taken_for_lost_and_driven_again_when_it_returns(
     cfg, hallway, fixture_policy
 ):

@@ -67,7 +67,7 @@ def load_artifact(path: str | Path, fmt: str, version: int) -> dict:
         raise PolicyError(f"{path}: not a valid policy file ({name} in it; blurnav writes none)")
 
     try:
-        doc = load_json(path, "policy", parse_constant=non_finite)
+        doc = load_json(path, "policy file", parse_constant=non_finite)
     except InputError as e:
         raise PolicyError(str(e)) from None
     if not isinstance(doc, dict) or "format" not in doc:

@@ -64,6 +64,9 @@ class Cia402Params:
     controller's heartbeat goes on (a stuck gateway repeating it)."""
     drive_timeout_ticks: int = field(metadata={"min": 1, "max": 1000})
     """The controller takes a drive for lost after this many ticks without its heartbeat."""
+    enable_timeout_ticks: int = field(metadata={"min": 1, "max": 1000})
+    """Ticks a drive may take, asked to drive, to reach operation enabled: beyond, the
+    controller reports a drive fault (NAV_STATUS Mode 4) until it is enabled."""
 
     @property
     def counts_per_m(self) -> float:

@@ -13,7 +13,7 @@ from blurnav.runtime_py.policies.clusters import ClusterPolicy
 
 __all__ = ["MODES", "CanControllerNode", "Cia402Counters", "cia402_params"]
 
-MODES = {0: "wait_mission", 1: "run", 2: "feedback_lost", 3: "refused"}
+MODES = {0: "wait_mission", 1: "run", 2: "feedback_lost", 3: "refused", 4: "drive_fault"}
 
 
 @dataclass(frozen=True)
@@ -29,6 +29,7 @@ class NodeCounters:
     feedback_faults: int
     runtime_refused: int
     late_frames: int
+    drive_faults: int
 
 
 def cia402_params(m, drives: Cia402Params):
@@ -39,6 +40,7 @@ def cia402_params(m, drives: Cia402Params):
     p.counts_per_m = drives.counts_per_m
     p.polarity = [1, -1 if drives.invert_right else 1]
     p.drive_timeout_ticks = drives.drive_timeout_ticks
+    p.enable_timeout_ticks = drives.enable_timeout_ticks
     return p
 
 
@@ -50,6 +52,7 @@ class Cia402Counters:
     nmt_starts: int
     heartbeat_lost: int
     wrong_length: int
+    enable_timeouts: int
 
 
 class CanControllerNode:
@@ -158,4 +161,5 @@ class CanControllerNode:
                 self.m.lib.nav_cia402_enabled(self.m.ffi.addressof(self._node.cia), wheel)
             ),
             "emcy_code": int(d.emcy_code),
+            "stuck": bool(d.stuck),
         }

@@ -304,15 +304,18 @@ typedef struct nav_cia402_params {
     REAL counts_per_m;
     int8_t polarity[2];
     uint32_t drive_timeout_ticks;
+    uint32_t enable_timeout_ticks;
 } nav_cia402_params_t;
 typedef struct nav_cia402_drive {
     uint8_t nmt, hb_lost;
     uint16_t statusword, controlword, emcy_code;
     uint32_t have_status, emcy_pending, hb_age, fresh_position;
     int32_t velocity, position;
+    uint32_t waiting_ticks, stuck;
 } nav_cia402_drive_t;
 typedef struct nav_cia402_counters {
     uint32_t emcy, faults, fault_resets, nmt_starts, heartbeat_lost, wrong_length;
+    uint32_t enable_timeouts;
 } nav_cia402_counters_t;
 typedef struct nav_cia402 {
     nav_cia402_params_t p;
@@ -330,11 +333,13 @@ typedef enum nav_cia402_state {
 } nav_cia402_state_t;
 nav_cia402_state_t nav_cia402_state_of(uint16_t statusword);
 int nav_cia402_enabled(const nav_cia402_t *self, uint32_t wheel);
+int nav_cia402_stuck(const nav_cia402_t *self, uint32_t wheel);
 int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *position);
 nav_status_t nav_cia402_tick(nav_cia402_t *self, const REAL speed[2], int run,
                              nav_can_frame_t out[5], uint32_t *n_out);
 typedef enum nav_node_mode {
-    NAV_MODE_WAIT_MISSION = 0, NAV_MODE_RUN = 1, NAV_MODE_FEEDBACK_LOST = 2, NAV_MODE_REFUSED = 3
+    NAV_MODE_WAIT_MISSION = 0, NAV_MODE_RUN = 1, NAV_MODE_FEEDBACK_LOST = 2, NAV_MODE_REFUSED = 3,
+    NAV_MODE_DRIVE_FAULT = 4
 } nav_node_mode_t;
 typedef struct nav_node_params {
     nav_runtime_params_t runtime;
@@ -347,7 +352,7 @@ typedef struct nav_node_params {
 } nav_node_params_t;
 typedef struct nav_node_counters {
     uint32_t rx_frames, unknown_id, wrong_length, bad_crc, repeated, wrong_seq, out_of_range;
-    uint32_t obs_frames_dropped, feedback_faults, runtime_refused, late_frames;
+    uint32_t obs_frames_dropped, feedback_faults, runtime_refused, late_frames, drive_faults;
 } nav_node_counters_t;
 typedef struct nav_node {
     nav_runtime_t rt;

@@ -473,3 +473,86 @@ def test_the_drive_clock_is_the_simulation_clock():
     finally:
         a.shutdown()
         b.shutdown()
+
+
+# -- drives that do not come up -----------------------------------------------------------
+def test_c_master_reports_a_drive_stuck_short_of_operation_enabled_at_its_time_limit(lib):
+    """Asked to drive, the left drive stays in SWITCHED ON: nav_cia402_stuck is 0 for
+    enable_timeout_ticks - 1 ticks and 1 from the tick that reaches the limit (counted once),
+    while the enabled right drive is never stuck; enabled again, it is not stuck; not asked
+    to drive (run = 0), nothing counts."""
+    m, limit = _master(lib), DRIVES.enable_timeout_ticks
+    stuck = lambda w: lib.lib.nav_cia402_stuck(m, w)  # noqa: E731
+    for k in range(1, limit + 5):
+        _state(lib, m, 0, 0x05, STATUSWORD["SWITCHED ON"])
+        _state(lib, m, 1, 0x05, STATUSWORD["OPERATION ENABLED"])
+        _tick(lib, m, (0.5, 0.5))
+        assert stuck(0) == (k >= limit), k
+        assert stuck(1) == 0
+    assert m.counters.enable_timeouts == 1
+    _state(lib, m, 0, 0x05, STATUSWORD["OPERATION ENABLED"])
+    _tick(lib, m, (0.5, 0.5))
+    assert stuck(0) == 0 and m.drive[0].waiting_ticks == 0
+    for _ in range(limit + 5):
+        _state(lib, m, 0, 0x05, STATUSWORD["SWITCHED ON"])
+        _state(lib, m, 1, 0x05, STATUSWORD["OPERATION ENABLED"])
+        _tick(lib, m, run=0)
+    assert stuck(0) == 0 and m.counters.enable_timeouts == 1
+
+
+def _hold_switched_on(drive, held):
+    """Make `drive` refuse to enable operation while held["on"]: a drive stuck in SWITCHED ON."""
+    real = drive._controlword
+
+    def controlword(cw):
+        real(cw)
+        if held["on"] and drive.state == "OPERATION ENABLED":
+            drive.state = "SWITCHED ON"
+            drive._set_statusword()
+
+    drive._controlword = controlword
+
+
+def test_a_drive_stuck_in_switched_on_is_a_drive_fault_the_controller_reports(
+    cfg, hallway, fixture_policy
+):
+    """From tick 40 to 80 the left drive drops to SWITCHED ON and will not enable. The
+    controller commands zero to both wheels, reports NAV_STATUS Mode 4 (drive_fault) from the
+    tick its wait reaches enable_timeout_ticks, and drives on to the goal once the drive is
+    enabled again. Before, it stalled the robot for 1,450 ticks reporting `run`, every
+    counter at 0."""
+    held, seen = {"on": False}, {}
+
+    def hook(k, nodes):
+        left = nodes["motor_l"]
+        if k == 0:
+            _hold_switched_on(left, held)
+        if k == 40:
+            held["on"] = True
+            left.state = "SWITCHED ON"
+            left._set_statusword()
+        if k == 80:
+            held["on"] = False
+        seen[k] = (nodes["nav"].mode, nodes["motor_r"].wheel_speed())
+
+    r = _episode(cfg, hallway, fixture_policy, on_tick=hook)
+    assert r.outcome == "goal"
+    faulted = [k for k in seen if seen[k][0] == "drive_fault"]
+    assert faulted[0] == 40 + DRIVES.enable_timeout_ticks, faulted[0]
+    assert faulted == list(range(faulted[0], faulted[-1] + 1)) and 80 <= faulted[-1] <= 83
+    assert all(seen[k][1] == 0.0 for k in range(42, 81))  # the healthy wheel stands too
+    assert r.link.controller["drive_faults"] == 1
+    assert r.link.drives["master"]["enable_timeouts"] == 1
+
+
+def test_blurnav_hil_says_in_one_line_when_the_drives_never_come_up(monkeypatch, capsys):
+    from blurnav.trainer import cli
+
+    monkeypatch.setattr(Cia402Drive, "_controlword", lambda self, cw: None)  # never leaves
+    code = cli.main([
+        "hil", "--policy", f"clusters:{FIXTURE}", "--motor-profile", "cia402",
+        "--episodes", "1", "--workers", "1", "--json",
+    ])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1, err
+    assert "did not reach operation enabled" in err and "SWITCH ON DISABLED" in err

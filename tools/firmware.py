@@ -108,8 +108,13 @@ def _cia402_lines(drives) -> list[str]:
     return [
         "#define FW_MOTOR_CIA402 1",
         "static const nav_cia402_params_t fw_cia402 = {",
-        f"  {{{drives.left_node}u, {drives.right_node}u}}, {drives.controller_node}u, "
-        f"{drives.counts_per_m!r}f, {{1, {pol}}}, {drives.drive_timeout_ticks}u}};",
+        f"  .node_id = {{{drives.left_node}u, {drives.right_node}u}},",
+        f"  .controller_id = {drives.controller_node}u,",
+        f"  .counts_per_m = {drives.counts_per_m!r}f,",
+        f"  .polarity = {{1, {pol}}},",
+        f"  .drive_timeout_ticks = {drives.drive_timeout_ticks}u,",
+        f"  .enable_timeout_ticks = {drives.enable_timeout_ticks}u,",
+        "};",
         "#define FW_CIA402_IDS " + ", ".join(f"0x{i:03X}u" for i in ids),
     ]
 

@@ -15,6 +15,7 @@ from blurnav.protocol.inputs import load_json
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import positive_int, probability, seed_int, workers_int
 from blurnav.trainer.config import load_config, load_drives
+from blurnav.trainer.errors import HilError
 
 __all__ = ["main"]
 
@@ -948,7 +949,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_outputs(args, held)
         return COMMANDS[args.cmd](args)
-    except (ValueError, OSError) as e:
+    except (ValueError, OSError, HilError) as e:
         if args.debug:
             raise
         print(f"blurnav: error: {e}", file=sys.stderr)

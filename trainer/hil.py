@@ -29,6 +29,7 @@ from blurnav.sim.cia402 import Cia402Drive, SimClockNetwork
 from blurnav.sim.scenario import Scenario, leg_rooms
 from blurnav.sim.world import Readings
 from blurnav.trainer.config import Config
+from blurnav.trainer.errors import HilError
 from blurnav.trainer.loop import Episode, EpisodeResult
 
 __all__ = ["CanTransport", "FaultyBus", "LinkStats", "frame_bits", "run_hil_episode"]
@@ -314,7 +315,7 @@ class CanTransport:
                 break
         else:
             states = ", ".join(f"{m.side}: {m.nmt_state} {m.state}" for m in self.motors)
-            raise RuntimeError(
+            raise HilError(
                 f"the CiA 402 drives did not reach operation enabled in "
                 f"{self.BRING_UP_CYCLES} SYNC cycles ({states})"
             )
@@ -370,7 +371,7 @@ class CanTransport:
             if (close := getattr(self.nav, "close", None)) is not None:
                 code = close()
                 if code != 0:
-                    raise RuntimeError(f"the controller exited with {code}")
+                    raise HilError(f"the controller exited with {code}")
         finally:
             _close(self.buses, self.log)
         refused: dict[str, int] = {}

@@ -54,6 +54,7 @@ typedef struct nav_cia402_params {
     nav_real_t counts_per_m;      ///< encoder increments per metre of rim travel, finite, > 0
     int8_t polarity[2];           ///< +1, or -1 for a motor mounted mirrored
     uint32_t drive_timeout_ticks; ///< ticks without a drive's heartbeat before it is lost, >= 1
+    uint32_t enable_timeout_ticks;///< ticks a drive may take to reach operation enabled, >= 1
 } nav_cia402_params_t;
 
 /// What the master knows of one drive.
@@ -69,6 +70,8 @@ typedef struct nav_cia402_drive {
     uint32_t fresh_position;  ///< a TPDO2 arrived since the last nav_cia402_take_position
     int32_t velocity;         ///< 0x606C, increments/s
     int32_t position;         ///< 0x6064, increments (wraps as INTEGER32)
+    uint32_t waiting_ticks;   ///< ticks in a row it was asked to drive and was not enabled
+    uint32_t stuck;           ///< 1 once waiting_ticks reached enable_timeout_ticks, until enabled
 } nav_cia402_drive_t;
 
 /// Event counters, each incremented once per event.
@@ -79,6 +82,7 @@ typedef struct nav_cia402_counters {
     uint32_t nmt_starts;     ///< NMT start commands sent
     uint32_t heartbeat_lost; ///< drive heartbeats that timed out
     uint32_t wrong_length;   ///< drive frames of the wrong length (refused)
+    uint32_t enable_timeouts;///< drives that did not reach operation enabled in time
 } nav_cia402_counters_t;
 
 typedef struct nav_cia402 {
@@ -113,6 +117,12 @@ nav_cia402_state_t nav_cia402_state_of(uint16_t statusword);
 /// Pre: none (NULL, not ready or wheel > 1 give 0). Changes: nothing. Cost: constant.
 int nav_cia402_enabled(const nav_cia402_t *self, uint32_t wheel);
 
+/// 1 when drive `wheel` has been asked to drive for enable_timeout_ticks ticks in a row without
+/// being enabled (stuck in a state short of operation enabled, or silent), until it is enabled;
+/// else 0. Changes nothing. Cost: constant.
+/// Pre: none (NULL, not ready or wheel > 1 give 0). Changes: nothing. Cost: constant.
+int nav_cia402_stuck(const nav_cia402_t *self, uint32_t wheel);
+
 /// If a TPDO2 of drive `wheel` arrived since the last call, write its position in the
 /// controller's sense (polarity applied, wrapping as INTEGER32) to *position, clear the flag
 /// and return 1; else return 0 and change nothing. Cost: constant.
@@ -126,7 +136,8 @@ int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *positi
 /// reset after a fault) with the target velocity speed[i] (m/s at the rim) where `run` is
 /// nonzero and the drive is enabled, else 0; then the controller heartbeat. A speed that is not
 /// finite or does not fit INTEGER32 increments is sent as 0. Ages the heartbeats and clears the
-/// EMCY flags. NAV_E_ARG for NULL pointers (nothing changed). Cost: constant.
+/// EMCY flags; counts, while `run`, the ticks each drive is not enabled (nav_cia402_stuck).
+/// NAV_E_ARG for NULL pointers (nothing changed). Cost: constant.
 /// Pre: out has NAV_CIA402_MAX_TX frames. Changes: *self, out, *n_out. Cost: constant.
 nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int run,
                              nav_can_frame_t out[NAV_CIA402_MAX_TX], uint32_t *n_out);

@@ -31,7 +31,8 @@ typedef enum nav_node_mode {
     NAV_MODE_WAIT_MISSION = 0, ///< no complete mission yet: commands zero, disabled
     NAV_MODE_RUN = 1,          ///< driving
     NAV_MODE_FEEDBACK_LOST = 2,///< wheel feedback missing: commands zero until it returns
-    NAV_MODE_REFUSED = 3       ///< the policy data failed their check: never drives
+    NAV_MODE_REFUSED = 3,      ///< the policy data failed their check: never drives
+    NAV_MODE_DRIVE_FAULT = 4   ///< CiA 402: a drive not enabled in enable_timeout_ticks: zero
 } nav_node_mode_t;
 
 typedef struct nav_node_params {
@@ -57,6 +58,7 @@ typedef struct nav_node_counters {
     uint32_t feedback_faults;   ///< entries into NAV_MODE_FEEDBACK_LOST
     uint32_t runtime_refused;   ///< ticks whose sensor data nav_runtime_step refused
     uint32_t late_frames;       ///< feedback not of the last SYNC's Tick: refused, not fresh
+    uint32_t drive_faults;      ///< entries into NAV_MODE_DRIVE_FAULT
 } nav_node_counters_t;
 
 typedef struct nav_node {

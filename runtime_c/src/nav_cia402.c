@@ -57,7 +57,8 @@ nav_status_t nav_cia402_init(nav_cia402_t *self, const nav_cia402_params_t *para
         params->node_id[0] == params->node_id[1] ||
         params->controller_id == params->node_id[0] ||
         params->controller_id == params->node_id[1] || !isfinite(params->counts_per_m) ||
-        !(params->counts_per_m > NAV_R(0.0)) || params->drive_timeout_ticks < 1u) {
+        !(params->counts_per_m > NAV_R(0.0)) || params->drive_timeout_ticks < 1u ||
+        params->enable_timeout_ticks < 1u) {
         return NAV_E_ARG;
     }
     for (i = 0u; i < 2u; i++) {
@@ -216,6 +217,31 @@ int nav_cia402_enabled(const nav_cia402_t *self, uint32_t wheel)
            nav_cia402_state_of(d->statusword) == NAV_CIA402_OPERATION_ENABLED;
 }
 
+int nav_cia402_stuck(const nav_cia402_t *self, uint32_t wheel)
+{
+    if (self == NULL || self->ready != 1u || wheel > 1u) {
+        return 0;
+    }
+    return self->drive[wheel].stuck != 0u;
+}
+
+/* Count a tick of drive d asked to drive (run) and not enabled; stuck at the limit. */
+static void watch_enable(nav_cia402_t *self, nav_cia402_drive_t *d, int run, int enabled)
+{
+    if (!run || enabled) {
+        d->waiting_ticks = 0u;
+        d->stuck = enabled ? 0u : d->stuck;
+        return;
+    }
+    if (d->waiting_ticks < self->p.enable_timeout_ticks) {
+        d->waiting_ticks++;
+        if (d->waiting_ticks == self->p.enable_timeout_ticks) {
+            d->stuck = 1u;
+            self->counters.enable_timeouts++;
+        }
+    }
+}
+
 int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *position)
 {
     nav_cia402_drive_t *d;
@@ -303,7 +329,9 @@ nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int 
     }
     for (i = 0u; i < 2u; i++) {
         nav_cia402_drive_t *d = &self->drive[i];
-        int32_t target = run && nav_cia402_enabled(self, i) ? to_counts(self, i, speed[i]) : 0;
+        int enabled = nav_cia402_enabled(self, (uint32_t)i);
+        int32_t target = run && enabled ? to_counts(self, i, speed[i]) : 0;
+        watch_enable(self, d, run, enabled);
         d->controlword = next_controlword(self, d, run);
         out[n].id = 0x200u + (uint32_t)self->p.node_id[i];
         out[n].len = RPDO1_LEN;

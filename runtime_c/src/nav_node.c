@@ -393,7 +393,8 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
         return NAV_E_NOT_READY;
     }
     update_feedback_health(self);
-    if (self->mode == NAV_MODE_RUN || self->mode == NAV_MODE_FEEDBACK_LOST) {
+    if (self->mode == NAV_MODE_RUN || self->mode == NAV_MODE_FEEDBACK_LOST ||
+        self->mode == NAV_MODE_DRIVE_FAULT) {
         /* integrate all travel reported so far: nothing is lost with a dropped frame */
         nav_real_t dl = (nav_real_t)travel_raw(self->pos_raw[0], self->used_raw[0]) * self->pos_scale;
         nav_real_t dr = (nav_real_t)travel_raw(self->pos_raw[1], self->used_raw[1]) * self->pos_scale;
@@ -422,7 +423,15 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
     if (self->p.motor_profile == NAV_MOTOR_CIA402) {
         const nav_real_t speed[2] = {self->cmd.v_left, self->cmd.v_right};
         int run = self->mode != NAV_MODE_REFUSED;
+        int stuck = 0;
         (void)nav_cia402_tick(&self->cia, speed, run, out, &n);
+        stuck = nav_cia402_stuck(&self->cia, 0u) != 0 || nav_cia402_stuck(&self->cia, 1u) != 0;
+        if (stuck && self->mode == NAV_MODE_RUN) {
+            self->mode = NAV_MODE_DRIVE_FAULT; /* reported, and zero until both are enabled */
+            self->counters.drive_faults++;
+        } else if (!stuck && self->mode == NAV_MODE_DRIVE_FAULT) {
+            self->mode = NAV_MODE_RUN;
+        }
     } else
 #endif
     {
@@ -432,7 +441,8 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
     }
 
     (void)nav_can_nav_pose_init(&pose);
-    if (self->mode == NAV_MODE_RUN || self->mode == NAV_MODE_FEEDBACK_LOST) {
+    if (self->mode == NAV_MODE_RUN || self->mode == NAV_MODE_FEEDBACK_LOST ||
+        self->mode == NAV_MODE_DRIVE_FAULT) {
         float x = (float)self->rt.ukf.x[0], y = (float)self->rt.ukf.x[1];
         float th = (float)self->rt.ukf.x[2], h = (float)self->rt.h;
         pose.x = nav_can_nav_pose_x_is_in_phys_range(x) ? nav_can_nav_pose_x_encode(x) : 0;

@@ -73,6 +73,7 @@ int main(int argc, char **argv)
         p.cia402.polarity[0] = 1;
         p.cia402.polarity[1] = -1;
         p.cia402.drive_timeout_ticks = 3u;
+        p.cia402.enable_timeout_ticks = 20u;
     }
     if (nav_node_init(&node, &p) != NAV_OK) {
         return 1;

@@ -21,7 +21,7 @@ C_OBJ    := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
 CODEC_DIR := runtime_c/generated
 CODEC_ARGS := --database-name nav_can --use-float --use-round --node NAV
 
-.PHONY: venv lint test research-test train compress building sweep reproduce results hil hil-cia402 socketcan compression bench \
+.PHONY: venv lint test research-test train compress building sweep reproduce results hil hil-cia402 hil-memory socketcan compression bench \
   runtime-c c-check firmware firmware-test flash clean
 
 # The install builds the C extensions (setup.py), so it reruns when their C sources or the DBC change.
@@ -119,6 +119,9 @@ compression: $(STAMP)  ## the shipped compression of policies learned with 16 se
 	  --out results/compression_d20.md
 	$(BIN)/python -m tools.compression --seeds 1-16 --set 'learning.rbf_counts=[20,3,4]' --refine none \
 	  --compare --out results/compression_d20_xmeans.md
+
+hil-memory: $(STAMP)  ## peak memory of HIL runs of 300 s, 3000 s and 30000 s (about 25 min)
+	$(BIN)/python -m tools.hil_memory 300 3000 30000 --out results/hil_memory.txt
 
 bench: $(STAMP)  ## throughput of the simulation, training and the runtime step
 	$(BIN)/python -m tools.bench --config $(CONFIG)

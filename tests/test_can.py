@@ -428,3 +428,26 @@ def test_replayed_commands_after_the_controller_falls_silent_do_not_feed_the_wat
     assert "brake" in seen, "the replayed commands kept the wheels driving"
     assert seen["brake"] - seen["last"] == pytest.approx(cfg.can.watchdog_s)
     assert r.link.refused["stale"] >= 2 * 15
+
+
+@pytest.mark.parametrize("profile", ["blurnav", "cia402"])
+def test_no_bus_queues_frames_from_one_tick_to_the_next(cfg, hallway, fixture_policy, profile):
+    """After every tick each node's receive queue is empty: every bus is read, the SYNC master's
+    too (it never read its own, which queued every frame of a run: 31,401 at tick 2,999, and a
+    day-long scenario's memory grew with it; `python -m tools.hil_memory` measures the curve)."""
+    from blurnav.trainer.config import load_drives
+
+    longest: dict[str, int] = {}
+
+    def watch(k, nodes):
+        for name, node in nodes.items():
+            bus = getattr(node, "bus", None) or getattr(getattr(node, "network", None), "bus", None)
+            q = getattr(getattr(bus, "bus", bus), "queue", None)
+            if q is not None:
+                longest[name] = max(longest.get(name, 0), q.qsize())
+
+    drives = load_drives() if profile == "cia402" else None
+    r = run_hil_episode(cfg, hallway, fixture_policy, 1, on_tick=watch, drives=drives)
+    assert r.success and r.ticks > 100
+    assert set(longest) == {"sync", "motor_l", "motor_r", "camera", "mission", "nav"}
+    assert longest == dict.fromkeys(longest, 0), longest

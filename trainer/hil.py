@@ -271,7 +271,9 @@ class CanTransport:
             _close(self.buses, self.log)
             raise
         self.rec = _Recorder(None)
-        self.devices = [*self.motors, self.camera, self.mission]
+        # every node reads its bus each settle, the SYNC master too (it only discards what it
+        # reads): a bus nobody reads queues every frame of the run
+        self.devices = [*self.motors, self.camera, self.mission, self.sync]
         self.nodes = {
             "sync": self.sync,
             "motor_l": self.motors[0],
@@ -299,7 +301,7 @@ class CanTransport:
     def _bring_up(self) -> None:
         """SYNC cycles before the episode until both drives are operation enabled (the mission
         node stays silent: it answers only the episode's SYNCs)."""
-        devices, self.devices = self.devices, [*self.motors, self.camera]
+        devices, self.devices = self.devices, [*self.motors, self.camera, self.sync]
         for i in range(self.BRING_UP_CYCLES):
             now = i * self.dt
             for m in self.motors:

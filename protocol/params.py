@@ -6,8 +6,6 @@ from dataclasses import dataclass, field
 
 __all__ = ["CanParams", "Cia402Params"]
 
-POS = {"min": 0.0, "min_open": True}
-
 
 @dataclass(frozen=True)
 class CanParams:
@@ -15,7 +13,7 @@ class CanParams:
 
     bitrate: int = field(metadata={"min": 10_000, "max": 1_000_000})
     """bit/s of the classic CAN bus, for the bus-load figure."""
-    watchdog_s: float = field(metadata={**POS, "max": 60.0})
+    watchdog_s: float = field(metadata={"min": 1e-3, "max": 60.0})
     """A motor driver brakes to zero when its last valid command is this old, s."""
     max_delta_counter: int = field(metadata={"min": 1, "max": 14})
     """E2E: largest accepted alive-counter step (frames lost in a row + 1)."""
@@ -27,6 +25,8 @@ class CanParams:
 
 
 NODE_ID = {"min": 1, "max": 127}
+MIN_COUNTS_PER_M = 100.0
+MAX_COUNTS_PER_M = 2.0**31 / 10.0
 
 
 @dataclass(frozen=True)
@@ -41,9 +41,9 @@ class Cia402Params:
     """CANopen node id of the right wheel's drive."""
     controller_node: int = field(metadata=NODE_ID)
     """Node id of the controller: its heartbeat is 0x700 + this id."""
-    wheel_radius: float = field(metadata=POS)
+    wheel_radius: float = field(metadata={"min": 0.005, "max": 2.0})
     """Rim radius of a wheel, m."""
-    gear_ratio: float = field(metadata=POS)
+    gear_ratio: float = field(metadata={"min": 0.01, "max": 1000.0})
     """Motor revolutions per wheel revolution."""
     counts_per_rev: int = field(metadata={"min": 1, "max": 1_000_000})
     """Encoder increments per motor revolution (the unit of 0x6064, and per second of 0x60FF
@@ -76,3 +76,9 @@ class Cia402Params:
     def __post_init__(self):
         if len({self.left_node, self.right_node, self.controller_node}) != 3:
             raise ValueError("left_node, right_node and controller_node must differ")
+        if not MIN_COUNTS_PER_M <= self.counts_per_m <= MAX_COUNTS_PER_M:
+            raise ValueError(
+                f"gear_ratio, counts_per_rev and wheel_radius give {self.counts_per_m:.3g} "
+                f"increments per metre; a drive needs {MIN_COUNTS_PER_M:g}..{MAX_COUNTS_PER_M:g} "
+                "(at least 1 increment per cm, and 10 m/s within INTEGER32 increments/s)"
+            )

@@ -113,3 +113,44 @@ def test_files_that_are_not_utf8_name_themselves(tmp_path):
     s.write_bytes(b'name = "\xff"\n')
     with pytest.raises(ScenarioError, match="s.toml: not UTF-8"):
         load_scenario(s)
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [  # each passed its range and ended in a traceback or a robot that never moves
+        ("filter.alpha=1e-300", "[filter].alpha: must be >= 0.001"),  # n + lambda underflowed
+        ("robot.wheel_base=1e-300", "[robot].wheel_base: must be >= 0.05"),  # infs in the filter
+        ("robot.max_wheel_speed=1e-300", "[robot].max_wheel_speed: must be >= 0.01"),
+        ("world.dt=1e-300", "[world].dt: must be >= 0.001"),
+    ],
+)
+def test_config_values_have_ranges_a_working_robot_can_have(override, key):
+    with pytest.raises(ConfigError) as e:
+        load_config(None, [override])
+    assert "blurnav.toml" in str(e.value) and key in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ("gear_ratio = 1e300", "[cia402].gear_ratio: must be <= 1000"),
+        ("gear_ratio = 1e-300", "[cia402].gear_ratio: must be >= 0.01"),
+        ("wheel_radius = 1e300", "[cia402].wheel_radius: must be <= 2"),
+        ("wheel_radius = 1e-300", "[cia402].wheel_radius: must be >= 0.005"),
+        ("counts_per_rev = 1", "increments per metre; a drive needs 100..2.14748e+08"),
+    ],
+)
+def test_drive_files_need_numbers_a_working_drive_can_have(tmp_path, line, message):
+    """Before, a gear ratio or wheel radius of 1e300 or 1e-300 was accepted and the robot never
+    moved (every velocity rounded to 0 or overflowed), with no fault."""
+    from blurnav.trainer.config import load_drives
+
+    key = line.split(" =")[0]
+    text = (ROOT / "configs" / "drives" / "cia402.toml").read_text()
+    p = tmp_path / "d.toml"
+    p.write_text(
+        "\n".join(line if s.startswith(key + " ") else s for s in text.splitlines()) + "\n"
+    )
+    with pytest.raises(ConfigError) as e:
+        load_drives(p)
+    assert "d.toml" in str(e.value) and message in str(e.value), str(e.value)

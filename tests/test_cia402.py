@@ -124,7 +124,7 @@ def test_drive_files_are_checked(tmp_path):
     with pytest.raises(ConfigError, match=clash):
         load_drives(bad)
     bad.write_text(text.replace("gear_ratio = 14.0", "gear_ratio = -1.0"))
-    with pytest.raises(ConfigError, match=r"\[cia402\]\.gear_ratio: must be > 0"):
+    with pytest.raises(ConfigError, match=r"\[cia402\]\.gear_ratio: must be >= 0.01"):
         load_drives(bad)
     bad.write_text(text + "\n[extra]\n")
     with pytest.raises(ConfigError, match=r"unknown section \[extra\]"):

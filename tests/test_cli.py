@@ -48,7 +48,7 @@ def test_eval_plot_writes_png(tmp_path, capsys):
         (["eval", "--policy", "warp:9"], "unknown policy kind"),
         (["eval", "--policy", "constant:1", "--scenario", "nowhere"], "scenario file not found"),
         (["eval", "--policy", "constant:-1"], "positive number"),
-        (["eval", "--policy", "constant:1", "--set", "policy.actions=[-0.5]"], "must be > 0"),
+        (["eval", "--policy", "constant:1", "--set", "policy.actions=[-0.5]"], "must be >= 0.001"),
         (["eval", "--policy", "constant:1", "--set", "world.warp=1"], "unknown key"),
         (["eval", "--policy", "constant:1", "--config", "/nonexistent.toml"], "not found"),
         (["header", "--clusters", FIXTURE, "--out", FIXTURE], "is the cluster policy itself"),

@@ -23,15 +23,15 @@ def test_default_config_loads(cfg):
 @pytest.mark.parametrize(
     "edit,msg",
     [
-        (lambda t: t.replace("dual_high = 1.0", "dual_high = -1.0"), r"dual_high: must be > 0"),
-        (lambda t: t.replace("actions = [0.1,", "actions = [-0.1,"), r"actions\[0\]: must be > 0"),
+        (lambda t: t.replace("dual_high = 1.0", "dual_high = -1.0"), r"dual_high: must be >= 0.0"),
+        (lambda t: t.replace("actions = [0.1,", "actions = [-0.1,"), r"actions\[0\]: must be >= 0"),
         (lambda t: t.replace("[blur]", "[blur]\nfoo = 1"), r"unknown key 'foo'"),
         (lambda t: t.replace("substeps = 10", "substeps = 2.5"), r"must be an integer"),
         (lambda t: t.replace("dt = 0.1 ", "dt = 'fast' "), r"must be a number"),
         (lambda t: t.replace("s4 = 0.0002", ""), r"missing key 's4'"),
         (lambda t: t + "\n[bogus]\nx = 1\n", r"unknown section \[bogus\]"),
         (lambda t: t.replace("[world]", "[world"), r"not valid TOML"),
-        (lambda t: t.replace("dual_low = 0.1", "dual_low = nan"), r"must be > 0|finite"),
+        (lambda t: t.replace("dual_low = 0.1", "dual_low = nan"), r"must be >= 0.001|finite"),
     ],
 )
 def test_malformed_configs_are_refused_with_one_line(tmp_path, edit, msg):
@@ -53,7 +53,7 @@ def test_overrides():
         ("nosuch.x=1", "no section"),
         ("world.dt", "section.key=value"),
         ("world.dt=[", "not a TOML value"),
-        ("world.dt=-1", "must be > 0"),
+        ("world.dt=-1", "must be >= 0.001"),
         ('learning.goal_distance="crow"', "goal_distance must be one of waypoint, path"),
         ("learning.goal_distance=1", "must be a string"),
         ("learning.room=1", "must be true or false"),

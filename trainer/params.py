@@ -33,7 +33,7 @@ class LearningParams:
     """Discretization range of d, m."""
     h_range: tuple[float, ...] = field(metadata={})
     """Discretization range of h, nats."""
-    rbf_width: float = field(metadata={"min": 0.0, "min_open": True, "max": 100.0})
+    rbf_width: float = field(metadata={"min": 1e-3, "max": 100.0})
     """Gaussian std in units of the grid spacing."""
     initial_q: float = field(metadata={"min": -1000.0, "max": 1000.0})
     """Initial Q of every state and action."""

@@ -14,6 +14,7 @@ __all__ = [
     "SCENARIO_DIR",
     "Scenario",
     "ScenarioError",
+    "check_geometry",
     "leg_rooms",
     "load_scenario",
     "outline",
@@ -153,7 +154,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             f"{where}: landmark_density must be a number in (0, {MAX_DENSITY:g}] per m², "
             f"got {density!r}"
         )
-    return Scenario(
+    scenario = Scenario(
         name=data["name"],
         timeout_s=float(timeout),
         start=start,  # type: ignore[arg-type]
@@ -163,6 +164,64 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         leaving_map_fails=data["leaving_map_fails"],
         landmark_density=None if density is None else float(density),
     )
+    check_geometry(scenario, where)
+    return scenario
+
+
+_PATH_STEP = 0.05
+"""m between the points along a leg checked to lie on the mapped floor."""
+
+
+def _cross(o: Point, a: Point, b: Point) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def _segments_meet(a: Point, b: Point, c: Point, d: Point, eps: float = 1e-9) -> bool:
+    """Whether the closed segments ab and cd have a point in common (touching counts)."""
+
+    def on(p: Point, q: Point, r: Point) -> bool:  # r on segment pq, given collinear
+        return min(p[0], q[0]) - eps <= r[0] <= max(p[0], q[0]) + eps and (
+            min(p[1], q[1]) - eps <= r[1] <= max(p[1], q[1]) + eps
+        )
+
+    d1, d2 = _cross(c, d, a), _cross(c, d, b)
+    d3, d4 = _cross(a, b, c), _cross(a, b, d)
+    if ((d1 > eps and d2 < -eps) or (d1 < -eps and d2 > eps)) and (
+        (d3 > eps and d4 < -eps) or (d3 < -eps and d4 > eps)
+    ):
+        return True
+    return (
+        (abs(d1) <= eps and on(c, d, a))
+        or (abs(d2) <= eps and on(c, d, b))
+        or (abs(d3) <= eps and on(a, b, c))
+        or (abs(d4) <= eps and on(a, b, d))
+    )
+
+
+def check_geometry(s: Scenario, where: str) -> None:
+    """One ScenarioError line, before any episode, for a world the robot cannot drive: the
+    start or a waypoint off the mapped floor, a leg that leaves it (every _PATH_STEP), or a
+    leg that meets a wall (the robot drives straight from one waypoint to the next)."""
+    points = [s.start[:2], *s.waypoints]
+    names = ["the start", *(f"waypoint {i + 1}" for i in range(len(s.waypoints)))]
+    for name, p in zip(names, points, strict=True):
+        if s.distance_outside_map(*p) > 1e-9:
+            raise ScenarioError(
+                f"{where}: {name} ({p[0]:g}, {p[1]:g}) is outside the mapped area "
+                f"{[list(r) for r in s.mapped]}"
+            )
+    for i, (a, b) in enumerate(zip(points, points[1:], strict=False)):
+        leg = f"the leg from {names[i]} ({a[0]:g}, {a[1]:g}) to {names[i + 1]} ({b[0]:g}, {b[1]:g})"
+        for w in s.walls:
+            if _segments_meet(a, b, w[0], w[1]):
+                raise ScenarioError(
+                    f"{where}: {leg} meets the wall {[list(w[0]), list(w[1])]}: no straight path"
+                )
+        n = max(1, math.ceil(math.dist(a, b) / _PATH_STEP))
+        for k in range(1, n):
+            x, y = a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n
+            if s.distance_outside_map(x, y) > 1e-9:
+                raise ScenarioError(f"{where}: {leg} leaves the mapped area at ({x:.2f}, {y:.2f})")
 
 
 def outline(rects) -> list[tuple[tuple[float, float], tuple[float, float]]]:

@@ -42,3 +42,51 @@ def test_malformed_scenario(tmp_path, edit, msg):
     p.write_text(edit((SCENARIO_DIR / "hallway.toml").read_text()))
     with pytest.raises(ScenarioError, match=msg):
         load_scenario(p)
+
+
+HALLWAY = (SCENARIO_DIR / "hallway.toml").read_text()
+
+
+def _edited(tmp_path, old: str, new: str):
+    assert old in HALLWAY, old
+    p = tmp_path / "bad.toml"
+    p.write_text(HALLWAY.replace(old, new, 1))
+    return p
+
+
+@pytest.mark.parametrize(
+    "old, new, msg",
+    [  # each ran to its 150 s timeout with exit 0 before
+        ("start = [1.0, 0.0, 0.0]", "start = [1.0, 3.0, 0.0]", "the start (1, 3) is outside"),
+        ("waypoints = [[9.0, 0.0]]", "waypoints = [[9.0, -4.0]]", "waypoint 1 (9, -4) is outside"),
+        ("walls = [", "walls = [\n  [[4.0, -1.0], [4.0, 1.0]],", "meets the wall [[4.0, -1.0]"),
+        ("mapped = [[0.0, -1.0, 10.0, 1.0]]", "mapped = [[20.0, -1.0, 28.0, 1.0]]", "the start"),
+        ("mapped = [[0.0, -1.0, 10.0, 1.0]]",
+         "mapped = [[0.0, -1.0, 3.0, 1.0], [5.0, -1.0, 10.0, 1.0]]",
+         "leaves the mapped area at (3.0"),
+    ],
+)  # fmt: skip
+def test_a_world_the_robot_cannot_drive_is_refused_before_any_episode(tmp_path, old, new, msg):
+    from blurnav.trainer import cli
+
+    p = _edited(tmp_path, old, new)
+    with pytest.raises(ScenarioError, match="bad.toml: ") as e:
+        load_scenario(p)
+    assert msg in str(e.value), str(e.value)
+    assert cli.main(["eval", "--policy", "constant:0.5", "--scenario", str(p)]) == 2
+
+
+def test_a_waypoint_on_a_wall_end_and_a_leg_along_a_wall_count_as_meeting_it(tmp_path):
+    p = _edited(tmp_path, "waypoints = [[9.0, 0.0]]", "waypoints = [[9.0, 0.0], [9.0, 1.0]]")
+    with pytest.raises(ScenarioError, match="meets the wall"):
+        load_scenario(p)  # a wall along y = 1 is touched at (9, 1)
+
+
+def test_every_shipped_and_generated_world_passes_the_geometric_check():
+    from blurnav.sim.generator import load_family, world_for
+    from blurnav.sim.scenario import check_geometry
+
+    for f in sorted((SCENARIO_DIR.parent / "families").glob("*.toml")):
+        family = load_family(f)
+        for seed in range(1, 41):
+            check_geometry(world_for((family,), seed), f"{f.name} seed {seed}")

@@ -87,6 +87,43 @@ def test_a_second_run_on_the_same_output_is_refused(tmp_path, capsys):
     assert code == 0 and out.exists() and not (tmp_path / ".p.json.lock").exists()
 
 
+def test_a_lock_released_between_open_and_lock_does_not_let_two_runs_in(tmp_path, monkeypatch):
+    """Run A holds the lock; run B opens the lock file; A ends (removes the file, lets go); B
+    locks what it opened. B must lock the file that is there now, so that run C, which creates
+    a new one, is refused. Before, B held a lock on a removed file and C got in as well."""
+    import fcntl
+
+    out = tmp_path / "p.json"
+    a, b, c = [], [], []
+    cli._lock(out, "--out", str(out), a)
+    real = fcntl.flock
+    first = {"call": True}
+
+    def flock(fd, op):  # A ends just after B's open, before B's flock
+        if first["call"]:
+            first["call"] = False
+            cli._release(a)
+        return real(fd, op)
+
+    monkeypatch.setattr(fcntl, "flock", flock)
+    cli._lock(out, "--out", str(out), b)
+    monkeypatch.setattr(fcntl, "flock", real)
+    try:
+        with pytest.raises(ValueError, match="another blurnav run is writing it"):
+            cli._lock(out, "--out", str(out), c)
+        assert c == []
+    finally:
+        cli._release(b)
+
+
+def test_a_lock_file_that_is_a_symlink_is_refused(tmp_path):
+    out = tmp_path / "p.json"
+    (tmp_path / ".p.json.lock").symlink_to(tmp_path / "elsewhere")
+    with pytest.raises(ValueError, match="cannot lock .*: it is a symbolic link"):
+        cli._lock(out, "--out", str(out), [])
+    assert not (tmp_path / "elsewhere").exists()
+
+
 SCENARIO = """name = "{name}"
 timeout_s = 60.0
 start = [1.0, 0.0, 0.0]

@@ -5,6 +5,7 @@ from blurnav.trainer.kernels import pin_kernels
 pin_kernels()  # before anything loads numpy: one set of kernels on AVX2 CPUs (trainer/kernels.py)
 
 import argparse
+import errno
 import json
 import math
 import os
@@ -883,24 +884,42 @@ def _writable_folder(folder: Path, option: str, value: str) -> None:
 
 def _lock(path: Path, option: str, value: str, held: list) -> None:
     """An exclusive lock on `path` for this run (`.NAME.lock` beside it, released when the
-    process ends): a second run writing the same output is refused, not raced."""
+    process ends): a second run writing the same output is refused, not raced. The lock holds
+    only if the file locked is still the one at `.NAME.lock` (a run that releases removes it,
+    so a run that opened it just before holds a lock on nothing): else it opens it again."""
     import fcntl
 
     lock = path.parent / f".{path.name}.lock"
-    try:
-        lock.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o666)
-    except OSError as e:
-        raise ValueError(f"{option} {value}: cannot write in {lock.parent}: {e.strerror}") from None
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        raise ValueError(f"{option} {value}: another blurnav run is writing it ({lock})") from None
-    held.append((fd, lock))
+    for _ in range(LOCK_ATTEMPTS):
+        try:
+            lock.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(lock, os.O_CREAT | os.O_RDWR | os.O_NOFOLLOW, 0o666)
+        except OSError as e:
+            why = "it is a symbolic link" if e.errno == errno.ELOOP else e.strerror
+            raise ValueError(f"{option} {value}: cannot lock {lock}: {why}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise ValueError(
+                f"{option} {value}: another blurnav run is writing it ({lock})"
+            ) from None
+        try:
+            same = os.stat(lock, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            held.append((fd, lock))
+            return
+        os.close(fd)  # released and removed by its holder meanwhile: lock the file there now
+    raise ValueError(f"{option} {value}: {lock} keeps changing; another run is racing this one")
+
+
+LOCK_ATTEMPTS = 5
 
 
 def _release(held: list) -> None:
+    """Remove each lock file while still holding it, then let go (see _lock)."""
     for fd, lock in held:
         lock.unlink(missing_ok=True)
         os.close(fd)

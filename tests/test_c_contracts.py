@@ -16,6 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from blurnav.protocol.codec import e2e_crc
 from blurnav.runtime_py.c_core import CPolicyData, c_module
 from blurnav.runtime_py.c_core import runtime_params as _runtime_params
 from blurnav.runtime_py.can_node import cia402_params
@@ -208,9 +209,15 @@ def test_node_rx_and_tick_refuse_null_and_long_frames_counting_only(m):
 
 
 @SETTINGS
-@given(frame=st.binary(min_size=0, max_size=8), max_delta=st.integers(0, 20))
-def test_e2e_refusals_change_only_their_counter(m, frame, max_delta):
+@given(
+    frame=st.binary(min_size=0, max_size=8),
+    max_delta=st.integers(0, 20),
+    protect=st.booleans(),
+)
+def test_e2e_refusals_change_only_their_counter(m, frame, max_delta, protect):
     ffi, lib = m.ffi, m.lib
+    if protect and len(frame) == 8:  # half the 8-byte frames carry their CRC: some are used
+        frame = bytes([e2e_crc(0x101, frame)]) + frame[1:]
     rx = ffi.new("nav_e2e_rx_t *")
     assert lib.nav_e2e_rx_init(rx, 3) == lib.NAV_OK
     before = _bytes(m, rx)
@@ -225,9 +232,22 @@ def test_e2e_refusals_change_only_their_counter(m, frame, max_delta):
     state = _without(m, rx, "nav_e2e_rx_t", counters)
     buf = ffi.new("uint8_t[8]", frame.ljust(8, b"\0"))
     lib.nav_e2e_check(rx, 0x101, buf, len(frame), result)
-    if result[0] in (lib.NAV_E2E_WRONG_LENGTH, lib.NAV_E2E_BAD_CRC):
+    # the outcome, from the frame alone (the receiver is fresh: any counter is in sequence)
+    if len(frame) != 8:
+        expected = lib.NAV_E2E_WRONG_LENGTH
+    elif e2e_crc(0x101, frame) != frame[0]:
+        expected = lib.NAV_E2E_BAD_CRC
+    else:
+        expected = lib.NAV_E2E_OK
+    assert result[0] == expected
+    if expected != lib.NAV_E2E_OK:
         assert _without(m, rx, "nav_e2e_rx_t", counters) == state
         assert rx.wrong_length + rx.bad_crc == 1 and rx.ok == 0
+    else:
+        assert (rx.ok, rx.synced, rx.last) == (1, 1, frame[1] & 0x0F)
+        again = rx.ok
+        lib.nav_e2e_check(rx, 0x101, buf, 8, result)  # the same frame again: a repeat
+        assert result[0] == lib.NAV_E2E_REPEATED and rx.repeated == 1 and rx.ok == again
 
 
 @SETTINGS

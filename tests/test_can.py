@@ -81,19 +81,54 @@ def test_codec_refuses_nan_out_of_range_unknown_and_short_frames():
 def test_every_single_bit_flip_of_a_command_frame_is_rejected_by_the_crc():
     c, tx = Codec(), E2ESender()
     good = c.encode("MOTOR_CMD_L", dict(Enable=1, WheelSpeed=0.731, Tick=42), tx)
-    rejected = 0
+    c.decode(good, {"MOTOR_CMD_L": E2EReceiver(3)})  # the control: the frame itself passes
     for bit in range(64):
         data = bytearray(good.data)
         data[bit // 8] ^= 1 << (bit % 8)
-        rx = E2EReceiver(3)
-        with pytest.raises(FrameError) as e:
+        with pytest.raises(FrameError) as e:  # a fresh receiver: only the CRC can refuse it
             c.decode(
                 can.Message(arbitration_id=0x101, data=bytes(data), is_extended_id=False),
-                {"MOTOR_CMD_L": rx},
+                {"MOTOR_CMD_L": E2EReceiver(3)},
             )
-        assert e.value.reason == "bad_crc"
-        rejected += 1
-    assert rejected == 64
+        assert e.value.reason == "bad_crc", bit
+
+
+@pytest.mark.parametrize("max_delta", range(1, 15))
+def test_the_alive_counter_takes_a_step_of_max_delta_and_refuses_one_more(mod, max_delta):
+    """The boundary, in Python (protocol/codec.py) and in C (nav_e2e.c), from every counter
+    value: a step of max_delta (max_delta - 1 frames lost) is accepted, max_delta + 1 is refused
+    (wrong_seq, then resynced), 0 is a repeat; every step of 1..max_delta is accepted."""
+    ffi, lib = mod.ffi, mod.lib
+    c = Codec()
+    result = ffi.new("nav_e2e_result_t *")
+
+    def frame(counter):
+        tx = E2ESender()
+        tx.counter = counter
+        return c.encode("WHEEL_FB_L", dict(Braking=0, Position=0.0, Tick=7), tx)
+
+    def outcomes(start, step):
+        py_rx, c_rx = E2EReceiver(max_delta), ffi.new("nav_e2e_rx_t *")
+        assert lib.nav_e2e_rx_init(c_rx, max_delta) == lib.NAV_OK
+        first, second = frame(start), frame((start + step) & 0x0F)
+        c.decode(first, {"WHEEL_FB_L": py_rx})
+        assert lib.nav_e2e_check(c_rx, 0x181, bytes(first.data), 8, result) == lib.NAV_OK
+        assert result[0] == lib.NAV_E2E_OK
+        try:
+            c.decode(second, {"WHEEL_FB_L": py_rx})
+            py = "ok"
+        except FrameError as e:
+            py = e.reason
+        lib.nav_e2e_check(c_rx, 0x181, bytes(second.data), 8, result)
+        names = {lib.NAV_E2E_OK: "ok", lib.NAV_E2E_REPEATED: "repeated"}
+        return py, names.get(result[0], "wrong_seq" if result[0] == lib.NAV_E2E_WRONG_SEQ else "?")
+
+    for start in range(16):
+        for step in range(1, max_delta + 1):
+            assert outcomes(start, step) == ("ok", "ok"), (start, step)
+        assert outcomes(start, 0) == ("repeated", "repeated")
+        if max_delta < 15:
+            assert outcomes(start, max_delta + 1) == ("wrong_seq", "wrong_seq"), start
 
 
 def test_alive_counter_rejects_repeats_and_jumps_and_resyncs():

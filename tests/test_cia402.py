@@ -556,3 +556,19 @@ def test_blurnav_hil_says_in_one_line_when_the_drives_never_come_up(monkeypatch,
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1, err
     assert "did not reach operation enabled" in err and "SWITCH ON DISABLED" in err
+
+
+def test_c_master_forgets_a_drives_statusword_when_its_heartbeat_says_not_operational(lib):
+    """A drive in operation enabled whose heartbeat then says pre-operational (0x7F) is not
+    enabled, and stays not enabled when its heartbeat says operational again, until a new
+    TPDO1 brings a statusword: the old one is of a state the drive has left."""
+    m = _master(lib)
+    _state(lib, m, 0, 0x05, STATUSWORD["OPERATION ENABLED"])
+    assert lib.lib.nav_cia402_enabled(m, 0) == 1
+    n = DRIVES.left_node
+    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x700 + n, [0x7F])) == lib.lib.NAV_OK
+    assert lib.lib.nav_cia402_enabled(m, 0) == 0 and m.drive[0].have_status == 0
+    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x700 + n, [0x05])) == lib.lib.NAV_OK
+    assert lib.lib.nav_cia402_enabled(m, 0) == 0  # operational, but no statusword since
+    _state(lib, m, 0, 0x05, STATUSWORD["OPERATION ENABLED"])
+    assert lib.lib.nav_cia402_enabled(m, 0) == 1

@@ -15,18 +15,13 @@ CLUSTERS_OUT ?= results/policy.clusters.json
 NAV_POLICY_HEADER ?= runtime_c/generated/nav_policy_data.h
 H_WEIGHT ?= 3
 CC       ?= gcc
-CFLAGS_STRICT := $(shell cat runtime_c/strict.flags) -O2
-C_SRC    := $(wildcard runtime_c/src/*.c)
-C_OBJ    := $(patsubst runtime_c/src/%.c,build/runtime_c/%.o,$(C_SRC))
-CODEC_DIR := runtime_c/generated
-CODEC_ARGS := --database-name nav_can --use-float --use-round --node NAV
 
 .PHONY: venv lint test research-test train compress building sweep reproduce results hil hil-cia402 hil-memory socketcan compression bench \
-  runtime-c c-check firmware firmware-test flash clean
+  runtime-c c-check codec firmware firmware-test flash clean
 
 # The install builds the C extensions (setup.py), so it reruns when their C sources or the DBC change.
 $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py sim/cbuild.py runtime_c/strict.flags \
-  protocol/blurnav.dbc $(wildcard runtime_c/src/*.c runtime_c/include/*.h sim/csrc/*.c sim/csrc/*.h)
+  runtime_c/codec/nav_can.c runtime_c/codec/nav_can.h $(wildcard runtime_c/src/*.c runtime_c/include/*.h sim/csrc/*.c sim/csrc/*.h)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q -r requirements.txt
 	$(BIN)/python -m pip install -q --no-deps --no-build-isolation -e .
@@ -126,44 +121,15 @@ hil-memory: $(STAMP)  ## peak memory of HIL runs of 300 s, 3000 s and 30000 s (a
 bench: $(STAMP)  ## throughput of the simulation, training and the runtime step
 	$(BIN)/python -m tools.bench --config $(CONFIG)
 
-# The controller's CAN pack/unpack code, generated from the DBC (never edited by hand)
-$(CODEC_DIR)/nav_can.c: protocol/blurnav.dbc $(STAMP)
-	@mkdir -p $(CODEC_DIR)
-	$(BIN)/cantools generate_c_source $(CODEC_ARGS) -o $(CODEC_DIR) $<
+# The C runtime builds and tests with a C compiler and make alone (runtime_c/Makefile)
+runtime-c:  ## host build of the C runtime → runtime_c/build/libnav.a (the policy is data: bind a generated header's nav_policy_data at run time)
+	$(MAKE) -C runtime_c lib CC=$(CC)
 
-runtime-c: build/libnav.a  ## host build of the C runtime (the policy is data: bind a generated header's nav_policy_data at run time)
+c-check:  ## the C tests in C (runtime_c/Makefile): the filter's property test (10^6 steps) and the node fuzzed under ASan + UBSan (10^7 frames)
+	$(MAKE) -C runtime_c check CC=$(CC)
 
-build/libnav.a: $(C_OBJ) build/runtime_c/nav_can.o
-	ar rcs $@ $^
-
-build/runtime_c/nav_can.o: $(CODEC_DIR)/nav_can.c
-	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS_STRICT) -c $< -o $@
-
-build/runtime_c/%.o: runtime_c/src/%.c $(wildcard runtime_c/include/*.h) $(CODEC_DIR)/nav_can.c
-	@mkdir -p $(dir $@)
-	$(CC) $(CFLAGS_STRICT) -Iruntime_c/include -I$(CODEC_DIR) -c $< -o $@
-
-FIXTURE_H := runtime_c/fixtures/nav_policy_data.h
-c-check: $(STAMP) $(CODEC_DIR)/nav_can.c  ## the filter's property test (10^6 steps) and the decoders fuzzed under ASan + UBSan (10^7 frames)
-	@mkdir -p build/c-check
-	for def in "" -DNAV_REAL_DOUBLE; do \
-	  for s in nav_ukf nav_status; do \
-	    $(CC) $(CFLAGS_STRICT) $$def -Iruntime_c/include -c runtime_c/src/$$s.c -o build/c-check/$$s.o || exit 1; \
-	  done; \
-	  $(CC) -std=c99 -O2 $$def -Iruntime_c/include runtime_c/tests/prop_ukf.c build/c-check/nav_ukf.o \
-	    build/c-check/nav_status.o -lm -o build/c-check/prop_ukf && \
-	  echo "$${def:-float}: $$(build/c-check/prop_ukf 1000000 1)" || exit 1; \
-	done
-	$(CC) -std=c99 -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -Iruntime_c/include \
-	  -I$(CODEC_DIR) -DNAV_POLICY_DATA='"$(abspath $(FIXTURE_H))"' \
-	  runtime_c/tests/fuzz_node.c runtime_c/src/*.c $(CODEC_DIR)/nav_can.c -lm -o build/c-check/fuzz_node
-	build/c-check/fuzz_node 10000000 7
-	build/c-check/fuzz_node 1000000 8 cia402
-	$(CC) -std=c99 -O1 -g -fsanitize=address,undefined -fno-sanitize-recover=all -Iruntime_c/include \
-	  -I$(CODEC_DIR) -DNAV_POLICY_DATA='"$(abspath $(FIXTURE_H))"' \
-	  runtime_c/tests/fuzz_traffic.c runtime_c/src/*.c $(CODEC_DIR)/nav_can.c -lm -o build/c-check/fuzz_traffic
-	build/c-check/fuzz_traffic 1000000 7
+codec: $(STAMP)  ## regenerate runtime_c/codec/nav_can.{c,h} from protocol/blurnav.dbc (cantools; committed)
+	$(BIN)/python -m blurnav.runtime_py.cbuild codec
 
 # BOARD=mps2-an386 (QEMU's FPGA board, the on-target tests) or stm32f405 (STM32F4DISCOVERY,
 # Netduino Plus 2, any STM32F405/407 with an 8 MHz crystal: docs/firmware.md)

@@ -334,7 +334,7 @@ def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(
 def test_generated_codec_and_socketcan_program_compile_strictly(tmp_path):
     from tools.socketcan import build_program
 
-    codec = can_codec(tmp_path / "codec")
+    codec = can_codec()
     compile_objects([codec / "nav_can.c"], tmp_path, flags=STRICT)
     exe = build_program(tmp_path / "nav_socketcan")  # every strict flag, warnings as errors
     p = subprocess.run([str(exe)], capture_output=True, text=True)

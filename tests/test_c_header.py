@@ -86,3 +86,48 @@ def test_the_static_assertion_fails_the_build_when_its_condition_is_false(tmp_pa
         capture_output=True, text=True,
     )  # fmt: skip
     assert r.returncode != 0 and "three_byte_words" in r.stderr, r.stderr
+
+
+def test_the_generated_parameter_header_binds_by_name_not_by_position(tmp_path):
+    """nav_params.h (tools.firmware.params_header, for the firmware and the SocketCAN program)
+    built against a copy of the headers whose nav_ukf_params_t has alpha and beta swapped and
+    whose nav_controller_params_t has its fields reversed: every value still lands in its own
+    field. A positional initializer compiled as well, with the values swapped."""
+    from blurnav.trainer.config import load_config
+    from tools.firmware import params_header
+
+    cfg = load_config()
+    inc = tmp_path / "include"
+    shutil.copytree(INCLUDE, inc)
+    ukf = (inc / "nav_ukf.h").read_text()
+    assert "nav_real_t alpha, beta, kappa;" in ukf
+    (inc / "nav_ukf.h").write_text(ukf.replace("alpha, beta, kappa;", "beta, alpha, kappa;"))
+    ctl = (inc / "nav_controller.h").read_text()
+    body = re.search(r"typedef struct nav_controller_params \{\n(.*?)\n\}", ctl, re.S)
+    lines = body.group(1).splitlines()
+    (inc / "nav_controller.h").write_text(ctl.replace(body.group(1), "\n".join(lines[::-1])))
+    (tmp_path / "nav_params.h").write_text(params_header(cfg))
+    src = tmp_path / "p.c"
+    src.write_text(
+        '#include <stdio.h>\n#include "nav_params.h"\nint main(void) {\n'
+        '  printf("%.9g %.9g %.9g %.9g\\n", (double)fw_params.ukf.alpha,'
+        " (double)fw_params.ukf.beta, (double)fw_params.controller.k_heading,"
+        " (double)fw_params.controller.max_wheel_speed);\n"
+        "  return 0;\n}\n"
+    )
+    exe = tmp_path / "p"
+    fixture = C_DIR / "fixtures" / "nav_policy_data.h"
+    subprocess.run(
+        ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{tmp_path}", f"-I{inc}",
+         f"-I{can_codec()}", f'-DNAV_POLICY_DATA="{fixture}"', str(src), "-o", str(exe)],
+        check=True, capture_output=True, text=True,
+    )  # fmt: skip
+    got = [float(x) for x in subprocess.run([str(exe)], capture_output=True, text=True,
+                                            check=True).stdout.split()]  # fmt: skip
+    want = [
+        cfg.filter.alpha,
+        cfg.filter.beta,
+        cfg.controller.k_heading,
+        cfg.geometry.max_wheel_speed,
+    ]
+    assert got == pytest.approx(want, rel=1e-6)

@@ -119,6 +119,19 @@ def _cia402_lines(drives) -> list[str]:
     ]
 
 
+def _fields(indent: str = "    ", **values) -> list[str]:
+    """Designated initializer lines `.name = value,`: floats with an f suffix (repr: the double
+    written exactly), integers unsigned."""
+    out = []
+    for name, v in values.items():
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise TypeError(f"{name} = {v!r} is not a number")
+        out.append(
+            f"{indent}.{name} = {v}u," if isinstance(v, int) else f"{indent}.{name} = {v!r}f,"
+        )
+    return out
+
+
 def params_header(cfg, drives=None) -> str:
     """nav_params.h: the runtime and node parameters of `cfg` (configs/blurnav.toml) for the
     builds that run without Python: the firmware and the SocketCAN program; with `drives` (a
@@ -137,14 +150,42 @@ def params_header(cfg, drives=None) -> str:
             "#define NAV_PARAMS_H",
             '#include "nav_node.h"',
             "#include NAV_POLICY_DATA /* the policy header the build names */",
+            "/* designated initializers: a field reordered or renamed in nav_ukf.h,",
+            "   nav_controller.h or nav_runtime.h fails the build instead of swapping values */",
             "static const nav_runtime_params_t fw_params = {",
-            f"  {{{f.alpha!r}f, {f.beta!r}f, {f.kappa!r}f, {f.wheel_noise_rel!r}f, "
-            f"{f.wheel_noise_abs!r}f, {f.yaw_noise_per_m!r}f, {f.range_std!r}f, "
-            f"{f.bearing_std!r}f, {g.wheel_base!r}f, {f.gate_chi2!r}f, {f.max_observations}u, "
-            f"{f.recover_frames}u, {f.recover_std_xy!r}f, {f.recover_std_theta!r}f}},",
-            f"  {{{c.k_heading!r}f, {c.max_turn_rate!r}f, {c.hold_radius!r}f, {g.wheel_base!r}f, "
-            f"{g.camera_offset!r}f, {g.max_wheel_speed!r}f}},",
-            f"  {c.waypoint_reach!r}f, {cfg.decision_ticks}u, &nav_policy_data}};",
+            "  .ukf = {",
+            *_fields(
+                alpha=f.alpha,
+                beta=f.beta,
+                kappa=f.kappa,
+                wheel_noise_rel=f.wheel_noise_rel,
+                wheel_noise_abs=f.wheel_noise_abs,
+                yaw_noise_per_m=f.yaw_noise_per_m,
+                range_std=f.range_std,
+                bearing_std=f.bearing_std,
+                wheel_base=g.wheel_base,
+                gate_chi2=f.gate_chi2,
+                max_observations=f.max_observations,
+                recover_frames=f.recover_frames,
+                recover_std_xy=f.recover_std_xy,
+                recover_std_theta=f.recover_std_theta,
+            ),
+            "  },",
+            "  .controller = {",
+            *_fields(
+                k_heading=c.k_heading,
+                max_turn_rate=c.max_turn_rate,
+                hold_radius=c.hold_radius,
+                wheel_base=g.wheel_base,
+                camera_offset=g.camera_offset,
+                max_wheel_speed=g.max_wheel_speed,
+            ),
+            "  },",
+            *_fields(
+                indent="  ", waypoint_reach=c.waypoint_reach, decision_ticks=cfg.decision_ticks
+            ),
+            "  .policy = &nav_policy_data,",
+            "};",
             f"#define FW_P0 {{{_c_array(P0)}}}",
             f"#define FW_MAX_DELTA_COUNTER {k.max_delta_counter}u",
             f"#define FW_FEEDBACK_TIMEOUT_TICKS {k.feedback_timeout_ticks}u",
@@ -313,10 +354,15 @@ def _cc(src: Path, obj: Path, flags: list, cwd: Path | None = None) -> Path:
     return obj
 
 
-def build_stm32(cfg=None, qemu: bool = False, drives=None) -> dict:
+MAIN_POLICY_H = ROOT / "runtime_c" / "generated" / "nav_policy_data.h"
+"""The main policy's header, written by `make compress`."""
+
+
+def build_stm32(cfg=None, qemu: bool = False, drives=None, policy_h: Path | None = None) -> dict:
     """The node firmware for an STM32F405/407 board (runtime_c/board/stm32f405): the runtime
     objects (strict flags, stack usage), the board layer, linked for its flash and RAM, with the
-    main policy's header when `make compress` has written it (else the kept fixture). `qemu`
+    main policy's header when `make compress` has written it (else the kept fixture), or the
+    policy header `policy_h`. `qemu`
     builds the image that QEMU's netduinoplus2 runs: its boot report, then an exit. `drives` (a
     Cia402Params) builds it for CiA 402 drives (the CiA 402 master compiled in)."""
     cfg = cfg or load_config()
@@ -325,8 +371,8 @@ def build_stm32(cfg=None, qemu: bool = False, drives=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     codec = can_codec()
     (out / "nav_params.h").write_text(params_header(cfg, drives))
-    main_h = ROOT / "runtime_c" / "generated" / "nav_policy_data.h"
-    policy_h = main_h if main_h.exists() else FIXTURE_H
+    if policy_h is None:
+        policy_h = MAIN_POLICY_H if MAIN_POLICY_H.exists() else FIXTURE_H
     inc = [f"-I{C_DIR / 'include'}", f"-I{codec}", f"-I{out}", f"-I{STM32}"]
     defs = [f'-DNAV_POLICY_DATA="{policy_h}"', f"-DNAV_CIA402={int(drives is not None)}"]
     defs += ["-DFW_QEMU"] if qemu else []
@@ -652,8 +698,17 @@ def _report_runtime(rep: dict, policy: str = "fixture header", header: bool = Tr
         )
 
 
-def _stm32(what: str, drives=None) -> int:
-    b = build_stm32(drives=drives)
+def _stm32(what: str, drives=None, policy_h: Path | None = None) -> int:
+    if what == "flash":  # a robot is programmed with a policy someone chose, never by fallback
+        policy_h = policy_h or MAIN_POLICY_H
+        if not policy_h.is_file():
+            print(
+                f"flash: no policy header at {policy_h}: run `make compress` first (or name one "
+                "with --policy-header); nothing built or flashed",
+                file=sys.stderr,
+            )
+            return 2
+    b = build_stm32(drives=drives, policy_h=policy_h)
     print(f"firmware {b['elf'].relative_to(ROOT)} (STM32F405/407, Cortex-M4F, -O2, float; "
           f"policy {b['policy'].relative_to(ROOT)})")  # fmt: skip
     shipped = "the main policy" if b["policy"] != FIXTURE_H else "fixture header"
@@ -699,6 +754,14 @@ def main(argv=None) -> int:
         metavar="TOML",
         help="stm32f405: build for the CiA 402 drives of this drive file (docs/cia402.md)",
     )
+    ap.add_argument(
+        "--policy-header",
+        metavar="H",
+        type=Path,
+        help="stm32f405: the policy header to build in (default: make compress's, "
+        "runtime_c/generated/nav_policy_data.h; build and test fall back to the test fixture, "
+        "flash refuses to)",
+    )
     args = ap.parse_args(argv)
     if args.drives is not None and args.board != "stm32f405":
         ap.error("--drives builds the STM32F405 node for CiA 402 drives: use --board stm32f405")
@@ -715,7 +778,7 @@ def main(argv=None) -> int:
         print(f"firmware: {why}", file=sys.stderr)
         return 2
     if args.board == "stm32f405":
-        return _stm32(args.what, drives)
+        return _stm32(args.what, drives, args.policy_header)
     if args.what == "flash":
         print("flash: the MPS2-AN386 is an FPGA board QEMU emulates; flash --board stm32f405",
               file=sys.stderr)  # fmt: skip

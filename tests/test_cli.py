@@ -224,3 +224,16 @@ def test_version_comes_from_the_package_metadata(capsys):
 
     pyproject = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())
     assert importlib.metadata.version("blurnav") == pyproject["project"]["version"]
+
+
+def test_every_option_of_every_command_says_what_it_does_and_debug_is_everywhere():
+    import argparse
+
+    from blurnav.trainer import cli
+
+    sub = next(a for a in cli._parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert len(sub.choices) >= 10
+    for name, command in sub.choices.items():
+        options = [a for a in command._actions if a.dest != "help"]
+        assert [a.option_strings for a in options if not a.help] == [], name
+        assert "--debug" in command._option_string_actions, name

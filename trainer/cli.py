@@ -49,7 +49,6 @@ def _common(p: argparse.ArgumentParser) -> None:
         default="py",
         help="onboard runtime: filterpy (py) or the C core through cffi (c)",
     )
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
 
 
 def _backend_args(p: argparse.ArgumentParser) -> None:
@@ -92,7 +91,7 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="generated worlds instead: episode SEED+i in world SEED+i of family (SEED+i) mod N",
     )
-    ev.add_argument("--episodes", type=positive_int, default=100)
+    ev.add_argument("--episodes", type=positive_int, default=100, help="episodes to run")
     ev.add_argument("--seed", type=seed_int, default=1, help="episode i uses seed SEED+i")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--plot", metavar="PNG", help="draw the first episode like Fig. 6")
@@ -101,7 +100,7 @@ def _parser() -> argparse.ArgumentParser:
     hl = sub.add_parser("hil", help="hardware-in-the-loop: the C runtime as a CAN node")
     hl.add_argument("--policy", required=True, help="clusters:PATH")
     hl.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
-    hl.add_argument("--episodes", type=positive_int, default=100)
+    hl.add_argument("--episodes", type=positive_int, default=100, help="episodes to run")
     hl.add_argument("--seed", type=seed_int, default=1, help="episode i uses seed SEED+i")
     hl.add_argument(
         "--interface", default="virtual", help="python-can interface (virtual, socketcan)"
@@ -163,7 +162,9 @@ def _parser() -> argparse.ArgumentParser:
 
     tr = sub.add_parser("train", help="learn a velocity policy with Sarsa(lambda)")
     where = tr.add_mutually_exclusive_group()
-    where.add_argument("--scenario", default="hallway")
+    where.add_argument(
+        "--scenario", default="hallway", help="scenario name or TOML path to learn in"
+    )
     where.add_argument(
         "--family",
         nargs="+",
@@ -174,7 +175,7 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument(
         "--episodes", type=positive_int, default=None, help="default: learning.episodes"
     )
-    tr.add_argument("--seed", type=seed_int, default=1)
+    tr.add_argument("--seed", type=seed_int, default=1, help="seed of the run (episode k: SEED, k)")
     tr.add_argument(
         "--runs",
         type=positive_int,
@@ -197,7 +198,6 @@ def _parser() -> argparse.ArgumentParser:
     )
     av.add_argument("policies", nargs="+", help="learned policy files (JSON), two or more")
     av.add_argument("--out", required=True, help="policy artifact to write (JSON)")
-    av.add_argument("--debug", action="store_true")
 
     cp = sub.add_parser("compress", help="X-means compression of a learned policy + C header")
     cp.add_argument("--policy", required=True, help="learned policy artifact (JSON)")
@@ -213,8 +213,8 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="sample and validate on these families' generated worlds (default: as --scenario)",
     )
-    cp.add_argument("--episodes", type=positive_int, default=100)
-    cp.add_argument("--seed", type=seed_int, default=1)
+    cp.add_argument("--episodes", type=positive_int, default=100, help="episodes sampled")
+    cp.add_argument("--seed", type=seed_int, default=1, help="first episode's seed")
     cp.add_argument(
         "--max-clusters",
         type=positive_int,
@@ -243,7 +243,12 @@ def _parser() -> argparse.ArgumentParser:
         help="validation worlds: seeds S..S+N-1 (default 1001: apart from the sampled worlds "
         "and from those the results report)",
     )
-    cp.add_argument("--validation-episodes", type=positive_int, default=100)
+    cp.add_argument(
+        "--validation-episodes",
+        type=positive_int,
+        default=100,
+        help="episodes comparing the clusters with the learned policy",
+    )
     cp.add_argument(
         "--v-weight",
         type=float,
@@ -280,7 +285,6 @@ def _parser() -> argparse.ArgumentParser:
         help="prefix of the C names (<name>_data is the descriptor nav_policy_init binds); "
         "headers of different names can be included in one program (default nav_policy)",
     )
-    hp.add_argument("--debug", action="store_true")
 
     cm = sub.add_parser(
         "compare",
@@ -289,42 +293,49 @@ def _parser() -> argparse.ArgumentParser:
     )
     cm.add_argument("a", help="eval JSON of policy A")
     cm.add_argument("b", help="eval JSON of policy B (or a sweep.json: its best constant/dual)")
-    cm.add_argument("--pick", choices=["best_constant", "best_dual"], default=None)
+    cm.add_argument(
+        "--pick",
+        choices=["best_constant", "best_dual"],
+        default=None,
+        help="with a sweep.json as B: which of its baselines to compare with",
+    )
     cm.add_argument(
         "--paired",
         action="store_true",
         help="require the paired tests (refuse runs over different seeds); without it they are "
         "used whenever the seeds agree",
     )
-    cm.add_argument("--debug", action="store_true")
 
     rp = sub.add_parser("reproduce", help="the paper's experiments with K policies per cell")
     rp.add_argument("--policies", type=positive_int, default=50, help="K (the paper: 50)")
     rp.add_argument("--episodes", type=positive_int, default=None, help="learning episodes")
-    rp.add_argument("--eval-episodes", type=positive_int, default=100)
+    rp.add_argument(
+        "--eval-episodes", type=positive_int, default=100, help="evaluation episodes per policy"
+    )
     rp.add_argument("--out", default="results/reproduce", help="folder of the tables")
     rp.add_argument(
         "--cache",
         default=None,
         help="folder of the learned policies and evaluations (default: build/cache/...)",
     )
-    rp.add_argument("--config", default=None)
-    rp.add_argument("--workers", type=workers_int, default=1)
+    rp.add_argument("--config", default=None, help="config TOML (default configs/blurnav.toml)")
+    rp.add_argument("--workers", type=workers_int, default=1, help="local processes (joblib)")
     rp.add_argument(
         "--runtime", choices=["py", "c"], default="py", help="onboard runtime of every job"
     )
     _backend_args(rp)
-    rp.add_argument("--debug", action="store_true")
 
     sw = sub.add_parser("sweep", help="constant-velocity and dual-mode threshold sweeps")
-    sw.add_argument("--scenario", default="hallway")
-    sw.add_argument("--episodes", type=positive_int, default=100)
-    sw.add_argument("--seed", type=seed_int, default=1)
+    sw.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
+    sw.add_argument("--episodes", type=positive_int, default=100, help="episodes per baseline")
+    sw.add_argument("--seed", type=seed_int, default=1, help="episode i uses seed SEED+i")
     sw.add_argument("--constants", type=_floats, default=None, help="e.g. 0.1,0.2,0.4,1.0")
     sw.add_argument("--thresholds", type=_floats, default=None, help="e.g. -12,-10,-8")
     sw.add_argument("--out", default="results/sweep", help="output folder")
     _common(sw)
     _backend_args(sw)
+    for command in sub.choices.values():  # the one --debug, on every command
+        command.add_argument("--debug", action="store_true", help="show tracebacks")
     return ap
 
 

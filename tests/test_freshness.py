@@ -58,6 +58,22 @@ def _record_commands(cfg, scenario, policy, sync_seed) -> dict[int, list[can.Mes
     return frames
 
 
+def _replayer(recorded: dict[int, list[can.Message]], state: dict):
+    """The controller's bus from tick DEATH + 1 on: the controller is gone and a recorder sends
+    the commands of the recorded run's same tick number in their place (state["k"]: the last
+    tick done)."""
+
+    def replay(msg):
+        k = state["k"] + 1
+        if k <= DEATH:
+            return msg
+        if msg.arbitration_id not in (0x101, 0x102) or k not in recorded:
+            return None
+        return next(m for m in recorded[k] if m.arbitration_id == msg.arbitration_id)
+
+    return replay
+
+
 @pytest.mark.parametrize("same_class", [False, True], ids=["session", "tick_offset"])
 def test_commands_of_another_run_replayed_after_the_controller_died_do_not_drive(
     cfg, hallway, fixture_policy, same_class
@@ -70,13 +86,7 @@ def test_commands_of_another_run_replayed_after_the_controller_died_do_not_drive
     state = {"k": -1}
     seen = {}
 
-    def replay(msg):  # from tick DEATH + 1 the controller is gone and a recorder replays run A
-        k = state["k"] + 1
-        if k <= DEATH:
-            return msg
-        if msg.arbitration_id not in (0x101, 0x102) or k not in recorded:
-            return None
-        return next(m for m in recorded[k] if m.arbitration_id == msg.arbitration_id)
+    replay = _replayer(recorded, state)
 
     def watch(k, nodes):
         state["k"] = k
@@ -105,13 +115,7 @@ def test_the_same_run_replayed_is_what_the_session_cannot_refuse(cfg, hallway, f
     recorded = _record_commands(cfg, hallway, fixture_policy, 5)
     state, seen = {"k": -1}, {}
 
-    def replay(msg):
-        k = state["k"] + 1
-        if k <= DEATH:
-            return msg
-        if msg.arbitration_id not in (0x101, 0x102) or k not in recorded:
-            return None
-        return next(m for m in recorded[k] if m.arbitration_id == msg.arbitration_id)
+    replay = _replayer(recorded, state)
 
     def watch(k, nodes):
         state["k"] = k

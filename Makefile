@@ -13,7 +13,6 @@ RUNS     ?= 2
 POLICY_OUT   ?= results/policy.json
 CLUSTERS_OUT ?= results/policy.clusters.json
 NAV_POLICY_HEADER ?= runtime_c/generated/nav_policy_data.h
-H_WEIGHT ?= 3
 CC       ?= gcc
 
 .PHONY: venv lint test research-test train compress building sweep reproduce results hil hil-cia402 hil-memory socketcan compression bench \
@@ -45,7 +44,7 @@ train: $(STAMP)  ## learn the policy over the FAMILIES' generated worlds, RUNS r
 
 compress: $(STAMP)  ## cluster the learned policy on its worlds (the fewest clusters, <= 8 per leg kind, within 1 % of its time) and generate the C header
 	$(BIN)/blurnav compress --config $(CONFIG) --policy $(POLICY_OUT) --episodes 100 --seed $(SEED) \
-	  --h-weight $(H_WEIGHT) --workers 2 --runtime c --out $(CLUSTERS_OUT) --header $(NAV_POLICY_HEADER) \
+	  --workers 2 --out $(CLUSTERS_OUT) --header $(NAV_POLICY_HEADER) \
 	  --plot results/clusters.png
 
 # the headline table: worlds like those learned over, every shipped scenario, and held-out
@@ -115,7 +114,7 @@ compression: $(STAMP)  ## the shipped compression of policies learned with 16 se
 	$(BIN)/python -m tools.compression --seeds 1-16 --set 'learning.rbf_counts=[20,3,4]' --refine none \
 	  --compare --out results/compression_d20_xmeans.md
 
-hil-memory: $(STAMP)  ## peak memory of HIL runs of 300 s, 3000 s and 30000 s (about 25 min)
+hil-memory: $(STAMP)  ## peak memory of HIL runs of 300 s, 3000 s and 30000 s (about 35 min)
 	$(BIN)/python -m tools.hil_memory 300 3000 30000 --out results/hil_memory.txt
 
 bench: $(STAMP)  ## throughput of the simulation, training and the runtime step
@@ -135,13 +134,15 @@ codec: $(STAMP)  ## regenerate runtime_c/codec/nav_can.{c,h} from protocol/blurn
 # Netduino Plus 2, any STM32F405/407 with an 8 MHz crystal: docs/firmware.md)
 BOARD ?= mps2-an386
 firmware: $(STAMP)  ## cross-build for the Cortex-M4F board BOARD and its memory report
-	$(BIN)/python -m tools.firmware build --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES))
+	$(BIN)/python -m tools.firmware build --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES)) \
+	  $(if $(POLICY),--policy-header $(POLICY))
 
 firmware-test: $(STAMP)  ## BOARD's tests on QEMU (MPS2: on-target tests and a HIL episode)
 	$(BIN)/python -m tools.firmware test --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES))
 
 flash: $(STAMP)  ## program BOARD=stm32f405 through an ST-LINK with OpenOCD (says so without a probe)
-	$(BIN)/python -m tools.firmware flash --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES))
+	$(BIN)/python -m tools.firmware flash --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES)) \
+	  $(if $(POLICY),--policy-header $(POLICY))
 
 clean:  ## remove .venv and build/ (build/cache holds the probes' job caches)
 	rm -rf $(VENV) build *.egg-info

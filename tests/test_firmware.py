@@ -71,19 +71,19 @@ def test_the_stm32f405_image_boots_on_qemus_netduinoplus2():
     assert int(r["lines"][4].removeprefix("systick ms: ")) > 0  # SysTick runs
 
 
-def test_flash_refuses_to_program_a_policy_nobody_chose(capsys, tmp_path):
-    """Before `make compress` there is no main policy header: flash refuses, before building,
-    instead of programming the test fixture's clusters."""
+@pytest.mark.parametrize("what", ["build", "flash"])
+def test_an_image_for_a_robot_refuses_a_policy_nobody_chose(capsys, tmp_path, what):
+    """Before `make compress` there is no main policy header: build and flash refuse, before
+    building, instead of building in the test fixture's clusters."""
     missing = tmp_path / "nav_policy_data.h"
-    code = firmware.main(["flash", "--board", "stm32f405", "--policy-header", str(missing)])
+    code = firmware.main([what, "--board", "stm32f405", "--policy-header", str(missing)])
     out, err = capsys.readouterr()
     assert code == 2 and f"no policy header at {missing}" in err and "make compress" in err
     assert "firmware build/" not in out  # nothing built
 
 
 def test_flash_without_a_probe_says_the_command_and_fails(capsys):
-    fixture = str(firmware.FIXTURE_H)  # named: a choice, not a fallback
-    code = firmware.main(["flash", "--board", "stm32f405", "--policy-header", fixture])
+    code = firmware.main(["flash", "--board", "stm32f405", "--policy-header", "fixture"])
     out, err = capsys.readouterr()
     assert "flash: openocd -f interface/stlink.cfg -f target/stm32f4x.cfg -c 'program " in out
     assert code in (1, 2)  # 1: OpenOCD found no probe; 2: OpenOCD is not installed

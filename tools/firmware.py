@@ -699,12 +699,15 @@ def _report_runtime(rep: dict, policy: str = "fixture header", header: bool = Tr
 
 
 def _stm32(what: str, drives=None, policy_h: Path | None = None) -> int:
-    if what == "flash":  # a robot is programmed with a policy someone chose, never by fallback
+    if str(policy_h) == "fixture":
+        policy_h = FIXTURE_H
+    if what in ("build", "flash"):  # an image for a robot carries a policy someone chose
         policy_h = policy_h or MAIN_POLICY_H
         if not policy_h.is_file():
             print(
-                f"flash: no policy header at {policy_h}: run `make compress` first (or name one "
-                "with --policy-header); nothing built or flashed",
+                f"{what}: no policy header at {policy_h}: run `make compress` first, or name "
+                "one (make POLICY=H, --policy-header H; POLICY=fixture for the test fixture's); "
+                "nothing built",
                 file=sys.stderr,
             )
             return 2
@@ -758,9 +761,9 @@ def main(argv=None) -> int:
         "--policy-header",
         metavar="H",
         type=Path,
-        help="stm32f405: the policy header to build in (default: make compress's, "
-        "runtime_c/generated/nav_policy_data.h; build and test fall back to the test fixture, "
-        "flash refuses to)",
+        help="stm32f405: the policy header to build in, or 'fixture' for the test fixture's "
+        "(default: make compress's, runtime_c/generated/nav_policy_data.h, which build and "
+        "flash require; test falls back to the fixture)",
     )
     args = ap.parse_args(argv)
     if args.drives is not None and args.board != "stm32f405":

@@ -259,9 +259,9 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument(
         "--h-weight",
         type=float,
-        default=1.0,
-        help="h's span in the clustered and lookup space, against 1 for d and phi (default 1, "
-        "the paper's normalization; docs/research/midpoint.md)",
+        default=3.0,
+        help="h's span in the clustered and lookup space, against 1 for d and phi (default 3, "
+        "what make compress ships; 1 is the paper's normalization; docs/research/midpoint.md)",
     )
     cp.add_argument(
         "--refine",
@@ -275,6 +275,7 @@ def _parser() -> argparse.ArgumentParser:
     cp.add_argument("--header", default=None, help="C header to write")
     cp.add_argument("--plot", default=None, help="Fig. 11/12-style plot (PNG)")
     _common(cp)
+    cp.set_defaults(runtime="c")  # what make compress ships (equal to py: tests/test_c_runtime.py)
 
     hp = sub.add_parser("header", help="write the C header of a cluster policy")
     hp.add_argument("--clusters", required=True, help="cluster policy (JSON)")

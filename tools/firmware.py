@@ -191,6 +191,24 @@ def params_header(cfg, drives=None) -> str:
             f"#define FW_FEEDBACK_TIMEOUT_TICKS {k.feedback_timeout_ticks}u",
             f"#define FW_FEEDBACK_RECOVER_TICKS {k.feedback_recover_ticks}u",
             *_cia402_lines(drives),
+            "/* the node's parameters of this config (and drive file): every board program takes",
+            "   them from here */",
+            "static inline void nav_node_params_default(nav_node_params_t *p)",
+            "{",
+            "    const nav_node_params_t d = {",
+            "        .runtime = fw_params,",
+            "        .P0 = FW_P0,",
+            "        .max_delta_counter = FW_MAX_DELTA_COUNTER,",
+            "        .feedback_timeout_ticks = FW_FEEDBACK_TIMEOUT_TICKS,",
+            "        .feedback_recover_ticks = FW_FEEDBACK_RECOVER_TICKS,",
+            *(
+                ["        .motor_profile = NAV_MOTOR_CIA402,", "        .cia402 = fw_cia402,"]
+                if drives is not None
+                else ["        .motor_profile = NAV_MOTOR_BLURNAV,"]
+            ),
+            "    };",
+            "    *p = d;",
+            "}",
             "#endif",
             "",
         ]

@@ -30,20 +30,6 @@
 
 static nav_node_t node; /* the program's one node; the runtime itself keeps no globals */
 
-static void defaults(nav_node_params_t *p)
-{
-    static const float P0[9] = FW_P0;
-    unsigned i;
-    memset(p, 0, sizeof(*p));
-    p->runtime = fw_params;
-    for (i = 0; i < 9u; i++) {
-        p->P0[i] = P0[i];
-    }
-    p->max_delta_counter = FW_MAX_DELTA_COUNTER;
-    p->feedback_timeout_ticks = FW_FEEDBACK_TIMEOUT_TICKS;
-    p->feedback_recover_ticks = FW_FEEDBACK_RECOVER_TICKS;
-}
-
 #define SETTLE_NS 1000000LL
 /* after its deadline the window stays open this long (1 ms) for the frames stamped before the
    deadline to reach the socket's queue: stamping and queueing are two steps in the kernel */
@@ -121,7 +107,7 @@ int main(int argc, char **argv)
             return 2;
         }
     }
-    defaults(&params);
+    nav_node_params_default(&params);
     if (nav_node_init(&node, &params) != NAV_OK) {
         fprintf(stderr, "nav_node_init failed\n");
         return 1;

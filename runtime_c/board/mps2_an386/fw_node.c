@@ -112,20 +112,13 @@ static int parse_frame(const char *s, uint32_t n, nav_can_frame_t *f)
 
 int main(void)
 {
-    static const float P0[9] = FW_P0;
-    nav_node_params_t params = {0};
+    nav_node_params_t params;
     char line[64];
-    uint32_t n = 0u, frames = 0u, i;
+    uint32_t n = 0u, frames = 0u;
     int opened = 0;
     UART_BAUDDIV = 16u;
     UART_CTRL = 3u; /* TX and RX enabled */
-    params.runtime = fw_params;
-    for (i = 0u; i < 9u; i++) {
-        params.P0[i] = P0[i];
-    }
-    params.max_delta_counter = FW_MAX_DELTA_COUNTER;
-    params.feedback_timeout_ticks = FW_FEEDBACK_TIMEOUT_TICKS;
-    params.feedback_recover_ticks = FW_FEEDBACK_RECOVER_TICKS;
+    nav_node_params_default(&params);
     if (nav_node_init(&node, &params) != NAV_OK) {
         return 1;
     }

@@ -163,23 +163,6 @@ static void iwdg_init(void)
     IWDG_KR = 0xAAAAu;
 }
 
-static void defaults(nav_node_params_t *p)
-{
-    static const float P0[9] = FW_P0;
-    unsigned i;
-    p->runtime = fw_params;
-    for (i = 0; i < 9u; i++) {
-        p->P0[i] = P0[i];
-    }
-    p->max_delta_counter = FW_MAX_DELTA_COUNTER;
-    p->feedback_timeout_ticks = FW_FEEDBACK_TIMEOUT_TICKS;
-    p->feedback_recover_ticks = FW_FEEDBACK_RECOVER_TICKS;
-#ifdef FW_MOTOR_CIA402
-    p->motor_profile = NAV_MOTOR_CIA402;
-    p->cia402 = fw_cia402;
-#endif
-}
-
 int main(void)
 {
     nav_node_params_t params = {0};
@@ -193,7 +176,7 @@ int main(void)
     SYST_CSR = 7u; /* core clock, interrupt, enable */
     uart_puts("blurnav node, stm32f405\r\n");
     report("clock core Hz: ", clk.core);
-    defaults(&params);
+    nav_node_params_default(&params);
     report("nav_node_init: ", (uint32_t)nav_node_init(&node, &params));
     can_status = can_init(clk.apb1);
     uart_puts("bxcan init: ");

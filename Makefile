@@ -114,7 +114,7 @@ compression: $(STAMP)  ## the shipped compression of policies learned with 16 se
 	$(BIN)/python -m tools.compression --seeds 1-16 --set 'learning.rbf_counts=[20,3,4]' --refine none \
 	  --compare --out results/compression_d20_xmeans.md
 
-hil-memory: $(STAMP)  ## peak memory of HIL runs of 300 s, 3000 s and 30000 s (about 35 min)
+hil-memory: $(STAMP)  ## peak memory of HIL runs of 300 s, 3000 s and 30000 s (about 32 min)
 	$(BIN)/python -m tools.hil_memory 300 3000 30000 --out results/hil_memory.txt
 
 bench: $(STAMP)  ## throughput of the simulation, training and the runtime step

@@ -38,6 +38,7 @@ __all__ = [
     "RxCounters",
     "crc8_h2f",
     "e2e_crc",
+    "epoch_class",
 ]
 
 DBC_PATH = Path(__file__).resolve().parent / "blurnav.dbc"
@@ -107,6 +108,13 @@ def e2e_crc(data_id: int, frame: bytes) -> int:
     return crc8_h2f(bytes([data_id & 0xFF, data_id >> 8]) + bytes(frame[1:8])) ^ 0xFF
 
 
+def epoch_class(epoch: int) -> int:
+    """What a SYNC epoch changes in every protected frame's CRC (the CRC is affine in the data
+    ID, the CAN ID XOR the epoch): two epochs of the same class protect frames alike. An 8-bit
+    CRC tells at most 256 classes apart."""
+    return e2e_crc(epoch, bytes(8))
+
+
 class E2ESender:
     def __init__(self):
         self.counter = 0
@@ -170,11 +178,11 @@ class Codec:
         return self.db.get_message_by_name(name)
 
     def encode(
-        self, name: str, signals: dict, sender: E2ESender | None = None, session: int = 0
+        self, name: str, signals: dict, sender: E2ESender | None = None, epoch: int = 0
     ) -> can.Message:
         """A frame of message `name`; NaN, infinite or out-of-range values raise FrameError
         (a sender never puts them on the bus). A protected frame's data ID is its CAN ID XOR
-        `session` (the last SYNC's Session)."""
+        `epoch` (the last SYNC's Epoch)."""
         m = self.message(name)
         sig = dict(signals)
         for k, v in sig.items():
@@ -190,15 +198,15 @@ class Codec:
         except cantools.database.EncodeError as e:
             raise FrameError("out_of_range", f"{name}: {e}") from None
         if name in E2E_MESSAGES:
-            sender.protect(m.frame_id ^ session, data)
+            sender.protect(m.frame_id ^ epoch, data)
         return can.Message(arbitration_id=m.frame_id, data=bytes(data), is_extended_id=False)
 
     def decode(
-        self, msg: can.Message, receivers: dict[str, E2EReceiver] | None = None, session: int = 0
+        self, msg: can.Message, receivers: dict[str, E2EReceiver] | None = None, epoch: int = 0
     ):
         """(name, signals) of a received frame, or FrameError: unknown ID, wrong length, E2E
         (for protected messages, with the receiver from `receivers[name]` and the data ID of
-        `session`), out of range."""
+        `epoch`), out of range."""
         try:
             m = self.db.get_message_by_frame_id(msg.arbitration_id)
         except KeyError:
@@ -207,7 +215,7 @@ class Codec:
         if msg.is_extended_id or len(data) != m.length:
             raise FrameError("wrong_length", f"{m.name}: {len(data)} bytes, expected {m.length}")
         if m.name in E2E_MESSAGES and receivers is not None:
-            receivers[m.name].check(m.frame_id ^ session, data)
+            receivers[m.name].check(m.frame_id ^ epoch, data)
         sig = m.decode(data, decode_choices=False)
         for s in m.signals:
             v = sig[s.name]

@@ -18,11 +18,11 @@ from blurnav.protocol.codec import (
     E2ESender,
     FrameError,
     RxCounters,
-    e2e_crc,
+    epoch_class,
 )
 from blurnav.protocol.params import CanParams
 
-__all__ = ["CameraNode", "MissionNode", "MotorDriverNode", "SyncMaster", "session_class"]
+__all__ = ["CameraNode", "MissionNode", "MotorDriverNode", "SyncMaster"]
 
 MAX_OBS_PER_FRAME = 8
 """CAM_OBS.Index is 0..7: the camera front-end sends the 8 nearest landmarks of a frame (the
@@ -44,30 +44,23 @@ class _Node:
         pass
 
     def send(
-        self, name: str, signals: dict, sender: E2ESender | None = None, session: int = 0
+        self, name: str, signals: dict, sender: E2ESender | None = None, epoch: int = 0
     ) -> bool:
         """Send one frame; a value that does not fit its signal is not sent (counted)."""
         try:
-            self.bus.send(self.codec.encode(name, signals, sender, session))
+            self.bus.send(self.codec.encode(name, signals, sender, epoch))
             return True
         except FrameError as e:
             self.refused.add(e.reason)
             return False
 
 
-def session_class(session: int) -> int:
-    """What a session changes in every protected frame's CRC (the CRC is affine in the data
-    ID): two sessions of the same class protect frames alike, so a new session is drawn from
-    another class. An 8-bit CRC tells at most 256 classes apart."""
-    return e2e_crc(session, bytes(8))
-
-
 class SyncMaster(_Node):
-    """Sends SYNC with the tick counter and the session. When the master starts it draws both
-    the session (16 bits) and where its Tick starts (so Tick is the tick number plus a random
-    offset, mod 65,536); each time the Tick wraps to 0 it draws a session of another class.
-    Every protected frame carries the Tick and its CRC covers the session of the SYNC it
-    answers, so a frame of another run passes only if both the session's class (1 in 256) and
+    """Sends SYNC with the tick counter and the epoch. When the master starts it draws both
+    the epoch (16 bits) and where its Tick starts (so Tick is the tick number plus a random
+    offset, mod 65,536); each time the Tick wraps to 0 it draws an epoch of another class.
+    Every protected frame carries the Tick and its CRC covers the epoch of the SYNC it
+    answers, so a frame of another run passes only if both the epoch's class (1 in 256) and
     the Tick offset (1 in 65,536) match, and a frame of 65,536 ticks before never does.
     `rng` (a random.Random) for a test; by default the operating system's randomness, as a real
     master's power-up."""
@@ -75,19 +68,19 @@ class SyncMaster(_Node):
     def __init__(self, bus: can.BusABC, rng: random.Random | None = None):
         super().__init__(bus)
         self.rng = rng if rng is not None else random.SystemRandom()
-        self.session = self.rng.getrandbits(16)
+        self.epoch = self.rng.getrandbits(16)
         self.offset = self.rng.getrandbits(16)
         self.last_tick: int | None = None
 
     def sync(self, tick: int) -> None:
         """SYNC of tick number `tick` (0, 1, 2, ... from the start of the run)."""
         tick = (tick + self.offset) & 0xFFFF
-        if self.last_tick is not None and tick < self.last_tick:  # wrapped: a new session
-            was = session_class(self.session)
-            while session_class(self.session) == was:
-                self.session = self.rng.getrandbits(16)
+        if self.last_tick is not None and tick < self.last_tick:  # wrapped: a new epoch
+            was = epoch_class(self.epoch)
+            while epoch_class(self.epoch) == was:
+                self.epoch = self.rng.getrandbits(16)
         self.last_tick = tick
-        self.send("SYNC", {"Tick": tick, "Session": self.session})
+        self.send("SYNC", {"Tick": tick, "Epoch": self.epoch})
 
 
 class MotorDriverNode(_Node):
@@ -112,7 +105,7 @@ class MotorDriverNode(_Node):
         self.last_valid: float | None = None  # sim time of the last valid command
         self.now = 0.0
         self.tick: int | None = None  # of the last SYNC; None before the first
-        self.session = 0  # of the last SYNC
+        self.epoch = 0  # of the last SYNC
 
     def on_message(self, msg: can.Message) -> None:
         if msg.arbitration_id == 0x80:
@@ -121,18 +114,18 @@ class MotorDriverNode(_Node):
             except FrameError as e:
                 self.refused.add(e.reason)
                 return
-            self.tick, self.session = int(sig["Tick"]), int(sig["Session"])
+            self.tick, self.epoch = int(sig["Tick"]), int(sig["Epoch"])
             self.send(
                 self.fb_name,
                 {"Braking": int(self.braking), "Position": self.position, "Tick": self.tick},
                 self.tx,
-                self.session,
+                self.epoch,
             )
             return
         if msg.arbitration_id != self.codec.message(self.cmd_name).frame_id:
             return  # not for this node
         try:
-            _, sig = self.codec.decode(msg, self.rx, self.session)
+            _, sig = self.codec.decode(msg, self.rx, self.epoch)
         except FrameError as e:
             self.refused.add(e.reason)
             return

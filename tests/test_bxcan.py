@@ -157,7 +157,7 @@ def test_one_closed_loop_episode_through_the_driver(cfg, hallway, fixture_policy
         1,
         controller=controller,
         on_tick=lambda k, n: via.append([bytes(x.data) for x in n["nav"].sent]),
-        sync_seed=7,  # the same session and Tick offset in both runs: the same bytes
+        sync_seed=7,  # the same epoch and Tick offset in both runs: the same bytes
     )
     h = run_hil_episode(
         cfg,

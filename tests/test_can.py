@@ -162,7 +162,7 @@ def test_c_node_counts_refused_frames_by_reason(mod, cfg):
     fb = c.encode("WHEEL_FB_L", dict(Braking=0, Position=1.0, Tick=0), tx)
     lib = mod.lib
     assert node.receive(fb) == lib.NAV_E_STALE  # before any SYNC: an answer to none
-    assert node.receive(c.encode("SYNC", dict(Tick=0, Session=0))) == lib.NAV_OK
+    assert node.receive(c.encode("SYNC", dict(Tick=0, Epoch=0))) == lib.NAV_OK
     fb = c.encode("WHEEL_FB_L", dict(Braking=0, Position=1.0, Tick=0), tx)
     assert node.receive(fb) == lib.NAV_OK
     assert node.receive(fb) == lib.NAV_E_STALE  # replayed: intact, not fresh
@@ -308,7 +308,7 @@ def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(
         if state["n"] % 11 == 0:
             data = bytearray(msg.data)
             data[2:4] = (3000).to_bytes(2, "little", signed=True)  # 3.000 m/s, raw
-            data[0] = e2e_crc(0x101 ^ state["session"], data)  # a faulty node of this session
+            data[0] = e2e_crc(0x101 ^ state["epoch"], data)  # a faulty node of this epoch
             return can.Message(arbitration_id=0x101, data=bytes(data), is_extended_id=False)
         if state["n"] % 13 == 0:  # one bit of the wheel speed flipped on the wire: a bad CRC
             data = bytearray(msg.data)
@@ -320,7 +320,7 @@ def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(
 
     def count(k, nodes):
         seen["left"], seen["right"] = nodes["motor_l"].refused, nodes["motor_r"].refused
-        state["session"] = nodes["sync"].session
+        state["epoch"] = nodes["sync"].epoch
 
     r = run_hil_episode(
         cfg, hallway, fixture_policy, 5, faults={"nav": {"mutate": faulty}}, on_tick=count, **bus

@@ -1,6 +1,6 @@
 """No stale frame moves a wheel. Every protected frame carries the Tick of the SYNC it answers
-and its CRC covers that SYNC's session (sim.can_nodes.SyncMaster: session and Tick offset drawn
-at the master's start, a session of another class at each Tick wrap). So commands recorded in
+and its CRC covers that SYNC's epoch (sim.can_nodes.SyncMaster: epoch and Tick offset drawn
+at the master's start, an epoch of another class at each Tick wrap). So commands recorded in
 another run, replayed tick for tick after the controller died, are refused by the drivers, and
 wheel feedback replayed for a silent driver is refused by the controller, which faults as on
 silence. Before: both were used (the drivers braked 150 ticks late; the controller stayed in
@@ -12,9 +12,9 @@ from pathlib import Path
 import can
 import pytest
 
-from blurnav.protocol.codec import Codec, E2ESender
+from blurnav.protocol.codec import Codec, E2ESender, epoch_class
 from blurnav.runtime_py.policies.clusters import ClusterPolicy
-from blurnav.sim.can_nodes import MotorDriverNode, SyncMaster, session_class
+from blurnav.sim.can_nodes import MotorDriverNode, SyncMaster
 from blurnav.trainer.hil import run_hil_episode
 
 DEATH = 60  # the tick after which the controller (or a driver) is gone
@@ -27,14 +27,14 @@ def fixture_policy():
 
 
 def _draws(seed: int) -> tuple[int, int]:
-    """(session class, Tick offset) the SYNC master draws with sync_seed=seed."""
+    """(epoch class, Tick offset) the SYNC master draws with sync_seed=seed."""
     rng = random.Random(seed)
-    session = rng.getrandbits(16)
-    return session_class(session), rng.getrandbits(16)
+    epoch = rng.getrandbits(16)
+    return epoch_class(epoch), rng.getrandbits(16)
 
 
 def _pair(same_class: bool) -> tuple[int, int]:
-    """Two sync seeds: the same Tick offset and sessions of different classes, or sessions of
+    """Two sync seeds: the same Tick offset and epochs of different classes, or epochs of
     the same class (whose frames the CRC alone cannot tell apart) and different offsets."""
     seen: dict = {}
     for s in range(1, 200_000):
@@ -74,12 +74,12 @@ def _replayer(recorded: dict[int, list[can.Message]], state: dict):
     return replay
 
 
-@pytest.mark.parametrize("same_class", [False, True], ids=["session", "tick_offset"])
+@pytest.mark.parametrize("same_class", [False, True], ids=["epoch", "tick_offset"])
 def test_commands_of_another_run_replayed_after_the_controller_died_do_not_drive(
     cfg, hallway, fixture_policy, same_class
 ):
     """Run A's command frames, replayed in run B at the same tick number once B's controller
-    has died: the drivers refuse every one (a bad CRC: another session; or stale: the Tick of
+    has died: the drivers refuse every one (a bad CRC: another epoch; or stale: the Tick of
     another offset) and brake one watchdog period after B's last command, as on silence."""
     a, b = _pair(same_class)
     recorded = _record_commands(cfg, hallway, fixture_policy, a)
@@ -108,8 +108,8 @@ def test_commands_of_another_run_replayed_after_the_controller_died_do_not_drive
     assert seen["left"][why] >= 10, seen["left"]  # each replayed frame, for that reason
 
 
-def test_the_same_run_replayed_is_what_the_session_cannot_refuse(cfg, hallway, fixture_policy):
-    """The control: a replay of a run with the same session and offset (a rerun with the same
+def test_the_same_run_replayed_is_what_the_epoch_cannot_refuse(cfg, hallway, fixture_policy):
+    """The control: a replay of a run with the same epoch and offset (a rerun with the same
     sync_seed) does drive the wheels past the watchdog, so the test above fails for the reason
     it names and not because replaying breaks the episode."""
     recorded = _record_commands(cfg, hallway, fixture_policy, 5)
@@ -142,8 +142,8 @@ class _Bus:
 
 
 def test_after_the_tick_wraps_a_frame_of_the_same_tick_is_refused(cfg):
-    """65,536 ticks later the Tick is the same, the session is not: the master draws one of
-    another class at the wrap, and a command of the earlier session fails its CRC."""
+    """65,536 ticks later the Tick is the same, the epoch is not: the master draws one of
+    another class at the wrap, and a command of the earlier epoch fails its CRC."""
     bus = _Bus()
     master = SyncMaster(bus, random.Random(3))
     start = 0x10000 - master.offset  # the tick number at which the Tick wraps to 0
@@ -158,7 +158,7 @@ def test_after_the_tick_wraps_a_frame_of_the_same_tick_is_refused(cfg):
     before = sync(start - 1)
     old = codec.encode(
         "MOTOR_CMD_L", {"Enable": 1, "WheelSpeed": 0.5, "Tick": before["Tick"]}, tx,
-        int(before["Session"]),
+        int(before["Epoch"]),
     )  # fmt: skip
     driver.on_message(old)
     assert driver.refused.total == 0 and driver.enabled  # fresh in its own tick
@@ -166,7 +166,7 @@ def test_after_the_tick_wraps_a_frame_of_the_same_tick_is_refused(cfg):
         master.sync(k)
     after = sync(start + 0x10000 - 1)
     assert after["Tick"] == before["Tick"]
-    assert session_class(int(after["Session"])) != session_class(int(before["Session"]))
+    assert epoch_class(int(after["Epoch"])) != epoch_class(int(before["Epoch"]))
     driver.enabled = False
     driver.rx["MOTOR_CMD_L"].synced = False  # its alive counter would be accepted
     driver.on_message(old)
@@ -176,7 +176,7 @@ def test_after_the_tick_wraps_a_frame_of_the_same_tick_is_refused(cfg):
 def _fault_tick(cfg, hallway, fixture_policy, replayed: bool) -> int:
     """The tick at which the controller reports lost feedback when the left driver is gone
     after DEATH: silent, or with its own frames of ticks 0, 1, 2, ... replayed in its place
-    (a valid CRC and alive counter: the session is the same; only the Tick is old)."""
+    (a valid CRC and alive counter: the epoch is the same; only the Tick is old)."""
     state, old, modes = {"k": -1}, [], {}
 
     def left(msg):

@@ -44,7 +44,7 @@ def test_hil_over_socketcan_is_the_virtual_bus_episode_frame_for_frame(cfg, hall
         log = tmp_path / f"{interface}.asc"
         r = run_hil_episode(
             cfg, hallway, fixture_policy, seed, interface=interface, channel=channel, log_path=log,
-            sync_seed=seed,  # the same session and Tick offset on both buses: the same frames
+            sync_seed=seed,  # the same epoch and Tick offset on both buses: the same frames
         )  # fmt: skip
         runs[interface] = (r, _frames(log))
     (v, v_frames), (s, s_frames) = runs["virtual"], runs["socketcan"]

@@ -658,7 +658,7 @@ def closed_loop(node_elf: Path, seed: int = 1, cfg=None) -> dict:
             policy,
             seed,
             **kw,
-            sync_seed=seed,  # the same session and Tick offset for both: the same frames
+            sync_seed=seed,  # the same epoch and Tick offset for both: the same frames
             on_tick=lambda k, n, s=sent: s.extend(bytes(m.data) for m in n["nav"].sent),
         )
         out[name] = {"outcome": r.outcome, "time_s": r.time_s, "ticks": r.ticks, "sent": sent}

@@ -205,7 +205,7 @@ class CanTransport:
     are brought up (NMT start, the state machine to operation enabled) in SYNC cycles of their
     own, as a robot powers its drives before it takes a mission.
 
-    `sync_seed` seeds the SYNC master's session and Tick offset (sim.can_nodes.SyncMaster);
+    `sync_seed` seeds the SYNC master's epoch and Tick offset (sim.can_nodes.SyncMaster);
     None, the default, draws them from the operating system as a master's power-up does, so no
     frame of one run is valid in another. The episode's outcome does not depend on them; an
     integer makes two runs' frames equal byte for byte."""

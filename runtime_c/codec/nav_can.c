@@ -134,8 +134,8 @@ int nav_can_sync_unpack(
 
     dst_p->tick = unpack_right_shift_u16(src_p[0], 0u, 0xffu);
     dst_p->tick |= unpack_left_shift_u16(src_p[1], 8u, 0xffu);
-    dst_p->session = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
-    dst_p->session |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
+    dst_p->epoch = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
+    dst_p->epoch |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
 
     return (0);
 }
@@ -166,19 +166,19 @@ bool nav_can_sync_tick_is_in_phys_range(float value)
     return ((value >= 0.0f) && (value <= 65535.0f));
 }
 
-float nav_can_sync_session_decode(uint16_t value)
+float nav_can_sync_epoch_decode(uint16_t value)
 {
     return ((float)value);
 }
 
-bool nav_can_sync_session_is_in_range(uint16_t value)
+bool nav_can_sync_epoch_is_in_range(uint16_t value)
 {
     (void)value;
 
     return (true);
 }
 
-bool nav_can_sync_session_is_in_phys_range(float value)
+bool nav_can_sync_epoch_is_in_phys_range(float value)
 {
     return ((value >= 0.0f) && (value <= 65535.0f));
 }

@@ -104,7 +104,7 @@ extern "C" {
 
 /* Signal Names. */
 #define NAV_CAN_SYNC_TICK_NAME "Tick"
-#define NAV_CAN_SYNC_SESSION_NAME "Session"
+#define NAV_CAN_SYNC_EPOCH_NAME "Epoch"
 #define NAV_CAN_MOTOR_CMD_L_CRC_NAME "Crc"
 #define NAV_CAN_MOTOR_CMD_L_ALIVE_NAME "Alive"
 #define NAV_CAN_MOTOR_CMD_L_ENABLE_NAME "Enable"
@@ -178,13 +178,13 @@ struct nav_can_sync_t {
      * Scale: 1
      * Offset: 0
      */
-    uint16_t session;
+    uint16_t epoch;
 };
 
 /**
  * Signals in message MOTOR_CMD_L.
  *
- * Left wheel speed command. E2E: CRC-8H2F (AUTOSAR, polynomial 0x2F: every error of up to 3 bits detected) in byte 0 over the data ID (the CAN ID XOR the last SYNC's Session, 2 bytes little-endian) and bytes 1..7; alive counter in the low nibble of byte 1.
+ * Left wheel speed command. E2E: CRC-8H2F (AUTOSAR, polynomial 0x2F: every error of up to 3 bits detected) in byte 0 over the data ID (the CAN ID XOR the last SYNC's Epoch, 2 bytes little-endian) and bytes 1..7; alive counter in the low nibble of byte 1.
  *
  * All signal values are as on the CAN bus.
  */
@@ -682,7 +682,7 @@ bool nav_can_sync_tick_is_in_phys_range(float value);
  *
  * @return Decoded signal.
  */
-float nav_can_sync_session_decode(uint16_t value);
+float nav_can_sync_epoch_decode(uint16_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -691,7 +691,7 @@ float nav_can_sync_session_decode(uint16_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool nav_can_sync_session_is_in_range(uint16_t value);
+bool nav_can_sync_epoch_is_in_range(uint16_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -704,7 +704,7 @@ bool nav_can_sync_session_is_in_range(uint16_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool nav_can_sync_session_is_in_phys_range(float value);
+bool nav_can_sync_epoch_is_in_phys_range(float value);
 
 /**
  * Pack message MOTOR_CMD_L.

@@ -90,7 +90,7 @@ typedef struct nav_node {
     /* out */
     nav_e2e_tx_t cmd_tx[2];
     uint32_t sync_tick;         ///< Tick of the last SYNC
-    uint32_t session;           ///< Session of the last SYNC: in every protected frame's data ID
+    uint32_t epoch;           ///< Epoch of the last SYNC: in every protected frame's data ID
     uint32_t synced;
     nav_wheel_cmd_t cmd;        ///< last command sent
     nav_real_t pos_scale;       ///< m of rim travel per unit of pos_raw
@@ -109,7 +109,7 @@ nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
 /// Take one received frame (with the CiA 402 profile, the drives' frames go to nav_cia402_rx and
 /// WHEEL_FB_x are unknown). Returns NAV_OK when the frame was used; a refused frame returns
 /// NAV_E_RANGE (unknown ID, wrong length, a signal out of range), NAV_E_CRC (bad CRC, or a
-/// frame of another session), NAV_E_STALE (repeated or out-of-sequence counter, or feedback
+/// frame of another epoch), NAV_E_STALE (repeated or out-of-sequence counter, or feedback
 /// whose Tick is not the last SYNC's) and increments its counter. Never changes the pose estimate:
 /// that happens in nav_node_tick.
 /// Pre: none (NULL gives NAV_E_ARG). Changes: the mission, link and feedback state the frame is

@@ -34,7 +34,7 @@ static void reset_mission_and_links(nav_node_t *self)
     self->obs_mask = 0u;
     self->n_obs_ready = 0u;
     self->sync_tick = 0u;
-    self->session = 0u;
+    self->epoch = 0u;
     self->synced = 0u;
     self->cmd.v = self->cmd.omega = self->cmd.v_left = self->cmd.v_right = NAV_R(0.0);
 }
@@ -75,11 +75,11 @@ nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params)
     return NAV_OK;
 }
 
-/* A protected frame's E2E data ID: its CAN ID and the session of the last SYNC, so that the CRC
- * of a frame recorded in another session (another run, or before the Tick wrapped) fails. */
+/* A protected frame's E2E data ID: its CAN ID and the epoch of the last SYNC, so that the CRC
+ * of a frame recorded in another epoch (another run, or before the Tick wrapped) fails. */
 static uint16_t data_id(const nav_node_t *self, uint32_t can_id)
 {
-    return (uint16_t)((can_id ^ self->session) & 0xFFFFu);
+    return (uint16_t)((can_id ^ self->epoch) & 0xFFFFu);
 }
 
 static nav_status_t check_e2e(nav_node_t *self, nav_e2e_rx_t *rx, const nav_can_frame_t *f)
@@ -305,7 +305,7 @@ nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame)
         }
         (void)nav_can_sync_unpack(&m, frame->data, frame->len);
         self->sync_tick = m.tick;
-        self->session = m.session;
+        self->epoch = m.epoch;
         self->synced = 1u;
         return NAV_OK;
     }

@@ -114,7 +114,7 @@ int main(int argc, char **argv)
                 f.data[6] = (uint8_t)(node.sync_tick & 0xFFu);
                 f.data[7] = (uint8_t)(node.sync_tick >> 8);
             }
-            (void)nav_e2e_protect(&tx[w], (uint16_t)(f.id ^ ((r & 0x200u) ? node.session : 0u)),
+            (void)nav_e2e_protect(&tx[w], (uint16_t)(f.id ^ ((r & 0x200u) ? node.epoch : 0u)),
                                   f.data);
             if ((r & 0xC0u) == 0u) {
                 f.data[(r >> 8) & 7u] ^= (uint8_t)(1u << ((r >> 12) & 7u));

@@ -20,7 +20,7 @@
 #include "fuzz_params.h"
 #include "nav_node.h"
 
-#define SESSION 0xA5C3u /* the SYNC master's session: in every protected frame's data ID */
+#define EPOCH 0xA5C3u /* the SYNC master's epoch: in every protected frame's data ID */
 
 static double uniform(double lo, double hi)
 {
@@ -146,7 +146,7 @@ int main(int argc, char **argv)
         f.id = 0x080u;
         f.len = 4u;
         put(f.data, 0u, 16u, (long long)(t & 0xFFFFu));
-        put(f.data, 16u, 16u, (long long)SESSION);
+        put(f.data, 16u, 16u, (long long)EPOCH);
         deliver(&f);
         if (node.mode == NAV_MODE_WAIT_MISSION) {
             memset(&f, 0, sizeof(f));
@@ -174,7 +174,7 @@ int main(int argc, char **argv)
             f.len = 8u;
             put(f.data, 16u, 32u, scaled(pos[k], 1e-5));
             put(f.data, 48u, 16u, (long long)(t & 0xFFFFu));
-            (void)nav_e2e_protect(&tx[k], (uint16_t)(f.id ^ SESSION), f.data);
+            (void)nav_e2e_protect(&tx[k], (uint16_t)(f.id ^ EPOCH), f.data);
             deliver(&f);
         }
         n_obs = next32() % 9u; /* the camera: landmarks ahead of the true pose */

@@ -98,10 +98,11 @@ hil-cia402: $(STAMP)  ## the same with CiA 402 drives (CANopen, sim/cia402.py), 
 	  --motor-profile cia402 --json > results/hil_cia402_101.json
 	$(BIN)/blurnav compare --paired results/hil_cia402_101.json results/eval_clusters_101.json
 
-# the tests marked socketcan (HIL over vcan0, the C SocketCAN program, the fault cases) in a Linux
-# guest: Debian's kernel under QEMU with the host's root read-only over 9p (tools/guest.py)
-GUEST_PYTEST := .venv/bin/python -m pytest -p no:cacheprovider -o addopts= -q -rs -m socketcan
-socketcan: $(STAMP)  ## the SocketCAN tests in a Linux guest with vcan0 (needs qemu-system-x86, linux-image-amd64, busybox-static)
+# the tests marked socketcan (HIL over vcan, the C SocketCAN program, the fault cases) in a Linux
+# guest: Debian's kernel under QEMU with the host's root read-only over 9p (tools/guest.py), on
+# one pytest-xdist worker per CPU, each with its own vcan interface
+GUEST_PYTEST := .venv/bin/python -m pytest -p no:cacheprovider -o addopts= -q -rs -m socketcan -n auto
+socketcan: $(STAMP)  ## the SocketCAN tests in a Linux guest with vcan (needs qemu-system-x86, linux-image-amd64, busybox-static)
 	$(BIN)/python -m tools.socketcan prepare
 	$(BIN)/python -m tools.guest run --timeout 1800 -- $(GUEST_PYTEST) tests/test_socketcan.py tests/test_can.py tests/test_cia402.py
 

@@ -14,6 +14,7 @@ import pytest
 
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.config import load_config
+from tools.socketcan import CHANNEL
 
 
 @pytest.fixture(scope="module")
@@ -83,10 +84,10 @@ def _tiny_reproduction(tmp_path_factory, runtime: str):
     return SimpleNamespace(out=out, tables=tables, bars=bars, kw=kw)
 
 
-VCAN = Path("/sys/class/net/vcan0").exists()
+VCAN = Path(f"/sys/class/net/{CHANNEL}").exists()
 NO_VCAN = (
-    "no vcan0: this kernel has no SocketCAN (make socketcan runs these in a Linux guest; on a "
-    "CAN-capable host: modprobe vcan; ip link add vcan0 type vcan; ip link set up vcan0)"
+    f"no {CHANNEL}: this kernel has no SocketCAN (make socketcan runs these in a Linux guest; on "
+    f"a CAN-capable host: modprobe vcan; ip link add {CHANNEL} type vcan; ip link set up {CHANNEL})"
 )
 
 
@@ -94,7 +95,7 @@ NO_VCAN = (
     params=[
         pytest.param({"interface": "virtual"}, id="virtual"),
         pytest.param(
-            {"interface": "socketcan", "channel": "vcan0"},
+            {"interface": "socketcan", "channel": CHANNEL},
             id="socketcan",
             marks=[pytest.mark.socketcan, pytest.mark.skipif(not VCAN, reason=NO_VCAN)],
         ),

@@ -388,6 +388,7 @@ typedef struct nav_node {
 nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
 nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame);
 nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[], uint32_t *n_out);
+int nav_node_window_complete(const nav_node_t *self);
 uint8_t nav_crc8_update(uint8_t crc, const uint8_t *data, size_t len);
 nav_status_t nav_e2e_crc(uint16_t data_id, const uint8_t frame[8], uint8_t *crc);
 typedef enum nav_e2e_result {

@@ -1,5 +1,6 @@
 """The CAN protocol, its E2E protection, the C controller node and the HIL runs."""
 
+import dataclasses
 import math
 import shutil
 import subprocess
@@ -226,11 +227,16 @@ def test_hil_reaches_the_goal_with_lost_or_delayed_frames(cfg, hallway, fixture_
         assert r.link.refused["stale"] > 0
 
 
+SILENT_TIMEOUT_S = 20.0
+"""The silenced episodes' time limit: 14 s of standing still after tick 60 (the hallway's own
+150 s would cost the emulated guest of `make socketcan` minutes and show nothing more)."""
+
+
 def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, fixture_policy, bus):
     """The controller falls silent after tick 60: the drivers brake one watchdog period after
     its last command, and the wheels stand still (rim speeds < 1 mm/s) at the latest watchdog_s +
     v / max_accel + one tick after it (the speed it had, shed at the acceleration limit), and
-    stay still to the end of the episode."""
+    stay still to the end of the episode (SILENT_TIMEOUT_S)."""
     seen, speed = {}, {}
 
     def cut(k, nodes):
@@ -247,8 +253,9 @@ def test_silent_controller_stops_the_wheels_within_the_watchdog(cfg, hallway, fi
         if "last" in seen:
             speed[world.t] = max(abs(w) for w in world.wheel_speed)
 
-    r = run_hil_episode(cfg, hallway, fixture_policy, 2, faults={"nav": {}}, on_tick=cut, **bus)
-    assert not r.success
+    short = dataclasses.replace(hallway, timeout_s=SILENT_TIMEOUT_S)
+    r = run_hil_episode(cfg, short, fixture_policy, 2, faults={"nav": {}}, on_tick=cut, **bus)
+    assert not r.success and r.outcome == "timeout" and max(speed.keys()) >= SILENT_TIMEOUT_S - 0.2
     # both times are read after a world step: the last valid command came in tick 60, and the
     # drivers brake from the tick its age reaches the watchdog period, not earlier or later
     assert seen["brake"] - seen["last"] == pytest.approx(cfg.can.watchdog_s)
@@ -284,6 +291,53 @@ def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(
     assert log[50 + R - 1][0] == "feedback_lost" and log[50 + R][0] == "run"
     assert r.link.controller["wrong_seq"] == 2
     assert r.link.controller["feedback_faults"] == 1 and r.success
+
+
+def test_the_window_is_complete_exactly_when_the_ticks_feedback_and_frame_end_are_in(
+    cfg, hallway, fixture_policy
+):
+    """nav_node_window_complete: 0 while the node waits for its mission, whatever came; read
+    before each tick of a HIL episode, 1 on every running tick whose feedback and camera frame
+    came, 0 on the ticks the left driver is silent (40..49) or the camera is (70..72), and 0 just
+    after each tick until the next SYNC's frames are in."""
+    waiting, c = _node(None, cfg), Codec()
+    frames = [c.encode("SYNC", dict(Tick=0, Epoch=0))]
+    frames += [
+        c.encode(f"WHEEL_FB_{s}", dict(Braking=0, Position=0, Tick=0), E2ESender()) for s in "LR"
+    ]
+    frames.append(c.encode("CAM_FRAME_END", dict(Seq=0, Count=0, Tick=0)))
+    assert [waiting.receive(f) for f in frames] == [0] * 4  # every frame used
+    assert (
+        waiting.m.lib.nav_node_window_complete(waiting._node) == 0
+        and waiting.mode == "wait_mission"
+    )
+    seen: dict[int, tuple[str, int, int]] = {}
+
+    class Watching(CanControllerNode):
+        def tick(self):
+            lib, mode = self.m.lib, self.mode
+            before = lib.nav_node_window_complete(self._node)
+            out = super().tick()
+            seen[len(seen)] = (mode, before, lib.nav_node_window_complete(self._node))
+            return out
+
+    def cut(k, nodes):
+        nodes["motor_l"].bus.silent = 39 <= k < 49  # set after tick k: silent in 40..49
+        nodes["camera"].bus.silent = 69 <= k < 72
+
+    faults = {"motor_l": {}, "camera": {}}
+    r = run_hil_episode(
+        cfg, hallway, fixture_policy, 4, faults=faults, on_tick=cut,
+        controller=lambda bus: Watching(bus, cfg, fixture_policy),
+    )  # fmt: skip
+    assert r.success and len(seen) == r.ticks
+    assert all(after == 0 for _, _, after in seen.values())
+    gaps = set(range(40, 50)) | set(range(70, 73))
+    running = [k for k in range(r.ticks) if seen[k][0] == "run" and k not in gaps]
+    assert len(running) > 100 and all(seen[k][1] == 1 for k in running)
+    assert all(seen[k][1] == 0 for k in gaps)
+    m = c_module(True)
+    assert m.lib.nav_node_window_complete(m.ffi.NULL) == 0
 
 
 def test_replayed_and_out_of_range_frames_are_rejected_in_the_loop(
@@ -459,7 +513,8 @@ def test_replayed_commands_after_the_controller_falls_silent_do_not_feed_the_wat
         if "brake" not in seen and all(m.braking for m in motors):
             seen["brake"] = nodes["world"].t
 
-    r = run_hil_episode(cfg, hallway, fixture_policy, 2, faults={"nav": {}}, on_tick=attack, **bus)
+    short = dataclasses.replace(hallway, timeout_s=SILENT_TIMEOUT_S)
+    r = run_hil_episode(cfg, short, fixture_policy, 2, faults={"nav": {}}, on_tick=attack, **bus)
     assert "brake" in seen, "the replayed commands kept the wheels driving"
     assert seen["brake"] - seen["last"] == pytest.approx(cfg.can.watchdog_s)
     assert r.link.refused["stale"] >= 2 * 15

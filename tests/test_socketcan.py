@@ -11,20 +11,24 @@ from pathlib import Path
 import can
 import pytest
 
+from blurnav.runtime_py.can_node import CanControllerNode
 from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.sim.can_nodes import SyncMaster
 from blurnav.trainer.hil import run_hil_episode
-from tools.socketcan import FIXTURE, NAV_IDS, ProgramController, program_path
+from tools.socketcan import CHANNEL, FIXTURE, NAV_IDS, ProgramController, program_path
 
-VCAN = Path("/sys/class/net/vcan0").exists()
+VCAN = Path(f"/sys/class/net/{CHANNEL}").exists()
 pytestmark = [
     pytest.mark.socketcan,
-    pytest.mark.skipif(not VCAN, reason="no vcan0: this kernel has no SocketCAN (make socketcan)"),
+    pytest.mark.skipif(not VCAN, reason=f"no {CHANNEL}: no SocketCAN here (make socketcan)"),
 ]
 SEEDS = (1, 2, 3)
-WINDOW_MS = 100
-"""The program's sync window: it commands this long after each SYNC. A robot at 10 Hz has
-100 ms per tick; under emulation the simulated devices need most of it to answer a SYNC."""
+WINDOW_MS = 500
+"""The program's longest sync window. It ends a window as soon as the node has the tick's frames
+(both wheels' feedback and the camera's frame end), so a tick lasts as long as the devices take
+to answer; the deadline is for frames that never come. Under emulation, with the machine's cores
+busy with other work, the simulated devices take up to a few hundred ms of the guest's clock to
+answer a SYNC: the deadline leaves them that."""
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +44,7 @@ def _frames(path: Path) -> list[tuple[int, bytes]]:
 def test_hil_over_socketcan_is_the_virtual_bus_episode_frame_for_frame(cfg, hallway, fixture_policy,
                                                                        seed, tmp_path):  # fmt: skip
     runs = {}
-    for interface, channel in (("virtual", None), ("socketcan", "vcan0")):
+    for interface, channel in (("virtual", None), ("socketcan", CHANNEL)):
         log = tmp_path / f"{interface}.asc"
         r = run_hil_episode(
             cfg, hallway, fixture_policy, seed, interface=interface, channel=channel, log_path=log,
@@ -56,26 +60,19 @@ def test_hil_over_socketcan_is_the_virtual_bus_episode_frame_for_frame(cfg, hall
     assert s.link.controller == v.link.controller
 
 
-ATTEMPTS = 3
-"""Runs of the program's episode allowed for one without a timing miss. Under emulation the
-simulated devices sometimes answer a SYNC after the program's window has closed; the program
-then ticks without that frame, as a robot would, and its frames differ from then on for a
-reason that is not the code. Each run's misses are counted (ProgramController.late_frames)."""
-
-
-STALL_EVERY, STALL_S = 10, 0.25
+STALL_EVERY, STALL_S = 10, 0.6
 """Every STALL_EVERY-th tick of a stalled run the program is stopped (SIGSTOP) 20 ms after the
 SYNC, before the devices' answers reach it, and continued (SIGCONT) STALL_S later, past the end
 of its window: a program the scheduler runs late, with the window's frames waiting unread."""
 
 
-def _program_episode(cfg, hallway, fixture_policy, exe, stall: bool):
+def _program_episode(cfg, hallway, fixture_policy, exe, stall: bool, log_path: Path):
     seen: dict[str, ProgramController] = {}
     frames: list[list[bytes]] = []
     sync = SyncMaster.sync
 
     def controller(bus):
-        seen["c"] = ProgramController(bus, exe, "vcan0", WINDOW_MS)
+        seen["c"] = ProgramController(bus, exe, CHANNEL, WINDOW_MS, log_path=log_path)
         return seen["c"]
 
     def stalling_sync(self, tick):
@@ -90,49 +87,66 @@ def _program_episode(cfg, hallway, fixture_policy, exe, stall: bool):
         if stall:
             mp.setattr(SyncMaster, "sync", stalling_sync)
         r = run_hil_episode(
-            cfg, hallway, fixture_policy, 1, interface="socketcan", channel="vcan0",
+            cfg, hallway, fixture_policy, 1, interface="socketcan", channel=CHANNEL,
             controller=controller, sync_seed=1,
             on_tick=lambda k, n: frames.append([bytes(m.data) for m in n["nav"].sent]),
         )  # fmt: skip
     return r, seen["c"], frames
 
 
+class _NoBus:
+    def send(self, msg, timeout=None):
+        pass
+
+    def recv(self, timeout=None):
+        return None
+
+
 @pytest.mark.parametrize("stall", [False, True], ids=["on_time", "scheduled_late"])
-def test_the_c_socketcan_program_drives_the_robot_to_the_goal(cfg, hallway, fixture_policy, stall):
-    """The program (runtime_c/linux/nav_socketcan.c, float build) as the controller on vcan0,
-    against the simulated devices: it reaches the goal, commands only after its timer (WINDOW_MS
-    after each SYNC), and, in a run where no device frame came after its window (up to ATTEMPTS
-    runs), sends the frames the same C runtime in process (float) sends on the virtual bus, tick
-    for tick. Stalled (`scheduled_late`: stopped past its window's end on every STALL_EVERY-th
-    tick), it still ticks on every frame that came within the window."""
+def test_the_c_socketcan_program_drives_the_robot_to_the_goal(cfg, hallway, fixture_policy, stall,
+                                                              tmp_path):  # fmt: skip
+    """The program (runtime_c/linux/nav_socketcan.c, float build) as the controller on the
+    kernel bus, against the simulated devices. It reaches the goal with no refused frame and no
+    feedback fault. By the kernel's receive stamps (the guest's clock), each of its ticks took
+    only frames stamped within WINDOW_MS of the tick's SYNC, and a window it ended before that
+    deadline held both wheels' feedback and the camera's frame end. The same C runtime in process
+    (float build), given the frames in the order the program took them (its log), sends what
+    the program sent, tick for tick: however late the devices answered. Stalled
+    (`scheduled_late`: stopped past its window's end every STALL_EVERY-th tick), those ticks are
+    answered after the stop, on the frames stamped within their windows."""
     exe = program_path()
     if not exe.exists():
         pytest.fail(f"{exe} is not built: run python -m tools.socketcan prepare first")
-    host: list[list[bytes]] = []
-    h = run_hil_episode(
-        cfg, hallway, fixture_policy, 1, double=False, sync_seed=1,
-        on_tick=lambda k, n: host.append([bytes(m.data) for m in n["nav"].sent]),
-    )  # fmt: skip
-    misses = []
-    for _ in range(ATTEMPTS):
-        r, c, program_frames = _program_episode(cfg, hallway, fixture_policy, exe, stall)
-        assert r.success, r
-        lat = c.latencies_ms
-        assert len(lat) == len(NAV_IDS) * r.ticks
-        assert min(lat) >= WINDOW_MS, f"a command came {min(lat):.1f} ms after its SYNC"
-        if stall:  # the stalled ticks were answered after the stop, not in time
-            late = sorted(lat)[-len(NAV_IDS) * (r.ticks // STALL_EVERY) :]
-            assert min(late) >= 1e3 * (STALL_S + 0.02) - 1.0, "the program was not stopped"
-        faults = ("RxCrcErrors", "RxSeqErrors", "ObsFramesDropped", "FeedbackFaults")
-        assert {k: r.link.controller[k] for k in faults} == dict.fromkeys(faults, 0)
-        if c.late_frames == 0:
-            break
-        misses.append(c.late_frames)
-    else:
-        pytest.fail(f"every run had device frames after the program's window: {misses}")
-    assert (h.outcome, h.ticks) == (r.outcome, r.ticks)
-    same = sum(a == b for a, b in zip(program_frames, host, strict=True))
-    assert same == len(host), (
-        f"{same} of {len(host)} ticks with the same controller frames, in a run with no frame "
-        f"after the window (earlier runs' late frames: {misses})"
+    r, c, program_frames = _program_episode(
+        cfg, hallway, fixture_policy, exe, stall, tmp_path / "program.log"
+    )
+    assert r.success, r
+    faults = ("RxCrcErrors", "RxSeqErrors", "ObsFramesDropped", "FeedbackFaults")
+    assert {k: r.link.controller[k] for k in faults} == dict.fromkeys(faults, 0)
+    ticks = c.windows()
+    sent = [[bytes(m.data) for m in w.sent] for w in ticks]
+    assert sent == program_frames  # what it logged is what this socket saw, tick for tick
+    early = 0
+    for k, w in enumerate(ticks):
+        deadline = w.sync.timestamp + WINDOW_MS / 1e3
+        late = [m for m in w.taken if m.timestamp > deadline + 1e-6]  # the log's stamps are us
+        assert not late, f"tick {k} took frames stamped after its window: {late}"
+        if w.sent[0].timestamp < deadline:
+            early += 1
+            assert {0x181, 0x182, 0x202} <= {m.arbitration_id for m in w.taken}, k
+    assert early > len(ticks) // 2  # most windows end when the frames are in, not at a timer
+    if stall:  # the stalled ticks were answered after the stop, not in time
+        late = sorted(c.latencies_ms)[-len(NAV_IDS) * (r.ticks // STALL_EVERY) :]
+        assert min(late) >= 1e3 * (STALL_S + 0.02) - 1.0, "the program was not stopped"
+    node = CanControllerNode(_NoBus(), cfg, fixture_policy, double=False)
+    replayed = []
+    for w in ticks:
+        for m in [*w.between, w.sync, *w.taken]:
+            node.receive(m)
+        replayed.append([bytes(m.data) for m in node.tick()])
+    same = sum(a == b for a, b in zip(replayed, sent, strict=True))
+    between = sum(len(w.between) for w in ticks)
+    assert same == len(sent), (
+        f"{same} of {len(sent)} ticks with the program's frames ({between} frames came after "
+        "the window they answered)"
     )

@@ -2,11 +2,12 @@
 
 The host kernel has no AF_CAN. This tool boots Debian's own kernel (package linux-image-amd64)
 under qemu-system-x86_64 (plain emulation, no KVM) with a small initramfs built here from
-busybox-static and the kernel's modules: it loads can, can-raw, can-dev and vcan, brings up
-vcan0, mounts the host's root file system read-only over 9p (virtio), and runs a job in a chroot
-of it. So the guest runs the host's own Python, virtual environment and repository at the same
-paths, and writes only into a tmpfs (TMPDIR=/dev/shm) and build/guest/out/ (a second, writable
-9p share): the job's log and its exit code. Nothing needs a network or a root file system image.
+busybox-static and the kernel's modules: it loads can, can-raw, can-dev and vcan, brings up one
+vcan per CPU (vcan0, vcan1, …: one for each pytest-xdist worker), mounts the host's root file
+system read-only over 9p (virtio), and runs a job in a chroot of it. So the guest runs the
+host's own Python, virtual environment and repository at the same paths, and writes only into a
+tmpfs (TMPDIR=/dev/shm) and build/guest/out/ (a second, writable 9p share): the job's log and
+its exit code. Nothing needs a network or a root file system image.
 
     python -m tools.guest run -- COMMAND...    # run COMMAND in /work/main inside the guest
     python -m tools.guest check                 # what is missing on this host
@@ -57,7 +58,11 @@ mount -t sysfs sys /sys
 mount -t devtmpfs dev /dev
 for m in $(cat /modules.txt); do insmod "/$m" || echo "guest: insmod $m failed"; done
 ip link set up lo
-ip link add dev vcan0 type vcan && ip link set up vcan0 || echo "guest: no vcan0"
+i=0; n=$(nproc)  # a vcan per CPU: vcanN for pytest-xdist's worker gwN
+while [ $i -lt $n ]; do
+  ip link add dev vcan$i type vcan && ip link set up vcan$i || echo "guest: no vcan$i"
+  i=$((i + 1))
+done
 out=$(sed -n 's/.*blurnav.out=\([^ ]*\).*/\1/p' /proc/cmdline)
 mkdir -p /host
 if mount -t 9p -o trans=virtio,version=9p2000.L,ro,cache=loose,msize=524288 root /host &&

@@ -3,9 +3,11 @@
 `build_program()` compiles it with the strict flags against the kept fixture policy and the
 config's parameters (`tools.firmware.params_header`). `ProgramController` runs it as the
 controller node of a HIL episode on a SocketCAN interface: the program reads the bus itself,
-closes its sync window on a timer WINDOW_MS after each SYNC's kernel stamp, as a robot would,
-and writes its commands; the controller object only watches the bus for them, and records how
-long after each SYNC they came (`latencies_ms`, from the kernel's receive timestamps).
+closes its sync window when the node has the tick's frames or at the latest WINDOW_MS after
+each SYNC's kernel stamp, as a robot would, and writes its commands; the controller object only
+watches the bus for them, and records how long after each SYNC they came (`latencies_ms`, from
+the kernel's receive timestamps). The program's own log (`log_path`, candump format) says which
+frames each of its ticks took: `windows()` reads it.
 
     python -m tools.socketcan prepare    # on the host, before `make socketcan` boots the guest
 
@@ -15,9 +17,11 @@ the pip-built runtime extensions the guest's HIL tests load are current.
 """
 
 import hashlib
+import os
 import subprocess
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import can
@@ -29,8 +33,14 @@ from blurnav.runtime_py.cbuild import C_DIR, ROOT, STRICT_WARNINGS, can_codec
 from blurnav.trainer.config import load_config
 from tools.firmware import FIXTURE_H, FIXTURE_JSON, params_header
 
-__all__ = ["FIXTURE", "NAV_IDS", "ProgramController", "build_program", "program_path"]
+__all__ = [
+    "CHANNEL", "FIXTURE", "NAV_IDS", "ProgramController", "Window", "build_program", "program_path",
+]  # fmt: skip
 
+CHANNEL = f"vcan{int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0').removeprefix('gw'))}"
+"""The kernel CAN interface of this test process: vcan0, or vcanN for pytest-xdist's worker gwN,
+so that two workers' episodes never share a bus (the guest of `make socketcan` makes one per
+worker; a CAN-capable host needs them too: ip link add vcan1 type vcan; ip link set up vcan1)."""
 FIXTURE = FIXTURE_JSON
 """The cluster policy the program is built with (its header FIXTURE_H), as the firmware's."""
 NAV_IDS = (0x101, 0x102, 0x401, 0x402)
@@ -79,6 +89,18 @@ def build_program(out: Path | None = None) -> Path:
     return exe
 
 
+@dataclass
+class Window:
+    """One tick of the program as its log tells it: the frames it took after its last tick and
+    before the SYNC that opened this window (`between`: late answers to the SYNC before, or
+    frames of no tick), that SYNC, the frames the window took, and the frames it sent then."""
+
+    between: list[can.Message] = field(default_factory=list)
+    sync: can.Message | None = None
+    taken: list[can.Message] = field(default_factory=list)
+    sent: list[can.Message] = field(default_factory=list)
+
+
 class ProgramController:
     """The controller node as the C SocketCAN program on `channel` (same interface as
     CanControllerNode: poll, tick, sent, mode, counters). `bus` is the HIL's socket for this
@@ -86,13 +108,12 @@ class ProgramController:
 
     def __init__(
         self, bus: can.BusABC, exe: Path, channel: str = "vcan0", window_ms: int = 20,
-        timeout_s: float = 10.0,
+        timeout_s: float = 10.0, log_path: Path | None = None,
     ):  # fmt: skip
         self.bus, self.codec, self.timeout_s = bus, Codec(), timeout_s
-        self.window_ms = window_ms
-        self.proc = subprocess.Popen(
-            [str(exe), channel, str(window_ms)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
-        )
+        self.window_ms, self.log_path = window_ms, log_path
+        argv = [str(exe), channel, str(window_ms), *([str(log_path)] if log_path else [])]
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         time.sleep(0.2)  # the program binds its socket
         if self.proc.poll() is not None:
             err = self.proc.stderr.read().decode(errors="replace").strip()
@@ -101,11 +122,6 @@ class ProgramController:
         self.pending: dict[int, can.Message] = {}
         self.sent: list[can.Message] = []
         self.latencies_ms: list[float] = []
-        self.late_frames = 0
-        """Device frames the program's window closed without: stamped more than window_ms after
-        their SYNC (the program windows by the kernel's stamps, which this socket shares), or
-        seen here after the program had answered (a timing miss, not a difference in the code)."""
-        self._answered = False
         self.status: dict = {"Mode": 0}
 
     def poll(self) -> int:
@@ -136,16 +152,11 @@ class ProgramController:
         times are the kernel's receive timestamps on this one socket (SocketCAN stamps each
         frame as it arrives), so the delay is the frames' own, not when Python polled."""
         if msg.arbitration_id == 0x80:
-            self.sync_at, self._answered = msg.timestamp, False
+            self.sync_at = msg.timestamp
         elif msg.arbitration_id in NAV_IDS:
             if msg.arbitration_id not in self.pending and self.sync_at is not None:
                 self.latencies_ms.append(1e3 * (msg.timestamp - self.sync_at))
             self.pending[msg.arbitration_id] = msg
-            self._answered = True
-        elif self.sync_at is not None and (
-            self._answered or msg.timestamp > self.sync_at + self.window_ms / 1e3 - 1e-6
-        ):  # 1 us below the deadline: a float stamp's rounding counts as late, never as in time
-            self.late_frames += 1
 
     @property
     def mode(self) -> str:
@@ -154,6 +165,30 @@ class ProgramController:
     @property
     def counters(self) -> dict:
         return {k: int(v) for k, v in self.status.items() if k.startswith(("Rx", "Obs", "Feed"))}
+
+    def windows(self) -> list[Window]:
+        """The program's ticks from its log (read after close), in order; each ends with the
+        frames it sent (the program ticks only in a window a SYNC opened)."""
+        if self.log_path is None:
+            raise ValueError("the program was started without a log")
+        ticks, w = [], Window()
+        for m in can.LogReader(str(self.log_path)):
+            if m.arbitration_id in NAV_IDS:
+                w.sent.append(m)
+                continue
+            if w.sent:  # the first frame after a tick's commands starts the next tick
+                ticks.append(w)
+                w = Window()
+            if m.arbitration_id == 0x80:
+                w.between += ([w.sync] if w.sync is not None else []) + w.taken
+                w.sync, w.taken = m, []
+            elif w.sync is None:
+                w.between.append(m)
+            else:
+                w.taken.append(m)
+        if w.sent:
+            ticks.append(w)
+        return ticks
 
     def close(self) -> int:
         """Stop the program (it runs until killed, as on a robot); 0 if it was still running."""

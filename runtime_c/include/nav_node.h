@@ -87,6 +87,7 @@ typedef struct nav_node {
     uint32_t obs_mask;
     nav_obs_t obs_ready[NAV_MAX_OBS];
     uint32_t n_obs_ready;
+    uint32_t frame_end;         ///< a CAM_FRAME_END arrived since the last SYNC
     /* out */
     nav_e2e_tx_t cmd_tx[2];
     uint32_t sync_tick;         ///< Tick of the last SYNC
@@ -115,6 +116,13 @@ nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
 /// Pre: none (NULL gives NAV_E_ARG). Changes: the mission, link and feedback state the frame is
 /// for, and counters. Cost: constant (one unpack, one CRC-8).
 nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame);
+
+/// 1 once everything a running node takes each tick has come since the last SYNC: fresh feedback
+/// of both wheels (with CiA 402, both drives' positions) and the camera's CAM_FRAME_END; else 0
+/// (also while waiting for the mission or refused, so a window then lasts to its deadline). A
+/// program may end the sync window here instead of waiting for its deadline.
+/// Pre: none (NULL gives 0). Changes: nothing. Cost: constant.
+int nav_node_window_complete(const nav_node_t *self);
 
 /// End of the sync window: one runtime step on what arrived (or zero commands while waiting,
 /// refused, without feedback, or, with CiA 402 drives, while a drive is not enabled), then the

@@ -1,16 +1,21 @@
 /* The controller node on a Linux SocketCAN interface: nav_node over a raw CAN socket.
  *
- *   nav_socketcan IFNAME [WINDOW_MS]
+ *   nav_socketcan IFNAME [WINDOW_MS [LOG]]
  *
- * Frames from the bus go to nav_node_rx; WINDOW_MS (default 20) after each SYNC the sync window
- * ends and nav_node_tick's frames are written back. A frame belongs to the window by the kernel's
+ * Frames from the bus go to nav_node_rx. The sync window a SYNC opens ends as soon as the node
+ * has everything it takes each tick (nav_node_window_complete: both wheels' fresh feedback and
+ * the camera's frame end), at the latest WINDOW_MS (default 20) after the SYNC; then
+ * nav_node_tick's frames are written back. A frame belongs to the window by the kernel's
  * receive time stamp (SO_TIMESTAMPNS), not by when this program got round to reading it: the
  * window holds every frame stamped within WINDOW_MS of its SYNC's stamp, so a program scheduled
  * late still ticks on the frames that came in time, and a frame stamped later goes to the next
- * window. Any other socket on the bus sees the same stamps, so a test can tell exactly which
- * frames were late. The parameters come from nav_params.h, generated from configs/blurnav.toml by
- * tools.firmware.params_header. Exit 2 on a usage error, 1 on a socket error. Built by the tests
- * wherever linux/can.h exists; run it where the kernel has CAN. */
+ * window. With LOG, every frame the program takes and sends is written to that file in
+ * candump's log format (`(stamp) IFNAME ID#DATA`, a received frame with its kernel stamp, a
+ * sent one with the time it was written), in the order the node saw them: replayed into a
+ * node, the log gives the same frames again. The parameters come from nav_params.h, generated
+ * from configs/blurnav.toml by tools.firmware.params_header. Exit 2 on a usage error, 1 on a
+ * socket or log file error. Built by the tests wherever linux/can.h exists; run it where the
+ * kernel has CAN. */
 #include <errno.h>
 #include <linux/can.h>
 #include <linux/can/raw.h>
@@ -29,6 +34,8 @@
 #include "nav_params.h" /* generated from the config: tools.firmware.params_header */
 
 static nav_node_t node; /* the program's one node; the runtime itself keeps no globals */
+static FILE *log_file;  /* the LOG argument's file, NULL without one */
+static const char *ifname;
 
 #define SETTLE_NS 1000000LL
 /* after its deadline the window stays open this long (1 ms) for the frames stamped before the
@@ -70,7 +77,22 @@ static int read_frame(int s, struct can_frame *cf, long long *stamp_ns)
     return 0;
 }
 
-/* The window ends: the node's tick, its frames written to the bus. */
+/* One frame into the log, candump's format: (seconds.microseconds) IFNAME ID#DATA. */
+static void log_frame(long long stamp_ns, uint32_t id, const uint8_t *data, uint32_t len)
+{
+    uint32_t i;
+    if (log_file == NULL) {
+        return;
+    }
+    fprintf(log_file, "(%lld.%06lld) %s %03X#", stamp_ns / 1000000000LL,
+            (stamp_ns % 1000000000LL) / 1000LL, ifname, (unsigned)id);
+    for (i = 0u; i < len; i++) {
+        fprintf(log_file, "%02X", (unsigned)data[i]);
+    }
+    fputc('\n', log_file);
+}
+
+/* The window ends: the node's tick, its frames written to the bus (and the log). */
 static void close_window(int s)
 {
     nav_can_frame_t out[NAV_NODE_MAX_TX];
@@ -85,6 +107,10 @@ static void close_window(int s)
         if (write(s, &cf, sizeof(cf)) != (ssize_t)sizeof(cf)) {
             fprintf(stderr, "write: %s\n", strerror(errno));
         }
+        log_frame(now_ns(), out[i].id, out[i].data, out[i].len);
+    }
+    if (log_file != NULL) {
+        (void)fflush(log_file); /* a program stopped by a signal loses at most one window */
     }
 }
 
@@ -96,16 +122,21 @@ int main(int argc, char **argv)
     long window_ms = 20;
     long long deadline = -1; /* ns stamp: the end of the sync window, -1 while none is open */
     int s, on = 1;
-    if (argc < 2 || argc > 3 || strlen(argv[1]) >= IFNAMSIZ) {
-        fprintf(stderr, "usage: %s IFNAME [WINDOW_MS]\n", argv[0]);
+    if (argc < 2 || argc > 4 || strlen(argv[1]) >= IFNAMSIZ) {
+        fprintf(stderr, "usage: %s IFNAME [WINDOW_MS [LOG]]\n", argv[0]);
         return 2;
     }
-    if (argc == 3) {
+    ifname = argv[1];
+    if (argc >= 3) {
         window_ms = strtol(argv[2], NULL, 10);
         if (window_ms < 1 || window_ms > 1000) {
             fprintf(stderr, "usage: %s IFNAME [WINDOW_MS in 1..1000]\n", argv[0]);
             return 2;
         }
+    }
+    if (argc == 4 && (log_file = fopen(argv[3], "w")) == NULL) {
+        fprintf(stderr, "%s: %s\n", argv[3], strerror(errno));
+        return 1;
     }
     nav_node_params_default(&params);
     if (nav_node_init(&node, &params) != NAV_OK) {
@@ -156,9 +187,14 @@ int main(int argc, char **argv)
                        : (cf.can_id & CAN_SFF_MASK);
             f.len = cf.can_dlc;
             memcpy(f.data, cf.data, sizeof(f.data));
+            log_frame(stamp, cf.can_id & CAN_EFF_MASK, cf.data, cf.can_dlc);
             (void)nav_node_rx(&node, &f);
             if (f.id == 0x80u) { /* the window closes window_ms after SYNC's stamp */
                 deadline = stamp + 1000000LL * window_ms;
+            }
+            if (deadline >= 0 && nav_node_window_complete(&node)) { /* all of this tick's in */
+                deadline = -1;
+                close_window(s);
             }
             continue; /* every queued frame is read before the clock is looked at */
         }

@@ -33,6 +33,7 @@ static void reset_mission_and_links(nav_node_t *self)
     self->obs_seq = NO_SEQ;
     self->obs_mask = 0u;
     self->n_obs_ready = 0u;
+    self->frame_end = 0u;
     self->sync_tick = 0u;
     self->epoch = 0u;
     self->synced = 0u;
@@ -209,6 +210,7 @@ static nav_status_t rx_frame_end(nav_node_t *self, const nav_can_frame_t *f)
     }
     self->obs_seq = NO_SEQ;
     self->obs_mask = 0u;
+    self->frame_end = 1u;
     return NAV_OK;
 }
 
@@ -307,6 +309,7 @@ nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame)
         self->sync_tick = m.tick;
         self->epoch = m.epoch;
         self->synced = 1u;
+        self->frame_end = 0u;
         return NAV_OK;
     }
     case NAV_CAN_WHEEL_FB_L_FRAME_ID:
@@ -379,6 +382,17 @@ static void update_feedback_health(nav_node_t *self)
     }
 }
 
+int nav_node_window_complete(const nav_node_t *self)
+{
+    if (self == NULL || self->ready != 1u || self->synced == 0u) {
+        return 0;
+    }
+    if (self->mode == NAV_MODE_WAIT_MISSION || self->mode == NAV_MODE_REFUSED) {
+        return 0;
+    }
+    return self->fresh[0] != 0u && self->fresh[1] != 0u && self->frame_end != 0u;
+}
+
 nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX],
                            uint32_t *n_out)
 {
@@ -393,6 +407,7 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
         return NAV_E_NOT_READY;
     }
     update_feedback_health(self);
+    self->frame_end = 0u;
     if (self->mode == NAV_MODE_RUN || self->mode == NAV_MODE_FEEDBACK_LOST ||
         self->mode == NAV_MODE_DRIVE_FAULT) {
         /* integrate all travel reported so far: nothing is lost with a dropped frame */

@@ -89,12 +89,12 @@ def test_the_static_assertion_fails_the_build_when_its_condition_is_false(tmp_pa
 
 
 def test_the_generated_parameter_header_binds_by_name_not_by_position(tmp_path):
-    """nav_params.h (tools.firmware.params_header, for the firmware and the SocketCAN program)
+    """nav_params.h (blurnav header --params, for the firmware and the SocketCAN program)
     built against a copy of the headers whose nav_ukf_params_t has alpha and beta swapped and
     whose nav_controller_params_t has its fields reversed: every value still lands in its own
     field. A positional initializer compiled as well, with the values swapped."""
+    from blurnav.trainer.cgen import params_header
     from blurnav.trainer.config import load_config
-    from tools.firmware import params_header
 
     cfg = load_config()
     inc = tmp_path / "include"
@@ -131,3 +131,43 @@ def test_the_generated_parameter_header_binds_by_name_not_by_position(tmp_path):
         cfg.geometry.max_wheel_speed,
     ]
     assert got == pytest.approx(want, rel=1e-6)
+
+
+def test_blurnav_header_params_writes_the_node_parameters_a_board_program_takes(tmp_path):
+    """`blurnav header --params` (the installed tool, no developer script): the header it writes
+    gives nav_node_params_default() the config's values, a --set override, and with --drives the
+    CiA 402 profile and the drive file's node ids; the banner names the command."""
+    from blurnav.trainer.cli import main
+    from blurnav.trainer.config import load_config, load_drives
+
+    cfg, drives = load_config(), load_drives("configs/drives/cia402.toml")
+    fixture = C_DIR / "fixtures" / "nav_policy_data.h"
+    src = tmp_path / "p.c"
+    src.write_text(
+        '#include <stdio.h>\n#include "nav_params.h"\nint main(void) {\n'
+        "  nav_node_params_t p;\n  nav_node_params_default(&p);\n"
+        '  printf("%.9g %.9g %u %d %u\\n", (double)p.runtime.ukf.alpha,'
+        " (double)p.runtime.controller.k_heading, (unsigned)p.feedback_timeout_ticks,"
+        " (int)p.motor_profile, (unsigned)p.cia402.node_id[1]);\n"
+        "  return 0;\n}\n"
+    )
+    got = {}
+    for name, extra in (("blurnav", []), ("cia402", ["--drives", "configs/drives/cia402.toml"])):
+        out = tmp_path / name / "nav_params.h"
+        out.parent.mkdir()
+        assert main(["header", "--params", str(out), "--set", "filter.alpha=0.5", *extra]) == 0
+        banner = out.read_text().splitlines()[0]
+        assert f"blurnav header --params {out}" in banner and ("--drives" in banner) == bool(extra)
+        exe = out.parent / "p"
+        subprocess.run(
+            ["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{out.parent}", f"-I{INCLUDE}",
+             f"-I{can_codec()}", f'-DNAV_POLICY_DATA="{fixture}"', str(src), "-o", str(exe)],
+            check=True, capture_output=True, text=True,
+        )  # fmt: skip
+        got[name] = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+    alpha, k, timeout, profile, _ = got["blurnav"].split()
+    assert (float(alpha), int(timeout), int(profile)) == (0.5, cfg.can.feedback_timeout_ticks, 0)
+    assert float(k) == pytest.approx(cfg.controller.k_heading, rel=1e-6)
+    *_, profile, right = got["cia402"].split()
+    assert (int(profile), int(right)) == (1, drives.right_node)
+    assert main(["header", "--drives", "configs/drives/cia402.toml"]) == 2  # --params missing

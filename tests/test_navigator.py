@@ -18,12 +18,12 @@ from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.runtime_py.policies.learned import LearnedPolicy
 from blurnav.runtime_py.rbf import RBFGrid
 from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.cgen import params_header
 from blurnav.trainer.compress import compress
 from blurnav.trainer.config import load_config
 from blurnav.trainer.env import BlurNavEnv
 from blurnav.trainer.loop import make_navigator, run_episode
 from blurnav.trainer.train import train
-from tools.firmware import params_header
 
 WAYPOINTS = [(3.0, 0.0), (3.0, 4.0), (0.0, 4.0)]  # legs of 4 m and 3 m after the first
 X0 = [0.0, 0.0, 0.0]

@@ -385,8 +385,8 @@ TABLES: dict[str, Callable[[], list[str]]] = {
 }
 
 
-WHERE = {"building": README, "reproduction": README}
-"""The file each table stands in: the README's headline tables; the others in docs/results.md."""
+WHERE = {"reproduction": README}
+"""The file each table stands in: the README's headline table; the others in docs/results.md."""
 
 
 def where(name: str) -> Path:

@@ -1,7 +1,7 @@
 """The C SocketCAN program (runtime_c/linux/nav_socketcan.c) in the HIL loop.
 
 `build_program()` compiles it with the strict flags against the kept fixture policy and the
-config's parameters (`tools.firmware.params_header`). `ProgramController` runs it as the
+config's parameters (`blurnav.trainer.cgen.params_header`). `ProgramController` runs it as the
 controller node of a HIL episode on a SocketCAN interface: the program reads the bus itself,
 closes its sync window when the node has the tick's frames or at the latest WINDOW_MS after
 each SYNC's kernel stamp, as a robot would, and writes its commands; the controller object only
@@ -30,8 +30,9 @@ from blurnav.protocol.codec import Codec
 from blurnav.runtime_py.c_core import c_module
 from blurnav.runtime_py.can_node import MODES
 from blurnav.runtime_py.cbuild import C_DIR, ROOT, STRICT_WARNINGS, can_codec
+from blurnav.trainer.cgen import params_header
 from blurnav.trainer.config import load_config
-from tools.firmware import FIXTURE_H, FIXTURE_JSON, params_header
+from tools.firmware import FIXTURE_H, FIXTURE_JSON
 
 __all__ = [
     "CHANNEL", "FIXTURE", "NAV_IDS", "ProgramController", "Window", "build_program", "program_path",

@@ -277,9 +277,32 @@ def _parser() -> argparse.ArgumentParser:
     _common(cp)
     cp.set_defaults(runtime="c")  # what make compress ships (equal to py: tests/test_c_runtime.py)
 
-    hp = sub.add_parser("header", help="write the C header of a cluster policy")
-    hp.add_argument("--clusters", required=True, help="cluster policy (JSON)")
-    hp.add_argument("--out", required=True, help="C header to write")
+    hp = sub.add_parser(
+        "header",
+        help="write the C header of a cluster policy (--clusters, --out) and/or the parameter "
+        "header nav_params.h of a config and drive file (--params)",
+    )
+    hp.add_argument("--clusters", default=None, help="cluster policy (JSON)")
+    hp.add_argument("--out", default=None, help="C header of the cluster policy to write")
+    hp.add_argument(
+        "--params",
+        default=None,
+        help="nav_params.h to write: the config's runtime and node parameters, "
+        "nav_node_params_default() (the policy header it includes is NAV_POLICY_DATA)",
+    )
+    hp.add_argument(
+        "--drives",
+        default=None,
+        help="with --params: a drive file (configs/drives/*.toml) for the CiA 402 motor profile",
+    )
+    hp.add_argument("--config", default=None, help="config TOML (default configs/blurnav.toml)")
+    hp.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one config value (repeatable)",
+    )
     hp.add_argument(
         "--name",
         default="nav_policy",
@@ -728,7 +751,26 @@ def _cmd_compress(args) -> int:
 def _cmd_header(args) -> int:
 
     from blurnav.runtime_py.policies.clusters import ClusterPolicy
-    from blurnav.trainer.cgen import policy_header, write_header
+    from blurnav.trainer.cgen import params_header, write_header
+
+    if (args.clusters is None) != (args.out is None):
+        raise ValueError("--clusters and --out go together (the policy header and its input)")
+    if args.clusters is None and args.params is None:
+        raise ValueError("nothing to write: give --clusters and --out, or --params, or both")
+    if args.drives is not None and args.params is None:
+        raise ValueError("--drives is for the parameter header: give --params too")
+    if args.params is not None:
+        cfg = load_config(args.config, args.set)
+        drives = load_drives(args.drives) if args.drives is not None else None
+        cmd = f"blurnav header --params {args.params}"
+        cmd += f" --config {args.config}" if args.config else ""
+        cmd += f" --drives {args.drives}" if args.drives else ""
+        cmd += "".join(f" --set {x}" for x in args.set)
+        write_header(params_header(cfg, drives, cmd), args.params)
+        print(f"wrote {args.params}")
+    if args.clusters is None:
+        return 0
+    from blurnav.trainer.cgen import policy_header
 
     if os.path.realpath(args.out) == os.path.realpath(args.clusters):
         raise ValueError(f"{args.out} is the cluster policy itself; name another header")
@@ -945,7 +987,7 @@ def check_outputs(args, held: list | None = None) -> None:
     output is also locked for the run (`_lock`)."""
     from blurnav.runtime_py.fileio import check_output
 
-    for name in ("out", "header", "plot", "log"):
+    for name in ("out", "header", "params", "plot", "log"):
         value = getattr(args, name, None)
         if value is None:
             continue

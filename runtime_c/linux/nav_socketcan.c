@@ -13,7 +13,7 @@
  * candump's log format (`(stamp) IFNAME ID#DATA`, a received frame with its kernel stamp, a
  * sent one with the time it was written), in the order the node saw them: replayed into a
  * node, the log gives the same frames again. The parameters come from nav_params.h, generated
- * from configs/blurnav.toml by tools.firmware.params_header. Exit 2 on a usage error, 1 on a
+ * from configs/blurnav.toml by `blurnav header --params`. Exit 2 on a usage error, 1 on a
  * socket or log file error. Built by the tests wherever linux/can.h exists; run it where the
  * kernel has CAN. */
 #include <errno.h>
@@ -31,7 +31,7 @@
 #include <unistd.h>
 
 #include "nav_node.h"
-#include "nav_params.h" /* generated from the config: tools.firmware.params_header */
+#include "nav_params.h" /* generated from the config: blurnav header --params */
 
 static nav_node_t node; /* the program's one node; the runtime itself keeps no globals */
 static FILE *log_file;  /* the LOG argument's file, NULL without one */

@@ -242,16 +242,10 @@ def runtime_objects(out: Path, defines: list[str]) -> list[Path]:
     return objs
 
 
-STM32 = C_DIR / "board" / "stm32f405"
 OPENOCD = [
     "openocd", "-f", "interface/stlink.cfg", "-f", "target/stm32f4x.cfg", "-c",
 ]  # fmt: skip
 """ST-LINK (the STM32F4DISCOVERY's on-board probe, or a separate one) to an STM32F4 target."""
-
-
-def _cc(src: Path, obj: Path, flags: list, cwd: Path | None = None) -> Path:
-    _run(["arm-none-eabi-gcc", *CPU, *flags, "-c", src, "-o", obj], cwd=cwd)
-    return obj
 
 
 MAIN_POLICY_H = ROOT / "runtime_c" / "generated" / "nav_policy_data.h"
@@ -259,65 +253,31 @@ MAIN_POLICY_H = ROOT / "runtime_c" / "generated" / "nav_policy_data.h"
 
 
 def build_stm32(cfg=None, qemu: bool = False, drives=None, policy_h: Path | None = None) -> dict:
-    """The node firmware for an STM32F405/407 board (runtime_c/board/stm32f405): the runtime
-    objects (strict flags, stack usage), the board layer, linked for its flash and RAM, with the
-    main policy's header when `make compress` has written it (else the kept fixture), or the
-    policy header `policy_h`. `qemu`
-    builds the image that QEMU's netduinoplus2 runs: its boot report, then an exit. `drives` (a
-    Cia402Params) builds it for CiA 402 drives (the CiA 402 master compiled in)."""
+    """The node firmware for an STM32F405/407 board, built by runtime_c/Makefile's `firmware`
+    target (the product's one recipe: the runtime objects with strict flags and stack usage, the
+    board layer, linked for its flash and RAM) with the parameters of `cfg` (and `drives`, a
+    Cia402Params: the CiA 402 master compiled in) and the main policy's header when `make
+    compress` has written it (else the kept fixture), or the policy header `policy_h`. `qemu`
+    builds the image that QEMU's netduinoplus2 runs: its boot report, then an exit."""
     cfg = cfg or load_config()
     name = "stm32f405" + ("_cia402" if drives is not None else "") + ("_qemu" if qemu else "")
     out = OUT / name
     out.mkdir(parents=True, exist_ok=True)
-    codec = can_codec()
     (out / "nav_params.h").write_text(params_header(cfg, drives))
     if policy_h is None:
         policy_h = MAIN_POLICY_H if MAIN_POLICY_H.exists() else FIXTURE_H
-    inc = [f"-I{C_DIR / 'include'}", f"-I{codec}", f"-I{out}", f"-I{STM32}"]
-    defs = [f'-DNAV_POLICY_DATA="{policy_h}"', f"-DNAV_CIA402={int(drives is not None)}"]
-    defs += ["-DFW_QEMU"] if qemu else []
-    su = ["-fstack-usage", "-fcallgraph-info=su"]
-    objs = [
-        _cc(src, out / (src.stem + ".o"), [*CFLAGS, *su, *inc, *defs], cwd=out)
-        for src in _runtime_sources(codec)
-    ]
-    # the vector table's first entry is the stack's address as a function pointer, which ISO C
-    # does not allow: startup.c alone builds without -Wpedantic (as the MPS2 image's does)
-    loose = [x for x in CFLAGS if x != "-Wpedantic"]
-    board = [
-        _cc(
-            STM32 / f"{n}.c",
-            out / f"b_{n}.o",
-            [*(loose if n == "startup" else CFLAGS), *su, *inc, *defs],
-            cwd=out,
-        )  # fmt: skip
-        for n in ("startup", "fw_main", "nav_bxcan")
-    ]
-    elf = out / "blurnav_node.elf"
     _run(
-        [
-            "arm-none-eabi-gcc",
-            *CPU,
-            "-nostartfiles",
-            "-T",
-            STM32 / "stm32f405.ld",
-            "--specs=nano.specs",
-            "--specs=nosys.specs",
-            "-Wl,--gc-sections",
-            *board,
-            *objs,
-            "-Wl,--start-group",
-            "-lc_nano",
-            "-lm",
-            "-lgcc",
-            "-Wl,--end-group",
-            "-o",
-            elf,
-        ]  # fmt: skip
-    )
-    binary = elf.with_suffix(".bin")
-    _run(["arm-none-eabi-objcopy", "-O", "binary", elf, binary])
-    return {"objects": objs, "board_objects": board, "elf": elf, "bin": binary, "policy": policy_h}
+        ["make", "-s", "-C", C_DIR, "firmware", "BOARD=stm32f405", f"BUILD={OUT}",
+         f"PARAMS={out / 'nav_params.h'}", f"POLICY={policy_h}",
+         f"CIA402={int(drives is not None)}", *(["FW_QEMU=1"] if qemu else [])]
+    )  # fmt: skip
+    objs = [out / (src.stem + ".o") for src in _runtime_sources(can_codec())]
+    board = [out / f"b_{n}.o" for n in ("startup", "fw_main", "nav_bxcan")]
+    elf = out / "blurnav_node.elf"
+    return {
+        "objects": objs, "board_objects": board, "elf": elf, "bin": elf.with_suffix(".bin"),
+        "policy": policy_h,
+    }  # fmt: skip
 
 
 def image_size(elf: Path) -> dict[str, int]:

@@ -1,13 +1,13 @@
 """The C SocketCAN program (runtime_c/linux/nav_socketcan.c) in the HIL loop.
 
-`build_program()` compiles it with the strict flags against the kept fixture policy and the
-config's parameters (`blurnav.trainer.cgen.params_header`). `ProgramController` runs it as the
-controller node of a HIL episode on a SocketCAN interface: the program reads the bus itself,
-closes its sync window when the node has the tick's frames or at the latest WINDOW_MS after
-each SYNC's kernel stamp, as a robot would, and writes its commands; the controller object only
-watches the bus for them, and records how long after each SYNC they came (`latencies_ms`, from
-the kernel's receive timestamps). The program's own log (`log_path`, candump format) says which
-frames each of its ticks took: `windows()` reads it.
+`build_program()` builds it (runtime_c/Makefile's `socketcan`) against the kept fixture policy
+and the config's parameters (`blurnav.trainer.cgen.params_header`). `ProgramController` runs it
+as the controller node of a HIL episode on a SocketCAN interface: the program reads the bus
+itself, closes its sync window when the node has the tick's frames or at the latest WINDOW_MS
+after each SYNC's kernel stamp, as a robot would, and writes its commands; the controller object
+only watches the bus for them, and records how long after each SYNC they came (`latencies_ms`,
+from the kernel's receive timestamps). The program's own log (`log_path`, candump format) says
+which frames each of its ticks took: `windows()` reads it.
 
     python -m tools.socketcan prepare    # on the host, before `make socketcan` boots the guest
 
@@ -29,7 +29,7 @@ import can
 from blurnav.protocol.codec import Codec
 from blurnav.runtime_py.c_core import c_module
 from blurnav.runtime_py.can_node import MODES
-from blurnav.runtime_py.cbuild import C_DIR, ROOT, STRICT_WARNINGS, can_codec
+from blurnav.runtime_py.cbuild import C_DIR, ROOT
 from blurnav.trainer.cgen import params_header
 from blurnav.trainer.config import load_config
 from tools.firmware import FIXTURE_H, FIXTURE_JSON
@@ -56,37 +56,27 @@ def program_path() -> Path:
     """Where build_program() puts the program, named by the hash of everything it is built from
     (so a stale build is never found)."""
     h = hashlib.sha256(params_header(load_config()).encode() + FIXTURE_H.read_bytes())
-    for p in [*_sources(), *sorted((C_DIR / "include").glob("*.h")), C_DIR / "strict.flags"]:
+    for p in [*_sources(), *sorted((C_DIR / "include").glob("*.h")), C_DIR / "strict.flags",
+              C_DIR / "Makefile"]:  # fmt: skip
         h.update(p.read_bytes())
     return ROOT / "build" / "socketcan" / h.hexdigest()[:12] / "nav_socketcan"
 
 
 def build_program(out: Path | None = None) -> Path:
-    """Compile the SocketCAN program (strict flags, warnings as errors); returns its path."""
+    """Build the SocketCAN program with runtime_c/Makefile's `socketcan` target (strict flags,
+    warnings as errors) into the folder of `out` (named nav_socketcan); returns its path."""
     exe = Path(out) if out is not None else program_path()
     if out is None and exe.exists():
         return exe
+    if exe.name != "nav_socketcan":
+        raise ValueError(f"{exe}: the program is called nav_socketcan")
     exe.parent.mkdir(parents=True, exist_ok=True)
     (exe.parent / "nav_params.h").write_text(params_header(load_config()))
-    codec = can_codec()
-    cmd = [
-        "gcc",
-        *STRICT_WARNINGS,
-        "-D_DEFAULT_SOURCE",
-        "-O2",
-        f"-I{C_DIR / 'include'}",
-        f"-I{codec}",
-        f"-I{exe.parent}",
-        f'-DNAV_POLICY_DATA="{FIXTURE_H}"',
-        *map(str, _sources()),
-        str(codec / "nav_can.c"),
-        "-lm",
-        "-o",
-        str(exe),
-    ]
+    cmd = ["make", "-s", "-C", str(C_DIR), "socketcan", f"BUILD={exe.parent}",
+           f"PARAMS={exe.parent / 'nav_params.h'}", f"POLICY={FIXTURE_H}"]  # fmt: skip
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:
-        raise RuntimeError(f"building {exe.name} failed:\n{p.stderr}")
+        raise RuntimeError(f"building {exe.name} failed:\n{p.stderr}{p.stdout}")
     return exe
 
 

@@ -39,8 +39,9 @@ BOARD   ?= stm32f405
 CIA402  ?= 0
 ARM_CC  ?= arm-none-eabi-gcc
 CPU     := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
-# the strict flags with dead-code sections and each function's stack use (the memory report's)
-FW_CFLAGS = $(STRICT) -O2 -ffunction-sections -fdata-sections -fstack-usage -fcallgraph-info=su
+# the strict flags optimized for size, with dead-code sections and each function's stack use
+# (the memory report's)
+FW_CFLAGS = $(STRICT) -Os -ffunction-sections -fdata-sections -fstack-usage -fcallgraph-info=su
 FW_OUT  := $(BUILD)/$(BOARD)$(if $(filter 1,$(CIA402)),_cia402)$(if $(FW_QEMU),_qemu)
 FW_INC  = -I$(CURDIR)/include -I$(CURDIR)/codec -I$(dir $(abspath $(PARAMS))) -I$(CURDIR)/board/$(BOARD)
 FW_DEF  = -DNAV_POLICY_DATA='"$(abspath $(POLICY))"' -DNAV_CIA402=$(CIA402) $(if $(FW_QEMU),-DFW_QEMU)
@@ -93,7 +94,8 @@ firmware:
 	$(ARM_CC) $(CPU) -nostartfiles -T board/$(BOARD)/$(BOARD).ld --specs=nano.specs \
 	  --specs=nosys.specs -Wl,--gc-sections $(FW_OUT)/b_startup.o $(addprefix $(FW_OUT)/b_,$(addsuffix .o,$(FW_BRD))) \
 	  $(patsubst %.c,$(FW_OUT)/%.o,$(notdir $(FW_RT))) \
-	  -Wl,--start-group -lc_nano -lm -lgcc -Wl,--end-group -o $(FW_OUT)/blurnav_node.elf
+	  -Wl,--start-group -lc_nano -lm -lgcc -Wl,--end-group -Wl,-Map=$(FW_OUT)/blurnav_node.map \
+	  -o $(FW_OUT)/blurnav_node.elf
 	arm-none-eabi-objcopy -O binary $(FW_OUT)/blurnav_node.elf $(FW_OUT)/blurnav_node.bin
 
 flash: firmware

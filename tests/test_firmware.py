@@ -140,3 +140,22 @@ def test_runtime_c_builds_a_program_only_with_the_headers_it_is_told(tmp_path, t
         )  # fmt: skip
         assert r.returncode == 0, r.stderr
         assert (tmp_path / "b" / "nav_socketcan").stat().st_size > 0
+
+
+def test_the_stm32f405_node_with_the_cia402_master_fits_a_32_kib_part():
+    """The whole image with the CiA 402 master: <= 24 KiB of flash with room left for a policy at
+    its 256 B budget (the fixture's is smaller), <= 8 KiB of static RAM; the runtime objects
+    without the master <= 16 KiB. The report's parts account for every byte of the image but
+    the linker's own (the stack reservation and alignment fill)."""
+    from blurnav.trainer.config import load_drives
+
+    b = firmware.build_stm32(drives=load_drives(), policy_h=firmware.FIXTURE_H)
+    size = firmware.image_size(b["elf"])
+    policy = firmware.policy_rodata(firmware.FIXTURE_H)
+    assert size["flash"] + (256 - policy) <= 24 * 1024 and size["ram"] <= 8 * 1024, size
+    parts = firmware.image_breakdown(b["elf"].with_suffix(".map"))
+    assert 0 <= size["flash"] - sum(parts["flash"].values()) < 64  # alignment fill only
+    assert parts["flash"]["nav_cia402"] > 0 and parts["flash"]["libm"] > 0
+    assert 4096 <= size["ram"] - sum(parts["ram"].values()) < 4096 + 64  # the main stack
+    plain = firmware.build_stm32(policy_h=firmware.FIXTURE_H)
+    assert sum(firmware.memory_report(plain["objects"])["flash"].values()) <= 16 * 1024

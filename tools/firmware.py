@@ -39,8 +39,10 @@ FIXTURE_JSON = ROOT / "tests" / "data" / "clusters_fixture.json"
 """The cluster policy FIXTURE_H is generated from."""
 TRACES = ["trace_hallway_dual.json", "trace_hallway_fast.json"]
 CPU = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]
-# the host build's strict flags (runtime_py.cbuild.STRICT), without -fPIC, with dead-code sections
-CFLAGS = [f for f in STRICT if f != "-fPIC"] + ["-ffunction-sections", "-fdata-sections"]
+# the host build's strict flags (runtime_py.cbuild.STRICT) optimized for size, as a flash part
+# wants (runtime_c/Makefile's FW_CFLAGS), without -fPIC, with dead-code sections
+CFLAGS = [f for f in STRICT if f not in ("-fPIC", "-O2")]
+CFLAGS += ["-Os", "-ffunction-sections", "-fdata-sections"]
 INSTALL_HINT = (
     "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm "
     "(.ci/run installs them)"
@@ -278,6 +280,48 @@ def build_stm32(cfg=None, qemu: bool = False, drives=None, policy_h: Path | None
         "objects": objs, "board_objects": board, "elf": elf, "bin": elf.with_suffix(".bin"),
         "policy": policy_h,
     }  # fmt: skip
+
+
+_MAP_ONE = re.compile(r"^ (\.\S+|COMMON)\s+0x([0-9a-f]+)\s+0x([0-9a-f]+)\s+(\S+)$")
+_MAP_TAIL = re.compile(r"^\s+0x([0-9a-f]+)\s+0x([0-9a-f]+)\s+(\S+)$")
+
+
+def image_breakdown(map_file: Path) -> dict[str, dict[str, int]]:
+    """What the linked image's bytes are for, from the linker's map: flash (.vectors, .text,
+    .rodata, the .data image) and static RAM (.data, .bss) per contributor: each runtime or board
+    object by name, each library (libc_nano, libm, libgcc) as a whole; what no input section
+    holds (the stack reservation, alignment fill) is `linker`."""
+    flash: dict[str, int] = {}
+    ram: dict[str, int] = {}
+    lines = map_file.read_text().split("Linker script and memory map", 1)[1].splitlines()
+    pending = None
+    for line in lines:
+        m = _MAP_ONE.match(line)
+        if m is None and pending is not None and (t := _MAP_TAIL.match(line)):
+            m_sec, (addr, size, src) = pending, t.groups()
+        elif m is not None:
+            m_sec, addr, size, src = m.groups()
+        else:
+            pending = line.strip() if re.match(r"^ (\.\S+|COMMON)$", line) else None
+            continue
+        pending = None
+        size_b = int(size, 16)
+        if (
+            int(addr, 16) == 0
+            or size_b == 0
+            or m_sec.startswith((".debug", ".comment", ".ARM.attr"))
+        ):
+            continue
+        lib = re.search(r"/(lib\w+)\.a\(", src)
+        who = lib.group(1) if lib else Path(src).stem.removeprefix("b_")
+        if m_sec.startswith((".vectors", ".text", ".rodata", ".ARM.ex", ".init", ".fini")):
+            flash[who] = flash.get(who, 0) + size_b
+        elif m_sec.startswith(".data"):
+            flash[who] = flash.get(who, 0) + size_b
+            ram[who] = ram.get(who, 0) + size_b
+        elif m_sec.startswith((".bss", "COMMON")):
+            ram[who] = ram.get(who, 0) + size_b
+    return {"flash": flash, "ram": ram}
 
 
 def image_size(elf: Path) -> dict[str, int]:
@@ -540,8 +584,8 @@ def _report_runtime(rep: dict, policy: str = "fixture header", header: bool = Tr
     if header:
         print("runtime objects alone (no libc, startup or test harness):")
     print(
-        f"  flash (.text + .rodata): {fl} B (target <= 16384); largest: "
-        + ", ".join(f"{k} {v}" for k, v in sorted(rep["flash"].items(), key=lambda x: -x[1])[:4])
+        f"  flash (.text + .rodata): {fl} B (target <= 16384): "
+        + ", ".join(f"{k} {v}" for k, v in sorted(rep["flash"].items(), key=lambda x: -x[1]))
     )
     print(f"  RAM (.data + .bss): {ra} B (target <= 4096)")
     print(
@@ -572,7 +616,7 @@ def _stm32(what: str, drives=None, policy_h: Path | None = None) -> int:
             )
             return 2
     b = build_stm32(drives=drives, policy_h=policy_h)
-    print(f"firmware {b['elf'].relative_to(ROOT)} (STM32F405/407, Cortex-M4F, -O2, float; "
+    print(f"firmware {b['elf'].relative_to(ROOT)} (STM32F405/407, Cortex-M4F, -Os, float; "
           f"policy {b['policy'].relative_to(ROOT)})")  # fmt: skip
     shipped = "the main policy" if b["policy"] != FIXTURE_H else "fixture header"
     _report_runtime(memory_report(b["objects"], b["policy"]), shipped)
@@ -581,7 +625,13 @@ def _stm32(what: str, drives=None, policy_h: Path | None = None) -> int:
              for o in b["board_objects"]}  # fmt: skip
     print("board layer: " + ", ".join(f"{k} {v} B" for k, v in board.items()))
     size = image_size(b["elf"])
-    print(f"whole image: flash {size['flash']} B of 1 MiB, static RAM {size['ram']} B of 128 KiB")
+    print(f"whole image: flash {size['flash']} B (target <= 24576) of 1 MiB, static RAM "
+          f"{size['ram']} B (target <= 8192) of 128 KiB")  # fmt: skip
+    parts = image_breakdown(b["elf"].with_suffix(".map"))
+    for kind, total in (("flash", size["flash"]), ("ram", size["ram"])):
+        got = dict(sorted(parts[kind].items(), key=lambda x: -x[1]))
+        got["linker"] = total - sum(got.values())  # the stack reservation, alignment fill
+        print(f"  {kind} by part: " + ", ".join(f"{k} {v}" for k, v in got.items() if v))
     if what == "build":
         return 0
     if what == "flash":
@@ -648,7 +698,7 @@ def main(argv=None) -> int:
         return 2
     b = build_firmware()
     rep = memory_report(b["objects"])
-    print(f"firmware {b['elf'].relative_to(ROOT)} (Cortex-M4F, -O2, float)")
+    print(f"firmware {b['elf'].relative_to(ROOT)} (Cortex-M4F, -Os, float)")
     _report_runtime(rep)
     rep402 = memory_report(b["objects_cia402"])
     print("with the CiA 402 motor profile compiled in (NAV_CIA402=1):")

@@ -1,12 +1,23 @@
 #include "nav_node.h"
 
+#include <math.h>
 #include <stddef.h>
 #include <string.h>
 
-#include "nav_can.h" /* generated from protocol/blurnav.dbc by cantools at build time */
+#include "nav_can.h" /* generated from protocol/blurnav.dbc by cantools (runtime_c/codec) */
 
 #define POS_SCALE NAV_R(1.0e-5) /* m per raw unit of WHEEL_FB_x.Position */
 #define NO_SEQ 16u
+
+/* NAV_STATUS.VTarget's raw value (0.01 m/s per bit, 0..255): the codec's encoder rounds the same
+   way but converts through double and uint64_t, which on a single-precision FPU links a
+   soft-float double library (about 1.5 KiB); a target beyond the signal's range saturates
+   instead of wrapping. */
+static uint8_t v_target_raw(float v)
+{
+    float r = roundf(v / 0.01f);
+    return r <= 0.0f ? 0u : r >= 255.0f ? 255u : (uint8_t)r;
+}
 
 static nav_status_t refuse_range(nav_node_t *self)
 {
@@ -473,7 +484,7 @@ nav_status_t nav_node_tick(nav_node_t *self, nav_can_frame_t out[NAV_NODE_MAX_TX
     (void)nav_can_nav_status_init(&status);
     status.mode = (uint8_t)self->mode;
     status.goal_index = (uint8_t)(self->rt.goal_index & 0x0Fu);
-    status.v_target = nav_can_nav_status_v_target_encode(drive ? self->rt.v_target : 0.0f);
+    status.v_target = v_target_raw(drive ? (float)self->rt.v_target : 0.0f);
     status.rx_crc_errors = sat8(self->counters.bad_crc);
     status.rx_seq_errors = sat8(self->counters.repeated + self->counters.wrong_seq);
     status.rx_rejected = sat8(self->counters.unknown_id + self->counters.wrong_length +

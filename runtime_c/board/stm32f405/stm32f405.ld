@@ -9,7 +9,10 @@ MEMORY
   RAM   (rwx) : ORIGIN = 0x20000000, LENGTH = 128K
 }
 
-_stack_size = 0x2000;
+/* 4 KiB of main stack: the node's deepest call chain takes 864 B (the memory report's sum along
+   GCC's call graph, CiA 402 master in), main's frame 408 B, an interrupt with the FPU's lazily
+   stacked context about 100 B: over twice what is needed, and static RAM stays within 8 KiB */
+_stack_size = 0x1000;
 
 SECTIONS
 {

@@ -203,6 +203,101 @@ nav_status_t nav_steer(const nav_controller_params_t *p, REAL phi, REAL d, REAL 
 )
 
 
+_FAKE_LIBC = {
+    "stdint.h": "".join(
+        f"typedef {c} {n};\n"
+        for c, n in (
+            ("unsigned char", "uint8_t"),
+            ("unsigned short", "uint16_t"),
+            ("unsigned int", "uint32_t"),
+            ("signed char", "int8_t"),
+            ("short", "int16_t"),
+            ("int", "int32_t"),
+            ("unsigned long long", "uint64_t"),
+            ("long long", "int64_t"),
+        )
+    ),  # fmt: skip
+    "stddef.h": "typedef unsigned long size_t;\n#define NULL ((void *)0)\n",
+    "math.h": "",
+}
+"""The C library as far as the public headers use it, for pycparser (which reads no system
+header): the fixed-width integers, size_t, NULL."""
+
+
+def _signatures(c_text: str) -> dict[str, str]:
+    """Every function prototype in `c_text` (preprocessed C), as `ret(param types)`: parameter
+    names dropped, array parameters as the pointers they are, scalar typedefs of the runtime
+    (nav_real_t and the like) resolved to their C type."""
+    import copy
+
+    import pycparser
+    from pycparser import c_ast, c_generator
+
+    ast = pycparser.CParser().parse(c_text)
+    scalar = {}
+    for e in ast.ext:
+        if isinstance(e, c_ast.Typedef) and isinstance(e.type.type, c_ast.IdentifierType):
+            if e.name.startswith("nav_"):
+                scalar[e.name] = e.type.type.names
+    gen = c_generator.CGenerator()
+
+    def plain(node):
+        node = copy.deepcopy(node)
+        if isinstance(node, c_ast.ArrayDecl):
+            node = c_ast.PtrDecl(quals=node.dim_quals, type=node.type)
+        for sub in [node, *(n for _, n in _walk(node))]:
+            if isinstance(sub, c_ast.TypeDecl):
+                sub.declname = None
+            if isinstance(sub, c_ast.IdentifierType) and len(sub.names) == 1:
+                sub.names = scalar.get(sub.names[0], sub.names)
+        return " ".join(gen.visit(node).split())
+
+    def _walk(node):
+        for name, child in node.children():
+            yield name, child
+            yield from _walk(child)
+
+    out = {}
+    for e in ast.ext:
+        if isinstance(e, c_ast.Decl) and isinstance(e.type, c_ast.FuncDecl):
+            params = [plain(x.type) for x in (e.type.args.params if e.type.args else [])]
+            out[e.name] = f"{plain(e.type.type)}({', '.join(params)})"
+    return out
+
+
+def cdef_mismatches(include_dir: Path | None = None, double: bool = False) -> list[str]:
+    """Where the cffi declarations of the C core disagree with the public headers: each function
+    declared here must be declared in runtime_c/include/nav.h (preprocessed as the build does,
+    NAV_REAL_DOUBLE for `double`) with the same return and parameter types. cffi itself checks
+    the structs' layouts and the enums' values when it compiles; a scalar parameter of another
+    type would only be converted silently. Empty when they agree."""
+    import re
+    import subprocess
+    import tempfile
+
+    include_dir = Path(include_dir or C_DIR / "include")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, text in _FAKE_LIBC.items():
+            (Path(tmp) / name).write_text(text)
+        cmd = ["gcc", "-E", "-P", "-nostdinc", f"-I{tmp}", f"-I{include_dir}",
+               f"-I{can_codec()}", *real_defines(double), str(include_dir / "nav.h")]  # fmt: skip
+        headers = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    cdef = (UKF_CDEF + POLICY_CDEF + RUNTIME_CDEF + NODE_CDEF).replace(
+        "REAL", "double" if double else "float"
+    )
+    cdef = re.sub(r"^#define .*$", "", cdef, flags=re.M)  # cffi's "value from the compiler"
+    cdef = re.sub(r",\s*\.\.\.", "", cdef).replace("...;", "").replace("[...]", "[]")
+    want = _signatures(_FAKE_LIBC["stdint.h"] + "typedef unsigned long size_t;\n" + cdef)
+    have = _signatures(headers)
+    out = []
+    for name, sig in sorted(want.items()):
+        if name not in have:
+            out.append(f"{name}: declared for cffi, not in the public headers")
+        elif have[name] != sig:
+            out.append(f"{name}: cffi says {sig}, the header says {have[name]}")
+    return out
+
+
 UKF_SOURCES = [C_DIR / "src" / f for f in ("nav_ukf.c", "nav_controller.c", "nav_status.c")]
 # pip-built extension name -> double scalar?
 CORE_MODULES = {"blurnav.runtime_py._nav_core_d": True, "blurnav.runtime_py._nav_core_f": False}

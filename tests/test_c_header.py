@@ -171,3 +171,30 @@ def test_blurnav_header_params_writes_the_node_parameters_a_board_program_takes(
     *_, profile, right = got["cia402"].split()
     assert (int(profile), int(right)) == (1, drives.right_node)
     assert main(["header", "--drives", "configs/drives/cia402.toml"]) == 2  # --params missing
+
+
+def test_the_cffi_declarations_are_the_headers_and_a_drift_is_named(tmp_path):
+    """runtime_py/cbuild.py's cffi declarations against the public headers (pycparser over
+    nav.h preprocessed): none differs in either scalar build. In a copy of the headers where
+    nav_policy_lookup takes h as a double, nav_e2e_crc's data ID is 32-bit and
+    nav_node_window_complete is gone, exactly those three are named (cffi's API mode would have
+    converted the first two silently)."""
+    from blurnav.runtime_py.cbuild import cdef_mismatches
+
+    assert cdef_mismatches() == [] and cdef_mismatches(double=True) == []
+    inc = tmp_path / "include"
+    shutil.copytree(INCLUDE, inc)
+    edits = {
+        "nav_policy.h": ("float phi, float h, uint32_t last", "float phi, double h, uint32_t last"),
+        "nav_e2e.h": ("nav_e2e_crc(uint16_t data_id", "nav_e2e_crc(uint32_t data_id"),
+        "nav_node.h": ("int nav_node_window_complete(const nav_node_t *self);", ""),
+    }
+    for name, (old, new) in edits.items():
+        text = (inc / name).read_text()
+        assert old in text
+        (inc / name).write_text(text.replace(old, new))
+    found = cdef_mismatches(inc)
+    assert [m.split(":")[0] for m in found] == [
+        "nav_e2e_crc", "nav_node_window_complete", "nav_policy_lookup",
+    ], found  # fmt: skip
+    assert "double h" not in found[2] and "double" in found[2]  # the types, without names

@@ -95,6 +95,12 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=seed_int, default=1, help="episode i uses seed SEED+i")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--plot", metavar="PNG", help="draw the first episode like Fig. 6")
+    ev.add_argument(
+        "--mcap",
+        metavar="FILE",
+        help="the first episode as MCAP for Foxglove: true and estimated pose, covariance, "
+        "landmarks seen, d, phi, h, the target velocity (docs/results.md: Looking at an episode)",
+    )
     _common(ev)
 
     hl = sub.add_parser("hil", help="hardware-in-the-loop: the C runtime as a CAN node")
@@ -477,12 +483,19 @@ def _cmd_eval(args) -> int:
         progress=not args.json,
         runtime=args.runtime,
     )
-    if args.plot:
-        from blurnav.trainer.plots import plot_episode
-
+    if args.plot or args.mcap:
         first = world_for(scenario, args.seed)
         res = run_episode(cfg, first, parse_policy(args.policy, cfg.policy), args.seed, True)
-        plot_episode(res, first, args.plot, f"{args.policy} on {first.name}")
+        if args.plot:
+            from blurnav.trainer.plots import plot_episode
+
+            plot_episode(res, first, args.plot, f"{args.policy} on {first.name}")
+        if args.mcap:
+            from blurnav.trainer.mcap_log import write_mcap
+
+            n = write_mcap(res, args.mcap)
+            if not args.json:
+                print(f"wrote {args.mcap}: {n} messages of episode seed {args.seed}")
     if args.json:
         print(json.dumps(s.to_json()))
     else:
@@ -987,7 +1000,7 @@ def check_outputs(args, held: list | None = None) -> None:
     output is also locked for the run (`_lock`)."""
     from blurnav.runtime_py.fileio import check_output
 
-    for name in ("out", "header", "params", "plot", "log"):
+    for name in ("out", "header", "params", "plot", "log", "mcap"):
         value = getattr(args, name, None)
         if value is None:
             continue

@@ -36,7 +36,7 @@ __all__ = [
     "run_episode",
 ]
 
-TRACE_KEYS = ("t", "true", "est", "P", "d", "phi", "h", "last", "v", "fused", "goal")
+TRACE_KEYS = ("t", "true", "est", "P", "d", "phi", "h", "last", "v", "fused", "goal", "seen")
 
 
 @dataclass
@@ -51,7 +51,8 @@ class EpisodeResult:
     """Obstacle stops."""
     ticks: int
     trace: dict | None = field(default=None, repr=False)
-    """With record=True: per-tick arrays of TRACE_KEYS, and the landmarks."""
+    """With record=True: per-tick arrays of TRACE_KEYS ('seen': a list of one (n, 4) array of
+    the camera's rows per tick), and the landmarks."""
     link: Any = None
     """What the transport carried and counted (a CAN run: trainer.hil.LinkStats); None in
     process."""
@@ -161,7 +162,7 @@ class Episode:
         if self.outcome is not None:
             raise RuntimeError(f"the episode has ended ({self.outcome})")
         r = self.world.sense()
-        self._t = r.t
+        self._t, self._rows = r.t, r.observation.rows
         return self.transport.deliver(r, self.ticks)
 
     def act(self, v_target: float | None = None) -> str | None:
@@ -193,6 +194,7 @@ class Episode:
         tr["v"].append(out.v_target)
         tr["fused"].append(out.fused)
         tr["goal"].append(nav.goal_index)
+        tr["seen"].append(np.array(self._rows, dtype=float).reshape(-1, 4))
 
     def run(self) -> EpisodeResult:
         """Tick until the episode ends; the transport is finished whatever happens."""
@@ -207,7 +209,8 @@ class Episode:
     def result(self, link: Any = None) -> EpisodeResult:
         trace = None
         if self._trace is not None:
-            trace = {k: np.asarray(v) for k, v in self._trace.items()}
+            trace = {k: np.asarray(v) for k, v in self._trace.items() if k != "seen"}
+            trace["seen"] = self._trace["seen"]  # per tick, as many rows as landmarks seen
             trace["landmarks"] = self.world.landmarks.positions
         nav = getattr(self.transport, "nav", None)  # the brain, where it runs in process
         return EpisodeResult(

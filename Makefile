@@ -35,8 +35,8 @@ lint: $(STAMP)  ## ruff check and format check
 test: lint  ## lint and the test suite (tests/), on two processes (pytest-xdist; a test file stays in one)
 	$(BIN)/python -m pytest -n 2 --dist loadfile
 
-research-test: $(STAMP)  ## the research probes' tests (research/tests/)
-	$(BIN)/python -m pytest research/tests
+research-test: $(STAMP)  ## the research probes' tests (research/tests/), on two processes
+	$(BIN)/python -m pytest -n 2 --dist load research/tests
 
 train: $(STAMP)  ## learn the policy over the FAMILIES' generated worlds, RUNS runs averaged; run again after an interruption, it resumes
 	$(BIN)/blurnav train --config $(CONFIG) --family $(FAMILIES) --episodes $(EPISODES) --seed $(SEED) \

@@ -67,6 +67,10 @@ class Cia402Params:
     enable_timeout_ticks: int = field(metadata={"min": 1, "max": 1000})
     """Ticks a drive may take, asked to drive, to reach operation enabled: beyond, the
     controller reports a drive fault (NAV_STATUS Mode 4) until it is enabled."""
+    sync_overflow: int = field(metadata={"min": 0, "max": 240})
+    """The SYNC's counter overflow value (0x1019, CiA 301): 0, a SYNC without data; 2..240, a
+    SYNC of one byte counting 1..this value. The drives are set to it and answer a SYNC of
+    another length with EMCY 0x8240."""
 
     @property
     def counts_per_m(self) -> float:
@@ -74,6 +78,8 @@ class Cia402Params:
         return self.gear_ratio * self.counts_per_rev / (2.0 * math.pi * self.wheel_radius)
 
     def __post_init__(self):
+        if self.sync_overflow == 1:
+            raise ValueError("sync_overflow must be 0 (no counter) or 2..240 (CiA 301 0x1019)")
         if len({self.left_node, self.right_node, self.controller_node}) != 3:
             raise ValueError("left_node, right_node and controller_node must differ")
         if not MIN_COUNTS_PER_M <= self.counts_per_m <= MAX_COUNTS_PER_M:

@@ -478,6 +478,7 @@ typedef struct nav_node {
     nav_wheel_cmd_t cmd;
     nav_node_counters_t counters;
     nav_cia402_t cia;
+    uint32_t sync_tick, epoch, synced;
     ...;
 } nav_node_t;
 nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);

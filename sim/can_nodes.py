@@ -65,15 +65,24 @@ class SyncMaster(_Node):
     `rng` (a random.Random) for a test; by default the operating system's randomness, as a real
     master's power-up."""
 
-    def __init__(self, bus: can.BusABC, rng: random.Random | None = None):
+    def __init__(
+        self, bus: can.BusABC, rng: random.Random | None = None, overflow: int | None = None
+    ):
         super().__init__(bus)
         self.rng = rng if rng is not None else random.SystemRandom()
         self.epoch = self.rng.getrandbits(16)
         self.offset = self.rng.getrandbits(16)
         self.last_tick: int | None = None
+        self.overflow = overflow
+        """None: blurnav's SYNC (Tick, Epoch). Else CiA 301's, for CiA 402 drives: no data
+        (0) or a 1-byte counter 1..overflow (0x1019)."""
 
     def sync(self, tick: int) -> None:
         """SYNC of tick number `tick` (0, 1, 2, ... from the start of the run)."""
+        if self.overflow is not None:  # CiA 301: the counter runs 1..overflow from the start
+            data = bytes([tick % self.overflow + 1]) if self.overflow else b""
+            self.bus.send(can.Message(arbitration_id=0x80, data=data, is_extended_id=False))
+            return
         tick = (tick + self.offset) & 0xFFFF
         if self.last_tick is not None and tick < self.last_tick:  # wrapped: a new epoch
             was = epoch_class(self.epoch)
@@ -160,6 +169,7 @@ class CameraNode(_Node):
         super().__init__(bus)
         self.rows = np.empty((0, 4))
         self.seq = 0
+        self.tick = 0  # of the last SYNC
 
     def set_frame(self, rows: np.ndarray) -> None:
         self.rows = np.asarray(rows, dtype=float)[:MAX_OBS_PER_FRAME]
@@ -167,11 +177,15 @@ class CameraNode(_Node):
     def on_message(self, msg: can.Message) -> None:
         if msg.arbitration_id != 0x80:
             return
-        try:
-            _, sig = self.codec.decode(msg)
-        except FrameError as e:
-            self.refused.add(e.reason)
-            return
+        if len(msg.data) <= 1:  # CiA 301's SYNC (CiA 402 drives): its counter, or a count
+            self.tick = msg.data[0] if msg.data else (self.tick + 1) & 0xFFFF
+        else:
+            try:
+                _, sig = self.codec.decode(msg)
+            except FrameError as e:
+                self.refused.add(e.reason)
+                return
+            self.tick = int(sig["Tick"])
         n = 0
         for lx, ly, r, b in self.rows:
             sent = self.send(
@@ -179,7 +193,7 @@ class CameraNode(_Node):
                 {"MapX": lx, "MapY": ly, "Range": r, "Bearing": b, "Seq": self.seq, "Index": n},
             )
             n += sent
-        self.send("CAM_FRAME_END", {"Seq": self.seq, "Count": n, "Tick": sig["Tick"]})
+        self.send("CAM_FRAME_END", {"Seq": self.seq, "Count": n, "Tick": self.tick})
         self.seq = (self.seq + 1) & 0x0F
 
 

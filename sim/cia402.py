@@ -45,6 +45,7 @@ EMCY_HEARTBEAT = 0x8130  # life guard or heartbeat error: the controller fell si
 EMCY_PDO_LENGTH = 0x8210  # PDO not processed due to a length error
 EMCY_NMT = 0x8100  # communication: the connection was aborted by an NMT state change
 EMCY_RPDO_TIMEOUT = 0x8250  # RPDO timeout: no RPDO1 within its event timer (0x1400:05)
+EMCY_SYNC_LENGTH = 0x8240  # unexpected SYNC data length (0x1019 says how long a SYNC is)
 
 
 def drive_state(statusword: int) -> str:
@@ -140,6 +141,7 @@ class Cia402Drive:
         self.node.add_write_callback(self._on_write)
         self.node.sdo[0x1016][1].raw = (params.controller_node << 16) | params.drive_consumer_ms
         self.node.sdo[0x1400][5].raw = params.rpdo_timeout_ms
+        self.node.sdo[0x1019].raw = params.sync_overflow
         self.state = "NOT READY TO SWITCH ON"
         self.position = 0.0  # encoder increments, as counted (the world's odometry)
         self.target = 0  # 0x60FF, increments/s
@@ -313,6 +315,13 @@ class Cia402Drive:
         self.node.set_data(0x6040, 0, rpdo[0x6040].get_data())
 
     def _on_sync(self, can_id, data, timestamp) -> None:
+        overflow = self.node.sdo[0x1019].raw
+        if len(data) != (1 if overflow else 0) or (overflow and not 1 <= data[0] <= overflow):
+            # CiA 301: a SYNC whose length is not 0x1019's is an error (EMCY 0x8240, unexpected
+            # SYNC data length), and so, here, is a counter outside 1..0x1019; no PDO answers it
+            self._count("sync_length")
+            self._emcy(EMCY_SYNC_LENGTH, 0x11)  # error register: generic + communication
+            return
         if self.node.nmt.state != "OPERATIONAL":
             return
         self._set(0x606C, round(self.applied_counts()))

@@ -60,6 +60,8 @@ def test_canopens_cia402_master_brings_the_simulated_drive_to_operation_enabled(
         assert [v.index for v in node.rpdo[1]] == [0x6040, 0x60FF, 0x6060]
         assert [v.index for v in node.tpdo[1]] == [0x6041, 0x606C]
         node.nmt.state = "OPERATIONAL"
+        assert node.sdo[0x1019].raw == DRIVES.sync_overflow  # the drive file's, as set
+        node.sdo[0x1019].raw = 0  # canopen's SYNC producer sends no counter: say so to the drive
         master.sync.start(0.02)
         node.op_mode = "PROFILED VELOCITY"
         assert node.op_mode == "PROFILED VELOCITY"
@@ -129,6 +131,10 @@ def test_drive_files_are_checked(tmp_path):
     bad.write_text(text + "\n[extra]\n")
     with pytest.raises(ConfigError, match=r"unknown section \[extra\]"):
         load_drives(bad)
+    for value, said in (("1", "0 \\(no counter\\) or 2..240"), ("241", "must be <= 240")):
+        bad.write_text(text.replace("sync_overflow = 240", f"sync_overflow = {value}"))
+        with pytest.raises(ConfigError, match=said):
+            load_drives(bad)
     assert cia402_collisions(DRIVES) == []
 
 
@@ -290,6 +296,89 @@ def test_hil_with_cia402_drives_reaches_the_goal_as_with_blurnavs_drives(
         master = a.link.drives["master"]
         assert master["nmt_starts"] == 2 and master["emcy"] == master["faults"] == 0
         assert a.link.controller["wrong_length"] == 0 and sum(a.link.refused.values()) == 0
+
+
+@pytest.mark.parametrize("overflow", [240, 5, 0])
+def test_the_cia402_profile_speaks_cia_301s_sync_and_the_drives_refuse_any_other(
+    cfg, hallway, fixture_policy, overflow, tmp_path
+):
+    """With CiA 402 drives the SYNC is CiA 301's: one byte counting 1..sync_overflow (0x1019),
+    or no data for 0, never blurnav's 4-byte Tick and Epoch (a drive that checks answers EMCY
+    0x8240, unexpected SYNC data length). A HIL episode: every SYNC on the bus is of that form,
+    the drives set 0x1019 from the drive file and refused none, the controller none, the goal
+    is reached. A drive of that file given blurnav's SYNC answers EMCY 0x8240 and no PDO."""
+    import dataclasses
+
+    drives = dataclasses.replace(DRIVES, sync_overflow=overflow)
+    seen = {}
+
+    def hook(k, nodes):
+        seen["drives"] = (nodes["motor_l"], nodes["motor_r"])
+
+    log = tmp_path / "bus.asc"
+    r = run_hil_episode(cfg, hallway, fixture_policy, 1, drives=drives, on_tick=hook, log_path=log)
+    assert r.success
+    syncs = [bytes(m.data) for m in can.LogReader(str(log)) if m.arbitration_id == 0x80]
+    if overflow:
+        counts = [d[0] for d in syncs]
+        assert all(len(d) == 1 for d in syncs) and set(counts) <= set(range(1, overflow + 1))
+        assert all(b == a % overflow + 1 for a, b in zip(counts, counts[1:], strict=False))
+        assert len(syncs) < overflow or max(counts) == overflow  # it wrapped where it should
+    else:
+        assert syncs and all(d == b"" for d in syncs)
+    for m in seen["drives"]:
+        assert m.node.sdo[0x1019].raw == overflow and "sync_length" not in m.refused
+        assert 0x8240 not in m.emcy_sent
+    assert r.link.controller["wrong_length"] == 0
+    # one drive of this file, alone on a bus, given blurnav's 4-byte SYNC and then its own
+    channel = f"sync-{uuid.uuid4().hex}"
+    net, tester = canopen.Network(), can.Bus(interface="virtual", channel=channel)
+    net.connect(interface="virtual", channel=channel, receive_own_messages=False)
+    try:
+        drive = Cia402Drive(net, "L", drives)
+        drive.node.nmt.state = "OPERATIONAL"
+        while tester.recv(timeout=0) is not None:
+            pass  # boot-up and heartbeats so far
+        good = bytes([1]) if overflow else b""
+        for data, want in ((bytes(4), "EMCY"), (good, "TPDO")):
+            tester.send(can.Message(arbitration_id=0x80, data=data, is_extended_id=False))
+            got, until = [], time.monotonic() + 0.3  # the drive answers within; heartbeats go on
+            while time.monotonic() < until:
+                if (m := tester.recv(timeout=0.05)) is not None:
+                    got.append(m.arbitration_id)
+            emcy, tpdo = 0x80 + drives.left_node, 0x180 + drives.left_node
+            if want == "EMCY":
+                assert emcy in got and tpdo not in got and drive.emcy_sent[-1] == 0x8240
+            else:
+                assert tpdo in got and drive.refused.get("sync_length") == 1
+    finally:
+        net.disconnect()
+        tester.shutdown()
+
+
+def test_the_c_node_of_the_cia402_profile_takes_cia_301s_sync_and_refuses_blurnavs(cfg):
+    """The C node with CiA 402 drives: a 1-byte SYNC is its counter, an empty one counts on,
+    blurnav's 4-byte SYNC (or any longer) is the wrong length, counted, and changes nothing."""
+    from blurnav.runtime_py.can_node import CanControllerNode
+
+    class _NoBus:
+        def send(self, msg, timeout=None):
+            pass
+
+        def recv(self, timeout=None):
+            return None
+
+    node = CanControllerNode(_NoBus(), cfg, ClusterPolicy.load(FIXTURE), drives=DRIVES)
+    lib, n = node.m.lib, node._node
+
+    def sync(data):
+        return node.receive(can.Message(arbitration_id=0x80, data=data, is_extended_id=False))
+
+    assert sync(bytes([7])) == lib.NAV_OK and (n.sync_tick, n.synced, n.epoch) == (7, 1, 0)
+    assert sync(b"") == lib.NAV_OK and n.sync_tick == 8
+    for data in (bytes(4), bytes(2)):
+        assert sync(data) == lib.NAV_E_RANGE and n.sync_tick == 8
+    assert n.counters.wrong_length == 2
 
 
 def test_a_drive_fault_mid_run_stops_both_wheels_until_the_fault_is_reset(

@@ -247,7 +247,8 @@ class CanTransport:
             for n, kw in (faults or {}).items():
                 self.faulty[n] = self.buses[n] = FaultyBus(self.buses[n], fault_rng, **kw)
             rng = None if sync_seed is None else random.Random(sync_seed)
-            self.sync = SyncMaster(self.buses["sync"], rng)
+            overflow = None if drives is None else drives.sync_overflow  # CiA 301's SYNC
+            self.sync = SyncMaster(self.buses["sync"], rng, overflow)
             if drives is None:
                 self.motors = [
                     MotorDriverNode(self.buses["motor_l"], "L", cfg.can, cfg.world.dt),

@@ -159,7 +159,7 @@ extern "C" {
 /**
  * Signals in message SYNC.
  *
- * Marks the control tick, as CANopen's SYNC: encoders and camera answer it, the controller commands after the sync window. Every protected frame carries this Tick and is refused with any other.
+ * Marks the control tick, as CANopen's SYNC: encoders and camera answer it, the controller commands after the sync window. Every protected frame carries this Tick and is refused with any other. With CiA 402 drives (docs/cia402.md) the SYNC on this ID is CiA 301's instead: no data, or a 1-byte counter.
  *
  * All signal values are as on the CAN bus.
  */

@@ -90,7 +90,7 @@ typedef struct nav_node {
     uint32_t frame_end;         ///< a CAM_FRAME_END arrived since the last SYNC
     /* out */
     nav_e2e_tx_t cmd_tx[2];
-    uint32_t sync_tick;         ///< Tick of the last SYNC
+    uint32_t sync_tick;         ///< Tick of the last SYNC (CiA 402 profile: its 1-byte counter)
     uint32_t epoch;           ///< Epoch of the last SYNC: in every protected frame's data ID
     uint32_t synced;
     nav_wheel_cmd_t cmd;        ///< last command sent
@@ -107,8 +107,8 @@ typedef struct nav_node {
 /// policy's CRC check.
 nav_status_t nav_node_init(nav_node_t *self, const nav_node_params_t *params);
 
-/// Take one received frame (with the CiA 402 profile, the drives' frames go to nav_cia402_rx and
-/// WHEEL_FB_x are unknown). Returns NAV_OK when the frame was used; a refused frame returns
+/// Take one received frame (with the CiA 402 profile, the drives' frames go to nav_cia402_rx,
+/// WHEEL_FB_x are unknown and SYNC is CiA 301's: no data or a 1-byte counter, longer refused). Returns NAV_OK when the frame was used; a refused frame returns
 /// NAV_E_RANGE (unknown ID, wrong length, a signal out of range), NAV_E_CRC (bad CRC, or a
 /// frame of another epoch), NAV_E_STALE (repeated or out-of-sequence counter, or feedback
 /// whose Tick is not the last SYNC's) and increments its counter. Never changes the pose estimate:

@@ -307,6 +307,17 @@ nav_status_t nav_node_rx(nav_node_t *self, const nav_can_frame_t *frame)
             self->counters.unknown_id++; /* not this profile's */
             return NAV_E_RANGE;
         }
+        if (frame->id == NAV_CAN_SYNC_FRAME_ID) { /* CiA 301's SYNC: no data or its counter */
+            if (frame->len > 1u) {
+                self->counters.wrong_length++;
+                return NAV_E_RANGE;
+            }
+            self->sync_tick = frame->len == 1u ? frame->data[0] : (self->sync_tick + 1u) & 0xFFFFu;
+            self->epoch = 0u; /* no protected frame in this profile */
+            self->synced = 1u;
+            self->frame_end = 0u;
+            return NAV_OK;
+        }
     }
 #endif
     switch (frame->id) {

@@ -33,7 +33,7 @@ def _floats(text: str) -> tuple[float, ...]:
     return values
 
 
-def _common(p: argparse.ArgumentParser) -> None:
+def _config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=None, help="config TOML (default configs/blurnav.toml)")
     p.add_argument(
         "--set",
@@ -42,6 +42,10 @@ def _common(p: argparse.ArgumentParser) -> None:
         metavar="SECTION.KEY=VALUE",
         help="override one config value (repeatable), e.g. --set world.landmark_density=10",
     )
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    _config_args(p)
     p.add_argument("--workers", type=workers_int, default=1, help="local processes (joblib)")
     p.add_argument(
         "--runtime",
@@ -301,14 +305,7 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="with --params: a drive file (configs/drives/*.toml) for the CiA 402 motor profile",
     )
-    hp.add_argument("--config", default=None, help="config TOML (default configs/blurnav.toml)")
-    hp.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override one config value (repeatable)",
-    )
+    _config_args(hp)
     hp.add_argument(
         "--name",
         default="nav_policy",

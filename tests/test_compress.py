@@ -274,3 +274,126 @@ def test_the_cli_offers_the_refinements_compress_knows():
     sub = next(a for a in cli._parser()._actions if a.dest == "cmd").choices["compress"]
     refine = next(a for a in sub._actions if a.dest == "refine")
     assert tuple(refine.choices) == compress_mod.REFINE and refine.default == compress_mod.REFINE[0]
+
+
+def test_tune_keeps_only_changes_that_measure_better_and_stops_at_its_budget():
+    """The coordinate search on measured cost: from a start away from the optimum it ends lower,
+    keeps no change that lowers success, counts every evaluation and never exceeds its budget."""
+    target = np.array([[0.3, 0.5, 0.5]], dtype=np.float32)
+    calls = []
+
+    def cost(m, v):
+        calls.append((m.copy(), v.copy()))
+        score = float(np.abs(m - target).sum() + abs(float(v[0]) - 0.2))
+        return score, 0.0 if v[0] < 0.25 else 1.0  # below 0.3 m/s it "fails"
+
+    start_m, start_v = np.array([[0.7, 0.5, 0.1]], np.float32), np.array([1.0], np.float32)
+    m, v, log = compress_mod.tune(cost, start_m, start_v, [0.1, 0.2, 0.3, 0.4, 1.0], 200)
+    assert log["evaluations"] == len(calls) < 200, "it stops when a sweep keeps nothing"
+    assert log["score"] < log["start"] and log["score"] == cost(m, v)[0]
+    assert float(v[0]) == pytest.approx(0.3), "0.2 m/s would score lower but fails"
+    np.testing.assert_allclose(m, target, atol=1e-5)
+    assert log["kept"][0].startswith("v[0] 1 -> 0.4") and len(log["kept"]) >= 5
+    calls.clear()
+    again = compress_mod.tune(cost, start_m, start_v, [0.1, 0.2, 0.3, 0.4, 1.0], 3)
+    assert again[2]["evaluations"] == len(calls) == 3, "the budget counts the start"
+    assert compress_mod.tune(cost, start_m, start_v, [0.1, 0.2, 0.3, 0.4, 1.0], 200)[2] == log
+
+
+def test_compress_tunes_on_its_own_worlds_and_keeps_it_only_if_validation_agrees(
+    tmp_path, learned, cfg, hallway
+):
+    doc, _ = compress(
+        cfg,
+        hallway,
+        learned,
+        tmp_path / "a.json",
+        None,
+        "x",
+        3,
+        tune_episodes=2,
+        tune_seed=2001,
+        tune_evaluations=4,
+    )
+    t = doc["tuning"]
+    assert t["evaluations"] <= 4 and (t["seed"], t["episodes"]) == (2001, 2)
+    assert t["tuned_gmean_s"] <= t["start_gmean_s"]
+    faster = t["validation_tuned_s"] <= t["validation_untuned_s"]
+    assert t["kept"] == (
+        faster and t["validation_tuned_success"] >= t["validation_untuned_success"]
+    )
+    assert t["validation_untuned_s"] == doc["selection"]["candidates"][-1]["time_s"]
+    from blurnav.trainer.check import used_seeds
+
+    assert used_seeds(doc, None)["compression tuning"] == {2001, 2002}
+    with pytest.raises(ValueError, match="the tuning worlds 1002..1003 overlap the validation"):
+        compress(
+            cfg,
+            hallway,
+            learned,
+            tmp_path / "b.json",
+            None,
+            "x",
+            3,
+            tune_episodes=2,
+            tune_seed=1002,
+        )
+    assert "tuning" not in compress(cfg, hallway, learned, tmp_path / "c.json", None, "x", 3)[0]
+
+
+def test_a_k_failing_more_than_the_full_policy_stops_and_runs_on_only_if_none_is_kept(
+    tmp_path, learned, cfg, hallway, monkeypatch
+):
+    """A candidate with more failed validation episodes than the full policy cannot be kept: it
+    stops after the chunk that shows it (at
+    least 2 episodes, to be paired). Only if no K is kept do the stopped ones run every
+    validation world, so the fastest is chosen on all of them. (Failures injected by
+    relabelling the candidates' real episodes.)"""
+    import dataclasses
+
+    real, calls = compress_mod.run_many, []
+    failing = {"clusters(K=1)"}
+
+    def run_many(cfg_, scenario, policy, seeds, *a, **kw):
+        rs = real(cfg_, scenario, policy, seeds, *a, **kw)
+        spec = getattr(policy, "spec", "")
+        calls.append((spec, list(seeds)))
+        if spec in failing or "all" in failing and spec.startswith("clusters("):
+            rs = [dataclasses.replace(r, success=False, outcome="timeout") for r in rs]
+        return rs
+
+    monkeypatch.setattr(compress_mod, "run_many", run_many)
+    monkeypatch.setattr(compress_mod, "REJECT_CHUNK", 1)
+    doc, _ = compress(
+        cfg,
+        hallway,
+        learned,
+        tmp_path / "a.json",
+        None,
+        "x",
+        3,
+        validation_episodes=4,
+        tolerance=1e9,
+    )
+    cands = doc["selection"]["candidates"]
+    assert [(c["clusters"], c["episodes"]) for c in cands] == [(1, 2), (2, 4)]
+    assert [s for spec, s in calls if spec == "clusters(K=1)"] == [[1001], [1002]]
+    assert doc["selection"]["chosen"] == 2
+    calls.clear()
+    failing.add("all")
+    doc, _ = compress(
+        cfg,
+        hallway,
+        learned,
+        tmp_path / "b.json",
+        None,
+        "x",
+        3,
+        validation_episodes=4,
+        tolerance=1e9,
+    )
+    cands = doc["selection"]["candidates"]
+    assert all(c["episodes"] == 4 and c["success"] == 0 for c in cands)
+    assert "kept the fastest" in doc["selection"]["reason"]
+    assert doc["selection"]["chosen"] == min(cands, key=lambda c: c["ratio"])["clusters"]
+    assert [1001, 1002, 1003, 1004] in [s for spec, s in calls if spec == "clusters(K=1)"]

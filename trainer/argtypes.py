@@ -3,7 +3,14 @@
 import argparse
 import math
 
-__all__ = ["MAX_WORKERS", "positive_int", "probability", "seed_int", "workers_int"]
+__all__ = [
+    "MAX_WORKERS",
+    "nonnegative_int",
+    "positive_int",
+    "probability",
+    "seed_int",
+    "workers_int",
+]
 
 MAX_WORKERS = 256
 """More local processes than this is a typo, not a machine (each one holds a simulator)."""
@@ -23,6 +30,11 @@ def positive_int(text: str) -> int:
     """A count (episodes, policies, workers, seeds, rounds): an integer >= 1, else a clear
     argparse error rather than a crash deep inside a run."""
     return _int_at_least(text, 1, "an integer")
+
+
+def nonnegative_int(text: str) -> int:
+    """A count where 0 means none (tuning episodes): an integer >= 0."""
+    return _int_at_least(text, 0, "an integer")
 
 
 def workers_int(text: str) -> int:

@@ -256,7 +256,8 @@ def report_lines(summary: dict, what: str) -> list[str]:
 
 def used_seeds(clusters_doc: dict, learned_doc: dict | None) -> dict[str, set[int]]:
     """The world seeds a shipped policy has seen: the learning episodes' worlds of each run it
-    averages (trainer.train.episode_seed), and its compression's sampled and validation worlds."""
+    averages (trainer.train.episode_seed), and its compression's sampled, validation and tuning
+    worlds."""
     from blurnav.trainer.train import episode_seed
 
     used = {}
@@ -271,6 +272,9 @@ def used_seeds(clusters_doc: dict, learned_doc: dict | None) -> dict[str, set[in
     sel = clusters_doc.get("selection", {})
     v0, vn = sel.get("validation_seed", 0), sel.get("validation_episodes", 0)
     used["compression validation"] = set(range(v0, v0 + vn))
+    tuning = clusters_doc.get("tuning", {})
+    t0, tn = tuning.get("seed", 0), tuning.get("episodes", 0)
+    used["compression tuning"] = set(range(t0, t0 + tn))
     return used
 
 

@@ -14,7 +14,13 @@ from pathlib import Path
 
 from blurnav.protocol.inputs import load_json
 from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import positive_int, probability, seed_int, workers_int
+from blurnav.trainer.argtypes import (
+    nonnegative_int,
+    positive_int,
+    probability,
+    seed_int,
+    workers_int,
+)
 from blurnav.trainer.config import load_config, load_drives
 from blurnav.trainer.errors import HilError
 
@@ -280,6 +286,27 @@ def _parser() -> argparse.ArgumentParser:
         help="q_regret (default): move the X-means means and choose each cluster's velocity "
         "among the actions to lower the samples' Q-regret under the nearest-mean lookup; none: "
         "X-means' means and mean velocities, the paper's (docs/choices.md)",
+    )
+    cp.add_argument(
+        "--tune-episodes",
+        type=nonnegative_int,
+        default=40,
+        help="episodes per policy of the tuning on measured time (default 40, what make "
+        "compress ships; 0: no tuning): a coordinate search over the kept clusters' velocities "
+        "and means on the tuning worlds, kept if no slower on the validation worlds",
+    )
+    cp.add_argument(
+        "--tune-seed",
+        type=seed_int,
+        default=2001,
+        help="tuning worlds: seeds S..S+N-1 (default 2001: apart from the sampled, validation "
+        "and reported worlds)",
+    )
+    cp.add_argument(
+        "--tune-evaluations",
+        type=positive_int,
+        default=48,
+        help="at most this many policies the tuning tries (default 48)",
     )
     cp.add_argument("--out", required=True, help="cluster policy to write (JSON)")
     cp.add_argument("--header", default=None, help="C header to write")
@@ -700,8 +727,10 @@ def _cmd_compress(args) -> int:
             else f" --max-clusters {args.max_clusters}"
         )
         + f" --tolerance {args.tolerance:g} --validation-seed {args.validation_seed}"
-        f" --validation-episodes {args.validation_episodes} --runtime {args.runtime}"
-        f" --out {args.out}" + (f" --header {args.header}" if args.header else "")
+        f" --validation-episodes {args.validation_episodes} --tune-episodes {args.tune_episodes}"
+        f" --tune-seed {args.tune_seed} --tune-evaluations {args.tune_evaluations}"
+        f" --runtime {args.runtime} --out {args.out}"
+        + (f" --header {args.header}" if args.header else "")
     )
     doc, samples = compress(
         cfg,
@@ -720,6 +749,9 @@ def _cmd_compress(args) -> int:
         tolerance=args.tolerance,
         validation_seed=args.validation_seed,
         validation_episodes=args.validation_episodes,
+        tune_episodes=args.tune_episodes,
+        tune_seed=args.tune_seed,
+        tune_evaluations=args.tune_evaluations,
         workers=args.workers,
         runtime=args.runtime,
     )
@@ -730,15 +762,28 @@ def _cmd_compress(args) -> int:
         f"success {100 * sel['full_success']:.0f} %"
     )
     print(f"  refined: {doc['refine']}; regret = mean Q-regret per sample of the lookup")
-    print("     K   time [s]  success  ratio   paired p  Wilcoxon p  regret")
+    print("     K  episodes  time [s]  success  ratio   paired p  Wilcoxon p  regret")
     for c in sel["candidates"]:
         mark = "  <- kept" if c["clusters"] == sel["chosen"] else ""
+        stopped = (
+            "  (stopped: fails more than the full policy)" if c["episodes"] < v1 - v0 + 1 else ""
+        )
         print(
-            f"  {c['clusters']:4d}  {c['time_s']:8.3f}  {100 * c['success']:6.0f} %  "
-            f"{c['ratio']:.3f}  {c['p_paired']:9.2g}  {c['p_wilcoxon']:10.2g}  "
-            f"{c['regret']:6.3f}{mark}"
+            f"  {c['clusters']:4d}  {c['episodes']:8d}  {c['time_s']:8.3f}  "
+            f"{100 * c['success']:6.0f} %  {c['ratio']:.3f}  {c['p_paired']:9.2g}  "
+            f"{c['p_wilcoxon']:10.2g}  {c['regret']:6.3f}{mark}{stopped}"
         )
     print(f"  kept K = {sel['chosen']}: {sel['reason']}")
+    if "tuning" in doc:
+        t = doc["tuning"]
+        s0, s1 = t["seed"], t["seed"] + t["episodes"] - 1
+        print(
+            f"  tuned on worlds {s0}..{s1}: {t['evaluations']} policies tried, geometric mean "
+            f"{t['start_gmean_s']:.3f} -> {t['tuned_gmean_s']:.3f} s with {len(t['changes'])} "
+            f"changes; validation {t['validation_untuned_s']:.3f} -> "
+            f"{t['validation_tuned_s']:.3f} s: "
+            + ("kept" if t["kept"] else "not kept (slower or less successful there)")
+        )
     k = len(doc["velocities"])
     vel = ", ".join(f"{v:.3f}" for v in doc["velocities"])
     print(f"wrote {args.out}" + (f" and {args.header}" if args.header else ""))

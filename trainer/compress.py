@@ -28,12 +28,25 @@ while that sum falls. The lookup, the file and the C runtime are unchanged; the 
 then actions.
 refine="none" keeps X-means' means and mean velocities (the paper's).
 
+Tuning (tune_episodes > 0, what make compress ships): the Q-regret is the learned policy's own
+judgement, and where it learned cautious (far states, docs/research/building.md) the clusters
+inherit that caution. So the kept model is then tuned on the time it takes: a coordinate search
+(see tune) over each cluster's velocity (the neighbouring actions) and the d and h of its mean,
+judged by the geometric mean time of `tune_episodes` episodes on tuning worlds (seeds
+tune_seed.., apart from the sampled, validation and reported worlds), run on `runtime`, at no
+lower success, within `tune_evaluations` policies. The tuned model is kept only if it is no
+slower on the validation worlds than the untuned one at no lower success; the file says how many
+policies were tried and what was kept.
+
 How many clusters: X-means on these samples splits every cluster the cap leaves room for (the
 samples lie along trajectories; see trainer/xmeans.py), so K is chosen by measurement: for
 K = 1, 2, ... up to `max_clusters`, the best-BIC model with at most K clusters is evaluated on
 validation worlds (seeds disjoint from the sampled worlds, and from those a report uses), and the
 smallest K whose mean time is within `tolerance` of the full learned policy's on the same worlds,
-at the same success rate, is kept. `clusters` fixes K instead.
+at the same success rate, is kept. `clusters` fixes K instead. A K that fails more validation
+episodes than the full policy cannot be kept, so it stops there (its row says after how many
+episodes); if no K is kept that way, those stopped run all the validation worlds before the
+fastest is chosen, so the choice is that of full evaluations.
 One sample per policy decision (every policy.decision_period).
 
 The state it clusters is the one the policy reads: a policy learned with learning.room reads h
@@ -69,7 +82,7 @@ from blurnav.sim.generator import world_for
 from blurnav.sim.scenario import Scenario
 from blurnav.trainer.cgen import policy_header, write_header
 from blurnav.trainer.config import Config
-from blurnav.trainer.evaluate import EvalSummary, run_many, summarize, worlds_name
+from blurnav.trainer.evaluate import EvalSummary, run_many, scored_times, summarize, worlds_name
 from blurnav.trainer.loop import run_episode
 from blurnav.trainer.stats import paired
 from blurnav.trainer.xmeans import xmeans
@@ -85,6 +98,7 @@ __all__ = [
     "q_regret",
     "refine",
     "table_sizes",
+    "tune",
 ]
 
 MIN_SAMPLES = 20
@@ -96,21 +110,41 @@ REFINE_STEPS = (0.2, 0.1, 0.05, 0.02, 0.01)
 REFINE_SWEEPS = 50
 """At most this many sweeps over the clusters per step size (a sweep that improves nothing ends
 the step size earlier)."""
+REJECT_CHUNK = 25
+"""Validation episodes a candidate runs between checks of its failures."""
+TUNE_STEPS = (0.2, 0.1)
+"""The tuning's steps of a mean's d and h, largest first, in the normalized lookup space."""
 
 
-def collect_samples(cfg: Config, scenario, policy, episodes: int, seed: int, runtime: str = "py"):
+def _samples_of(cfg: Config, scenario, policy, s: int, runtime: str):
+    """(d, phi, h), the last-leg flag and v_target at every decision of episode s."""
+    n = cfg.decision_ticks
+    tr = run_episode(cfg, world_for(scenario, s), policy, s, record=True, runtime=runtime).trace
+    return (
+        np.column_stack([tr["d"], tr["phi"], tr["h"]])[::n],
+        np.asarray(tr["last"], dtype=bool)[::n],
+        tr["v"][::n],
+    )
+
+
+def collect_samples(
+    cfg: Config, scenario, policy, episodes: int, seed: int, runtime: str = "py", workers: int = 1
+):
     """(d, phi, h), the last-leg flag and v_target at every decision of `episodes` greedy
     episodes (seeds seed+i) on `scenario` or, for families, on world seed+i of each
-    (sim.generator.world_for)."""
-    X, last, v = [], [], []
-    n = cfg.decision_ticks
-    for s in range(seed, seed + episodes):
-        tr = run_episode(cfg, world_for(scenario, s), policy, s, record=True, runtime=runtime).trace
-        X.append(np.column_stack([tr["d"], tr["phi"], tr["h"]])[::n])
-        last.append(np.asarray(tr["last"], dtype=bool)[::n])
-        v.append(tr["v"][::n])
-    if not X:
+    (sim.generator.world_for); in seed order on `workers` processes (the same for any number)."""
+    seeds = range(seed, seed + episodes)
+    if not seeds:
         return np.empty((0, 3)), np.empty(0, dtype=bool), np.empty(0)
+    if workers <= 1:
+        parts = [_samples_of(cfg, scenario, policy, s, runtime) for s in seeds]
+    else:
+        from joblib import Parallel, delayed
+
+        parts = Parallel(n_jobs=workers)(
+            delayed(_samples_of)(cfg, scenario, policy, s, runtime) for s in seeds
+        )
+    X, last, v = zip(*parts, strict=True)
     return np.concatenate(X), np.concatenate(last), np.concatenate(v)
 
 
@@ -207,6 +241,50 @@ def refine(
     return means, action, best
 
 
+def tune(cost, means: np.ndarray, vel: np.ndarray, actions, budget: int, steps=TUNE_STEPS):
+    """Coordinate search on measured episodes. `cost(means, vel)` -> (score, success), lower
+    score better (the mean log time). Per cluster in turn: its velocity to the next slower and the
+    next faster action, its mean's d and h one step up and down; the first change that lowers the
+    score at no lower success is kept and the search goes on from it; sweeps repeat until one
+    keeps nothing, then the next smaller step. Stops after `budget` evaluations (the start counts
+    one). Deterministic given cost. Returns (means, vel, {"evaluations", "start", "score",
+    "kept"}: the scores and each kept change in words)."""
+    acts = np.sort(np.unique(np.asarray(actions, dtype=np.float32)))
+    means, vel = np.array(means, dtype=np.float32), np.array(vel, dtype=np.float32)
+    best, success = cost(means, vel)
+    log = {"evaluations": 1, "start": best, "score": best, "kept": []}
+
+    def moves(j, step):
+        i = int(np.abs(acts - vel[j]).argmin())
+        for k in (i - 1, i + 1):
+            if 0 <= k < len(acts) and acts[k] != vel[j]:
+                v = vel.copy()
+                v[j] = acts[k]
+                yield means, v, f"v[{j}] {vel[j]:g} -> {acts[k]:g} m/s"
+        for dim, name in ((0, "d"), (2, "h")):
+            for sign in (1.0, -1.0):
+                m = means.copy()
+                m[j, dim] += np.float32(sign * step)
+                yield m, vel, f"mean[{j}].{name} {sign * step:+g}"
+
+    for step in steps:
+        for _ in range(REFINE_SWEEPS):
+            kept = False
+            for j in range(len(vel)):
+                for m, v, what in list(moves(j, step)):
+                    if log["evaluations"] >= budget:
+                        return means, vel, log
+                    score, s = cost(m, v)
+                    log["evaluations"] += 1
+                    if score < best and s >= success:
+                        best, success, means, vel, kept = score, s, m, v, True
+                        log["score"] = best
+                        log["kept"].append(what)
+            if not kept:
+                break
+    return means, vel, log
+
+
 def _mean_regret(R, N, last, means, vel, actions, period, last_count) -> float:
     """Mean Q-regret per sample of a cluster lookup; a velocity that is not an action (an X-means
     mean) counts as the nearest action."""
@@ -226,6 +304,9 @@ class Candidate:
     p_wilcoxon: float
     regret: float
     """mean Q-regret per sample of the cluster lookup (see q_regret)"""
+    episodes: int
+    """validation episodes it ran: all, or fewer where it failed more often than the full policy
+    (then it cannot be kept, and the selection stopped it)"""
 
 
 def compress(
@@ -245,6 +326,9 @@ def compress(
     tolerance: float = 0.01,
     validation_seed: int = 1001,
     validation_episodes: int = 100,
+    tune_episodes: int = 0,
+    tune_seed: int = 2001,
+    tune_evaluations: int = 48,
     workers: int = 1,
     runtime: str = "py",
     progress: bool = False,
@@ -270,13 +354,21 @@ def compress(
         raise ValueError(f"compress: clusters must be in 1..{MAX_CLUSTERS}, got {clusters}")
     if validation_episodes < 2:
         raise ValueError(f"compress: needs >= 2 validation episodes, got {validation_episodes}")
+    if tune_episodes < 0 or (tune_episodes > 0 and tune_episodes < 2):
+        raise ValueError(f"compress: tuning needs 0 (none) or >= 2 episodes, got {tune_episodes}")
+    if tune_evaluations < 1:
+        raise ValueError(f"compress: tune_evaluations must be >= 1, got {tune_evaluations}")
     sampled = range(seed, seed + episodes)
     validation = range(validation_seed, validation_seed + validation_episodes)
-    if sampled.start < validation.stop and validation.start < sampled.stop:
-        raise ValueError(
-            f"compress: the validation worlds {validation.start}..{validation.stop - 1} overlap "
-            f"the sampled worlds {sampled.start}..{sampled.stop - 1}; choose another seed"
-        )
+    tuning = range(tune_seed, tune_seed + tune_episodes)
+    worlds = [("sampled", sampled), ("validation", validation), ("tuning", tuning)]
+    for i, (a, ra) in enumerate(worlds):
+        for b, rb in worlds[i + 1 :]:
+            if len(ra) and len(rb) and ra.start < rb.stop and rb.start < ra.stop:
+                raise ValueError(
+                    f"compress: the {b} worlds {rb.start}..{rb.stop - 1} overlap the {a} worlds "
+                    f"{ra.start}..{ra.stop - 1}; choose another seed"
+                )
     outputs = [Path(out)] + ([Path(header)] if header is not None else [])
     for o in outputs:
         if os.path.realpath(o) == os.path.realpath(policy_path):
@@ -290,7 +382,7 @@ def compress(
             " the C runtime computes d to the current waypoint (eq. 7): no header for it"
         )
     source = load_json(policy_path, "policy")
-    X, last, v = collect_samples(cfg, scenario, learned, episodes, seed, runtime)
+    X, last, v = collect_samples(cfg, scenario, learned, episodes, seed, runtime, workers)
     if len(X) < MIN_SAMPLES:
         raise PolicyError(f"compress: {len(X)} samples, need at least {MIN_SAMPLES} to cluster")
     two_sets = learned.grid.last_leg
@@ -361,21 +453,42 @@ def compress(
         )
 
     full = scored(learned)
+    full_failures = round((1.0 - full.success_rate) * full.episodes)
+
+    def candidate(k, means, vel, k_last, regret, failures) -> tuple[Candidate, EvalSummary]:
+        """Model k on the validation worlds, REJECT_CHUNK episodes at a time; with `failures`
+        (not None) it stops once it has failed more often than that, when it can no longer
+        match the full policy's success (the selection below would not keep it)."""
+        policy = policy_of(means, vel, k_last, f"clusters(K={k})")
+        rs: list = []
+        step = len(seeds) if failures is None else REJECT_CHUNK
+        for i in range(0, len(seeds), step):
+            rs += run_many(
+                cfg, scenario, policy, seeds[i : i + step], workers, progress, runtime=runtime
+            )
+            if failures is not None and len(rs) >= 2 and sum(not r.success for r in rs) > failures:
+                break
+        ev = summarize(policy.spec, scenario, validation_seed, rs)
+        pr = paired(ev.times_s, full.times_s[: len(rs)])
+        c = Candidate(
+            k, ev.time_mean_s, ev.success_rate, pr.ratio, pr.p, pr.p_wilcoxon, regret, len(rs)
+        )
+        return c, ev
+
     tried: dict[int, tuple] = {}
     candidates: list[Candidate] = []
     chosen = None
+    select = clusters is None
     for cap in [clusters] if clusters is not None else range(1, max_clusters + 1):
         means, vel, counts, labels, k_last, bics = model(cap)
         k = len(vel)
         if k in tried:  # the cap did not bind: the same best-BIC model as a smaller cap
             continue
         regret = _mean_regret(R, N, last, means, vel, act32, period, k_last)
-        ev = scored(policy_of(means, vel, k_last, f"clusters(K={k})"))
-        pr = paired(ev.times_s, full.times_s)
-        c = Candidate(k, ev.time_mean_s, ev.success_rate, pr.ratio, pr.p, pr.p_wilcoxon, regret)
-        tried[k] = (means, vel, counts, labels, k_last, bics)
+        c, ev = candidate(k, means, vel, k_last, regret, full_failures if select else None)
+        tried[k] = (means, vel, counts, labels, k_last, bics, ev)
         candidates.append(c)
-        if clusters is None and c.ratio <= 1.0 + tolerance and c.success >= full.success_rate:
+        if select and c.ratio <= 1.0 + tolerance and c.success >= full.success_rate:
             chosen = c
             break
     if clusters is not None:
@@ -387,12 +500,57 @@ def compress(
             f"worlds at its success rate"
         )
     else:
+        # the fastest is chosen on all the validation worlds: finish those stopped early
+        for i, c in enumerate(candidates):
+            if c.episodes < len(seeds):
+                means, vel, counts, labels, k_last, bics, _ = tried[c.clusters]
+                candidates[i], ev = candidate(c.clusters, means, vel, k_last, c.regret, None)
+                tried[c.clusters] = (means, vel, counts, labels, k_last, bics, ev)
         chosen = min(candidates, key=lambda c: (c.success < full.success_rate, c.ratio))
         reason = (
             f"no K <= {max_clusters * len(sets)} came within {100 * tolerance:g} % of the full "
             "policy; kept the fastest"
         )
-    means, vel, counts, labels, k_last, bics = tried[chosen.clusters]
+    means, vel, counts, labels, k_last, bics, chosen_ev = tried[chosen.clusters]
+    tuned = None
+    if tune_episodes:
+        tune_seeds = list(tuning)
+
+        def cost(m, v):
+            rs = run_many(
+                cfg,
+                scenario,
+                policy_of(m, v, k_last, "tuning"),
+                tune_seeds,
+                workers,
+                runtime=runtime,
+            )
+            return float(np.log(scored_times(rs, scenario)).mean()), float(
+                np.mean([r.success for r in rs])
+            )
+
+        m2, v2, log = tune(cost, means, vel, learned.actions, tune_evaluations)
+        before = chosen_ev
+        after = scored(policy_of(m2, v2, k_last, "tuned"))
+        keep = after.time_mean_s <= before.time_mean_s and after.success_rate >= before.success_rate
+        tuned = {
+            "seed": tune_seed,
+            "episodes": tune_episodes,
+            "budget": tune_evaluations,
+            "evaluations": log["evaluations"],
+            "start_gmean_s": round(math.exp(log["start"]), 6),
+            "tuned_gmean_s": round(math.exp(log["score"]), 6),
+            "changes": log["kept"],
+            "validation_untuned_s": before.time_mean_s,
+            "validation_tuned_s": after.time_mean_s,
+            "validation_untuned_success": before.success_rate,
+            "validation_tuned_success": after.success_rate,
+            "kept": bool(keep),
+        }
+        if keep:
+            means, vel = m2, v2
+            labels = _set_cells(N, last, means, period, k_last)
+            counts = [int(n) for n in np.bincount(labels, minlength=len(vel))]
     doc = {
         "format": CLUSTER_FORMAT,
         "format_version": CLUSTER_VERSION,
@@ -425,6 +583,8 @@ def compress(
         "velocities": vel.tolist(),
         "counts": counts,
     }
+    if tuned is not None:  # absent: not tuned
+        doc["tuning"] = tuned
     if k_last is not None:  # absent: one set of clusters for every leg
         doc["last_count"] = k_last
     if learned.room:  # absent: eq. 9's h

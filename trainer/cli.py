@@ -21,6 +21,7 @@ from blurnav.trainer.argtypes import (
     seed_int,
     workers_int,
 )
+from blurnav.trainer.commands import world
 from blurnav.trainer.config import load_config, load_drives
 from blurnav.trainer.errors import HilError
 
@@ -388,6 +389,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", default="results/sweep", help="output folder")
     _common(sw)
     _backend_args(sw)
+    world.add_subparser(sub)
     for command in sub.choices.values():  # the one --debug, on every command
         command.add_argument("--debug", action="store_true", help="show tracebacks")
     return ap
@@ -975,6 +977,7 @@ COMMANDS = {
     "reproduce": _cmd_reproduce,
     "sweep": _cmd_sweep,
     "train": _cmd_train,
+    world.NAME: world.run,
 }
 
 

@@ -28,12 +28,13 @@ $(STAMP): requirements.txt pyproject.toml setup.py runtime_py/cbuild.py sim/cbui
 
 venv: $(STAMP)  ## the virtual environment, from requirements.txt
 
-lint: $(STAMP)  ## ruff check and format check
+lint: $(STAMP)  ## ruff check and format check, and the repository checks (README, results/, manifest, import layout)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/python -m pytest -p no:cacheprovider -m repo tests/test_readme.py tests/test_results.py tests/test_layout.py
 
 test: lint  ## lint and the test suite (tests/), on two processes (pytest-xdist; a test file stays in one)
-	$(BIN)/python -m pytest -n 2 --dist loadfile
+	$(BIN)/python -m pytest -n 2 --dist loadfile -m "not repo"
 
 research-test: $(STAMP)  ## the research probes' tests (research/tests/), on two processes
 	$(BIN)/python -m pytest -n 2 --dist load research/tests

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.repo
+
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("sim", "protocol", "runtime_py", "trainer")
 """Folder X is the sub-package blurnav.X."""

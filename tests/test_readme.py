@@ -6,6 +6,8 @@ import pytest
 
 from tools import readme_tables
 
+pytestmark = pytest.mark.repo
+
 
 @pytest.mark.parametrize("path", [readme_tables.README, readme_tables.DOCS_RESULTS], ids=str)
 def test_every_results_table_is_made_from_results(path):

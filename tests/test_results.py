@@ -21,6 +21,7 @@ def _tracked() -> list[Path]:
     return [ROOT / f for f in out]
 
 
+@pytest.mark.repo
 def test_results_are_summaries_not_caches():
     files = _tracked()
     assert 0 < len(files) <= 150
@@ -34,10 +35,12 @@ def test_results_are_summaries_not_caches():
     assert caches == []
 
 
+@pytest.mark.repo
 def test_the_manifest_matches_the_kept_results():
     assert manifest.check() == [], "python -m tools.manifest rewrites it"
 
 
+@pytest.mark.repo
 def test_a_changed_result_shows_in_the_manifest(tmp_path, monkeypatch):
     (tmp_path / "a.json").write_text("{}\n")
     monkeypatch.setattr(manifest, "RESULTS", tmp_path)

@@ -364,34 +364,21 @@ def test_a_k_failing_more_than_the_full_policy_stops_and_runs_on_only_if_none_is
 
     monkeypatch.setattr(compress_mod, "run_many", run_many)
     monkeypatch.setattr(compress_mod, "REJECT_CHUNK", 1)
-    doc, _ = compress(
-        cfg,
-        hallway,
-        learned,
-        tmp_path / "a.json",
-        None,
-        "x",
-        3,
-        validation_episodes=4,
-        tolerance=1e9,
-    )
+
+    def select(name):
+        out = tmp_path / f"{name}.json"
+        return compress(
+            cfg, hallway, learned, out, None, "x", 3, validation_episodes=4, tolerance=1e9
+        )[0]
+
+    doc = select("a")
     cands = doc["selection"]["candidates"]
     assert [(c["clusters"], c["episodes"]) for c in cands] == [(1, 2), (2, 4)]
     assert [s for spec, s in calls if spec == "clusters(K=1)"] == [[1001], [1002]]
     assert doc["selection"]["chosen"] == 2
     calls.clear()
     failing.add("all")
-    doc, _ = compress(
-        cfg,
-        hallway,
-        learned,
-        tmp_path / "b.json",
-        None,
-        "x",
-        3,
-        validation_episodes=4,
-        tolerance=1e9,
-    )
+    doc = select("b")
     cands = doc["selection"]["candidates"]
     assert all(c["episodes"] == 4 and c["success"] == 0 for c in cands)
     assert "kept the fastest" in doc["selection"]["reason"]

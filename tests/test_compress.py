@@ -384,3 +384,21 @@ def test_a_k_failing_more_than_the_full_policy_stops_and_runs_on_only_if_none_is
     assert "kept the fastest" in doc["selection"]["reason"]
     assert doc["selection"]["chosen"] == min(cands, key=lambda c: c["ratio"])["clusters"]
     assert [1001, 1002, 1003, 1004] in [s for spec, s in calls if spec == "clusters(K=1)"]
+
+
+def test_the_tuning_reruns_only_episodes_a_change_alters_and_gets_what_rerunning_all_gets(
+    tmp_path, learned, cfg, hallway, monkeypatch
+):
+    """An episode none of whose decisions a change alters is taken as it was: the tuning ends
+    exactly where running every episode for every policy ends, having run fewer."""
+    kw = dict(tune_episodes=6, tune_seed=2001, tune_evaluations=12, validation_episodes=4)
+    doc, _ = compress(cfg, hallway, learned, tmp_path / "a.json", None, "x", 3, **kw)
+    monkeypatch.setattr(compress_mod._Replays, "_same", lambda self, policy, episode: False)
+    every, _ = compress(cfg, hallway, learned, tmp_path / "b.json", None, "x", 3, **kw)
+    t, e = doc["tuning"], every["tuning"]
+    assert e["episodes_run"] == 6 * e["evaluations"]
+    assert t["episodes_run"] < e["episodes_run"], "some episodes were taken as they were"
+    assert {k: v for k, v in t.items() if k != "episodes_run"} == {
+        k: v for k, v in e.items() if k != "episodes_run"
+    }
+    assert doc["means"] == every["means"] and doc["velocities"] == every["velocities"]

@@ -110,7 +110,7 @@ REFINE_STEPS = (0.2, 0.1, 0.05, 0.02, 0.01)
 REFINE_SWEEPS = 50
 """At most this many sweeps over the clusters per step size (a sweep that improves nothing ends
 the step size earlier)."""
-REJECT_CHUNK = 25
+REJECT_CHUNK = 10
 """Validation episodes a candidate runs between checks of its failures."""
 TUNE_STEPS = (0.2, 0.1)
 """The tuning's steps of a mean's d and h, largest first, in the normalized lookup space."""
@@ -241,17 +241,23 @@ def refine(
     return means, action, best
 
 
-def tune(cost, means: np.ndarray, vel: np.ndarray, actions, budget: int, steps=TUNE_STEPS):
+def tune(
+    cost, means: np.ndarray, vel: np.ndarray, actions, budget: int, steps=TUNE_STEPS, on_keep=None
+):
     """Coordinate search on measured episodes. `cost(means, vel)` -> (score, success), lower
     score better (the mean log time). Per cluster in turn: its velocity to the next slower and the
     next faster action, its mean's d and h one step up and down; the first change that lowers the
     score at no lower success is kept and the search goes on from it; sweeps repeat until one
     keeps nothing, then the next smaller step. Stops after `budget` evaluations (the start counts
-    one). Deterministic given cost. Returns (means, vel, {"evaluations", "start", "score",
-    "kept"}: the scores and each kept change in words)."""
+    one). Deterministic given cost. `on_keep()`, if given, is called after the start and after
+    each change kept, before the next evaluation (the cost's last call is then the kept one).
+    Returns (means, vel, {"evaluations", "start", "score", "kept"}: the scores and each kept
+    change in words)."""
     acts = np.sort(np.unique(np.asarray(actions, dtype=np.float32)))
     means, vel = np.array(means, dtype=np.float32), np.array(vel, dtype=np.float32)
     best, success = cost(means, vel)
+    if on_keep is not None:
+        on_keep()
     log = {"evaluations": 1, "start": best, "score": best, "kept": []}
 
     def moves(j, step):
@@ -280,9 +286,118 @@ def tune(cost, means: np.ndarray, vel: np.ndarray, actions, budget: int, steps=T
                         best, success, means, vel, kept = score, s, m, v, True
                         log["score"] = best
                         log["kept"].append(what)
+                        if on_keep is not None:
+                            on_keep()
             if not kept:
                 break
     return means, vel, log
+
+
+class _Recorded:
+    """A cluster policy that keeps the state and velocity of every decision it makes, looked up
+    as the navigator would look it up (in C on the C runtime)."""
+
+    def __init__(self, policy: ClusterPolicy, runtime: str):
+        self.policy, self.runtime = policy, runtime
+        self.spec, self.room, self.goal_distance = policy.spec, policy.room, policy.goal_distance
+        self.seen = policy.seen
+        self.rows: list[tuple] = []
+        self._lookup = None
+
+    def __call__(self, f: Features) -> float:
+        if self._lookup is None:
+            from blurnav.runtime_py.c_core import CClusterPolicy
+
+            self._lookup = CClusterPolicy(self.policy) if self.runtime == "c" else self.policy
+        v = self._lookup(f)
+        self.rows.append((f.d, f.phi, f.h, f.last, v))
+        return v
+
+
+def _tuning_episode(cfg: Config, scenario, policy: ClusterPolicy, seed: int, runtime: str):
+    """One tuning episode: its result and the states, leg flags and velocities of its
+    decisions."""
+    rec = _Recorded(policy, runtime)
+    r = run_episode(cfg, world_for(scenario, seed), rec, seed, runtime=runtime)
+    rows = np.array([x[:3] for x in rec.rows], dtype=np.float64).reshape(-1, 3)
+    last = np.array([x[3] for x in rec.rows], dtype=bool)
+    return r, rows, last, np.array([x[4] for x in rec.rows], dtype=np.float64)
+
+
+TIE = 1e-6
+"""Squared lookup distances closer than this (relative) to another cluster's count as a tie: the
+runtime might pick either, so the episode is run again."""
+
+
+class _Replays:
+    """The tuning's cost: the geometric mean time and the success of the tuning episodes, where
+    an episode is run again only if the changed clusters would make another decision somewhere
+    along it. Every decision of the last kept policy's episodes is stored (its state and the
+    velocity chosen); where the new lookup gives each of them the same velocity, and no state
+    lies on a tie between two clusters, the episode's decisions, hence its whole run (the seed
+    fixes every draw), are the same, and its result is taken as it was."""
+
+    def __init__(self, cfg, scenario, seeds, workers, runtime, normalize, period, k_last):
+        self.cfg, self.scenario, self.seeds = cfg, scenario, list(seeds)
+        self.workers, self.runtime = workers, runtime
+        self.normalize, self.period, self.k_last = normalize, period, k_last
+        self.kept: dict[int, tuple] | None = None
+        self.last: dict[int, tuple] | None = None
+        self.runs = 0
+        """Episodes run (the evaluations' total would be evaluations x episodes)."""
+
+    def _run(self, policy, seeds: list[int]) -> list[tuple]:
+        self.runs += len(seeds)
+        if self.workers <= 1 or len(seeds) < 2:
+            return [
+                _tuning_episode(self.cfg, self.scenario, policy, s, self.runtime) for s in seeds
+            ]
+        from joblib import Parallel, delayed
+
+        return Parallel(n_jobs=self.workers)(
+            delayed(_tuning_episode)(self.cfg, self.scenario, policy, s, self.runtime)
+            for s in seeds
+        )
+
+    def _same(self, policy: ClusterPolicy, episode: tuple) -> bool:
+        _, X, last, v = episode
+        if len(X) == 0:
+            return True
+        N = self.normalize(X)
+        sets = [(last, slice(0, self.k_last)), (~last, slice(self.k_last, None))]
+        if self.k_last is None:
+            sets = [(np.ones(len(X), dtype=bool), slice(None))]
+        for rows, part in sets:
+            if not rows.any():
+                continue
+            means, vel = policy.means[part], policy.velocities[part]
+            diff = N[rows][:, None, :] - means[None, :, :]
+            diff[..., 1] = wrapped_size(diff[..., 1], self.period)
+            sq = diff * diff
+            dist = (sq[..., 0] + sq[..., 1]) + sq[..., 2]
+            if np.any(np.abs(vel[dist.argmin(axis=1)] - v[rows]) > 1e-6):
+                return False
+            if len(means) > 1:
+                two = np.partition(dist, 1, axis=1)[:, :2].astype(np.float64)
+                if np.any(two[:, 1] - two[:, 0] <= TIE * (1.0 + two[:, 0])):
+                    return False
+        return True
+
+    def __call__(self, policy: ClusterPolicy) -> tuple[float, float]:
+        if self.kept is None:
+            again = self.seeds
+        else:
+            again = [s for s in self.seeds if not self._same(policy, self.kept[s])]
+        episodes = dict(self.kept or {})
+        episodes.update(zip(again, self._run(policy, again), strict=True))
+        self.last = episodes
+        rs = [episodes[s][0] for s in self.seeds]
+        times = scored_times(rs, self.scenario)
+        return float(np.log(times).mean()), float(np.mean([r.success for r in rs]))
+
+    def keep(self) -> None:
+        """The last policy evaluated is the one kept."""
+        self.kept = self.last
 
 
 def _mean_regret(R, N, last, means, vel, actions, period, last_count) -> float:
@@ -514,22 +629,17 @@ def compress(
     means, vel, counts, labels, k_last, bics, chosen_ev = tried[chosen.clusters]
     tuned = None
     if tune_episodes:
-        tune_seeds = list(tuning)
+        probe = policy_of(means, vel, k_last, "tuning")
+        replays = _Replays(
+            cfg, scenario, list(tuning), workers, runtime, probe.normalized, period, k_last
+        )
 
         def cost(m, v):
-            rs = run_many(
-                cfg,
-                scenario,
-                policy_of(m, v, k_last, "tuning"),
-                tune_seeds,
-                workers,
-                runtime=runtime,
-            )
-            return float(np.log(scored_times(rs, scenario)).mean()), float(
-                np.mean([r.success for r in rs])
-            )
+            return replays(policy_of(m, v, k_last, "tuning"))
 
-        m2, v2, log = tune(cost, means, vel, learned.actions, tune_evaluations)
+        m2, v2, log = tune(
+            cost, means, vel, learned.actions, tune_evaluations, on_keep=replays.keep
+        )
         before = chosen_ev
         after = scored(policy_of(m2, v2, k_last, "tuned"))
         keep = after.time_mean_s <= before.time_mean_s and after.success_rate >= before.success_rate
@@ -538,6 +648,7 @@ def compress(
             "episodes": tune_episodes,
             "budget": tune_evaluations,
             "evaluations": log["evaluations"],
+            "episodes_run": replays.runs,
             "start_gmean_s": round(math.exp(log["start"]), 6),
             "tuned_gmean_s": round(math.exp(log["score"]), 6),
             "changes": log["kept"],

@@ -347,6 +347,8 @@ class _Replays:
         """Episodes run (the evaluations' total would be evaluations x episodes)."""
 
     def _run(self, policy, seeds: list[int]) -> list[tuple]:
+        """The episodes of `seeds`, in that order; on the workers the longest first (by the
+        kept policy's times), so that no long one is left to run alone at the end."""
         self.runs += len(seeds)
         if self.workers <= 1 or len(seeds) < 2:
             return [
@@ -354,10 +356,14 @@ class _Replays:
             ]
         from joblib import Parallel, delayed
 
-        return Parallel(n_jobs=self.workers)(
+        kept = self.kept or {}
+        order = sorted(seeds, key=lambda s: -kept[s][0].time_s if s in kept else 0.0)
+        done = Parallel(n_jobs=self.workers, batch_size=1)(
             delayed(_tuning_episode)(self.cfg, self.scenario, policy, s, self.runtime)
-            for s in seeds
+            for s in order
         )
+        by_seed = dict(zip(order, done, strict=True))
+        return [by_seed[s] for s in seeds]
 
     def _same(self, policy: ClusterPolicy, episode: tuple) -> bool:
         _, X, last, v = episode

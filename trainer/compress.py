@@ -217,8 +217,10 @@ def refine(
     k, n_actions = len(means), regret.shape[1]
 
     def best_actions(m):
-        per_cell = np.zeros((k, n_actions))
-        np.add.at(per_cell, cells(N, m, period), regret)
+        c = cells(N, m, period)  # per action, the samples' regret summed by cell, in order
+        per_cell = np.stack(
+            [np.bincount(c, weights=regret[:, a], minlength=k) for a in range(n_actions)], axis=1
+        )
         return per_cell.argmin(axis=1), float(per_cell.min(axis=1).sum())
 
     means = np.array(means, dtype=np.float32)

@@ -43,12 +43,23 @@ def _floats(text: str) -> tuple[float, ...]:
 def _config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=None, help="config TOML (default configs/blurnav.toml)")
     p.add_argument(
+        "--robot",
+        default=None,
+        help="robot file (a name in configs/robots/ or a path): body, wheels, limits, camera "
+        "and odometry over the config's, before --set (default: the config's robot)",
+    )
+    p.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="SECTION.KEY=VALUE",
         help="override one config value (repeatable), e.g. --set world.landmark_density=10",
     )
+
+
+def _cfg(args):
+    """The config of a command's --config, --robot and --set."""
+    return load_config(args.config, args.set, args.robot)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -413,7 +424,7 @@ def _cmd_hil(args) -> int:
         raise ValueError("--log records one run: use it with --episodes 1")
     if args.drives is not None and args.motor_profile != "cia402":
         raise ValueError("--drives describes CiA 402 drives: use it with --motor-profile cia402")
-    cfg = load_config(args.config, args.set)
+    cfg = _cfg(args)
     drives = load_drives(args.drives) if args.motor_profile == "cia402" else None
     scenario = load_scenario(args.scenario)
     check_fits_protocol(scenario)
@@ -496,7 +507,7 @@ def _cmd_eval(args) -> int:
     from blurnav.trainer.loop import run_episode
     from blurnav.trainer.worlds import resolve_worlds
 
-    cfg = load_config(args.config, args.set)
+    cfg = _cfg(args)
     scenario, _ = resolve_worlds(args.scenario, args.family)
     parse_policy(args.policy, cfg.policy)
     s = evaluate(
@@ -559,7 +570,7 @@ def _cmd_check(args) -> int:
         verdict,
     )
 
-    cfg = load_config(args.config, args.set)
+    cfg = _cfg(args)
     policy = ClusterPolicy.load(args.clusters)
     doc = load_json(args.clusters, "cluster policy")
     learned = None
@@ -646,7 +657,7 @@ def _cmd_train(args) -> int:
             f"{ckpt}: an interrupted run's checkpoint; --resume continues it, "
             "deleting it starts over"
         )
-    cfg = load_config(args.config, args.set)
+    cfg = _cfg(args)
     if args.family is not None:
         from blurnav.sim.generator import load_family
 
@@ -717,7 +728,7 @@ def _cmd_compress(args) -> int:
     from blurnav.trainer.compress import compress, table_sizes
     from blurnav.trainer.worlds import resolve_worlds
 
-    cfg = load_config(args.config, args.set)
+    cfg = _cfg(args)
     scenario, which = resolve_worlds(args.scenario, args.family, args.policy)
     print(f"compress: sampling and validating on {which}")
     command = (
@@ -817,10 +828,11 @@ def _cmd_header(args) -> int:
     if args.drives is not None and args.params is None:
         raise ValueError("--drives is for the parameter header: give --params too")
     if args.params is not None:
-        cfg = load_config(args.config, args.set)
+        cfg = _cfg(args)
         drives = load_drives(args.drives) if args.drives is not None else None
         cmd = f"blurnav header --params {args.params}"
         cmd += f" --config {args.config}" if args.config else ""
+        cmd += f" --robot {args.robot}" if args.robot else ""
         cmd += f" --drives {args.drives}" if args.drives else ""
         cmd += "".join(f" --set {x}" for x in args.set)
         write_header(params_header(cfg, drives, cmd), args.params)
@@ -947,7 +959,7 @@ def _cmd_sweep(args) -> int:
 
     if args.episodes < 2:
         raise ValueError("a sweep compares policies by Welch's test: it needs --episodes >= 2")
-    cfg = load_config(args.config, args.set)
+    cfg = _cfg(args)
     scenario = load_scenario(args.scenario)
     result = run_sweep(
         cfg,

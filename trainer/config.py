@@ -212,13 +212,58 @@ def _read_toml(path: Path, chain: tuple[Path, ...]) -> dict:
     return merged
 
 
+ROBOT_DIR = DEFAULT_CONFIG.parent / "robots"
+ROBOT_WORLD_KEYS = (
+    "dt",
+    "yaw_error_deg_per_m",
+    "wheel_slip_rel",
+    "wheel_slip_abs",
+    "range_std",
+    "bearing_std",
+)
+"""The [world] keys a robot file may set: the camera's period, its odometry's and its camera's
+errors. The rest of [world] is the floor's and the simulation's."""
+
+
+def apply_robot(data: dict, robot: str | Path) -> None:
+    """A robot file (configs/robots/*.toml, or a path) over the config's tables: `name`, and the
+    tables [robot] (body, wheels, limits, the camera's footprint), [blur] (eq. 13, the camera's
+    detection model) and [world] with ROBOT_WORLD_KEYS only, each key one the config has. One
+    ConfigError line for anything else."""
+    path = Path(robot)
+    if not path.suffix and not path.exists():
+        path = ROBOT_DIR / f"{robot}.toml"
+    r = _load_toml(path, "robot file")
+    allowed = {"robot": None, "blur": None, "world": ROBOT_WORLD_KEYS}
+    for key, table in r.items():
+        if key == "name":
+            if not isinstance(table, str) or not table:
+                raise ConfigError(f"{path}: name must be a non-empty string")
+            continue
+        if key not in allowed or not isinstance(table, dict):
+            raise ConfigError(
+                f"{path}: a robot file has name, [robot], [blur] and [world] "
+                f"({', '.join(ROBOT_WORLD_KEYS)}); got {key!r}"
+            )
+        for name, value in table.items():
+            ok = allowed[key]
+            if name not in data.get(key, {}) or (ok is not None and name not in ok):
+                raise ConfigError(f"{path}: [{key}] {name!r} is not a key a robot file sets")
+            data[key][name] = value
+
+
 def load_config(
-    path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()
+    path: str | Path | None = None,
+    overrides: list[str] | tuple[str, ...] = (),
+    robot: str | Path | None = None,
 ) -> Config:
     """Load the config (default configs/blurnav.toml; a top-level `base` reads another config
-    first, see _read_toml), then apply `section.key=value` overrides."""
+    first, see _read_toml), then the robot file over it (apply_robot), then apply
+    `section.key=value` overrides."""
     path = Path(path) if path is not None else DEFAULT_CONFIG
     data = _read_toml(path, ())
+    if robot is not None:
+        apply_robot(data, robot)
     for text in overrides:
         section, name, value = _parse_override(text)
         if not isinstance(data.get(section), dict):
@@ -237,7 +282,8 @@ def load_config(
         if name not in data:
             raise ConfigError(f"{path}: missing section [{name}]")
         built[name] = build_section(cls, data[name], f"{path} [{name}]")
-    cfg = Config(**built, source=str(path), raw=data)
+    source = str(path) if robot is None else f"{path} with the robot {robot}"
+    cfg = Config(**built, source=source, raw=data)
     ratio = cfg.policy.decision_period / cfg.world.dt
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise ConfigError(

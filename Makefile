@@ -15,7 +15,7 @@ CLUSTERS_OUT ?= results/policy.clusters.json
 NAV_POLICY_HEADER ?= runtime_c/generated/nav_policy_data.h
 CC       ?= gcc
 
-.PHONY: venv lint test research-test train compress building sweep reproduce results hil hil-cia402 hil-memory socketcan compression bench \
+.PHONY: venv lint test research-test train compress building map sweep reproduce results hil hil-cia402 hil-memory socketcan compression bench \
   runtime-c c-check codec firmware firmware-test flash clean
 
 # The install builds the C extensions (setup.py), so it reruns when their C sources or the DBC change.
@@ -56,6 +56,14 @@ building: $(STAMP)  ## the shipped cluster policy (C runtime) against the rules 
 	$(BIN)/blurnav check --config $(CONFIG) --clusters $(CLUSTERS_OUT) --family $(CHECK_FAMILIES) \
 	  --scenario $(CHECK_SCENARIOS) --episodes 100 --seed 5001 --also learned:$(POLICY_OUT) \
 	  --also learned:results/policy_hallway.json --workers 2 --out results/building
+
+map: $(STAMP)  ## a policy learned and compressed on the office map's worlds (configs/families/office_map.toml), it and the shipped one against the rules swept there (results/map)
+	$(BIN)/blurnav train --config $(CONFIG) --family office_map --episodes $(EPISODES) --seed $(SEED) \
+	  --runs $(RUNS) --runs-dir build/map/runs --workers 2 --runtime c --out build/map/policy.json
+	$(BIN)/blurnav compress --config $(CONFIG) --policy build/map/policy.json --episodes 100 \
+	  --seed $(SEED) --workers 2 --out build/map/policy.clusters.json
+	$(BIN)/blurnav check --config $(CONFIG) --clusters build/map/policy.clusters.json --family office_map \
+	  --episodes 100 --seed 5001 --also clusters:$(CLUSTERS_OUT) --workers 2 --out results/map
 
 sweep: $(STAMP)  ## constant and dual-mode baselines on hallway (Fig. 7a, 7c)
 	$(BIN)/blurnav sweep --config $(CONFIG) --scenario hallway --episodes 100 --seed $(SEED) --runtime c \

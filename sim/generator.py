@@ -15,17 +15,27 @@ each range is drawn uniformly per world (the width and density once per world, a
 """
 
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from blurnav.sim.scenario import MAX_DENSITY, Scenario, ScenarioError, outline, read_named_toml
+from blurnav.sim.scenario import (
+    MAX_DENSITY,
+    Scenario,
+    ScenarioError,
+    outline,
+    path_timeout,
+    read_named_toml,
+)
 
 __all__ = [
+    "FAMILIES",
     "FAMILY_DIR",
     "MIN_GAP",
     "Family",
+    "MapFamily",
     "family_from_dict",
     "generate",
     "load_family",
@@ -43,11 +53,10 @@ MIN_WIDTH = 1.0
 MAX_TRIES = 200
 """Draws of one leg before its path is drawn again, and of a path before the family is refused
 as too crowded to draw from."""
-SLOWEST = 0.1
-"""m/s, the slowest action: the timeout leaves room to drive the path at it."""
 
-_KINDS = ("corridor", "open")
+_KINDS = ("corridor", "open", "map")
 _KEYS = {"name", "kind", "legs", "leg_length", "width", "landmark_density"}
+_MAP_KEYS = {"name", "kind", "map", "clearance", "distance", "landmark_density"}
 
 
 @dataclass(frozen=True)
@@ -58,6 +67,28 @@ class Family:
     leg_length: tuple[float, float]
     width: tuple[float, float]
     landmark_density: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class MapFamily:
+    """Worlds on one occupancy map (sim.occupancy.family_world): a start and goal drawn per
+    world. Its file: name, kind = "map", map (a map_server YAML file, relative to the family
+    file), clearance (m a path keeps from walls), distance [min, max] (m between start and
+    goal, in a straight line), landmark_density [min, max] /m²."""
+
+    name: str
+    kind: str
+    map: str
+    """The map's YAML file, absolute."""
+    map_sha256: str
+    """Its digest (sim.occupancy.map_digest) when the family was read: an edited map is refused."""
+    clearance: float
+    distance: tuple[float, float]
+    landmark_density: tuple[float, float]
+
+
+FAMILIES = (Family, MapFamily)
+"""The types of a family: generated corridors and bands, or worlds on a map."""
 
 
 def _range(data, key: str, where: str, lo: float, hi: float, integer: bool = False):
@@ -87,6 +118,8 @@ def family_from_dict(data, where: str) -> Family:
     as load_family checks a file: one ScenarioError line naming `where`."""
     if not isinstance(data, dict):
         raise ScenarioError(f"{where}: a family must be a table of {', '.join(sorted(_KEYS))}")
+    if data.get("kind") == "map":
+        return _map_family(data, where)
     if set(data) != _KEYS:
         extra, missing = sorted(set(data) - _KEYS), sorted(_KEYS - set(data))
         raise ScenarioError(f"{where}: unknown key(s) {extra}, missing key(s) {missing}")
@@ -100,6 +133,42 @@ def family_from_dict(data, where: str) -> Family:
         legs=_range(data, "legs", where, 1, 20, integer=True),
         leg_length=_range(data, "leg_length", where, 1.0, 100.0),
         width=_range(data, "width", where, MIN_WIDTH, 20.0),
+        landmark_density=_range(data, "landmark_density", where, 1.0, MAX_DENSITY),
+    )
+
+
+def _map_family(data: dict, where: str) -> MapFamily:
+    from blurnav.sim.occupancy import map_digest
+
+    given = set(data) - {"map_sha256"}  # a policy file's copy carries the digest
+    if given != _MAP_KEYS:
+        extra, missing = sorted(given - _MAP_KEYS), sorted(_MAP_KEYS - given)
+        raise ScenarioError(f"{where}: unknown key(s) {extra}, missing key(s) {missing}")
+    if not isinstance(data["name"], str) or not data["name"]:
+        raise ScenarioError(f"{where}: name must be a non-empty string")
+    if not isinstance(data["map"], str) or not data["map"]:
+        raise ScenarioError(f"{where}: map must be a map_server YAML file name")
+    path = Path(data["map"])
+    if not path.is_absolute():
+        path = Path(where).parent / path
+    path = Path(os.path.realpath(path))
+    c = data["clearance"]
+    if isinstance(c, bool) or not isinstance(c, int | float) or not 0.05 <= c <= 5.0:
+        raise ScenarioError(f"{where}: clearance must be a number in [0.05, 5] m, got {c!r}")
+    digest = map_digest(path)
+    recorded = data.get("map_sha256", digest)
+    if recorded != digest:
+        raise ScenarioError(
+            f"{where}: the map {path} changed since this family was read (sha256 "
+            f"{str(recorded)[:12]}, now {digest[:12]})"
+        )
+    return MapFamily(
+        name=data["name"],
+        kind="map",
+        map=str(path),
+        map_sha256=digest,
+        clearance=float(c),
+        distance=_range(data, "distance", where, 0.1, 1000.0),
         landmark_density=_range(data, "landmark_density", where, 1.0, MAX_DENSITY),
     )
 
@@ -148,8 +217,12 @@ def _path(rng, legs: int, lengths, half: float):
     return points
 
 
-def generate(family: Family, seed: int) -> Scenario:
+def generate(family: "Family | MapFamily", seed: int) -> Scenario:
     """The world `seed` of `family`: the same seed, the same world."""
+    if isinstance(family, MapFamily):
+        from blurnav.sim.occupancy import family_world
+
+        return family_world(family, seed)
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x6E6176]))
     width = float(rng.uniform(*family.width))
     density = float(rng.uniform(*family.landmark_density))
@@ -169,7 +242,7 @@ def generate(family: Family, seed: int) -> Scenario:
     path = sum(math.dist(a, b) for a, b in zip(points, points[1:], strict=False))
     return Scenario(
         name=f"{family.name}-{seed}",
-        timeout_s=float(math.ceil(1.5 * path / SLOWEST + 30.0)),
+        timeout_s=path_timeout(path),
         start=(0.0, 0.0, 0.0),
         waypoints=tuple(points[1:]),
         walls=tuple(outline(mapped)) if family.kind == "corridor" else (),
@@ -184,8 +257,8 @@ def world_for(worlds: "Scenario | Family | tuple[Family, ...]", seed: int) -> Sc
     world `seed` of family seed mod their number (one world per episode)."""
     if isinstance(worlds, Scenario):
         return worlds
-    families = (worlds,) if isinstance(worlds, Family) else tuple(worlds)
-    if not families or not all(isinstance(f, Family) for f in families):
+    families = (worlds,) if isinstance(worlds, FAMILIES) else tuple(worlds)
+    if not families or not all(isinstance(f, FAMILIES) for f in families):
         raise ValueError(f"expected a Scenario, a Family or Families, got {worlds!r}")
     return generate(families[seed % len(families)], seed)
 

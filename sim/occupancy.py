@@ -25,13 +25,14 @@ from pathlib import Path
 import numpy as np
 
 from blurnav.protocol.inputs import read_input
-from blurnav.sim.generator import SLOWEST
-from blurnav.sim.scenario import Scenario, ScenarioError, check_geometry
+from blurnav.sim.scenario import Scenario, ScenarioError, check_geometry, path_timeout
 
 __all__ = [
     "MAX_CELLS",
     "OccupancyMap",
+    "family_world",
     "load_map",
+    "map_digest",
     "plan",
     "rasterize",
     "read_path",
@@ -345,7 +346,7 @@ def scenario_from_map(
     length = sum(math.dist(a, b) for a, b in zip(path, path[1:], strict=False))
     s = Scenario(
         name=name or m.name,
-        timeout_s=float(math.ceil(1.5 * length / SLOWEST + 30.0)),
+        timeout_s=path_timeout(length),
         start=(float(x0), float(y0), math.atan2(y1 - y0, x1 - x0)),
         waypoints=tuple((float(x), float(y)) for x, y in path[1:]),
         walls=tuple(walls),
@@ -389,3 +390,81 @@ def rasterize(s: Scenario, resolution: float, margin: float = 0.5) -> tuple[np.n
         "mode": "trinary",
     }
     return image, doc
+
+
+def map_digest(path: str | Path) -> str:
+    """SHA-256 of a map: its YAML file's bytes, then its image's."""
+    import hashlib
+
+    import yaml
+
+    path = Path(path)
+    data = read_input(path, "map", MAX_YAML_BYTES)
+    try:
+        doc = yaml.safe_load(data.decode("utf-8"))
+        image = Path(doc["image"])
+    except Exception:  # load_map says what is wrong with it
+        load_map(path)
+        raise
+    image = image if image.is_absolute() else path.parent / image
+    return hashlib.sha256(data + b"\0" + read_input(image, "map image")).hexdigest()
+
+
+_PREPARED: dict[tuple[str, str], tuple] = {}
+
+
+def _prepared(path: str, digest: str):
+    """A map's cells, clearance, floor and walls, read once per process and checked against the
+    digest its family recorded."""
+    key = (path, digest)
+    if key not in _PREPARED:
+        if map_digest(path) != digest:
+            raise ScenarioError(
+                f"{path}: the map changed since its family was read (sha256 {digest[:12]}): "
+                "worlds drawn from it now would be others"
+            )
+        m = load_map(path)
+        _PREPARED[key] = (m, _clearance(m), tuple(free_rectangles(m)), tuple(free_outline(m)))
+    return _PREPARED[key]
+
+
+def family_world(family, seed: int) -> Scenario:
+    """World `seed` of a map family (sim.generator.MapFamily): a start and a goal drawn on cells
+    at least the family's clearance from any cell that is not free, their straight distance in
+    its range, the path planned between them (plan), the density drawn from its range. The same
+    seed, the same world."""
+    m, dist, mapped, walls = _prepared(family.map, family.map_sha256)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x6D6170]))
+    density = float(rng.uniform(*family.landmark_density))
+    cells = np.argwhere(dist >= family.clearance)
+    if len(cells) < 2:
+        raise ScenarioError(f"{family.name}: no two cells {family.clearance:g} m from any wall")
+    lo, hi = family.distance
+    for _ in range(200):
+        a, b = cells[rng.integers(len(cells), size=2)]
+        pa, pb = m.centre(*a), m.centre(*b)
+        if not lo <= math.dist(pa, pb) <= hi:
+            continue
+        pa, pb = (round(pa[0], 6), round(pa[1], 6)), (round(pb[0], 6), round(pb[1], 6))
+        try:
+            path = plan(m, pa, pb, family.clearance)
+        except ScenarioError:  # another room, no way between them
+            continue
+        length = sum(math.dist(p, q) for p, q in zip(path, path[1:], strict=False))
+        (x0, y0), (x1, y1) = path[0], path[1]
+        s = Scenario(
+            name=f"{family.name}-{seed}",
+            timeout_s=path_timeout(length),
+            start=(x0, y0, math.atan2(y1 - y0, x1 - x0)),
+            waypoints=tuple(path[1:]),
+            walls=walls,
+            mapped=mapped,
+            leaving_map_fails=False,
+            landmark_density=density,
+        )
+        check_geometry(s, f"world {seed} of {family.name}")
+        return s
+    raise ScenarioError(
+        f"{family.name}: no start and goal {lo:g}..{hi:g} m apart with a path between them in "
+        f"200 draws (world {seed}); widen distance or lower clearance"
+    )

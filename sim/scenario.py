@@ -63,6 +63,16 @@ class Scenario:
         return best
 
 
+SLOWEST = 0.1
+"""m/s, the slowest action: a world's timeout leaves room to drive its path at it (1.5 x the
+path at SLOWEST, plus 30 s)."""
+
+
+def path_timeout(length: float) -> float:
+    """The timeout of a world whose path is `length` m long."""
+    return float(math.ceil(1.5 * length / SLOWEST + 30.0))
+
+
 MAX_TIMEOUT_S = 86_400.0
 """A day of simulated time: a longer episode is a typo (an infinite one would never end)."""
 

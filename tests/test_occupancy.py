@@ -197,3 +197,68 @@ def test_a_map_or_path_it_cannot_use_is_one_line(tmp_path, capsys, fields, args,
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1, err
     assert not (tmp_path / "o.toml").exists()
+
+
+FAMILY = """name = "l_floor"
+kind = "map"
+map = "floor.yaml"
+clearance = 0.4
+distance = [3.0, 12.0]
+landmark_density = [20.0, 50.0]
+"""
+
+
+def test_a_map_family_draws_a_start_and_goal_per_world_the_same_for_the_same_seed(tmp_path):
+    from blurnav.sim.generator import MapFamily, load_family, world_for
+
+    write_map(tmp_path, l_corridor())
+    (tmp_path / "fam.toml").write_text(FAMILY)
+    f = load_family(tmp_path / "fam.toml")
+    assert isinstance(f, MapFamily) and f.map == str((tmp_path / "floor.yaml").resolve())
+    worlds = [world_for(f, s) for s in range(1, 9)]
+    assert len({w.start[:2] for w in worlds}) == 8, "a start per world"
+    for w in worlds:
+        assert 3.0 <= math.dist(w.start[:2], w.waypoints[-1]) <= 12.0
+        assert 20.0 <= w.landmark_density <= 50.0
+    assert world_for(f, 5) == worlds[4]
+    assert any(len(w.waypoints) > 1 for w in worlds), "some worlds turn the corner"
+
+
+def test_blurnav_train_learns_on_a_map_family_and_refuses_the_map_once_edited(tmp_path, capsys):
+    write_map(tmp_path, l_corridor())
+    (tmp_path / "fam.toml").write_text(FAMILY)
+    p = tmp_path / "p.json"
+    argv = ["train", "--family", str(tmp_path / "fam.toml"), "--episodes", "3", "--runtime", "c"]
+    assert main([*argv, "--out", str(p)]) == 0
+    doc = __import__("json").loads(p.read_text())
+    assert doc["families"][0]["kind"] == "map" and len(doc["families"][0]["map_sha256"]) == 64
+    fam = ["--family", str(tmp_path / "fam.toml")]
+    ev = ["eval", "--policy", f"learned:{p}", *fam, "--episodes", "2", "--runtime", "c"]
+    assert main(ev) == 0
+    assert "family:l_floor" in capsys.readouterr().out
+    img = l_corridor()
+    img[100, 100] = OCCUPIED  # one cell
+    Image.fromarray(img.astype(np.uint8)).save(tmp_path / "floor.pgm")
+    # compress samples the worlds the policy file names: the map it learned on, now another
+    cp = ["compress", "--policy", str(p), "--episodes", "2", "--out", str(tmp_path / "c.json")]
+    assert main(cp) == 2
+    err = capsys.readouterr().err
+    assert "changed since" in err and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (("clearance = 0.4", "clearance = 9.0"), "clearance must be"),
+        (("distance = [3.0, 12.0]\n", ""), "missing key(s) ['distance']"),
+        (('map = "floor.yaml"', 'map = "none.yaml"'), "none.yaml"),
+        (("distance = [3.0, 12.0]", "distance = [40.0, 50.0]"), "no start and goal"),
+    ],
+)
+def test_a_map_family_it_cannot_draw_from_is_one_line(tmp_path, capsys, edit, message):
+    write_map(tmp_path, l_corridor())
+    (tmp_path / "fam.toml").write_text(FAMILY.replace(*edit))
+    argv = ["eval", "--family", str(tmp_path / "fam.toml"), "--policy", "constant:0.3"]
+    assert main([*argv, "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err

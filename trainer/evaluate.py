@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from blurnav.runtime_py.policies import PolicyFactory, parse_policy
-from blurnav.sim.generator import Family, world_for
+from blurnav.sim.generator import FAMILIES, world_for
 from blurnav.sim.scenario import Scenario
 from blurnav.trainer.config import Config
 from blurnav.trainer.loop import EpisodeResult, run_episode
@@ -61,7 +61,7 @@ def worlds_name(scenario) -> str:
     """A scenario's name, or families' `family:A+B:DIGEST` (trainer.train.scenario_name)."""
     if isinstance(scenario, Scenario):
         return scenario.name
-    return scenario_name(tuple(scenario) if not isinstance(scenario, Family) else scenario)
+    return scenario_name(tuple(scenario) if not isinstance(scenario, FAMILIES) else scenario)
 
 
 def _run(

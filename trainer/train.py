@@ -28,7 +28,7 @@ from blurnav.runtime_py.policies import PolicyError
 from blurnav.runtime_py.policies.artifact import content_hash, load_artifact, write_artifact
 from blurnav.runtime_py.policies.learned import LEARNED_FORMAT, LEARNED_VERSION, LearnedPolicy
 from blurnav.runtime_py.rbf import RBFGrid
-from blurnav.sim.generator import Family, generate
+from blurnav.sim.generator import FAMILIES, Family, generate
 from blurnav.sim.scenario import Scenario
 from blurnav.trainer.config import Config
 from blurnav.trainer.env import BlurNavEnv
@@ -63,7 +63,7 @@ def scenario_name(scenario) -> str:
     """What a policy artifact names as its training world: the scenario's name, or for a
     family `family:NAME:DIGEST` (the digest of its ranges, so an edited family is another), for
     several families `family:A+B:DIGEST`."""
-    if isinstance(scenario, Family):
+    if isinstance(scenario, FAMILIES):
         scenario = (scenario,)
     if isinstance(scenario, tuple):
         names = "+".join(f.name for f in scenario)
@@ -156,9 +156,9 @@ def train(
     """
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    families = (scenario,) if isinstance(scenario, Family) else scenario
+    families = (scenario,) if isinstance(scenario, FAMILIES) else scenario
     if isinstance(families, tuple):  # a world per episode, drawn from the families in turn
-        if not families or not all(isinstance(f, Family) for f in families):
+        if not families or not all(isinstance(f, FAMILIES) for f in families):
             raise ValueError(f"train: expected a Scenario, a Family or Families, got {scenario!r}")
         env = BlurNavEnv(generate(families[0], episode_seed(seed, 0)), cfg, runtime=runtime)
     else:

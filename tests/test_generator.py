@@ -16,9 +16,7 @@ from blurnav.sim.generator import (
 from blurnav.sim.scenario import ScenarioError, load_scenario
 from blurnav.trainer.loop import run_episode
 
-FAMILIES = sorted(
-    p.stem for p in FAMILY_DIR.glob("*.toml") if 'kind = "map"' not in p.read_text()
-)
+FAMILIES = sorted(p.stem for p in FAMILY_DIR.glob("*.toml") if 'kind = "map"' not in p.read_text())
 """The generated families (a map family's worlds: tests/test_occupancy.py)."""
 
 

@@ -175,3 +175,21 @@ def test_the_shipped_cluster_policy_runs_as_a_can_node_on_a_three_leg_world(driv
     assert abs(r.time_s - e.time_s) / e.time_s < 0.1, (r.time_s, e.time_s)
     refused = ("bad_crc", "repeated", "wrong_seq", "out_of_range", "runtime_refused")
     assert sum(r.link.controller[k] for k in refused) == 0, r.link.controller
+
+
+def test_the_best_rule_is_one_run_on_every_episode_not_a_lucky_race_entrant():
+    """A threshold dropped after the race's first episodes can have the lower mean there; the
+    best rule is chosen among those run on all of them (else it pairs 100 episodes with 20)."""
+    from blurnav.trainer.check import SetResult
+
+    r = SetResult(
+        "s",
+        4,
+        {"dual:-5": [9.0, 9.0, 9.0, 9.0], "dual:-6": [8.0, 8.0], "constant:1": [7.0, 7.0]},
+        {},
+        {},
+        {},
+    )
+    assert r.best("dual") == "dual:-5"
+    with pytest.raises(ValueError):
+        r.best("constant")  # none ran every episode

@@ -61,7 +61,11 @@ class SetResult:
     def best(self, kind: str) -> str:
         """The spec of least mean time among the `kind` ("dual" or "constant") policies run on
         every episode; ties to the first in the sweep's order."""
-        specs = [s for s in self.times if s.startswith(kind + ":")]
+        specs = [
+            s
+            for s in self.times
+            if s.startswith(kind + ":") and len(self.times[s]) == self.episodes
+        ]
         return min(specs, key=self.mean)
 
 

@@ -340,12 +340,18 @@ def scenario_from_map(
         if start is None or goal is None:
             raise ScenarioError(f"{m.name}: give a path, or a start and a goal to plan between")
         path = plan(m, tuple(start), tuple(goal), clearance)
-    mapped = free_rectangles(m)
-    walls = free_outline(m)
+    s = _along(name or m.name, path, tuple(free_outline(m)), tuple(free_rectangles(m)), density)
+    check_geometry(s, f"the world of {m.name}")
+    return s
+
+
+def _along(name: str, path, walls, mapped, density) -> Scenario:
+    """The scenario of a map's floor and walls driven along `path` (its first point the start,
+    heading for the second), with the timeout of its length."""
     (x0, y0), (x1, y1) = path[0], path[1]
     length = sum(math.dist(a, b) for a, b in zip(path, path[1:], strict=False))
-    s = Scenario(
-        name=name or m.name,
+    return Scenario(
+        name=name,
         timeout_s=path_timeout(length),
         start=(float(x0), float(y0), math.atan2(y1 - y0, x1 - x0)),
         waypoints=tuple((float(x), float(y)) for x, y in path[1:]),
@@ -354,8 +360,6 @@ def scenario_from_map(
         leaving_map_fails=False,
         landmark_density=density,
     )
-    check_geometry(s, f"the world of {m.name}")
-    return s
 
 
 def rasterize(s: Scenario, resolution: float, margin: float = 0.5) -> tuple[np.ndarray, dict]:
@@ -450,18 +454,7 @@ def family_world(family, seed: int) -> Scenario:
             path = plan(m, pa, pb, family.clearance)
         except ScenarioError:  # another room, no way between them
             continue
-        length = sum(math.dist(p, q) for p, q in zip(path, path[1:], strict=False))
-        (x0, y0), (x1, y1) = path[0], path[1]
-        s = Scenario(
-            name=f"{family.name}-{seed}",
-            timeout_s=path_timeout(length),
-            start=(x0, y0, math.atan2(y1 - y0, x1 - x0)),
-            waypoints=tuple(path[1:]),
-            walls=walls,
-            mapped=mapped,
-            leaving_map_fails=False,
-            landmark_density=density,
-        )
+        s = _along(f"{family.name}-{seed}", path, walls, mapped, density)
         check_geometry(s, f"world {seed} of {family.name}")
         return s
     raise ScenarioError(

@@ -181,24 +181,44 @@ def q_regret(learned: LearnedPolicy, X: np.ndarray, last=None) -> np.ndarray:
     return Q.max(axis=1, keepdims=True) - Q
 
 
-def cells(N: np.ndarray, means: np.ndarray, period: np.float32) -> np.ndarray:
-    """The nearest mean of each normalized sample (n x 3, float32) as the runtime looks it up:
-    squared distance, phi the shorter way round `period`, summed in the C loop's order."""
+def distances(N: np.ndarray, means: np.ndarray, period: np.float32) -> np.ndarray:
+    """n x K squared distances of normalized samples (float32) to the means as the runtime
+    computes them: phi the shorter way round `period`, summed in the C loop's order."""
     diff = N[:, None, :] - means[None, :, :]
     diff[..., 1] = wrapped_size(diff[..., 1], period)
     sq = diff * diff
-    return np.argmin((sq[..., 0] + sq[..., 1]) + sq[..., 2], axis=1)
+    return (sq[..., 0] + sq[..., 1]) + sq[..., 2]
+
+
+def cells(N: np.ndarray, means: np.ndarray, period: np.float32) -> np.ndarray:
+    """The nearest mean of each normalized sample (n x 3, float32) as the runtime looks it up."""
+    return np.argmin(distances(N, means, period), axis=1)
+
+
+def _set_lookup(N, last, means, period, last_count):
+    """Within each sample's cluster set (the first `last_count` means for the samples heading
+    for the destination, the others for the rest; last_count None: one set): its nearest mean,
+    and the squared distances to the nearest and the second nearest (inf with one mean)."""
+    parts = [(np.ones(len(N), dtype=bool), 0, len(means))]
+    if last_count is not None:
+        parts = [(last, 0, last_count), (~last, last_count, len(means))]
+    c = np.zeros(len(N), dtype=int)
+    d1, d2 = np.zeros(len(N)), np.full(len(N), np.inf)
+    for rows, lo, hi in parts:
+        if not rows.any():
+            continue
+        d = distances(N[rows], means[lo:hi], period)
+        c[rows] = lo + d.argmin(axis=1)
+        two = np.partition(d, 1, axis=1)[:, :2] if hi - lo > 1 else d[:, :1]
+        d1[rows] = two[:, 0]
+        if hi - lo > 1:
+            d2[rows] = two[:, 1]
+    return c, d1, d2
 
 
 def _set_cells(N, last, means, period, last_count) -> np.ndarray:
-    """cells() within each sample's cluster set: the first `last_count` means for the samples
-    heading for the destination, the others for the rest (last_count None: one set)."""
-    if last_count is None:
-        return cells(N, means, period)
-    out = np.empty(len(N), dtype=int)
-    out[last] = cells(N[last], means[:last_count], period)
-    out[~last] = last_count + cells(N[~last], means[last_count:], period)
-    return out
+    """cells() within each sample's cluster set (see _set_lookup)."""
+    return _set_lookup(N, last, means, period, last_count)[0]
 
 
 def refine(
@@ -371,25 +391,10 @@ class _Replays:
         _, X, last, v = episode
         if len(X) == 0:
             return True
-        N = self.normalize(X)
-        sets = [(last, slice(0, self.k_last)), (~last, slice(self.k_last, None))]
-        if self.k_last is None:
-            sets = [(np.ones(len(X), dtype=bool), slice(None))]
-        for rows, part in sets:
-            if not rows.any():
-                continue
-            means, vel = policy.means[part], policy.velocities[part]
-            diff = N[rows][:, None, :] - means[None, :, :]
-            diff[..., 1] = wrapped_size(diff[..., 1], self.period)
-            sq = diff * diff
-            dist = (sq[..., 0] + sq[..., 1]) + sq[..., 2]
-            if np.any(np.abs(vel[dist.argmin(axis=1)] - v[rows]) > 1e-6):
-                return False
-            if len(means) > 1:
-                two = np.partition(dist, 1, axis=1)[:, :2].astype(np.float64)
-                if np.any(two[:, 1] - two[:, 0] <= TIE * (1.0 + two[:, 0])):
-                    return False
-        return True
+        c, d1, d2 = _set_lookup(self.normalize(X), last, policy.means, self.period, self.k_last)
+        if np.any(np.abs(policy.velocities[c] - v) > 1e-6):
+            return False
+        return not np.any(d2 - d1 <= TIE * (1.0 + d1))
 
     def __call__(self, policy: ClusterPolicy) -> tuple[float, float]:
         if self.kept is None:

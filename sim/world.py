@@ -137,6 +137,10 @@ class World:
         # the episode's state (time, wheel speeds, odometry, the obstacle stop's, the path
         # length) lives in the C tick's struct: the _CState attributes below read and write it
         self._tick = WorldTick(self)
+        self.frame_speed = 0.0
+        """The camera footprint's speed at the last frame, m/s (what the blur model reads)."""
+        self.in_view = 0
+        """Landmarks in the camera's footprint at the last frame, detected or not."""
 
     # --- state -------------------------------------------------------------------------------
     t = _CState("t", doc="Simulated time, s.")
@@ -203,6 +207,8 @@ class World:
         # C: the footprint's landmarks; here: the draws, the bearings, the blur model
         tick = self._tick
         n = tick.lib.sim_view(tick.c)
+        speed = math.hypot(tick.c.v, self.robot.camera_offset * tick.c.w)
+        self.frame_speed, self.in_view = speed, max(n, 0)
         if n < 0:
             if n == -1:  # no landmark in the cells around the footprint: nothing drawn
                 return Observation(np.empty((0, 4)))
@@ -215,7 +221,6 @@ class World:
         rng.random(out=u)
         rng.standard_normal(out=noise)
         np.arctan2(fy, fx, out=bearing)
-        speed = math.hypot(tick.c.v, self.robot.camera_offset * tick.c.w)
         p_detect = detection_probability(speed, self.blur)
         mismatch = self.p.mismatch_rate > 0.0
         m = tick.lib.sim_detect(

@@ -21,7 +21,7 @@ from blurnav.trainer.argtypes import (
     seed_int,
     workers_int,
 )
-from blurnav.trainer.commands import world
+from blurnav.trainer.commands import calibrate, camlog, world
 from blurnav.trainer.config import load_config, load_drives
 from blurnav.trainer.errors import HilError
 
@@ -401,6 +401,8 @@ def _parser() -> argparse.ArgumentParser:
     _common(sw)
     _backend_args(sw)
     world.add_subparser(sub)
+    calibrate.add_subparser(sub)
+    camlog.add_subparser(sub, _config_args)
     for command in sub.choices.values():  # the one --debug, on every command
         command.add_argument("--debug", action="store_true", help="show tracebacks")
     return ap
@@ -990,6 +992,8 @@ COMMANDS = {
     "sweep": _cmd_sweep,
     "train": _cmd_train,
     world.NAME: world.run,
+    calibrate.NAME: calibrate.run,
+    camlog.NAME: camlog.run,
 }
 
 
@@ -1057,7 +1061,7 @@ def check_outputs(args, held: list | None = None) -> None:
     output is also locked for the run (`_lock`)."""
     from blurnav.runtime_py.fileio import check_output
 
-    for name in ("out", "header", "params", "plot", "log", "mcap"):
+    for name in ("out", "header", "params", "plot", "log", "mcap", "report", "detections_out"):
         value = getattr(args, name, None)
         if value is None:
             continue

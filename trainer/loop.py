@@ -153,6 +153,8 @@ class Episode:
         self.ticks = 0
         self.outcome: str | None = None
         """None while running; then 'goal', 'lost' or 'timeout'."""
+        self.readings: Readings | None = None
+        """The sensor readings of the current tick (after observe())."""
         self._trace: dict[str, list] | None = {k: [] for k in TRACE_KEYS} if record else None
         if record and not isinstance(transport, InProcess):
             raise ValueError("record=True traces the brain's state: it needs the InProcess one")
@@ -161,7 +163,7 @@ class Episode:
         """First half of a tick: the world is sensed and the readings reach the brain."""
         if self.outcome is not None:
             raise RuntimeError(f"the episode has ended ({self.outcome})")
-        r = self.world.sense()
+        r = self.readings = self.world.sense()
         self._t, self._rows = r.t, r.observation.rows
         return self.transport.deliver(r, self.ticks)
 

@@ -166,3 +166,36 @@ def test_without_ground_truth_the_noise_is_not_fitted_and_not_written(paper, tmp
     text = out.read_text()
     assert "[blur]" in text and "range_std" not in text and "[world]" not in text
     assert load_config(robot=out).world.range_std == load_config().world.range_std
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_a_ros2_bag_of_camera_frames_gives_the_csv_logs_fit(storage, paper, tmp_path, capsys):
+    """camlog --bag writes CameraFrame messages with rosbags; calibrate reads the bag back (no
+    ROS install) to the same estimates as the log itself."""
+    _, log = paper
+    bag = tmp_path / "cam_bag"
+    cal.write_bag(log, bag, storage=storage)
+    again = cal.read_log(bag)
+    assert np.array_equal(again.in_view, log.in_view) and np.array_equal(again.speed, log.speed)
+    assert np.allclose(again.detections, log.detections, rtol=0, atol=1e-9)
+    a, b = cal.calibrate(log), cal.calibrate(again)
+    assert a.blur == b.blur and a.range_std == b.range_std
+    report = tmp_path / "r.json"
+    assert main(["calibrate", str(bag), "--report", str(report)]) == 0
+    assert "bearing_std" in capsys.readouterr().out and report.exists()
+
+
+def test_a_bag_without_camera_frames_or_not_a_bag_gets_one_line(paper, tmp_path, capsys):
+    _, log = paper
+    bag = tmp_path / "b"
+    cal.write_bag(log, bag)
+    assert main(["calibrate", str(bag), "--topic", "/other"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no blurnav_msgs/msg/CameraFrame messages on /other" in err and "/blurnav/camera" in err
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "metadata.yaml").write_text("rosbag2_bagfile_information: [\n")
+    assert main(["calibrate", str(tmp_path / "junk")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "not a readable ROS 2 bag" in err and len(err.splitlines()) == 1, err
+    with pytest.raises(ValueError, match="exists"):
+        cal.write_bag(log, bag)

@@ -8,6 +8,10 @@ A log is two CSV files with a header row:
 - detections (optional): `t, range, bearing, true_range, true_bearing`, one row per detected
   landmark, measured and true (m, rad, robot frame).
 
+or a ROS 2 bag (a rosbag2 folder, sqlite3 or MCAP storage, read with the `rosbags` package, no ROS
+install) of `blurnav_msgs/msg/CameraFrame` messages (protocol/ros/CameraFrame.msg), one per frame,
+holding the same fields (`read_bag`, `write_bag`).
+
 `fit_blur` fits p(z|v) = s1 (1 - 1/(1 + exp(-s2 v + s3))) + s4 by maximum likelihood, each frame's
 detections a binomial draw from its landmarks in view, with 95 % Wald intervals from the Fisher
 information; `fit_noise` the range and bearing standard deviations (zero-mean errors) with
@@ -38,9 +42,11 @@ __all__ = [
     "check_log",
     "fit_blur",
     "fit_noise",
+    "read_bag",
     "read_log",
     "robot_toml",
     "simulate_log",
+    "write_bag",
     "write_log",
 ]
 
@@ -60,6 +66,11 @@ HIGH, LOW = 0.8, 0.2
 """The log must hold speeds detecting at least HIGH of the landmarks in view and speeds detecting
 at most LOW: the two plateaus of eq. 13 and the fall between them."""
 Z95 = 1.959963984540054
+
+MSGTYPE = "blurnav_msgs/msg/CameraFrame"
+MSG_PATH = Path(__file__).resolve().parents[1] / "protocol" / "ros" / "CameraFrame.msg"
+"""The ROS 2 message a bag log holds, one per frame."""
+TOPIC = "/blurnav/camera"
 
 
 @dataclass(frozen=True)
@@ -154,39 +165,54 @@ def _read_csv(path: Path, columns: tuple[str, ...]) -> np.ndarray:
     return out
 
 
-def read_log(frames: str | Path, detections: str | Path | None = None) -> Log:
-    """Read and validate a log (the module's format); one ValueError line for anything wrong."""
-    frames = Path(frames)
-    a = _read_csv(frames, FRAME_COLUMNS)
+def _validated(a: np.ndarray, dets: np.ndarray | None, source: str, where) -> Log:
+    """A Log from frame rows (t, speed, in_view, detected) and detection rows; `where(i)` names
+    frame i in an error ("f.csv line 3", "bag frame 2")."""
+    bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
+    if bad.size:
+        raise ValueError(f"{where(bad[0])}: a value is not finite")
     t, speed, in_view, detected = a.T
     for name, col in (("in_view", in_view), ("detected", detected)):
         bad = np.flatnonzero((col < 0) | (col != np.round(col)))
         if bad.size:
-            raise ValueError(
-                f"{frames} line {bad[0] + 2}: {name} {col[bad[0]]:g} is not a count (>= 0)"
-            )
+            raise ValueError(f"{where(bad[0])}: {name} {col[bad[0]]:g} is not a count (>= 0)")
     bad = np.flatnonzero(speed < 0)
     if bad.size:
-        raise ValueError(f"{frames} line {bad[0] + 2}: speed {speed[bad[0]]:g} m/s is negative")
+        raise ValueError(f"{where(bad[0])}: speed {speed[bad[0]]:g} m/s is negative")
     bad = np.flatnonzero(detected > in_view)
     if bad.size:
         i = bad[0]
         raise ValueError(
-            f"{frames} line {i + 2}: detected {detected[i]:g} > in_view {in_view[i]:g} (a "
-            "detection the map does not place in the footprint: wrong association or footprint)"
+            f"{where(i)}: detected {detected[i]:g} > in_view {in_view[i]:g} (a detection the "
+            "map does not place in the footprint: wrong association or footprint)"
         )
     bad = np.flatnonzero(np.diff(t) <= 0)
     if bad.size:
-        raise ValueError(f"{frames} line {bad[0] + 3}: t {t[bad[0] + 1]:g} does not increase")
+        raise ValueError(f"{where(bad[0] + 1)}: t {t[bad[0] + 1]:g} does not increase")
+    if dets is not None:
+        if not np.isfinite(dets).all():
+            raise ValueError(f"{source}: a detection's value is not finite")
+        if ((dets[:, 1] < 0) | (dets[:, 3] < 0)).any():
+            raise ValueError(f"{source}: a detection's range is negative")
+    return Log(t, speed, in_view.astype(np.int64), detected.astype(np.int64), dets, source)
+
+
+def read_log(frames: str | Path, detections: str | Path | None = None, topic: str = TOPIC) -> Log:
+    """Read and validate a log: frames (and detections) CSV files, or a ROS 2 bag's folder
+    (read_bag); one ValueError line for anything wrong."""
+    frames = Path(frames)
+    if frames.is_dir():
+        if detections is not None:
+            raise ValueError(f"{frames} is a ROS 2 bag: its frames hold the detections")
+        return read_bag(frames, topic)
+    a = _read_csv(frames, FRAME_COLUMNS)
     dets = None
     if detections is not None:
         dets = _read_csv(Path(detections), DETECTION_COLUMNS)
         bad = np.flatnonzero((dets[:, 1] < 0) | (dets[:, 3] < 0))
         if bad.size:
             raise ValueError(f"{detections} line {bad[0] + 2}: a range is negative")
-    return Log(
-        t, speed, in_view.astype(np.int64), detected.astype(np.int64), dets, source=str(frames)
-    )
+    return _validated(a, dets, str(frames), lambda i: f"{frames} line {i + 2}")
 
 
 def write_log(log: Log, frames: str | Path, detections: str | Path | None = None) -> None:
@@ -204,6 +230,108 @@ def write_log(log: Log, frames: str | Path, detections: str | Path | None = None
         for t, *row in log.detections:
             lines.append(f"{t:.3f}," + ",".join(f"{x:.6f}" for x in row))
         write_text_atomic(detections, "\n".join(lines) + "\n")
+
+
+# --- ROS 2 bags -----------------------------------------------------------------------------
+
+
+def _typestore():
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    store.register(get_types_from_msg(MSG_PATH.read_text(), MSGTYPE))
+    return store
+
+
+def read_bag(path: str | Path, topic: str = TOPIC) -> Log:
+    """A log from the CameraFrame messages on `topic` of a ROS 2 bag (its folder), validated as a
+    CSV log is; one ValueError line for a bag that is not one, or holds no such topic."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag2 import ReaderError
+
+    path = Path(path)
+    frames, dets = [], []
+    try:
+        with AnyReader([path], default_typestore=_typestore()) as reader:
+            conns = [c for c in reader.connections if c.topic == topic]
+            if not conns or any(c.msgtype != MSGTYPE for c in conns):
+                have = ", ".join(f"{c.topic} ({c.msgtype})" for c in reader.connections)
+                raise ValueError(
+                    f"{path}: no {MSGTYPE} messages on {topic} (the bag has {have or 'none'})"
+                )
+            for conn, _, raw in reader.messages(connections=conns):
+                m = reader.deserialize(raw, conn.msgtype)
+                t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+                k = len(m.range)
+                if len(m.bearing) != k or len(m.true_range) != len(m.true_bearing):
+                    raise ValueError(f"{path}: a frame at t={t:.3f} has ragged arrays")
+                if len(m.true_range) not in (0, k):
+                    raise ValueError(
+                        f"{path}: a frame at t={t:.3f} has {len(m.true_range)} true ranges "
+                        f"for {k} detections"
+                    )
+                frames.append((t, m.speed, m.in_view, k))
+                if len(m.true_range):
+                    at = np.full(k, t)
+                    dets.append(np.stack([at, m.range, m.bearing, m.true_range, m.true_bearing], 1))
+    except (AnyReaderError, ReaderError, KeyError, AssertionError) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ValueError(f"{path}: not a readable ROS 2 bag: {first}") from None
+    if not frames:
+        raise ValueError(f"{path}: no messages on {topic}")
+    a = np.array(frames, dtype=float)
+    dets = np.concatenate(dets) if dets else None
+    return _validated(a, dets, str(path), lambda i: f"{path} frame {i + 1} (t={a[i, 0]:.3f} s)")
+
+
+def write_bag(log: Log, path: str | Path, topic: str = TOPIC, storage: str = "sqlite3") -> None:
+    """`log` as a ROS 2 bag of CameraFrame messages (`storage`: sqlite3 or mcap) in the new
+    folder `path`: written beside it and moved there complete, so an interrupted write leaves
+    no bag."""
+    import shutil
+    import tempfile
+
+    path = Path(path)
+    if path.exists():
+        raise ValueError(f"{path}: exists; a bag is written to a new folder")
+    with tempfile.TemporaryDirectory(dir=path.parent, prefix=f".{path.name}.") as tmp:
+        _write_bag(log, Path(tmp) / path.name, topic, storage)
+        shutil.move(Path(tmp) / path.name, path)
+
+
+def _write_bag(log: Log, path: Path, topic: str, storage: str) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    store = _typestore()
+    Frame = store.types[MSGTYPE]
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}[storage]
+    dets = log.detections if log.detections is not None else np.empty((0, 5))
+    with Writer(path, version=9, storage_plugin=plugin) as w:
+        conn = w.add_connection(topic, MSGTYPE, typestore=store)
+        lo = np.searchsorted(dets[:, 0], log.t - 5e-4)  # the detections are in time order
+        hi = np.searchsorted(dets[:, 0], log.t + 5e-4)
+        for i, (t, v, n, m) in enumerate(
+            zip(log.t, log.speed, log.in_view, log.detected, strict=True)
+        ):
+            ns = round(t * 1e9)
+            rows = dets[lo[i] : hi[i]]
+            if log.detections is None:
+                meas = np.zeros((int(m), 2))
+                rows = np.empty((0, 5))
+            else:
+                meas = rows[:, 1:3]
+            msg = Frame(
+                header=Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="camera"),
+                speed=float(v),
+                in_view=int(n),
+                range=np.ascontiguousarray(meas[:, 0], dtype=np.float64),
+                bearing=np.ascontiguousarray(meas[:, 1], dtype=np.float64),
+                true_range=np.ascontiguousarray(rows[:, 3], dtype=np.float64),
+                true_bearing=np.ascontiguousarray(rows[:, 4], dtype=np.float64),
+            )
+            w.write(conn, ns, store.serialize_cdr(msg, MSGTYPE))
 
 
 # --- what a log must hold --------------------------------------------------------------------
@@ -303,6 +431,7 @@ def fit_blur(log: Log) -> tuple[dict[str, Estimate], Estimate]:
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     lows = [b[0] for b in bounds]
     highs = [b[1] for b in bounds]
+    theta = [float(x) for x in theta]
     est = {
         k: Estimate(
             float(theta[i]),

@@ -3,6 +3,8 @@
 
 import argparse
 
+from blurnav.trainer.calibrate import TOPIC
+
 NAME = "calibrate"
 
 
@@ -11,11 +13,18 @@ def add_subparser(sub) -> argparse.ArgumentParser:
         NAME,
         help="fit the blur model p(z|v) (eq. 13) and the range/bearing noise to a camera log",
         description="Fit eq. 13 by maximum likelihood to a log of camera frames (CSV: t, speed, "
-        "in_view, detected), and the range/bearing noise to its detections with ground truth, "
-        "with 95 %% intervals; write them as a robot file's [blur] and [world] keys.",
+        "in_view, detected; or a ROS 2 bag of blurnav_msgs/msg/CameraFrame), and the "
+        "range/bearing noise to its detections with ground truth, with 95 %% intervals; write "
+        "them as a robot file's [blur] and [world] keys.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("log", help="frames CSV: t, speed (m/s), in_view, detected per camera frame")
+    p.add_argument(
+        "source",
+        metavar="LOG",
+        help="frames CSV (t, speed in m/s, in_view, detected per camera frame), or a ROS 2 bag "
+        "folder of CameraFrame messages (protocol/ros/CameraFrame.msg)",
+    )
+    p.add_argument("--topic", default=TOPIC, help="the bag's CameraFrame topic")
     p.add_argument(
         "--detections",
         default=None,
@@ -48,7 +57,7 @@ def run(args) -> int:
             base = ROBOT_DIR / f"{args.base}.toml"
         load_config(robot=base)  # a valid robot file, before the work
         base_text = base.read_text()
-    cal = calibrate(read_log(args.log, args.detections))
+    cal = calibrate(read_log(args.source, args.detections, args.topic))
     print(
         f"{cal.source}: {cal.frames} frames, {cal.in_view} landmarks in view, {cal.detected} "
         f"detected, speeds {cal.speeds[0]:.2f}-{cal.speeds[1]:.2f} m/s"

@@ -38,8 +38,14 @@ def add_subparser(sub, config_args) -> argparse.ArgumentParser:
     )
     p.add_argument("--frames", type=positive_int, default=200, help="frames per speed at most")
     p.add_argument("--seed", type=seed_int, default=1, help="speed i drives world seed SEED+i")
-    p.add_argument("--out", required=True, help="frames CSV to write")
+    p.add_argument("--out", required=True, help="frames CSV to write, or the bag folder with --bag")
     p.add_argument("--detections-out", default=None, help="detections CSV to write")
+    p.add_argument(
+        "--bag",
+        choices=["sqlite3", "mcap"],
+        default=None,
+        help="write a ROS 2 bag of CameraFrame messages (this storage) to --out instead",
+    )
     config_args(p)
     return p
 
@@ -52,7 +58,14 @@ def run(args) -> int:
     cfg = load_config(args.config, args.set, args.robot)
     scenario = load_scenario(args.scenario)
     log = simulate_log(cfg, scenario, args.seed, args.speeds, args.frames)
-    write_log(log, args.out, args.detections_out)
+    if args.bag is not None:
+        if args.detections_out is not None:
+            raise ValueError("--bag writes the detections into its frames: no --detections-out")
+        from blurnav.trainer.calibrate import write_bag
+
+        write_bag(log, args.out, storage=args.bag)
+    else:
+        write_log(log, args.out, args.detections_out)
     blur = ", ".join(f"{k} = {v:g}" for k, v in vars(cfg.blur).items())
     print(
         f"wrote {args.out}: {len(log.t)} frames, {int(log.in_view.sum())} landmarks in view, "

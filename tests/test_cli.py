@@ -42,6 +42,27 @@ def test_eval_plot_writes_png(tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_eval_animate_writes_the_episode_frame_by_frame(tmp_path, capsys):
+    """The GIF read back with Pillow: one frame per tick of the episode (hallway_2m at 1 m/s is
+    short enough for every tick), and the robot moves between the first and the last."""
+    import numpy as np
+    from PIL import Image
+
+    gif = tmp_path / "ep.gif"
+    argv = ["eval", "--policy", "constant:1", "--scenario", "hallway_2m", "--episodes", "1"]
+    assert main([*argv, "--seed", "3", "--animate", str(gif)]) == 0
+    said = capsys.readouterr().out
+    ticks = int(said.split("wrote ")[1].split(": ")[1].split(" frames")[0])
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames == ticks > 10
+        im.seek(0)
+        first = np.asarray(im.convert("RGB"), dtype=int)
+        im.seek(im.n_frames - 1)
+        last = np.asarray(im.convert("RGB"), dtype=int)
+    half = first.shape[1] // 2  # the map: the robot and its trail have moved
+    assert np.abs(first[:, :half] - last[:, :half]).sum(axis=2).astype(bool).mean() > 0.002
+
+
 @pytest.mark.parametrize(
     "argv,msg",
     [

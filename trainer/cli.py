@@ -118,6 +118,12 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--plot", metavar="PNG", help="draw the first episode like Fig. 6")
     ev.add_argument(
+        "--animate",
+        metavar="GIF",
+        help="the first episode as an animated GIF: the robot, its estimate and 2-sigma ellipse, "
+        "the landmarks detected, v_target and h over time",
+    )
+    ev.add_argument(
         "--mcap",
         metavar="FILE",
         help="the first episode as MCAP for Foxglove: true and estimated pose, covariance, "
@@ -522,13 +528,20 @@ def _cmd_eval(args) -> int:
         progress=not args.json,
         runtime=args.runtime,
     )
-    if args.plot or args.mcap:
+    if args.plot or args.mcap or args.animate:
         first = world_for(scenario, args.seed)
         res = run_episode(cfg, first, parse_policy(args.policy, cfg.policy), args.seed, True)
         if args.plot:
             from blurnav.trainer.plots import plot_episode
 
             plot_episode(res, first, args.plot, f"{args.policy} on {first.name}")
+        if args.animate:
+            from blurnav.trainer.plots import animate_episode
+
+            body = (cfg.robot.length, cfg.robot.width)
+            n = animate_episode(res, first, args.animate, body, f"{args.policy} on {first.name}")
+            if not args.json:
+                print(f"wrote {args.animate}: {n} frames of episode seed {args.seed}")
         if args.mcap:
             from blurnav.trainer.mcap_log import write_mcap
 
@@ -1061,7 +1074,8 @@ def check_outputs(args, held: list | None = None) -> None:
     output is also locked for the run (`_lock`)."""
     from blurnav.runtime_py.fileio import check_output
 
-    for name in ("out", "header", "params", "plot", "log", "mcap", "report", "detections_out"):
+    outputs = ("out", "header", "params", "plot", "log", "mcap", "animate", "report")
+    for name in (*outputs, "detections_out"):
         value = getattr(args, name, None)
         if value is None:
             continue

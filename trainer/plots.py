@@ -14,7 +14,14 @@ from blurnav.runtime_py.fileio import write_bytes_atomic  # noqa: E402
 from blurnav.sim.scenario import Scenario  # noqa: E402
 from blurnav.trainer.loop import EpisodeResult  # noqa: E402
 
-__all__ = ["plot_bars", "plot_clusters", "plot_curve", "plot_episode", "plot_ratio_maps"]
+__all__ = [
+    "animate_episode",
+    "plot_bars",
+    "plot_clusters",
+    "plot_curve",
+    "plot_episode",
+    "plot_ratio_maps",
+]
 
 
 def _ellipse(x: np.ndarray, P: np.ndarray, n_std: float = 2.0) -> Ellipse:
@@ -64,6 +71,113 @@ def plot_episode(res: EpisodeResult, scenario: Scenario, path: str | Path, title
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
+
+
+ANIMATION_FRAMES = 150
+"""At most this many frames in an animation: a long episode is shown at a faster pace."""
+
+
+def animate_episode(
+    res: EpisodeResult,
+    scenario: Scenario,
+    path: str | Path,
+    body: tuple[float, float],
+    title: str = "",
+    fps: int = 10,
+) -> int:
+    """An episode as an animated GIF: the robot's body at its true pose and its trail, the
+    estimate with its 2-sigma ellipse, the landmarks in view lit as the camera detects them, and
+    v_target and h over time with the present marked. `body`: the robot's (length, width), m.
+    One frame per tick, or per k ticks when the episode has more than ANIMATION_FRAMES of them;
+    returns the number of frames."""
+    from matplotlib.patches import Polygon
+    from PIL import Image
+
+    tr = res.trace
+    if tr is None:
+        raise ValueError("animate_episode needs an episode run with record=True")
+    n = len(tr["t"])
+    step = max(1, -(-n // ANIMATION_FRAMES))
+    ticks = list(range(0, n, step))
+    if ticks[-1] != n - 1:
+        ticks.append(n - 1)
+    fig = plt.figure(figsize=(11, 4.6), dpi=72)
+    ax = fig.add_subplot(1, 2, 1)
+    lm = tr["landmarks"]
+    ax.scatter(lm[:, 0], lm[:, 1], s=1, c="0.8")
+    for a, b in scenario.walls:
+        ax.plot([a[0], b[0]], [a[1], b[1]], "k-", lw=2)
+    pts = np.array([scenario.start[:2], *scenario.waypoints])
+    ax.plot(pts[:, 0], pts[:, 1], "g*", ms=12, label="waypoints")
+    (trail,) = ax.plot([], [], "tab:blue", lw=1.2, label="true")
+    (est_trail,) = ax.plot([], [], "tab:red", lw=0.8, ls="--", label="estimate")
+    seen = ax.scatter([], [], s=14, c="tab:orange", label="landmarks detected")
+    robot = Polygon(np.zeros((4, 2)), closed=True, fc="tab:blue", alpha=0.35, ec="tab:blue")
+    ax.add_patch(robot)
+    ellipse = _ellipse(tr["est"][0], tr["P"][0])
+    ax.add_patch(ellipse)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="upper right", fontsize=7)
+    heading = title or f"{scenario.name}, seed {res.seed}"
+    ax.set_title(f"{heading}: {res.outcome} in {res.time_s:.1f} s", fontsize=9)
+
+    ax1 = fig.add_subplot(1, 2, 2)
+    t = tr["t"]
+    ax1.step(t, tr["v"], "k", where="post", lw=1, label="v_target [m/s]")
+    ax1.set_xlabel("time [s]")
+    ax1.set_ylabel("v_target [m/s]")
+    ax2 = ax1.twinx()
+    ax2.plot(t, tr["h"], "tab:purple", lw=1, label="entropy h [nats]")
+    ax2.set_ylabel("entropy h [nats]")
+    cursor = ax1.axvline(t[0], color="tab:red", lw=1)
+    lines = ax1.get_legend_handles_labels()
+    lines2 = ax2.get_legend_handles_labels()
+    ax1.legend(lines[0] + lines2[0], lines[1] + lines2[1], loc="upper right", fontsize=7)
+    fig.tight_layout()
+    corners = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * 0.5 * np.asarray(body)
+
+    def draw(k: int):
+        x, y, th = tr["true"][k]
+        c, s_ = np.cos(th), np.sin(th)
+        robot.set_xy(np.column_stack([x + c * corners[:, 0] - s_ * corners[:, 1],
+                                      y + s_ * corners[:, 0] + c * corners[:, 1]]))  # fmt: skip
+        trail.set_data(tr["true"][: k + 1, 0], tr["true"][: k + 1, 1])
+        est_trail.set_data(tr["est"][: k + 1, 0], tr["est"][: k + 1, 1])
+        e = _ellipse(tr["est"][k], tr["P"][k])
+        ellipse.set_center(e.center)
+        ellipse.set_width(e.width)
+        ellipse.set_height(e.height)
+        ellipse.set_angle(e.angle)
+        rows = tr["seen"][k]
+        seen.set_offsets(rows[:, :2] if len(rows) else np.empty((0, 2)))
+        cursor.set_xdata([t[k], t[k]])
+        return robot, trail, est_trail, ellipse, seen, cursor
+
+    # the still parts drawn once; per frame only the moving artists over a copy of them
+    moving = draw(0)
+    for a in moving:
+        a.set_animated(True)
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+    rgbs = []
+    for k in ticks:
+        fig.canvas.restore_region(background)
+        for a in draw(k):
+            a.axes.draw_artist(a)
+        rgbs.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+    plt.close(fig)
+    # one palette for every frame, from eight of them: a frame then stores only what changed
+    sample = np.concatenate([rgbs[i] for i in np.linspace(0, len(rgbs) - 1, 8).astype(int)])
+    palette = Image.fromarray(sample).quantize(colors=64)
+    frames = [Image.fromarray(x).quantize(palette=palette, dither=Image.Dither.NONE) for x in rgbs]
+    buf = io.BytesIO()
+    frames[0].save(
+        buf, format="GIF", save_all=True, append_images=frames[1:], duration=1000 // fps, loop=0
+    )
+    write_bytes_atomic(path, buf.getvalue())
+    return len(ticks)
 
 
 def plot_bars(labels, means, cis, path: str | Path, title: str, xlabel: str) -> None:

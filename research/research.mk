@@ -5,7 +5,7 @@ R := $(BIN)/python -m research
 K_SHIPPED ?= 50
 
 .PHONY: reproduce-shipped transfer density ablation frontier budget oracle iterates iterates-grid \
-  midpoint robustness deep scaling sensitivity period family sweep-fine all-results
+  midpoint robustness deep scaling sensitivity period family robot-ranges sweep-fine all-results
 
 reproduce-shipped: $(STAMP)  ## section 5 with the shipped config, K = 50 (30 to 60 min on 2 cores)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
@@ -113,6 +113,9 @@ period: $(STAMP)  ## the learner at decision periods 0.5, 0.2 and 0.1 s with its
 	$(P) $(P_D20) --periods 0.2 --per-decision --set 'learning.h_range=[-13.0,-4.0]' --out results/period/h134
 	$(P) $(P_D20) --periods 0.2 --per-decision --set 'learning.h_range=[-13.0,-4.0]' $(P_FRESH) \
 	  --out results/period/h134_fresh
+
+robot-ranges: $(STAMP)  ## learned over a robot file's [ranges] against learned at its point estimate, on robots drawn from the ranges (about 15 min)
+	$(R).robot_ranges --policies 4 --workers 2
 
 sensitivity: $(STAMP)  ## learned against the re-swept baselines over sensor noise x camera footprint (3 to 15 min)
 	$(R).sensitivity --policies 8 --workers 2

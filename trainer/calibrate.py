@@ -505,14 +505,22 @@ def _key_line(key: str, e: Estimate, digits: int) -> str:
 
 def robot_toml(cal: Calibration, base_text: str | None = None, name: str | None = None) -> str:
     """A robot file with the calibration's [blur] and, where fitted, [world] range_std and
-    bearing_std: `base_text` (a robot file) with those lines replaced, every other line kept,
-    or a new file holding only them."""
-    values: dict[str, dict[str, str]] = {"blur": {}, "world": {}}
+    bearing_std, and their 95 % intervals as [ranges] (the robot as it is known: training and
+    evaluation draw each episode's camera from them, trainer.config.draw_robot): `base_text` (a
+    robot file) with those lines replaced, every other line kept, or a new file holding only
+    them."""
+    values: dict[str, dict[str, str]] = {"blur": {}, "world": {}, "ranges": {}}
     for k, e in cal.blur.items():
         values["blur"][k] = _key_line(k, e, 6)
+    v50 = cal.v50
+    values["ranges"]["blur_speed_scale"] = (
+        f"blur_speed_scale = [{v50.low / v50.value:.4f}, {v50.high / v50.value:.4f}]"
+        f"   # v50 {v50.value:.4f} m/s, 95 % CI {v50.low:.4f} .. {v50.high:.4f}"
+    )
     for k, e in (("range_std", cal.range_std), ("bearing_std", cal.bearing_std)):
         if e is not None:
             values["world"][k] = _key_line(k, e, 4)
+            values["ranges"][k] = f"{k} = [{e.low:.4g}, {e.high:.4g}]   # its 95 % CI"
     head = (
         f"# [blur] and the camera's noise fitted by blurnav calibrate to {cal.source}: "
         f"{cal.frames} frames, {cal.in_view} landmarks in view, {cal.detected} detected, "

@@ -29,6 +29,8 @@ __all__ = [
     "DEFAULT_DRIVES",
     "Config",
     "ConfigError",
+    "RANGE_KEYS",
+    "draw_robot",
     "load_config",
     "load_drives",
 ]
@@ -54,6 +56,9 @@ class Config:
     """The file it was read from."""
     raw: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
     """The TOML tables after overrides, as loaded (stored in policy artifacts)."""
+    ranges: dict = dataclasses.field(default_factory=dict, compare=False)
+    """The robot file's [ranges]: what the true robot may be, {key: (low, high)} (RANGE_KEYS);
+    `draw_robot` draws one for an episode's world. Empty without a robot file that has them."""
 
     @property
     def cache_raw(self) -> dict:
@@ -225,24 +230,103 @@ ROBOT_WORLD_KEYS = (
 errors. The rest of [world] is the floor's and the simulation's."""
 
 
-def apply_robot(data: dict, robot: str | Path) -> None:
+RANGE_KEYS = {
+    "blur_speed_scale": None,
+    "yaw_error_deg_per_m": "world",
+    "wheel_slip_rel": "world",
+    "wheel_slip_abs": "world",
+    "range_std": "world",
+    "bearing_std": "world",
+    "mass": "robot",
+    "max_accel": "robot",
+    "max_rot_accel": "robot",
+}
+"""The keys a robot file's [ranges] may give as [low, high], and the config section each one
+draws in (the true robot's, which the simulator uses; the onboard filter and controller keep the
+point values). blur_speed_scale stretches eq. 13 along the speed axis (s2 divided by it): a
+camera whose detection falls at that many times the point estimate's speed."""
+BLUR_SCALE = (0.25, 4.0)
+
+
+def _check_ranges(path: Path, table) -> dict:
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: [ranges] must be a table of key = [low, high]")
+    out = {}
+    for key, value in table.items():
+        if key not in RANGE_KEYS:
+            raise ConfigError(
+                f"{path}: [ranges] {key!r} is not a key a robot may vary "
+                f"(known: {', '.join(RANGE_KEYS)})"
+            )
+        ok = (
+            isinstance(value, list)
+            and len(value) == 2
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            and all(math.isfinite(v) for v in value)
+            and value[0] <= value[1]
+        )
+        if not ok:
+            raise ConfigError(f"{path}: [ranges] {key} must be [low, high], low <= high")
+        section = RANGE_KEYS[key]
+        if section is None:
+            if not (BLUR_SCALE[0] <= value[0] and value[1] <= BLUR_SCALE[1]):
+                raise ConfigError(f"{path}: [ranges] {key} must lie in {list(BLUR_SCALE)}")
+        else:
+            cls = SECTIONS[section]
+            f = {x.name: x for x in dataclasses.fields(cls)}[key]
+            for v in value:  # both ends must be values the section accepts
+                _check_number(v, f, f"{path} [ranges] {key}", False)
+        out[key] = (float(value[0]), float(value[1]))
+    return out
+
+
+def draw_robot(cfg: Config, seed: int) -> Config:
+    """The true robot of the episode of `seed`: each key of cfg.ranges drawn uniformly in its
+    range (from its own stream, so the world's draws stay those of the seed), the rest of the
+    config as it is. cfg itself without ranges."""
+    if not cfg.ranges:
+        return cfg
+    import numpy as np
+
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x0B07]))
+    changes: dict[str, dict] = {"world": {}, "robot": {}}
+    blur = cfg.blur
+    for key, (lo, hi) in sorted(cfg.ranges.items()):
+        v = float(rng.uniform(lo, hi))
+        if RANGE_KEYS[key] is None:
+            blur = dataclasses.replace(blur, s2=blur.s2 / v)
+        else:
+            changes[RANGE_KEYS[key]][key] = v
+    return dataclasses.replace(
+        cfg,
+        blur=blur,
+        world=dataclasses.replace(cfg.world, **changes["world"]),
+        robot=dataclasses.replace(cfg.robot, **changes["robot"]),
+    )
+
+
+def apply_robot(data: dict, robot: str | Path) -> dict:
     """A robot file (configs/robots/*.toml, or a path) over the config's tables: `name`, and the
     tables [robot] (body, wheels, limits, the camera's footprint), [blur] (eq. 13, the camera's
-    detection model) and [world] with ROBOT_WORLD_KEYS only, each key one the config has. One
-    ConfigError line for anything else."""
+    detection model) and [world] with ROBOT_WORLD_KEYS only, each key one the config has; returns
+    its [ranges] (RANGE_KEYS), checked. One ConfigError line for anything else."""
     path = Path(robot)
     if not path.suffix and not path.exists():
         path = ROBOT_DIR / f"{robot}.toml"
     r = _load_toml(path, "robot file")
     allowed = {"robot": None, "blur": None, "world": ROBOT_WORLD_KEYS}
+    ranges = {}
     for key, table in r.items():
+        if key == "ranges":
+            ranges = _check_ranges(path, table)
+            continue
         if key == "name":
             if not isinstance(table, str) or not table:
                 raise ConfigError(f"{path}: name must be a non-empty string")
             continue
         if key not in allowed or not isinstance(table, dict):
             raise ConfigError(
-                f"{path}: a robot file has name, [robot], [blur] and [world] "
+                f"{path}: a robot file has name, [robot], [blur], [world] and [ranges] "
                 f"({', '.join(ROBOT_WORLD_KEYS)}); got {key!r}"
             )
         for name, value in table.items():
@@ -250,6 +334,7 @@ def apply_robot(data: dict, robot: str | Path) -> None:
             if name not in data.get(key, {}) or (ok is not None and name not in ok):
                 raise ConfigError(f"{path}: [{key}] {name!r} is not a key a robot file sets")
             data[key][name] = value
+    return ranges
 
 
 def load_config(
@@ -262,8 +347,9 @@ def load_config(
     `section.key=value` overrides."""
     path = Path(path) if path is not None else DEFAULT_CONFIG
     data = _read_toml(path, ())
+    ranges = {}
     if robot is not None:
-        apply_robot(data, robot)
+        ranges = apply_robot(data, robot)
     for text in overrides:
         section, name, value = _parse_override(text)
         if not isinstance(data.get(section), dict):
@@ -283,7 +369,9 @@ def load_config(
             raise ConfigError(f"{path}: missing section [{name}]")
         built[name] = build_section(cls, data[name], f"{path} [{name}]")
     source = str(path) if robot is None else f"{path} with the robot {robot}"
-    cfg = Config(**built, source=source, raw=data)
+    if ranges:  # in the raw tables too: an artifact, a cache key and a run id see them
+        data["ranges"] = {k: list(v) for k, v in ranges.items()}
+    cfg = Config(**built, source=source, raw=data, ranges=ranges)
     ratio = cfg.policy.decision_period / cfg.world.dt
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise ConfigError(

@@ -24,7 +24,7 @@ from blurnav.runtime_py.navigator import Navigator, NavOutput
 from blurnav.runtime_py.policies import Policy
 from blurnav.sim.scenario import Scenario, leg_rooms
 from blurnav.sim.world import Readings, World
-from blurnav.trainer.config import Config
+from blurnav.trainer.config import Config, draw_robot
 
 __all__ = [
     "Episode",
@@ -81,7 +81,10 @@ class Transport(Protocol):
 
 
 def make_world(cfg: Config, scenario: Scenario, seed: int) -> World:
-    return World(cfg.world, cfg.blur, cfg.robot, scenario, seed)
+    """The world of `seed`; with a robot file's [ranges], its robot drawn for the seed
+    (trainer.config.draw_robot): the onboard brain keeps the config's point values."""
+    true = draw_robot(cfg, seed)
+    return World(true.world, true.blur, true.robot, scenario, seed)
 
 
 def make_navigator(

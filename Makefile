@@ -13,9 +13,15 @@ RUNS     ?= 2
 POLICY_OUT   ?= results/policy.json
 CLUSTERS_OUT ?= results/policy.clusters.json
 NAV_POLICY_HEADER ?= runtime_c/generated/nav_policy_data.h
+CLUSTERS_PLOT ?= results/clusters.png
+# ROBOT=FILE: a robot file (configs/robots/) for train, compress, building, firmware and flash
+ROBOT    ?=
+ROBOT_ARG = $(if $(ROBOT),--robot $(ROBOT))
+# further options for blurnav compress, e.g. COMPRESS_ARGS="--tune-episodes 0"
+COMPRESS_ARGS ?=
 CC       ?= gcc
 
-.PHONY: venv lint test research-test train compress building map sweep reproduce results hil hil-cia402 hil-memory socketcan compression bench \
+.PHONY: venv lint test guide-test research-test train compress building map sweep reproduce results hil hil-cia402 hil-memory socketcan compression bench \
   runtime-c c-check codec firmware firmware-test flash clean
 
 # The install builds the C extensions (setup.py), so it reruns when their C sources or the DBC change.
@@ -34,19 +40,22 @@ lint: $(STAMP)  ## ruff check and format check, and the repository checks (READM
 	$(BIN)/python -m pytest -p no:cacheprovider -m repo tests/test_readme.py tests/test_results.py tests/test_layout.py
 
 test: lint  ## lint and the test suite (tests/), on two processes (pytest-xdist; a test file stays in one)
-	$(BIN)/python -m pytest -n 2 --dist loadfile -m "not repo"
+	$(BIN)/python -m pytest -n 2 --dist loadfile -m "not repo and not guide"
+
+guide-test: $(STAMP)  ## docs/your-robot.md run command by command at test sizes (map, robot file, calibrate, train compress, check, flash)
+	$(BIN)/python -m pytest -m guide tests/test_guide.py
 
 research-test: $(STAMP)  ## the research probes' tests (research/tests/), on two processes
 	$(BIN)/python -m pytest -n 2 --dist load research/tests
 
 train: $(STAMP)  ## learn the policy over the FAMILIES' generated worlds, RUNS runs averaged; run again after an interruption, it resumes
 	$(BIN)/blurnav train --config $(CONFIG) --family $(FAMILIES) --episodes $(EPISODES) --seed $(SEED) \
-	  --runs $(RUNS) --workers 2 --runtime c --out $(POLICY_OUT)
+	  --runs $(RUNS) --workers 2 --runtime c --out $(POLICY_OUT) $(ROBOT_ARG)
 
 compress: $(STAMP)  ## cluster the learned policy on its worlds (the fewest clusters, <= 8 per leg kind, within 1 % of its time) and generate the C header
 	$(BIN)/blurnav compress --config $(CONFIG) --policy $(POLICY_OUT) --episodes 100 --seed $(SEED) \
 	  --workers 2 --out $(CLUSTERS_OUT) --header $(NAV_POLICY_HEADER) \
-	  --plot results/clusters.png
+	  --plot $(CLUSTERS_PLOT) $(ROBOT_ARG) $(COMPRESS_ARGS)
 
 # the headline table: worlds like those learned over, every shipped scenario, and held-out
 # families, 100 episodes each on seeds no learning or compression episode used
@@ -55,7 +64,7 @@ CHECK_SCENARIOS ?= hallway hallway_2m hallway_4m hallway_6m multi outdoor
 building: $(STAMP)  ## the shipped cluster policy (C runtime) against the rules swept per world set and one rule for all (results/building)
 	$(BIN)/blurnav check --config $(CONFIG) --clusters $(CLUSTERS_OUT) --family $(CHECK_FAMILIES) \
 	  --scenario $(CHECK_SCENARIOS) --episodes 100 --seed 5001 --also learned:$(POLICY_OUT) \
-	  --also learned:results/policy_hallway.json --workers 2 --out results/building
+	  --also learned:results/policy_hallway.json --workers 2 --out results/building $(ROBOT_ARG)
 
 map: $(STAMP)  ## a policy learned and compressed on the office map's worlds (configs/families/office_map.toml), it and the shipped one against the rules swept there (results/map)
 	$(BIN)/blurnav train --config $(CONFIG) --family office_map --episodes $(EPISODES) --seed $(SEED) \
@@ -76,7 +85,7 @@ reproduce: $(STAMP)  ## section 5 with K = 50 policies per cell, the paper's met
 results: $(STAMP)  ## every main-job figure the README quotes, its tables and results/MANIFEST.sha256
 	$(MAKE) sweep train
 	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --episodes 100 --seed $(SEED) --workers 2 \
-	  --json --plot results/learned_episode.png > results/eval_learned.json
+	  --json --animate results/learned_episode.gif > results/eval_learned.json
 	$(MAKE) compress
 	$(BIN)/blurnav eval --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed $(SEED) --workers 2 \
 	  --json > results/eval_clusters.json
@@ -145,14 +154,14 @@ codec: $(STAMP)  ## regenerate runtime_c/codec/nav_can.{c,h} from protocol/blurn
 BOARD ?= mps2-an386
 firmware: $(STAMP)  ## cross-build for the Cortex-M4F board BOARD and its memory report
 	$(BIN)/python -m tools.firmware build --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES)) \
-	  $(if $(POLICY),--policy-header $(POLICY))
+	  $(if $(POLICY),--policy-header $(POLICY)) $(ROBOT_ARG)
 
 firmware-test: $(STAMP)  ## BOARD's tests on QEMU (MPS2: on-target tests and a HIL episode)
 	$(BIN)/python -m tools.firmware test --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES))
 
 flash: $(STAMP)  ## program BOARD=stm32f405 through an ST-LINK with OpenOCD (says so without a probe)
 	$(BIN)/python -m tools.firmware flash --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES)) \
-	  $(if $(POLICY),--policy-header $(POLICY))
+	  $(if $(POLICY),--policy-header $(POLICY)) $(ROBOT_ARG)
 
 clean:  ## remove .venv and build/ (build/cache holds the probes' job caches)
 	rm -rf $(VENV) build *.egg-info

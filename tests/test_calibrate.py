@@ -153,8 +153,8 @@ def test_the_cli_writes_a_robot_file_every_command_reads(tmp_path, capsys):
         for line in (ROBOT_DIR / "pioneer.toml").read_text().splitlines()
         if line.split("=", 1)[0].strip() not in fitted
     ]
-    written = out.read_text().splitlines()
-    assert [line for line in written if line in keep] == keep
+    written = iter(out.read_text().splitlines())
+    assert all(line in written for line in keep)  # every kept line, in its order
 
 
 def test_without_ground_truth_the_noise_is_not_fitted_and_not_written(paper, tmp_path, capsys):

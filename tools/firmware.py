@@ -602,7 +602,15 @@ def _report_runtime(rep: dict, policy: str = "fixture header", header: bool = Tr
         )
 
 
-def _stm32(what: str, drives=None, policy_h: Path | None = None) -> int:
+def _shown(path: Path) -> str:
+    """A path relative to the checkout where it lies in it, else as given."""
+    try:
+        return str(Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
+def _stm32(what: str, drives=None, policy_h: Path | None = None, cfg=None) -> int:
     if str(policy_h) == "fixture":
         policy_h = FIXTURE_H
     if what in ("build", "flash"):  # an image for a robot carries a policy someone chose
@@ -615,9 +623,10 @@ def _stm32(what: str, drives=None, policy_h: Path | None = None) -> int:
                 file=sys.stderr,
             )
             return 2
-    b = build_stm32(drives=drives, policy_h=policy_h)
+    b = build_stm32(cfg, drives=drives, policy_h=policy_h)
+    robot = f"; parameters of {cfg.source}" if cfg is not None else ""
     print(f"firmware {b['elf'].relative_to(ROOT)} (STM32F405/407, Cortex-M4F, -Os, float; "
-          f"policy {b['policy'].relative_to(ROOT)})")  # fmt: skip
+          f"policy {_shown(b['policy'])}{robot})")  # fmt: skip
     shipped = "the main policy" if b["policy"] != FIXTURE_H else "fixture header"
     _report_runtime(memory_report(b["objects"], b["policy"]), shipped)
     board = {o.stem.removeprefix("b_"): sum(v for k, v in _sections(o).items()
@@ -649,7 +658,7 @@ def _stm32(what: str, drives=None, policy_h: Path | None = None) -> int:
             return 1
         print("flash: programmed and verified")
         return 0
-    q = build_stm32(qemu=True, drives=drives)
+    q = build_stm32(cfg, qemu=True, drives=drives)
     r = run_stm32_qemu(q["elf"])
     print("\n".join(f"  {x}" for x in r["lines"]))
     ok = r["returncode"] == 0 and "bxcan init: NAV_E_TIMEOUT" in r["lines"]
@@ -675,7 +684,15 @@ def main(argv=None) -> int:
         "(default: make compress's, runtime_c/generated/nav_policy_data.h, which build and "
         "flash require; test falls back to the fixture)",
     )
+    ap.add_argument(
+        "--robot",
+        default=None,
+        help="stm32f405: the robot file (configs/robots/ name or path) whose parameters the "
+        "image carries (default: the config's robot)",
+    )
     args = ap.parse_args(argv)
+    if args.robot is not None and args.board != "stm32f405":
+        ap.error("--robot builds the STM32F405 node for a robot: use --board stm32f405")
     if args.drives is not None and args.board != "stm32f405":
         ap.error("--drives builds the STM32F405 node for CiA 402 drives: use --board stm32f405")
     drives = None
@@ -691,7 +708,16 @@ def main(argv=None) -> int:
         print(f"firmware: {why}", file=sys.stderr)
         return 2
     if args.board == "stm32f405":
-        return _stm32(args.what, drives, args.policy_header)
+        cfg = None
+        if args.robot is not None:
+            from blurnav.trainer.config import ConfigError
+
+            try:
+                cfg = load_config(robot=args.robot)
+            except ConfigError as e:
+                print(f"firmware: {e}", file=sys.stderr)
+                return 2
+        return _stm32(args.what, drives, args.policy_header, cfg)
     if args.what == "flash":
         print("flash: the MPS2-AN386 is an FPGA board QEMU emulates; flash --board stm32f405",
               file=sys.stderr)  # fmt: skip

@@ -138,6 +138,23 @@ class CanControllerNode:
     def estimate(self) -> np.ndarray:
         return np.array(list(self._node.rt.ukf.x))
 
+    def state(self) -> dict:
+        """The node's runtime after its last tick: the estimate x and covariance P (3 x 3), the
+        features d, phi, h of eqs. 7-9, the target velocity held, the goal's index, and 1 on the
+        leg to the destination."""
+        rt = self._node.rt
+        return {
+            "x": np.array(list(rt.ukf.x)),
+            "P": np.array(list(rt.ukf.P)).reshape(3, 3),
+            "d": float(rt.d),
+            "phi": float(rt.phi),
+            "h": float(rt.h),
+            "v_target": float(rt.v_target),
+            "goal": int(rt.goal_index),
+            "last": bool(rt.last),
+            "fused": int(rt.ukf.last_fused),
+        }
+
     @property
     def counters(self) -> NodeCounters:
         c = self._node.counters

@@ -3,6 +3,7 @@ format's own reader (the `mcap` package) and checked message by message against 
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,3 +99,46 @@ def test_an_mcap_output_that_is_a_device_is_refused_before_any_episode(capsys):
     assert main(["eval", "--policy", "dual:-6", "--episodes", "1", "--mcap", "/dev/null"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--mcap" in err[0] and "/dev/null" in err[0]
+
+
+def test_a_hil_episode_as_mcap_holds_every_bus_frame_decoded_beside_the_world(tmp_path):
+    """`blurnav hil --mcap` beside `--log`: every frame of python-can's log (read back with
+    can.LogReader) is in the MCAP, in order, at its time, its signals as cantools decodes them;
+    every message conforms to its schema; per tick the world's topics and the C node's, whose
+    v_target is what NAV_STATUS carried."""
+    import can
+
+    from blurnav.trainer.mcap_log import can_schemas
+
+    fixture = Path(__file__).resolve().parent / "data" / "clusters_fixture.json"
+    path, log = tmp_path / "hil.mcap", tmp_path / "hil.asc"
+    argv = ["hil", "--policy", f"clusters:{fixture}", "--scenario", "hallway_2m", "--episodes"]
+    assert main([*argv, "1", "--seed", "4", "--mcap", str(path), "--log", str(log), "--json"]) == 0
+    schemas, db = can_schemas()
+    every = SCHEMAS | schemas
+    frames, by_topic, last = [], {}, -1
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            assert message.log_time >= last  # written in time order
+            last = message.log_time
+            msg = json.loads(message.data)
+            assert json.loads(schema.data) == every[schema.name]
+            assert _conforms(msg, every[schema.name]) == [], channel.topic
+            by_topic.setdefault(channel.topic, []).append((message.log_time, msg))
+            if channel.topic.startswith("/can/"):
+                frames.append((message.log_time, channel.topic, msg))
+    logged = list(can.LogReader(str(log)))
+    assert len(frames) == len(logged) > 100
+    for (ns, topic, msg), m in zip(frames, logged, strict=True):
+        assert msg["id"] == m.arbitration_id and bytes.fromhex(msg["data"]) == bytes(m.data)
+        assert abs(ns / 1e9 - m.timestamp) < 1e-6
+        want = db.get_message_by_frame_id(m.arbitration_id)
+        assert topic == f"/can/{want.name}"
+        assert msg["signals"] == pytest.approx(want.decode(bytes(m.data), decode_choices=False))
+    ticks = len(by_topic["/pose/true"])
+    for topic in ("/pose/estimate", "/pose/covariance", "/navigation", "/landmarks/seen"):
+        assert len(by_topic[topic]) == ticks, topic
+    status = {ns: m["signals"]["VTarget"] for ns, m in by_topic["/can/NAV_STATUS"]}
+    nav = [(ns, m["v_target"]) for ns, m in by_topic["/navigation"] if ns in status]
+    assert len(nav) >= ticks - 1
+    assert all(abs(v - status[ns]) < 0.006 for ns, v in nav)  # VTarget's 0.01 m/s step

@@ -143,6 +143,12 @@ def _parser() -> argparse.ArgumentParser:
     hl.add_argument("--loss", type=probability, default=0.0, help="random frame loss on every node")
     hl.add_argument("--log", metavar="FILE", help="write the bus traffic (.asc or .blf)")
     hl.add_argument(
+        "--mcap",
+        metavar="FILE",
+        help="the episode as MCAP for Foxglove: the world's and the C node's topics as eval "
+        "--mcap writes them, and every bus frame decoded by the DBC (/can/<MESSAGE>)",
+    )
+    hl.add_argument(
         "--motor-profile",
         choices=("blurnav", "cia402"),
         default="blurnav",
@@ -428,8 +434,8 @@ def _cmd_hil(args) -> int:
         )
     if args.interface != "virtual" and args.workers > 1:
         raise ValueError("one kernel CAN bus carries one run at a time: use --workers 1")
-    if args.log and args.episodes != 1:
-        raise ValueError("--log records one run: use it with --episodes 1")
+    if (args.log or args.mcap) and args.episodes != 1:
+        raise ValueError("--log and --mcap record one run: use them with --episodes 1")
     if args.drives is not None and args.motor_profile != "cia402":
         raise ValueError("--drives describes CiA 402 drives: use it with --motor-profile cia402")
     cfg = _cfg(args)
@@ -455,6 +461,7 @@ def _cmd_hil(args) -> int:
             faults=faults,
             log_path=args.log,
             drives=drives,
+            mcap_path=args.mcap,
         )
         for s in seeds
     )

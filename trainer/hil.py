@@ -159,9 +159,13 @@ class _Recorder(can.Listener):
     def __init__(self, log: can.Listener | None):
         self.log, self.now = log, 0.0
         self.frames = self.bits = self.bits_stuffed = 0
+        self.captured: list[tuple[float, int, bytes]] | None = None
+        """With capture on: every frame as (simulated time, CAN ID, data)."""
 
     def on_message_received(self, msg: can.Message) -> None:
         self.frames += 1
+        if self.captured is not None:
+            self.captured.append((self.now, msg.arbitration_id, bytes(msg.data)))
         self.bits += frame_bits(len(msg.data))
         self.bits_stuffed += frame_bits(len(msg.data), True)
         if self.log is not None:
@@ -420,13 +424,34 @@ def run_hil_episode(
     """One episode with the C controller node, bound to the cluster `policy`, on a CAN bus:
     trainer.loop's Episode with the
     CanTransport, whose keyword arguments `transport` passes on (interface, channel, faults,
-    log_path, double, controller, drives). `faults` maps a node name ('nav', 'motor_l', 'motor_r',
+    log_path, double, controller, drives); `mcap_path` writes the episode as MCAP
+    (trainer.mcap_log.write_hil_mcap). `faults` maps a node name ('nav', 'motor_l', 'motor_r',
     'camera', 'mission', 'sync') to FaultyBus keyword arguments; the fault draws come from
     their own stream of `seed`. `on_tick(k, nodes)` is called after each tick with the nodes
     and the world (tests use it to cut a link or inspect the nodes). The result's `link` is
     its LinkStats."""
+    mcap = transport.pop("mcap_path", None)
     link = CanTransport(cfg, scenario, policy, seed, **transport)
-    hook = None
-    if on_tick is not None:
-        hook = lambda k, ep: on_tick(k, link.nodes | {"world": ep.world})  # noqa: E731
-    return Episode(cfg, scenario, seed, link, on_tick=hook).run()
+    ticks: list[dict] = []
+    if mcap is not None:
+        link.rec.captured = []
+    nav_state = getattr(link.nav, "state", None)  # the in-process C node's runtime
+
+    def record(k, ep):
+        if mcap is not None:  # the readings of tick k, the pose its command reached, the node
+            r = ep.readings
+            ticks.append({
+                "t": r.t, "seen": r.observation.rows, "t_true": ep.world.t, "true": ep.world.pose,
+                "node": nav_state() if nav_state is not None else None,
+            })  # fmt: skip
+        if on_tick is not None:
+            on_tick(k, link.nodes | {"world": ep.world})
+
+    hook = record if (mcap is not None or on_tick is not None) else None
+    episode = Episode(cfg, scenario, seed, link, on_tick=hook)
+    res = episode.run()
+    if mcap is not None:
+        from blurnav.trainer.mcap_log import write_hil_mcap
+
+        write_hil_mcap(ticks, link.rec.captured, episode.world.landmarks.positions, mcap)
+    return res

@@ -12,6 +12,13 @@ Topics (frame `map`, the scenario's world frame, z = 0; stamped with the simulat
 | `/navigation` | blurnav.Navigation | d, phi, h, the target velocity, the goal, landmarks fused |
 
 `write_mcap(result, path)` takes an episode run with record=True (`run_episode(..., True)`).
+
+`write_hil_mcap` writes a HIL episode (`blurnav hil --mcap`): the same topics (the estimate, its
+covariance and `/navigation` from the in-process C node's runtime after each tick), and beside
+them every frame on the bus at its simulated time, decoded by protocol/blurnav.dbc: topic
+`/can/<MESSAGE>` with schema `blurnav.can.<MESSAGE>` (the frame's ID, its data as hex, and its
+signals by name); a frame the DBC does not decode (a CiA 402 PDO, CiA 301's SYNC) goes to
+`/can/other` (`blurnav.can.Frame`, ID and data).
 """
 
 import json
@@ -20,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["SCHEMAS", "TOPICS", "write_mcap"]
+__all__ = ["SCHEMAS", "TOPICS", "can_schemas", "write_hil_mcap", "write_mcap"]
 
 _NUM = {"type": "number"}
 _TIME = {
@@ -134,56 +141,150 @@ def ellipse(est, P) -> dict:
             "color": {"r": 1.0, "g": 0.2, "b": 0.2, "a": 0.4}}  # fmt: skip
 
 
+class _Out:
+    """An MCAP file being written: schemas and channels on first use, JSON messages stamped
+    with the simulation's time; whole or not at all (a temporary file, then renamed)."""
+
+    def __init__(self, path: str | Path, schemas: dict, ordered: bool = False):
+        from mcap.writer import Writer
+
+        self.held: list | None = [] if ordered else None
+        """ordered: messages held until close, then written in time order (stable)."""
+        self.path = Path(path)
+        self.tmp = self.path.with_name(f".{self.path.name}.tmp")
+        self.f = open(self.tmp, "wb")
+        self.w = Writer(self.f)
+        self.w.start(profile="", library="blurnav")
+        self.schemas, self.schema_ids, self.chans, self.n = schemas, {}, {}, 0
+
+    def put(self, topic: str, schema: str, t: float, msg: dict) -> None:
+        if self.held is not None:
+            self.held.append((round(t * 1e9), len(self.held), topic, schema, msg))
+            return
+        self._write(topic, schema, t, msg)
+
+    def _write(self, topic: str, schema: str, t: float, msg: dict) -> None:
+        if topic not in self.chans:
+            if schema not in self.schema_ids:
+                data = json.dumps(self.schemas[schema]).encode()
+                self.schema_ids[schema] = self.w.register_schema(schema, "jsonschema", data)
+            self.chans[topic] = self.w.register_channel(topic, "json", self.schema_ids[schema])
+        ns = round(t * 1e9)
+        self.w.add_message(self.chans[topic], log_time=ns, data=json.dumps(msg).encode(),
+                           publish_time=ns, sequence=self.n)  # fmt: skip
+        self.n += 1
+
+    def close(self) -> int:
+        for ns, _, topic, schema, msg in sorted(self.held or (), key=lambda m: m[:2]):
+            self._write(topic, schema, ns / 1e9, msg)
+        self.w.finish()
+        self.f.close()
+        self.tmp.replace(self.path)
+        return self.n
+
+    def abort(self) -> None:
+        self.f.close()
+        self.tmp.unlink(missing_ok=True)
+
+
+def _brain(out: _Out, t: float, est, P, nav: dict) -> None:
+    """The onboard brain's topics at `t`: the estimate, its ellipse and /navigation."""
+    out.put("/pose/estimate", "foxglove.PoseInFrame", t,
+            {"timestamp": _stamp(t), "frame_id": "map", "pose": _pose(*est)})  # fmt: skip
+    cov = {"deletions": [], "entities": [_entity(t, "estimate", [ellipse(est, P)])]}
+    out.put("/pose/covariance", "foxglove.SceneUpdate", t, cov)
+    out.put("/navigation", "blurnav.Navigation", t, {
+        "timestamp": _stamp(t), "d": float(nav["d"]), "phi": float(nav["phi"]),
+        "h": float(nav["h"]), "v_target": float(nav["v_target"]), "goal": int(nav["goal"]),
+        "last": bool(nav["last"]), "fused": int(nav["fused"]),
+    })  # fmt: skip
+
+
+def _world(out: _Out, t_true: float, true, t: float, seen) -> None:
+    out.put("/pose/true", "foxglove.PoseInFrame", t_true,
+            {"timestamp": _stamp(t_true), "frame_id": "map", "pose": _pose(*true)})  # fmt: skip
+    xy = np.asarray(seen).reshape(-1, 4)[:, :2]
+    out.put("/landmarks/seen", "foxglove.SceneUpdate", t,
+            _dots(t, "seen", xy, 0.06, (0.1, 0.8, 0.1, 1.0)))  # fmt: skip
+
+
 def write_mcap(res, path: str | Path) -> int:
     """Write the recorded episode `res` to `path` (MCAP, JSON messages); returns the number of
     messages. The file is written whole or not at all (a temporary file, then renamed)."""
-    from mcap.writer import Writer
-
     tr = res.trace
     if tr is None:
         raise ValueError("write_mcap needs an episode run with record=True")
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    n = 0
-    with open(tmp, "wb") as f:
-        w = Writer(f)
-        w.start(profile="", library="blurnav")
-        schema_ids = {
-            name: w.register_schema(name, "jsonschema", json.dumps(s).encode())
-            for name, s in SCHEMAS.items()
-        }
-        chans = {
-            topic: w.register_channel(topic, "json", schema_ids[name])
-            for topic, name in TOPICS.items()
-        }
-
-        def put(topic: str, t: float, msg: dict) -> None:
-            nonlocal n
-            ns = round(t * 1e9)
-            w.add_message(chans[topic], log_time=ns, data=json.dumps(msg).encode(),
-                          publish_time=ns, sequence=n)  # fmt: skip
-            n += 1
-
+    out = _Out(path, SCHEMAS)
+    try:
         t0 = float(tr["t"][0])
-        put("/landmarks/map", t0, _dots(t0, "map", tr["landmarks"], 0.02, (0.6, 0.6, 0.6, 1.0)))
+        out.put("/landmarks/map", "foxglove.SceneUpdate", t0,
+                _dots(t0, "map", tr["landmarks"], 0.02, (0.6, 0.6, 0.6, 1.0)))  # fmt: skip
         for k, t in enumerate(map(float, tr["t"])):
-            true, est = tr["true"][k], tr["est"][k]
-            put("/pose/true", t, {"timestamp": _stamp(t), "frame_id": "map", "pose": _pose(*true)})
-            put("/pose/estimate", t, {"timestamp": _stamp(t), "frame_id": "map",
-                                      "pose": _pose(*est)})  # fmt: skip
-            cov = {
-                "deletions": [],
-                "entities": [_entity(t, "estimate", [ellipse(est, tr["P"][k])])],
-            }
-            put("/pose/covariance", t, cov)
-            seen = np.asarray(tr["seen"][k]).reshape(-1, 4)[:, :2]
-            put("/landmarks/seen", t, _dots(t, "seen", seen, 0.06, (0.1, 0.8, 0.1, 1.0)))
-            put("/navigation", t, {
-                "timestamp": _stamp(t), "d": float(tr["d"][k]), "phi": float(tr["phi"][k]),
-                "h": float(tr["h"][k]), "v_target": float(tr["v"][k]),
-                "goal": int(tr["goal"][k]), "last": bool(tr["last"][k]),
-                "fused": int(tr["fused"][k]),
-            })  # fmt: skip
-        w.finish()
-    tmp.replace(path)
-    return n
+            _world(out, t, tr["true"][k], t, tr["seen"][k])
+            nav = {key: tr[key][k] for key in ("d", "phi", "h", "goal", "last", "fused")}
+            _brain(out, t, tr["est"][k], tr["P"][k], nav | {"v_target": tr["v"][k]})
+    except BaseException:
+        out.abort()
+        raise
+    return out.close()
+
+
+_FRAME = {
+    "timestamp": _TIME,
+    "id": {"type": "integer", "description": "CAN ID (11 bit)"},
+    "data": {"type": "string", "description": "the frame's data bytes, hex"},
+}
+
+
+def can_schemas() -> tuple[dict, object]:
+    """The JSON schema of each DBC message's topic (`blurnav.can.<NAME>`, its signals as
+    numbers with their units), `blurnav.can.Frame` for frames the DBC does not decode, and the
+    cantools database."""
+    import cantools
+
+    from blurnav.protocol.codec import DBC_PATH
+
+    db = cantools.database.load_file(DBC_PATH)
+    out = {"blurnav.can.Frame": {"title": "blurnav.can.Frame", "type": "object",
+                                 "properties": dict(_FRAME)}}  # fmt: skip
+    for m in db.messages:
+        sig = {s.name: {**_NUM, "description": s.unit or ""} for s in m.signals}
+        out[f"blurnav.can.{m.name}"] = {
+            "title": f"blurnav.can.{m.name}",
+            "type": "object",
+            "properties": {**_FRAME, "signals": {"type": "object", "properties": sig}},
+        }
+    return out, db
+
+
+def write_hil_mcap(ticks: list[dict], frames, landmarks, path: str | Path) -> int:
+    """A HIL episode as MCAP: per tick (dicts of t, seen, t_true, true, and node: the C node's
+    state() or None) the world's and the brain's topics, and every bus frame (time, ID, data)
+    decoded by the DBC. Returns the number of messages."""
+    schemas, db = can_schemas()
+    out = _Out(path, SCHEMAS | schemas, ordered=True)
+    try:
+        if ticks:
+            t0 = float(ticks[0]["t"])
+            out.put("/landmarks/map", "foxglove.SceneUpdate", t0,
+                    _dots(t0, "map", landmarks, 0.02, (0.6, 0.6, 0.6, 1.0)))  # fmt: skip
+        for k in ticks:
+            _world(out, float(k["t_true"]), k["true"], float(k["t"]), k["seen"])
+            if (node := k["node"]) is not None:
+                _brain(out, float(k["t"]), node["x"], node["P"], node)
+        for t, can_id, data in frames:
+            msg = {"timestamp": _stamp(t), "id": int(can_id), "data": data.hex()}
+            try:
+                m = db.get_message_by_frame_id(can_id)
+                if len(data) != m.length:
+                    raise ValueError("length")
+                signals = m.decode(data, decode_choices=False)
+            except (KeyError, ValueError):
+                out.put("/can/other", "blurnav.can.Frame", t, msg)
+                continue
+            msg["signals"] = {name: float(v) for name, v in signals.items()}
+            out.put(f"/can/{m.name}", f"blurnav.can.{m.name}", t, msg)
+    except BaseException:
+        out.abort()
+        raise
+    return out.close()

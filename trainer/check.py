@@ -25,7 +25,7 @@ from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.stats import paired
 from blurnav.trainer.sweep import threshold_grid
 
-__all__ = ["CONSTANTS", "SWEEP", "SetResult", "check_sets", "one_rule", "verdict"]
+__all__ = ["CONSTANTS", "SWEEP", "SetResult", "check_sets", "one_rule", "run_check", "verdict"]
 
 SWEEP = (-10.0, -2.0)
 """nats: the first range of dual-mode thresholds swept."""
@@ -308,3 +308,90 @@ def against(results: list[SetResult], a: str, b: str) -> list[dict]:
         t = paired(r.times[a], r.times[b], ALPHA)
         rows.append({"set": r.name, "ratio": t.ratio, "p": t.p, "p_wilcoxon": t.p_wilcoxon})
     return rows
+
+
+def run_check(
+    cfg: Config,
+    clusters: str,
+    scenarios: list[str],
+    families: list[str],
+    also: list[str],
+    episodes: int,
+    seed: int,
+    workers: int,
+    progress=None,
+) -> tuple[dict, list[str]]:
+    """`blurnav check`: the cluster policy of `clusters` on the C runtime, and the policies of
+    `also`, against the rules swept on each scenario and family, the families the policy learned
+    over apart from the held-out ones. Returns the document (check.json) and the report's lines
+    (check.md). `progress(message)` is told what runs."""
+    import time
+    from pathlib import Path
+
+    from blurnav.protocol.inputs import load_json
+    from blurnav.runtime_py.policies import parse_policy
+    from blurnav.runtime_py.policies.clusters import ClusterPolicy
+    from blurnav.sim.generator import family_from_dict, load_family
+    from blurnav.sim.scenario import load_scenario
+
+    policy = ClusterPolicy.load(clusters)
+    doc = load_json(clusters, "cluster policy")
+    learned = None
+    for spec in also:
+        parse_policy(spec, cfg.policy)  # refuse a bad spec before any episode
+    learned_path = Path(clusters).with_name(Path(clusters).name.replace(".clusters.json", ".json"))
+    if learned_path.is_file() and learned_path != Path(clusters):
+        learned = load_json(learned_path, "learned policy")
+    unseen = check_unseen(doc, learned, seed, episodes)
+    learned_over = [family_from_dict(f, clusters) for f in doc.get("families", [])]
+    sets, held_out = [], []
+    for name in scenarios:
+        s = load_scenario(name)
+        sets.append((s.name, s))
+    for name in families:
+        f = load_family(name)
+        (sets if f in learned_over else held_out).append((f.name, (f,)))
+    if not sets and not held_out:
+        raise ValueError("check: name your worlds: --scenario FILE ... and/or --family FILE ...")
+    label = f"clusters:{clusters}"
+    policies = {label: policy, **{spec: spec for spec in also}}
+    t0 = time.monotonic()
+    groups = []
+    for title, group in (
+        ("worlds like those it learned over, and scenarios", sets),
+        ("held-out families (generalization: none learned over)", held_out),
+    ):
+        if group:
+            res = check_sets(cfg, policies, group, episodes, seed, workers, "c", progress)
+            groups.append((title, res))
+    wall = time.monotonic() - t0
+    out = {
+        "clusters": clusters,
+        "unseen": unseen,
+        "episodes": episodes,
+        "seed": seed,
+        "wall_s": round(wall, 1),
+        "groups": [
+            {
+                "title": title,
+                "verdicts": {p: verdict(res, p) for p in policies},
+                "sets": as_json(res),
+            }
+            for title, res in groups
+        ],
+    }
+    lines = [
+        f"blurnav check --clusters {clusters}: {episodes} episodes per set, {unseen}",
+        f"(wall time {wall / 60:.1f} min, {workers} worker(s))",
+    ]
+    for g, (_, res) in zip(out["groups"], groups, strict=True):
+        lines += ["", f"## {g['title']}", ""]
+        for p in policies:
+            lines += report_lines(g["verdicts"][p], f"{p}" + (" (C runtime)" if p == label else ""))
+            lines.append("")
+        g["against"] = {spec: against(res, label, spec) for spec in also}
+        for spec, rows in g["against"].items():
+            lines.append(f"{label} against {spec}, paired over the same episodes:")
+            lines += [f"  {r['set']:<16} ratio {r['ratio']:.3f}  p {r['p']:.2g}" for r in rows]
+            lines.append("")
+    return out, lines

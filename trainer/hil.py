@@ -455,3 +455,66 @@ def run_hil_episode(
 
         write_hil_mcap(ticks, link.rec.captured, episode.world.landmarks.positions, mcap)
     return res
+
+
+NODES = ("sync", "motor_l", "motor_r", "camera", "mission", "nav")
+"""The bus's nodes, as `faults` names them."""
+
+
+def run_hil(
+    cfg: Config,
+    scenario: Scenario,
+    policy: ClusterPolicy,
+    spec: str,
+    seed: int,
+    episodes: int,
+    workers: int = 1,
+    progress: bool = False,
+    loss: float = 0.0,
+    **transport,
+):
+    """`blurnav hil`: `episodes` HIL episodes (seeds seed..) on `workers` processes, each node's
+    frames lost with probability `loss`; `transport` as run_hil_episode takes it (interface,
+    channel, log_path, drives, mcap_path). Returns the evaluation summary and the document
+    `--json` prints (the summary, the link's frames per tick, the controller's fault counters,
+    the frames each device refused, the CiA 402 master's counters)."""
+    from joblib import Parallel, delayed
+    from tqdm import tqdm
+
+    from blurnav.trainer.evaluate import summarize
+
+    check_fits_protocol(scenario)
+    if loss:
+        transport["faults"] = {n: {"loss": loss} for n in NODES}
+    seeds = [seed + i for i in range(episodes)]
+    run = delayed(run_hil_episode)
+    jobs = (run(cfg, scenario, policy, s, **transport) for s in seeds)
+    results = list(
+        tqdm(
+            Parallel(n_jobs=workers, return_as="generator")(jobs),
+            total=len(seeds),
+            desc="hil",
+            disable=not progress,
+        )
+    )
+    s = summarize(spec, scenario, seed, results)
+    frames = sum(r.link.frames for r in results) / sum(r.ticks for r in results)
+    drives = transport.get("drives")
+    doc = s.to_json() | {
+        "runtime": "hil-c",
+        "motor_profile": "blurnav" if drives is None else "cia402",
+        "interface": transport.get("interface", "virtual"),
+        "loss": loss,
+        "frames_per_tick": round(frames, 3),
+        "controller_faults": {
+            k: sum(r.link.controller[k] for r in results) for k in results[0].link.controller
+        },
+    }
+    doc["refused_by_node"] = {
+        node: {k: sum(r.link.refused_by_node[node][k] for r in results) for k in counts}
+        for node, counts in results[0].link.refused_by_node.items()
+    }
+    if drives is not None:
+        master = [r.link.drives["master"] for r in results]
+        doc["drive_master"] = {k: sum(m[k] for m in master) for k in master[0]}
+    return s, doc

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PairedResult", "WelchResult", "mean_ci95", "paired", "welch"]
+__all__ = ["PairedResult", "WelchResult", "mean_ci95", "paired", "pm", "welch"]
 
 
 def mean_ci95(values) -> tuple[float, float]:
@@ -124,3 +124,11 @@ def _wilcoxon(d: np.ndarray) -> float:
     from scipy import stats  # on first use: importing it costs a command's start-up
 
     return float(stats.wilcoxon(d[d != 0.0]).pvalue)
+
+
+def pm(ci) -> str:
+    """'± 0.18', or what stands in for it when one episode gives no interval (inf, or null in
+    JSON)."""
+    if ci is None or not math.isfinite(ci):
+        return "± n/a (one episode)"
+    return f"± {ci:.2f}"

@@ -4,6 +4,7 @@
 import argparse
 
 from blurnav.trainer.calibrate import TOPIC
+from blurnav.trainer.commands._args import HelpFormatter
 
 NAME = "calibrate"
 
@@ -16,7 +17,7 @@ def add_subparser(sub) -> argparse.ArgumentParser:
         "in_view, detected; or a ROS 2 bag of blurnav_msgs/msg/CameraFrame), and the "
         "range/bearing noise to its detections with ground truth, with 95 %% intervals; write "
         "them as a robot file's [blur] and [world] keys.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     p.add_argument(
         "source",

@@ -4,6 +4,7 @@ speeds (trainer.calibrate.simulate_log), in the format `blurnav calibrate` reads
 import argparse
 
 from blurnav.trainer.argtypes import positive_int, seed_int
+from blurnav.trainer.commands._args import HelpFormatter, config_args, config_of
 
 NAME = "camlog"
 
@@ -20,14 +21,14 @@ def _speeds(text: str) -> tuple[float, ...]:
     return values
 
 
-def add_subparser(sub, config_args) -> argparse.ArgumentParser:
+def add_subparser(sub) -> argparse.ArgumentParser:
     from blurnav.trainer.calibrate import SIM_SPEEDS
 
     p = sub.add_parser(
         NAME,
         help="write the camera log the simulator's robot records at a range of speeds (to try "
         "or test blurnav calibrate)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     p.add_argument("--scenario", default="hallway", help="scenario name or TOML path")
     p.add_argument(
@@ -53,9 +54,8 @@ def add_subparser(sub, config_args) -> argparse.ArgumentParser:
 def run(args) -> int:
     from blurnav.sim.scenario import load_scenario
     from blurnav.trainer.calibrate import simulate_log, write_log
-    from blurnav.trainer.config import load_config
 
-    cfg = load_config(args.config, args.set, args.robot)
+    cfg = config_of(args)
     scenario = load_scenario(args.scenario)
     log = simulate_log(cfg, scenario, args.seed, args.speeds, args.frames)
     if args.bag is not None:

@@ -3,6 +3,8 @@
 import argparse
 import math
 
+from blurnav.trainer.commands._args import HelpFormatter
+
 NAME = "world"
 
 
@@ -11,7 +13,7 @@ def add_subparser(sub) -> argparse.ArgumentParser:
         NAME,
         help="a scenario from an occupancy map (map_server YAML + PGM/PNG) and a path, or a "
         "start and goal to plan between",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     p.add_argument("--map", required=True, help="map_server YAML file (its image beside it)")
     way = p.add_mutually_exclusive_group(required=True)

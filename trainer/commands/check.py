@@ -1,0 +1,87 @@
+"""blurnav check: the shipped cluster policy on the C runtime against the rules swept on your
+worlds (trainer.check)."""
+
+import argparse
+
+from blurnav.trainer.argtypes import (
+    positive_int,
+    seed_int,
+)
+from blurnav.trainer.commands._args import (
+    HelpFormatter,
+    common,
+    config_of,
+)
+
+NAME = "check"
+
+
+def add_subparser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "check",
+        help="is the shipped policy worth it on your worlds? its cluster policy on the C runtime "
+        "against the constants and the dual-mode rule swept on them",
+    )
+    p.add_argument(
+        "--clusters",
+        default="results/policy.clusters.json",
+        help="the cluster policy to check (what the board runs)",
+    )
+    p.add_argument(
+        "--scenario", nargs="+", default=[], help="scenario names or TOML paths, a set each"
+    )
+    p.add_argument(
+        "--family", nargs="+", default=[], help="family names or TOML paths, a set of worlds each"
+    )
+    p.add_argument("--episodes", type=positive_int, default=50, help="episodes per set")
+    p.add_argument(
+        "--seed",
+        type=seed_int,
+        default=5001,
+        help="episode i uses seed SEED+i (and world SEED+i of a family); the default lies "
+        "apart from the seeds compression samples and validates on",
+    )
+    p.add_argument(
+        "--also",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="another policy to run beside it on the same episodes (learned:PATH, ...); repeatable",
+    )
+    p.add_argument(
+        "--out", default=None, help="also write the tables (check.md) and numbers (check.json) here"
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    common(p)
+    p.formatter_class = HelpFormatter
+    return p
+
+
+def run(args) -> int:
+    import json
+    import sys
+    from pathlib import Path
+
+    from blurnav.runtime_py.fileio import write_text_atomic
+    from blurnav.trainer.check import run_check
+
+    cfg = config_of(args)
+    progress = None if args.json else (lambda m: print(f"  running {m}", file=sys.stderr))
+    out, lines = run_check(
+        cfg,
+        args.clusters,
+        args.scenario,
+        args.family,
+        args.also,
+        args.episodes,
+        args.seed,
+        args.workers,
+        progress,
+    )
+    if args.out:
+        folder = Path(args.out)
+        folder.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(folder / "check.json", json.dumps(out) + "\n")
+        write_text_atomic(folder / "check.md", "\n".join(lines) + "\n")
+    print(json.dumps(out) if args.json else "\n".join(lines))
+    return 0

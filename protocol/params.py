@@ -4,7 +4,7 @@ valid range; `blurnav.trainer.config` checks it."""
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["CanParams", "Cia402Params"]
+__all__ = ["CanParams", "Cia402Params", "SdoWrite"]
 
 
 @dataclass(frozen=True)
@@ -71,6 +71,47 @@ class Cia402Params:
     """The SYNC's counter overflow value (0x1019, CiA 301): 0, a SYNC without data; 2..240, a
     SYNC of one byte counting 1..this value. The drives are set to it and answer a SYNC of
     another length with EMCY 0x8240."""
+    sdo_timeout_ticks: int = field(metadata={"min": 1, "max": 1000})
+    """Ticks the controller waits for a drive's answer to a commissioning write (SDO) before
+    it asks again."""
+    following_tolerance: float = field(metadata={"min": 0.0, "max": 10.0})
+    """m/s at the rim: a drive whose velocity actual (0x606C) is further than this from its
+    command for `following_ticks` ticks in a row has a following error."""
+    following_ticks: int = field(metadata={"min": 1, "max": 1000})
+    """Ticks in a row beyond `following_tolerance` that make a following error."""
+
+    def commissioning(self) -> tuple["SdoWrite", ...]:
+        """The object dictionary entries the controller writes to each drive over SDO before it
+        starts it (CiA 301 expedited downloads, in this order): the SYNC counter first (a drive
+        answers each SYNC of another length with EMCY), the heartbeats and the reaction to a
+        lost connection, the factor group set to encoder increments, then each PDO the profile
+        uses, disabled while it is mapped: the layout runtime_c/include/nav_cia402.h reads."""
+        consumer = (self.controller_node << 16) | self.drive_consumer_ms
+        w = [
+            SdoWrite(0x1019, 0, 1, self.sync_overflow),
+            SdoWrite(0x1017, 0, 2, self.drive_heartbeat_ms),
+            SdoWrite(0x1016, 1, 4, consumer),
+            SdoWrite(0x6007, 0, 2, ABORT_CONNECTION_FAULT),
+            SdoWrite(0x6093, 1, 4, 1),  # position factor 1/1: positions in increments
+            SdoWrite(0x6093, 2, 4, 1),
+            SdoWrite(0x6094, 1, 4, 1),  # velocity encoder factor 1/1: increments per second
+            SdoWrite(0x6094, 2, 4, 1),
+        ]
+        pdos = (  # (communication, mapping, COB-ID base, transmission type, mapped objects)
+            (0x1400, 0x1600, 0x200, 255, (0x60400010, 0x60FF0020, 0x60600008)),
+            (0x1800, 0x1A00, 0x180, 1, (0x60410010, 0x606C0020)),
+            (0x1801, 0x1A01, 0x280, 1, (0x60640020, 0x60610008)),
+        )
+        for com, mapping, base, transmission, objects in pdos:
+            w.append(SdoWrite(com, 1, 4, PDO_NOT_VALID | base, plus_node_id=True))
+            w.append(SdoWrite(com, 2, 1, transmission))
+            if com == 0x1400:
+                w.append(SdoWrite(com, 5, 2, self.rpdo_timeout_ms))  # RPDO deadline
+            w.append(SdoWrite(mapping, 0, 1, 0))
+            w += [SdoWrite(mapping, k, 4, obj) for k, obj in enumerate(objects, 1)]
+            w.append(SdoWrite(mapping, 0, 1, len(objects)))
+            w.append(SdoWrite(com, 1, 4, base, plus_node_id=True))
+        return tuple(w)
 
     @property
     def counts_per_m(self) -> float:
@@ -88,3 +129,25 @@ class Cia402Params:
                 f"increments per metre; a drive needs {MIN_COUNTS_PER_M:g}..{MAX_COUNTS_PER_M:g} "
                 "(at least 1 increment per cm, and 10 m/s within INTEGER32 increments/s)"
             )
+
+
+PDO_NOT_VALID = 0x8000_0000
+"""Bit 31 of a PDO's COB-ID entry: the PDO is disabled (CiA 301)."""
+ABORT_CONNECTION_FAULT = 1
+"""0x6007's option: a lost connection (heartbeat, RPDO deadline, NMT) faults the drive."""
+
+
+@dataclass(frozen=True)
+class SdoWrite:
+    """One object dictionary entry written to a drive: `size` bytes (1, 2 or 4) of `value` at
+    index:subindex; with `plus_node_id` the drive's node id is added (a COB-ID)."""
+
+    index: int
+    subindex: int
+    size: int
+    value: int
+    plus_node_id: bool = False
+
+    def value_for(self, node_id: int) -> int:
+        """The value written to the drive of `node_id`."""
+        return self.value + (node_id if self.plus_node_id else 0)

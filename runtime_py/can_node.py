@@ -2,6 +2,7 @@
 sees nothing but frames. `poll()` hands every received frame to nav_node_rx; `tick()` (the end of
 the sync window, the node's timer) runs nav_node_tick and sends what it returns."""
 
+import weakref
 from dataclasses import dataclass
 
 import can
@@ -33,7 +34,13 @@ class NodeCounters:
 
 
 def cia402_params(m, drives: Cia402Params):
-    """nav_cia402_params_t of a drive file."""
+    """nav_cia402_params_t of a drive file; the commissioning table it points to lives as long
+    as the returned cdata (keep it alive as long as a node copied from it runs)."""
+    writes = drives.commissioning()
+    table = m.ffi.new("nav_cia402_sdo_t[]", len(writes))
+    for e, w in zip(table, writes, strict=True):
+        e.index, e.subindex, e.value = w.index, w.subindex, w.value
+        e.size = w.size | (m.lib.NAV_CIA402_SDO_PLUS_NODE_ID if w.plus_node_id else 0)
     p = m.ffi.new("nav_cia402_params_t *")
     p.node_id = [drives.left_node, drives.right_node]
     p.controller_id = drives.controller_node
@@ -41,7 +48,16 @@ def cia402_params(m, drives: Cia402Params):
     p.polarity = [1, -1 if drives.invert_right else 1]
     p.drive_timeout_ticks = drives.drive_timeout_ticks
     p.enable_timeout_ticks = drives.enable_timeout_ticks
+    p.sdo, p.n_sdo = table, len(writes)
+    p.sdo_timeout_ticks = drives.sdo_timeout_ticks
+    p.following_tolerance = round(drives.following_tolerance * drives.counts_per_m)
+    p.following_ticks = drives.following_ticks
+    weakref.finalize(p, _keep, table)  # the table lives while p does
     return p
+
+
+def _keep(*_) -> None:
+    """Nothing: weakref.finalize holds its arguments until the object it watches dies."""
 
 
 @dataclass(frozen=True)
@@ -53,6 +69,10 @@ class Cia402Counters:
     heartbeat_lost: int
     wrong_length: int
     enable_timeouts: int
+    sdo_writes: int
+    sdo_aborts: int
+    sdo_timeouts: int
+    following_errors: int
 
 
 class CanControllerNode:
@@ -87,7 +107,8 @@ class CanControllerNode:
         self.profile = "blurnav" if drives is None else "cia402"
         if drives is not None:
             p.motor_profile = lib.NAV_MOTOR_CIA402
-            p.cia402 = cia402_params(self.m, drives)[0]
+            self._cia402 = cia402_params(self.m, drives)  # its table is read by the node
+            p.cia402 = self._cia402[0]
         self._node = ffi.new("nav_node_t *")
         status = lib.nav_node_init(self._node, p)
         if status != lib.NAV_OK:
@@ -179,4 +200,8 @@ class CanControllerNode:
             ),
             "emcy_code": int(d.emcy_code),
             "stuck": bool(d.stuck),
+            "commissioned": int(d.sdo_next) >= int(self._node.cia.p.n_sdo),
+            "sdo_next": int(d.sdo_next),
+            "sdo_abort": int(d.sdo_abort),
+            "following_error": bool(d.not_following),
         }

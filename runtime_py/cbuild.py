@@ -413,6 +413,13 @@ NODE_CDEF = """
 typedef struct nav_can_frame { uint32_t id; uint8_t len; uint8_t data[8]; } nav_can_frame_t;
 #define NAV_NODE_MAX_TX ...
 #define NAV_CIA402_MAX_TX ...
+#define NAV_CIA402_SDO_PLUS_NODE_ID ...
+typedef struct nav_cia402_sdo {
+    uint16_t index;
+    uint8_t subindex;
+    uint8_t size;
+    uint32_t value;
+} nav_cia402_sdo_t;
 typedef enum nav_motor_profile { NAV_MOTOR_BLURNAV = 0, NAV_MOTOR_CIA402 = 1 } nav_motor_profile_t;
 typedef struct nav_cia402_params {
     uint8_t node_id[2];
@@ -421,17 +428,24 @@ typedef struct nav_cia402_params {
     int8_t polarity[2];
     uint32_t drive_timeout_ticks;
     uint32_t enable_timeout_ticks;
+    const nav_cia402_sdo_t *sdo;
+    uint32_t n_sdo;
+    uint32_t sdo_timeout_ticks;
+    int32_t following_tolerance;
+    uint32_t following_ticks;
 } nav_cia402_params_t;
 typedef struct nav_cia402_drive {
     uint8_t nmt, hb_lost;
     uint16_t statusword, controlword, emcy_code;
     uint32_t have_status, emcy_pending, hb_age, fresh_position;
     int32_t velocity, position;
-    uint32_t waiting_ticks, stuck;
+    uint32_t waiting_ticks, stuck, sdo_next, sdo_wait, sdo_abort;
+    int32_t commanded;
+    uint32_t follow, off_ticks, not_following;
 } nav_cia402_drive_t;
 typedef struct nav_cia402_counters {
     uint32_t emcy, faults, fault_resets, nmt_starts, heartbeat_lost, wrong_length;
-    uint32_t enable_timeouts;
+    uint32_t enable_timeouts, sdo_writes, sdo_aborts, sdo_timeouts, following_errors;
 } nav_cia402_counters_t;
 typedef struct nav_cia402 {
     nav_cia402_params_t p;

@@ -118,8 +118,10 @@ class SimClockNetwork(canopen.Network):
 class Cia402Drive:
     """One wheel's CiA 402 drive on `network` (a SimClockNetwork for HIL runs, any connected
     canopen Network otherwise). `side` 'L' or 'R' picks the node id and the mounting polarity
-    from `params`; the controller's heartbeat consumer time is written to 0x1016:01 and the
-    producer heartbeat time to 0x1017, as commissioning a real drive would."""
+    from `params`. It powers up in its factory state (protocol/cia402_drive.eds's defaults: no
+    heartbeat, no consumer, another PDO mapping, velocities in rpm); what blurnav needs is
+    written by the controller over SDO (Cia402Params.commissioning), and the drive takes its
+    PDO mapping from its object dictionary each time it enters operational."""
 
     def __init__(self, network: canopen.Network, side: str, params: Cia402Params):
         if side not in ("L", "R"):
@@ -127,39 +129,52 @@ class Cia402Drive:
         self.side, self.params, self.network = side, params, network
         node_id = params.left_node if side == "L" else params.right_node
         self.polarity = -1 if (side == "R" and params.invert_right) else 1
-        self.counts_per_m = params.counts_per_m
+        self.counts_per_m = params.counts_per_m  # the encoder's, a fact of the hardware
         self.node = canopen.LocalNode(node_id, str(EDS_PATH))
         network.add_node(self.node)
-        self.node.tpdo.read(from_od=True)
-        self.node.rpdo.read(from_od=True)
-        # The RPDO is checked here before the stack sees it (length), so it is not subscribed.
-        network.unsubscribe(self.node.rpdo[1].cob_id)
-        network.subscribe(self.node.rpdo[1].cob_id, self._on_rpdo)
         network.subscribe(0x80, self._on_sync)
         network.subscribe(0x700 + params.controller_node, self._on_heartbeat)
         network.subscribe(0, self._on_nmt)
         self.node.add_write_callback(self._on_write)
-        self.node.sdo[0x1016][1].raw = (params.controller_node << 16) | params.drive_consumer_ms
-        self.node.sdo[0x1400][5].raw = params.rpdo_timeout_ms
-        self.node.sdo[0x1019].raw = params.sync_overflow
+        self._rpdo_cob_id: int | None = None
+        self._read_pdos()
         self.state = "NOT READY TO SWITCH ON"
         self.position = 0.0  # encoder increments, as counted (the world's odometry)
-        self.target = 0  # 0x60FF, increments/s
+        self.target = 0  # 0x60FF, in the drive's velocity unit (0x6094)
         self.controlword = 0
         self.last_heartbeat: float | None = None  # consumer starts at the first heartbeat
         self.last_rpdo: float | None = None  # deadline monitoring starts at the first RPDO1
         self.fault_until: float | None = None  # an injected fault's cause persists until then
+        self.slip_until: float | None = None  # an injected following error, until then
+        self.slip_factor = 1.0
         self.now = 0.0
         self.refused: dict[str, int] = {}
         self.emcy_sent: list[int] = []
         self._set_statusword()
-        # Power-on: initialisation sends the boot-up message, then pre-operational with the
-        # heartbeat (canopen's NMT slave); the power stage comes up to switch on disabled.
+        # Power-on: initialisation sends the boot-up message, then pre-operational (canopen's
+        # NMT slave, with the heartbeat of 0x1017); the power stage comes up to switch on
+        # disabled.
         self.node.nmt.send_command(0x82)
-        self.node.sdo[0x1017].raw = params.drive_heartbeat_ms
         self.node.nmt.send_command(0x80)
         self.state = "SWITCH ON DISABLED"
         self._set_statusword()
+
+    def _read_pdos(self) -> None:
+        """The PDOs as the object dictionary maps them now (the SDO server writes there). The
+        RPDO is checked here before the stack sees it (length), so only this drive's handler
+        is subscribed to it."""
+        if self._rpdo_cob_id is not None:
+            self.network.unsubscribe(self._rpdo_cob_id)
+        self.node.tpdo.read(from_od=False)
+        for tpdo in self.node.tpdo.values():  # read() listens to them; a drive only sends them
+            if tpdo.on_message in self.network.subscribers.get(tpdo.cob_id, ()):
+                self.network.unsubscribe(tpdo.cob_id, tpdo.on_message)
+        self.node.rpdo.read(from_od=False)
+        rpdo = self.node.rpdo[1]
+        self._rpdo_cob_id = rpdo.cob_id
+        if rpdo.cob_id in self.network.subscribers:
+            self.network.unsubscribe(rpdo.cob_id)
+        self.network.subscribe(rpdo.cob_id, self._on_rpdo)
 
     # -- the object dictionary ------------------------------------------------------------
     def _set(self, index: int, value: int) -> None:
@@ -289,6 +304,8 @@ class Cia402Drive:
         # the stack's NMT slave has already taken the command (it is subscribed first)
         if self.node.nmt.state != "OPERATIONAL":
             self._abort_connection(EMCY_NMT)
+        elif data[1] in (0, self.node.id) and data[0] == 0x01:
+            self._read_pdos()  # the mapping commissioning wrote
 
     def _on_heartbeat(self, can_id, data, timestamp) -> None:
         if len(data) != 1:
@@ -300,6 +317,8 @@ class Cia402Drive:
         if self.node.nmt.state != "OPERATIONAL":
             return  # PDOs are processed in operational only
         rpdo = self.node.rpdo[1]
+        if not rpdo.enabled:
+            return
         if len(data) != len(rpdo.data):
             self._count("wrong_length")
             self._emcy(EMCY_PDO_LENGTH, 0x11)
@@ -324,19 +343,36 @@ class Cia402Drive:
             return
         if self.node.nmt.state != "OPERATIONAL":
             return
-        self._set(0x606C, round(self.applied_counts()))
-        self._set(0x6064, _int32(round(self.position)))
+        vnum, vden = self._factor(0x6094)
+        pnum, pden = self._factor(0x6093)
+        self._set(0x606C, _int32(round(self.applied_counts() * vden / vnum)))
+        self._set(0x6064, _int32(round(self.position * pden / pnum)))
         for tpdo in self.node.tpdo.values():
-            if tpdo.enabled:
+            if tpdo.enabled and 1 <= tpdo.trans_type <= 240:  # synchronous (every SYNC)
                 for var in tpdo:
                     var.set_data(self.node.get_data(var.index, var.subindex))
                 tpdo.transmit()
 
     # -- the simulated wheel --------------------------------------------------------------
+    def _factor(self, index: int) -> tuple[int, int]:
+        """Numerator and divisor of a factor group object (0x6093, 0x6094); a 0 reads as 1."""
+        return self._get_sub(index, 1) or 1, self._get_sub(index, 2) or 1
+
     def applied_counts(self) -> float:
-        """The velocity the drive applies, increments/s: in operation enabled, operational and
-        in profile velocity mode (0x6061 = 3), else none."""
-        return float(self.target) if not self.braking else 0.0
+        """The velocity the drive applies, encoder increments/s: the target in the drive's
+        velocity unit times its velocity encoder factor (0x6094), in operation enabled,
+        operational and in profile velocity mode (0x6061 = 3), else none; an injected following
+        error scales it."""
+        if self.braking:
+            return 0.0
+        num, den = self._factor(0x6094)
+        slip = self.slip_until is not None and self.now < self.slip_until - 1e-9
+        return self.target * num / den * (self.slip_factor if slip else 1.0)
+
+    def inject_following_error(self, factor: float = 0.0, hold_s: float = 1.0) -> None:
+        """The wheel turns at `factor` times its command (0: blocked) for `hold_s` from now,
+        while the drive reports what it does (0x606C)."""
+        self.slip_factor, self.slip_until = factor, self.now + hold_s
 
     def wheel_speed(self) -> float:
         """The rim speed for the next world step, m/s (forward positive)."""

@@ -8,6 +8,7 @@ pip-built runtime, the fixture policy bound at run time."""
 
 import math
 import shutil
+import weakref
 from functools import cache
 from pathlib import Path
 
@@ -145,6 +146,10 @@ def test_entropy_steer_and_null_arguments_change_nothing(m):
     assert _bytes(m, rt) == before
 
 
+def _keep(*_):
+    pass
+
+
 def _node(m, cia402=False):
     ffi, lib = m.ffi, m.lib
     p = ffi.new("nav_node_params_t *")
@@ -153,7 +158,9 @@ def _node(m, cia402=False):
     p.max_delta_counter, p.feedback_timeout_ticks, p.feedback_recover_ticks = 3, 3, 2
     if cia402:
         p.motor_profile = lib.NAV_MOTOR_CIA402
-        p.cia402 = cia402_params(m, load_drives())[0]
+        cia = cia402_params(m, load_drives())
+        p.cia402 = cia[0]
+        weakref.finalize(p, _keep, cia)  # its commissioning table lives while p does
     n = ffi.new("nav_node_t *")
     assert lib.nav_node_init(n, p) == lib.NAV_OK
     return n, p

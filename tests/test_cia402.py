@@ -3,9 +3,11 @@ against canopen's own CiA 402 master, the C master (nav_cia402 through cffi), an
 runs with the fault cases: a drive fault, the controller's heartbeat lost, a drive's heartbeat
 lost, an NMT stop, PDOs of the wrong length."""
 
+import dataclasses
 import shutil
 import time
 import uuid
+import weakref
 from pathlib import Path
 
 import can
@@ -22,6 +24,9 @@ from blurnav.trainer.config import ConfigError, load_drives
 from blurnav.trainer.hil import run_hil_episode
 
 DRIVES = load_drives()
+# the C master's tests of the state machine: their synthetic drives report no velocity, so the
+# following check is left wide (its own tests use DRIVES)
+STATE_DRIVES = dataclasses.replace(DRIVES, following_tolerance=10.0)
 
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
@@ -41,8 +46,28 @@ def lib():
 
 
 # -- the drive model against the library's master ------------------------------------------
+def _commission(bus, node_id, writes):
+    """The drive file's commissioning written to drive `node_id` from `bus` as raw expedited
+    SDO downloads, each answered by a download response before the next (a drive on a
+    notifier-driven canopen Network answers by itself)."""
+    for w in writes:
+        cs = 0x23 | (4 - w.size) << 2
+        data = bytes([cs, w.index & 0xFF, w.index >> 8, w.subindex])
+        data += w.value_for(node_id).to_bytes(w.size, "little").ljust(4, b"\0")
+        bus.send(can.Message(arbitration_id=0x600 + node_id, data=data, is_extended_id=False))
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            m = bus.recv(timeout=0.05)
+            if m is not None and m.arbitration_id == 0x580 + node_id:
+                assert bytes(m.data[:4]) == bytes([0x60, *data[1:4]]), (w, bytes(m.data))
+                break
+        else:
+            raise AssertionError(f"no answer to {w}")
+
+
 def test_canopens_cia402_master_brings_the_simulated_drive_to_operation_enabled():
-    """canopen's BaseNode402, as one would drive a real drive: read the PDO configuration over
+    """canopen's BaseNode402, as one would drive a real drive, once the drive file's
+    commissioning has been written: read the PDO configuration over
     SDO, NMT start, profile velocity, the state machine to OPERATION ENABLED, a target velocity
     in the RPDO, the velocity actual back in the TPDO on SYNC; after a drive fault, its EMCY and
     reset_from_fault back to OPERATION ENABLED."""
@@ -54,6 +79,9 @@ def test_canopens_cia402_master_brings_the_simulated_drive_to_operation_enabled(
         drive = Cia402Drive(drive_net, "L", DRIVES)
         node = canopen.BaseNode402(DRIVES.left_node, str(EDS_PATH))
         master.add_node(node)
+        for w in DRIVES.commissioning():  # with canopen's SDO client
+            value = w.value_for(DRIVES.left_node).to_bytes(w.size, "little")
+            node.sdo.download(w.index, w.subindex, value)
         node.nmt.wait_for_heartbeat(2.0)
         assert node.nmt.state == "PRE-OPERATIONAL"
         node.setup_402_state_machine(read_pdos=True)
@@ -96,23 +124,44 @@ def test_the_drive_statuswords_read_as_their_states_by_the_librarys_masks():
         assert drive_state(sw) == name
 
 
-def test_the_eds_maps_what_the_c_master_assumes():
-    """RPDO1 = controlword + target velocity + mode (7 bytes), TPDO1 = statusword + velocity
-    actual (6), TPDO2 = position actual + mode display (5), the predefined connection set's
-    COB-IDs."""
+def test_the_commissioning_maps_what_the_c_master_assumes_and_the_factory_state_does_not():
+    """The drive file's commissioning, applied to the EDS's factory values: RPDO1 = controlword
+    + target velocity + mode (7 bytes), TPDO1 = statusword + velocity actual (6), TPDO2 =
+    position actual + mode display (5), the predefined connection set's COB-IDs, TPDOs on
+    every SYNC, the heartbeats, 0x6007 and velocities in increments; the factory values differ
+    in each of mapping, heartbeat, consumer, reaction and units. Every entry written is in the
+    EDS, writable and of the size of its data type."""
     od = canopen.import_od(str(EDS_PATH), node_id=DRIVES.left_node)
     n = DRIVES.left_node
+    factory = {}
+    for index in od:
+        obj = od[index]
+        for var in obj.values() if hasattr(obj, "values") else [obj]:
+            factory[(var.index, var.subindex)] = var.default
+    state = dict(factory)
+    for w in DRIVES.commissioning():
+        var = od[w.index] if w.subindex == 0 and not hasattr(od[w.index], "values") else (
+            od[w.index][w.subindex]
+        )  # fmt: skip
+        assert var.writable and len(var.encode_raw(w.value_for(n))) == w.size, w
+        state[(w.index, w.subindex)] = w.value_for(n)
 
-    def mapping(index):
-        rec = od[index]
-        return [rec[i].default for i in range(1, rec[0].default + 1)]
+    def mapping(values, index):
+        return [values[(index, i)] for i in range(1, values[(index, 0)] + 1)]
 
-    assert mapping(0x1600) == [0x60400010, 0x60FF0020, 0x60600008]
-    assert mapping(0x1A00) == [0x60410010, 0x606C0020]
-    assert mapping(0x1A01) == [0x60640020, 0x60610008]
-    assert od[0x1400][1].default == 0x200 + n and od[0x1800][1].default == 0x180 + n
-    assert od[0x1801][1].default == 0x280 + n and od[0x1014].default == 0x80 + n
-    assert od[0x1800][2].default == 1 and od[0x1801][2].default == 1  # on every SYNC
+    assert mapping(state, 0x1600) == [0x60400010, 0x60FF0020, 0x60600008]
+    assert mapping(state, 0x1A00) == [0x60410010, 0x606C0020]
+    assert mapping(state, 0x1A01) == [0x60640020, 0x60610008]
+    assert state[(0x1400, 1)] == 0x200 + n and state[(0x1800, 1)] == 0x180 + n
+    assert state[(0x1801, 1)] == 0x280 + n and state[(0x1014, 0)] == 0x80 + n
+    assert state[(0x1400, 2)] == 255 and state[(0x1400, 5)] == DRIVES.rpdo_timeout_ms
+    assert state[(0x1800, 2)] == 1 and state[(0x1801, 2)] == 1  # on every SYNC
+    assert state[(0x1017, 0)] == DRIVES.drive_heartbeat_ms and state[(0x6007, 0)] == 1
+    assert state[(0x1016, 1)] == DRIVES.controller_node << 16 | DRIVES.drive_consumer_ms
+    assert state[(0x1019, 0)] == DRIVES.sync_overflow
+    assert [state[(0x6094, i)] for i in (1, 2)] == [1, 1] == [state[(0x6093, i)] for i in (1, 2)]
+    for key in ((0x1017, 0), (0x1016, 1), (0x6007, 0), (0x6094, 1), (0x1A00, 0), (0x1801, 1)):
+        assert factory[key] != state[key], key
     assert od[0x1000].default & 0xFFFF == 402 and od[0x6502].default == 0x4  # pv mode
     for index in (0x1000, 0x1001, 0x1018):  # CiA 301 mandatory
         assert index in od
@@ -139,9 +188,20 @@ def test_drive_files_are_checked(tmp_path):
 
 
 # -- the C master through cffi --------------------------------------------------------------
-def _master(lib, drives=DRIVES):
+def _keep(*_):
+    pass
+
+
+def _master(lib, drives=STATE_DRIVES, commissioned=True):
+    """A C master of `drives`; `commissioned`: as after its commissioning writes (the tests of
+    the state machine start there)."""
     m = lib.ffi.new("nav_cia402_t *")
-    assert lib.lib.nav_cia402_init(m, cia402_params(lib, drives)) == lib.lib.NAV_OK
+    p = cia402_params(lib, drives)
+    assert lib.lib.nav_cia402_init(m, p) == lib.lib.NAV_OK
+    weakref.finalize(m, _keep, p)  # the params and their table live while the master does
+    if commissioned:
+        for d in m.drive:
+            d.sdo_next = m.p.n_sdo
     return m
 
 
@@ -293,8 +353,10 @@ def test_hil_with_cia402_drives_reaches_the_goal_as_with_blurnavs_drives(
         b = run_hil_episode(cfg, hallway, fixture_policy, seed, **bus)
         assert a.outcome == b.outcome == "goal"
         assert abs(a.time_s - b.time_s) <= 2 * cfg.policy.decision_period + 1e-9
-        master = a.link.drives["master"]
-        assert master["nmt_starts"] == 2 and master["emcy"] == master["faults"] == 0
+        master, up = a.link.drives["master"], a.link.drives["bring_up"]
+        assert up["nmt_starts"] == 2 and up["sdo_writes"] == 2 * len(DRIVES.commissioning())
+        assert up["sdo_aborts"] == up["sdo_timeouts"] == up["enable_timeouts"] == 0
+        assert set(master.values()) == {0}  # the episode: no start, no EMCY, no fault
         assert a.link.controller["wrong_length"] == 0 and sum(a.link.refused.values()) == 0
 
 
@@ -336,7 +398,11 @@ def test_the_cia402_profile_speaks_cia_301s_sync_and_the_drives_refuse_any_other
     net.connect(interface="virtual", channel=channel, receive_own_messages=False)
     try:
         drive = Cia402Drive(net, "L", drives)
-        drive.node.nmt.state = "OPERATIONAL"
+        _commission(tester, drives.left_node, drives.commissioning())
+        tester.send(can.Message(arbitration_id=0, data=[1, drives.left_node], is_extended_id=False))
+        deadline = time.monotonic() + 2.0
+        while drive.nmt_state != "OPERATIONAL" and time.monotonic() < deadline:
+            time.sleep(0.01)
         while tester.recv(timeout=0) is not None:
             pass  # boot-up and heartbeats so far
         good = bytes([1]) if overflow else b""
@@ -511,7 +577,7 @@ def test_an_nmt_stop_of_a_drive_is_undone_by_the_controller(cfg, hallway, fixtur
             bus["b"].shutdown()
     assert r.outcome == "goal"
     m = r.link.drives["master"]
-    assert m["nmt_starts"] >= 3 and m["faults"] == 1 and m["fault_resets"] >= 1
+    assert m["nmt_starts"] >= 1 and m["faults"] == 1 and m["fault_resets"] >= 1
 
 
 @pytest.mark.parametrize("who", ["nav", "motor_l"])
@@ -519,19 +585,23 @@ def test_pdos_of_the_wrong_length_are_refused_and_counted(cfg, hallway, fixture_
     """Every 10th RPDO to the left drive (or TPDO1 from it) loses its last byte: the drive (the
     controller) refuses it by its length and counts it; a drive answers with EMCY 0x8210, and the
     controller zeroes that tick's command. The robot still reaches the goal."""
-    count = {"n": 0}
+    count = {"n": 0, "cut": 0, "on": False}  # on from the end of the episode's first tick
     target = 0x200 + DRIVES.left_node if who == "nav" else 0x180 + DRIVES.left_node
 
     def mutate(msg):
-        if msg.arbitration_id == target:
+        if msg.arbitration_id == target and count["on"]:
             count["n"] += 1
             if count["n"] % 10 == 0:
+                count["cut"] += 1
                 return can.Message(arbitration_id=target, data=msg.data[:-1], is_extended_id=False)
         return msg
 
-    r = _episode(cfg, hallway, fixture_policy, faults={who: {"mutate": mutate}})
+    def hook(k, nodes):
+        count["on"] = True
+
+    r = _episode(cfg, hallway, fixture_policy, on_tick=hook, faults={who: {"mutate": mutate}})
     assert r.outcome == "goal"
-    shortened = count["n"] // 10
+    shortened = count["cut"]
     if who == "nav":
         assert r.link.drives["L"]["refused"]["wrong_length"] == shortened > 0
         assert r.link.drives["L"]["emcy"].count(0x8210) == shortened
@@ -553,9 +623,12 @@ def test_the_drive_clock_is_the_simulation_clock():
         drive = Cia402Drive(SimClockNetwork(a), "L", DRIVES)
         boot = b.recv(timeout=0)
         assert boot.arbitration_id == 0x700 + DRIVES.left_node and bytes(boot.data) == b"\x00"
+        drive.advance(0.0, 0.5)
+        assert b.recv(timeout=0) is None  # factory state: no heartbeat
+        drive.node.sdo[0x1017].raw = DRIVES.drive_heartbeat_ms  # as commissioning writes it
         time.sleep(0.15)
         assert b.recv(timeout=0) is None
-        drive.advance(0.0, 0.1)
+        drive.advance(0.0, 0.5 + DRIVES.drive_heartbeat_ms / 1000)
         hb = b.recv(timeout=0)
         assert hb.arbitration_id == 0x700 + DRIVES.left_node and bytes(hb.data) == b"\x7f"
         assert np.isclose(drive.position, 0.0)

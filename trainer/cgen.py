@@ -194,10 +194,23 @@ def _cia402_lines(drives) -> list[str]:
         return []
     pol = -1 if drives.invert_right else 1
     ids = [
-        b + n for n in (drives.left_node, drives.right_node) for b in (0x80, 0x180, 0x280, 0x700)
+        b + n
+        for n in (drives.left_node, drives.right_node)
+        for b in (0x80, 0x180, 0x280, 0x580, 0x700)
+    ]
+    writes = drives.commissioning()
+    table = [
+        f"  {{.index = 0x{w.index:04X}u, .subindex = {w.subindex}u, .size = {w.size}u"
+        + (" | NAV_CIA402_SDO_PLUS_NODE_ID" if w.plus_node_id else "")
+        + f", .value = 0x{w.value:X}u}},"
+        for w in writes
     ]
     return [
         "#define FW_MOTOR_CIA402 1",
+        "/* written to each drive over SDO before it is started (Cia402Params.commissioning) */",
+        "static const nav_cia402_sdo_t fw_cia402_sdo[] = {",
+        *table,
+        "};",
         "static const nav_cia402_params_t fw_cia402 = {",
         f"  .node_id = {{{drives.left_node}u, {drives.right_node}u}},",
         f"  .controller_id = {drives.controller_node}u,",
@@ -205,6 +218,11 @@ def _cia402_lines(drives) -> list[str]:
         f"  .polarity = {{1, {pol}}},",
         f"  .drive_timeout_ticks = {drives.drive_timeout_ticks}u,",
         f"  .enable_timeout_ticks = {drives.enable_timeout_ticks}u,",
+        "  .sdo = fw_cia402_sdo,",
+        f"  .n_sdo = {len(writes)}u,",
+        f"  .sdo_timeout_ticks = {drives.sdo_timeout_ticks}u,",
+        f"  .following_tolerance = {round(drives.following_tolerance * drives.counts_per_m)},",
+        f"  .following_ticks = {drives.following_ticks}u,",
         "};",
         "#define FW_CIA402_IDS " + ", ".join(f"0x{i:03X}u" for i in ids),
     ]

@@ -214,7 +214,7 @@ class CanTransport:
     frame of one run is valid in another. The episode's outcome does not depend on them; an
     integer makes two runs' frames equal byte for byte."""
 
-    BRING_UP_CYCLES = 20
+    BRING_UP_CYCLES = 60  # commissioning (31 SDO writes, one per tick) and enabling
 
     def __init__(
         self,
@@ -289,6 +289,7 @@ class CanTransport:
         }
         self.braking = 0
         self.clock0 = 0.0  # the drives' clock runs ahead of the episode's by the bring-up
+        self.bring_up_counters: dict = {}  # the CiA 402 master's counters at the episode's start
         if drives is not None:
             try:
                 self._bring_up()
@@ -321,14 +322,34 @@ class CanTransport:
                 self.clock0 = (i + 1) * self.dt
                 break
         else:
-            states = ", ".join(f"{m.side}: {m.nmt_state} {m.state}" for m in self.motors)
+            states = ", ".join(
+                f"{m.side}: {m.nmt_state} {m.state}{self._commissioning(i)}"
+                for i, m in enumerate(self.motors)
+            )
             raise HilError(
                 f"the CiA 402 drives did not reach operation enabled in "
                 f"{self.BRING_UP_CYCLES} SYNC cycles ({states})"
             )
         while self.buses["mission"].recv(timeout=0) is not None:
             pass  # the bring-up's SYNCs are not the mission's
+        for m in self.motors:  # what a factory-state drive refused before it was commissioned
+            m.refused.clear()
+            m.emcy_sent.clear()
+        master = getattr(self.nav, "cia402_counters", None)
+        self.bring_up_counters = vars(master) if master is not None else {}
         self.devices = devices
+
+    def _commissioning(self, wheel: int) -> str:
+        """How far the controller got commissioning drive `wheel`, if it did not finish."""
+        status = getattr(self.nav, "drive_status", None)
+        if status is None:
+            return ""
+        s = status(wheel)
+        if s["commissioned"]:
+            return ""
+        if s["sdo_abort"]:
+            return f", commissioning write {s['sdo_next'] + 1} aborted 0x{s['sdo_abort']:08X}"
+        return f", commissioning at write {s['sdo_next'] + 1} (no answer)"
 
     def _settle(self) -> None:
         """Deliver until the bus is quiet: every node, in a fixed order. On the virtual bus a
@@ -394,7 +415,12 @@ class CanTransport:
         drives = {}
         if isinstance(self.motors[0], Cia402Drive):
             master = getattr(self.nav, "cia402_counters", None)
-            drives = {"master": vars(master) if master is not None else {}}
+            total = vars(master) if master is not None else {}
+            before = self.bring_up_counters
+            drives = {  # the episode's own events, and the bring-up's apart
+                "master": {k: v - before.get(k, 0) for k, v in total.items()},
+                "bring_up": dict(before),
+            }
             for m in self.motors:
                 drives[m.side] = {
                     "refused": dict(m.refused),
@@ -515,6 +541,7 @@ def run_hil(
         for node, counts in results[0].link.refused_by_node.items()
     }
     if drives is not None:
-        master = [r.link.drives["master"] for r in results]
-        doc["drive_master"] = {k: sum(m[k] for m in master) for k in master[0]}
+        for key, part in (("drive_master", "master"), ("drive_bring_up", "bring_up")):
+            counts = [r.link.drives[part] for r in results]  # the episodes', the bring-ups'
+            doc[key] = {k: sum(c[k] for c in counts) for k in counts[0]}
     return s, doc

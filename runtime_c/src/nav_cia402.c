@@ -22,6 +22,13 @@
 #define RPDO1_LEN 7u
 #define MODE_PROFILE_VELOCITY 3u /* 0x6060 */
 #define EMCY_LEN 8u
+#define SDO_LEN 8u
+
+/* SDO command specifiers (CiA 301, expedited transfer) */
+#define SDO_DOWNLOAD_EXPEDITED 0x23u /* ccs 1, e = 1, s = 1; | (4 - size) << 2 */
+#define SDO_DOWNLOAD_RESPONSE 0x60u
+#define SDO_ABORT 0x80u
+#define SDO_ABORT_GENERAL 0x08000000u /* an abort that gave code 0 */
 
 static uint16_t rd16(const uint8_t *b)
 {
@@ -49,6 +56,15 @@ static int valid_id(uint8_t id)
     return id >= 1u && id <= 127u;
 }
 
+/* 1 when an sdo[] entry has size 1, 2 or 4 and a value that fits it with any node id added. */
+static int valid_sdo(const nav_cia402_sdo_t *e)
+{
+    uint32_t size = (uint32_t)e->size & ~NAV_CIA402_SDO_PLUS_NODE_ID;
+    uint32_t max = size == 1u ? 0xFFu : size == 2u ? 0xFFFFu : 0xFFFFFFFFu;
+    uint32_t add = (e->size & NAV_CIA402_SDO_PLUS_NODE_ID) != 0u ? 127u : 0u;
+    return (size == 1u || size == 2u || size == 4u) && e->value <= max - add;
+}
+
 nav_status_t nav_cia402_init(nav_cia402_t *self, const nav_cia402_params_t *params)
 {
     uint32_t i;
@@ -58,11 +74,18 @@ nav_status_t nav_cia402_init(nav_cia402_t *self, const nav_cia402_params_t *para
         params->controller_id == params->node_id[0] ||
         params->controller_id == params->node_id[1] || !isfinite(params->counts_per_m) ||
         !(params->counts_per_m > NAV_R(0.0)) || params->drive_timeout_ticks < 1u ||
-        params->enable_timeout_ticks < 1u) {
+        params->enable_timeout_ticks < 1u || params->n_sdo > 255u ||
+        (params->n_sdo > 0u && params->sdo == NULL) || params->sdo_timeout_ticks < 1u ||
+        params->following_tolerance < 0 || params->following_ticks < 1u) {
         return NAV_E_ARG;
     }
     for (i = 0u; i < 2u; i++) {
         if (params->polarity[i] != 1 && params->polarity[i] != -1) {
+            return NAV_E_ARG;
+        }
+    }
+    for (i = 0u; i < params->n_sdo; i++) {
+        if (!valid_sdo(&params->sdo[i])) {
             return NAV_E_ARG;
         }
     }
@@ -85,7 +108,7 @@ static int drive_of(const nav_cia402_t *self, uint32_t id, uint32_t *function)
     for (i = 0u; i < 2u; i++) {
         if ((id & 0x7Fu) == (uint32_t)self->p.node_id[i]) {
             uint32_t fc = id & 0x780u;
-            if (fc == 0x180u || fc == 0x280u || fc == 0x080u || fc == 0x700u) {
+            if (fc == 0x180u || fc == 0x280u || fc == 0x080u || fc == 0x580u || fc == 0x700u) {
                 *function = fc;
                 return (int)i;
             }
@@ -135,6 +158,29 @@ static nav_status_t wrong_length(nav_cia402_t *self)
     return NAV_E_RANGE;
 }
 
+/* A TPDO1 of drive d after an RPDO1 that commanded it enabled: its velocity actual further
+   than following_tolerance from that command counts; following_ticks in a row are a following
+   error (the drive is then no longer enabled, in this sync window already). Switch on disabled
+   clears it. */
+static void watch_following(nav_cia402_t *self, nav_cia402_drive_t *d)
+{
+    nav_cia402_state_t state = nav_cia402_state_of(d->statusword);
+    int64_t e = (int64_t)d->velocity - (int64_t)d->commanded;
+    if (state == NAV_CIA402_SWITCH_ON_DISABLED) {
+        d->not_following = 0u; /* stepped down: it may come up again */
+    }
+    if (d->follow == 0u || state != NAV_CIA402_OPERATION_ENABLED) {
+        d->off_ticks = 0u;
+    } else if ((e < 0 ? -e : e) <= (int64_t)self->p.following_tolerance) {
+        d->off_ticks = 0u;
+    } else if (++d->off_ticks >= self->p.following_ticks) {
+        d->off_ticks = 0u;
+        d->not_following = 1u;
+        self->counters.following_errors++;
+    }
+    d->follow = 0u; /* one answer per command */
+}
+
 static void rx_status(nav_cia402_t *self, nav_cia402_drive_t *d, const uint8_t *data)
 {
     uint16_t sw = rd16(data);
@@ -145,10 +191,47 @@ static void rx_status(nav_cia402_t *self, nav_cia402_drive_t *d, const uint8_t *
     d->statusword = sw;
     d->velocity = rd32(&data[2]);
     d->have_status = 1u;
+    watch_following(self, d);
+}
+
+static int commissioned(const nav_cia402_t *self, const nav_cia402_drive_t *d)
+{
+    return d->sdo_next >= self->p.n_sdo;
+}
+
+/* The drive's answer to the outstanding request: confirmed (the next entry) or aborted
+   (commissioning stops). Anything else, or an answer with nothing asked, changes nothing. */
+static void rx_sdo(nav_cia402_t *self, nav_cia402_drive_t *d, const uint8_t *data)
+{
+    const nav_cia402_sdo_t *e;
+    if (d->sdo_wait == 0u || commissioned(self, d)) {
+        return;
+    }
+    e = &self->p.sdo[d->sdo_next];
+    if (rd16(&data[1]) != e->index || data[3] != e->subindex) {
+        return;
+    }
+    if (data[0] == SDO_DOWNLOAD_RESPONSE) {
+        d->sdo_next++;
+        d->sdo_wait = 0u;
+        d->waiting_ticks = 0u; /* progress: commissioning takes its time, not the enable's */
+        self->counters.sdo_writes++;
+    } else if (data[0] == SDO_ABORT) {
+        uint32_t code = (uint32_t)rd32(&data[4]);
+        d->sdo_abort = code != 0u ? code : SDO_ABORT_GENERAL;
+        d->sdo_wait = 0u;
+        self->counters.sdo_aborts++;
+    }
 }
 
 static void rx_heartbeat(nav_cia402_drive_t *d, uint8_t state)
 {
+    if (state == 0x00u) { /* boot-up: its settings are the stored ones again */
+        d->sdo_next = 0u;
+        d->sdo_wait = 0u;
+        d->sdo_abort = 0u;
+        d->not_following = 0u;
+    }
     if (state != NMT_OPERATIONAL) {
         d->have_status = 0u; /* its statusword is stale until its TPDOs resume */
     }
@@ -197,6 +280,12 @@ nav_status_t nav_cia402_rx(nav_cia402_t *self, const nav_can_frame_t *frame)
             self->counters.emcy++;
         }
         return NAV_OK;
+    case 0x580u:
+        if (frame->len != SDO_LEN) {
+            return wrong_length(self);
+        }
+        rx_sdo(self, d, frame->data);
+        return NAV_OK;
     default: /* 0x700: heartbeat or boot-up */
         if (frame->len != 1u) {
             return wrong_length(self);
@@ -213,7 +302,8 @@ int nav_cia402_enabled(const nav_cia402_t *self, uint32_t wheel)
         return 0;
     }
     d = &self->drive[wheel];
-    return d->nmt == NMT_OPERATIONAL && d->have_status != 0u && d->emcy_pending == 0u &&
+    return commissioned(self, d) && d->nmt == NMT_OPERATIONAL && d->have_status != 0u &&
+           d->emcy_pending == 0u && d->not_following == 0u &&
            nav_cia402_state_of(d->statusword) == NAV_CIA402_OPERATION_ENABLED;
 }
 
@@ -222,7 +312,7 @@ int nav_cia402_stuck(const nav_cia402_t *self, uint32_t wheel)
     if (self == NULL || self->ready != 1u || wheel > 1u) {
         return 0;
     }
-    return self->drive[wheel].stuck != 0u;
+    return self->drive[wheel].stuck != 0u || self->drive[wheel].not_following != 0u;
 }
 
 /* Count a tick of drive d asked to drive (run) and not enabled; stuck at the limit. */
@@ -260,7 +350,7 @@ int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *positi
    switch on disabled (not run); a fault is reset on a rising edge of bit 7. */
 static uint16_t next_controlword(nav_cia402_t *self, const nav_cia402_drive_t *d, int run)
 {
-    if (d->have_status == 0u) {
+    if (d->have_status == 0u || d->not_following != 0u) {
         return CW_DISABLE_VOLTAGE;
     }
     switch (nav_cia402_state_of(d->statusword)) {
@@ -291,6 +381,48 @@ static int32_t to_counts(const nav_cia402_t *self, uint32_t wheel, nav_real_t sp
     return (int32_t)(v + (v >= NAV_R(0.0) ? NAV_R(0.5) : NAV_R(-0.5)));
 }
 
+/* A frame in out: id, len, zeroed data. */
+static nav_can_frame_t *frame_at(nav_can_frame_t *out, uint32_t id, uint8_t len)
+{
+    out->id = id;
+    out->len = len;
+    (void)memset(out->data, 0, sizeof(out->data));
+    return out;
+}
+
+/* Drive i's next commissioning request into *out; 1 if one is due (none outstanding, or the
+   last timed out), else 0. */
+static int sdo_request(nav_cia402_t *self, uint32_t i, nav_can_frame_t *out)
+{
+    nav_cia402_drive_t *d = &self->drive[i];
+    const nav_cia402_sdo_t *e;
+    uint32_t size, value, k;
+    if (commissioned(self, d) || d->sdo_abort != 0u) {
+        return 0;
+    }
+    if (d->sdo_wait >= self->p.sdo_timeout_ticks) {
+        self->counters.sdo_timeouts++;
+        d->sdo_wait = 0u;
+    }
+    d->sdo_wait++;
+    if (d->sdo_wait != 1u) {
+        return 0;
+    }
+    e = &self->p.sdo[d->sdo_next];
+    size = (uint32_t)e->size & ~NAV_CIA402_SDO_PLUS_NODE_ID;
+    value = e->value +
+            ((e->size & NAV_CIA402_SDO_PLUS_NODE_ID) != 0u ? (uint32_t)self->p.node_id[i] : 0u);
+    (void)frame_at(out, 0x600u + (uint32_t)self->p.node_id[i], SDO_LEN);
+    out->data[0] = (uint8_t)(SDO_DOWNLOAD_EXPEDITED | ((4u - size) << 2));
+    out->data[1] = (uint8_t)(e->index & 0xFFu);
+    out->data[2] = (uint8_t)(e->index >> 8);
+    out->data[3] = e->subindex;
+    for (k = 0u; k < size; k++) {
+        out->data[4u + k] = (uint8_t)((value >> (8u * k)) & 0xFFu);
+    }
+    return 1;
+}
+
 static void age_heartbeat(nav_cia402_t *self, nav_cia402_drive_t *d)
 {
     if (d->nmt == NMT_NONE) {
@@ -317,11 +449,10 @@ nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int 
     }
     for (i = 0u; i < 2u; i++) {
         nav_cia402_drive_t *d = &self->drive[i];
-        if (d->nmt != NMT_NONE && d->nmt != NMT_OPERATIONAL) {
-            out[n].id = 0x000u;
-            out[n].len = 2u;
-            (void)memset(out[n].data, 0, sizeof(out[n].data));
-            out[n].data[0] = NMT_START;
+        if (sdo_request(self, i, &out[n]) != 0) {
+            n++;
+        } else if (commissioned(self, d) && d->nmt != NMT_NONE && d->nmt != NMT_OPERATIONAL) {
+            frame_at(&out[n], 0x000u, 2u)->data[0] = NMT_START;
             out[n].data[1] = self->p.node_id[i];
             n++;
             self->counters.nmt_starts++;
@@ -333,10 +464,10 @@ nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int 
         int32_t target = run && enabled ? to_counts(self, i, speed[i]) : 0;
         watch_enable(self, d, run, enabled);
         d->controlword = next_controlword(self, d, run);
-        out[n].id = 0x200u + (uint32_t)self->p.node_id[i];
-        out[n].len = RPDO1_LEN;
-        (void)memset(out[n].data, 0, sizeof(out[n].data));
-        out[n].data[0] = (uint8_t)(d->controlword & 0xFFu);
+        d->commanded = target;
+        d->follow = (uint32_t)(run && enabled);
+        frame_at(&out[n], 0x200u + (uint32_t)self->p.node_id[i], RPDO1_LEN)->data[0] =
+            (uint8_t)(d->controlword & 0xFFu);
         out[n].data[1] = (uint8_t)(d->controlword >> 8);
         wr32(&out[n].data[2], target);
         out[n].data[6] = MODE_PROFILE_VELOCITY;
@@ -344,10 +475,7 @@ nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int 
         d->emcy_pending = 0u;
         age_heartbeat(self, d);
     }
-    out[n].id = 0x700u + (uint32_t)self->p.controller_id;
-    out[n].len = 1u;
-    (void)memset(out[n].data, 0, sizeof(out[n].data));
-    out[n].data[0] = NMT_OPERATIONAL;
+    frame_at(&out[n], 0x700u + (uint32_t)self->p.controller_id, 1u)->data[0] = NMT_OPERATIONAL;
     n++;
     *n_out = n;
     return NAV_OK;

@@ -21,7 +21,13 @@
 
 static const uint32_t ids[] = {0x80u, 0x101u, 0x102u, 0x181u, 0x182u, 0x201u,
                                0x202u, 0x301u, 0x302u, 0x401u, 0x402u};
-static const uint32_t drive_ids[] = {0x083u, 0x084u, 0x183u, 0x184u, 0x283u, 0x284u, 0x703u, 0x704u};
+static const uint32_t drive_ids[] = {0x083u, 0x084u, 0x183u, 0x184u, 0x283u,
+                                     0x284u, 0x583u, 0x584u, 0x703u, 0x704u};
+/* commissioning: the heartbeat and RPDO1's COB-ID (node id added) */
+static const nav_cia402_sdo_t sdo[] = {
+    {.index = 0x1017u, .subindex = 0u, .size = 2u, .value = 100u},
+    {.index = 0x1400u, .subindex = 1u, .size = 4u | NAV_CIA402_SDO_PLUS_NODE_ID, .value = 0x200u},
+};
 #define COUNTS_PER_M 182531.6f
 
 /* The tick's frames: their number, and with CiA 402 every RPDO's target within 2 m/s. */
@@ -74,6 +80,11 @@ int main(int argc, char **argv)
         p.cia402.polarity[1] = -1;
         p.cia402.drive_timeout_ticks = 3u;
         p.cia402.enable_timeout_ticks = 20u;
+        p.cia402.sdo = sdo;
+        p.cia402.n_sdo = 2u;
+        p.cia402.sdo_timeout_ticks = 3u;
+        p.cia402.following_tolerance = 1000;
+        p.cia402.following_ticks = 3u;
     }
     if (nav_node_init(&node, &p) != NAV_OK) {
         return 1;
@@ -95,7 +106,15 @@ int main(int argc, char **argv)
                 f.id = drive_ids[(r >> 8) % (sizeof(drive_ids) / sizeof(drive_ids[0]))];
                 if (r & 0x80u) {
                     uint32_t fc = f.id & 0x780u;
-                    f.len = fc == 0x080u ? 8u : fc == 0x180u ? 6u : fc == 0x280u ? 5u : 1u;
+                    f.len = fc == 0x080u || fc == 0x580u ? 8u : fc == 0x180u ? 6u
+                            : fc == 0x280u ? 5u : 1u;
+                }
+                if ((f.id & 0x780u) == 0x580u && (r & 0x400u)) { /* answers an entry */
+                    const nav_cia402_sdo_t *e = &sdo[(r >> 11) & 1u];
+                    f.data[0] = (r & 0x3000u) == 0x3000u ? 0x80u : 0x60u; /* abort or confirmed */
+                    f.data[1] = (uint8_t)(e->index & 0xFFu);
+                    f.data[2] = (uint8_t)(e->index >> 8);
+                    f.data[3] = e->subindex;
                 }
                 if (fc_heartbeat(f.id) && (r & 0x100u)) {
                     f.data[0] = (r & 0x200u) ? 0x05u : 0x7Fu; /* operational / pre-operational */

@@ -152,16 +152,18 @@ codec: $(STAMP)  ## regenerate runtime_c/codec/nav_can.{c,h} from protocol/blurn
 # BOARD=mps2-an386 (QEMU's FPGA board, the on-target tests) or stm32f405 (STM32F4DISCOVERY,
 # Netduino Plus 2, any STM32F405/407 with an 8 MHz crystal: docs/firmware.md)
 BOARD ?= mps2-an386
+FIRMWARE_ARGS = --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES)) \
+  $(if $(POLICY),--policy-header $(POLICY)) $(ROBOT_ARG)
+# stm32f405: the node for a robot (blurnav firmware); mps2-an386: the on-target test image
 firmware: $(STAMP)  ## cross-build for the Cortex-M4F board BOARD and its memory report
-	$(BIN)/python -m tools.firmware build --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES)) \
-	  $(if $(POLICY),--policy-header $(POLICY)) $(ROBOT_ARG)
+	$(if $(filter stm32f405,$(BOARD)),$(BIN)/blurnav firmware build $(FIRMWARE_ARGS),\
+	  $(BIN)/python -m tools.firmware build --board $(BOARD))
 
 firmware-test: $(STAMP)  ## BOARD's tests on QEMU (MPS2: on-target tests and a HIL episode)
 	$(BIN)/python -m tools.firmware test --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES))
 
 flash: $(STAMP)  ## program BOARD=stm32f405 through an ST-LINK with OpenOCD (says so without a probe)
-	$(BIN)/python -m tools.firmware flash --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES)) \
-	  $(if $(POLICY),--policy-header $(POLICY)) $(ROBOT_ARG)
+	$(BIN)/blurnav firmware flash $(FIRMWARE_ARGS)
 
 clean:  ## remove .venv and build/ (build/cache holds the probes' job caches)
 	rm -rf $(VENV) build *.egg-info

@@ -1,8 +1,11 @@
 """The firmware on the emulated Cortex-M4F (QEMU mps2-an386): the runtime's on-target tests and the
-recorded traces give the host float build's results; the memory budget is measured."""
+recorded traces give the host float build's results; the memory budget is measured. The
+STM32F405 node (`blurnav firmware`, trainer.firmware) boots on QEMU's netduinoplus2."""
 
 import pytest
 
+from blurnav.trainer import firmware as product
+from blurnav.trainer.cli import main as blurnav
 from tools import firmware
 
 pytestmark = pytest.mark.skipif(firmware.toolchain() is not None, reason=str(firmware.toolchain()))
@@ -41,25 +44,25 @@ def test_closed_loop_episode_with_the_firmware_as_the_controller(built):
 
 @pytest.fixture(scope="module")
 def stm32():
-    return firmware.build_stm32()
+    return product.build_stm32()
 
 
 def test_the_stm32f405_image_fits_its_part_and_starts_where_the_part_boots(stm32):
     import struct
 
-    size = firmware.image_size(stm32["elf"])
+    size = product.image_size(stm32["elf"])
     assert 0 < size["flash"] <= 1024 * 1024 and 0 < size["ram"] <= 128 * 1024
     sp, reset = struct.unpack("<II", stm32["bin"].read_bytes()[:8])  # the vector table's head
     assert 0x20000000 < sp <= 0x20000000 + 128 * 1024 and sp % 8 == 0
     assert 0x08000000 <= reset < 0x08000000 + size["flash"] and reset & 1  # Thumb
-    rep = firmware.memory_report(stm32["objects"])
+    rep = product.memory_report(stm32["objects"])
     assert rep["stack"] <= 1024 and sum(rep["ram"].values()) == 0
 
 
 def test_the_stm32f405_image_boots_on_qemus_netduinoplus2():
     """QEMU's STM32F405 models no RCC and no bxCAN: the image falls back to HSI, reports on
     USART1, and its CAN initialization times out within its bound instead of hanging."""
-    q = firmware.build_stm32(qemu=True)
+    q = product.build_stm32(qemu=True)
     r = firmware.run_stm32_qemu(q["elf"])
     assert r["returncode"] == 0, r
     assert r["lines"][:4] == [
@@ -76,14 +79,14 @@ def test_an_image_for_a_robot_refuses_a_policy_nobody_chose(capsys, tmp_path, wh
     """Before `make compress` there is no main policy header: build and flash refuse, before
     building, instead of building in the test fixture's clusters."""
     missing = tmp_path / "nav_policy_data.h"
-    code = firmware.main([what, "--board", "stm32f405", "--policy-header", str(missing)])
+    code = blurnav(["firmware", what, "--policy-header", str(missing)])
     out, err = capsys.readouterr()
     assert code == 2 and f"no policy header at {missing}" in err and "make compress" in err
     assert "firmware build/" not in out  # nothing built
 
 
 def test_flash_without_a_probe_says_the_command_and_fails(capsys):
-    code = firmware.main(["flash", "--board", "stm32f405", "--policy-header", "fixture"])
+    code = blurnav(["firmware", "flash", "--policy-header", "fixture"])
     out, err = capsys.readouterr()
     assert "flash: openocd -f interface/stlink.cfg -f target/stm32f4x.cfg -c 'program " in out
     assert code in (1, 2)  # 1: OpenOCD found no probe; 2: OpenOCD is not installed
@@ -95,10 +98,10 @@ def test_the_stm32f405_image_for_cia402_drives_boots_with_its_drive_parameters_a
     drive file gave it (0 = NAV_OK), and the CiA 402 master is in the image."""
     from blurnav.trainer.config import load_drives
 
-    q = firmware.build_stm32(qemu=True, drives=load_drives())
+    q = product.build_stm32(qemu=True, drives=load_drives())
     r = firmware.run_stm32_qemu(q["elf"])
     assert r["returncode"] == 0, r
     assert r["lines"][2:4] == ["nav_node_init: 0", "bxcan init: NAV_E_TIMEOUT"]
-    rep = firmware.memory_report(q["objects"])
+    rep = product.memory_report(q["objects"])
     assert rep["flash"]["nav_cia402"] > 0 and sum(rep["ram"].values()) == 0
     assert rep["stack"] <= 1024

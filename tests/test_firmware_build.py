@@ -6,9 +6,10 @@ import subprocess
 
 import pytest
 
-from tools import firmware
+from blurnav.trainer import firmware
+from tools.firmware import toolchain
 
-pytestmark = pytest.mark.skipif(firmware.toolchain() is not None, reason=str(firmware.toolchain()))
+pytestmark = pytest.mark.skipif(toolchain() is not None, reason=str(toolchain()))
 
 
 @pytest.mark.parametrize("target", ["firmware", "socketcan", "flash"])

@@ -1,18 +1,18 @@
-"""The firmware: cross-build for the Cortex-M4F of QEMU's MPS2-AN386, its memory
-budget, and its tests on the emulated MCU.
+"""The firmware's test harness on emulated boards: the on-target test image for QEMU's
+MPS2-AN386 (its build, memory report and run), the closed loop with the firmware as the HIL
+controller over SLCAN (FirmwareController), and the STM32F405 image's boot on QEMU's
+netduinoplus2. The product's build, memory report and flashing for a board are
+blurnav.trainer.firmware's (`blurnav firmware`).
 
-`python -m tools.firmware build` (= `make firmware`) compiles the runtime with
-arm-none-eabi-gcc and prints flash / RAM of the runtime objects alone and the worst-case stack
-(from -fstack-usage and GCC's call graph, -fcallgraph-info). `python -m tools.firmware test`
-(= `make firmware-test`) runs the on-target tests (board/mps2_an386/fw_test.c) under
-qemu-system-arm and checks the recorded traces against the host float build.
+`python -m tools.firmware build` (= `make firmware`, BOARD=mps2-an386) compiles the test image
+with arm-none-eabi-gcc and prints the runtime objects' memory report. `python -m
+tools.firmware test` (= `make firmware-test`) runs the on-target tests
+(board/mps2_an386/fw_test.c) under qemu-system-arm and checks the recorded traces against the
+host float build; with --board stm32f405, the image's boot report on netduinoplus2.
 """
 
 import argparse
-import hashlib
 import json
-import re
-import shlex
 import shutil
 import socket
 import struct
@@ -26,23 +26,37 @@ import numpy as np
 
 from blurnav.protocol.codec import Codec
 from blurnav.runtime_py.can_node import MODES
-from blurnav.runtime_py.cbuild import C_DIR, ROOT, STRICT, can_codec
+from blurnav.runtime_py.cbuild import C_DIR, ROOT, can_codec
 from blurnav.trainer.cgen import params_header
 from blurnav.trainer.config import load_config
+from blurnav.trainer.firmware import (
+    CFLAGS,
+    CPU,
+    FIXTURE_H,
+    OUT,
+    _run,
+    build_stm32,
+    memory_report,
+    print_report,
+    report_runtime,
+    runtime_objects,
+)
 
-__all__ = ["INSTALL_HINT", "build_firmware", "memory_report", "run_firmware_tests", "toolchain"]
+__all__ = [
+    "FIXTURE_H",
+    "FIXTURE_JSON",
+    "INSTALL_HINT",
+    "FirmwareController",
+    "build_firmware",
+    "run_firmware_tests",
+    "run_stm32_qemu",
+    "toolchain",
+]
 
 BOARD = C_DIR / "board" / "mps2_an386"
-OUT = ROOT / "build" / "firmware"
-FIXTURE_H = C_DIR / "fixtures" / "nav_policy_data.h"
 FIXTURE_JSON = ROOT / "tests" / "data" / "clusters_fixture.json"
 """The cluster policy FIXTURE_H is generated from."""
 TRACES = ["trace_hallway_dual.json", "trace_hallway_fast.json"]
-CPU = ["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16"]
-# the host build's strict flags (runtime_py.cbuild.STRICT) optimized for size, as a flash part
-# wants (runtime_c/Makefile's FW_CFLAGS), without -fPIC, with dead-code sections
-CFLAGS = [f for f in STRICT if f not in ("-fPIC", "-O2")]
-CFLAGS += ["-Os", "-ffunction-sections", "-fdata-sections"]
 INSTALL_HINT = (
     "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm "
     "(.ci/run installs them)"
@@ -59,13 +73,6 @@ def toolchain() -> str | None:
         if shutil.which(t) is None
     ]
     return f"missing {', '.join(missing)}: {INSTALL_HINT}" if missing else None
-
-
-def _run(cmd, **kw):
-    p = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kw)
-    if p.returncode != 0:
-        raise RuntimeError(f"{cmd[0]} failed ({p.returncode}):\n{p.stderr}{p.stdout}")
-    return p
 
 
 def _link(objs: list[Path], elf: Path) -> Path:
@@ -89,10 +96,6 @@ def _link(objs: list[Path], elf: Path) -> Path:
         ]
     )
     return elf
-
-
-def _runtime_sources(codec: Path) -> list[Path]:
-    return sorted((C_DIR / "src").glob("*.c")) + [codec / "nav_can.c"]
 
 
 def _c_array(vals) -> str:
@@ -213,124 +216,6 @@ def build_firmware(cfg=None, prop_steps: int = 20000) -> dict:
     }
 
 
-def runtime_objects(out: Path, defines: list[str]) -> list[Path]:
-    """The runtime objects alone, strict flags with stack usage, built with `defines` (the
-    memory report of another build configuration, e.g. the CiA 402 profile compiled in). They
-    hold no policy: the program that links them binds one (nav_params.h's fw_params)."""
-    out.mkdir(parents=True, exist_ok=True)
-    codec = can_codec()
-    objs = []
-    for src in _runtime_sources(codec):
-        o = out / (src.stem + ".o")
-        _run(
-            [
-                "arm-none-eabi-gcc",
-                *CPU,
-                *CFLAGS,
-                "-fstack-usage",
-                "-fcallgraph-info=su",
-                f"-I{C_DIR / 'include'}",
-                f"-I{codec}",
-                f"-I{OUT}",
-                *defines,
-                "-c",
-                src,
-                "-o",
-                o,
-            ],
-            cwd=out,
-        )
-        objs.append(o)
-    return objs
-
-
-OPENOCD = [
-    "openocd", "-f", "interface/stlink.cfg", "-f", "target/stm32f4x.cfg", "-c",
-]  # fmt: skip
-"""ST-LINK (the STM32F4DISCOVERY's on-board probe, or a separate one) to an STM32F4 target."""
-
-
-MAIN_POLICY_H = ROOT / "runtime_c" / "generated" / "nav_policy_data.h"
-"""The main policy's header, written by `make compress`."""
-
-
-def build_stm32(cfg=None, qemu: bool = False, drives=None, policy_h: Path | None = None) -> dict:
-    """The node firmware for an STM32F405/407 board, built by runtime_c/Makefile's `firmware`
-    target (the product's one recipe: the runtime objects with strict flags and stack usage, the
-    board layer, linked for its flash and RAM) with the parameters of `cfg` (and `drives`, a
-    Cia402Params: the CiA 402 master compiled in) and the main policy's header when `make
-    compress` has written it (else the kept fixture), or the policy header `policy_h`. `qemu`
-    builds the image that QEMU's netduinoplus2 runs: its boot report, then an exit."""
-    cfg = cfg or load_config()
-    name = "stm32f405" + ("_cia402" if drives is not None else "") + ("_qemu" if qemu else "")
-    out = OUT / name
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "nav_params.h").write_text(params_header(cfg, drives))
-    if policy_h is None:
-        policy_h = MAIN_POLICY_H if MAIN_POLICY_H.exists() else FIXTURE_H
-    _run(
-        ["make", "-s", "-C", C_DIR, "firmware", "BOARD=stm32f405", f"BUILD={OUT}",
-         f"PARAMS={out / 'nav_params.h'}", f"POLICY={policy_h}",
-         f"CIA402={int(drives is not None)}", *(["FW_QEMU=1"] if qemu else [])]
-    )  # fmt: skip
-    objs = [out / (src.stem + ".o") for src in _runtime_sources(can_codec())]
-    board = [out / f"b_{n}.o" for n in ("startup", "fw_main", "nav_bxcan")]
-    elf = out / "blurnav_node.elf"
-    return {
-        "objects": objs, "board_objects": board, "elf": elf, "bin": elf.with_suffix(".bin"),
-        "policy": policy_h,
-    }  # fmt: skip
-
-
-_MAP_ONE = re.compile(r"^ (\.\S+|COMMON)\s+0x([0-9a-f]+)\s+0x([0-9a-f]+)\s+(\S+)$")
-_MAP_TAIL = re.compile(r"^\s+0x([0-9a-f]+)\s+0x([0-9a-f]+)\s+(\S+)$")
-
-
-def image_breakdown(map_file: Path) -> dict[str, dict[str, int]]:
-    """What the linked image's bytes are for, from the linker's map: flash (.vectors, .text,
-    .rodata, the .data image) and static RAM (.data, .bss) per contributor: each runtime or board
-    object by name, each library (libc_nano, libm, libgcc) as a whole; what no input section
-    holds (the stack reservation, alignment fill) is `linker`."""
-    flash: dict[str, int] = {}
-    ram: dict[str, int] = {}
-    lines = map_file.read_text().split("Linker script and memory map", 1)[1].splitlines()
-    pending = None
-    for line in lines:
-        m = _MAP_ONE.match(line)
-        if m is None and pending is not None and (t := _MAP_TAIL.match(line)):
-            m_sec, (addr, size, src) = pending, t.groups()
-        elif m is not None:
-            m_sec, addr, size, src = m.groups()
-        else:
-            pending = line.strip() if re.match(r"^ (\.\S+|COMMON)$", line) else None
-            continue
-        pending = None
-        size_b = int(size, 16)
-        if (
-            int(addr, 16) == 0
-            or size_b == 0
-            or m_sec.startswith((".debug", ".comment", ".ARM.attr"))
-        ):
-            continue
-        lib = re.search(r"/(lib\w+)\.a\(", src)
-        who = lib.group(1) if lib else Path(src).stem.removeprefix("b_")
-        if m_sec.startswith((".vectors", ".text", ".rodata", ".ARM.ex", ".init", ".fini")):
-            flash[who] = flash.get(who, 0) + size_b
-        elif m_sec.startswith(".data"):
-            flash[who] = flash.get(who, 0) + size_b
-            ram[who] = ram.get(who, 0) + size_b
-        elif m_sec.startswith((".bss", "COMMON")):
-            ram[who] = ram.get(who, 0) + size_b
-    return {"flash": flash, "ram": ram}
-
-
-def image_size(elf: Path) -> dict[str, int]:
-    """Flash (text + data) and static RAM (data + bss) of a whole linked image."""
-    p = _run(["arm-none-eabi-size", "-B", elf])
-    text, data, bss = (int(x) for x in p.stdout.splitlines()[1].split()[:3])
-    return {"flash": text + data, "ram": data + bss}
-
-
 def run_stm32_qemu(elf: Path, timeout: int = 120) -> dict:
     """The FW_QEMU image on QEMU's netduinoplus2 (an STM32F405 without bxCAN or RCC models):
     its boot report on USART1 and its exit code."""
@@ -341,95 +226,6 @@ def run_stm32_qemu(elf: Path, timeout: int = 120) -> dict:
     p = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, timeout=timeout)
     lines = [x.strip() for x in p.stdout.replace("\r", "").splitlines() if x.strip()]
     return {"returncode": p.returncode, "lines": lines, "stderr": p.stderr}
-
-
-def flash_command(elf: Path) -> list[str]:
-    """The OpenOCD command that programs, verifies and resets an STM32F4 through an ST-LINK."""
-    return [*OPENOCD, f"program {elf} verify reset exit"]
-
-
-def _sections(obj: Path) -> dict[str, int]:
-    out = _run(["arm-none-eabi-size", "-A", obj]).stdout
-    sec: dict[str, int] = {}
-    for line in out.splitlines():
-        m = re.match(r"^(\.\S+)\s+(\d+)\s+\d+", line)
-        if m:
-            sec[m.group(1)] = sec.get(m.group(1), 0) + int(m.group(2))
-    return sec
-
-
-def _worst_stack(objs: list[Path]) -> tuple[int, list[str]]:
-    """Worst-case stack over the call graph of the runtime objects (GCC .ci files): the deepest
-    sum of frame sizes along any call chain; library calls (libm) count 0 here and are listed."""
-    frames, edges = {}, {}
-    for o in objs:
-        ci = o.with_suffix(".ci")
-        text = ci.read_text()
-        for m in re.finditer(r'node: \{ title: "([^"]+)" label: "[^\n]*?\\n(\d+) bytes', text):
-            frames[m.group(1)] = int(m.group(2))
-        for m in re.finditer(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"', text):
-            edges.setdefault(m.group(1), set()).add(m.group(2))
-    memo: dict[str, tuple[int, list[str]]] = {}
-
-    def depth(f, seen=()):
-        if f in memo:
-            return memo[f]
-        best = (0, [])
-        for g in sorted(edges.get(f, ())):
-            if g in seen:
-                continue
-            d = depth(g, (*seen, f))
-            if d[0] > best[0]:
-                best = d
-        memo[f] = (frames.get(f, 0) + best[0], [f, *best[1]])
-        return memo[f]
-
-    worst, chain = max((depth(f) for f in sorted(frames)), key=lambda t: t[0])
-    return worst, [c.rsplit(":", 1)[-1] for c in chain]  # "path/file.c:static_fn" -> "static_fn"
-
-
-def policy_rodata(header: Path) -> int:
-    """Flash of one policy's data (its arrays and its nav_policy_data_t descriptor): a unit that
-    includes the generated `header` and keeps the descriptor, built as the firmware is."""
-    OUT.mkdir(parents=True, exist_ok=True)
-    tag = hashlib.sha256(str(header).encode()).hexdigest()[:8]
-    src, obj = OUT / f"policy_{tag}.c", OUT / f"policy_{tag}.o"
-    src.write_text(
-        "#include NAV_POLICY_DATA\n"
-        "extern const nav_policy_data_t *const nav_policy_keep;\n"
-        "const nav_policy_data_t *const nav_policy_keep = &nav_policy_data;\n"
-    )
-    inc = [f"-I{C_DIR / 'include'}", f'-DNAV_POLICY_DATA="{header}"']
-    _run(["arm-none-eabi-gcc", *CPU, *CFLAGS, *inc, "-c", src, "-o", obj])
-    keep = 4  # the pointer that keeps the descriptor: not policy data
-    return sum(v for k, v in _sections(obj).items() if k.startswith(".rodata")) - keep
-
-
-def memory_report(objs: list[Path], policy_h: Path = FIXTURE_H) -> dict:
-    """Flash and RAM per runtime object, the worst-case stack, and the policy data of `policy_h`
-    (and of the main job's header, when it exists)."""
-    per = {o.stem: _sections(o) for o in objs}
-
-    def total(keys):
-        return {
-            n: sum(v for k, v in s.items() if any(k.startswith(p) for p in keys))
-            for n, s in per.items()
-        }
-
-    flash = total((".text", ".rodata"))
-    ram = total((".data", ".bss"))
-    stack, chain = _worst_stack(objs)
-    policy = policy_rodata(policy_h)
-    main_h = ROOT / "runtime_c" / "generated" / "nav_policy_data.h"
-    main_policy = policy_rodata(main_h) if main_h.exists() else None  # the main job's (compress)
-    return {
-        "flash": flash,
-        "ram": ram,
-        "stack": stack,
-        "stack_chain": chain,
-        "policy_rodata": policy,
-        "main_policy_rodata": main_policy,
-    }
 
 
 def run_firmware_tests(elf: Path, timeout: int = 600) -> dict:
@@ -579,122 +375,20 @@ def compare(target_rows, host: dict) -> dict:
     return {"ticks": n, "worst_rel": worst, "discrete_mismatches": mismatches}
 
 
-def _report_runtime(rep: dict, policy: str = "fixture header", header: bool = True) -> None:
-    fl, ra = sum(rep["flash"].values()), sum(rep["ram"].values())
-    if header:
-        print("runtime objects alone (no libc, startup or test harness):")
-    print(
-        f"  flash (.text + .rodata): {fl} B (target <= 16384): "
-        + ", ".join(f"{k} {v}" for k, v in sorted(rep["flash"].items(), key=lambda x: -x[1]))
-    )
-    print(f"  RAM (.data + .bss): {ra} B (target <= 4096)")
-    print(
-        f"  worst-case stack: {rep['stack']} B (target <= 1024): " + " -> ".join(rep["stack_chain"])
-    )
-    print(
-        f"  policy data (not in the runtime objects: arrays + descriptor, {policy}): "
-        f"{rep['policy_rodata']} B (target <= 256)"
-    )
-    if rep["main_policy_rodata"] is not None and policy == "fixture header":
-        print(
-            f"  policy data of the main policy (runtime_c/generated/nav_policy_data.h): "
-            f"{rep['main_policy_rodata']} B (target <= 256)"
-        )
-
-
-def _shown(path: Path) -> str:
-    """A path relative to the checkout where it lies in it, else as given."""
-    try:
-        return str(Path(path).resolve().relative_to(ROOT))
-    except ValueError:
-        return str(path)
-
-
-def _stm32(what: str, drives=None, policy_h: Path | None = None, cfg=None) -> int:
-    if str(policy_h) == "fixture":
-        policy_h = FIXTURE_H
-    if what in ("build", "flash"):  # an image for a robot carries a policy someone chose
-        policy_h = policy_h or MAIN_POLICY_H
-        if not policy_h.is_file():
-            print(
-                f"{what}: no policy header at {policy_h}: run `make compress` first, or name "
-                "one (make POLICY=H, --policy-header H; POLICY=fixture for the test fixture's); "
-                "nothing built",
-                file=sys.stderr,
-            )
-            return 2
-    b = build_stm32(cfg, drives=drives, policy_h=policy_h)
-    robot = f"; parameters of {cfg.source}" if cfg is not None else ""
-    print(f"firmware {b['elf'].relative_to(ROOT)} (STM32F405/407, Cortex-M4F, -Os, float; "
-          f"policy {_shown(b['policy'])}{robot})")  # fmt: skip
-    shipped = "the main policy" if b["policy"] != FIXTURE_H else "fixture header"
-    _report_runtime(memory_report(b["objects"], b["policy"]), shipped)
-    board = {o.stem.removeprefix("b_"): sum(v for k, v in _sections(o).items()
-                                             if k.startswith((".text", ".rodata")))
-             for o in b["board_objects"]}  # fmt: skip
-    print("board layer: " + ", ".join(f"{k} {v} B" for k, v in board.items()))
-    size = image_size(b["elf"])
-    print(f"whole image: flash {size['flash']} B (target <= 24576) of 1 MiB, static RAM "
-          f"{size['ram']} B (target <= 8192) of 128 KiB")  # fmt: skip
-    parts = image_breakdown(b["elf"].with_suffix(".map"))
-    for kind, total in (("flash", size["flash"]), ("ram", size["ram"])):
-        got = dict(sorted(parts[kind].items(), key=lambda x: -x[1]))
-        got["linker"] = total - sum(got.values())  # the stack reservation, alignment fill
-        print(f"  {kind} by part: " + ", ".join(f"{k} {v}" for k, v in got.items() if v))
-    if what == "build":
-        return 0
-    if what == "flash":
-        cmd = flash_command(b["elf"])
-        print("flash: " + shlex.join(cmd))
-        if shutil.which("openocd") is None:
-            print("flash: openocd is not installed (apt-get install openocd); nothing flashed",
-                  file=sys.stderr)  # fmt: skip
-            return 2
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-        if p.returncode != 0:
-            tail = "\n".join(p.stderr.strip().splitlines()[-3:])
-            print(f"flash: OpenOCD failed ({p.returncode}); is an ST-LINK probe connected?\n"
-                  f"{tail}", file=sys.stderr)  # fmt: skip
-            return 1
-        print("flash: programmed and verified")
-        return 0
-    q = build_stm32(cfg, qemu=True, drives=drives)
-    r = run_stm32_qemu(q["elf"])
-    print("\n".join(f"  {x}" for x in r["lines"]))
-    ok = r["returncode"] == 0 and "bxcan init: NAV_E_TIMEOUT" in r["lines"]
-    ok = ok and "nav_node_init: 0" in r["lines"]
-    print("firmware-test (netduinoplus2):", "PASS" if ok else f"FAIL (exit {r['returncode']})")
-    return 0 if ok else 1
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.firmware")
-    ap.add_argument("what", choices=["build", "test", "flash"])
+    ap.add_argument("what", choices=["build", "test"])
     ap.add_argument("--board", choices=["mps2-an386", "stm32f405"], default="mps2-an386")
     ap.add_argument(
         "--drives",
         metavar="TOML",
-        help="stm32f405: build for the CiA 402 drives of this drive file (docs/cia402.md)",
-    )
-    ap.add_argument(
-        "--policy-header",
-        metavar="H",
-        type=Path,
-        help="stm32f405: the policy header to build in, or 'fixture' for the test fixture's "
-        "(default: make compress's, runtime_c/generated/nav_policy_data.h, which build and "
-        "flash require; test falls back to the fixture)",
-    )
-    ap.add_argument(
-        "--robot",
-        default=None,
-        help="stm32f405: the robot file (configs/robots/ name or path) whose parameters the "
-        "image carries (default: the config's robot)",
+        help="stm32f405 test: boot the image for the CiA 402 drives of this drive file",
     )
     args = ap.parse_args(argv)
-    if args.robot is not None and args.board != "stm32f405":
-        ap.error("--robot builds the STM32F405 node for a robot: use --board stm32f405")
+    if args.board == "stm32f405" and args.what == "build":
+        ap.error("the STM32F405 node is built by `blurnav firmware build` (make firmware)")
     if args.drives is not None and args.board != "stm32f405":
-        ap.error("--drives builds the STM32F405 node for CiA 402 drives: use --board stm32f405")
+        ap.error("--drives is for the STM32F405 node: use --board stm32f405")
     drives = None
     if args.drives is not None:
         from blurnav.trainer.config import ConfigError, load_drives
@@ -708,27 +402,14 @@ def main(argv=None) -> int:
         print(f"firmware: {why}", file=sys.stderr)
         return 2
     if args.board == "stm32f405":
-        cfg = None
-        if args.robot is not None:
-            from blurnav.trainer.config import ConfigError
-
-            try:
-                cfg = load_config(robot=args.robot)
-            except ConfigError as e:
-                print(f"firmware: {e}", file=sys.stderr)
-                return 2
-        return _stm32(args.what, drives, args.policy_header, cfg)
-    if args.what == "flash":
-        print("flash: the MPS2-AN386 is an FPGA board QEMU emulates; flash --board stm32f405",
-              file=sys.stderr)  # fmt: skip
-        return 2
+        return stm32_boot_test(drives)
     b = build_firmware()
     rep = memory_report(b["objects"])
     print(f"firmware {b['elf'].relative_to(ROOT)} (Cortex-M4F, -Os, float)")
-    _report_runtime(rep)
+    report_runtime(rep)
     rep402 = memory_report(b["objects_cia402"])
     print("with the CiA 402 motor profile compiled in (NAV_CIA402=1):")
-    _report_runtime(rep402, header=False)
+    report_runtime(rep402, header=False)
     if args.what == "build":
         return 0
     r = run_firmware_tests(b["elf"])
@@ -758,6 +439,20 @@ def main(argv=None) -> int:
     ok = r["returncode"] == 0 and cmp["worst_rel"] < 1e-4 and cmp["discrete_mismatches"] == 0
     ok = ok and loop["firmware"]["outcome"] == loop["host"]["outcome"] == "goal"
     print("firmware-test:", "PASS" if ok else f"FAIL (exit {r['returncode']})")
+    return 0 if ok else 1
+
+
+def stm32_boot_test(drives=None) -> int:
+    """The STM32F405 node (make compress's policy, else the fixture's) with its memory report,
+    then its FW_QEMU build on QEMU's netduinoplus2: it must boot, accept its parameters and
+    find no bxCAN (QEMU models none)."""
+    print_report(build_stm32(drives=drives))
+    q = build_stm32(qemu=True, drives=drives)
+    r = run_stm32_qemu(q["elf"])
+    print("\n".join(f"  {x}" for x in r["lines"]))
+    ok = r["returncode"] == 0 and "bxcan init: NAV_E_TIMEOUT" in r["lines"]
+    ok = ok and "nav_node_init: 0" in r["lines"]
+    print("firmware-test (netduinoplus2):", "PASS" if ok else f"FAIL (exit {r['returncode']})")
     return 0 if ok else 1
 
 

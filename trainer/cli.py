@@ -20,6 +20,7 @@ from blurnav.trainer.commands import (
     compare,
     compress,
     evaluate,
+    firmware,
     header,
     hil,
     reproduce,
@@ -31,8 +32,8 @@ from blurnav.trainer.errors import HilError
 
 __all__ = ["main"]
 
-MODULES = (evaluate, hil, check, train, average, compress, header, compare, reproduce, sweep,
-           world, calibrate, camlog)  # fmt: skip
+MODULES = (evaluate, hil, check, train, average, compress, header, firmware, compare, reproduce,
+           sweep, world, calibrate, camlog)  # fmt: skip
 """Every subcommand, in the order `blurnav --help` lists them."""
 COMMANDS = {m.NAME: m.run for m in MODULES}
 

@@ -24,6 +24,21 @@ __all__ = [
 ]
 
 
+def _map_legend(fig, ax) -> None:
+    """The map's legend in the figure's bottom margin, under the map: on the map it would hide
+    the waypoints or the path, whatever the world's shape."""
+    fig.subplots_adjust(bottom=0.2)
+    box = ax.get_position()
+    fig.legend(
+        *ax.get_legend_handles_labels(),
+        loc="lower center",
+        bbox_to_anchor=(box.x0 + box.width / 2, 0.0),
+        ncol=4,
+        fontsize=7,
+        frameon=False,
+    )
+
+
 def _ellipse(x: np.ndarray, P: np.ndarray, n_std: float = 2.0) -> Ellipse:
     vals, vecs = np.linalg.eigh(P[:2, :2])
     vals = np.clip(vals, 0.0, None)
@@ -53,7 +68,7 @@ def plot_episode(res: EpisodeResult, scenario: Scenario, path: str | Path, title
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="upper right", fontsize=7)
+    _map_legend(fig, ax)
     ax.set_title(title or f"{scenario.name}, seed {res.seed}: {res.outcome} in {res.time_s:.1f} s")
 
     ax1 = fig.add_subplot(1, 2, 2)
@@ -119,7 +134,7 @@ def animate_episode(
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.legend(loc="upper right", fontsize=7)
+    _map_legend(fig, ax)
     heading = title or f"{scenario.name}, seed {res.seed}"
     ax.set_title(f"{heading}: {res.outcome} in {res.time_s:.1f} s", fontsize=9)
 

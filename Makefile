@@ -152,7 +152,7 @@ codec: $(STAMP)  ## regenerate runtime_c/codec/nav_can.{c,h} from protocol/blurn
 # BOARD=mps2-an386 (QEMU's FPGA board, the on-target tests) or stm32f405 (STM32F4DISCOVERY,
 # Netduino Plus 2, any STM32F405/407 with an 8 MHz crystal: docs/firmware.md)
 BOARD ?= mps2-an386
-FIRMWARE_ARGS = --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES)) \
+FIRMWARE_ARGS = --board $(BOARD) --config $(CONFIG) $(if $(DRIVES),--drives $(DRIVES)) \
   $(if $(POLICY),--policy-header $(POLICY)) $(ROBOT_ARG)
 # stm32f405: the node for a robot (blurnav firmware); mps2-an386: the on-target test image
 firmware: $(STAMP)  ## cross-build for the Cortex-M4F board BOARD and its memory report

@@ -193,3 +193,36 @@ def test_the_best_rule_is_one_run_on_every_episode_not_a_lucky_race_entrant():
     assert r.best("dual") == "dual:-5"
     with pytest.raises(ValueError):
         r.best("constant")  # none ran every episode
+
+
+def test_the_verdict_is_not_worth_it_unless_the_policy_is_never_behind_the_tuned_rule():
+    """The office map's case: 1.343 x the tuned rule at p = 0.053 and 94 % of the goals
+    against 100 % is no 'worth it'. Each reason on its own gives its own sentence; only a
+    policy at or under the rule on every set, and faster than one threshold for all, is worth
+    it."""
+    from blurnav.trainer.check import plain_verdict
+
+    def summary(ratio, p, success, rule_success=1.0, one_rule=None, slower=False):
+        dual = {"spec": "dual:-9.4", "ratio": ratio, "p": p, "success": rule_success,
+                "slower": slower}  # fmt: skip
+        doc = {"rows": [{"set": "office", "success": success, "dual": dual}],
+               "slower_than_dual_on": ["office"] if slower else [], "one_rule": None}  # fmt: skip
+        if one_rule is not None:
+            doc["one_rule"], doc["ratio_to_one_rule"] = "dual:-8", one_rule
+        return doc
+
+    office = plain_verdict(summary(1.343, 0.053, 0.94))
+    assert office.startswith("not worth it here: it reaches fewer goals") and "94 %" in office
+    behind = plain_verdict(summary(1.343, 0.053, 1.0))
+    assert behind.startswith("not shown worth it here") and "1.343 x dual:-9.4" in behind
+    assert plain_verdict(summary(1.2, 0.01, 1.0, slower=True)).startswith(
+        "not worth it here: the tuned dual-mode rule is faster (office: dual:-9.4)"
+    )
+    assert plain_verdict(summary(0.99, 0.5, 0.99)).startswith("worth it")  # 1 % is noise
+    assert plain_verdict(summary(0.99, 0.5, 1.0, one_rule=1.01)).startswith(
+        "not worth it here: one threshold"
+    )
+    assert plain_verdict(summary(0.99, 0.5, 1.0, one_rule=0.97)) == (
+        "worth it: never slower than the rule tuned per set, and faster than one threshold "
+        "for all of them"
+    )

@@ -212,6 +212,45 @@ def as_json(results: list[SetResult]) -> list[dict]:
     return [asdict(r) for r in results]
 
 
+MISSED_GOALS = 0.02
+"""A policy that reaches this many fewer of a set's goals than the set's best rule is not worth
+it there, however fast."""
+
+
+def plain_verdict(summary: dict) -> str:
+    """Whether the policy is worth it on these sets, in one sentence: not when the rule tuned
+    per set is significantly faster on any set, or reaches MISSED_GOALS more of its goals;
+    not shown when the policy is slower on a set but not significantly (more episodes would
+    tell); not when one threshold for every set is as fast; else worth it."""
+    rows, rule = summary["rows"], summary.get("one_rule")
+    if summary["slower_than_dual_on"]:
+        best = ", ".join(f"{r['set']}: {r['dual']['spec']}" for r in rows if r["dual"]["slower"])
+        return f"not worth it here: the tuned dual-mode rule is faster ({best})"
+    missed = [r for r in rows if r["dual"]["success"] - r["success"] >= MISSED_GOALS - 1e-9]
+    if missed:
+        which = ", ".join(
+            f"{r['set']}: {100 * r['success']:.0f} % against {r['dual']['spec']}'s "
+            f"{100 * r['dual']['success']:.0f} %"
+            for r in missed
+        )
+        return f"not worth it here: it reaches fewer goals than the tuned rule ({which})"
+    behind = [r for r in rows if r["dual"]["ratio"] > 1.0]
+    if behind:
+        which = ", ".join(
+            f"{r['set']}: {r['dual']['ratio']:.3f} x {r['dual']['spec']}, p = {r['dual']['p']:.2g}"
+            for r in behind
+        )
+        return (
+            f"not shown worth it here: slower than the rule tuned per set, not significantly "
+            f"({which}); more episodes (--episodes) would tell"
+        )
+    if rule is not None and summary["ratio_to_one_rule"] >= 1.0:
+        return f"not worth it here: one threshold for every set ({rule}) is as fast"
+    return "worth it: never slower than the rule tuned per set" + (
+        "" if rule is None else ", and faster than one threshold for all of them"
+    )
+
+
 def report_lines(summary: dict, what: str) -> list[str]:
     """The check's table and its plain verdict, as `blurnav check` prints them."""
     lines = [
@@ -233,7 +272,6 @@ def report_lines(summary: dict, what: str) -> list[str]:
             f"  decisions in a state beyond the ranges it learned from: "
             f"{100 * max(outside):.2f} % at most (per set)"
         )
-    slower = summary["slower_than_dual_on"]
     rule = summary.get("one_rule")
     if rule is not None:
         r = summary["ratio_to_one_rule"]
@@ -241,20 +279,7 @@ def report_lines(summary: dict, what: str) -> list[str]:
             f"  one dual-mode threshold for every set: {rule}; the policy takes {r:.3f} x its "
             "time (geometric mean over the sets)"
         )
-    if slower:
-        best = ", ".join(
-            f"{row['set']}: {row['dual']['spec']}"
-            for row in summary["rows"]
-            if row["dual"]["slower"]
-        )
-        lines.append(f"verdict: not worth it here: the tuned dual-mode rule is faster ({best})")
-    elif rule is not None and summary["ratio_to_one_rule"] >= 1.0:
-        lines.append(f"verdict: not worth it here: one threshold for every set ({rule}) is as fast")
-    else:
-        lines.append(
-            "verdict: worth it: never significantly slower than the rule tuned per set"
-            + ("" if rule is None else ", and faster than one threshold for all of them")
-        )
+    lines.append("verdict: " + plain_verdict(summary))
     return lines
 
 

@@ -162,7 +162,11 @@ firmware: $(STAMP)  ## cross-build for the Cortex-M4F board BOARD and its memory
 firmware-test: $(STAMP)  ## BOARD's tests on QEMU (MPS2: on-target tests and a HIL episode)
 	$(BIN)/python -m tools.firmware test --board $(BOARD) $(if $(DRIVES),--drives $(DRIVES))
 
+# only the STM32F405 node is ever flashed: it is flash's board unless BOARD is said
+flash: BOARD = stm32f405
 flash: $(STAMP)  ## program BOARD=stm32f405 through an ST-LINK with OpenOCD (says so without a probe)
+	@case "$(BOARD)" in stm32f405) ;; *) echo "flash: BOARD=$(BOARD) cannot be flashed; only" \
+	  "BOARD=stm32f405 can (mps2-an386 is QEMU's test board: make firmware-test)" >&2; exit 2;; esac
 	$(BIN)/blurnav firmware flash $(FIRMWARE_ARGS)
 
 clean:  ## remove .venv and build/ (build/cache holds the probes' job caches)

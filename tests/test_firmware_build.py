@@ -3,6 +3,7 @@ targets with make and the compilers alone, and the STM32F405 node's memory withi
 part's budget."""
 
 import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -65,3 +66,17 @@ def test_the_stm32f405_node_with_the_cia402_master_fits_a_32_kib_part():
     assert 4096 <= size["ram"] - sum(parts["ram"].values()) < 4096 + 64  # the main stack
     plain = firmware.build_stm32(policy_h=firmware.FIXTURE_H)
     assert sum(firmware.memory_report(plain["objects"])["flash"].values()) <= 16 * 1024
+
+
+@pytest.mark.parametrize("board", ["mps2-an386", "stm32f4"])
+def test_make_flash_of_a_board_that_is_not_flashed_says_which_is(board):
+    """`make flash` programs the STM32F405 node only: another BOARD gets one line naming the one
+    to say, before anything is built or OpenOCD is called (STAMP= keeps make off the venv)."""
+    root = Path(__file__).resolve().parent.parent
+    r = subprocess.run(
+        ["make", "-s", "-C", str(root), "flash", f"BOARD={board}", "STAMP="],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert r.returncode != 0, r.stdout
+    assert f"flash: BOARD={board} cannot be flashed; only BOARD=stm32f405 can" in r.stderr
+    assert "openocd" not in r.stdout + r.stderr

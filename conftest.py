@@ -30,6 +30,16 @@ def hallway():
 
 
 @pytest.fixture(scope="module")
+def fixture_policy():
+    """The tests' cluster policy, tests/data/clusters_fixture.json (what the C fixture header
+    runtime_c/fixtures/nav_policy_data.h is generated from)."""
+    from blurnav.runtime_py.policies.clusters import ClusterPolicy
+    from tools.socketcan import FIXTURE
+
+    return ClusterPolicy.load(FIXTURE)
+
+
+@pytest.fixture(scope="module")
 def tiny_reproduction(tmp_path_factory):
     """One small `reproduce` run on one worker (2 policies per cell, 1 learning episode, 2
     evaluation episodes) on the Python runtime, shared by the tests that read its files: its

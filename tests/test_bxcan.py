@@ -7,17 +7,10 @@ import shutil
 
 import pytest
 
-from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.trainer.hil import run_hil_episode
 from tools.bxcan import NODE_RX_IDS, TIMING_500K_AT_42MHZ, BxcanController, bxcan_module
-from tools.socketcan import FIXTURE
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
-
-
-@pytest.fixture(scope="module")
-def fixture_policy():
-    return ClusterPolicy.load(FIXTURE)
 
 
 @pytest.fixture()

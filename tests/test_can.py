@@ -33,11 +33,6 @@ FIXTURE = ROOT / "tests" / "data" / "clusters_fixture.json"
 
 
 @pytest.fixture(scope="module")
-def fixture_policy():
-    return ClusterPolicy.load(FIXTURE)
-
-
-@pytest.fixture(scope="module")
 def mod(fixture_policy):
     return c_module(True)
 

@@ -34,11 +34,6 @@ FIXTURE = Path(__file__).resolve().parent / "data" / "clusters_fixture.json"
 
 
 @pytest.fixture(scope="module")
-def fixture_policy():
-    return ClusterPolicy.load(FIXTURE)
-
-
-@pytest.fixture(scope="module")
 def lib():
     from blurnav.runtime_py.c_core import c_module
 

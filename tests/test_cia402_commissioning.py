@@ -9,14 +9,12 @@ import threading
 import time
 import uuid
 import weakref
-from pathlib import Path
 
 import can
 import canopen
 import pytest
 
 from blurnav.runtime_py.can_node import cia402_params
-from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.sim import cia402 as sim_cia402
 from blurnav.sim.cia402 import EDS_PATH, STATUSWORD, Cia402Drive
 from blurnav.trainer.config import load_drives
@@ -24,14 +22,8 @@ from blurnav.trainer.hil import CanTransport, HilError, run_hil_episode
 
 DRIVES = load_drives()
 WRITES = DRIVES.commissioning()
-FIXTURE = Path(__file__).resolve().parent / "data" / "clusters_fixture.json"
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
-
-
-@pytest.fixture(scope="module")
-def fixture_policy():
-    return ClusterPolicy.load(FIXTURE)
 
 
 @pytest.fixture(scope="module")

@@ -7,23 +7,15 @@ silence. Before: both were used (the drivers braked 150 ticks late; the controll
 `run` for 480 ticks)."""
 
 import random
-from pathlib import Path
 
 import can
 import pytest
 
 from blurnav.protocol.codec import Codec, E2ESender, epoch_class
-from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.sim.can_nodes import MotorDriverNode, SyncMaster
 from blurnav.trainer.hil import run_hil_episode
 
 DEATH = 60  # the tick after which the controller (or a driver) is gone
-FIXTURE = Path(__file__).resolve().parent / "data" / "clusters_fixture.json"
-
-
-@pytest.fixture(scope="module")
-def fixture_policy():
-    return ClusterPolicy.load(FIXTURE)
 
 
 def _draws(seed: int) -> tuple[int, int]:

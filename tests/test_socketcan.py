@@ -12,10 +12,9 @@ import can
 import pytest
 
 from blurnav.runtime_py.can_node import CanControllerNode
-from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.sim.can_nodes import SyncMaster
 from blurnav.trainer.hil import run_hil_episode
-from tools.socketcan import CHANNEL, FIXTURE, NAV_IDS, ProgramController, program_path
+from tools.socketcan import CHANNEL, NAV_IDS, ProgramController, program_path
 
 VCAN = Path(f"/sys/class/net/{CHANNEL}").exists()
 pytestmark = [
@@ -29,11 +28,6 @@ WINDOW_MS = 500
 to answer; the deadline is for frames that never come. Under emulation, with the machine's cores
 busy with other work, the simulated devices take up to a few hundred ms of the guest's clock to
 answer a SYNC: the deadline leaves them that."""
-
-
-@pytest.fixture(scope="module")
-def fixture_policy():
-    return ClusterPolicy.load(FIXTURE)
 
 
 def _frames(path: Path) -> list[tuple[int, bytes]]:

@@ -199,3 +199,24 @@ def test_a_bag_without_camera_frames_or_not_a_bag_gets_one_line(paper, tmp_path,
     assert "not a readable ROS 2 bag" in err and len(err.splitlines()) == 1, err
     with pytest.raises(ValueError, match="exists"):
         cal.write_bag(log, bag)
+
+
+def test_the_fitted_model_is_the_simulators_eq_13_and_its_gradient_is_its_derivative():
+    """The fit's vectorized eq. 13 (with its gradient, for the likelihood) is the simulator's
+    detection_probability at every speed where that is not clamped, and the gradient matches
+    central differences in each of s1..s4."""
+    from blurnav.sim.blur import detection_probability
+
+    b = load_config().blur
+    theta = np.array([b.s1, b.s2, b.s3, b.s4])
+    v = np.linspace(0.0, 0.8, 33)
+    p, grad = cal._p_and_grad(theta, v)
+    sim = np.array([detection_probability(float(x), b) for x in v])
+    inside = (p > 0.0) & (p < 1.0)
+    assert inside.sum() > 20
+    assert np.allclose(p[inside], sim[inside], rtol=1e-12, atol=1e-12)
+    for k in range(4):
+        h = np.zeros(4)
+        h[k] = 1e-6 * max(1.0, abs(theta[k]))
+        fd = (cal._p_and_grad(theta + h, v)[0] - cal._p_and_grad(theta - h, v)[0]) / (2 * h[k])
+        assert np.allclose(grad[:, k], fd, rtol=1e-5, atol=1e-8), k

@@ -226,3 +226,29 @@ def test_the_verdict_is_not_worth_it_unless_the_policy_is_never_behind_the_tuned
         "worth it: never slower than the rule tuned per set, and faster than one threshold "
         "for all of them"
     )
+
+
+def test_the_rule_tuned_apart_scores_each_half_with_the_other_halfs_best_threshold():
+    """The in-sample best rule is the least of many noisy means on the very episodes it is
+    compared on; the rule tuned apart is what a user tuning on other worlds would get: each half
+    of the episodes is scored by the threshold best on the other half. A threshold lucky on one
+    half only is then not credited with its luck there."""
+    from blurnav.trainer.check import SetResult, verdict
+
+    times = {
+        "dual:-5": [5.0, 5.0, 9.0, 9.0],  # best on the first half only
+        "dual:-6": [8.0, 8.0, 6.0, 6.0],  # best on the second half only
+        "dual:-7": [6.0, 6.0, 6.5, 6.5],  # best over all (in sample)
+        "dual:-8": [1.0, 1.0],  # dropped by the race: never a candidate
+        "constant:1": [9.0, 9.0, 9.0, 9.0],
+        "clusters:p": [6.0, 6.0, 6.5, 6.5],
+    }
+    r = SetResult("s", 4, times, {k: 1.0 for k in times}, {"clusters:p": None}, {})
+    got, specs = r.tuned_apart()
+    assert specs == ("dual:-5", "dual:-6")
+    assert got == [8.0, 8.0, 9.0, 9.0]  # -6's first half, -5's second half
+    assert r.best("dual") == "dual:-7"
+    row = verdict([r], "clusters:p")["rows"][0]
+    assert row["dual"]["ratio"] == pytest.approx(1.0)  # as fast as the in-sample best
+    assert row["dual_apart"]["ratio"] == pytest.approx(12.5 / 17.0)  # faster than the fair rule
+    assert row["dual_apart"]["specs"] == ["dual:-5", "dual:-6"]

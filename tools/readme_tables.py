@@ -71,8 +71,9 @@ def building() -> list[str]:
     lines = [
         f"| world set ({doc['episodes']} episodes each, seeds {doc['seed']}..) | cluster policy, "
         "C runtime [s] | success | best dual-mode rule of the set | ratio (paired p) | "
-        "ratio to the one rule | ratio to the hallway-only policy |",
-        "|---|---|---|---|---|---|---|",
+        "ratio to the rule tuned on the other half (p) | ratio to the one rule | "
+        "ratio to the hallway-only policy |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     notes = []
     for g in doc["groups"]:
@@ -87,6 +88,7 @@ def building() -> list[str]:
                 f"| {row['set']}{' (held out)' if kind else ''} | {row['time_s']:.2f} | "
                 f"{row['success']:.0%} | `{d['spec']}` {d['time_s']:.2f} s | "
                 f"{mark}{d['ratio']:.3f}{mark} ({d['p']:.2g}) | "
+                + (f"{_bold(a)} ({a['p']:.2g}) | " if (a := row.get("dual_apart")) else "— | ")
                 + (f"{one['ratio']:.3f} | " if one else "— | ")
                 + (f"{r['ratio']:.3f} ({r['p']:.2g}) |" if r else "— |")
             )
@@ -95,9 +97,16 @@ def building() -> list[str]:
                 f"{'held-out families' if kind else 'learned-over families and scenarios'}: "
                 f"one rule `{v['one_rule']}`, the policy {v['ratio_to_one_rule']:.3f} x its time "
                 "(geometric mean), significantly slower than the set's rule on "
-                f"{', '.join(v['slower_than_dual_on']) or 'none'}"
+                f"{', '.join(v['slower_than_dual_on']) or 'none'}, than the rule tuned on the "
+                f"other half on {', '.join(v.get('slower_than_dual_apart_on', [])) or 'none'}"
             )
     return lines + [""] + [f"- {n}" for n in notes]
+
+
+def _bold(cmp: dict) -> str:
+    """A ratio, in bold where the policy is significantly slower."""
+    mark = "**" if cmp["slower"] else ""
+    return f"{mark}{cmp['ratio']:.3f}{mark}"
 
 
 def hallway() -> list[str]:

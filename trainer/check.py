@@ -11,7 +11,10 @@ not the best over 100), so the best baselines are the best of the full runs. The
 the worlds they are compared on, which favours them. The one threshold for every set
 (`one_rule`) is the swept threshold of least mean log-ratio to each set's best over the race's
 episodes (where every threshold ran), then run on all episodes of every set: the threshold a
-user would pick knowing only that the building holds all these sets. The rules read h as the
+user would pick knowing only that the building holds all these sets. Beside the best rule, the
+rule tuned apart (SetResult.tuned_apart): each half of a set's episodes scored by the threshold
+best on the other half, among those run on every episode, which is what a threshold tuned on
+other worlds of the set gives, without the in-sample pick's luck. The rules read h as the
 config says (with learning.room, against the leg's room, as a room policy does).
 """
 
@@ -58,15 +61,32 @@ class SetResult:
     def mean(self, spec: str) -> float:
         return float(np.mean(self.times[spec]))
 
-    def best(self, kind: str) -> str:
-        """The spec of least mean time among the `kind` ("dual" or "constant") policies run on
-        every episode; ties to the first in the sweep's order."""
-        specs = [
+    def _full(self, kind: str) -> list[str]:
+        return [
             s
             for s in self.times
             if s.startswith(kind + ":") and len(self.times[s]) == self.episodes
         ]
-        return min(specs, key=self.mean)
+
+    def best(self, kind: str) -> str:
+        """The spec of least mean time among the `kind` ("dual" or "constant") policies run on
+        every episode; ties to the first in the sweep's order."""
+        return min(self._full(kind), key=self.mean)
+
+    def tuned_apart(self) -> tuple[list[float], tuple[str, str]]:
+        """The dual-mode rule tuned on other episodes than those it is scored on: the threshold
+        of least mean time over the first half of the episodes scores the second half, the
+        second half's best scores the first (two-fold cross-fitting among the thresholds run on
+        every episode). Returns the per-episode times, in episode order, and the two specs
+        (the first half's, the second half's)."""
+        half = self.episodes // 2
+        specs = self._full("dual")
+
+        def best_on(part: slice) -> str:
+            return min(specs, key=lambda s: float(np.mean(self.times[s][part])))
+
+        first, second = best_on(slice(0, half)), best_on(slice(half, self.episodes))
+        return self.times[second][:half] + self.times[first][half:], (first, second)
 
 
 def _run(cfg, worlds, spec, seeds, workers, runtime) -> tuple[list, float, float | None]:
@@ -194,11 +214,25 @@ def verdict(results: list[SetResult], label: str) -> dict:
                 "p_wilcoxon": t.p_wilcoxon,
                 "slower": bool(t.significant and t.ratio > 1.0),
             }
+        if r.episodes >= 4:
+            times, specs = r.tuned_apart()
+            t = paired(r.times[label], times, ALPHA)
+            row["dual_apart"] = {
+                "specs": list(specs),
+                "time_s": float(np.mean(times)),
+                "ratio": t.ratio,
+                "p": t.p,
+                "p_wilcoxon": t.p_wilcoxon,
+                "slower": bool(t.significant and t.ratio > 1.0),
+            }
         rows.append(row)
     summary = {
         "policy": label,
         "one_rule": rule,
         "slower_than_dual_on": [row["set"] for row in rows if row["dual"]["slower"]],
+        "slower_than_dual_apart_on": [
+            row["set"] for row in rows if row.get("dual_apart", {}).get("slower")
+        ],
         "rows": rows,
     }
     if rule is not None:
@@ -256,15 +290,25 @@ def report_lines(summary: dict, what: str) -> list[str]:
     lines = [
         f"{what} against the baselines swept on the same worlds (paired t-test over episodes; "
         "ratio = its mean time / theirs)",
-        "  set              episodes  time [s]  success  best dual      ratio  p       "
-        "best constant  ratio",
+        "  set              episodes  time [s]  success  best dual      ratio  p        "
+        "apart  p        best constant  ratio",
     ]
     for row in summary["rows"]:
         d, c = row["dual"], row["constant"]
+        a = row.get("dual_apart")
+        apart = f"{a['ratio']:5.3f}  {a['p']:<7.2g}" if a else f"{'-':>5}  {'':<7}"
         lines.append(
             f"  {row['set']:<16} {row['episodes']:8d}  {row['time_s']:8.2f}  "
-            f"{100 * row['success']:6.1f} %  {d['spec']:<13} {d['ratio']:5.3f}  {d['p']:<6.2g}  "
-            f"{c['spec']:<14} {c['ratio']:5.3f}" + ("  slower" if d["slower"] else "")
+            f"{100 * row['success']:6.1f} %  {d['spec']:<13} {d['ratio']:5.3f}  {d['p']:<7.2g}  "
+            f"{apart}  {c['spec']:<14} {c['ratio']:5.3f}" + ("  slower" if d["slower"] else "")
+        )
+    if any("dual_apart" in row for row in summary["rows"]):
+        slower = summary.get("slower_than_dual_apart_on", [])
+        which = f" ({', '.join(slower)})" if slower else ""
+        lines.append(
+            "  apart: the threshold tuned on the other half of the episodes (each half scored by "
+            "the other's best), as a rule tuned before these worlds would be; significantly "
+            f"slower than it on {len(slower)} set(s){which}"
         )
     outside = [r["outside"] for r in summary["rows"] if r["outside"] is not None]
     if outside:

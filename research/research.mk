@@ -4,7 +4,7 @@
 R := $(BIN)/python -m research
 K_SHIPPED ?= 50
 
-.PHONY: reproduce-shipped transfer density ablation frontier budget oracle iterates iterates-grid \
+.PHONY: reproduce-shipped transfer density ablation frontier budget oracle oracle-building iterates iterates-grid \
   midpoint robustness deep scaling sensitivity period family robot-ranges sweep-fine all-results
 
 reproduce-shipped: $(STAMP)  ## section 5 with the shipped config, K = 50 (30 to 60 min on 2 cores)
@@ -40,6 +40,9 @@ budget: $(STAMP)  ## the shipped learner at 500, 1000 and 2000 episodes, 8 seeds
 
 oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per-tick rules (after sweep)
 	$(R).oracle --workers 2
+
+oracle-building: $(STAMP)  ## rules reading the true pose error on make building's sets, against its rules (after building)
+	$(R).oracle_building --workers 2
 
 # the family policies' state told more of the mission: d to the destination along the path
 # (over 0..30 m, 42 centres: the families' paths run to 48 m), or the last-leg flag; and h

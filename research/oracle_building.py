@@ -1,0 +1,148 @@
+"""`make oracle-building`: how fast could any speed rule be on `make building`'s world sets?
+
+`make building` (results/building/check.json) compares the shipped cluster policy with the
+dual-mode rule tuned per world set and with one threshold for every set. This probe runs the
+privileged rules of research/oracle.py, `oracle:E,LOW` (LOW while the pose estimate is more than
+E m from the true position, else the fastest action: they know when the estimate is wrong, which
+no robot does), on the same sets, seeds and runtime, over a grid of E and LOW, and keeps per set
+the best of the grid on those very episodes (which favours the oracle, as the per-set rule is
+favoured there). Per set: its time against the set's in-sample rule (paired over the episodes,
+with check.json's times), the rule tuned apart and the one rule; over the sets, the geometric
+mean of its ratio to the one rule: how much any rule tuned per set, with more information than
+the robot has, wins over one threshold for all.
+
+A bounded search, not a proof. Writes results/oracle/building.md (and .json).
+"""
+
+import argparse
+import math
+
+import numpy as np
+
+from blurnav.protocol.inputs import load_json
+from blurnav.sim.generator import load_family
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.argtypes import workers_int
+from blurnav.trainer.config import load_config
+from blurnav.trainer.evaluate import run_many, scored_times
+from blurnav.trainer.report import write_tables
+from blurnav.trainer.stats import paired
+from research.oracle import KINDS
+
+__all__ = ["ERRORS", "LOWS", "main", "oracle_sets"]
+
+ERRORS = (0.06, 0.08, 0.1, 0.13, 0.16, 0.2, 0.25, 0.3)
+"""m: the estimate errors above which the oracle drives slow."""
+LOWS = (0.1, 0.2, 0.3)
+"""m/s: its slow speeds."""
+
+
+def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) -> dict:
+    """Every oracle spec on every (name, worlds) of `sets`, on check.json's seeds; per set the
+    fastest against check.json's rules of the first group (the sets learned over)."""
+    group = check["groups"][0]
+    label = f"clusters:{check['clusters']}"
+    rows = {r["set"]: r for r in group["verdicts"][label]["rows"]}
+    kept = {s["name"]: s for s in group["sets"]}
+    seeds = list(range(check["seed"], check["seed"] + check["episodes"]))
+    out = []
+    for name, worlds in sets:
+        if name not in rows:
+            raise ValueError(
+                f"oracle-building: set {name!r} is not in the check's sets {list(rows)}"
+            )
+        runs = {}
+        for spec in specs:
+            rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=KINDS)
+            runs[spec] = (scored_times(rs, worlds), float(np.mean([r.success for r in rs])))
+        best = min(runs, key=lambda s: runs[s][0].mean())
+        times, success = runs[best]
+        row, dual = rows[name], rows[name]["dual"]
+        vs = paired(times, kept[name]["times"][dual["spec"]])
+        out.append(
+            {
+                "set": name,
+                "oracle": best,
+                "time_s": float(times.mean()),
+                "success": success,
+                "dual": dual["spec"],
+                "dual_time_s": dual["time_s"],
+                "ratio_dual": vs.ratio,
+                "p_dual": vs.p,
+                "ratio_apart": float(times.mean()) / row["dual_apart"]["time_s"],
+                "ratio_one_rule": float(times.mean()) / row["one_rule"]["time_s"],
+                "policy_ratio_one_rule": row["one_rule"]["ratio"],
+            }
+        )
+
+    def gmean(key):
+        return float(math.exp(np.mean([math.log(r[key]) for r in out])))
+
+    return {
+        "check": "results/building/check.json",
+        "seed": check["seed"],
+        "episodes": check["episodes"],
+        "one_rule": group["verdicts"][label]["one_rule"],
+        "grid": specs,
+        "rows": out,
+        "oracle_ratio_one_rule": gmean("ratio_one_rule"),
+        "oracle_ratio_dual": gmean("ratio_dual"),
+        "policy_ratio_one_rule": gmean("policy_ratio_one_rule"),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m research.oracle_building")
+    ap.add_argument("--check", default="results/building/check.json", help="make building's JSON")
+    ap.add_argument(
+        "--scenario",
+        nargs="*",
+        default="hallway hallway_2m hallway_4m hallway_6m multi outdoor".split(),
+    )
+    ap.add_argument("--family", nargs="*", default=["building", "grounds"])
+    ap.add_argument("--errors", type=float, nargs="+", default=list(ERRORS))
+    ap.add_argument("--lows", type=float, nargs="+", default=list(LOWS))
+    ap.add_argument("--config", default="configs/building.toml")
+    ap.add_argument("--workers", type=workers_int, default=2)
+    ap.add_argument("--out", default="results/oracle")
+    args = ap.parse_args(argv)
+    check = load_json(args.check, "check")
+    cfg = load_config(args.config)
+    sets = [(n, load_scenario(n)) for n in args.scenario]
+    sets += [(n, (load_family(n),)) for n in args.family]
+    specs = [f"oracle:{e:g},{low:g}" for e in args.errors for low in args.lows]
+    try:
+        doc = oracle_sets(cfg, check, sets, specs, args.workers)
+    except ValueError as e:
+        ap.exit(2, f"{e}\n")
+    lines = [
+        f"`python -m research.oracle_building`: `make building`'s sets, {doc['episodes']} "
+        f"episodes from seed {doc['seed']}, C runtime. Per set the fastest of {len(specs)} "
+        "privileged rules `oracle:E,LOW` (LOW while the estimate is more than E m from the true "
+        "position, else the fastest action), picked on these episodes; against the set's best "
+        "dual-mode rule (paired p), the rule tuned apart and the one rule "
+        f"`{doc['one_rule']}` of results/building/check.json.",
+        "",
+        "| set | oracle | time [s] | success | best dual-mode | ratio (paired p) | "
+        "ratio to the rule tuned apart | ratio to the one rule | the cluster policy's |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in doc["rows"]:
+        lines.append(
+            f"| {r['set']} | `{r['oracle']}` | {r['time_s']:.2f} | {r['success']:.0%} | "
+            f"`{r['dual']}` {r['dual_time_s']:.2f} s | {r['ratio_dual']:.3f} ({r['p_dual']:.2g}) | "
+            f"{r['ratio_apart']:.3f} | {r['ratio_one_rule']:.3f} | "
+            f"{r['policy_ratio_one_rule']:.3f} |"
+        )
+    lines += [
+        "",
+        f"Geometric mean over the sets: the oracle {doc['oracle_ratio_one_rule']:.3f} x the one "
+        f"rule and {doc['oracle_ratio_dual']:.3f} x the rule tuned per set; the cluster policy "
+        f"{doc['policy_ratio_one_rule']:.3f} x the one rule.",
+    ]
+    write_tables(args.out, "building", lines, doc)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

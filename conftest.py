@@ -29,6 +29,17 @@ def hallway():
     return _hallway()
 
 
+@pytest.fixture
+def idle_bus(request):
+    """A python-can virtual bus on a channel of its own: what a node sends there reaches nobody
+    and nothing arrives (for tests that feed a node's receive() and tick() by hand)."""
+    import can
+
+    bus = can.Bus(interface="virtual", channel=f"idle:{request.node.nodeid}")
+    yield bus
+    bus.shutdown()
+
+
 @pytest.fixture(scope="module")
 def fixture_policy():
     """The tests' cluster policy, tests/data/clusters_fixture.json (what the C fixture header

@@ -141,19 +141,12 @@ def test_alive_counter_rejects_repeats_and_jumps_and_resyncs():
     c.decode(frames[9], rx)  # resynced on the jump
 
 
-def _node(mod, cfg):
-    class _NoBus:
-        def send(self, msg, timeout=None):
-            pass
-
-        def recv(self, timeout=None):
-            return None
-
-    return CanControllerNode(_NoBus(), cfg, ClusterPolicy.load(FIXTURE), double=True)
+def _node(mod, cfg, bus):
+    return CanControllerNode(bus, cfg, ClusterPolicy.load(FIXTURE), double=True)
 
 
-def test_c_node_counts_refused_frames_by_reason(mod, cfg):
-    node = _node(mod, cfg)
+def test_c_node_counts_refused_frames_by_reason(mod, cfg, idle_bus):
+    node = _node(mod, cfg, idle_bus)
     c, tx = Codec(), E2ESender()
     fb = c.encode("WHEEL_FB_L", dict(Braking=0, Position=1.0, Tick=0), tx)
     lib = mod.lib
@@ -185,7 +178,7 @@ def test_c_node_counts_refused_frames_by_reason(mod, cfg):
 
 
 def test_hil_episode_reaches_the_goal_like_eval_and_logs_replay(
-    cfg, hallway, fixture_policy, tmp_path
+    cfg, hallway, fixture_policy, tmp_path, idle_bus
 ):
     log = tmp_path / "run.asc"
     r = run_hil_episode(cfg, hallway, fixture_policy, 1, log_path=log)
@@ -197,7 +190,7 @@ def test_hil_episode_reaches_the_goal_like_eval_and_logs_replay(
     frames = list(can.LogReader(str(log)))
     assert len(frames) == r.link.frames
     sent, replayed = [], []
-    node = _node(None, cfg)
+    node = _node(None, cfg, idle_bus)
     for m in frames:
         if m.arbitration_id in (0x101, 0x102, 0x401, 0x402):
             if m.arbitration_id == 0x101:  # the controller's sync window ended here
@@ -289,13 +282,13 @@ def test_lost_feedback_zeroes_the_command_and_faults_then_recovers(
 
 
 def test_the_window_is_complete_exactly_when_the_ticks_feedback_and_frame_end_are_in(
-    cfg, hallway, fixture_policy
+    cfg, hallway, fixture_policy, idle_bus
 ):
     """nav_node_window_complete: 0 while the node waits for its mission, whatever came; read
     before each tick of a HIL episode, 1 on every running tick whose feedback and camera frame
     came, 0 on the ticks the left driver is silent (40..49) or the camera is (70..72), and 0 just
     after each tick until the next SYNC's frames are in."""
-    waiting, c = _node(None, cfg), Codec()
+    waiting, c = _node(None, cfg, idle_bus), Codec()
     frames = [c.encode("SYNC", dict(Tick=0, Epoch=0))]
     frames += [
         c.encode(f"WHEEL_FB_{s}", dict(Braking=0, Position=0, Tick=0), E2ESender()) for s in "LR"

@@ -417,19 +417,12 @@ def test_the_cia402_profile_speaks_cia_301s_sync_and_the_drives_refuse_any_other
         tester.shutdown()
 
 
-def test_the_c_node_of_the_cia402_profile_takes_cia_301s_sync_and_refuses_blurnavs(cfg):
+def test_the_c_node_of_the_cia402_profile_takes_cia_301s_sync_and_refuses_blurnavs(cfg, idle_bus):
     """The C node with CiA 402 drives: a 1-byte SYNC is its counter, an empty one counts on,
     blurnav's 4-byte SYNC (or any longer) is the wrong length, counted, and changes nothing."""
     from blurnav.runtime_py.can_node import CanControllerNode
 
-    class _NoBus:
-        def send(self, msg, timeout=None):
-            pass
-
-        def recv(self, timeout=None):
-            return None
-
-    node = CanControllerNode(_NoBus(), cfg, ClusterPolicy.load(FIXTURE), drives=DRIVES)
+    node = CanControllerNode(idle_bus, cfg, ClusterPolicy.load(FIXTURE), drives=DRIVES)
     lib, n = node.m.lib, node._node
 
     def sync(data):

@@ -88,17 +88,9 @@ def _program_episode(cfg, hallway, fixture_policy, exe, stall: bool, log_path: P
     return r, seen["c"], frames
 
 
-class _NoBus:
-    def send(self, msg, timeout=None):
-        pass
-
-    def recv(self, timeout=None):
-        return None
-
-
 @pytest.mark.parametrize("stall", [False, True], ids=["on_time", "scheduled_late"])
 def test_the_c_socketcan_program_drives_the_robot_to_the_goal(cfg, hallway, fixture_policy, stall,
-                                                              tmp_path):  # fmt: skip
+                                                              tmp_path, idle_bus):  # fmt: skip
     """The program (runtime_c/linux/nav_socketcan.c, float build) as the controller on the
     kernel bus, against the simulated devices. It reaches the goal with no refused frame and no
     feedback fault. By the kernel's receive stamps (the guest's clock), each of its ticks took
@@ -132,7 +124,7 @@ def test_the_c_socketcan_program_drives_the_robot_to_the_goal(cfg, hallway, fixt
     if stall:  # the stalled ticks were answered after the stop, not in time
         late = sorted(c.latencies_ms)[-len(NAV_IDS) * (r.ticks // STALL_EVERY) :]
         assert min(late) >= 1e3 * (STALL_S + 0.02) - 1.0, "the program was not stopped"
-    node = CanControllerNode(_NoBus(), cfg, fixture_policy, double=False)
+    node = CanControllerNode(idle_bus, cfg, fixture_policy, double=False)
     replayed = []
     for w in ticks:
         for m in [*w.between, w.sync, *w.taken]:

@@ -15,6 +15,7 @@ import canopen
 import numpy as np
 import pytest
 from canopen.profiles.p402 import State402
+from cia402_frames import frame, tick
 
 from blurnav.protocol.codec import cia402_collisions
 from blurnav.runtime_py.can_node import cia402_params
@@ -200,26 +201,12 @@ def _master(lib, drives=STATE_DRIVES, commissioned=True):
     return m
 
 
-def _frame(lib, can_id, data):
-    f = lib.ffi.new("nav_can_frame_t *")
-    f.id, f.len = can_id, len(data)
-    f.data = bytes(data).ljust(8, b"\0")
-    return f
-
-
-def _tick(lib, m, speed=(0.0, 0.0), run=1):
-    out = lib.ffi.new("nav_can_frame_t[]", lib.lib.NAV_CIA402_MAX_TX)
-    n = lib.ffi.new("uint32_t *")
-    assert lib.lib.nav_cia402_tick(m, list(speed), run, out, n) == lib.lib.NAV_OK
-    return [(out[i].id, bytes(out[i].data)[: out[i].len]) for i in range(n[0])]
-
-
 def _state(lib, m, wheel, nmt, statusword):
     """Tell master m that drive `wheel` is in NMT state `nmt` with `statusword`."""
     n = DRIVES.left_node if wheel == 0 else DRIVES.right_node
-    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x700 + n, [nmt])) == lib.lib.NAV_OK
+    assert lib.lib.nav_cia402_rx(m, frame(lib, 0x700 + n, [nmt])) == lib.lib.NAV_OK
     sw = statusword.to_bytes(2, "little") + (0).to_bytes(4, "little")
-    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x180 + n, sw)) == lib.lib.NAV_OK
+    assert lib.lib.nav_cia402_rx(m, frame(lib, 0x180 + n, sw)) == lib.lib.NAV_OK
 
 
 def _rpdo(frames, node):
@@ -231,11 +218,11 @@ def _rpdo(frames, node):
 def test_c_master_steps_each_state_towards_operation_enabled_and_resets_faults(lib):
     m = _master(lib)
     L = DRIVES.left_node
-    frames = _tick(lib, m)
+    frames = tick(lib, m)
     assert (0x700 + DRIVES.controller_node, b"\x05") in frames  # its heartbeat, operational
     assert _rpdo(frames, L) == (0x0000, 0)  # nothing heard yet: disable voltage
-    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x700 + L, [0x7F])) == lib.lib.NAV_OK
-    assert (0x000, bytes([0x01, L])) in _tick(lib, m)  # pre-operational -> NMT start
+    assert lib.lib.nav_cia402_rx(m, frame(lib, 0x700 + L, [0x7F])) == lib.lib.NAV_OK
+    assert (0x000, bytes([0x01, L])) in tick(lib, m)  # pre-operational -> NMT start
     steps = {
         "SWITCH ON DISABLED": 0x0006,
         "READY TO SWITCH ON": 0x0007,
@@ -246,15 +233,15 @@ def test_c_master_steps_each_state_towards_operation_enabled_and_resets_faults(l
     }
     for state, cw in steps.items():
         _state(lib, m, 0, 0x05, STATUSWORD[state])
-        assert _rpdo(_tick(lib, m, (0.5, 0.5)), L)[0] == cw, state
+        assert _rpdo(tick(lib, m, (0.5, 0.5)), L)[0] == cw, state
     # a fault: bit 7 rises (reset), falls, rises again while the fault stays
     _state(lib, m, 0, 0x05, STATUSWORD["FAULT"])
-    assert [_rpdo(_tick(lib, m), L)[0] for _ in range(3)] == [0x0080, 0x0000, 0x0080]
+    assert [_rpdo(tick(lib, m), L)[0] for _ in range(3)] == [0x0080, 0x0000, 0x0080]
     assert m.counters.faults == 1 and m.counters.fault_resets == 2
     # not run (refused policy): every powered state goes to switch on disabled
     for state in ("READY TO SWITCH ON", "SWITCHED ON", "OPERATION ENABLED"):
         _state(lib, m, 0, 0x05, STATUSWORD[state])
-        assert _rpdo(_tick(lib, m, run=0), L)[0] == 0x0000
+        assert _rpdo(tick(lib, m, run=0), L)[0] == 0x0000
 
 
 def test_c_master_sends_velocity_only_to_an_enabled_drive_in_its_units(lib):
@@ -262,23 +249,23 @@ def test_c_master_sends_velocity_only_to_an_enabled_drive_in_its_units(lib):
     L, R = DRIVES.left_node, DRIVES.right_node
     for w in (0, 1):
         _state(lib, m, w, 0x05, STATUSWORD["OPERATION ENABLED"])
-    frames = _tick(lib, m, (0.5, 0.5))
+    frames = tick(lib, m, (0.5, 0.5))
     k = DRIVES.counts_per_m
     assert _rpdo(frames, L) == (0x000F, round(0.5 * k))
     assert _rpdo(frames, R) == (0x000F, -round(0.5 * k))  # mounted mirrored
     for bad in (float("nan"), float("inf"), 1e9):
         for w in (0, 1):
             _state(lib, m, w, 0x05, STATUSWORD["OPERATION ENABLED"])
-        assert _rpdo(_tick(lib, m, (bad, 0.5)), L)[1] == 0
+        assert _rpdo(tick(lib, m, (bad, 0.5)), L)[1] == 0
     # an EMCY zeroes that tick's command; the next tick drives again
     for w in (0, 1):
         _state(lib, m, w, 0x05, STATUSWORD["OPERATION ENABLED"])
-    emcy = _frame(lib, 0x80 + L, [0x10, 0x82, 0x11, 0, 0, 0, 0, 0])
+    emcy = frame(lib, 0x80 + L, [0x10, 0x82, 0x11, 0, 0, 0, 0, 0])
     assert lib.lib.nav_cia402_rx(m, emcy) == lib.lib.NAV_OK
-    assert _rpdo(_tick(lib, m, (0.5, 0.5)), L)[1] == 0 and m.counters.emcy == 1
+    assert _rpdo(tick(lib, m, (0.5, 0.5)), L)[1] == 0 and m.counters.emcy == 1
     for w in (0, 1):
         _state(lib, m, w, 0x05, STATUSWORD["OPERATION ENABLED"])
-    assert _rpdo(_tick(lib, m, (0.5, 0.5)), L)[1] == round(0.5 * k)
+    assert _rpdo(tick(lib, m, (0.5, 0.5)), L)[1] == round(0.5 * k)
 
 
 def test_c_master_times_out_a_silent_drive_and_reads_positions_with_wrap(lib):
@@ -286,15 +273,15 @@ def test_c_master_times_out_a_silent_drive_and_reads_positions_with_wrap(lib):
     for w in (0, 1):
         _state(lib, m, w, 0x05, STATUSWORD["OPERATION ENABLED"])
     for _ in range(DRIVES.drive_timeout_ticks):
-        _tick(lib, m)
+        tick(lib, m)
     assert m.counters.heartbeat_lost == 0 and lib.lib.nav_cia402_enabled(m, 0)
-    _tick(lib, m)
+    tick(lib, m)
     assert m.counters.heartbeat_lost == 2 and not lib.lib.nav_cia402_enabled(m, 0)
     pos = lib.ffi.new("int32_t *")
     assert lib.lib.nav_cia402_take_position(m, 1, pos) == 0
     R = DRIVES.right_node
     raw = (-(2**31)).to_bytes(4, "little", signed=True) + b"\x03"
-    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x280 + R, raw)) == lib.lib.NAV_OK
+    assert lib.lib.nav_cia402_rx(m, frame(lib, 0x280 + R, raw)) == lib.lib.NAV_OK
     assert lib.lib.nav_cia402_take_position(m, 1, pos) == 1 and pos[0] == -(2**31)  # -(-2^31) wraps
     assert lib.lib.nav_cia402_take_position(m, 1, pos) == 0
 
@@ -309,11 +296,11 @@ def test_c_master_refuses_bad_params_and_bad_frames_changing_only_their_counter(
         (0x80 + DRIVES.left_node, b"\x10\x82"),
         (0x700 + DRIVES.left_node, b""),
     ):
-        assert L.nav_cia402_rx(m, _frame(lib, can_id, data)) == L.NAV_E_RANGE
+        assert L.nav_cia402_rx(m, frame(lib, can_id, data)) == L.NAV_E_RANGE
     after = bytes(ffi.buffer(m))
     m.counters.wrong_length -= 4
     assert bytes(ffi.buffer(m)) == before and after != before
-    assert L.nav_cia402_rx(m, _frame(lib, 0x185, b"\x00" * 6)) == L.NAV_E_RANGE  # not ours
+    assert L.nav_cia402_rx(m, frame(lib, 0x185, b"\x00" * 6)) == L.NAV_E_RANGE  # not ours
     assert bytes(ffi.buffer(m)) == before and not L.nav_cia402_owns(m, 0x185)
     for field, value in (("controller_id", DRIVES.left_node), ("drive_timeout_ticks", 0)):
         p = cia402_params(lib, DRIVES)
@@ -636,17 +623,17 @@ def test_c_master_reports_a_drive_stuck_short_of_operation_enabled_at_its_time_l
     for k in range(1, limit + 5):
         _state(lib, m, 0, 0x05, STATUSWORD["SWITCHED ON"])
         _state(lib, m, 1, 0x05, STATUSWORD["OPERATION ENABLED"])
-        _tick(lib, m, (0.5, 0.5))
+        tick(lib, m, (0.5, 0.5))
         assert stuck(0) == (k >= limit), k
         assert stuck(1) == 0
     assert m.counters.enable_timeouts == 1
     _state(lib, m, 0, 0x05, STATUSWORD["OPERATION ENABLED"])
-    _tick(lib, m, (0.5, 0.5))
+    tick(lib, m, (0.5, 0.5))
     assert stuck(0) == 0 and m.drive[0].waiting_ticks == 0
     for _ in range(limit + 5):
         _state(lib, m, 0, 0x05, STATUSWORD["SWITCHED ON"])
         _state(lib, m, 1, 0x05, STATUSWORD["OPERATION ENABLED"])
-        _tick(lib, m, run=0)
+        tick(lib, m, run=0)
     assert stuck(0) == 0 and m.counters.enable_timeouts == 1
 
 
@@ -716,9 +703,9 @@ def test_c_master_forgets_a_drives_statusword_when_its_heartbeat_says_not_operat
     _state(lib, m, 0, 0x05, STATUSWORD["OPERATION ENABLED"])
     assert lib.lib.nav_cia402_enabled(m, 0) == 1
     n = DRIVES.left_node
-    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x700 + n, [0x7F])) == lib.lib.NAV_OK
+    assert lib.lib.nav_cia402_rx(m, frame(lib, 0x700 + n, [0x7F])) == lib.lib.NAV_OK
     assert lib.lib.nav_cia402_enabled(m, 0) == 0 and m.drive[0].have_status == 0
-    assert lib.lib.nav_cia402_rx(m, _frame(lib, 0x700 + n, [0x05])) == lib.lib.NAV_OK
+    assert lib.lib.nav_cia402_rx(m, frame(lib, 0x700 + n, [0x05])) == lib.lib.NAV_OK
     assert lib.lib.nav_cia402_enabled(m, 0) == 0  # operational, but no statusword since
     _state(lib, m, 0, 0x05, STATUSWORD["OPERATION ENABLED"])
     assert lib.lib.nav_cia402_enabled(m, 0) == 1

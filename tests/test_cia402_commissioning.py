@@ -13,6 +13,7 @@ import weakref
 import can
 import canopen
 import pytest
+from cia402_frames import frame, tick
 
 from blurnav.runtime_py.can_node import cia402_params
 from blurnav.sim import cia402 as sim_cia402
@@ -128,18 +129,8 @@ def _master(lib, drives=DRIVES):
     return m
 
 
-def _tick(lib, m, speed=(0.0, 0.0), run=1):
-    out = lib.ffi.new("nav_can_frame_t[]", lib.lib.NAV_CIA402_MAX_TX)
-    n = lib.ffi.new("uint32_t *")
-    assert lib.lib.nav_cia402_tick(m, list(speed), run, out, n) == lib.lib.NAV_OK
-    return [(out[i].id, bytes(out[i].data)[: out[i].len]) for i in range(n[0])]
-
-
 def _rx(lib, m, can_id, data):
-    f = lib.ffi.new("nav_can_frame_t *")
-    f.id, f.len = can_id, len(data)
-    f.data[0 : len(data)] = bytes(data)
-    return lib.lib.nav_cia402_rx(m, f)
+    return lib.lib.nav_cia402_rx(m, frame(lib, can_id, data))
 
 
 def _request(w, node_id):
@@ -162,7 +153,7 @@ def test_the_c_master_asks_again_after_its_timeout_and_restarts_at_a_boot_up(lib
     m = _master(lib)
     sent = []
     for _ in range(3 * T):
-        frames = _tick(lib, m)
+        frames = tick(lib, m)
         sent.append([d for i, d in frames if i == 0x600 + n])
         assert all(i != 0 for i, _ in frames)  # no NMT start
     first = bytes([0x2F, 0x19, 0x10, 0x00, DRIVES.sync_overflow, 0, 0, 0])  # 1 byte at 0x1019
@@ -170,7 +161,7 @@ def test_the_c_master_asks_again_after_its_timeout_and_restarts_at_a_boot_up(lib
     assert [k for k, s in enumerate(sent) if s] == [0, T, 2 * T]
     assert all(s == [first] for s in sent if s) and m.counters.sdo_timeouts == 2 * 2  # both
     for _ in range(DRIVES.enable_timeout_ticks):
-        _tick(lib, m, (0.3, 0.3))
+        tick(lib, m, (0.3, 0.3))
     assert L.nav_cia402_stuck(m, 0) == 1 and L.nav_cia402_enabled(m, 0) == 0
 
     # answers: one entry per tick; an answer to another entry or to nothing asked is ignored
@@ -180,7 +171,7 @@ def test_the_c_master_asks_again_after_its_timeout_and_restarts_at_a_boot_up(lib
         answer = _answer(_request(WRITES[k - 1], n))
         assert _rx(lib, m, 0x580 + n, answer) == L.NAV_OK and m.drive[0].sdo_next == k
         assert _rx(lib, m, 0x580 + n, answer) == L.NAV_OK and m.drive[0].sdo_next == k
-        assert [d for i, d in _tick(lib, m) if i == 0x600 + n] == [_request(WRITES[k], n)]
+        assert [d for i, d in tick(lib, m) if i == 0x600 + n] == [_request(WRITES[k], n)]
     assert m.counters.sdo_writes == 3
     short = _answer(_request(WRITES[3], n))[:7]
     assert _rx(lib, m, 0x580 + n, short) == L.NAV_E_RANGE  # 7 bytes
@@ -188,14 +179,14 @@ def test_the_c_master_asks_again_after_its_timeout_and_restarts_at_a_boot_up(lib
 
     assert _rx(lib, m, 0x700 + n, [0x00]) == L.NAV_OK  # boot-up: from the first entry again
     assert m.drive[0].sdo_next == 0
-    (req,) = [d for i, d in _tick(lib, m) if i == 0x600 + n]
+    (req,) = [d for i, d in tick(lib, m) if i == 0x600 + n]
     assert req == first
     assert _rx(lib, m, 0x580 + n, _answer(req, 0x80, 0x06090030)) == L.NAV_OK
     assert m.drive[0].sdo_abort == 0x06090030 and m.counters.sdo_aborts == 1
     for _ in range(3 * T):
-        assert all(i != 0x600 + n for i, _ in _tick(lib, m))  # never asked again
+        assert all(i != 0x600 + n for i, _ in tick(lib, m))  # never asked again
     assert _rx(lib, m, 0x700 + n, [0x00]) == L.NAV_OK
-    assert m.drive[0].sdo_abort == 0 and any(i == 0x600 + n for i, _ in _tick(lib, m))
+    assert m.drive[0].sdo_abort == 0 and any(i == 0x600 + n for i, _ in tick(lib, m))
 
 
 def test_the_c_master_refuses_a_commissioning_table_it_cannot_send(lib):
@@ -277,22 +268,22 @@ def test_a_following_error_needs_following_ticks_in_a_row(lib):
     enabled = STATUSWORD["OPERATION ENABLED"]
     status(0, enabled, 0)
     status(1, enabled, 0)
-    _tick(lib, m, (0.5, 0.5))
+    tick(lib, m, (0.5, 0.5))
     cmd = m.drive[0].commanded
     assert cmd == round(0.5 * DRIVES.counts_per_m)
     for miss in [True] * (DRIVES.following_ticks - 1) + [False]:
         status(0, enabled, cmd - (tol + 1 if miss else tol))
         status(1, enabled, m.drive[1].commanded)
-        _tick(lib, m, (0.5, 0.5))
+        tick(lib, m, (0.5, 0.5))
     assert m.counters.following_errors == 0 and L.nav_cia402_enabled(m, 0) == 1
     for _ in range(DRIVES.following_ticks):
         status(0, enabled, 0)
         status(1, enabled, m.drive[1].commanded)
-        frames = _tick(lib, m, (0.5, 0.5))
+        frames = tick(lib, m, (0.5, 0.5))
     assert m.counters.following_errors == 1 and L.nav_cia402_stuck(m, 0) == 1
     assert L.nav_cia402_enabled(m, 0) == 0
     (rpdo,) = [d for i, d in frames if i == 0x200 + n]
     assert rpdo[:2] == b"\x00\x00" and rpdo[2:6] == bytes(4)  # disable voltage, no velocity
     status(0, STATUSWORD["SWITCH ON DISABLED"], 0)
-    _tick(lib, m, (0.5, 0.5))
+    tick(lib, m, (0.5, 0.5))
     assert L.nav_cia402_stuck(m, 0) == 0 and m.counters.following_errors == 1

@@ -83,11 +83,10 @@ def building() -> list[str]:
         for row in v["rows"]:
             d, one = row["dual"], row.get("one_rule")
             r = ref.get(row["set"])
-            mark = "**" if d["slower"] else ""
             lines.append(
                 f"| {row['set']}{' (held out)' if kind else ''} | {row['time_s']:.2f} | "
                 f"{row['success']:.0%} | `{d['spec']}` {d['time_s']:.2f} s | "
-                f"{mark}{d['ratio']:.3f}{mark} ({d['p']:.2g}) | "
+                f"{_bold(d)} ({d['p']:.2g}) | "
                 + (f"{_bold(a)} ({a['p']:.2g}) | " if (a := row.get("dual_apart")) else "— | ")
                 + (f"{one['ratio']:.3f} | " if one else "— | ")
                 + (f"{r['ratio']:.3f} ({r['p']:.2g}) |" if r else "— |")

@@ -66,12 +66,42 @@ def test_this_test_process_runs_the_pinned_kernels():
     assert arch and all(a == "Haswell" for a in arch)
 
 
-def test_a_kernel_the_user_chose_is_kept():
-    env = {**_env_without_pins(), "OPENBLAS_CORETYPE": "Sandybridge"}
+def _env_without(*names) -> dict:
+    return {k: v for k, v in _env_without_pins().items() if k not in names}
+
+
+@needs_avx2
+def test_an_openblas_kernel_the_user_chose_is_kept_and_numpy_still_pinned():
+    # a machine may set OPENBLAS_CORETYPE for its own reasons: numpy's AVX-512 kernels would
+    # still change the bytes, so numpy's pin does not depend on it
+    env = {**_env_without("NPY_ENABLE_CPU_FEATURES"), "OPENBLAS_CORETYPE": "Sandybridge"}
     got = _probe("import blurnav.trainer.cli", env=env)
     assert got["env"]["OPENBLAS_CORETYPE"] == "Sandybridge"
-    assert got["env"]["NPY_DISABLE_CPU_FEATURES"] is None  # nothing half-pinned
     assert got["arch"] and all(a == "Sandybridge" for a in got["arch"])
+    assert got["env"]["NPY_DISABLE_CPU_FEATURES"] == KERNEL_PINS["NPY_DISABLE_CPU_FEATURES"]
+    assert got["v4"] is False
+
+
+@needs_avx2
+@pytest.mark.parametrize("name", ["NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES"])
+def test_numpy_kernels_the_user_chose_are_kept_and_openblas_still_pinned(name):
+    env = {**_env_without("NPY_ENABLE_CPU_FEATURES"), name: ""}
+    got = _probe("import blurnav.trainer.cli", env=env)
+    assert got["env"]["OPENBLAS_CORETYPE"] == "Haswell"
+    if name == "NPY_DISABLE_CPU_FEATURES":
+        assert got["env"][name] == ""  # the user's (empty: every kernel the CPU has)
+        assert got["v4"] is _has_x86_v4()
+    assert got["arch"] and all(a == "Haswell" for a in got["arch"])
+
+
+def _has_x86_v4() -> bool:
+    # numpy's X86_V4 target: AVX-512 F, CD, BW, DQ and VL
+    v4 = {"avx512f", "avx512cd", "avx512bw", "avx512dq", "avx512vl"}
+    with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+        for line in f:
+            if line.startswith("flags"):
+                return v4 <= set(line.split(":", 1)[1].split())
+    return False
 
 
 def test_nothing_is_pinned_once_numpy_is_loaded_or_on_another_cpu(tmp_path):

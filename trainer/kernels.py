@@ -14,8 +14,11 @@ OpenBLAS's Haswell core) through their own environment variables, which they rea
 load. So it acts only before numpy is imported in the process: the `blurnav` command, the
 research probes, the developer tools (`python -m tools.NAME`: the bench, scaling, compression)
 and the tests call it first. Its child processes (joblib and dask workers)
-inherit the variables. Where the user set either variable, or on another CPU (without AVX2 and
-FMA, or not x86-64), it changes nothing.
+inherit the variables. Each library's pin stands alone: a variable the user set (numpy's
+NPY_DISABLE_CPU_FEATURES or NPY_ENABLE_CPU_FEATURES, OpenBLAS's OPENBLAS_CORETYPE) keeps that
+library's kernels as chosen, and the other library is still pinned; a machine that sets
+OPENBLAS_CORETYPE=Haswell for its own reasons thus still gets numpy's AVX2 kernels and the same
+bytes. On another CPU (without AVX2 and FMA, or not x86-64) it changes nothing.
 """
 
 import os
@@ -27,6 +30,11 @@ KERNEL_PINS = {
     # numpy 2.4's dispatch targets above x86-64-v3 (numpy.show_config() lists them)
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
     "OPENBLAS_CORETYPE": "Haswell",
+}
+# the variables by which a user chooses each pinned variable's library's kernels
+_CHOSEN_BY = {
+    "NPY_DISABLE_CPU_FEATURES": ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES"),
+    "OPENBLAS_CORETYPE": ("OPENBLAS_CORETYPE",),
 }
 
 
@@ -44,11 +52,13 @@ def _has_avx2_fma(cpuinfo: str = "/proc/cpuinfo") -> bool:
 
 def pin_kernels(environ=os.environ, cpuinfo: str = "/proc/cpuinfo") -> dict[str, str]:
     """Set KERNEL_PINS in `environ` where they apply; returns what it set (empty when numpy is
-    already loaded, the CPU is another, or the user chose the kernels)."""
+    already loaded or the CPU is another; without the pin of a library whose kernels the user
+    chose)."""
     uname = getattr(os, "uname", None)  # (absent on Windows)
     if "numpy" in sys.modules or uname is None or uname().machine != "x86_64":
         return {}
-    if any(k in environ for k in KERNEL_PINS) or not _has_avx2_fma(cpuinfo):
+    if not _has_avx2_fma(cpuinfo):
         return {}
-    environ.update(KERNEL_PINS)
-    return dict(KERNEL_PINS)
+    pins = {k: v for k, v in KERNEL_PINS.items() if not any(c in environ for c in _CHOSEN_BY[k])}
+    environ.update(pins)
+    return pins

@@ -7,6 +7,7 @@ names the file, the key and what is wrong; nothing falls back to a silent defaul
 import dataclasses
 import math
 import os
+import re
 import tomllib
 import types
 import typing
@@ -181,7 +182,10 @@ def _parse_override(text: str):
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
-        raise ConfigError(f"override {text!r}: value is not a TOML value") from None
+        hint = ""
+        if re.fullmatch(r"[A-Za-z_][\w.-]*", raw.strip()):  # a bare word: a string unquoted
+            hint = f" (a string is quoted in TOML: '{key.strip()}=\"{raw.strip()}\"' in a shell)"
+        raise ConfigError(f"override {text!r}: value is not a TOML value{hint}") from None
     return section, name, value
 
 

@@ -5,7 +5,8 @@ R := $(BIN)/python -m research
 K_SHIPPED ?= 50
 
 .PHONY: reproduce-shipped transfer density ablation frontier budget oracle oracle-building iterates iterates-grid \
-  midpoint robustness deep scaling sensitivity period family robot-ranges sweep-fine all-results
+  midpoint robustness deep scaling sensitivity period family robot-ranges sweep-fine building-variants \
+  all-results
 
 reproduce-shipped: $(STAMP)  ## section 5 with the shipped config, K = 50 (30 to 60 min on 2 cores)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
@@ -43,6 +44,32 @@ oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per
 
 oracle-building: $(STAMP)  ## rules reading the true pose error on make building's sets, against its rules (after building)
 	$(R).oracle_building --workers 2
+
+# the main job's learning changed one setting at a time, each learned, compressed and checked as
+# `make train compress` and `blurnav check` do, on selection worlds (seeds 3001..3040, 40 per
+# set) that neither learning, compression nor make building's table (seeds 5001..) uses; each
+# table holds the variant beside the shipped cluster policy, paired over the same episodes
+BV_SETS := --family building grounds --scenario hallway hallway_2m hallway_4m hallway_6m multi outdoor
+BV_NAMES := lost_discounted gamma_098 d_range_20 runs_4
+BV_lost_discounted := --set 'learning.lost="discounted"'
+BV_gamma_098 := --set learning.gamma=0.98
+BV_d_range_20 := --set 'learning.d_range=[0.0,20.0]'
+BV_RUNS_runs_4 := 4
+define BV_RUN
+	$(BIN)/blurnav train --config $(CONFIG) --family $(FAMILIES) --episodes $(EPISODES) --seed $(SEED) \
+	  --runs $(or $(BV_RUNS_$(1)),$(RUNS)) --workers 2 --runtime c --out build/variants/$(1)/policy.json \
+	  --runs-dir build/variants/$(1)/runs $(BV_$(1))
+	$(BIN)/blurnav compress --config $(CONFIG) --policy build/variants/$(1)/policy.json --episodes 100 \
+	  --seed $(SEED) --workers 2 --out build/variants/$(1)/policy.clusters.json $(BV_$(1))
+	$(BIN)/blurnav check --config $(CONFIG) --clusters build/variants/$(1)/policy.clusters.json $(BV_SETS) \
+	  --episodes 40 --seed 3001 --also clusters:$(CLUSTERS_OUT) --workers 2 --runtime c \
+	  --out build/variants/$(1)/check $(BV_$(1))
+	cp build/variants/$(1)/check/check.md results/building_variants/$(1).md
+
+endef
+building-variants: $(STAMP)  ## the main job's learning, one setting changed per variant, on selection worlds beside the shipped policy (12 min)
+	mkdir -p results/building_variants
+	$(foreach v,$(BV_NAMES),$(call BV_RUN,$(v)))
 
 # the family policies' state told more of the mission: d to the destination along the path
 # (over 0..30 m, 42 centres: the families' paths run to 48 m), or the last-leg flag; and h
@@ -195,4 +222,4 @@ scaling: $(STAMP)  ## ticks/s per worker and parallel efficiency on 1 and 2 work
 
 all-results: $(STAMP)  ## every result the docs quote, in dependency order (many hours)
 	$(MAKE) results sweep-fine hil robustness frontier oracle midpoint budget ablation iterates deep sensitivity period family \
-	  firmware-test scaling reproduce reproduce-shipped transfer density
+	  firmware-test scaling reproduce reproduce-shipped transfer density oracle-building building-variants

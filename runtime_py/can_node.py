@@ -73,6 +73,7 @@ class Cia402Counters:
     sdo_aborts: int
     sdo_timeouts: int
     following_errors: int
+    drive_resets: int
 
 
 class CanControllerNode:

@@ -441,11 +441,12 @@ typedef struct nav_cia402_drive {
     int32_t velocity, position;
     uint32_t waiting_ticks, stuck, sdo_next, sdo_wait, sdo_abort;
     int32_t commanded;
-    uint32_t follow, off_ticks, not_following;
+    uint32_t follow, off_ticks, not_following, reset_due;
 } nav_cia402_drive_t;
 typedef struct nav_cia402_counters {
     uint32_t emcy, faults, fault_resets, nmt_starts, heartbeat_lost, wrong_length;
     uint32_t enable_timeouts, sdo_writes, sdo_aborts, sdo_timeouts, following_errors;
+    uint32_t drive_resets;
 } nav_cia402_counters_t;
 typedef struct nav_cia402 {
     nav_cia402_params_t p;

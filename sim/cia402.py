@@ -151,13 +151,42 @@ class Cia402Drive:
         self.refused: dict[str, int] = {}
         self.emcy_sent: list[int] = []
         self._set_statusword()
-        # Power-on: initialisation sends the boot-up message, then pre-operational (canopen's
-        # NMT slave, with the heartbeat of 0x1017); the power stage comes up to switch on
-        # disabled.
-        self.node.nmt.send_command(0x82)
-        self.node.nmt.send_command(0x80)
-        self.state = "SWITCH ON DISABLED"
+        self._initialise()
+        self.state = "SWITCH ON DISABLED"  # the power stage comes up
         self._set_statusword()
+
+    def _initialise(self, boot_up: bool = True) -> None:
+        """NMT initialisation, as at power-on and after a reset: the boot-up message, then
+        pre-operational (canopen's NMT slave, with the heartbeat of 0x1017). Without `boot_up`,
+        the boot-up message is lost on the bus."""
+        if boot_up:
+            self.node.nmt.send_command(0x82)  # state initialising: the stack sends the boot-up
+        else:
+            canopen.nmt.NmtBase.send_command(self.node.nmt, 0x82)  # the state, no message
+        self.node.nmt.send_command(0x80)
+
+    def _restore(self, application: bool) -> None:
+        """The stored values again (nothing is stored: the factory's): of the communication
+        area 0x1000..0x1FFF (a reset communication), or of every entry (a reset node, a power
+        cycle), with the PDOs they map and the monitoring they set."""
+        for index in [i for i in self.node.data_store if application or 0x1000 <= i < 0x2000]:
+            del self.node.data_store[index]
+        self.last_heartbeat = None  # the consumer (0x1016) is the factory's again
+        self.last_rpdo = None
+        if application:
+            self.state = "SWITCH ON DISABLED"
+            self.target = 0
+            self.controlword = 0
+            self.fault_until = self.slip_until = None
+            self.slip_factor = 1.0
+        self._set_statusword()
+        self._read_pdos()
+
+    def reboot(self, boot_up_lost: bool = False) -> None:
+        """A power cycle: the drive comes up as at power-on, in its stored (factory) state;
+        with `boot_up_lost`, its boot-up message does not reach the bus."""
+        self._restore(application=True)
+        self._initialise(boot_up=not boot_up_lost)
 
     def _read_pdos(self) -> None:
         """The PDOs as the object dictionary maps them now (the SDO server writes there). The
@@ -306,6 +335,11 @@ class Cia402Drive:
             self._abort_connection(EMCY_NMT)
         elif data[1] in (0, self.node.id) and data[0] == 0x01:
             self._read_pdos()  # the mapping commissioning wrote
+        if data[1] in (0, self.node.id) and data[0] in (0x81, 0x82):
+            # reset node / reset communication: the stack only enters initialising; the drive
+            # loads its stored values and initialises (boot-up, pre-operational)
+            self._restore(application=data[0] == 0x81)
+            self._initialise()
 
     def _on_heartbeat(self, can_id, data, timestamp) -> None:
         if len(data) != 1:

@@ -530,6 +530,32 @@ def test_a_drive_whose_heartbeat_stops_is_taken_for_lost_and_driven_again_when_i
     assert all(seen[k][1] == 0.0 for k in lost[1:])
 
 
+@pytest.mark.parametrize("boot_up_lost", [False, True])
+def test_a_drive_that_reboots_mid_run_is_commissioned_again_even_if_its_boot_up_is_lost(
+    cfg, hallway, fixture_policy, boot_up_lost
+):
+    """The left drive power-cycles at tick 40: it comes up in its factory state (no heartbeat,
+    another mapping, rpm). With its boot-up heard, the master commissions it again; with the
+    boot-up lost, its heartbeat times out, the master sends it an NMT reset communication and
+    then commissions it. Both wheels stand until it is enabled again; the goal is reached."""
+    seen = {}
+
+    def hook(k, nodes):
+        if k == 40:
+            nodes["motor_l"].reboot(boot_up_lost=boot_up_lost)
+        seen[k] = (nodes["nav"].drive_status(0)["enabled"], nodes["motor_r"].wheel_speed())
+
+    r = _episode(cfg, hallway, fixture_policy, on_tick=hook)
+    assert r.outcome == "goal"
+    m = r.link.drives["master"]
+    assert m["drive_resets"] == (1 if boot_up_lost else 0)
+    assert m["sdo_writes"] == len(DRIVES.commissioning()) and m["sdo_aborts"] == 0
+    down = [k for k in range(40, max(seen) + 1) if not seen[k][0]]
+    assert down and down[0] <= 40 + DRIVES.drive_timeout_ticks + 1
+    assert down == list(range(down[0], down[-1] + 1))  # one outage, then it drives on
+    assert all(seen[k][1] == 0.0 for k in down[1:])  # the right wheel stands with it
+
+
 def test_an_nmt_stop_of_a_drive_is_undone_by_the_controller(cfg, hallway, fixture_policy):
     """Another master stops the left drive (NMT stop): it leaves operational, its abort-connection
     reaction faults it, its heartbeat reports STOPPED; the controller sends NMT start, resets the

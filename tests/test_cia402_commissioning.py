@@ -287,3 +287,43 @@ def test_a_following_error_needs_following_ticks_in_a_row(lib):
     status(0, STATUSWORD["SWITCH ON DISABLED"], 0)
     tick(lib, m, (0.5, 0.5))
     assert L.nav_cia402_stuck(m, 0) == 0 and m.counters.following_errors == 1
+
+
+def test_a_commissioned_drive_gone_silent_is_reset_and_commissioned_again(lib):
+    """A drive that rebooted with its boot-up lost runs its stored settings: no heartbeat. Once
+    the commissioned left drive's heartbeat times out, the master sends it one NMT reset
+    communication (82 n, counted) in the next tick, then writes its entries again from the
+    first, and starts it only when they are confirmed; it is never enabled in between. The
+    right drive, never heard and still being commissioned, is not reset."""
+    L, n, T = lib.lib, DRIVES.left_node, DRIVES.drive_timeout_ticks
+    m = _master(lib)
+    for _ in range(2 * len(WRITES)):  # the left drive answers every write
+        for i, d in tick(lib, m):
+            if i == 0x600 + n:
+                assert _rx(lib, m, 0x580 + n, _answer(d)) == L.NAV_OK
+    assert m.drive[0].sdo_next == len(WRITES) and m.drive[1].sdo_next == 0
+    assert _rx(lib, m, 0x700 + n, [0x05]) == L.NAV_OK  # heartbeat: operational
+    assert [i for i, _ in tick(lib, m)].count(0) == 0  # operational: no NMT
+    sent = [tick(lib, m) for _ in range(T)]  # silent: lost at the end of tick T + 1
+    assert m.counters.heartbeat_lost == 1 and m.drive[0].reset_due == 1
+    assert all(i != 0 for f in sent for i, _ in f)
+    resets = [d for i, d in tick(lib, m) if i == 0]
+    assert resets == [bytes([0x82, n])] and m.counters.drive_resets == 1
+    assert m.drive[0].sdo_next == 0 and L.nav_cia402_enabled(m, 0) == 0
+    first = bytes([0x2F, 0x19, 0x10, 0x00, DRIVES.sync_overflow, 0, 0, 0])
+    asked = [d for i, d in tick(lib, m) if i == 0x600 + n]
+    assert asked == [first]  # commissioning from the first entry, boot-up or not
+    # a heartbeat without a boot-up (the drive kept its settings after all) starts nothing
+    # before the writes are confirmed again
+    assert _rx(lib, m, 0x700 + n, [0x7F]) == L.NAV_OK
+    assert _rx(lib, m, 0x580 + n, _answer(first)) == L.NAV_OK
+    starts = 0
+    for _ in range(len(WRITES) + 2):
+        assert L.nav_cia402_enabled(m, 0) == 0
+        for i, d in tick(lib, m):
+            starts += i == 0
+            if i == 0x600 + n:
+                assert _rx(lib, m, 0x580 + n, _answer(d)) == L.NAV_OK
+        assert _rx(lib, m, 0x700 + n, [0x7F]) == L.NAV_OK
+    assert m.drive[0].sdo_next == len(WRITES) and starts >= 1
+    assert m.counters.drive_resets == 1 and m.drive[1].reset_due == 0

@@ -17,7 +17,10 @@
 /// dictionary entries of params.sdo[] one by one with expedited SDO downloads (CiA 301), one
 /// request per tick and drive, each confirmed before the next; a drive that does not answer in
 /// sdo_timeout_ticks is asked again, one that aborts a write is never started (until its next
-/// boot-up message, which restarts commissioning from the first entry).
+/// boot-up message, which restarts commissioning from the first entry). A commissioned drive
+/// whose heartbeat times out may have rebooted with its boot-up lost (its stored settings, and
+/// so no heartbeat, again): the master sends it an NMT reset communication, which brings a
+/// boot-up, and commissions it again from the first entry.
 #ifndef NAV_CIA402_H
 #define NAV_CIA402_H
 
@@ -40,7 +43,8 @@ extern "C" {
 #error "NAV_CIA402 must be 0 or 1"
 #endif
 
-/// frames nav_cia402_tick emits: NMT start or SDO request x2, RPDO1 x2, heartbeat
+/// frames nav_cia402_tick emits: NMT reset communication, SDO request or NMT start x2, RPDO1 x2,
+/// heartbeat
 #define NAV_CIA402_MAX_TX 5u
 
 /// nav_cia402_sdo_t.size flag: the drive's node id is added to value (a COB-ID of the
@@ -105,6 +109,8 @@ typedef struct nav_cia402_drive {
     uint32_t follow;          ///< 1 when that RPDO1 went to an enabled drive (it is checked)
     uint32_t off_ticks;       ///< TPDO1s in a row whose velocity actual missed the command
     uint32_t not_following;   ///< 1 after a following error, until it is back in switch on disabled
+    uint32_t reset_due;       ///< 1 when its heartbeat was lost once commissioned: an NMT reset
+                              ///< communication goes to it in the next tick
 } nav_cia402_drive_t;
 
 /// Event counters, each incremented once per event.
@@ -120,6 +126,7 @@ typedef struct nav_cia402_counters {
     uint32_t sdo_aborts;     ///< commissioning writes a drive refused
     uint32_t sdo_timeouts;   ///< SDO requests without an answer in sdo_timeout_ticks
     uint32_t following_errors;///< drives whose velocity actual did not follow the command
+    uint32_t drive_resets;   ///< NMT reset communication sent to a commissioned drive gone silent
 } nav_cia402_counters_t;
 
 typedef struct nav_cia402 {
@@ -169,8 +176,9 @@ int nav_cia402_stuck(const nav_cia402_t *self, uint32_t wheel);
 /// Cost: constant.
 int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *position);
 
-/// End of the sync window: the frames for this tick in out[0..*n_out-1] — for each drive not
-/// yet commissioned its next SDO request (when none is outstanding or the last timed out), for
+/// End of the sync window: the frames for this tick in out[0..*n_out-1] — for each drive
+/// whose heartbeat timed out once commissioned an NMT reset communication (once), else for
+/// each drive not yet commissioned its next SDO request (when none is outstanding or the last timed out), for
 /// each commissioned drive not operational an NMT start; RPDO1 for each drive (the controlword of its next state-machine
 /// step towards operation enabled, or towards switch-on-disabled when `run` is 0; a fault
 /// reset after a fault) with the target velocity speed[i] (m/s at the rim) where `run` is

@@ -14,6 +14,7 @@
 
 /* NMT (CiA 301) */
 #define NMT_START 0x01u
+#define NMT_RESET_COMMUNICATION 0x82u
 #define NMT_OPERATIONAL 0x05u
 #define NMT_NONE 0xFFu
 
@@ -224,13 +225,21 @@ static void rx_sdo(nav_cia402_t *self, nav_cia402_drive_t *d, const uint8_t *dat
     }
 }
 
+/* The drive's settings are its stored ones again (a boot-up), or may be (a reset sent):
+   commissioning starts again from the first entry. */
+static void forget_settings(nav_cia402_drive_t *d)
+{
+    d->sdo_next = 0u;
+    d->sdo_wait = 0u;
+    d->sdo_abort = 0u;
+    d->not_following = 0u;
+}
+
 static void rx_heartbeat(nav_cia402_drive_t *d, uint8_t state)
 {
     if (state == 0x00u) { /* boot-up: its settings are the stored ones again */
-        d->sdo_next = 0u;
-        d->sdo_wait = 0u;
-        d->sdo_abort = 0u;
-        d->not_following = 0u;
+        forget_settings(d);
+        d->reset_due = 0u; /* a reset asked for, the boot-up it would bring has come */
     }
     if (state != NMT_OPERATIONAL) {
         d->have_status = 0u; /* its statusword is stale until its TPDOs resume */
@@ -423,6 +432,9 @@ static int sdo_request(nav_cia402_t *self, uint32_t i, nav_can_frame_t *out)
     return 1;
 }
 
+/* A commissioned drive whose heartbeat stops may have rebooted with its boot-up lost, and then
+   runs its stored settings: the master resets its communication (it answers with a boot-up)
+   and commissions it again. One lost while commissioning is not reset: it is being set. */
 static void age_heartbeat(nav_cia402_t *self, nav_cia402_drive_t *d)
 {
     if (d->nmt == NMT_NONE) {
@@ -434,6 +446,10 @@ static void age_heartbeat(nav_cia402_t *self, nav_cia402_drive_t *d)
         d->hb_lost = 1u;
         d->have_status = 0u;
         self->counters.heartbeat_lost++;
+        if (commissioned(self, d)) {
+            forget_settings(d);
+            d->reset_due = 1u;
+        }
     }
 }
 
@@ -449,13 +465,21 @@ nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int 
     }
     for (i = 0u; i < 2u; i++) {
         nav_cia402_drive_t *d = &self->drive[i];
-        if (sdo_request(self, i, &out[n]) != 0) {
+        uint8_t nmt = 0u; /* the NMT command for it, if any */
+        if (d->reset_due != 0u) {
+            nmt = NMT_RESET_COMMUNICATION;
+            d->reset_due = 0u;
+            self->counters.drive_resets++;
+        } else if (sdo_request(self, i, &out[n]) != 0) {
             n++;
         } else if (commissioned(self, d) && d->nmt != NMT_NONE && d->nmt != NMT_OPERATIONAL) {
-            frame_at(&out[n], 0x000u, 2u)->data[0] = NMT_START;
+            nmt = NMT_START;
+            self->counters.nmt_starts++;
+        }
+        if (nmt != 0u) {
+            frame_at(&out[n], 0x000u, 2u)->data[0] = nmt;
             out[n].data[1] = self->p.node_id[i];
             n++;
-            self->counters.nmt_starts++;
         }
     }
     for (i = 0u; i < 2u; i++) {

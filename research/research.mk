@@ -48,7 +48,8 @@ oracle-building: $(STAMP)  ## rules reading the true pose error on make building
 # the main job's learning changed one setting at a time, each learned, compressed and checked as
 # `make train compress` and `blurnav check` do, on selection worlds (seeds 3001..3040, 40 per
 # set) that neither learning, compression nor make building's table (seeds 5001..) uses; each
-# table holds the variant beside the shipped cluster policy, paired over the same episodes
+# variant's table (results/building_variants.md) holds it beside the shipped cluster policy,
+# paired over the same episodes
 BV_SETS := --family building grounds --scenario hallway hallway_2m hallway_4m hallway_6m multi outdoor
 BV_NAMES := lost_discounted gamma_098 d_range_20 runs_4
 BV_lost_discounted := --set 'learning.lost="discounted"'
@@ -64,12 +65,13 @@ define BV_RUN
 	$(BIN)/blurnav check --config $(CONFIG) --clusters build/variants/$(1)/policy.clusters.json $(BV_SETS) \
 	  --episodes 40 --seed 3001 --also clusters:$(CLUSTERS_OUT) --workers 2 --runtime c \
 	  --out build/variants/$(1)/check $(BV_$(1))
-	cp build/variants/$(1)/check/check.md results/building_variants/$(1).md
 
 endef
 building-variants: $(STAMP)  ## the main job's learning, one setting changed per variant, on selection worlds beside the shipped policy (12 min)
-	mkdir -p results/building_variants
 	$(foreach v,$(BV_NAMES),$(call BV_RUN,$(v)))
+	{ echo "# The main job with one learning setting changed (make building-variants)"; \
+	  for v in $(BV_NAMES); do printf '\n# %s\n\n' "$$v"; cat build/variants/$$v/check/check.md; done; \
+	} > results/building_variants.md
 
 # the family policies' state told more of the mission: d to the destination along the path
 # (over 0..30 m, 42 centres: the families' paths run to 48 m), or the last-leg flag; and h

@@ -1,8 +1,19 @@
 """Fixtures shared by both test lanes (tests/ and research/tests/). Each is made once per test
 process: the fixtures are module-scoped over builders cached for the whole run."""
 
-from blurnav.trainer.kernels import pin_kernels
+import json
+import os
 
+from blurnav.trainer.kernels import KERNEL_VARIABLES, pin_kernels
+
+# The kernel variables as the user's shell had them, before the pins below: a test that runs
+# a command as the user would (tests/test_main_job_bytes.py) gives it these. Set once, by the
+# first process (pytest-xdist's workers inherit the pinned environment and this record).
+USER_KERNEL_ENV = "BLURNAV_TEST_USER_KERNEL_ENV"
+if USER_KERNEL_ENV not in os.environ:
+    os.environ[USER_KERNEL_ENV] = json.dumps(
+        {k: os.environ[k] for k in KERNEL_VARIABLES if k in os.environ}
+    )
 pin_kernels()  # before numpy loads, as the `blurnav` command does (trainer/kernels.py)
 
 import functools

@@ -24,7 +24,7 @@ bytes. On another CPU (without AVX2 and FMA, or not x86-64) it changes nothing.
 import os
 import sys
 
-__all__ = ["KERNEL_PINS", "pin_kernels"]
+__all__ = ["KERNEL_PINS", "KERNEL_VARIABLES", "pin_kernels"]
 
 KERNEL_PINS = {
     # numpy 2.4's dispatch targets above x86-64-v3 (numpy.show_config() lists them)
@@ -36,6 +36,8 @@ _CHOSEN_BY = {
     "NPY_DISABLE_CPU_FEATURES": ("NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES"),
     "OPENBLAS_CORETYPE": ("OPENBLAS_CORETYPE",),
 }
+# every variable by which a user chooses the kernels
+KERNEL_VARIABLES = tuple(sorted({v for names in _CHOSEN_BY.values() for v in names}))
 
 
 def _has_avx2_fma(cpuinfo: str = "/proc/cpuinfo") -> bool:

@@ -176,20 +176,19 @@ int nav_cia402_stuck(const nav_cia402_t *self, uint32_t wheel);
 /// Cost: constant.
 int nav_cia402_take_position(nav_cia402_t *self, uint32_t wheel, int32_t *position);
 
-/// End of the sync window: the frames for this tick in out[0..*n_out-1] — for each drive
-/// whose heartbeat timed out once commissioned an NMT reset communication (once), else for
-/// each drive not yet commissioned its next SDO request (when none is outstanding or the last timed out), for
-/// each commissioned drive not operational an NMT start; RPDO1 for each drive (the controlword of its next state-machine
-/// step towards operation enabled, or towards switch-on-disabled when `run` is 0; a fault
-/// reset after a fault) with the target velocity speed[i] (m/s at the rim) where `run` is
-/// nonzero and the drive is enabled, else 0; then the controller heartbeat. A speed that is not
+/// End of the sync window: the frames for this tick in out[0..*n_out-1] — for each drive whose
+/// heartbeat timed out once commissioned an NMT reset communication (once), else for each drive not
+/// yet commissioned its next SDO request (when none is outstanding or the last timed out), for each
+/// commissioned drive not operational an NMT start; RPDO1 for each drive (the controlword of its
+/// next state-machine step towards operation enabled, or towards switch-on-disabled when `run` is
+/// 0; a fault reset after a fault) with the target velocity speed[i] (m/s at the rim) where `run`
+/// is nonzero and the drive is enabled, else 0; then the controller heartbeat. A speed that is not
 /// finite or does not fit INTEGER32 increments is sent as 0. Ages the heartbeats and clears the
-/// EMCY flags; counts, while `run`, the ticks each drive is not enabled (nav_cia402_stuck).
-/// A drive commanded while enabled whose velocity actual (the next TPDO1, taken by
-/// nav_cia402_rx) differs from that target by more than following_tolerance for
-/// following_ticks ticks in a row has a following error: from that sync window it is not
-/// enabled (the node then zeroes both wheels) and it is stepped down to switch on disabled,
-/// then up again.
+/// EMCY flags; counts, while `run`, the ticks each drive is not enabled (nav_cia402_stuck). A drive
+/// commanded while enabled whose velocity actual (the next TPDO1, taken by nav_cia402_rx) differs
+/// from that target by more than following_tolerance for following_ticks ticks in a row has a
+/// following error: from that sync window it is not enabled (the node then zeroes both wheels) and
+/// it is stepped down to switch on disabled, then up again.
 /// NAV_E_ARG for NULL pointers (nothing changed). Cost: constant.
 /// Pre: out has NAV_CIA402_MAX_TX frames. Changes: *self, out, *n_out. Cost: constant.
 nav_status_t nav_cia402_tick(nav_cia402_t *self, const nav_real_t speed[2], int run,

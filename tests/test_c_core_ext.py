@@ -24,3 +24,20 @@ def test_a_stale_extension_is_refused_with_the_rebuild_command(monkeypatch):
     finally:
         monkeypatch.undo()
         c_core.c_module.cache_clear()
+
+
+def test_the_command_line_says_a_stale_extension_in_one_line(monkeypatch, capsys):
+    from blurnav.trainer.cli import main
+
+    c_core.c_module.cache_clear()
+    monkeypatch.setattr(c_core, "core_source_hash", lambda: "0" * 16)
+    try:
+        argv = ["eval", "--policy", "constant:1", "--episodes", "1", "--runtime", "c"]
+        assert main(argv) == 2
+    finally:
+        monkeypatch.undo()
+        c_core.c_module.cache_clear()
+    err = capsys.readouterr().err  # (after eval's progress bar)
+    errors = [ln for ln in err.splitlines() if ln.startswith("blurnav: error:")]
+    assert "Traceback" not in err and len(errors) == 1, err
+    assert errors[0].startswith("blurnav: error: the C core extension") and "make venv" in errors[0]

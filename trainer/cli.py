@@ -158,14 +158,32 @@ def check_outputs(args, held: list | None = None) -> None:
             _lock(check_output(path), option, value, held)
 
 
+# C extensions that refuse to load (missing, or built from other sources than the tree holds):
+# (module, error class), looked up only once the module is loaded
+_EXTENSION_ERRORS = (
+    ("blurnav.runtime_py.c_core", "CCoreError"),
+    ("blurnav.sim.tick", "WorldTickError"),
+)
+
+
+def _one_line(e: Exception) -> bool:
+    """Whether `e` is reported in one line: bad input (ValueError), the system (OSError), a run
+    that cannot go on (HilError), a C extension that refuses to load."""
+    known = [ValueError, OSError, HilError]
+    for module, name in _EXTENSION_ERRORS:
+        if module in sys.modules:
+            known.append(getattr(sys.modules[module], name))
+    return isinstance(e, tuple(known))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     held: list = []
     try:
         check_outputs(args, held)
         return COMMANDS[args.cmd](args)
-    except (ValueError, OSError, HilError) as e:
-        if args.debug:
+    except Exception as e:
+        if args.debug or not _one_line(e):
             raise
         print(f"blurnav: error: {e}", file=sys.stderr)
         return 2

@@ -6,7 +6,7 @@ K_SHIPPED ?= 50
 
 .PHONY: reproduce-shipped transfer density ablation frontier budget oracle oracle-building iterates iterates-grid \
   midpoint robustness deep scaling sensitivity period family robot-ranges sweep-fine building-variants \
-  all-results
+  leg-rule all-results
 
 reproduce-shipped: $(STAMP)  ## section 5 with the shipped config, K = 50 (30 to 60 min on 2 cores)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
@@ -44,6 +44,9 @@ oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per
 
 oracle-building: $(STAMP)  ## rules reading the true pose error on make building's sets, against its rules (after building)
 	$(R).oracle_building --workers 2
+
+leg-rule: $(STAMP)  ## the dual-mode rule with a threshold per leg kind, chosen on selection worlds, on make building's sets (4 min, after building)
+	$(R).leg_rule --workers 2
 
 # the main job's learning changed one setting at a time, each learned, compressed and checked as
 # `make train compress` and `blurnav check` do, on selection worlds (seeds 3001..3040, 40 per
@@ -224,4 +227,4 @@ scaling: $(STAMP)  ## ticks/s per worker and parallel efficiency on 1 and 2 work
 
 all-results: $(STAMP)  ## every result the docs quote, in dependency order (many hours)
 	$(MAKE) results sweep-fine hil robustness frontier oracle midpoint budget ablation iterates deep sensitivity period family \
-	  firmware-test scaling reproduce reproduce-shipped transfer density oracle-building building-variants
+	  firmware-test scaling reproduce reproduce-shipped transfer density oracle-building building-variants leg-rule

@@ -1,0 +1,203 @@
+"""`make leg-rule`: the dual-mode rule with one threshold for the legs before the destination and
+one for the destination's leg, against what `make building` measured.
+
+The learned policy reads the leg kind (learning.last_leg) and still compromises between the
+thresholds the world sets want (docs/research/building.md). This probe asks what the leg kind
+alone buys a hand rule: `dual2:TC,TL` drives fast while h <= TC on a leg to a corner and while
+h <= TL on the destination's leg, else at the localizing speed. The pair is chosen on the
+selection worlds of `make building-variants` (seeds 3001.., 40 episodes per set): the pair of
+least mean log-ratio to each set's best pair, as `blurnav check` chooses its one rule; the one
+threshold (TC = TL) is chosen the same way. Both are then run on `make building`'s episodes
+(results/building/check.json: seeds 5001.., 100 per set), which neither choice saw, and
+compared per set with that check's rules: the threshold best per set on those episodes (paired),
+the one tuned apart, and the one rule for every set.
+
+Writes results/leg_rule/leg_rule.md (and .json).
+"""
+
+import argparse
+import math
+
+import numpy as np
+
+from blurnav.protocol.inputs import load_json
+from blurnav.runtime_py.policies import PolicyError
+from blurnav.sim.generator import load_family
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.argtypes import workers_int
+from blurnav.trainer.config import load_config
+from blurnav.trainer.evaluate import run_many, scored_times
+from blurnav.trainer.report import write_tables
+from blurnav.trainer.stats import paired
+
+__all__ = ["KINDS", "LegRulePolicy", "THRESHOLDS", "choose", "main"]
+
+THRESHOLDS = tuple(round(-8.0 + 0.4 * i, 1) for i in range(10))
+"""nats: the grid of each threshold, -8 to -4.4 (the sets' best dual thresholds lie in it)."""
+
+
+class LegRulePolicy:
+    """The dual-mode rule with threshold `corner` on a leg to a corner and `last` on the
+    destination's leg."""
+
+    def __init__(self, corner: float, last: float, low: float, high: float):
+        self.corner, self.last, self.low, self.high = corner, last, low, high
+        self.spec = f"dual2:{corner:g},{last:g}"
+
+    def __call__(self, f) -> float:
+        return self.low if f.h > (self.last if f.last else self.corner) else self.high
+
+
+def _dual2(arg: str, p) -> LegRulePolicy:
+    try:
+        corner, last = (float(x) for x in arg.split(","))
+    except ValueError:
+        corner = last = math.nan
+    if not (math.isfinite(corner) and math.isfinite(last)):
+        raise PolicyError(f"policy 'dual2:{arg}': expected TC,TL, two finite thresholds in nats")
+    return LegRulePolicy(corner, last, p.dual_low, p.dual_high)
+
+
+KINDS = {"dual2": _dual2}
+"""This probe's policy kind, passed to parse_policy (never registered globally)."""
+
+
+def choose(times: dict[str, dict[str, float]], specs: list[str]) -> str:
+    """The spec of least mean log-ratio to each set's best of `specs`; `times[set][spec]` the
+    mean time."""
+    best = {s: min(t[x] for x in specs) for s, t in times.items()}
+    return min(
+        specs, key=lambda x: float(np.mean([math.log(t[x] / best[s]) for s, t in times.items()]))
+    )
+
+
+def _mean_times(cfg, sets, specs, seeds, workers) -> tuple[dict, dict]:
+    times, per_episode = {}, {}
+    for name, worlds in sets:
+        times[name] = {}
+        for spec in specs:
+            rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=KINDS)
+            t = scored_times(rs, worlds)
+            times[name][spec] = float(t.mean())
+            per_episode[(name, spec)] = (t, float(np.mean([r.success for r in rs])))
+    return times, per_episode
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m research.leg_rule")
+    ap.add_argument("--check", default="results/building/check.json", help="make building's JSON")
+    ap.add_argument(
+        "--scenario",
+        nargs="*",
+        default="hallway hallway_2m hallway_4m hallway_6m multi outdoor".split(),
+    )
+    ap.add_argument("--family", nargs="*", default=["building", "grounds"])
+    ap.add_argument("--select-seed", type=int, default=3001)
+    ap.add_argument("--select-episodes", type=int, default=40)
+    ap.add_argument("--thresholds", type=float, nargs="+", default=list(THRESHOLDS))
+    ap.add_argument("--config", default="configs/building.toml")
+    ap.add_argument("--workers", type=workers_int, default=2)
+    ap.add_argument("--out", default="results/leg_rule")
+    args = ap.parse_args(argv)
+    check = load_json(args.check, "check")
+    cfg = load_config(args.config)
+    sets = [(n, load_scenario(n)) for n in args.scenario]
+    sets += [(n, (load_family(n),)) for n in args.family]
+    group = check["groups"][0]
+    label = f"clusters:{check['clusters']}"
+    rows = {r["set"]: r for r in group["verdicts"][label]["rows"]}
+    kept = {s["name"]: s for s in group["sets"]}
+    missing = [n for n, _ in sets if n not in rows]
+    if missing:
+        ap.exit(2, f"leg-rule: set(s) {missing} are not in the check's sets {list(rows)}\n")
+    report = range(check["seed"], check["seed"] + check["episodes"])
+    select = range(args.select_seed, args.select_seed + args.select_episodes)
+    if select.start < report.stop and report.start < select.stop:
+        ap.exit(2, f"leg-rule: the selection seeds overlap the check's {report.start}..\n")
+
+    grid = [f"dual2:{a:g},{b:g}" for a in args.thresholds for b in args.thresholds]
+    diagonal = [f"dual2:{a:g},{a:g}" for a in args.thresholds]
+    sel, _ = _mean_times(cfg, sets, grid, list(select), args.workers)
+    pair, single = choose(sel, grid), choose(sel, diagonal)
+    _, rep = _mean_times(cfg, sets, [pair, single], list(report), args.workers)
+
+    out = []
+    for name, _ in sets:
+        row, times = rows[name], kept[name]["times"]
+        t, success = rep[(name, pair)]
+        t1, _ = rep[(name, single)]
+        vs_dual = paired(t, times[row["dual"]["spec"]])
+        vs_one = paired(t, times[row["one_rule"]["spec"]])
+        out.append(
+            {
+                "set": name,
+                "time_s": float(t.mean()),
+                "success": success,
+                "single_time_s": float(t1.mean()),
+                "dual": row["dual"]["spec"],
+                "ratio_dual": vs_dual.ratio,
+                "p_dual": vs_dual.p,
+                "ratio_apart": float(t.mean()) / row["dual_apart"]["time_s"],
+                "one_rule": row["one_rule"]["spec"],
+                "ratio_one_rule": vs_one.ratio,
+                "p_one_rule": vs_one.p,
+                "single_ratio_one_rule": float(t1.mean()) / row["one_rule"]["time_s"],
+                "policy_ratio_one_rule": row["one_rule"]["ratio"],
+            }
+        )
+
+    def gmean(key):
+        return float(math.exp(np.mean([math.log(r[key]) for r in out])))
+
+    doc = {
+        "check": args.check,
+        "select_seed": args.select_seed,
+        "select_episodes": args.select_episodes,
+        "seed": check["seed"],
+        "episodes": check["episodes"],
+        "grid": len(grid),
+        "pair": pair,
+        "single": single,
+        "rows": out,
+        **{k: gmean(k) for k in ("ratio_one_rule", "ratio_dual", "ratio_apart")},
+        "single_ratio_one_rule": gmean("single_ratio_one_rule"),
+        "policy_ratio_one_rule": gmean("policy_ratio_one_rule"),
+        "slower_than_dual_on": [
+            r["set"] for r in out if r["ratio_dual"] > 1 and r["p_dual"] < 0.05
+        ],
+    }
+    lines = [
+        f"`python -m research.leg_rule`: `dual2:TC,TL` (threshold TC on legs to a corner, TL on "
+        f"the destination's leg), chosen of {len(grid)} pairs on seeds {select.start}.."
+        f"{select.stop - 1} ({args.select_episodes} per set): `{pair}`; the one threshold chosen "
+        f"the same way: `{single}`. Run on `make building`'s {check['episodes']} episodes from "
+        f"seed {check['seed']} (C runtime), against results/building/check.json's rules.",
+        "",
+        "| set | time [s] | success | best dual-mode there | ratio (paired p) | ratio to the rule "
+        "tuned apart | ratio to the one rule (paired p) | the chosen one threshold's | the "
+        "cluster policy's |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in out:
+        lines.append(
+            f"| {r['set']} | {r['time_s']:.2f} | {r['success']:.0%} | `{r['dual']}` | "
+            f"{r['ratio_dual']:.3f} ({r['p_dual']:.2g}) | {r['ratio_apart']:.3f} | "
+            f"{r['ratio_one_rule']:.3f} ({r['p_one_rule']:.2g}) | "
+            f"{r['single_ratio_one_rule']:.3f} | {r['policy_ratio_one_rule']:.3f} |"
+        )
+    lines += [
+        "",
+        f"Geometric mean over the sets, against the one rule `{out[0]['one_rule']}`: the leg rule "
+        f"{doc['ratio_one_rule']:.3f}, the chosen one threshold "
+        f"{doc['single_ratio_one_rule']:.3f}, "
+        f"the cluster policy {doc['policy_ratio_one_rule']:.3f}; the leg rule is "
+        f"{doc['ratio_dual']:.3f} x the rule tuned per set and {doc['ratio_apart']:.3f} x the one "
+        f"tuned apart, significantly slower than the per-set rule on "
+        f"{len(doc['slower_than_dual_on'])} set(s) ({', '.join(doc['slower_than_dual_on'])}).",
+    ]
+    write_tables(args.out, "leg_rule", lines, doc)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

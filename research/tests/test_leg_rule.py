@@ -1,0 +1,110 @@
+import json
+import math
+
+import pytest
+
+from blurnav.runtime_py.features import Features
+from blurnav.runtime_py.policies import PolicyError, parse_policy
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.config import load_config
+from blurnav.trainer.evaluate import run_many, scored_times
+from research.leg_rule import KINDS, choose, main
+
+
+def test_the_leg_rule_reads_the_threshold_of_the_leg_it_is_on():
+    p = load_config("configs/building.toml").policy
+    rule = parse_policy("dual2:-7,-5", p, KINDS)
+    slow, fast = p.dual_low, p.dual_high
+    assert rule(Features(3.0, 0.0, -6.0, last=False)) == slow  # -6 > -7: to a corner, slow
+    assert rule(Features(3.0, 0.0, -6.0, last=True)) == fast  # -6 <= -5: to the goal, fast
+    assert rule(Features(3.0, 0.0, -7.5, last=False)) == fast
+    assert rule(Features(3.0, 0.0, -4.0, last=True)) == slow
+    for bad in ("dual2:-7", "dual2:-7,x", "dual2:nan,-5"):
+        with pytest.raises(PolicyError, match="two finite thresholds"):
+            parse_policy(bad, p, KINDS)
+
+
+def test_the_pair_of_least_mean_log_ratio_to_each_sets_best_is_chosen():
+    # a wants a, b wants b; the compromise c is 10 % off each, a and b 30 % off the other set
+    times = {"A": {"a": 10.0, "b": 13.0, "c": 11.0}, "B": {"a": 13.0, "b": 10.0, "c": 11.0}}
+    assert choose(times, ["a", "b", "c"]) == "c"
+    assert choose(times, ["a", "b"]) in ("a", "b")
+    assert choose({"A": {"a": 2.0, "b": 1.0}}, ["a", "b"]) == "b"
+
+
+def _check(cfg, scenario, seed, n):
+    """A check.json of one set, as `blurnav check` writes it: dual:-6 its best rule, dual:-7
+    its one rule."""
+    seeds = list(range(seed, seed + n))
+    t = {
+        spec: scored_times(run_many(cfg, scenario, spec, seeds, runtime="c"), scenario)
+        for spec in ("dual:-6", "dual:-7")
+    }
+    row = {
+        "set": scenario.name,
+        "dual": {"spec": "dual:-6", "time_s": float(t["dual:-6"].mean())},
+        "dual_apart": {"time_s": float(t["dual:-6"].mean()) * 1.1},
+        "one_rule": {"spec": "dual:-7", "time_s": float(t["dual:-7"].mean()), "ratio": 1.05},
+    }
+    return {
+        "clusters": "p.clusters.json",
+        "seed": seed,
+        "episodes": n,
+        "groups": [
+            {
+                "verdicts": {"clusters:p.clusters.json": {"rows": [row], "one_rule": "dual:-7"}},
+                "sets": [{"name": scenario.name, "times": {k: v.tolist() for k, v in t.items()}}],
+            }
+        ],
+    }
+
+
+def test_the_rule_is_chosen_on_selection_seeds_and_reported_on_the_checks(tmp_path):
+    cfg = load_config("configs/building.toml")
+    s = load_scenario("hallway_2m")
+    p = tmp_path / "check.json"
+    p.write_text(json.dumps(_check(cfg, s, 5001, 3)))
+    argv = ["--check", str(p), "--scenario", "hallway_2m", "--family", "--select-episodes", "2"]
+    argv += ["--thresholds", "-7", "-5", "--workers", "1", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    doc = json.loads((tmp_path / "leg_rule.json").read_text())
+    assert doc["grid"] == 4 and doc["seed"] == 5001 and doc["select_seed"] == 3001
+    (row,) = doc["rows"]
+    pair = doc["pair"]
+    report = scored_times(run_many(cfg, s, pair, [5001, 5002, 5003], runtime="c", kinds=KINDS), s)
+    assert row["time_s"] == pytest.approx(report.mean())
+    assert row["ratio_apart"] == pytest.approx(report.mean() / (1.1 * row_dual(p)))
+    assert math.isfinite(doc["ratio_one_rule"]) and doc["policy_ratio_one_rule"] == pytest.approx(
+        1.05
+    )
+    assert (tmp_path / "leg_rule.md").read_text().count("| hallway_2m |") == 1
+
+
+def row_dual(path) -> float:
+    doc = json.loads(path.read_text())
+    return doc["groups"][0]["verdicts"]["clusters:p.clusters.json"]["rows"][0]["dual"]["time_s"]
+
+
+def test_selection_seeds_that_overlap_the_checks_are_refused(tmp_path, capsys):
+    cfg = load_config("configs/building.toml")
+    s = load_scenario("hallway_2m")
+    p = tmp_path / "check.json"
+    p.write_text(json.dumps(_check(cfg, s, 5001, 2)))
+    with pytest.raises(SystemExit) as e:
+        main(
+            [
+                "--check",
+                str(p),
+                "--scenario",
+                "hallway_2m",
+                "--family",
+                "--select-seed",
+                "5000",
+                "--select-episodes",
+                "3",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+    assert e.value.code == 2
+    assert "overlap" in capsys.readouterr().err and not (tmp_path / "leg_rule.md").exists()

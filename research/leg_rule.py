@@ -119,6 +119,7 @@ def main(argv=None) -> int:
     diagonal = [f"dual2:{a:g},{a:g}" for a in args.thresholds]
     sel, _ = _mean_times(cfg, sets, grid, list(select), args.workers)
     pair, single = choose(sel, grid), choose(sel, diagonal)
+    select_ratio = math.exp(np.mean([math.log(t[pair] / t[single]) for t in sel.values()]))
     _, rep = _mean_times(cfg, sets, [pair, single], list(report), args.workers)
 
     out = []
@@ -158,6 +159,7 @@ def main(argv=None) -> int:
         "grid": len(grid),
         "pair": pair,
         "single": single,
+        "select_ratio": select_ratio,
         "rows": out,
         **{k: gmean(k) for k in ("ratio_one_rule", "ratio_dual", "ratio_apart")},
         "single_ratio_one_rule": gmean("single_ratio_one_rule"),
@@ -170,7 +172,9 @@ def main(argv=None) -> int:
         f"`python -m research.leg_rule`: `dual2:TC,TL` (threshold TC on legs to a corner, TL on "
         f"the destination's leg), chosen of {len(grid)} pairs on seeds {select.start}.."
         f"{select.stop - 1} ({args.select_episodes} per set): `{pair}`; the one threshold chosen "
-        f"the same way: `{single}`. Run on `make building`'s {check['episodes']} episodes from "
+        f"the same way: `{single}` (there the pair took {select_ratio:.3f} x its time, "
+        f"geometric mean over the sets). Run on `make building`'s {check['episodes']} episodes "
+        "from "
         f"seed {check['seed']} (C runtime), against results/building/check.json's rules.",
         "",
         "| set | time [s] | success | best dual-mode there | ratio (paired p) | ratio to the rule "

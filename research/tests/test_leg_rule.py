@@ -69,6 +69,7 @@ def test_the_rule_is_chosen_on_selection_seeds_and_reported_on_the_checks(tmp_pa
     assert main(argv) == 0
     doc = json.loads((tmp_path / "leg_rule.json").read_text())
     assert doc["grid"] == 4 and doc["seed"] == 5001 and doc["select_seed"] == 3001
+    assert doc["select_ratio"] <= 1.0  # the pair is chosen over a grid that holds the single
     (row,) = doc["rows"]
     pair = doc["pair"]
     report = scored_times(run_many(cfg, s, pair, [5001, 5002, 5003], runtime="c", kinds=KINDS), s)

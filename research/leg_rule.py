@@ -20,15 +20,11 @@ import math
 
 import numpy as np
 
-from blurnav.protocol.inputs import load_json
 from blurnav.runtime_py.policies import PolicyError
-from blurnav.sim.generator import load_family
-from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import workers_int
-from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
+from research.building_check import add_arguments, check_rows, load
 
 __all__ = ["KINDS", "LegRulePolicy", "THRESHOLDS", "choose", "main"]
 
@@ -85,31 +81,16 @@ def _mean_times(cfg, sets, specs, seeds, workers) -> tuple[dict, dict]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m research.leg_rule")
-    ap.add_argument("--check", default="results/building/check.json", help="make building's JSON")
-    ap.add_argument(
-        "--scenario",
-        nargs="*",
-        default="hallway hallway_2m hallway_4m hallway_6m multi outdoor".split(),
-    )
-    ap.add_argument("--family", nargs="*", default=["building", "grounds"])
+    add_arguments(ap, "results/leg_rule")
     ap.add_argument("--select-seed", type=int, default=3001)
     ap.add_argument("--select-episodes", type=int, default=40)
     ap.add_argument("--thresholds", type=float, nargs="+", default=list(THRESHOLDS))
-    ap.add_argument("--config", default="configs/building.toml")
-    ap.add_argument("--workers", type=workers_int, default=2)
-    ap.add_argument("--out", default="results/leg_rule")
     args = ap.parse_args(argv)
-    check = load_json(args.check, "check")
-    cfg = load_config(args.config)
-    sets = [(n, load_scenario(n)) for n in args.scenario]
-    sets += [(n, (load_family(n),)) for n in args.family]
-    group = check["groups"][0]
-    label = f"clusters:{check['clusters']}"
-    rows = {r["set"]: r for r in group["verdicts"][label]["rows"]}
-    kept = {s["name"]: s for s in group["sets"]}
-    missing = [n for n, _ in sets if n not in rows]
-    if missing:
-        ap.exit(2, f"leg-rule: set(s) {missing} are not in the check's sets {list(rows)}\n")
+    cfg, check, sets = load(args)
+    try:
+        rows, kept = check_rows(check, sets, "leg-rule")
+    except ValueError as e:
+        ap.exit(2, f"{e}\n")
     report = range(check["seed"], check["seed"] + check["episodes"])
     select = range(args.select_seed, args.select_seed + args.select_episodes)
     if select.start < report.stop and report.start < select.stop:

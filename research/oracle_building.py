@@ -19,14 +19,10 @@ import math
 
 import numpy as np
 
-from blurnav.protocol.inputs import load_json
-from blurnav.sim.generator import load_family
-from blurnav.sim.scenario import load_scenario
-from blurnav.trainer.argtypes import workers_int
-from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
+from research.building_check import add_arguments, check_rows, load
 from research.oracle import KINDS
 
 __all__ = ["ERRORS", "LOWS", "main", "oracle_sets"]
@@ -40,17 +36,12 @@ LOWS = (0.1, 0.2, 0.3)
 def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) -> dict:
     """Every oracle spec on every (name, worlds) of `sets`, on check.json's seeds; per set the
     fastest against check.json's rules of the first group (the sets learned over)."""
+    rows, kept = check_rows(check, sets, "oracle-building")
     group = check["groups"][0]
     label = f"clusters:{check['clusters']}"
-    rows = {r["set"]: r for r in group["verdicts"][label]["rows"]}
-    kept = {s["name"]: s for s in group["sets"]}
     seeds = list(range(check["seed"], check["seed"] + check["episodes"]))
     out = []
     for name, worlds in sets:
-        if name not in rows:
-            raise ValueError(
-                f"oracle-building: set {name!r} is not in the check's sets {list(rows)}"
-            )
         runs = {}
         for spec in specs:
             rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=KINDS)
@@ -93,23 +84,11 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) ->
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m research.oracle_building")
-    ap.add_argument("--check", default="results/building/check.json", help="make building's JSON")
-    ap.add_argument(
-        "--scenario",
-        nargs="*",
-        default="hallway hallway_2m hallway_4m hallway_6m multi outdoor".split(),
-    )
-    ap.add_argument("--family", nargs="*", default=["building", "grounds"])
+    add_arguments(ap, "results/oracle")
     ap.add_argument("--errors", type=float, nargs="+", default=list(ERRORS))
     ap.add_argument("--lows", type=float, nargs="+", default=list(LOWS))
-    ap.add_argument("--config", default="configs/building.toml")
-    ap.add_argument("--workers", type=workers_int, default=2)
-    ap.add_argument("--out", default="results/oracle")
     args = ap.parse_args(argv)
-    check = load_json(args.check, "check")
-    cfg = load_config(args.config)
-    sets = [(n, load_scenario(n)) for n in args.scenario]
-    sets += [(n, (load_family(n),)) for n in args.family]
+    cfg, check, sets = load(args)
     specs = [f"oracle:{e:g},{low:g}" for e in args.errors for low in args.lows]
     try:
         doc = oracle_sets(cfg, check, sets, specs, args.workers)

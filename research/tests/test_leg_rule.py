@@ -2,6 +2,7 @@ import json
 import math
 
 import pytest
+from building_check_fixture import check_of
 
 from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.policies import PolicyError, parse_policy
@@ -32,38 +33,11 @@ def test_the_pair_of_least_mean_log_ratio_to_each_sets_best_is_chosen():
     assert choose({"A": {"a": 2.0, "b": 1.0}}, ["a", "b"]) == "b"
 
 
-def _check(cfg, scenario, seed, n):
-    """A check.json of one set, as `blurnav check` writes it: dual:-6 its best rule, dual:-7
-    its one rule."""
-    seeds = list(range(seed, seed + n))
-    t = {
-        spec: scored_times(run_many(cfg, scenario, spec, seeds, runtime="c"), scenario)
-        for spec in ("dual:-6", "dual:-7")
-    }
-    row = {
-        "set": scenario.name,
-        "dual": {"spec": "dual:-6", "time_s": float(t["dual:-6"].mean())},
-        "dual_apart": {"time_s": float(t["dual:-6"].mean()) * 1.1},
-        "one_rule": {"spec": "dual:-7", "time_s": float(t["dual:-7"].mean()), "ratio": 1.05},
-    }
-    return {
-        "clusters": "p.clusters.json",
-        "seed": seed,
-        "episodes": n,
-        "groups": [
-            {
-                "verdicts": {"clusters:p.clusters.json": {"rows": [row], "one_rule": "dual:-7"}},
-                "sets": [{"name": scenario.name, "times": {k: v.tolist() for k, v in t.items()}}],
-            }
-        ],
-    }
-
-
 def test_the_rule_is_chosen_on_selection_seeds_and_reported_on_the_checks(tmp_path):
     cfg = load_config("configs/building.toml")
     s = load_scenario("hallway_2m")
     p = tmp_path / "check.json"
-    p.write_text(json.dumps(_check(cfg, s, 5001, 3)))
+    p.write_text(json.dumps(check_of(cfg, s, 5001, 3, "dual:-7")))
     argv = ["--check", str(p), "--scenario", "hallway_2m", "--family", "--select-episodes", "2"]
     argv += ["--thresholds", "-7", "-5", "--workers", "1", "--out", str(tmp_path)]
     assert main(argv) == 0
@@ -90,7 +64,7 @@ def test_selection_seeds_that_overlap_the_checks_are_refused(tmp_path, capsys):
     cfg = load_config("configs/building.toml")
     s = load_scenario("hallway_2m")
     p = tmp_path / "check.json"
-    p.write_text(json.dumps(_check(cfg, s, 5001, 2)))
+    p.write_text(json.dumps(check_of(cfg, s, 5001, 2, "dual:-7")))
     with pytest.raises(SystemExit) as e:
         main(
             [

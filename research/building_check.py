@@ -1,0 +1,44 @@
+"""`make building`'s world sets and its check (results/building/check.json), as the probes that
+measure against it read them: research/oracle_building.py and research/leg_rule.py."""
+
+from blurnav.protocol.inputs import load_json
+from blurnav.sim.generator import load_family
+from blurnav.sim.scenario import load_scenario
+from blurnav.trainer.argtypes import workers_int
+from blurnav.trainer.config import load_config
+
+__all__ = ["FAMILIES", "SCENARIOS", "add_arguments", "check_rows", "load"]
+
+SCENARIOS = ("hallway", "hallway_2m", "hallway_4m", "hallway_6m", "multi", "outdoor")
+"""`make building`'s scenario sets."""
+FAMILIES = ("building", "grounds")
+"""... and its family sets (the families learned over)."""
+
+
+def add_arguments(ap, out: str) -> None:
+    """The check, its sets, the config, the workers and the output folder (default `out`)."""
+    ap.add_argument("--check", default="results/building/check.json", help="make building's JSON")
+    ap.add_argument("--scenario", nargs="*", default=list(SCENARIOS))
+    ap.add_argument("--family", nargs="*", default=list(FAMILIES))
+    ap.add_argument("--config", default="configs/building.toml")
+    ap.add_argument("--workers", type=workers_int, default=2)
+    ap.add_argument("--out", default=out)
+
+
+def load(args):
+    """(config, check, [(set name, worlds)]) of parsed `add_arguments`."""
+    check = load_json(args.check, "check")
+    sets = [(n, load_scenario(n)) for n in args.scenario]
+    sets += [(n, (load_family(n),)) for n in args.family]
+    return load_config(args.config), check, sets
+
+
+def check_rows(check: dict, sets, who: str) -> tuple[dict, dict]:
+    """The check's rows of its cluster policy per set (the sets learned over: its first group)
+    and each set's kept episode times; ValueError naming `who` for a set the check did not run."""
+    group = check["groups"][0]
+    rows = {r["set"]: r for r in group["verdicts"][f"clusters:{check['clusters']}"]["rows"]}
+    for name, _ in sets:
+        if name not in rows:
+            raise ValueError(f"{who}: set {name!r} is not in the check's sets {list(rows)}")
+    return rows, {s["name"]: s for s in group["sets"]}

@@ -1,13 +1,18 @@
 """`make building`'s world sets and its check (results/building/check.json), as the probes that
 measure against it read them: research/oracle_building.py and research/leg_rule.py."""
 
+import json
+from pathlib import Path
+
 from blurnav.protocol.inputs import load_json
+from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.sim.generator import load_family
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import workers_int
 from blurnav.trainer.config import load_config
+from blurnav.trainer.report import add_cache_argument, default_cache
 
-__all__ = ["FAMILIES", "SCENARIOS", "add_arguments", "check_rows", "load"]
+__all__ = ["FAMILIES", "SCENARIOS", "add_arguments", "check_rows", "load", "write_rows"]
 
 SCENARIOS = ("hallway", "hallway_2m", "hallway_4m", "hallway_6m", "multi", "outdoor")
 """`make building`'s scenario sets."""
@@ -16,13 +21,15 @@ FAMILIES = ("building", "grounds")
 
 
 def add_arguments(ap, out: str) -> None:
-    """The check, its sets, the config, the workers and the output folder (default `out`)."""
+    """The check, its sets, the config, the workers, the output folder (default `out`) and the
+    cache of its rows."""
     ap.add_argument("--check", default="results/building/check.json", help="make building's JSON")
     ap.add_argument("--scenario", nargs="*", default=list(SCENARIOS))
     ap.add_argument("--family", nargs="*", default=list(FAMILIES))
     ap.add_argument("--config", default="configs/building.toml")
     ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--out", default=out)
+    add_cache_argument(ap, "the table's rows as JSON")
 
 
 def load(args):
@@ -42,3 +49,13 @@ def check_rows(check: dict, sets, who: str) -> tuple[dict, dict]:
         if name not in rows:
             raise ValueError(f"{who}: set {name!r} is not in the check's sets {list(rows)}")
     return rows, {s["name"]: s for s in group["sets"]}
+
+
+def write_rows(args, stem: str, doc: dict) -> Path:
+    """The table's rows (`doc`) as <cache>/<stem>.json: the numbers behind results/, kept with
+    the job caches (build/cache/ by default)."""
+    cache = Path(args.cache or default_cache(args.out))
+    cache.mkdir(parents=True, exist_ok=True)
+    path = cache / f"{stem}.json"
+    write_text_atomic(path, json.dumps(doc, indent=1) + "\n")
+    return path

@@ -88,9 +88,10 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
     rows = []
+    cache = Path(args.cache or default_cache(out))  # the models and their evaluations
     if args.report_only:
         for mult in (int(m) for m in args.multiples.split(",")):
-            rows.append(json.loads((out / f"dqn_x{mult}.json").read_text()))
+            rows.append(json.loads((cache / f"dqn_x{mult}.json").read_text()))
         write_report(args.sarsa, args.clusters, out, rows, budget)
         return 0
     for mult in (int(m) for m in args.multiples.split(",")):
@@ -112,14 +113,13 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         model.learn(total_timesteps=budget * mult)
         wall = time.perf_counter() - t0
-        cache = Path(args.cache or default_cache(out))
         cache.mkdir(parents=True, exist_ok=True)
         model.save(cache / f"dqn_x{mult}")
         pol = DQNPolicy(model, cfg.policy.actions, f"dqn:x{mult}")
         res = [run_episode(cfg, scenario, pol, s, runtime="c") for s in range(1, 101)]
         s = summarize(pol.spec, scenario, 1, res).to_json()
         s |= {"env_steps": budget * mult, "train_wall_s": round(wall, 1), "mcu": _mcu_cost(model)}
-        write_text_atomic(out / f"dqn_x{mult}.json", json.dumps(s))
+        write_text_atomic(cache / f"dqn_x{mult}.json", json.dumps(s))
         rows.append(s)
         print(
             f"DQN x{mult}: {budget * mult} steps in {wall:.0f} s: {s['time_mean_s']:.2f} ± "

@@ -12,7 +12,7 @@ threshold (TC = TL) is chosen the same way. Both are then run on `make building`
 compared per set with that check's rules: the threshold best per set on those episodes (paired),
 the one tuned apart, and the one rule for every set.
 
-Writes results/leg_rule/leg_rule.md (and .json).
+Writes results/leg_rule/leg_rule.md (its rows as JSON in build/cache/leg_rule/leg_rule.json).
 """
 
 import argparse
@@ -24,7 +24,7 @@ from blurnav.runtime_py.policies import PolicyError
 from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
-from research.building_check import add_arguments, check_rows, load
+from research.building_check import add_arguments, check_rows, load, write_rows
 
 __all__ = ["KINDS", "LegRulePolicy", "THRESHOLDS", "choose", "main"]
 
@@ -180,7 +180,8 @@ def main(argv=None) -> int:
         f"tuned apart, significantly slower than the per-set rule on "
         f"{len(doc['slower_than_dual_on'])} set(s) ({', '.join(doc['slower_than_dual_on'])}).",
     ]
-    write_tables(args.out, "leg_rule", lines, doc)
+    write_tables(args.out, "leg_rule", lines)
+    write_rows(args, "leg_rule", doc)
     return 0
 
 

@@ -11,7 +11,8 @@ with check.json's times), the rule tuned apart and the one rule; over the sets, 
 mean of its ratio to the one rule: how much any rule tuned per set, with more information than
 the robot has, wins over one threshold for all.
 
-A bounded search, not a proof. Writes results/oracle/building.md (and .json).
+A bounded search, not a proof. Writes results/oracle/building.md (its rows as JSON in
+build/cache/oracle/building.json).
 """
 
 import argparse
@@ -22,7 +23,7 @@ import numpy as np
 from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
-from research.building_check import add_arguments, check_rows, load
+from research.building_check import add_arguments, check_rows, load, write_rows
 from research.oracle import KINDS
 
 __all__ = ["ERRORS", "LOWS", "main", "oracle_sets"]
@@ -119,7 +120,8 @@ def main(argv=None) -> int:
         f"rule and {doc['oracle_ratio_dual']:.3f} x the rule tuned per set; the cluster policy "
         f"{doc['policy_ratio_one_rule']:.3f} x the one rule.",
     ]
-    write_tables(args.out, "building", lines, doc)
+    write_tables(args.out, "building", lines)
+    write_rows(args, "building", doc)
     return 0
 
 

@@ -24,7 +24,7 @@ def _tracked() -> list[Path]:
 @pytest.mark.repo
 def test_results_are_summaries_not_caches():
     files = _tracked()
-    assert 0 < len(files) <= 160  # summaries: a cache would be hundreds of files
+    assert 0 < len(files) <= 150
     assert sum(f.stat().st_size for f in files) <= 3 * 2**20
     caches = [
         f

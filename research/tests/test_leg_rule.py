@@ -39,9 +39,11 @@ def test_the_rule_is_chosen_on_selection_seeds_and_reported_on_the_checks(tmp_pa
     p = tmp_path / "check.json"
     p.write_text(json.dumps(check_of(cfg, s, 5001, 3, "dual:-7")))
     argv = ["--check", str(p), "--scenario", "hallway_2m", "--family", "--select-episodes", "2"]
-    argv += ["--thresholds", "-7", "-5", "--workers", "1", "--out", str(tmp_path)]
+    argv += ["--thresholds", "-7", "-5", "--workers", "1", "--out", str(tmp_path / "out")]
+    argv += ["--cache", str(tmp_path / "cache")]
     assert main(argv) == 0
-    doc = json.loads((tmp_path / "leg_rule.json").read_text())
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["leg_rule.md"]
+    doc = json.loads((tmp_path / "cache" / "leg_rule.json").read_text())
     assert doc["grid"] == 4 and doc["seed"] == 5001 and doc["select_seed"] == 3001
     assert doc["select_ratio"] <= 1.0  # the pair is chosen over a grid that holds the single
     (row,) = doc["rows"]
@@ -52,7 +54,8 @@ def test_the_rule_is_chosen_on_selection_seeds_and_reported_on_the_checks(tmp_pa
     assert math.isfinite(doc["ratio_one_rule"]) and doc["policy_ratio_one_rule"] == pytest.approx(
         1.05
     )
-    assert (tmp_path / "leg_rule.md").read_text().count("| hallway_2m |") == 1
+    md = (tmp_path / "out" / "leg_rule.md").read_text()
+    assert md.count("| hallway_2m |") == 1 and "{" not in md
 
 
 def row_dual(path) -> float:

@@ -12,6 +12,11 @@ threshold (TC = TL) is chosen the same way. Both are then run on `make building`
 compared per set with that check's rules: the threshold best per set on those episodes (paired),
 the one tuned apart, and the one rule for every set.
 
+Beside it, the same rule with a pair per side of the building (`side_of`): one pair chosen over the
+walled sets, one over the open ones (where leaving the mapped band fails), as a mission frame
+could say which side a leg lies on. This asks whether the leg kind and the side together make a
+rule for a whole building.
+
 Writes results/leg_rule/leg_rule.md (its rows as JSON in build/cache/leg_rule/leg_rule.json).
 """
 
@@ -26,7 +31,7 @@ from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
 from research.building_check import add_arguments, check_rows, load, write_rows
 
-__all__ = ["KINDS", "LegRulePolicy", "THRESHOLDS", "choose", "main"]
+__all__ = ["KINDS", "LegRulePolicy", "THRESHOLDS", "choose", "main", "side_of"]
 
 THRESHOLDS = tuple(round(-8.0 + 0.4 * i, 1) for i in range(10))
 """nats: the grid of each threshold, -8 to -4.4 (the sets' best dual thresholds lie in it)."""
@@ -67,11 +72,21 @@ def choose(times: dict[str, dict[str, float]], specs: list[str]) -> str:
     )
 
 
-def _mean_times(cfg, sets, specs, seeds, workers) -> tuple[dict, dict]:
+def side_of(worlds) -> str:
+    """"open" for a set whose worlds fail when the robot leaves the mapped area (an open-kind
+    family, a scenario with leaving_map_fails), else "walled"."""
+    if isinstance(worlds, tuple):
+        return "open" if all(f.kind == "open" for f in worlds) else "walled"
+    return "open" if worlds.leaving_map_fails else "walled"
+
+
+def _mean_times(cfg, sets, specs_of, seeds, workers) -> tuple[dict, dict]:
+    """Mean time per set and spec, and (times, success) per (set, spec), of the specs
+    `specs_of(set name)`."""
     times, per_episode = {}, {}
     for name, worlds in sets:
         times[name] = {}
-        for spec in specs:
+        for spec in dict.fromkeys(specs_of(name)):
             rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=KINDS)
             t = scored_times(rs, worlds)
             times[name][spec] = float(t.mean())
@@ -98,10 +113,20 @@ def main(argv=None) -> int:
 
     grid = [f"dual2:{a:g},{b:g}" for a in args.thresholds for b in args.thresholds]
     diagonal = [f"dual2:{a:g},{a:g}" for a in args.thresholds]
-    sel, _ = _mean_times(cfg, sets, grid, list(select), args.workers)
+    sel, _ = _mean_times(cfg, sets, lambda _: grid, list(select), args.workers)
     pair, single = choose(sel, grid), choose(sel, diagonal)
     select_ratio = math.exp(np.mean([math.log(t[pair] / t[single]) for t in sel.values()]))
-    _, rep = _mean_times(cfg, sets, [pair, single], list(report), args.workers)
+    side = {name: side_of(worlds) for name, worlds in sets}
+    by_side = {
+        k: choose({n: t for n, t in sel.items() if side[n] == k}, grid)
+        for k in sorted(set(side.values()))
+    }
+    side_select_ratio = math.exp(
+        np.mean([math.log(t[by_side[side[n]]] / t[single]) for n, t in sel.items()])
+    )
+    _, rep = _mean_times(
+        cfg, sets, lambda n: [pair, single, by_side[side[n]]], list(report), args.workers
+    )
 
     out = []
     for name, _ in sets:
@@ -110,6 +135,9 @@ def main(argv=None) -> int:
         t1, _ = rep[(name, single)]
         vs_dual = paired(t, times[row["dual"]["spec"]])
         vs_one = paired(t, times[row["one_rule"]["spec"]])
+        ts, side_success = rep[(name, by_side[side[name]])]
+        side_dual = paired(ts, times[row["dual"]["spec"]])
+        side_one = paired(ts, times[row["one_rule"]["spec"]])
         out.append(
             {
                 "set": name,
@@ -125,6 +153,15 @@ def main(argv=None) -> int:
                 "p_one_rule": vs_one.p,
                 "single_ratio_one_rule": float(t1.mean()) / row["one_rule"]["time_s"],
                 "policy_ratio_one_rule": row["one_rule"]["ratio"],
+                "side": side[name],
+                "side_pair": by_side[side[name]],
+                "side_time_s": float(ts.mean()),
+                "side_success": side_success,
+                "side_ratio_dual": side_dual.ratio,
+                "side_p_dual": side_dual.p,
+                "side_ratio_apart": float(ts.mean()) / row["dual_apart"]["time_s"],
+                "side_ratio_one_rule": side_one.ratio,
+                "side_p_one_rule": side_one.p,
             }
         )
 
@@ -147,6 +184,12 @@ def main(argv=None) -> int:
         "policy_ratio_one_rule": gmean("policy_ratio_one_rule"),
         "slower_than_dual_on": [
             r["set"] for r in out if r["ratio_dual"] > 1 and r["p_dual"] < 0.05
+        ],
+        "side_pairs": by_side,
+        "side_select_ratio": side_select_ratio,
+        **{k: gmean(k) for k in ("side_ratio_one_rule", "side_ratio_dual", "side_ratio_apart")},
+        "side_slower_than_dual_on": [
+            r["set"] for r in out if r["side_ratio_dual"] > 1 and r["side_p_dual"] < 0.05
         ],
     }
     lines = [
@@ -179,6 +222,29 @@ def main(argv=None) -> int:
         f"{doc['ratio_dual']:.3f} x the rule tuned per set and {doc['ratio_apart']:.3f} x the one "
         f"tuned apart, significantly slower than the per-set rule on "
         f"{len(doc['slower_than_dual_on'])} set(s) ({', '.join(doc['slower_than_dual_on'])}).",
+        "",
+        "A pair per side, chosen the same way over the selection worlds of that side's sets: "
+        + ", ".join(f"{k} `{v}`" for k, v in by_side.items())
+        + f" (there {side_select_ratio:.3f} x the one threshold's time). On the same episodes:",
+        "",
+        "| set | side | pair | time [s] | success | ratio to the best dual-mode there (paired p) "
+        "| ratio to the rule tuned apart | ratio to the one rule (paired p) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in out:
+        lines.append(
+            f"| {r['set']} | {r['side']} | `{r['side_pair']}` | {r['side_time_s']:.2f} | "
+            f"{r['side_success']:.0%} | {r['side_ratio_dual']:.3f} ({r['side_p_dual']:.2g}) | "
+            f"{r['side_ratio_apart']:.3f} | "
+            f"{r['side_ratio_one_rule']:.3f} ({r['side_p_one_rule']:.2g}) |"
+        )
+    slower = doc["side_slower_than_dual_on"]
+    lines += [
+        "",
+        f"Geometric mean over the sets: the pair per side {doc['side_ratio_one_rule']:.3f} x the "
+        f"one rule, {doc['side_ratio_dual']:.3f} x the rule tuned per set and "
+        f"{doc['side_ratio_apart']:.3f} x the one tuned apart, significantly slower than the "
+        f"per-set rule on {len(slower)} set(s)" + (f" ({', '.join(slower)})." if slower else "."),
     ]
     write_tables(args.out, "leg_rule", lines)
     write_rows(args, "leg_rule", doc)

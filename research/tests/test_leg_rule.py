@@ -6,10 +6,11 @@ from building_check_fixture import check_of
 
 from blurnav.runtime_py.features import Features
 from blurnav.runtime_py.policies import PolicyError, parse_policy
+from blurnav.sim.generator import load_family
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import run_many, scored_times
-from research.leg_rule import KINDS, choose, main
+from research.leg_rule import KINDS, choose, main, side_of
 
 
 def test_the_leg_rule_reads_the_threshold_of_the_leg_it_is_on():
@@ -33,6 +34,14 @@ def test_the_pair_of_least_mean_log_ratio_to_each_sets_best_is_chosen():
     assert choose({"A": {"a": 2.0, "b": 1.0}}, ["a", "b"]) == "b"
 
 
+def test_a_set_is_open_where_leaving_the_mapped_area_fails():
+    assert side_of(load_scenario("outdoor")) == "open"
+    assert side_of(load_scenario("hallway")) == side_of(load_scenario("multi")) == "walled"
+    assert side_of((load_family("grounds"),)) == "open"
+    assert side_of((load_family("building"),)) == "walled"
+    assert side_of((load_family("building"), load_family("grounds"))) == "walled"
+
+
 def test_the_rule_is_chosen_on_selection_seeds_and_reported_on_the_checks(tmp_path):
     cfg = load_config("configs/building.toml")
     s = load_scenario("hallway_2m")
@@ -54,8 +63,13 @@ def test_the_rule_is_chosen_on_selection_seeds_and_reported_on_the_checks(tmp_pa
     assert math.isfinite(doc["ratio_one_rule"]) and doc["policy_ratio_one_rule"] == pytest.approx(
         1.05
     )
+    # one side: its pair is chosen over the same sets and grid as the one pair
+    assert doc["side_pairs"] == {"walled": pair} and row["side"] == "walled"
+    assert row["side_time_s"] == pytest.approx(report.mean())
+    assert doc["side_ratio_one_rule"] == pytest.approx(doc["ratio_one_rule"])
     md = (tmp_path / "out" / "leg_rule.md").read_text()
-    assert md.count("| hallway_2m |") == 1 and "{" not in md
+    assert md.count("| hallway_2m |") == 2 and md.count("| hallway_2m | walled |") == 1
+    assert "{" not in md
 
 
 def row_dual(path) -> float:

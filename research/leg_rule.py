@@ -73,7 +73,7 @@ def choose(times: dict[str, dict[str, float]], specs: list[str]) -> str:
 
 
 def side_of(worlds) -> str:
-    """"open" for a set whose worlds fail when the robot leaves the mapped area (an open-kind
+    """The side "open" for a set whose worlds fail when the robot leaves the mapped area (an open-kind
     family, a scenario with leaving_map_fails), else "walled"."""
     if isinstance(worlds, tuple):
         return "open" if all(f.kind == "open" for f in worlds) else "walled"

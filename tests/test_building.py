@@ -3,11 +3,13 @@ bytes), compression on the families learned over into two cluster sets with h ag
 and `blurnav check` on a user's worlds. Small budgets: the properties, not the figures."""
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from blurnav.runtime_py.policies import PolicyError
 from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.runtime_py.policies.learned import LearnedPolicy
 from blurnav.sim.generator import load_family
@@ -86,6 +88,26 @@ def test_an_interrupted_run_of_the_runs_resumes_to_the_same_bytes(
         )
     finally:
         tr.train = real
+    assert (tmp_path / "p.json").read_bytes() == mean_policy.read_bytes()
+
+
+def test_a_finished_run_is_not_averaged_with_one_learned_under_other_kernel_variables(
+    tmp_path, building_cfg, families, mean_policy, monkeypatch
+):
+    """The runs' folder with its second run to learn again: a process with another
+    OPENBLAS_CORETYPE is refused, nothing in the folder touched; with the first variables the
+    same call learns it and writes the policy the uninterrupted call did."""
+    runs = tmp_path / "runs"
+    shutil.copytree(mean_policy.parent / "runs", runs)
+    (runs / "seed-2.json").unlink()
+    before = {p.name: p.read_bytes() for p in runs.iterdir()}
+    with monkeypatch.context() as m:
+        m.setenv("OPENBLAS_CORETYPE", "SkylakeX")
+        with pytest.raises(PolicyError, match="its finished run was learned under the kernel"):
+            train_runs(building_cfg, families, 6, 1, 2, tmp_path / "p.json", runs, runtime="c")
+    assert {p.name: p.read_bytes() for p in runs.iterdir()} == before
+    assert not (tmp_path / "p.json").exists()
+    train_runs(building_cfg, families, 6, 1, 2, tmp_path / "p.json", runs, runtime="c")
     assert (tmp_path / "p.json").read_bytes() == mean_policy.read_bytes()
 
 

@@ -7,6 +7,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from blurnav.runtime_py.policies import PolicyError, parse_policy
+from blurnav.runtime_py.policies.artifact import write_artifact
 from blurnav.runtime_py.policies.learned import LearnedPolicy
 from blurnav.runtime_py.rbf import RBFGrid
 from blurnav.trainer.config import ConfigError, load_config
@@ -298,6 +299,48 @@ def test_resume_after_interruption_gives_the_uninterrupted_result(tmp_path, hall
     resumed = train(cfg, hallway, 5, 3, out, resume=True)
     assert resumed["weights"] == ref["weights"] and resumed["curve"] == ref["curve"]
     assert resumed["sha256"] == ref["sha256"]
+
+
+def test_a_run_resumes_only_under_the_kernel_variables_it_began_with(
+    tmp_path, hallway, monkeypatch
+):
+    """Interrupted, then resumed by a process with other kernel variables (trainer/kernels.py:
+    another OPENBLAS_CORETYPE): refused with one line naming both, the checkpoint as it was;
+    resumed under the first ones, it ends as the uninterrupted run."""
+    cfg = _small_cfg(3)
+    ref = train(cfg, hallway, 5, 3, tmp_path / "ref.json")
+
+    def interrupt(k):
+        if k == 3:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "run.json"
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, hallway, 5, 3, out, on_episode=interrupt)
+    kept = checkpoint_path(out).read_bytes()
+    with monkeypatch.context() as m:
+        m.setenv("OPENBLAS_CORETYPE", "SkylakeX")
+        with pytest.raises(PolicyError, match="this process has .*OPENBLAS_CORETYPE='SkylakeX'"):
+            train(cfg, hallway, 5, 3, out, resume=True)
+    assert checkpoint_path(out).read_bytes() == kept and not out.exists()
+    assert train(cfg, hallway, 5, 3, out, resume=True)["sha256"] == ref["sha256"]
+
+
+def test_a_checkpoint_without_its_kernel_variables_is_refused_saying_so(tmp_path, hallway):
+    cfg = _small_cfg()
+
+    def interrupt(k):
+        if k == 2:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "run.json"
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, hallway, 4, 3, out, on_episode=interrupt)
+    doc = json.loads(checkpoint_path(out).read_text())
+    del doc["run"]["kernels"]  # as a checkpoint written before runs recorded them
+    write_artifact(doc, checkpoint_path(out))
+    with pytest.raises(PolicyError, match="no record of the kernel variables"):
+        train(cfg, hallway, 4, 3, out, resume=True)
 
 
 def _resume_until_done(cfg, hallway, out, episodes: int):

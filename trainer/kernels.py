@@ -19,12 +19,16 @@ NPY_DISABLE_CPU_FEATURES or NPY_ENABLE_CPU_FEATURES, OpenBLAS's OPENBLAS_CORETYP
 library's kernels as chosen, and the other library is still pinned; a machine that sets
 OPENBLAS_CORETYPE=Haswell for its own reasons thus still gets numpy's AVX2 kernels and the same
 bytes. On another CPU (without AVX2 and FMA, or not x86-64) it changes nothing.
+
+A learning run records `kernel_environment()` in its checkpoints (trainer.train), so that an
+interrupted run resumes only under the kernels it began with: a run half learned with one set
+and finished with another would match neither.
 """
 
 import os
 import sys
 
-__all__ = ["KERNEL_PINS", "KERNEL_VARIABLES", "pin_kernels"]
+__all__ = ["KERNEL_PINS", "KERNEL_VARIABLES", "kernel_environment", "pin_kernels"]
 
 KERNEL_PINS = {
     # numpy 2.4's dispatch targets above x86-64-v3 (numpy.show_config() lists them)
@@ -64,3 +68,9 @@ def pin_kernels(environ=os.environ, cpuinfo: str = "/proc/cpuinfo") -> dict[str,
     pins = {k: v for k, v in KERNEL_PINS.items() if not any(c in environ for c in _CHOSEN_BY[k])}
     environ.update(pins)
     return pins
+
+
+def kernel_environment(environ=os.environ) -> dict[str, str]:
+    """The kernel variables set in `environ`, pins and the user's choices alike (KERNEL_VARIABLES):
+    what names the kernels a process started after pin_kernels() runs."""
+    return {k: environ[k] for k in KERNEL_VARIABLES if k in environ}

@@ -17,6 +17,7 @@ weights, so it is the mean of their Q functions).
 
 import dataclasses
 import importlib.metadata
+import json
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -24,6 +25,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from blurnav.protocol.inputs import load_json
+from blurnav.runtime_py.fileio import write_text_atomic
 from blurnav.runtime_py.policies import PolicyError
 from blurnav.runtime_py.policies.artifact import content_hash, load_artifact, write_artifact
 from blurnav.runtime_py.policies.learned import LEARNED_FORMAT, LEARNED_VERSION, LearnedPolicy
@@ -32,6 +35,7 @@ from blurnav.sim.generator import FAMILIES, Family, generate
 from blurnav.sim.scenario import Scenario
 from blurnav.trainer.config import Config
 from blurnav.trainer.env import BlurNavEnv
+from blurnav.trainer.kernels import kernel_environment
 from blurnav.trainer.sarsa import SarsaLambda
 
 __all__ = [
@@ -174,6 +178,7 @@ def train(
         # the averaging window is the last episodes of *this* length: resuming a checkpoint
         # with another --episodes would divide a sum over another window (wrong weights)
         "episodes": episodes,
+        "kernels": kernel_environment(),  # a run resumes under the kernels it began with
     }
     curve: dict[str, list] = {k: [] for k in CURVE_KEYS}
     seen: dict[str, list[float]] = {}  # the range of each SEEN feature, from the first state on
@@ -190,6 +195,9 @@ def train(
             raise PolicyError(
                 f"--resume: {ckpt} is of a run of {was} episodes; resume it with --episodes {was}"
             )
+        was = doc["run"].get("kernels")
+        if was != run_id["kernels"] and {**doc["run"], "kernels": run_id["kernels"]} == run_id:
+            raise PolicyError(_kernels_differ(ckpt, was, run_id["kernels"]))
         if doc["run"] != run_id:
             raise PolicyError(f"--resume: {ckpt} is of another run ({doc['run']}, not {run_id})")
         start = doc.get("next_episode")
@@ -357,6 +365,26 @@ def average_policies(paths, out: str | Path) -> dict:
     return artifact
 
 
+def _kernels_differ(where, was, now) -> str:
+    def named(env):
+        return " ".join(f"{k}={v!r}" for k, v in sorted(env.items())) if env else "none set"
+
+    if was is None:  # written before runs recorded them
+        return (
+            f"{where} holds no record of the kernel variables it was learned under "
+            "(trainer/kernels.py), so it cannot be resumed to its bytes; delete it to learn again"
+        )
+    return (
+        f"{where} was learned under the kernel variables {named(was)}, this process has "
+        f"{named(now)} (trainer/kernels.py): the run would end with other bytes; set them as they "
+        "were to resume it, or delete it to learn again"
+    )
+
+
+KERNELS_FILE = "kernels.json"
+"""In train_runs' folder: the kernel variables its runs were learned under."""
+
+
 def _member_done(path: Path, run: dict) -> bool:
     """Whether `path` holds the finished run `run` (seed, worlds, config, episodes, runtime)."""
     if not path.is_file():
@@ -400,6 +428,16 @@ def train_runs(
         }
         if not _member_done(p, run):
             todo.append((s, p))
+    # finished runs hold no kernels (their bytes are kept), so the folder names them: a run
+    # learned under other kernels is not averaged with this process's
+    kernels, record = kernel_environment(), workdir / KERNELS_FILE
+    began = len(todo) < runs or any(checkpoint_path(p).is_file() for _, p in todo)
+    if todo and began and record.is_file():
+        was = load_json(record, "kernels")
+        if was != kernels:
+            raise PolicyError(_kernels_differ(f"{workdir}: its finished run", was, kernels))
+    if todo:
+        write_text_atomic(record, json.dumps(kernels, sort_keys=True) + "\n")
 
     def one(s: int, p: Path) -> None:
         train(cfg, scenario, episodes, s, p, checkpoint_path(p).is_file(), runtime=runtime)

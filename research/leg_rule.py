@@ -73,8 +73,8 @@ def choose(times: dict[str, dict[str, float]], specs: list[str]) -> str:
 
 
 def side_of(worlds) -> str:
-    """The side "open" for a set whose worlds fail when the robot leaves the mapped area (an open-kind
-    family, a scenario with leaving_map_fails), else "walled"."""
+    """The side "open" for a set whose worlds fail when the robot leaves the mapped area (an
+    open-kind family, a scenario with leaving_map_fails), else "walled"."""
     if isinstance(worlds, tuple):
         return "open" if all(f.kind == "open" for f in worlds) else "walled"
     return "open" if worlds.leaving_map_fails else "walled"

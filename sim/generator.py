@@ -120,6 +120,11 @@ def family_from_dict(data, where: str) -> Family:
         raise ScenarioError(f"{where}: a family must be a table of {', '.join(sorted(_KEYS))}")
     if data.get("kind") == "map":
         return _map_family(data, where)
+    if "kind" not in data and {"start", "waypoints"} <= set(data):
+        raise ScenarioError(
+            f"{where}: a scenario (it has start and waypoints), not a family of worlds: give it "
+            "as a scenario (blurnav's --scenario)"
+        )
     if set(data) != _KEYS:
         extra, missing = sorted(set(data) - _KEYS), sorted(_KEYS - set(data))
         raise ScenarioError(f"{where}: unknown key(s) {extra}, missing key(s) {missing}")

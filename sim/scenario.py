@@ -113,6 +113,11 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a scenario by name (a file in configs/scenarios/) or by path to a TOML file."""
     where, data = read_named_toml(name_or_path, SCENARIO_DIR, "scenario", "scenarios")
     unknown = set(data) - _KEYS - _OPTIONAL
+    if unknown and "kind" in data and not set(data) & {"start", "waypoints"}:
+        raise ScenarioError(
+            f"{where}: a family of worlds (it has 'kind'), not a scenario: give it as a family "
+            "(blurnav's --family)"
+        )
     if unknown:
         raise ScenarioError(f"{where}: unknown key(s) {sorted(unknown)}")
     missing = _KEYS - set(data)

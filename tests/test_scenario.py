@@ -44,6 +44,16 @@ def test_malformed_scenario(tmp_path, edit, msg):
         load_scenario(p)
 
 
+def test_a_family_file_given_as_a_scenario_and_back_names_what_it_is():
+    from blurnav.sim.generator import FAMILY_DIR, load_family
+
+    with pytest.raises(ScenarioError, match="a family of worlds .*--family") as e:
+        load_scenario(FAMILY_DIR / "building.toml")
+    assert "\n" not in str(e.value)
+    with pytest.raises(ScenarioError, match="a scenario .*--scenario"):
+        load_family(SCENARIO_DIR / "hallway.toml")
+
+
 HALLWAY = (SCENARIO_DIR / "hallway.toml").read_text()
 
 

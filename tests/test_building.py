@@ -160,7 +160,8 @@ def test_check_prints_a_table_and_a_verdict_on_the_users_worlds(tmp_path, capsys
     scenario = tmp_path / "corridor.toml"
     scenario.write_text((ROOT / "configs" / "scenarios" / "hallway_2m.toml").read_text())
     argv = ["check", "--clusters", str(d / "c.json"), "--scenario", str(scenario),
-            "--episodes", "3", "--out", str(tmp_path / "out")]  # fmt: skip
+            "--episodes", "3", "--cache", str(tmp_path / "kept"),
+            "--out", str(tmp_path / "out")]  # fmt: skip
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "best dual" in out and "verdict: " in out

@@ -110,13 +110,21 @@ def check_sets(
     workers: int = 1,
     runtime: str = "c",
     progress=None,
+    cache=None,
+    identities: dict | None = None,
 ) -> list[SetResult]:
     """Every policy of `policies` (label -> policy object or spec) on all n episodes from seed
     `first` of each (name, worlds) of `sets`; the CONSTANTS and the swept dual-mode thresholds
-    raced there (see the module docstring); the one rule run on every episode of every set."""
+    raced there (see the module docstring); the one rule run on every episode of every set.
+    `cache` (trainer.episode_cache.EpisodeCache) keeps each finished run and reuses the kept
+    ones, so an interrupted check resumes to the same numbers; a policy object is kept under
+    its `identities[label]` (not kept without one), a spec under its policy_identity."""
+    from blurnav.trainer.episode_cache import policy_identity
+
     seeds = list(range(first, first + n))
     race = min(RACE, n)
     out = []
+    identities = identities or {}
 
     def run(r, worlds, label, spec, part):
         """Run `spec` on the episodes seeds[part] it has not run yet."""
@@ -124,9 +132,15 @@ def check_sets(
         todo = seeds[have : part.stop]
         if not todo:
             return
-        if progress is not None:
-            progress(f"{r.name}: {label} ({len(todo)} episodes)")
-        t, ok, share = _run(cfg, worlds, spec, todo, workers, runtime)
+        ident = policy_identity(spec) if isinstance(spec, str) else identities.get(label)
+        kept = cache.get(worlds, ident, todo) if cache is not None and ident else None
+        if kept is None:
+            if progress is not None:
+                progress(f"{r.name}: {label} ({len(todo)} episodes)")
+            kept = _run(cfg, worlds, spec, todo, workers, runtime)
+            if cache is not None and ident:
+                cache.put(worlds, ident, todo, kept)
+        t, ok, share = kept
         r.times[label] = r.times.get(label, []) + t
         w = len(todo) / len(r.times[label])  # the success rate over every episode run
         r.success[label] = (1 - w) * r.success.get(label, 0.0) + w * ok
@@ -379,6 +393,13 @@ def against(results: list[SetResult], a: str, b: str) -> list[dict]:
     return rows
 
 
+def _kept_note(kept, folder) -> str:
+    """What the wall time leaves out: the runs read from the cache instead of run."""
+    if kept is None or not kept.hits:
+        return ""
+    return f"; {kept.hits} of {kept.hits + kept.misses} runs of episodes kept in {folder}"
+
+
 def run_check(
     cfg: Config,
     clusters: str,
@@ -389,11 +410,13 @@ def run_check(
     seed: int,
     workers: int,
     progress=None,
+    cache: str | None = None,
 ) -> tuple[dict, list[str]]:
     """`blurnav check`: the cluster policy of `clusters` on the C runtime, and the policies of
     `also`, against the rules swept on each scenario and family, the families the policy learned
     over apart from the held-out ones. Returns the document (check.json) and the report's lines
-    (check.md). `progress(message)` is told what runs."""
+    (check.md). `progress(message)` is told what runs. `cache`: the folder of kept runs
+    (trainer.episode_cache), or None for none."""
     import time
     from pathlib import Path
 
@@ -402,6 +425,7 @@ def run_check(
     from blurnav.runtime_py.policies.clusters import ClusterPolicy
     from blurnav.sim.generator import family_from_dict, load_family
     from blurnav.sim.scenario import load_scenario
+    from blurnav.trainer.episode_cache import EpisodeCache, policy_identity
 
     policy = ClusterPolicy.load(clusters)
     doc = load_json(clusters, "cluster policy")
@@ -424,6 +448,8 @@ def run_check(
         raise ValueError("check: name your worlds: --scenario FILE ... and/or --family FILE ...")
     label = f"clusters:{clusters}"
     policies = {label: policy, **{spec: spec for spec in also}}
+    kept = None if cache is None else EpisodeCache(cache, cfg, "c")
+    identities = {label: policy_identity(label)}
     t0 = time.monotonic()
     groups = []
     for title, group in (
@@ -431,7 +457,9 @@ def run_check(
         ("held-out families (generalization: none learned over)", held_out),
     ):
         if group:
-            res = check_sets(cfg, policies, group, episodes, seed, workers, "c", progress)
+            res = check_sets(
+                cfg, policies, group, episodes, seed, workers, "c", progress, kept, identities
+            )
             groups.append((title, res))
     wall = time.monotonic() - t0
     out = {
@@ -451,7 +479,7 @@ def run_check(
     }
     lines = [
         f"blurnav check --clusters {clusters}: {episodes} episodes per set, {unseen}",
-        f"(wall time {wall / 60:.1f} min, {workers} worker(s))",
+        f"(wall time {wall / 60:.1f} min, {workers} worker(s)" + _kept_note(kept, cache) + ")",
     ]
     for g, (_, res) in zip(out["groups"], groups, strict=True):
         lines += ["", f"## {g['title']}", ""]

@@ -51,6 +51,13 @@ def add_subparser(sub) -> argparse.ArgumentParser:
     p.add_argument(
         "--out", default=None, help="also write the tables (check.md) and numbers (check.json) here"
     )
+    p.add_argument(
+        "--cache",
+        default="build/cache/check",
+        help="folder where each finished run of episodes is kept: an interrupted check run "
+        "again resumes there to the same numbers, and one run again reads them",
+    )
+    p.add_argument("--no-cache", action="store_true", help="keep no runs, read none")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     common(p)
     p.formatter_class = HelpFormatter
@@ -67,17 +74,24 @@ def run(args) -> int:
 
     cfg = config_of(args)
     progress = None if args.json else (lambda m: print(f"  running {m}", file=sys.stderr))
-    out, lines = run_check(
-        cfg,
-        args.clusters,
-        args.scenario,
-        args.family,
-        args.also,
-        args.episodes,
-        args.seed,
-        args.workers,
-        progress,
-    )
+    cache = None if args.no_cache else args.cache
+    try:
+        out, lines = run_check(
+            cfg,
+            args.clusters,
+            args.scenario,
+            args.family,
+            args.also,
+            args.episodes,
+            args.seed,
+            args.workers,
+            progress,
+            cache,
+        )
+    except KeyboardInterrupt:
+        where = f"; the same command resumes from the runs kept in {cache}" if cache else ""
+        print(f"blurnav: interrupted{where}", file=sys.stderr)
+        return 130
     if args.out:
         folder = Path(args.out)
         folder.mkdir(parents=True, exist_ok=True)

@@ -6,7 +6,7 @@ K_SHIPPED ?= 50
 
 .PHONY: reproduce-shipped transfer density ablation frontier budget oracle oracle-building iterates iterates-grid \
   midpoint robustness deep scaling sensitivity period family robot-ranges sweep-fine building-variants \
-  leg-rule all-results
+  leg-rule threshold-drivers all-results
 
 reproduce-shipped: $(STAMP)  ## section 5 with the shipped config, K = 50 (30 to 60 min on 2 cores)
 	$(BIN)/blurnav reproduce --policies $(K_SHIPPED) --workers 2 --runtime c --out results/reproduce_shipped
@@ -47,6 +47,9 @@ oracle-building: $(STAMP)  ## rules reading the true pose error on make building
 
 leg-rule: $(STAMP)  ## the dual-mode rule with a threshold per leg kind (and a pair per side), chosen on selection worlds, on make building's sets (4 min, after building)
 	$(R).leg_rule --workers 2
+
+threshold-drivers: $(STAMP)  ## which world features move the best dual-mode threshold, and what a threshold per group buys out of sample (1 min)
+	$(R).threshold_drivers --workers 2
 
 # the main job's learning changed one setting at a time, each learned, compressed and checked as
 # `make train compress` and `blurnav check` do, on selection worlds (seeds 3001..3040, 40 per
@@ -227,4 +230,4 @@ scaling: $(STAMP)  ## ticks/s per worker and parallel efficiency on 1 and 2 work
 
 all-results: $(STAMP)  ## every result the docs quote, in dependency order (many hours)
 	$(MAKE) results sweep-fine hil robustness frontier oracle midpoint budget ablation iterates deep sensitivity period family \
-	  firmware-test scaling reproduce reproduce-shipped transfer density oracle-building building-variants leg-rule
+	  firmware-test scaling reproduce reproduce-shipped transfer density oracle-building building-variants leg-rule threshold-drivers

@@ -62,6 +62,8 @@ def test_a_kept_run_that_is_cut_or_of_other_inputs_is_not_read(tmp_path, monkeyp
     other = EpisodeCache(cache, load_config(CFG, ["world.landmark_density=20"]), "c")
     assert other.get(hallway_2m, "dual:-6", seeds) is None
     assert EpisodeCache(cache, load_config(CFG), "py").get(hallway_2m, "dual:-6", seeds) is None
+    monkeypatch.setenv("OPENBLAS_CORETYPE", "SkylakeX")  # other kernels: other last bits
+    assert EpisodeCache(cache, load_config(CFG), "c").get(hallway_2m, "dual:-6", seeds) is None
 
 
 def test_blurnav_check_says_how_to_resume_and_refuses_a_cache_that_is_a_file(

@@ -3,7 +3,8 @@ resumes where it stood and ends with the numbers an uninterrupted run gives.
 
 A run of a policy on episodes is named by everything its result depends on: the code that ran
 it (`code_digest`: the sources of blurnav's packages and their compiled C extensions), the
-config, the worlds, the policy (a spec, with the bytes of the file it names) and the seeds. An
+numeric kernels (trainer.kernels), the config, the worlds, the policy (a spec, with the bytes
+of the file it names) and the seeds. An
 episode is a function of these, so a kept run is the run, and a changed input never reuses an
 old one. Each run is one small JSON file, written atomically when the run ends; a file that is
 not sound (cut, edited) is a miss and is written again.
@@ -17,6 +18,7 @@ from pathlib import Path
 
 from blurnav.protocol.inputs import InputError, load_json
 from blurnav.runtime_py.fileio import write_text_atomic
+from blurnav.trainer.kernels import kernel_environment
 
 __all__ = ["EpisodeCache", "code_digest", "policy_identity"]
 
@@ -55,7 +57,12 @@ class EpisodeCache:
         self.folder = Path(folder)
         if self.folder.exists() and not self.folder.is_dir():
             raise ValueError(f"cache {folder}: exists and is not a folder")
-        self._base = {"code": code_digest(), "config": cfg.cache_raw, "runtime": runtime}
+        self._base = {
+            "code": code_digest(),
+            "kernels": kernel_environment(),
+            "config": cfg.cache_raw,
+            "runtime": runtime,
+        }
         self.hits = self.misses = 0
 
     def _path(self, worlds, policy: str, seeds: list[int]) -> Path:

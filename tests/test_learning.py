@@ -281,19 +281,25 @@ def test_artifact_weights_are_the_mean_over_the_last_episodes(tmp_path, hallway)
     assert train(_small_cfg(9), hallway, 1, 5, tmp_path / "one.json")["averaged_episodes"] == 1
 
 
+def _interrupted(cfg, hallway, out, episodes: int, at: int):
+    """`out` after a run of seed 3 that Ctrl-C stopped where episode `at` ended."""
+
+    def interrupt(k):
+        if k == at:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, hallway, episodes, 3, out, on_episode=interrupt)
+    return out
+
+
 @pytest.mark.parametrize("average_last", [0, 3])
 def test_resume_after_interruption_gives_the_uninterrupted_result(tmp_path, hallway, average_last):
     # with 3, the interruption after episode 3 falls inside the averaging window (episodes 3-5)
     cfg = _small_cfg(average_last)
     ref = train(cfg, hallway, 5, 3, tmp_path / "ref.json")
 
-    def interrupt(k):
-        if k == 3:
-            raise KeyboardInterrupt
-
-    out = tmp_path / "run.json"
-    with pytest.raises(KeyboardInterrupt):
-        train(cfg, hallway, 5, 3, out, on_episode=interrupt)
+    out = _interrupted(cfg, hallway, tmp_path / "run.json", 5, at=3)
     assert not out.exists() and checkpoint_path(out).exists()
     assert json.loads(checkpoint_path(out).read_text())["next_episode"] == 3
     resumed = train(cfg, hallway, 5, 3, out, resume=True)
@@ -310,13 +316,7 @@ def test_a_run_resumes_only_under_the_kernel_variables_it_began_with(
     cfg = _small_cfg(3)
     ref = train(cfg, hallway, 5, 3, tmp_path / "ref.json")
 
-    def interrupt(k):
-        if k == 3:
-            raise KeyboardInterrupt
-
-    out = tmp_path / "run.json"
-    with pytest.raises(KeyboardInterrupt):
-        train(cfg, hallway, 5, 3, out, on_episode=interrupt)
+    out = _interrupted(cfg, hallway, tmp_path / "run.json", 5, at=3)
     kept = checkpoint_path(out).read_bytes()
     with monkeypatch.context() as m:
         m.setenv("OPENBLAS_CORETYPE", "SkylakeX")
@@ -329,13 +329,7 @@ def test_a_run_resumes_only_under_the_kernel_variables_it_began_with(
 def test_a_checkpoint_without_its_kernel_variables_is_refused_saying_so(tmp_path, hallway):
     cfg = _small_cfg()
 
-    def interrupt(k):
-        if k == 2:
-            raise KeyboardInterrupt
-
-    out = tmp_path / "run.json"
-    with pytest.raises(KeyboardInterrupt):
-        train(cfg, hallway, 4, 3, out, on_episode=interrupt)
+    out = _interrupted(cfg, hallway, tmp_path / "run.json", 4, at=2)
     doc = json.loads(checkpoint_path(out).read_text())
     del doc["run"]["kernels"]  # as a checkpoint written before runs recorded them
     write_artifact(doc, checkpoint_path(out))

@@ -67,6 +67,7 @@ def _bad_copy(src, tmp_path, **change):
         ("other episodes", "differs from .* in 'episodes'"),
         ("out is an input", "is one of the policies averaged"),
         ("no seed", "names no training seed"),
+        ("a mean", r"is already the mean of the runs of seeds \[1, 2\]"),
         ("corrupt", "policy file"),
     ],
 )
@@ -86,6 +87,9 @@ def test_runs_that_cannot_be_averaged_are_refused_with_nothing_written(tmp_path,
         ins = [paths[0], _bad_copy(paths[1], tmp_path, episodes=3)]
     elif case == "no seed":
         ins = [paths[0], _bad_copy(paths[1], tmp_path, seed=None)]
+    elif case == "a mean":
+        ins = [paths[0], tmp_path / "mean.json"]
+        average_policies(paths[:2], ins[1])
     elif case == "corrupt":
         bad = tmp_path / "bad.json"
         bad.write_text(paths[1].read_text()[:-40])

@@ -393,6 +393,21 @@ def test_a_bus_that_cannot_open_is_one_clear_error(
         run_hil_episode(cfg, hallway, fixture_policy, 1, interface=interface, channel=channel)
 
 
+def test_hil_refuses_a_bus_that_cannot_open_before_any_episode(
+    cfg, hallway, fixture_policy, monkeypatch
+):
+    import blurnav.trainer.hil as hil
+
+    started = []
+    monkeypatch.setattr(hil, "run_hil_episode", lambda *a, **kw: started.append(a))
+    with pytest.raises(ValueError, match="cannot open CAN bus socketcan:blurnav_none0"):
+        hil.run_hil(
+            cfg, hallway, fixture_policy, "clusters:x", 1, 2,
+            interface="socketcan", channel="blurnav_none0",
+        )  # fmt: skip
+    assert started == []
+
+
 def test_a_failed_hil_setup_closes_the_buses_it_opened(
     cfg, hallway, fixture_policy, tmp_path, caplog
 ):

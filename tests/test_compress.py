@@ -44,6 +44,16 @@ def test_compress_refuses_a_file_that_is_not_a_learned_policy(tmp_path, cfg, hal
         compress(cfg, hallway, fixture, tmp_path / "c.json", None, "x", 2)
 
 
+def test_blurnav_compress_refuses_a_cluster_policy_before_it_says_it_samples(tmp_path, capsys):
+    from blurnav.trainer.cli import main
+
+    fixture = __import__("pathlib").Path(__file__).parent / "data" / "clusters_fixture.json"
+    assert main(["compress", "--policy", str(fixture), "--out", str(tmp_path / "c.json")]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "expected 'blurnav-learned-policy'" in err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_compress_refuses_too_few_samples(tmp_path, learned, cfg, hallway):
     with pytest.raises(PolicyError, match="need at least"):
         compress(cfg, hallway, learned, tmp_path / "c.json", None, "x", episodes=0)

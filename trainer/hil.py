@@ -510,6 +510,9 @@ def run_hil(
     from blurnav.trainer.evaluate import summarize
 
     check_fits_protocol(scenario)
+    interface = transport.get("interface", "virtual")
+    if interface != "virtual":  # a bus that does not open is one error before any episode
+        _open(interface, transport.get("channel") or "vcan0").shutdown()
     if loss:
         transport["faults"] = {n: {"loss": loss} for n in NODES}
     seeds = [seed + i for i in range(episodes)]

@@ -341,7 +341,12 @@ def average_policies(paths, out: str | Path) -> dict:
             if d.get(key) != first.get(key):
                 raise PolicyError(f"average: {p} differs from {paths[0]} in {key!r}")
     seeds = [d.get("seed") for d in docs]
-    for p, s in zip(paths, seeds, strict=True):
+    for p, s, d in zip(paths, seeds, docs, strict=True):
+        if s is None and isinstance(d.get("seeds"), list):
+            raise PolicyError(
+                f"average: {p} is already the mean of the runs of seeds {d['seeds']}; "
+                "average the runs themselves"
+            )
         if isinstance(s, bool) or not isinstance(s, int):
             raise PolicyError(f"average: {p} names no training seed (got {s!r})")
     if len(set(seeds)) != len(seeds):

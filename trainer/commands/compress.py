@@ -126,6 +126,7 @@ def run(args) -> int:
     from blurnav.trainer.worlds import resolve_worlds
 
     cfg = config_of(args)
+    LearnedPolicy.load(args.policy)  # a file that is not a sound learned policy: before any work
     scenario, which = resolve_worlds(args.scenario, args.family, args.policy)
     print(f"compress: sampling and validating on {which}")
     command = (

@@ -59,17 +59,12 @@ def _mcu_cost(model) -> dict:
 def main(argv=None) -> int:
     import gymnasium as gym
 
-    try:
-        import torch
-        from stable_baselines3 import DQN
-    except ImportError as e:
-        raise SystemExit(
-            f"python -m research.deep needs the deep extra ({e}): "
-            "pip install -r requirements-deep.txt (make deep does)"
-        ) from None
-
     ap = argparse.ArgumentParser(prog="python -m research.deep")
-    ap.add_argument("--sarsa", default="results/policy.json")
+    ap.add_argument(
+        "--sarsa",
+        default="results/policy_hallway.json",
+        help="the Sarsa(lambda) policy learned on the hallway with the same config (one run)",
+    )
     ap.add_argument("--out", default="results/deep")
     add_cache_argument(ap, "the DQN weights")
     ap.add_argument("--seed", type=seed_int, default=1)
@@ -82,18 +77,30 @@ def main(argv=None) -> int:
     cfg = load_config()
     scenario = load_scenario("hallway")
     sarsa = json.loads(Path(args.sarsa).read_text())
-    budget = int(sum(sarsa["curve"]["steps"]))  # decisions = environment steps of 500 episodes
+    if not isinstance(sarsa.get("curve"), dict):
+        ap.exit(2, f"deep: {args.sarsa} is not one learning run (no 'curve'): give one run\n")
+    budget = int(sum(sarsa["curve"]["steps"]))  # decisions = environment steps of its episodes
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(1)
-    torch.manual_seed(args.seed)
     rows = []
     cache = Path(args.cache or default_cache(out))  # the models and their evaluations
     if args.report_only:
         for mult in (int(m) for m in args.multiples.split(",")):
             rows.append(json.loads((cache / f"dqn_x{mult}.json").read_text()))
+            if rows[-1]["env_steps"] != budget * mult:
+                ap.exit(2, f"deep: {cache}/dqn_x{mult}.json was learned with another budget\n")
         write_report(args.sarsa, args.clusters, out, rows, budget)
         return 0
+    try:
+        import torch
+        from stable_baselines3 import DQN
+    except ImportError as e:
+        raise SystemExit(
+            f"python -m research.deep needs the deep extra ({e}): "
+            "pip install -r requirements-deep.txt (make deep does)"
+        ) from None
+    torch.set_num_threads(1)
+    torch.manual_seed(args.seed)
     for mult in (int(m) for m in args.multiples.split(",")):
         env = gym.wrappers.TransformObservation(
             BlurNavEnv(scenario, cfg, runtime="c"),
@@ -131,9 +138,11 @@ def main(argv=None) -> int:
 
 
 def write_report(sarsa_path, clusters_path, out: Path, rows: list[dict], budget: int) -> None:
-    """deep.md: the DQN runs beside the Sarsa(lambda) policy (evaluated here on seeds 1..100)
-    and the size of its cluster header (policy data: 16 B per cluster + 24 B)."""
+    """deep.md: the DQN runs beside the Sarsa(lambda) policy (evaluated here on seeds 1..100),
+    the bytes of its RBF weights and of the shipped cluster policy's data (trainer.compress
+    table_sizes)."""
     from blurnav.runtime_py.policies.clusters import ClusterPolicy
+    from blurnav.trainer.compress import table_sizes
 
     cfg = load_config()
     scenario = load_scenario("hallway")
@@ -141,12 +150,14 @@ def write_report(sarsa_path, clusters_path, out: Path, rows: list[dict], budget:
     res = [run_episode(cfg, scenario, lp, s) for s in range(1, 101)]
     base = summarize(lp.spec, scenario, 1, res).to_json()
     k = len(ClusterPolicy.load(clusters_path).velocities)
+    size = table_sizes(lp, k)
     lines = [
         "| learner | env steps | train wall [s] | time to goal [s] | success | on the MCU |",
         "|---|---|---|---|---|---|",
-        f"| Sarsa(λ) + RBF (main policy) | {budget} | `make bench` | "
+        f"| Sarsa(λ) + RBF (`{sarsa_path}`) | {budget} | `make bench` | "
         f"{base['time_mean_s']:.2f} ± {base['time_ci95_s']:.2f} | {base['success_rate']:.0%} | "
-        f"cluster header: {16 * k + 24} B ({k} clusters), nearest-mean lookup |",
+        f"{size['rbf_weights']} B of RBF weights; compressed as the shipped policy is: "
+        f"{size['cluster_data']} B of cluster data ({k} clusters), nearest-mean lookup |",
     ]
     for s in rows:
         m = s["mcu"]

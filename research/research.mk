@@ -220,7 +220,7 @@ robustness: $(STAMP)  ## the main policy under 10 % landmark mismatches, with an
 
 deep: $(STAMP)  ## DQN against Sarsa(lambda) on the same environment (installs the deep extra)
 	$(BIN)/python -m pip install -q -r requirements-deep.txt
-	$(R).deep --sarsa $(POLICY_OUT) --out results/deep
+	$(R).deep --sarsa results/policy_hallway.json --out results/deep
 
 # after a reproduction: its cache gives the projection's work (make reproduce's by default)
 SCALING_CACHE ?= build/cache/reproduce

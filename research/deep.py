@@ -1,9 +1,9 @@
 """Beyond the paper: a DQN (stable-baselines3) on the same Gymnasium environment, with the same
-number of environment steps as the 500 Sarsa(lambda) episodes of the main policy and with 10x
-that, evaluated greedily on the same 100 seeds. An optional extra (`pip install .[deep]`, CPU
-torch); `make deep` runs it:
+number of environment steps as the hallway's Sarsa(lambda) run (500 episodes, the same config)
+and with 10x that, evaluated greedily on the same 100 seeds. An optional extra (`pip install
+.[deep]`, CPU torch); `make deep` runs it:
 
-    python -m research.deep --sarsa results/policy.json --out results/deep
+    python -m research.deep --sarsa results/policy_hallway.json --out results/deep
 
 The observation is scaled to about unit range (d / 10 m, phi / pi, (h + 10) / 10) before the
 network, as the RBF grid normalizes it for Sarsa.

@@ -80,3 +80,5 @@ def test_blurnav_check_says_how_to_resume_and_refuses_a_cache_that_is_a_file(
     (tmp_path / "file").write_text("")
     assert main([*argv, "--cache", str(tmp_path / "file")]) == 2
     assert "exists and is not a folder" in capsys.readouterr().err
+    assert main([*argv, "--cache", str(tmp_path / "file" / "below")]) == 2
+    assert "cannot be made" in capsys.readouterr().err

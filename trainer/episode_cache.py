@@ -14,6 +14,7 @@ import functools
 import hashlib
 import json
 import math
+import os
 from pathlib import Path
 
 from blurnav.protocol.inputs import InputError, load_json
@@ -57,6 +58,12 @@ class EpisodeCache:
         self.folder = Path(folder)
         if self.folder.exists() and not self.folder.is_dir():
             raise ValueError(f"cache {folder}: exists and is not a folder")
+        try:  # a folder it cannot write is one error before the first episode
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ValueError(f"cache {folder}: cannot be made ({e.strerror})") from None
+        if not os.access(self.folder, os.W_OK | os.X_OK):
+            raise ValueError(f"cache {folder}: not writable")
         self._base = {
             "code": code_digest(),
             "kernels": kernel_environment(),
@@ -86,7 +93,6 @@ class EpisodeCache:
 
     def put(self, worlds, policy: str, seeds: list[int], run: tuple) -> None:
         times, success, share = run
-        self.folder.mkdir(parents=True, exist_ok=True)
         doc = {"times": times, "success": success, "share": share}
         write_text_atomic(self._path(worlds, policy, seeds), json.dumps(doc) + "\n")
 

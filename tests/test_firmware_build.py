@@ -68,6 +68,18 @@ def test_the_stm32f405_node_with_the_cia402_master_fits_a_32_kib_part():
     assert sum(firmware.memory_report(plain["objects"])["flash"].values()) <= 16 * 1024
 
 
+def test_a_node_built_without_the_cia402_master_holds_none_of_its_state():
+    """NAV_CIA402=0 (blurnav's own drives) leaves the master's state out of nav_node_t: the
+    board's static RAM (where fw_main keeps the node) is smaller than with the master."""
+    from blurnav.trainer.config import load_drives
+
+    ram = {}
+    for name, drives in (("own", None), ("cia402", load_drives())):
+        b = firmware.build_stm32(drives=drives, policy_h=firmware.FIXTURE_H)
+        ram[name] = firmware.image_breakdown(b["elf"].with_suffix(".map"))["ram"]["fw_main"]
+    assert ram["own"] < ram["cia402"], ram
+
+
 @pytest.mark.parametrize("board", ["mps2-an386", "stm32f4"])
 def test_make_flash_of_a_board_that_is_not_flashed_says_which_is(board):
     """`make flash` programs the STM32F405 node only: another BOARD gets one line naming the one

@@ -35,7 +35,9 @@ extern "C" {
 #endif
 
 /// Build switch: 1 compiles the CiA 402 profile in (the default), 0 leaves it out (a firmware
-/// for blurnav's own drives saves its flash; nav_node_init then refuses NAV_MOTOR_CIA402).
+/// for blurnav's own drives saves its flash, and nav_node_t its master's state, so every unit
+/// that includes nav_node.h must see the same value; nav_node_init then refuses
+/// NAV_MOTOR_CIA402).
 #ifndef NAV_CIA402
 #define NAV_CIA402 1
 #endif

@@ -95,7 +95,9 @@ typedef struct nav_node {
     uint32_t synced;
     nav_wheel_cmd_t cmd;        ///< last command sent
     nav_real_t pos_scale;       ///< m of rim travel per unit of pos_raw
+#if NAV_CIA402
     nav_cia402_t cia;           ///< the CiA 402 master (profile NAV_MOTOR_CIA402)
+#endif
     nav_node_counters_t counters;
     uint32_t ready;
 } nav_node_t;

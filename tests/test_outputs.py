@@ -166,6 +166,8 @@ def test_hil_reports_every_nodes_refused_frames(capsys):
     doc = json.loads(capsys.readouterr().out)
     assert set(doc["refused_by_node"]) == {"motor_l", "motor_r", "camera", "mission"}
     assert all("stale" in v for v in doc["refused_by_node"].values())
+    # the frames the controller took apart from its faults: a count of frames is not a fault
+    assert "rx_frames" not in doc["controller_faults"] and doc["controller_rx_frames"] > 0
 
 
 def test_a_hil_log_is_opened_only_once_the_setup_has_succeeded(tmp_path, capsys):

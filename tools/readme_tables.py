@@ -291,7 +291,7 @@ def hil() -> list[str]:
         (101, "_101", "hil_cia402_101", "CiA 402"),
     ):
         e, h = _load(f"eval_clusters{suffix}.json"), _load(f"{name}.json")
-        faults = sum(v for k, v in h["controller_faults"].items() if k != "rx_frames")
+        faults = sum(h["controller_faults"].values())
         r = paired(h["times_s"], e["times_s"])
         rows.append(
             f"| {seed}..{seed + 99} | {drives} | {_t(e)} ({e['success_rate']:.0%}) | {_t(h)} "

@@ -535,8 +535,12 @@ def run_hil(
         "interface": transport.get("interface", "virtual"),
         "loss": loss,
         "frames_per_tick": round(frames, 3),
+        # the node's counters: every frame it took, and the refusals and faults among them
+        "controller_rx_frames": sum(r.link.controller["rx_frames"] for r in results),
         "controller_faults": {
-            k: sum(r.link.controller[k] for r in results) for k in results[0].link.controller
+            k: sum(r.link.controller[k] for r in results)
+            for k in results[0].link.controller
+            if k != "rx_frames"
         },
     }
     doc["refused_by_node"] = {

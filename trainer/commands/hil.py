@@ -101,6 +101,7 @@ def run(args) -> int:
             f"  success rate     {s.success_rate:.1%}\n"
             f"  time to goal     {s.time_mean_s:.2f} {pm(s.time_ci95_s)} s (95 % CI)\n"
             f"  frames / tick    {doc['frames_per_tick']:.2f}\n"
-            f"  controller       {doc['controller_faults']}"
+            f"  controller       {doc['controller_rx_frames']} frames taken, "
+            f"faults {doc['controller_faults']}"
         )
     return 0

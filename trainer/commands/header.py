@@ -22,6 +22,19 @@ def add_subparser(sub) -> argparse.ArgumentParser:
         "header nav_params.h of a config and drive file (--params)",
     )
     p.add_argument("--clusters", default=None, help="cluster policy (JSON)")
+    p.add_argument(
+        "--rule",
+        default=None,
+        metavar="SPEC",
+        help="instead of --clusters: a rule, dual:H or constant:V (what blurnav check "
+        "recommends where the learned policy is not worth it), as a cluster policy that drives "
+        "as the rule does (h against the room when the config's learning.room says so)",
+    )
+    p.add_argument(
+        "--clusters-out",
+        default=None,
+        help="with --rule: also write the rule's cluster policy (JSON), for blurnav eval and hil",
+    )
     p.add_argument("--out", default=None, help="C header of the cluster policy to write")
     p.add_argument(
         "--params",
@@ -50,12 +63,19 @@ def run(args) -> int:
     from blurnav.runtime_py.policies.clusters import ClusterPolicy
     from blurnav.trainer.cgen import params_header, write_header
 
-    if (args.clusters is None) != (args.out is None):
-        raise ValueError("--clusters and --out go together (the policy header and its input)")
-    if args.clusters is None and args.params is None:
+    if args.clusters is not None and args.rule is not None:
+        raise ValueError("--clusters or --rule: one policy per header")
+    if args.clusters_out is not None and args.rule is None:
+        raise ValueError("--clusters-out writes a rule's cluster policy: give --rule too")
+    policy_in = args.clusters if args.clusters is not None else args.rule
+    if (policy_in is None) != (args.out is None):
+        raise ValueError("--clusters (or --rule) and --out go together (the policy and its header)")
+    if policy_in is None and args.params is None:
         raise ValueError("nothing to write: give --clusters and --out, or --params, or both")
     if args.drives is not None and args.params is None:
         raise ValueError("--drives is for the parameter header: give --params too")
+    if args.rule is not None:
+        return _rule(args)
     if args.params is not None:
         cfg = config_of(args)
         drives = load_drives(args.drives) if args.drives is not None else None
@@ -81,4 +101,36 @@ def run(args) -> int:
         guard = args.name.upper() + "_DATA_H"
     write_header(policy_header(doc, cmd, guard=guard, prefix=args.name), args.out)
     print(f"wrote {args.out}")
+    return 0
+
+
+def _rule(args) -> int:
+    """--rule: the rule's cluster policy, its header (and --params' header)."""
+    from blurnav.runtime_py.policies.artifact import content_hash, write_artifact
+    from blurnav.trainer.cgen import params_header, policy_header, write_header
+    from blurnav.trainer.rules import rule_clusters
+
+    cfg = config_of(args)
+    doc = rule_clusters(args.rule, cfg.policy, cfg.learning.room)
+    cmd = f"blurnav header --rule {args.rule} --out {args.out}"
+    cmd += f" --config {args.config}" if args.config else ""
+    cmd += "".join(f" --set {x}" for x in args.set)
+    guard = "NAV_POLICY_DATA_H" if args.name == "nav_policy" else args.name.upper() + "_DATA_H"
+    cmd += f" --name {args.name}" if args.name != "nav_policy" else ""
+    outs = [args.out, args.clusters_out, args.params]
+    given = [os.path.realpath(o) for o in outs if o is not None]
+    if len(set(given)) != len(given):
+        raise ValueError("--out, --clusters-out and --params must name different files")
+    policy_header(dict(doc, sha256="0" * 64), cmd, guard, args.name)  # checked before writing
+    if args.clusters_out is not None:
+        doc["sha256"] = write_artifact(doc, args.clusters_out)
+        print(f"wrote {args.clusters_out}")
+    else:
+        doc["sha256"] = content_hash(doc)  # the header names the policy it holds
+    write_header(policy_header(doc, cmd, guard, args.name), args.out)
+    print(f"wrote {args.out} ({doc['rule']})")
+    if args.params is not None:
+        drives = load_drives(args.drives) if args.drives is not None else None
+        write_header(params_header(cfg, drives, f"{cmd} --params {args.params}"), args.params)
+        print(f"wrote {args.params}")
     return 0

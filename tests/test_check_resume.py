@@ -82,3 +82,18 @@ def test_blurnav_check_says_how_to_resume_and_refuses_a_cache_that_is_a_file(
     assert "exists and is not a folder" in capsys.readouterr().err
     assert main([*argv, "--cache", str(tmp_path / "file" / "below")]) == 2
     assert "cannot be made" in capsys.readouterr().err
+
+
+def test_where_the_policy_is_not_worth_it_blurnav_check_says_how_to_ship_the_rule(tmp_path, capsys):
+    from blurnav.trainer.commands.check import ship_rule_hint
+
+    argv = ["check", "--config", CFG, "--scenario", "hallway_4m", "--episodes", "6"]
+    assert main([*argv, "--cache", str(tmp_path / "kept"), "--set", "world.lost_margin=0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "verdict: not" in out  # the shipped policy is about 1.16 x dual:-5 there
+    hint = out.strip().splitlines()[-1]
+    assert hint.startswith("to run dual:") and "blurnav header --rule dual:" in hint
+    assert "--set world.lost_margin=0.5" in hint and "POLICY=rule.h" in hint
+    worth = {"groups": [{"verdicts": {"clusters:c": {"rows": [], "slower_than_dual_on": []}}}]}
+    worth["clusters"] = "c"
+    assert ship_rule_hint(worth, None) is None  # no set, nothing behind: worth it

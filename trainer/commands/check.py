@@ -98,4 +98,36 @@ def run(args) -> int:
         write_text_atomic(folder / "check.json", json.dumps(out) + "\n")
         write_text_atomic(folder / "check.md", "\n".join(lines) + "\n")
     print(json.dumps(out) if args.json else "\n".join(lines))
+    if not args.json and (hint := ship_rule_hint(out, args)) is not None:
+        print(hint)
     return 0
+
+
+def ship_rule_hint(out: dict, args) -> str | None:
+    """Where the check finds the cluster policy not worth it on the first group of sets, the
+    command that writes the rule to use instead as a policy header (trainer.rules): the one
+    set's best rule, or the one threshold for every set where it is at least as fast as the
+    policy; None otherwise."""
+    from blurnav.trainer.check import plain_verdict
+
+    if not out["groups"]:
+        return None
+    v = out["groups"][0]["verdicts"][f"clusters:{out['clusters']}"]
+    if plain_verdict(v).startswith("worth it"):
+        return None
+    if len(v["rows"]) == 1:
+        spec = v["rows"][0]["dual"]["spec"]
+    elif v.get("one_rule") is not None and v["ratio_to_one_rule"] >= 1.0:
+        spec = v["one_rule"]  # one threshold for the building, as fast as the policy or more
+    else:
+        return None
+    import shlex
+
+    cmd = ["blurnav", "header", "--rule", spec]
+    cmd += ["--config", args.config] if args.config else []
+    cmd += ["--robot", args.robot] if args.robot else []
+    cmd += [x for o in args.set for x in ("--set", o)]
+    return (
+        f"to run {spec} on the board instead: {shlex.join([*cmd, '--out', 'rule.h'])} "
+        "(then make flash POLICY=rule.h; docs/your-robot.md)"
+    )

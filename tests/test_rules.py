@@ -104,12 +104,20 @@ def test_blurnav_header_writes_the_rules_header_and_policy(tmp_path, capsys):
         (["--rule", "dual:x"], "'x' is not a number"),
         (["--rule", "dual:-6", "--clusters", "results/policy.clusters.json"], "one policy"),
         (["--clusters-out", "x.json"], "give --rule too"),
+        (["--rule", "dual:-6", "--clusters-out", "/dev/null"], "is a device"),
     ],
 )
 def test_what_is_not_a_board_rule_is_one_clear_error(tmp_path, capsys, argv, msg):
     assert main(["header", *argv, "--out", str(tmp_path / "x.h")]) == 2
     err = capsys.readouterr().err
     assert msg in err and err.count("\n") == 1 and list(tmp_path.iterdir()) == []
+
+
+def test_one_file_named_by_two_outputs_is_refused_before_anything_is_written(tmp_path, capsys):
+    h = tmp_path / "x.h"
+    argv = ["header", "--rule", "dual:-6", "--out", str(h), "--params", str(h)]
+    assert main(argv) == 2
+    assert "--out names it too" in capsys.readouterr().err and list(tmp_path.iterdir()) == []
 
 
 def test_a_learned_kind_is_refused_by_the_function_too():

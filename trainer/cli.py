@@ -129,11 +129,15 @@ def check_outputs(args, held: list | None = None) -> None:
     from blurnav.runtime_py.fileio import check_output
 
     outputs = ("out", "header", "params", "plot", "log", "mcap", "animate", "report")
-    for name in (*outputs, "detections_out"):
+    seen: dict[str, str] = {}  # a file named by two options would be written twice
+    for name in (*outputs, "detections_out", "clusters_out"):
         value = getattr(args, name, None)
         if value is None:
             continue
-        option, path = f"--{name}", Path(value)
+        option, path = f"--{name.replace('_', '-')}", Path(value)
+        other = seen.setdefault(os.path.realpath(value), option)
+        if other != option:
+            raise ValueError(f"{option} {value}: {other} names it too; give each its own file")
         if name == "out" and args.cmd in FOLDER_OUTPUTS:
             if path.exists() and not path.is_dir():
                 raise ValueError(f"{option} {value}: exists and is not a folder")

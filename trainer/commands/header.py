@@ -117,10 +117,6 @@ def _rule(args) -> int:
     cmd += "".join(f" --set {x}" for x in args.set)
     guard = "NAV_POLICY_DATA_H" if args.name == "nav_policy" else args.name.upper() + "_DATA_H"
     cmd += f" --name {args.name}" if args.name != "nav_policy" else ""
-    outs = [args.out, args.clusters_out, args.params]
-    given = [os.path.realpath(o) for o in outs if o is not None]
-    if len(set(given)) != len(given):
-        raise ValueError("--out, --clusters-out and --params must name different files")
     policy_header(dict(doc, sha256="0" * 64), cmd, guard, args.name)  # checked before writing
     if args.clusters_out is not None:
         doc["sha256"] = write_artifact(doc, args.clusters_out)

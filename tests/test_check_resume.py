@@ -97,3 +97,23 @@ def test_where_the_policy_is_not_worth_it_blurnav_check_says_how_to_ship_the_rul
     worth = {"groups": [{"verdicts": {"clusters:c": {"rows": [], "slower_than_dual_on": []}}}]}
     worth["clusters"] = "c"
     assert ship_rule_hint(worth, None) is None  # no set, nothing behind: worth it
+
+
+def test_the_code_digest_names_the_libraries_an_episode_runs_on(monkeypatch):
+    import importlib.metadata
+
+    from blurnav.trainer import episode_cache
+
+    episode_cache.code_digest.cache_clear()
+    here = episode_cache.code_digest()
+    real = importlib.metadata.version
+    monkeypatch.setattr(
+        importlib.metadata, "version", lambda n: "0.0" if n == "pymunk" else real(n)
+    )
+    episode_cache.code_digest.cache_clear()
+    try:
+        assert episode_cache.code_digest() != here  # another pymunk: other episodes, maybe
+    finally:
+        monkeypatch.undo()
+        episode_cache.code_digest.cache_clear()
+    assert episode_cache.code_digest() == here

@@ -2,16 +2,17 @@
 resumes where it stood and ends with the numbers an uninterrupted run gives.
 
 A run of a policy on episodes is named by everything its result depends on: the code that ran
-it (`code_digest`: the sources of blurnav's packages and their compiled C extensions), the
-numeric kernels (trainer.kernels), the config, the worlds, the policy (a spec, with the bytes
-of the file it names) and the seeds. An
-episode is a function of these, so a kept run is the run, and a changed input never reuses an
-old one. Each run is one small JSON file, written atomically when the run ends; a file that is
-not sound (cut, edited) is a miss and is written again.
+it (`code_digest`: the sources of blurnav's packages, their compiled C extensions and the
+versions of the libraries they run on), the numeric kernels (trainer.kernels), the config, the
+worlds, the policy (a spec, with the bytes of the file it names) and the seeds. An episode is a
+function of these, so a kept run is the run, and a changed input never reuses an old one. Each
+run is one small JSON file, written atomically when the run ends; a file that is not sound
+(cut, edited) is a miss and is written again.
 """
 
 import functools
 import hashlib
+import importlib.metadata
 import json
 import math
 import os
@@ -26,14 +27,23 @@ __all__ = ["EpisodeCache", "code_digest", "policy_identity"]
 _PACKAGES = ("protocol", "runtime_py", "sim", "trainer")
 """blurnav's sub-packages an episode's result may depend on."""
 _SUFFIXES = (".py", ".so", ".pyd", ".dbc")
+_LIBRARIES = ("numpy", "scipy", "pymunk", "filterpy", "python-can", "canopen", "cffi")
+"""The installed libraries an episode runs on: their versions name the code too."""
 
 
 @functools.cache
 def code_digest() -> str:
     """16 hex digits of SHA-256 over blurnav's sources and compiled extensions (the files of
-    _SUFFIXES in _PACKAGES, by their relative paths): another build is another digest."""
+    _SUFFIXES in _PACKAGES, by their relative paths) and the versions of _LIBRARIES: another
+    build, or another library, is another digest."""
     root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
+    for name in _LIBRARIES:
+        try:
+            version = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            version = "absent"
+        h.update(f"{name}=={version}\0".encode())
     for pkg in _PACKAGES:
         for p in sorted((root / pkg).rglob("*")):
             if p.suffix in _SUFFIXES and "__pycache__" not in p.parts and p.is_file():

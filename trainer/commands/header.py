@@ -60,6 +60,7 @@ def add_subparser(sub) -> argparse.ArgumentParser:
 
 def run(args) -> int:
 
+    from blurnav.runtime_py.policies.artifact import write_artifact
     from blurnav.runtime_py.policies.clusters import ClusterPolicy
     from blurnav.trainer.cgen import params_header, write_header
 
@@ -74,8 +75,6 @@ def run(args) -> int:
         raise ValueError("nothing to write: give --clusters and --out, or --params, or both")
     if args.drives is not None and args.params is None:
         raise ValueError("--drives is for the parameter header: give --params too")
-    if args.rule is not None:
-        return _rule(args)
     if args.params is not None:
         cfg = config_of(args)
         drives = load_drives(args.drives) if args.drives is not None else None
@@ -86,47 +85,42 @@ def run(args) -> int:
         cmd += "".join(f" --set {x}" for x in args.set)
         write_header(params_header(cfg, drives, cmd), args.params)
         print(f"wrote {args.params}")
-    if args.clusters is None:
+    if policy_in is None:
         return 0
     from blurnav.trainer.cgen import policy_header
 
-    if os.path.realpath(args.out) == os.path.realpath(args.clusters):
-        raise ValueError(f"{args.out} is the cluster policy itself; name another header")
-    ClusterPolicy.load(args.clusters)  # verifies format, version and hash
-    doc = load_json(args.clusters, "cluster policy")
-    cmd = f"blurnav header --clusters {args.clusters} --out {args.out}"
     guard = "NAV_POLICY_DATA_H"
+    if args.rule is not None:
+        doc, cmd = _rule_policy(args)
+    else:
+        if os.path.realpath(args.out) == os.path.realpath(args.clusters):
+            raise ValueError(f"{args.out} is the cluster policy itself; name another header")
+        ClusterPolicy.load(args.clusters)  # verifies format, version and hash
+        doc = load_json(args.clusters, "cluster policy")
+        cmd = f"blurnav header --clusters {args.clusters} --out {args.out}"
     if args.name != "nav_policy":
         cmd += f" --name {args.name}"
         guard = args.name.upper() + "_DATA_H"
-    write_header(policy_header(doc, cmd, guard=guard, prefix=args.name), args.out)
-    print(f"wrote {args.out}")
+    text = policy_header(doc, cmd, guard=guard, prefix=args.name)  # checked before any write
+    if args.clusters_out is not None:
+        write_artifact(doc, args.clusters_out)  # stamped with the hash the header names
+        print(f"wrote {args.clusters_out}")
+    write_header(text, args.out)
+    print(f"wrote {args.out}" + (f" ({doc['rule']})" if args.rule is not None else ""))
     return 0
 
 
-def _rule(args) -> int:
-    """--rule: the rule's cluster policy, its header (and --params' header)."""
-    from blurnav.runtime_py.policies.artifact import content_hash, write_artifact
-    from blurnav.trainer.cgen import params_header, policy_header, write_header
+def _rule_policy(args) -> tuple[dict, str]:
+    """--rule: the rule's cluster policy (trainer.rules, with its hash) and the command line
+    that makes it."""
+    from blurnav.runtime_py.policies.artifact import content_hash
     from blurnav.trainer.rules import rule_clusters
 
     cfg = config_of(args)
     doc = rule_clusters(args.rule, cfg.policy, cfg.learning.room)
+    doc["sha256"] = content_hash(doc)  # what write_artifact stamps
     cmd = f"blurnav header --rule {args.rule} --out {args.out}"
     cmd += f" --config {args.config}" if args.config else ""
+    cmd += f" --robot {args.robot}" if args.robot else ""
     cmd += "".join(f" --set {x}" for x in args.set)
-    guard = "NAV_POLICY_DATA_H" if args.name == "nav_policy" else args.name.upper() + "_DATA_H"
-    cmd += f" --name {args.name}" if args.name != "nav_policy" else ""
-    policy_header(dict(doc, sha256="0" * 64), cmd, guard, args.name)  # checked before writing
-    if args.clusters_out is not None:
-        doc["sha256"] = write_artifact(doc, args.clusters_out)
-        print(f"wrote {args.clusters_out}")
-    else:
-        doc["sha256"] = content_hash(doc)  # the header names the policy it holds
-    write_header(policy_header(doc, cmd, guard, args.name), args.out)
-    print(f"wrote {args.out} ({doc['rule']})")
-    if args.params is not None:
-        drives = load_drives(args.drives) if args.drives is not None else None
-        write_header(params_header(cfg, drives, f"{cmd} --params {args.params}"), args.params)
-        print(f"wrote {args.params}")
-    return 0
+    return doc, cmd

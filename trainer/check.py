@@ -124,7 +124,7 @@ def check_sets(
     seeds = list(range(first, first + n))
     race = min(RACE, n)
     out = []
-    identities = identities or {}
+    identities = dict(identities or {})  # label -> identity, each spec's read once
 
     def run(r, worlds, label, spec, part):
         """Run `spec` on the episodes seeds[part] it has not run yet."""
@@ -132,7 +132,9 @@ def check_sets(
         todo = seeds[have : part.stop]
         if not todo:
             return
-        ident = policy_identity(spec) if isinstance(spec, str) else identities.get(label)
+        if label not in identities and isinstance(spec, str):
+            identities[label] = policy_identity(spec)  # a policy file's bytes hashed once
+        ident = identities.get(label)
         kept = cache.get(worlds, ident, todo) if cache is not None and ident else None
         if kept is None:
             if progress is not None:

@@ -532,7 +532,7 @@ def run_hil(
     doc = s.to_json() | {
         "runtime": "hil-c",
         "motor_profile": "blurnav" if drives is None else "cia402",
-        "interface": transport.get("interface", "virtual"),
+        "interface": interface,
         "loss": loss,
         "frames_per_tick": round(frames, 3),
         # the node's counters: every frame it took, and the refusals and faults among them

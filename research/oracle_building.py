@@ -24,9 +24,10 @@ from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
 from research.building_check import add_arguments, check_rows, load, write_rows
+from research.leg_rule import side_of
 from research.oracle import KINDS
 
-__all__ = ["ERRORS", "LOWS", "main", "oracle_sets"]
+__all__ = ["ERRORS", "LOWS", "main", "one_for_every_set", "oracle_sets"]
 
 ERRORS = (0.06, 0.08, 0.1, 0.13, 0.16, 0.2, 0.25, 0.3)
 """m: the estimate errors above which the oracle drives slow."""
@@ -41,12 +42,13 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) ->
     group = check["groups"][0]
     label = f"clusters:{check['clusters']}"
     seeds = list(range(check["seed"], check["seed"] + check["episodes"]))
-    out = []
+    out, mean_times = [], {}
     for name, worlds in sets:
         runs = {}
         for spec in specs:
             rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=KINDS)
             runs[spec] = (scored_times(rs, worlds), float(np.mean([r.success for r in rs])))
+        mean_times[name] = {s: float(t.mean()) for s, (t, _) in runs.items()}
         best = min(runs, key=lambda s: runs[s][0].mean())
         times, success = runs[best]
         row, dual = rows[name], rows[name]["dual"]
@@ -67,6 +69,17 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) ->
             }
         )
 
+    one = one_for_every_set(mean_times)
+    side = {name: side_of(worlds) for name, worlds in sets}
+    by_side = {
+        k: one_for_every_set({n: t for n, t in mean_times.items() if side[n] == k})
+        for k in sorted(set(side.values()))
+    }
+    for r in out:
+        t, rule = mean_times[r["set"]], rows[r["set"]]["one_rule"]["time_s"]
+        r["one_oracle_ratio_one_rule"] = t[one] / rule
+        r["side_oracle_ratio_one_rule"] = t[by_side[side[r["set"]]]] / rule
+
     def gmean(key):
         return float(math.exp(np.mean([math.log(r[key]) for r in out])))
 
@@ -78,9 +91,24 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) ->
         "grid": specs,
         "rows": out,
         "oracle_ratio_one_rule": gmean("ratio_one_rule"),
+        "one_oracle": one,
+        "one_oracle_ratio_one_rule": gmean("one_oracle_ratio_one_rule"),
+        "side_oracles": by_side,
+        "side_oracle_ratio_one_rule": gmean("side_oracle_ratio_one_rule"),
         "oracle_ratio_dual": gmean("ratio_dual"),
         "policy_ratio_one_rule": gmean("policy_ratio_one_rule"),
     }
+
+
+def one_for_every_set(mean_times: dict[str, dict[str, float]]) -> str:
+    """The spec of least mean log-ratio to each set's best, as `blurnav check` chooses its one
+    rule; `mean_times[set][spec]` the mean time."""
+    best = {n: min(t.values()) for n, t in mean_times.items()}
+    specs = next(iter(mean_times.values()))
+    return min(
+        specs,
+        key=lambda s: float(np.mean([math.log(t[s] / best[n]) for n, t in mean_times.items()])),
+    )
 
 
 def main(argv=None) -> int:
@@ -95,6 +123,7 @@ def main(argv=None) -> int:
         doc = oracle_sets(cfg, check, sets, specs, args.workers)
     except ValueError as e:
         ap.exit(2, f"{e}\n")
+    sides = ", ".join(f"{k} `{v}`" for k, v in doc["side_oracles"].items())
     lines = [
         f"`python -m research.oracle_building`: `make building`'s sets, {doc['episodes']} "
         f"episodes from seed {doc['seed']}, C runtime. Per set the fastest of {len(specs)} "
@@ -104,20 +133,25 @@ def main(argv=None) -> int:
         f"`{doc['one_rule']}` of results/building/check.json.",
         "",
         "| set | oracle | time [s] | success | best dual-mode | ratio (paired p) | "
-        "ratio to the rule tuned apart | ratio to the one rule | the cluster policy's |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "ratio to the rule tuned apart | ratio to the one rule | the one oracle's | "
+        "the cluster policy's |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in doc["rows"]:
         lines.append(
             f"| {r['set']} | `{r['oracle']}` | {r['time_s']:.2f} | {r['success']:.0%} | "
             f"`{r['dual']}` {r['dual_time_s']:.2f} s | {r['ratio_dual']:.3f} ({r['p_dual']:.2g}) | "
             f"{r['ratio_apart']:.3f} | {r['ratio_one_rule']:.3f} | "
-            f"{r['policy_ratio_one_rule']:.3f} |"
+            f"{r['one_oracle_ratio_one_rule']:.3f} | {r['policy_ratio_one_rule']:.3f} |"
         )
     lines += [
         "",
         f"Geometric mean over the sets: the oracle {doc['oracle_ratio_one_rule']:.3f} x the one "
-        f"rule and {doc['oracle_ratio_dual']:.3f} x the rule tuned per set; the cluster policy "
+        f"rule and {doc['oracle_ratio_dual']:.3f} x the rule tuned per set; one oracle for every "
+        f"set (`{doc['one_oracle']}`, chosen as the one rule is: least mean log-ratio to each "
+        f"set's best) {doc['one_oracle_ratio_one_rule']:.3f} x the one rule, one per side of "
+        f"the building ({sides}, as research.leg_rule's pairs per side) "
+        f"{doc['side_oracle_ratio_one_rule']:.3f} x; the cluster policy "
         f"{doc['policy_ratio_one_rule']:.3f} x the one rule.",
     ]
     write_tables(args.out, "building", lines)

@@ -7,7 +7,7 @@ from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.config import load_config
 from blurnav.trainer.evaluate import run_many, scored_times
 from research.oracle import KINDS
-from research.oracle_building import main, oracle_sets
+from research.oracle_building import main, one_for_every_set, oracle_sets
 
 
 def test_the_fastest_oracle_of_the_grid_is_kept_and_paired_with_the_checks_rule():
@@ -37,3 +37,31 @@ def test_a_set_the_check_did_not_run_is_refused_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["oracle-building: set 'hallway_4m' is not in the check's sets ['hallway_2m']"]
     assert not (tmp_path / "building.md").exists()
+
+
+def test_the_one_oracle_for_every_set_is_the_least_mean_log_ratio_not_the_least_total_time():
+    # b is best on the long set by 1 s but 50 % slower on the short one; a loses 1 s of 100
+    times = {"long": {"a": 101.0, "b": 100.0}, "short": {"a": 2.0, "b": 3.0}}
+    assert one_for_every_set(times) == "a"
+    assert one_for_every_set({"long": times["long"]}) == "b"
+
+
+def test_one_oracle_per_side_is_chosen_over_that_sides_sets_only():
+    cfg = load_config("configs/building.toml")
+    walled, open_ = load_scenario("hallway"), load_scenario("outdoor")
+    check = check_of(cfg, walled, 5001, 2)
+    rows = check["groups"][0]["verdicts"]["clusters:p.clusters.json"]["rows"]
+    other = check_of(cfg, open_, 5001, 2)
+    rows += other["groups"][0]["verdicts"]["clusters:p.clusters.json"]["rows"]
+    check["groups"][0]["sets"] += other["groups"][0]["sets"]
+    specs = ["oracle:0.06,0.1", "oracle:0.2,0.2"]  # on these episodes the first wins walled
+    doc = oracle_sets(cfg, check, [(walled.name, walled), (open_.name, open_)], specs, 1)
+    by_set = {r["set"]: r for r in doc["rows"]}
+    assert set(doc["side_oracles"]) == {"walled", "open"}
+    assert by_set[walled.name]["oracle"] != by_set[open_.name]["oracle"]  # the sides disagree
+    assert doc["one_oracle"] in specs
+    for side, name in (("walled", walled.name), ("open", open_.name)):
+        assert doc["side_oracles"][side] == by_set[name]["oracle"]  # its one set's best
+        assert by_set[name]["side_oracle_ratio_one_rule"] == pytest.approx(
+            by_set[name]["ratio_one_rule"]
+        )

@@ -17,6 +17,10 @@ walled sets, one over the open ones (where leaving the mapped band fails), as a 
 could say which side a leg lies on. This asks whether the leg kind and the side together make a
 rule for a whole building.
 
+And a rule with three speeds, `tri:TF,TS,MID`: fast while h <= TF, the localizing speed while
+h > TS, MID between (the best constants of the open sets lie between the dual rule's two speeds),
+one for every set, chosen over the same selection worlds as the pair.
+
 Writes results/leg_rule/leg_rule.md (its rows as JSON in build/cache/leg_rule/leg_rule.json).
 """
 
@@ -31,10 +35,21 @@ from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
 from research.building_check import add_arguments, check_rows, load, write_rows
 
-__all__ = ["KINDS", "LegRulePolicy", "THRESHOLDS", "choose", "main", "side_of"]
+__all__ = [
+    "KINDS",
+    "MIDS",
+    "LegRulePolicy",
+    "THRESHOLDS",
+    "ThreeSpeedPolicy",
+    "choose",
+    "main",
+    "side_of",
+]
 
 THRESHOLDS = tuple(round(-8.0 + 0.4 * i, 1) for i in range(10))
 """nats: the grid of each threshold, -8 to -4.4 (the sets' best dual thresholds lie in it)."""
+MIDS = (0.3, 0.5)
+"""m/s: the middle speeds of the three-speed rule."""
 
 
 class LegRulePolicy:
@@ -59,8 +74,33 @@ def _dual2(arg: str, p) -> LegRulePolicy:
     return LegRulePolicy(corner, last, p.dual_low, p.dual_high)
 
 
-KINDS = {"dual2": _dual2}
-"""This probe's policy kind, passed to parse_policy (never registered globally)."""
+class ThreeSpeedPolicy:
+    """Fast while h <= `fast`, the localizing speed while h > `slow`, `mid` between."""
+
+    def __init__(self, fast: float, slow: float, mid: float, low: float, high: float):
+        self.fast, self.slow, self.mid, self.low, self.high = fast, slow, mid, low, high
+        self.spec = f"tri:{fast:g},{slow:g},{mid:g}"
+
+    def __call__(self, f) -> float:
+        if f.h <= self.fast:
+            return self.high
+        return self.low if f.h > self.slow else self.mid
+
+
+def _tri(arg: str, p) -> ThreeSpeedPolicy:
+    try:
+        fast, slow, mid = (float(x) for x in arg.split(","))
+    except ValueError:
+        fast = slow = mid = math.nan
+    if not all(math.isfinite(x) for x in (fast, slow, mid)) or fast > slow or mid <= 0:
+        raise PolicyError(
+            f"policy 'tri:{arg}': expected TF,TS,MID: thresholds TF <= TS in nats, MID > 0 m/s"
+        )
+    return ThreeSpeedPolicy(fast, slow, mid, p.dual_low, p.dual_high)
+
+
+KINDS = {"dual2": _dual2, "tri": _tri}
+"""This probe's policy kinds, passed to parse_policy (never registered globally)."""
 
 
 def choose(times: dict[str, dict[str, float]], specs: list[str]) -> str:
@@ -100,7 +140,10 @@ def main(argv=None) -> int:
     ap.add_argument("--select-seed", type=int, default=3001)
     ap.add_argument("--select-episodes", type=int, default=40)
     ap.add_argument("--thresholds", type=float, nargs="+", default=list(THRESHOLDS))
+    ap.add_argument("--mids", type=float, nargs="*", default=list(MIDS), help="none: no tri")
     args = ap.parse_args(argv)
+    if not all(math.isfinite(m) and m > 0 for m in args.mids):
+        ap.exit(2, f"leg-rule: --mids must be speeds > 0 m/s, got {args.mids}\n")
     cfg, check, sets = load(args)
     try:
         rows, kept = check_rows(check, sets, "leg-rule")
@@ -113,8 +156,16 @@ def main(argv=None) -> int:
 
     grid = [f"dual2:{a:g},{b:g}" for a in args.thresholds for b in args.thresholds]
     diagonal = [f"dual2:{a:g},{a:g}" for a in args.thresholds]
-    sel, _ = _mean_times(cfg, sets, lambda _: grid, list(select), args.workers)
+    grid3 = [
+        f"tri:{a:g},{b:g},{m:g}"
+        for m in args.mids
+        for a in args.thresholds
+        for b in args.thresholds
+        if a < b
+    ]
+    sel, _ = _mean_times(cfg, sets, lambda _: grid + grid3, list(select), args.workers)
     pair, single = choose(sel, grid), choose(sel, diagonal)
+    tri = choose(sel, grid3) if grid3 else None
     select_ratio = math.exp(np.mean([math.log(t[pair] / t[single]) for t in sel.values()]))
     side = {name: side_of(worlds) for name, worlds in sets}
     by_side = {
@@ -124,8 +175,15 @@ def main(argv=None) -> int:
     side_select_ratio = math.exp(
         np.mean([math.log(t[by_side[side[n]]] / t[single]) for n, t in sel.items()])
     )
+    tri_select_ratio = (
+        math.exp(np.mean([math.log(t[tri] / t[single]) for t in sel.values()])) if tri else None
+    )
     _, rep = _mean_times(
-        cfg, sets, lambda n: [pair, single, by_side[side[n]]], list(report), args.workers
+        cfg,
+        sets,
+        lambda n: [pair, single, by_side[side[n]], *([tri] if tri else [])],
+        list(report),
+        args.workers,
     )
 
     out = []
@@ -138,6 +196,21 @@ def main(argv=None) -> int:
         ts, side_success = rep[(name, by_side[side[name]])]
         side_dual = paired(ts, times[row["dual"]["spec"]])
         side_one = paired(ts, times[row["one_rule"]["spec"]])
+        three = {}
+        if tri:
+            t3, tri_success = rep[(name, tri)]
+            tri_dual, tri_one = (
+                paired(t3, times[row["dual"]["spec"]]),
+                paired(t3, times[row["one_rule"]["spec"]]),
+            )
+            three = {
+                "tri_time_s": float(t3.mean()),
+                "tri_success": tri_success,
+                "tri_ratio_dual": tri_dual.ratio,
+                "tri_p_dual": tri_dual.p,
+                "tri_ratio_one_rule": tri_one.ratio,
+                "tri_p_one_rule": tri_one.p,
+            }
         out.append(
             {
                 "set": name,
@@ -162,6 +235,7 @@ def main(argv=None) -> int:
                 "side_ratio_apart": float(ts.mean()) / row["dual_apart"]["time_s"],
                 "side_ratio_one_rule": side_one.ratio,
                 "side_p_one_rule": side_one.p,
+                **three,
             }
         )
 
@@ -246,6 +320,42 @@ def main(argv=None) -> int:
         f"{doc['side_ratio_apart']:.3f} x the one tuned apart, significantly slower than the "
         f"per-set rule on {len(slower)} set(s)" + (f" ({', '.join(slower)})." if slower else "."),
     ]
+    if tri:
+        doc.update(
+            tri=tri,
+            tri_grid=len(grid3),
+            tri_select_ratio=tri_select_ratio,
+            **{k: gmean(k) for k in ("tri_ratio_one_rule", "tri_ratio_dual")},
+            tri_slower_than_dual_on=[
+                r["set"] for r in out if r["tri_ratio_dual"] > 1 and r["tri_p_dual"] < 0.05
+            ],
+        )
+        lines += [
+            "",
+            f"Three speeds, `tri:TF,TS,MID`, one rule for every set chosen the same way of "
+            f"{len(grid3)} (the thresholds above, TF < TS; MID "
+            + ", ".join(f"{m:g}" for m in args.mids)
+            + f" m/s): `{tri}` (there {tri_select_ratio:.3f} x the one threshold's time). "
+            "On the same episodes:",
+            "",
+            "| set | time [s] | success | ratio to the best dual-mode there (paired p) | ratio to "
+            "the one rule (paired p) |",
+            "|---|---|---|---|---|",
+        ]
+        for r in out:
+            lines.append(
+                f"| {r['set']} | {r['tri_time_s']:.2f} | {r['tri_success']:.0%} | "
+                f"{r['tri_ratio_dual']:.3f} ({r['tri_p_dual']:.2g}) | "
+                f"{r['tri_ratio_one_rule']:.3f} ({r['tri_p_one_rule']:.2g}) |"
+            )
+        slower = doc["tri_slower_than_dual_on"]
+        lines += [
+            "",
+            f"Geometric mean over the sets: the three speeds {doc['tri_ratio_one_rule']:.3f} x "
+            f"the one rule and {doc['tri_ratio_dual']:.3f} x the rule tuned per set, "
+            f"significantly slower than the per-set rule on {len(slower)} set(s)"
+            + (f" ({', '.join(slower)})." if slower else "."),
+        ]
     write_tables(args.out, "leg_rule", lines)
     write_rows(args, "leg_rule", doc)
     return 0

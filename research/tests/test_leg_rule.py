@@ -26,6 +26,18 @@ def test_the_leg_rule_reads_the_threshold_of_the_leg_it_is_on():
             parse_policy(bad, p, KINDS)
 
 
+def test_the_three_speed_rule_drives_the_middle_speed_between_its_thresholds():
+    p = load_config("configs/building.toml").policy
+    rule = parse_policy("tri:-7,-5,0.3", p, KINDS)
+    assert rule(Features(3.0, 0.0, -7.0)) == p.dual_high  # h <= TF: fast, as dual's <=
+    assert rule(Features(3.0, 0.0, -6.0)) == 0.3
+    assert rule(Features(3.0, 0.0, -5.0)) == 0.3  # h <= TS: not yet the localizing speed
+    assert rule(Features(3.0, 0.0, -4.9)) == p.dual_low
+    for bad in ("tri:-7,-5", "tri:-5,-7,0.3", "tri:-7,-5,0", "tri:-7,x,0.3", "tri:nan,-5,0.3"):
+        with pytest.raises(PolicyError, match="TF <= TS"):
+            parse_policy(bad, p, KINDS)
+
+
 def test_the_pair_of_least_mean_log_ratio_to_each_sets_best_is_chosen():
     # a wants a, b wants b; the compromise c is 10 % off each, a and b 30 % off the other set
     times = {"A": {"a": 10.0, "b": 13.0, "c": 11.0}, "B": {"a": 13.0, "b": 10.0, "c": 11.0}}
@@ -68,8 +80,13 @@ def test_the_rule_is_chosen_on_selection_seeds_and_reported_on_the_checks(tmp_pa
     assert row["side_time_s"] == pytest.approx(report.mean())
     assert doc["side_ratio_one_rule"] == pytest.approx(doc["ratio_one_rule"])
     md = (tmp_path / "out" / "leg_rule.md").read_text()
-    assert md.count("| hallway_2m |") == 2 and md.count("| hallway_2m | walled |") == 1
+    assert md.count("| hallway_2m | walled |") == 1
     assert "{" not in md
+    # three speeds: one of the 2 rules (TF -7 < TS -5, MID 0.3 or 0.5) chosen the same way
+    assert doc["tri_grid"] == 2 and doc["tri"] in ("tri:-7,-5,0.3", "tri:-7,-5,0.5")
+    t3 = scored_times(run_many(cfg, s, doc["tri"], [5001, 5002, 5003], runtime="c", kinds=KINDS), s)
+    assert row["tri_time_s"] == pytest.approx(t3.mean())
+    assert md.count("| hallway_2m |") == 3
 
 
 def row_dual(path) -> float:
@@ -100,3 +117,14 @@ def test_selection_seeds_that_overlap_the_checks_are_refused(tmp_path, capsys):
         )
     assert e.value.code == 2
     assert "overlap" in capsys.readouterr().err and not (tmp_path / "leg_rule.md").exists()
+
+
+def test_a_middle_speed_that_is_not_a_speed_is_refused_before_any_episode(tmp_path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(
+            ["--check", str(tmp_path / "absent.json"), "--mids", "0.3", "0", "--out", str(tmp_path)]
+        )
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["leg-rule: --mids must be speeds > 0 m/s, got [0.3, 0.0]"]
+    assert not (tmp_path / "leg_rule.md").exists()

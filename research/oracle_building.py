@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from blurnav.trainer.check import SetResult
 from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
@@ -49,6 +50,8 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) ->
             rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=KINDS)
             runs[spec] = (scored_times(rs, worlds), float(np.mean([r.success for r in rs])))
         mean_times[name] = {s: float(t.mean()) for s, (t, _) in runs.items()}
+        per_episode = {s: t.tolist() for s, (t, _) in runs.items()}
+        apart, _ = SetResult(name, len(seeds), per_episode, {}, {}, {}).tuned_apart("oracle")
         best = min(runs, key=lambda s: runs[s][0].mean())
         times, success = runs[best]
         row, dual = rows[name], rows[name]["dual"]
@@ -65,6 +68,7 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) ->
                 "p_dual": vs.p,
                 "ratio_apart": float(times.mean()) / row["dual_apart"]["time_s"],
                 "ratio_one_rule": float(times.mean()) / row["one_rule"]["time_s"],
+                "apart_ratio_one_rule": float(np.mean(apart)) / row["one_rule"]["time_s"],
                 "policy_ratio_one_rule": row["one_rule"]["ratio"],
             }
         )
@@ -91,6 +95,7 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) ->
         "grid": specs,
         "rows": out,
         "oracle_ratio_one_rule": gmean("ratio_one_rule"),
+        "apart_ratio_one_rule": gmean("apart_ratio_one_rule"),
         "one_oracle": one,
         "one_oracle_ratio_one_rule": gmean("one_oracle_ratio_one_rule"),
         "side_oracles": by_side,
@@ -133,21 +138,24 @@ def main(argv=None) -> int:
         f"`{doc['one_rule']}` of results/building/check.json.",
         "",
         "| set | oracle | time [s] | success | best dual-mode | ratio (paired p) | "
-        "ratio to the rule tuned apart | ratio to the one rule | the one oracle's | "
-        "the cluster policy's |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "ratio to the rule tuned apart | ratio to the one rule | the oracle tuned apart's | "
+        "the one oracle's | the cluster policy's |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in doc["rows"]:
         lines.append(
             f"| {r['set']} | `{r['oracle']}` | {r['time_s']:.2f} | {r['success']:.0%} | "
             f"`{r['dual']}` {r['dual_time_s']:.2f} s | {r['ratio_dual']:.3f} ({r['p_dual']:.2g}) | "
             f"{r['ratio_apart']:.3f} | {r['ratio_one_rule']:.3f} | "
-            f"{r['one_oracle_ratio_one_rule']:.3f} | {r['policy_ratio_one_rule']:.3f} |"
+            f"{r['apart_ratio_one_rule']:.3f} | {r['one_oracle_ratio_one_rule']:.3f} | "
+            f"{r['policy_ratio_one_rule']:.3f} |"
         )
     lines += [
         "",
         f"Geometric mean over the sets: the oracle {doc['oracle_ratio_one_rule']:.3f} x the one "
-        f"rule and {doc['oracle_ratio_dual']:.3f} x the rule tuned per set; one oracle for every "
+        f"rule and {doc['oracle_ratio_dual']:.3f} x the rule tuned per set; tuned per set on "
+        "the other half of the episodes (as the check's rule tuned apart) "
+        f"{doc['apart_ratio_one_rule']:.3f} x the one rule; one oracle for every "
         f"set (`{doc['one_oracle']}`, chosen as the one rule is: least mean log-ratio to each "
         f"set's best) {doc['one_oracle_ratio_one_rule']:.3f} x the one rule, one per side of "
         f"the building ({sides}, as research.leg_rule's pairs per side) "

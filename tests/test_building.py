@@ -275,3 +275,6 @@ def test_the_rule_tuned_apart_scores_each_half_with_the_other_halfs_best_thresho
     assert row["dual"]["ratio"] == pytest.approx(1.0)  # as fast as the in-sample best
     assert row["dual_apart"]["ratio"] == pytest.approx(12.5 / 17.0)  # faster than the fair rule
     assert row["dual_apart"]["specs"] == ["dual:-5", "dual:-6"]
+    # another kind is tuned apart among its own specs only (the constant, best on neither half
+    # of the duals, is the only one of its kind)
+    assert r.tuned_apart("constant") == ([9.0] * 4, ("constant:1", "constant:1"))

@@ -73,14 +73,14 @@ class SetResult:
         every episode; ties to the first in the sweep's order."""
         return min(self._full(kind), key=self.mean)
 
-    def tuned_apart(self) -> tuple[list[float], tuple[str, str]]:
-        """The dual-mode rule tuned on other episodes than those it is scored on: the threshold
-        of least mean time over the first half of the episodes scores the second half, the
-        second half's best scores the first (two-fold cross-fitting among the thresholds run on
-        every episode). Returns the per-episode times, in episode order, and the two specs
-        (the first half's, the second half's)."""
+    def tuned_apart(self, kind: str = "dual") -> tuple[list[float], tuple[str, str]]:
+        """The `kind` rule (the dual-mode rule by default) tuned on other episodes than those it
+        is scored on: the spec of least mean time over the first half of the episodes scores
+        the second half, the second half's best scores the first (two-fold cross-fitting among
+        the specs of that kind run on every episode). Returns the per-episode times, in episode
+        order, and the two specs (the first half's, the second half's)."""
         half = self.episodes // 2
-        specs = self._full("dual")
+        specs = self._full(kind)
 
         def best_on(part: slice) -> str:
             return min(specs, key=lambda s: float(np.mean(self.times[s][part])))

@@ -23,6 +23,8 @@ def test_the_fastest_oracle_of_the_grid_is_kept_and_paired_with_the_checks_rule(
     dual = check["groups"][0]["verdicts"]["clusters:p.clusters.json"]["rows"][0]["dual"]
     assert row["ratio_dual"] == pytest.approx(fast.mean() / dual["time_s"])
     assert row["ratio_one_rule"] == pytest.approx(fast.mean() / (1.2 * dual["time_s"]))
+    # tuned apart: each half's best is the fast one too (the other never drives fast)
+    assert row["apart_ratio_one_rule"] == pytest.approx(row["ratio_one_rule"])
     assert doc["policy_ratio_one_rule"] == pytest.approx(1.05)
 
 

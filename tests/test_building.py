@@ -174,6 +174,21 @@ def test_check_prints_a_table_and_a_verdict_on_the_users_worlds(tmp_path, capsys
     assert "compression samples" in capsys.readouterr().err
 
 
+def test_check_refuses_two_sets_of_one_name_before_any_episode(tmp_path, capsys, clusters):
+    """Each set is reported, kept and compared by its name: two files named alike (two worlds
+    written from one map with the same --name) are refused in one line naming both files."""
+    d, _ = clusters
+    text = (ROOT / "configs" / "scenarios" / "hallway_2m.toml").read_text()
+    (tmp_path / "a.toml").write_text(text)
+    (tmp_path / "b.toml").write_text(text.replace("[[3.0, 0.0]]", "[[2.5, 0.0]]"))
+    argv = ["check", "--clusters", str(d / "c.json"), "--episodes", "2", "--no-cache",
+            "--scenario", str(tmp_path / "a.toml"), str(tmp_path / "b.toml")]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "are both named 'hallway_2m'" in err[0], err
+    assert str(tmp_path / "a.toml") in err[0] and str(tmp_path / "b.toml") in err[0]
+
+
 @pytest.mark.parametrize("drives", [None, "cia402"])
 def test_the_shipped_cluster_policy_runs_as_a_can_node_on_a_three_leg_world(drives):
     """The shipped policy (room and last-leg sets) behind the CAN protocol: the mission frames

@@ -170,7 +170,9 @@ def test_blurnav_world_writes_a_scenario_every_command_reads(tmp_path, capsys):
         )
         == 0
     )
-    assert load_scenario(tmp_path / "p.toml").waypoints == ((7.8, -0.2), (7.8, 6.5))
+    again = load_scenario(tmp_path / "p.toml")
+    assert again.waypoints == ((7.8, -0.2), (7.8, 6.5))
+    assert again.name == "p"  # no --name: the file's, so two worlds of one map differ in reports
 
 
 @pytest.mark.parametrize(

@@ -439,15 +439,23 @@ def run_check(
         learned = load_json(learned_path, "learned policy")
     unseen = check_unseen(doc, learned, seed, episodes)
     learned_over = [family_from_dict(f, clusters) for f in doc.get("families", [])]
-    sets, held_out = [], []
+    sets, held_out, given = [], [], {}
     for name in scenarios:
         s = load_scenario(name)
         sets.append((s.name, s))
+        given.setdefault(s.name, []).append(name)
     for name in families:
         f = load_family(name)
         (sets if f in learned_over else held_out).append((f.name, (f,)))
+        given.setdefault(f.name, []).append(name)
     if not sets and not held_out:
         raise ValueError("check: name your worlds: --scenario FILE ... and/or --family FILE ...")
+    for name, args in given.items():
+        if len(args) > 1:
+            raise ValueError(
+                f"check: {' and '.join(args)} are both named {name!r}; each set is reported by "
+                "its name: give one another name (its `name = ...`)"
+            )
     label = f"clusters:{clusters}"
     policies = {label: policy, **{spec: spec for spec in also}}
     kept = None if cache is None else EpisodeCache(cache, cfg, "c")

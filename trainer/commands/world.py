@@ -47,12 +47,19 @@ def add_subparser(sub) -> argparse.ArgumentParser:
         default=None,
         help="landmarks per m² of this floor (default: the config's world.landmark_density)",
     )
-    p.add_argument("--name", default=None, help="the scenario's name (default: the map's)")
+    p.add_argument(
+        "--name",
+        default=None,
+        help="the scenario's name, as reports show it (default: --out's file name without "
+        "its .toml)",
+    )
     p.add_argument("--out", required=True, help="scenario TOML to write")
     return p
 
 
 def run(args) -> int:
+    from pathlib import Path
+
     from blurnav.runtime_py.fileio import write_text_atomic
     from blurnav.sim.generator import scenario_toml
     from blurnav.sim.occupancy import load_map, read_path, scenario_from_map
@@ -66,7 +73,8 @@ def run(args) -> int:
         raise ValueError(f"--density must be in (0, {MAX_DENSITY:g}] landmarks per m²")
     m = load_map(args.map)
     path = read_path(args.path) if args.path is not None else None
-    s = scenario_from_map(m, path, args.start, args.goal, args.clearance, args.density, args.name)
+    name = args.name if args.name is not None else Path(args.out).stem
+    s = scenario_from_map(m, path, args.start, args.goal, args.clearance, args.density, name)
     write_text_atomic(args.out, scenario_toml(s))
     again = load_scenario(args.out)  # what every command will read
     legs = [s.start[:2], *s.waypoints]
@@ -74,7 +82,7 @@ def run(args) -> int:
     print(
         f"wrote {args.out}: {again.name}, {m.free.shape[1]} x {m.free.shape[0]} cells of "
         f"{m.resolution:g} m, {len(s.mapped)} floor rectangles, {len(s.walls)} walls, "
-        f"{len(s.waypoints)} legs, {length:.2f} m, timeout {s.timeout_s:g} s\n"
+        f"{len(s.waypoints)} leg{'s' if len(s.waypoints) != 1 else ''}, {length:.2f} m, timeout {s.timeout_s:g} s\n"
         f"  try it: blurnav check --scenario {args.out}"
     )
     return 0

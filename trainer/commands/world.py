@@ -82,7 +82,8 @@ def run(args) -> int:
     print(
         f"wrote {args.out}: {again.name}, {m.free.shape[1]} x {m.free.shape[0]} cells of "
         f"{m.resolution:g} m, {len(s.mapped)} floor rectangles, {len(s.walls)} walls, "
-        f"{len(s.waypoints)} leg{'s' if len(s.waypoints) != 1 else ''}, {length:.2f} m, timeout {s.timeout_s:g} s\n"
+        f"{len(s.waypoints)} leg{'s' if len(s.waypoints) != 1 else ''}, {length:.2f} m, "
+        f"timeout {s.timeout_s:g} s\n"
         f"  try it: blurnav check --scenario {args.out}"
     )
     return 0

@@ -187,6 +187,9 @@ def test_check_refuses_two_sets_of_one_name_before_any_episode(tmp_path, capsys,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "are both named 'hallway_2m'" in err[0], err
     assert str(tmp_path / "a.toml") in err[0] and str(tmp_path / "b.toml") in err[0]
+    assert main([*argv[:-1], str(tmp_path / "a.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"blurnav: error: check: {tmp_path / 'a.toml'} is given twice; each set once"]
 
 
 @pytest.mark.parametrize("drives", [None, "cia402"])

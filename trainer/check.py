@@ -451,6 +451,9 @@ def run_check(
     if not sets and not held_out:
         raise ValueError("check: name your worlds: --scenario FILE ... and/or --family FILE ...")
     for name, args in given.items():
+        if len(set(args)) < len(args):
+            twice = next(a for a in args if args.count(a) > 1)
+            raise ValueError(f"check: {twice} is given twice; each set once")
         if len(args) > 1:
             raise ValueError(
                 f"check: {' and '.join(args)} are both named {name!r}; each set is reported by "

@@ -9,7 +9,10 @@ the best of the grid on those very episodes (which favours the oracle, as the pe
 favoured there). Per set: its time against the set's in-sample rule (paired over the episodes,
 with check.json's times), the rule tuned apart and the one rule; over the sets, the geometric
 mean of its ratio to the one rule: how much any rule tuned per set, with more information than
-the robot has, wins over one threshold for all.
+the robot has, wins over one threshold for all. Beside it, the same privileged rules tuned per
+set on the other half of the episodes (as check.json's rule tuned apart), one for every set and
+one per side of the building (research.leg_rule.side_of), each chosen as `blurnav check` chooses
+its one threshold: what that information buys without a rule per set.
 
 A bounded search, not a proof. Writes results/oracle/building.md (its rows as JSON in
 build/cache/oracle/building.json).

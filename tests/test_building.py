@@ -192,6 +192,30 @@ def test_check_refuses_two_sets_of_one_name_before_any_episode(tmp_path, capsys,
     assert err == [f"blurnav: error: check: {tmp_path / 'a.toml'} is given twice; each set once"]
 
 
+def test_check_counts_a_renamed_copy_of_a_learned_family_as_learned_over(
+    tmp_path, capsys, clusters
+):
+    """Held-out means worlds unlike those learned over, not a family of another name: a copy of
+    configs/families/building.toml under the user's name is in the first group, a family of
+    other worlds (narrower) in the held-out one."""
+    d, _ = clusters
+    text = (ROOT / "configs" / "families" / "building.toml").read_text()
+    (tmp_path / "mine.toml").write_text(text.replace('name = "building"', 'name = "mine"'))
+    narrow = text.replace('name = "building"', 'name = "narrower"')
+    (tmp_path / "narrower.toml").write_text(
+        narrow.replace("width = [1.0, 3.0]", "width = [1.0, 2.0]")
+    )
+    argv = ["check", "--clusters", str(d / "c.json"), "--episodes", "2", "--no-cache", "--json",
+            "--family", str(tmp_path / "mine.toml"), str(tmp_path / "narrower.toml")]  # fmt: skip
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    groups = {g["title"]: [s["name"] for s in g["sets"]] for g in out["groups"]}
+    assert groups == {
+        "worlds like those it learned over, and scenarios": ["mine"],
+        "held-out families (generalization: none learned over)": ["narrower"],
+    }
+
+
 @pytest.mark.parametrize("drives", [None, "cia402"])
 def test_the_shipped_cluster_policy_runs_as_a_can_node_on_a_three_leg_world(drives):
     """The shipped policy (room and last-leg sets) behind the CAN protocol: the mission frames

@@ -19,7 +19,7 @@ config says (with learning.room, against the leg's room, as a room policy does).
 """
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -438,7 +438,10 @@ def run_check(
     if learned_path.is_file() and learned_path != Path(clusters):
         learned = load_json(learned_path, "learned policy")
     unseen = check_unseen(doc, learned, seed, episodes)
-    learned_over = [family_from_dict(f, clusters) for f in doc.get("families", [])]
+    # by what the worlds are, not by name: a renamed copy of a family learned over is one too
+    learned_over = [
+        replace(family_from_dict(f, clusters), name="") for f in doc.get("families", [])
+    ]
     sets, held_out, given = [], [], {}
     for name in scenarios:
         s = load_scenario(name)
@@ -446,7 +449,7 @@ def run_check(
         given.setdefault(s.name, []).append(name)
     for name in families:
         f = load_family(name)
-        (sets if f in learned_over else held_out).append((f.name, (f,)))
+        (sets if replace(f, name="") in learned_over else held_out).append((f.name, (f,)))
         given.setdefault(f.name, []).append(name)
     if not sets and not held_out:
         raise ValueError("check: name your worlds: --scenario FILE ... and/or --family FILE ...")

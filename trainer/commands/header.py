@@ -18,8 +18,8 @@ NAME = "header"
 def add_subparser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "header",
-        help="write the C header of a cluster policy (--clusters, --out) and/or the parameter "
-        "header nav_params.h of a config and drive file (--params)",
+        help="write the C header of a cluster policy (--clusters, --out) or of a rule (--rule, "
+        "--out) and/or the parameter header nav_params.h of a config and drive file (--params)",
     )
     p.add_argument("--clusters", default=None, help="cluster policy (JSON)")
     p.add_argument(

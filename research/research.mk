@@ -45,7 +45,7 @@ oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per
 oracle-building: $(STAMP)  ## rules reading the true pose error on make building's sets, against its rules (after building)
 	$(R).oracle_building --workers 2
 
-leg-rule: $(STAMP)  ## the dual-mode rule with a threshold per leg kind (a pair per side, three speeds), chosen on selection worlds, on make building's sets (7 min, after building)
+leg-rule: $(STAMP)  ## the dual-mode rule with a threshold per leg kind (a pair per side, three speeds), chosen on selection worlds, on make building's sets (6 min, after building)
 	$(R).leg_rule --workers 2
 
 threshold-drivers: $(STAMP)  ## which world features move the best dual-mode threshold, and what a threshold per group buys out of sample (1 min)

@@ -1,8 +1,14 @@
 """`make building`'s world sets and its check (results/building/check.json), as the probes that
-measure against it read them: research/oracle_building.py and research/leg_rule.py."""
+measure against it read them: research/oracle_building.py and research/leg_rule.py; and the runs
+of episodes those probes and research/threshold_drivers.py keep, so that one interrupted
+resumes where it stood (`kept_run`)."""
 
+import functools
+import hashlib
 import json
 from pathlib import Path
+
+import numpy as np
 
 from blurnav.protocol.inputs import load_json
 from blurnav.runtime_py.fileio import write_text_atomic
@@ -10,9 +16,22 @@ from blurnav.sim.generator import load_family
 from blurnav.sim.scenario import load_scenario
 from blurnav.trainer.argtypes import workers_int
 from blurnav.trainer.config import load_config
+from blurnav.trainer.episode_cache import EpisodeCache, policy_identity
+from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.report import add_cache_argument, default_cache
 
-__all__ = ["FAMILIES", "SCENARIOS", "add_arguments", "check_rows", "load", "write_rows"]
+__all__ = [
+    "FAMILIES",
+    "SCENARIOS",
+    "add_arguments",
+    "check_rows",
+    "interrupted",
+    "kept_run",
+    "kept_runs",
+    "load",
+    "research_digest",
+    "write_rows",
+]
 
 SCENARIOS = ("hallway", "hallway_2m", "hallway_4m", "hallway_6m", "multi", "outdoor")
 """`make building`'s scenario sets."""
@@ -59,3 +78,45 @@ def write_rows(args, stem: str, doc: dict) -> Path:
     path = cache / f"{stem}.json"
     write_text_atomic(path, json.dumps(doc, indent=1) + "\n")
     return path
+
+
+@functools.cache
+def research_digest() -> str:
+    """16 hex digits of SHA-256 over research/'s sources (not its tests): the code of the probes'
+    own policy kinds, which trainer.episode_cache's code digest does not cover."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for p in sorted(root.glob("*.py")):
+        h.update(p.name.encode() + b"\0" + hashlib.sha256(p.read_bytes()).digest())
+    return h.hexdigest()[:16]
+
+
+def kept_runs(args, cfg) -> EpisodeCache:
+    """The kept runs of a probe: <its --cache>/runs (build/cache/<out>/runs by default)."""
+    return EpisodeCache(Path(args.cache or default_cache(args.out)) / "runs", cfg, "c")
+
+
+def kept_run(kept, cfg, worlds, spec: str, seeds, workers: int, kinds=None):
+    """(scored times per episode, success rate) of `spec` on `seeds`, C runtime: read from
+    `kept` (an EpisodeCache, or None for none) when it holds the run of these inputs, else run
+    and kept there. A spec of the probe's own `kinds` is named with research_digest."""
+    if kinds and spec.partition(":")[0] in kinds:
+        name = f"{spec}@research:{research_digest()}"
+    else:
+        name = policy_identity(spec)
+    seeds = list(seeds)
+    got = kept.get(worlds, name, seeds) if kept is not None else None
+    if got is not None:
+        times, success, _ = got
+        return np.array(times), success
+    rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=kinds)
+    times, success = scored_times(rs, worlds), float(np.mean([r.success for r in rs]))
+    if kept is not None:
+        kept.put(worlds, name, seeds, (times.tolist(), success, None))
+    return times, success
+
+
+def interrupted(ap, who: str, kept) -> None:
+    """Exit 130 after Ctrl-C, saying where the same command resumes from."""
+    ap.exit(130, f"{who}: interrupted; the same command resumes from the runs kept in "
+                 f"{kept.folder}\n")  # fmt: skip

@@ -30,10 +30,17 @@ import math
 import numpy as np
 
 from blurnav.runtime_py.policies import PolicyError
-from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
-from research.building_check import add_arguments, check_rows, load, write_rows
+from research.building_check import (
+    add_arguments,
+    check_rows,
+    interrupted,
+    kept_run,
+    kept_runs,
+    load,
+    write_rows,
+)
 
 __all__ = [
     "KINDS",
@@ -120,17 +127,16 @@ def side_of(worlds) -> str:
     return "open" if worlds.leaving_map_fails else "walled"
 
 
-def _mean_times(cfg, sets, specs_of, seeds, workers) -> tuple[dict, dict]:
+def _mean_times(cfg, sets, specs_of, seeds, workers, kept=None) -> tuple[dict, dict]:
     """Mean time per set and spec, and (times, success) per (set, spec), of the specs
-    `specs_of(set name)`."""
+    `specs_of(set name)`; runs read from and kept in `kept` (building_check.kept_run)."""
     times, per_episode = {}, {}
     for name, worlds in sets:
         times[name] = {}
         for spec in dict.fromkeys(specs_of(name)):
-            rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=KINDS)
-            t = scored_times(rs, worlds)
+            t, success = kept_run(kept, cfg, worlds, spec, seeds, workers, KINDS)
             times[name][spec] = float(t.mean())
-            per_episode[(name, spec)] = (t, float(np.mean([r.success for r in rs])))
+            per_episode[(name, spec)] = (t, success)
     return times, per_episode
 
 
@@ -147,6 +153,7 @@ def main(argv=None) -> int:
     cfg, check, sets = load(args)
     try:
         rows, kept = check_rows(check, sets, "leg-rule")
+        runs = kept_runs(args, cfg)
     except ValueError as e:
         ap.exit(2, f"{e}\n")
     report = range(check["seed"], check["seed"] + check["episodes"])
@@ -163,7 +170,10 @@ def main(argv=None) -> int:
         for b in args.thresholds
         if a < b
     ]
-    sel, _ = _mean_times(cfg, sets, lambda _: grid + grid3, list(select), args.workers)
+    try:
+        sel, _ = _mean_times(cfg, sets, lambda _: grid + grid3, list(select), args.workers, runs)
+    except KeyboardInterrupt:
+        interrupted(ap, "leg-rule", runs)
     pair, single = choose(sel, grid), choose(sel, diagonal)
     tri = choose(sel, grid3) if grid3 else None
     select_ratio = math.exp(np.mean([math.log(t[pair] / t[single]) for t in sel.values()]))
@@ -178,13 +188,17 @@ def main(argv=None) -> int:
     tri_select_ratio = (
         math.exp(np.mean([math.log(t[tri] / t[single]) for t in sel.values()])) if tri else None
     )
-    _, rep = _mean_times(
-        cfg,
-        sets,
-        lambda n: [pair, single, by_side[side[n]], *([tri] if tri else [])],
-        list(report),
-        args.workers,
-    )
+    try:
+        _, rep = _mean_times(
+            cfg,
+            sets,
+            lambda n: [pair, single, by_side[side[n]], *([tri] if tri else [])],
+            list(report),
+            args.workers,
+            runs,
+        )
+    except KeyboardInterrupt:
+        interrupted(ap, "leg-rule", runs)
 
     out = []
     for name, _ in sets:

@@ -24,10 +24,17 @@ import math
 import numpy as np
 
 from blurnav.trainer.check import SetResult
-from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
-from research.building_check import add_arguments, check_rows, load, write_rows
+from research.building_check import (
+    add_arguments,
+    check_rows,
+    interrupted,
+    kept_run,
+    kept_runs,
+    load,
+    write_rows,
+)
 from research.leg_rule import side_of
 from research.oracle import KINDS
 
@@ -39,9 +46,10 @@ LOWS = (0.1, 0.2, 0.3)
 """m/s: its slow speeds."""
 
 
-def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) -> dict:
+def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int, store=None) -> dict:
     """Every oracle spec on every (name, worlds) of `sets`, on check.json's seeds; per set the
-    fastest against check.json's rules of the first group (the sets learned over)."""
+    fastest against check.json's rules of the first group (the sets learned over). Runs read
+    from and kept in `store` (building_check.kept_run; None: none)."""
     rows, kept = check_rows(check, sets, "oracle-building")
     group = check["groups"][0]
     label = f"clusters:{check['clusters']}"
@@ -50,8 +58,7 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int) ->
     for name, worlds in sets:
         runs = {}
         for spec in specs:
-            rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=KINDS)
-            runs[spec] = (scored_times(rs, worlds), float(np.mean([r.success for r in rs])))
+            runs[spec] = kept_run(store, cfg, worlds, spec, seeds, workers, KINDS)
         mean_times[name] = {s: float(t.mean()) for s, (t, _) in runs.items()}
         per_episode = {s: t.tolist() for s, (t, _) in runs.items()}
         apart, _ = SetResult(name, len(seeds), per_episode, {}, {}, {}).tuned_apart("oracle")
@@ -128,9 +135,13 @@ def main(argv=None) -> int:
     cfg, check, sets = load(args)
     specs = [f"oracle:{e:g},{low:g}" for e in args.errors for low in args.lows]
     try:
-        doc = oracle_sets(cfg, check, sets, specs, args.workers)
+        check_rows(check, sets, "oracle-building")  # before any folder is made
+        store = kept_runs(args, cfg)
+        doc = oracle_sets(cfg, check, sets, specs, args.workers, store)
     except ValueError as e:
         ap.exit(2, f"{e}\n")
+    except KeyboardInterrupt:
+        interrupted(ap, "oracle-building", store)
     sides = ", ".join(f"{k} `{v}`" for k, v in doc["side_oracles"].items())
     lines = [
         f"`python -m research.oracle_building`: `make building`'s sets, {doc['episodes']} "

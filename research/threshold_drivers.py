@@ -23,9 +23,8 @@ from blurnav.sim.generator import generate, load_family
 from blurnav.sim.scenario import leg_rooms
 from blurnav.trainer.argtypes import positive_int, workers_int
 from blurnav.trainer.config import load_config
-from blurnav.trainer.evaluate import run_many, scored_times
 from blurnav.trainer.report import add_cache_argument, write_tables
-from research.building_check import write_rows
+from research.building_check import interrupted, kept_run, kept_runs, write_rows
 
 __all__ = ["THRESHOLDS", "features_of", "groups_of", "main", "split_gain"]
 
@@ -90,6 +89,11 @@ def main(argv=None) -> int:
     if args.episodes < 4:
         ap.exit(2, "threshold-drivers: --episodes must be at least 4 (two halves to split)\n")
     cfg = load_config(args.config)
+    try:
+        families = [load_family(name) for name in args.family]  # every one before any episode
+        runs = kept_runs(args, cfg)
+    except ValueError as e:
+        ap.exit(2, f"threshold-drivers: {e}\n")
     seeds = list(range(args.seed, args.seed + args.episodes))
     specs = [f"dual:{t:g}" for t in args.thresholds]
     doc = {"seed": args.seed, "episodes": args.episodes, "grid": len(specs), "families": []}
@@ -105,14 +109,14 @@ def main(argv=None) -> int:
         "best there [s] | per group tuned apart |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for name in args.family:
-        fam = load_family(name)
+    for fam in families:
+        name = fam.name
         worlds = [generate(fam, s) for s in seeds]
         feats = [features_of(w, cfg.world.lost_margin) for w in worlds]
-        times = {
-            s: scored_times(run_many(cfg, fam, s, seeds, args.workers, runtime="c"), fam)
-            for s in specs
-        }
+        try:
+            times = {s: kept_run(runs, cfg, fam, s, seeds, args.workers)[0] for s in specs}
+        except KeyboardInterrupt:
+            interrupted(ap, "threshold-drivers", runs)
         overall = min(specs, key=lambda s: float(times[s].mean()))
         rows = []
         for feature in feats[0]:

@@ -128,3 +128,50 @@ def test_a_middle_speed_that_is_not_a_speed_is_refused_before_any_episode(tmp_pa
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["leg-rule: --mids must be speeds > 0 m/s, got [0.3, 0.0]"]
     assert not (tmp_path / "leg_rule.md").exists()
+
+
+def test_an_interrupted_probe_resumes_from_its_kept_runs_to_the_same_tables(
+    tmp_path, monkeypatch, capsys
+):
+    import research.building_check as bc
+
+    cfg = load_config("configs/building.toml")
+    s = load_scenario("hallway_2m")
+    p = tmp_path / "check.json"
+    p.write_text(json.dumps(check_of(cfg, s, 5001, 3, "dual:-7")))
+    real, calls = bc.run_many, []
+
+    def counted(*a, **kw):
+        calls.append(a[2])
+        if len(calls) == stop_at:
+            raise KeyboardInterrupt  # Ctrl-C inside the run of episodes
+        return real(*a, **kw)
+
+    monkeypatch.setattr(bc, "run_many", counted)
+
+    def probe(name):
+        argv = ["--check", str(p), "--scenario", "hallway_2m", "--family", "--select-episodes"]
+        argv += ["2", "--thresholds", "-7", "-5", "--mids", "0.3", "--workers", "1"]
+        argv += ["--out", str(tmp_path / name), "--cache", str(tmp_path / "cache" / name)]
+        calls.clear()
+        return main(argv)
+
+    stop_at = None
+    assert probe("ref") == 0
+    ran, ref = len(calls), (tmp_path / "ref" / "leg_rule.md").read_text()
+    stop_at = 5
+    with pytest.raises(SystemExit) as e:
+        probe("cut")
+    assert e.value.code == 130
+    kept = tmp_path / "cache" / "cut" / "runs"
+    assert f"resumes from the runs kept in {kept}" in capsys.readouterr().err
+    assert len(list(kept.iterdir())) == 4  # the runs finished before the interrupt
+    stop_at = None
+    assert probe("cut") == 0
+    assert len(calls) == ran - 4  # the kept runs are read, not run again
+    assert (tmp_path / "cut" / "leg_rule.md").read_text() == ref
+    # the probe's own rules are named by research/'s code: other code runs them again
+    monkeypatch.setattr(bc, "research_digest", lambda: "another")
+    assert probe("cut") == 0
+    assert calls and all(spec.startswith(("dual2:", "tri:")) for spec in calls)
+    assert (tmp_path / "cut" / "leg_rule.md").read_text() == ref

@@ -38,7 +38,7 @@ def test_a_set_the_check_did_not_run_is_refused_in_one_line(tmp_path, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["oracle-building: set 'hallway_4m' is not in the check's sets ['hallway_2m']"]
-    assert not (tmp_path / "building.md").exists()
+    assert not (tmp_path / "building.md").exists() and not (tmp_path / "cache").exists()
 
 
 def test_the_one_oracle_for_every_set_is_the_least_mean_log_ratio_not_the_least_total_time():

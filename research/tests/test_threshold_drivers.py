@@ -54,3 +54,13 @@ def test_the_probe_writes_its_table_and_rows(tmp_path):
     assert "| grounds | (all) |" in md and "{" not in md
     with pytest.raises(SystemExit):
         main(["--episodes", "3", "--out", str(tmp_path / "x")])
+
+
+def test_a_family_it_cannot_read_is_refused_before_any_episode(tmp_path, capsys):
+    argv = ["--family", "grounds", "nowhere", "--episodes", "4", "--out", str(tmp_path / "out")]
+    with pytest.raises(SystemExit) as e:
+        main([*argv, "--cache", str(tmp_path / "c")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("threshold-drivers: ") and "nowhere" in err[0]
+    assert not (tmp_path / "c").exists() and not (tmp_path / "out").exists()

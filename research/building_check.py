@@ -118,5 +118,5 @@ def kept_run(kept, cfg, worlds, spec: str, seeds, workers: int, kinds=None):
 
 def interrupted(ap, who: str, kept) -> None:
     """Exit 130 after Ctrl-C, saying where the same command resumes from."""
-    ap.exit(130, f"{who}: interrupted; the same command resumes from the runs kept in "
-                 f"{kept.folder}\n")  # fmt: skip
+    where = f"the runs kept in {kept.folder}"
+    ap.exit(130, f"{who}: interrupted; the same command resumes from {where}\n")

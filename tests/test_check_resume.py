@@ -88,12 +88,15 @@ def test_where_the_policy_is_not_worth_it_blurnav_check_says_how_to_ship_the_rul
     from blurnav.trainer.commands.check import ship_rule_hint
 
     argv = ["check", "--config", CFG, "--scenario", "hallway_4m", "--episodes", "6"]
-    assert main([*argv, "--cache", str(tmp_path / "kept"), "--set", "world.lost_margin=0.5"]) == 0
+    argv += ["--cache", str(tmp_path / "kept"), "--set", "world.lost_margin=0.5"]
+    assert main([*argv, "--out", str(tmp_path / "report")]) == 0
     out = capsys.readouterr().out
     assert "verdict: not" in out  # the shipped policy is about 1.16 x dual:-5 there
     hint = out.strip().splitlines()[-1]
     assert hint.startswith("to run dual:") and "blurnav header --rule dual:" in hint
     assert "--set world.lost_margin=0.5" in hint and "POLICY=rule.h" in hint
+    # the kept report says it too
+    assert (tmp_path / "report" / "check.md").read_text().strip().splitlines()[-1] == hint
     worth = {"groups": [{"verdicts": {"clusters:c": {"rows": [], "slower_than_dual_on": []}}}]}
     worth["clusters"] = "c"
     assert ship_rule_hint(worth, None) is None  # no set, nothing behind: worth it

@@ -92,14 +92,14 @@ def run(args) -> int:
         where = f"; the same command resumes from the runs kept in {cache}" if cache else ""
         print(f"blurnav: interrupted{where}", file=sys.stderr)
         return 130
+    hint = ship_rule_hint(out, args)
+    report = lines + ([hint] if hint is not None else [])
     if args.out:
         folder = Path(args.out)
         folder.mkdir(parents=True, exist_ok=True)
         write_text_atomic(folder / "check.json", json.dumps(out) + "\n")
-        write_text_atomic(folder / "check.md", "\n".join(lines) + "\n")
-    print(json.dumps(out) if args.json else "\n".join(lines))
-    if not args.json and (hint := ship_rule_hint(out, args)) is not None:
-        print(hint)
+        write_text_atomic(folder / "check.md", "\n".join(report) + "\n")
+    print(json.dumps(out) if args.json else "\n".join(report))
     return 0
 
 

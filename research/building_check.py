@@ -105,15 +105,13 @@ def kept_run(kept, cfg, worlds, spec: str, seeds, workers: int, kinds=None):
     else:
         name = policy_identity(spec)
     seeds = list(seeds)
-    got = kept.get(worlds, name, seeds) if kept is not None else None
-    if got is not None:
-        times, success, _ = got
-        return np.array(times), success
-    rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=kinds)
-    times, success = scored_times(rs, worlds), float(np.mean([r.success for r in rs]))
-    if kept is not None:
-        kept.put(worlds, name, seeds, (times.tolist(), success, None))
-    return times, success
+
+    def compute():
+        rs = run_many(cfg, worlds, spec, seeds, workers, runtime="c", kinds=kinds)
+        return scored_times(rs, worlds).tolist(), float(np.mean([r.success for r in rs])), None
+
+    times, success, _ = kept.run(worlds, name, seeds, compute) if kept is not None else compute()
+    return np.array(times), success
 
 
 def interrupted(ap, who: str, kept) -> None:

@@ -135,14 +135,14 @@ def check_sets(
         if label not in identities and isinstance(spec, str):
             identities[label] = policy_identity(spec)  # a policy file's bytes hashed once
         ident = identities.get(label)
-        kept = cache.get(worlds, ident, todo) if cache is not None and ident else None
-        if kept is None:
+
+        def compute():
             if progress is not None:
                 progress(f"{r.name}: {label} ({len(todo)} episodes)")
-            kept = _run(cfg, worlds, spec, todo, workers, runtime)
-            if cache is not None and ident:
-                cache.put(worlds, ident, todo, kept)
-        t, ok, share = kept
+            return _run(cfg, worlds, spec, todo, workers, runtime)
+
+        kept = cache.run(worlds, ident, todo, compute) if cache is not None and ident else None
+        t, ok, share = kept if kept is not None else compute()
         r.times[label] = r.times.get(label, []) + t
         w = len(todo) / len(r.times[label])  # the success rate over every episode run
         r.success[label] = (1 - w) * r.success.get(label, 0.0) + w * ok

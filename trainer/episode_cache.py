@@ -101,6 +101,14 @@ class EpisodeCache:
             self.hits += 1
         return got
 
+    def run(self, worlds, policy: str, seeds: list[int], compute) -> tuple:
+        """The kept run of these inputs, or `compute()`'s (times, success, share), kept."""
+        got = self.get(worlds, policy, seeds)
+        if got is None:
+            got = compute()
+            self.put(worlds, policy, seeds, got)
+        return got
+
     def put(self, worlds, policy: str, seeds: list[int], run: tuple) -> None:
         times, success, share = run
         doc = {"times": times, "success": success, "share": share}

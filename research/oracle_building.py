@@ -14,8 +14,16 @@ set on the other half of the episodes (as check.json's rule tuned apart), one fo
 one per side of the building (research.leg_rule.side_of), each chosen as `blurnav check` chooses
 its one threshold: what that information buys without a rule per set.
 
+Beside them, the learner that knows which set it is in: per set, a policy learned on that set's
+worlds alone, as the main job learns (`train_runs`: the config's episodes, SPECIALIST_RUNS runs
+from seed 1, their weights averaged), run greedily on the same episodes and runtime. The
+cluster policy, one for every set, would have to be faster than these to beat the rule per set
+where they do not. Per set, and over the sets, the better of the specialist and the rule tuned
+apart, picked per set on the episodes it is scored on: what knowing the set buys with either.
+
 A bounded search, not a proof. Writes results/oracle/building.md (its rows as JSON in
-build/cache/oracle/building.json).
+build/cache/oracle/building.json); the specialists are kept with the runs (their learning runs
+resume as `make train`'s do).
 """
 
 import argparse
@@ -23,9 +31,11 @@ import math
 
 import numpy as np
 
+from blurnav.trainer.argtypes import positive_int
 from blurnav.trainer.check import SetResult
 from blurnav.trainer.report import write_tables
 from blurnav.trainer.stats import paired
+from blurnav.trainer.train import train_runs
 from research.building_check import (
     add_arguments,
     check_rows,
@@ -38,12 +48,22 @@ from research.building_check import (
 from research.leg_rule import side_of
 from research.oracle import KINDS
 
-__all__ = ["ERRORS", "LOWS", "main", "one_for_every_set", "oracle_sets"]
+__all__ = [
+    "ERRORS",
+    "LOWS",
+    "SPECIALIST_RUNS",
+    "main",
+    "one_for_every_set",
+    "oracle_sets",
+    "specialists",
+]
 
 ERRORS = (0.06, 0.08, 0.1, 0.13, 0.16, 0.2, 0.25, 0.3)
 """m: the estimate errors above which the oracle drives slow."""
 LOWS = (0.1, 0.2, 0.3)
 """m/s: its slow speeds."""
+SPECIALIST_RUNS = 2
+"""Learning runs averaged per specialist, seeds 1.. (the main job's `make train`)."""
 
 
 def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int, store=None) -> dict:
@@ -95,7 +115,7 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int, st
         r["side_oracle_ratio_one_rule"] = t[by_side[side[r["set"]]]] / rule
 
     def gmean(key):
-        return float(math.exp(np.mean([math.log(r[key]) for r in out])))
+        return _gmean(out, key)
 
     return {
         "check": "results/building/check.json",
@@ -115,6 +135,50 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int, st
     }
 
 
+def _gmean(rows: list[dict], key: str) -> float:
+    return float(math.exp(np.mean([math.log(r[key]) for r in rows])))
+
+
+def specialists(cfg, check: dict, sets: list, episodes: int, workers: int, store) -> dict:
+    """Per (name, worlds) of `sets`, the policy learned on those worlds alone (SPECIALIST_RUNS
+    runs of `episodes`, averaged; kept under `store`'s folder, in specialists/<name>/) on
+    check.json's seeds, C runtime, against check.json's rules of the first group."""
+    rows, kept = check_rows(check, sets, "oracle-building")
+    seeds = list(range(check["seed"], check["seed"] + check["episodes"]))
+    folder = store.folder / "specialists"
+    out = []
+    for name, worlds in sets:
+        path = folder / f"{name}.json"
+        train_runs(cfg, worlds, episodes, 1, SPECIALIST_RUNS, path, folder / name, workers, "c")
+        times, success = kept_run(store, cfg, worlds, f"learned:{path}", seeds, workers)
+        row, dual = rows[name], rows[name]["dual"]
+        apart, _ = SetResult(name, len(seeds), kept[name]["times"], {}, {}, {}).tuned_apart()
+        vs, vs_apart = paired(times, kept[name]["times"][dual["spec"]]), paired(times, apart)
+        one = row["one_rule"]["time_s"]
+        out.append(
+            {
+                "set": name,
+                "time_s": float(times.mean()),
+                "success": success,
+                "ratio_dual": vs.ratio,
+                "p_dual": vs.p,
+                "ratio_apart": vs_apart.ratio,
+                "p_apart": vs_apart.p,
+                "ratio_one_rule": float(times.mean()) / one,
+                "best_of_ratio_one_rule": min(float(times.mean()), float(np.mean(apart))) / one,
+            }
+        )
+    return {
+        "episodes": episodes,
+        "runs": SPECIALIST_RUNS,
+        "rows": out,
+        "ratio_one_rule": _gmean(out, "ratio_one_rule"),
+        "ratio_dual": _gmean(out, "ratio_dual"),
+        "ratio_apart": _gmean(out, "ratio_apart"),
+        "best_of_ratio_one_rule": _gmean(out, "best_of_ratio_one_rule"),
+    }
+
+
 def one_for_every_set(mean_times: dict[str, dict[str, float]]) -> str:
     """The spec of least mean log-ratio to each set's best, as `blurnav check` chooses its one
     rule; `mean_times[set][spec]` the mean time."""
@@ -131,13 +195,20 @@ def main(argv=None) -> int:
     add_arguments(ap, "results/oracle")
     ap.add_argument("--errors", type=float, nargs="+", default=list(ERRORS))
     ap.add_argument("--lows", type=float, nargs="+", default=list(LOWS))
+    ap.add_argument(
+        "--specialist-episodes",
+        type=positive_int,
+        help="learning episodes of each specialist's runs (default: the config's)",
+    )
     args = ap.parse_args(argv)
     cfg, check, sets = load(args)
     specs = [f"oracle:{e:g},{low:g}" for e in args.errors for low in args.lows]
+    episodes = args.specialist_episodes or cfg.learning.episodes
     try:
         check_rows(check, sets, "oracle-building")  # before any folder is made
         store = kept_runs(args, cfg)
         doc = oracle_sets(cfg, check, sets, specs, args.workers, store)
+        doc["specialists"] = specialists(cfg, check, sets, episodes, args.workers, store)
     except ValueError as e:
         ap.exit(2, f"{e}\n")
     except KeyboardInterrupt:
@@ -175,6 +246,33 @@ def main(argv=None) -> int:
         f"the building ({sides}, as research.leg_rule's pairs per side) "
         f"{doc['side_oracle_ratio_one_rule']:.3f} x; the cluster policy "
         f"{doc['policy_ratio_one_rule']:.3f} x the one rule.",
+    ]
+    sp = doc["specialists"]
+    lines += [
+        "",
+        f"The learner that knows its set: per set, a policy learned on that set's worlds alone "
+        f"(`train_runs`, {sp['runs']} runs of {sp['episodes']} episodes from seed 1, averaged, "
+        f"configs/building.toml), on the same episodes; against the set's best dual-mode rule, "
+        "the rule tuned apart (paired p) and the one rule; and the better of the specialist and "
+        "the rule tuned apart, picked per set on these episodes.",
+        "",
+        "| set | specialist [s] | success | ratio to the best dual-mode (paired p) | "
+        "to the rule tuned apart (paired p) | to the one rule | the better of the two, to "
+        "the one rule |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in sp["rows"]:
+        lines.append(
+            f"| {r['set']} | {r['time_s']:.2f} | {r['success']:.0%} | {r['ratio_dual']:.3f} "
+            f"({r['p_dual']:.2g}) | {r['ratio_apart']:.3f} ({r['p_apart']:.2g}) | "
+            f"{r['ratio_one_rule']:.3f} | {r['best_of_ratio_one_rule']:.3f} |"
+        )
+    lines += [
+        "",
+        f"Geometric mean over the sets: the specialists {sp['ratio_one_rule']:.3f} x the one "
+        f"rule, {sp['ratio_dual']:.3f} x the rule tuned per set, {sp['ratio_apart']:.3f} x the "
+        f"rule tuned apart; the better of a specialist and the rule tuned apart, per set, "
+        f"{sp['best_of_ratio_one_rule']:.3f} x the one rule.",
     ]
     write_tables(args.out, "building", lines)
     write_rows(args, "building", doc)

@@ -42,7 +42,7 @@ budget: $(STAMP)  ## the shipped learner at 500, 1000 and 2000 episodes, 8 seeds
 oracle: $(STAMP)  ## the blur-free floor, rules reading the true pose error, per-tick rules (after sweep)
 	$(R).oracle --workers 2
 
-oracle-building: $(STAMP)  ## rules reading the true pose error on make building's sets, against its rules (after building)
+oracle-building: $(STAMP)  ## rules reading the true pose error, and policies learned on each set alone, on make building's sets, against its rules (3 min, after building)
 	$(R).oracle_building --workers 2
 
 leg-rule: $(STAMP)  ## the dual-mode rule with a threshold per leg kind (a pair per side, three speeds), chosen on selection worlds, on make building's sets (6 min, after building)

@@ -3,11 +3,14 @@ import json
 import pytest
 from building_check_fixture import check_of
 
+import research.building_check
 from blurnav.sim.scenario import load_scenario
+from blurnav.trainer import train
 from blurnav.trainer.config import load_config
+from blurnav.trainer.episode_cache import EpisodeCache
 from blurnav.trainer.evaluate import run_many, scored_times
 from research.oracle import KINDS
-from research.oracle_building import main, one_for_every_set, oracle_sets
+from research.oracle_building import main, one_for_every_set, oracle_sets, specialists
 
 
 def test_the_fastest_oracle_of_the_grid_is_kept_and_paired_with_the_checks_rule():
@@ -67,3 +70,34 @@ def test_one_oracle_per_side_is_chosen_over_that_sides_sets_only():
         assert by_set[name]["side_oracle_ratio_one_rule"] == pytest.approx(
             by_set[name]["ratio_one_rule"]
         )
+
+
+def test_a_specialist_learns_on_its_set_alone_and_is_scored_on_the_checks_episodes(
+    tmp_path, monkeypatch
+):
+    cfg = load_config("configs/building.toml")
+    s = load_scenario("hallway_2m")
+    check = check_of(cfg, s, 5001, 3)
+    store = EpisodeCache(tmp_path / "runs", cfg, "c")
+    doc = specialists(cfg, check, [(s.name, s)], 3, 1, store)
+    policy = tmp_path / "runs" / "specialists" / "hallway_2m.json"
+    learned = json.loads(policy.read_text())
+    assert (learned["scenario"], learned["seeds"], learned["episodes"]) == ("hallway_2m", [1, 2], 3)
+    (row,) = doc["rows"]
+    t = scored_times(run_many(cfg, s, f"learned:{policy}", [5001, 5002, 5003], runtime="c"), s)
+    best = check["groups"][0]["verdicts"]["clusters:p.clusters.json"]["rows"][0]["dual"]["time_s"]
+    assert row["time_s"] == pytest.approx(t.mean())
+    assert row["ratio_dual"] == pytest.approx(t.mean() / best)
+    assert row["ratio_one_rule"] == pytest.approx(t.mean() / (1.2 * best))
+    # the check ran one threshold, so the rule tuned apart is it: the better of the two
+    assert row["best_of_ratio_one_rule"] == pytest.approx(min(t.mean(), best) / (1.2 * best))
+    assert doc["ratio_one_rule"] == pytest.approx(row["ratio_one_rule"])
+
+    # run again: the learning runs and the run of episodes are read, not redone
+    def refuse(*a, **k):
+        raise AssertionError("ran again")
+
+    monkeypatch.setattr(train, "train", refuse)
+    monkeypatch.setattr(research.building_check, "run_many", refuse)
+    assert specialists(cfg, check, [(s.name, s)], 3, 1, store) == doc
+    assert json.loads(policy.read_text()) == learned

@@ -227,3 +227,21 @@ def test_the_simulator_still_produces_the_kept_sensor_logs(name):
         assert len(b["rows"]) == len(a["rows"]), k
         if a["rows"]:
             np.testing.assert_allclose(b["rows"], a["rows"], rtol=0, atol=1e-9, err_msg=k)
+
+
+def test_the_stop_fires_for_a_side_wall_once_the_corner_is_within_stop_distance(cfg, hallway):
+    # docs/choices.md: with the heading toward a side wall by any angle, the stop fires once the
+    # robot is W/2 - 0.35 m off the centre line (walls at y = -1 and +1, 1 cm half thick here)
+    w = make_world(cfg, hallway, 2)
+    edge = 1.0 - 0.01 - cfg.world.stop_distance - cfg.robot.width / 2
+    assert edge == pytest.approx(0.65)
+
+    def blocked(y, heading_deg):
+        w.body.position, w.body.angle = (4.0, y), math.radians(heading_deg)
+        w.space.reindex_shapes_for_body(w.body)
+        return w.forward_blocked()
+
+    assert blocked(-edge - 0.005, -0.5)  # just past it, turned half a degree toward the wall
+    assert not blocked(-edge + 0.01, -0.5)  # short of it
+    assert not blocked(-edge - 0.005, 0.5)  # past it, turned away: drives on
+    assert blocked(edge + 0.005, 0.5)  # the same at the other wall

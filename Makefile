@@ -21,7 +21,7 @@ ROBOT_ARG = $(if $(ROBOT),--robot $(ROBOT))
 COMPRESS_ARGS ?=
 CC       ?= gcc
 
-.PHONY: venv lint test guide-test research-test train compress building map sweep reproduce results hil hil-cia402 hil-memory socketcan compression bench \
+.PHONY: venv lint test guide-test research-test train compress building policy-hallway map sweep reproduce results hil hil-cia402 hil-memory socketcan compression bench \
   runtime-c c-check codec firmware firmware-test flash clean
 
 # The install builds the C extensions (setup.py), so it reruns when their C sources or the DBC change.
@@ -65,6 +65,9 @@ building: $(STAMP)  ## the shipped cluster policy (C runtime) against the rules 
 	$(BIN)/blurnav check --config $(CONFIG) --clusters $(CLUSTERS_OUT) --family $(CHECK_FAMILIES) \
 	  --scenario $(CHECK_SCENARIOS) --episodes 100 --seed 5001 --also learned:$(POLICY_OUT) \
 	  --also learned:results/policy_hallway.json --workers 2 --out results/building $(ROBOT_ARG)
+
+policy-hallway: $(STAMP)  ## the hallway-only policy make building compares with (configs/blurnav.toml, the hallway, seed 1)
+	$(BIN)/blurnav train --episodes $(EPISODES) --seed $(SEED) --out results/policy_hallway.json
 
 map: $(STAMP)  ## a policy learned and compressed on the office map's worlds (configs/families/office_map.toml), it and the shipped one against the rules swept there (results/map)
 	$(BIN)/blurnav train --config $(CONFIG) --family office_map --episodes $(EPISODES) --seed $(SEED) \

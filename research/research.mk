@@ -229,5 +229,9 @@ scaling: $(STAMP)  ## ticks/s per worker and parallel efficiency on 1 and 2 work
 	$(BIN)/python -m tools.scaling --cache $(SCALING_CACHE) --policies $(SCALING_K)
 
 all-results: $(STAMP)  ## every result the docs quote, in dependency order (many hours)
-	$(MAKE) results sweep-fine hil robustness frontier oracle midpoint budget ablation iterates deep sensitivity period family \
-	  firmware-test scaling reproduce reproduce-shipped transfer density oracle-building building-variants leg-rule threshold-drivers
+	$(MAKE) results policy-hallway building map compression hil hil-cia402 robustness sweep-fine frontier oracle \
+	  midpoint budget ablation iterates iterates-grid deep sensitivity period family robot-ranges firmware-test \
+	  reproduce scaling reproduce-shipped transfer density oracle-building building-variants leg-rule \
+	  threshold-drivers hil-memory
+	$(BIN)/python -m tools.readme_tables --write
+	$(BIN)/python -m tools.manifest

@@ -60,3 +60,21 @@ def test_an_interrupted_reproduction_resumes_to_the_same_tables(tmp_path, tiny_c
     assert done  # the interrupted runs kept what they finished
     again = reproduce(None, 2, out, workers=1, progress=False, **r.kw)
     assert json.dumps(again, sort_keys=True) == json.dumps(r.tables, sort_keys=True)
+
+
+def test_a_job_is_named_by_the_code_and_kernels_that_run_it_as_well_as_its_inputs(monkeypatch):
+    # a changed simulator (another build of sim/csrc) must not reuse a policy or an evaluation
+    # cached under the same config: the kept reproduction would be served for the new world
+    from blurnav.trainer import episode_cache, jobs, kernels
+    from blurnav.trainer.reproduce import policy_file
+
+    doc = {"config": {"world": {"dt": 0.1}}, "seed": 1}
+    here, name = jobs.inputs_digest(doc), policy_file("out", None, "hallway", 0, 500)
+    assert jobs.inputs_digest(doc) == here  # the same inputs, the same name
+    monkeypatch.setattr(episode_cache, "code_digest", lambda: "another build")
+    assert jobs.inputs_digest(doc) != here
+    assert policy_file("out", None, "hallway", 0, 500) != name
+    monkeypatch.undo()
+    assert jobs.inputs_digest(doc) == here
+    monkeypatch.setattr(kernels, "kernel_environment", lambda: {"OPENBLAS_CORETYPE": "SkylakeX"})
+    assert jobs.inputs_digest(doc) != here

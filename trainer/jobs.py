@@ -20,9 +20,15 @@ __all__ = ["Backend", "inputs_digest", "progress_bar", "run_jobs"]
 
 
 def inputs_digest(doc) -> str:
-    """12 hex digits of SHA-256 over a job's inputs (JSON with sorted keys): the name a job's
-    result is cached under, so a changed input never reuses an old result."""
-    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
+    """12 hex digits of SHA-256 over a job's inputs (JSON with sorted keys), the code that runs
+    it and the numeric kernels (trainer.episode_cache.code_digest, trainer.kernels): the name a
+    job's result is cached under, so a changed input, source, build or library never reuses an
+    old result."""
+    from blurnav.trainer.episode_cache import code_digest
+    from blurnav.trainer.kernels import kernel_environment
+
+    named = {"inputs": doc, "code": code_digest(), "kernels": kernel_environment()}
+    return hashlib.sha256(json.dumps(named, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
 @dataclass(frozen=True)

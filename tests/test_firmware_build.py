@@ -13,6 +13,17 @@ from tools.firmware import toolchain
 pytestmark = pytest.mark.skipif(toolchain() is not None, reason=str(toolchain()))
 
 
+@pytest.fixture(autouse=True, scope="module")
+def own_build_folder(tmp_path_factory):
+    """This file's images in a folder of their own: tests/test_firmware.py builds the same
+    STM32F405 image into build/firmware/ on another pytest-xdist worker, and one build there
+    would rewrite the files (the map, the objects) another test is reading."""
+    mp = pytest.MonkeyPatch()
+    mp.setattr(firmware, "OUT", tmp_path_factory.mktemp("firmware"))
+    yield
+    mp.undo()
+
+
 @pytest.mark.parametrize("target", ["firmware", "socketcan", "flash"])
 def test_runtime_c_builds_a_program_only_with_the_headers_it_is_told(tmp_path, target):
     """runtime_c/Makefile with make and the compilers alone (no Python on PATH): a board image,

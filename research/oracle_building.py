@@ -114,9 +114,6 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int, st
         r["one_oracle_ratio_one_rule"] = t[one] / rule
         r["side_oracle_ratio_one_rule"] = t[by_side[side[r["set"]]]] / rule
 
-    def gmean(key):
-        return _gmean(out, key)
-
     return {
         "check": "results/building/check.json",
         "seed": check["seed"],
@@ -124,14 +121,14 @@ def oracle_sets(cfg, check: dict, sets: list, specs: list[str], workers: int, st
         "one_rule": group["verdicts"][label]["one_rule"],
         "grid": specs,
         "rows": out,
-        "oracle_ratio_one_rule": gmean("ratio_one_rule"),
-        "apart_ratio_one_rule": gmean("apart_ratio_one_rule"),
+        "oracle_ratio_one_rule": _gmean(out, "ratio_one_rule"),
+        "apart_ratio_one_rule": _gmean(out, "apart_ratio_one_rule"),
         "one_oracle": one,
-        "one_oracle_ratio_one_rule": gmean("one_oracle_ratio_one_rule"),
+        "one_oracle_ratio_one_rule": _gmean(out, "one_oracle_ratio_one_rule"),
         "side_oracles": by_side,
-        "side_oracle_ratio_one_rule": gmean("side_oracle_ratio_one_rule"),
-        "oracle_ratio_dual": gmean("ratio_dual"),
-        "policy_ratio_one_rule": gmean("policy_ratio_one_rule"),
+        "side_oracle_ratio_one_rule": _gmean(out, "side_oracle_ratio_one_rule"),
+        "oracle_ratio_dual": _gmean(out, "ratio_dual"),
+        "policy_ratio_one_rule": _gmean(out, "policy_ratio_one_rule"),
     }
 
 

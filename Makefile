@@ -87,14 +87,14 @@ reproduce: $(STAMP)  ## section 5 with K = 50 policies per cell, the paper's met
 
 results: $(STAMP)  ## every main-job figure the README quotes, its tables and results/MANIFEST.sha256
 	$(MAKE) sweep train
-	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 \
+	$(BIN)/blurnav eval --config $(CONFIG) --policy learned:$(POLICY_OUT) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 \
 	  --json --animate results/learned_episode.gif > results/eval_learned.json
 	$(MAKE) compress
-	$(BIN)/blurnav eval --policy clusters:$(CLUSTERS_OUT) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 \
+	$(BIN)/blurnav eval --config $(CONFIG) --policy clusters:$(CLUSTERS_OUT) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 \
 	  --json > results/eval_clusters.json
-	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --scenario hallway --episodes 100 --seed 101 --workers 2 \
+	$(BIN)/blurnav eval --config $(CONFIG) --policy learned:$(POLICY_OUT) --scenario hallway --episodes 100 --seed 101 --workers 2 \
 	  --json > results/eval_learned_101.json
-	$(BIN)/blurnav eval --policy clusters:$(CLUSTERS_OUT) --scenario hallway --episodes 100 --seed 101 --workers 2 \
+	$(BIN)/blurnav eval --config $(CONFIG) --policy clusters:$(CLUSTERS_OUT) --scenario hallway --episodes 100 --seed 101 --workers 2 \
 	  --json > results/eval_clusters_101.json
 	$(BIN)/blurnav compare results/eval_clusters_101.json results/eval_learned_101.json
 	$(BIN)/python -m tools.consistency > results/consistency.txt
@@ -104,18 +104,18 @@ results: $(STAMP)  ## every main-job figure the README quotes, its tables and re
 	$(BIN)/python -m tools.manifest
 
 hil: $(STAMP)  ## the cluster policy as a CAN node, 100 episodes, against blurnav eval
-	$(BIN)/blurnav hil --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed $(SEED) --workers 2 \
+	$(BIN)/blurnav hil --config $(CONFIG) --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed $(SEED) --workers 2 \
 	  --json > results/hil_clusters.json
 	$(BIN)/blurnav compare results/hil_clusters.json results/eval_clusters.json
-	$(BIN)/blurnav hil --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed 101 --workers 2 \
+	$(BIN)/blurnav hil --config $(CONFIG) --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed 101 --workers 2 \
 	  --json > results/hil_clusters_101.json
-	$(BIN)/blurnav eval --policy clusters:$(CLUSTERS_OUT) --scenario hallway --episodes 100 --seed 101 --workers 2 \
+	$(BIN)/blurnav eval --config $(CONFIG) --policy clusters:$(CLUSTERS_OUT) --scenario hallway --episodes 100 --seed 101 --workers 2 \
 	  --json > results/eval_clusters_101.json
 	$(BIN)/blurnav compare results/hil_clusters_101.json results/eval_clusters_101.json
 	$(MAKE) hil-cia402
 
 hil-cia402: $(STAMP)  ## the same with CiA 402 drives (CANopen, sim/cia402.py), paired against blurnav eval
-	$(BIN)/blurnav hil --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed 101 --workers 2 \
+	$(BIN)/blurnav hil --config $(CONFIG) --policy clusters:$(CLUSTERS_OUT) --episodes 100 --seed 101 --workers 2 \
 	  --motor-profile cia402 --json > results/hil_cia402_101.json
 	$(BIN)/blurnav compare --paired results/hil_cia402_101.json results/eval_clusters_101.json
 

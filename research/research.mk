@@ -212,9 +212,9 @@ midpoint: $(STAMP)  ## the main job's policy and its compression on two sets of 
 	$(BIN)/python -m tools.compression --seeds 1-16 --h-weight 1 --compare --out results/midpoint/compression_h1.md
 
 robustness: $(STAMP)  ## the main policy under 10 % landmark mismatches, with and without the gate
-	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 \
+	$(BIN)/blurnav eval --config $(CONFIG) --policy learned:$(POLICY_OUT) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 \
 	  --set world.mismatch_rate=0.1 --json > results/robustness_gate.json
-	$(BIN)/blurnav eval --policy learned:$(POLICY_OUT) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 \
+	$(BIN)/blurnav eval --config $(CONFIG) --policy learned:$(POLICY_OUT) --scenario hallway --episodes 100 --seed $(SEED) --workers 2 \
 	  --set world.mismatch_rate=0.1 --set filter.gate_chi2=0 --json > results/robustness_nogate.json
 	$(BIN)/blurnav compare results/robustness_gate.json results/robustness_nogate.json
 

@@ -96,6 +96,7 @@ def controller_params(mod, ctl: ControllerParams, geo: RobotGeometry):
             wheel_base=geo.wheel_base,
             camera_offset=geo.camera_offset,
             max_wheel_speed=geo.max_wheel_speed,
+            lookahead=ctl.lookahead,
         ),
     )
 

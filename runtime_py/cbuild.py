@@ -195,6 +195,7 @@ nav_status_t nav_ukf_update(nav_ukf_t *self, const nav_obs_t *obs, uint32_t n);
 nav_status_t nav_ukf_entropy(const nav_ukf_t *self, REAL *h);
 typedef struct nav_controller_params {
     REAL k_heading, max_turn_rate, hold_radius, wheel_base, camera_offset, max_wheel_speed;
+    REAL lookahead;
 } nav_controller_params_t;
 typedef struct nav_wheel_cmd { REAL v, omega, v_left, v_right; } nav_wheel_cmd_t;
 nav_status_t nav_steer(const nav_controller_params_t *p, REAL phi, REAL d, REAL v_target,

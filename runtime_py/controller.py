@@ -3,9 +3,10 @@
 import math
 from typing import NamedTuple
 
+from blurnav.runtime_py.features import wrap_angle
 from blurnav.runtime_py.params import ControllerParams, RobotGeometry
 
-__all__ = ["WheelCommand", "steer"]
+__all__ = ["WheelCommand", "steer", "steer_target"]
 
 
 class WheelCommand(NamedTuple):
@@ -64,3 +65,25 @@ def steer(
         k = geo.max_wheel_speed / peak
         v, omega, vl, vr = v * k, omega * k, vl * k, vr * k
     return WheelCommand(v=v, omega=omega, v_left=vl, v_right=vr)
+
+
+def steer_target(
+    x, start: tuple[float, float], goal: tuple[float, float], lookahead: float
+) -> tuple[float, float]:
+    """Bearing (rad, as eq. 8) and distance (m) from the pose estimate x = (x, y, theta) of the
+    point the robot steers at: on its leg, the line from `start` to `goal`, `lookahead` metres
+    ahead of x's projection onto it; the goal itself once that point passes it, or for a leg of
+    no length. Steering at it brings the robot back to the leg's line within about `lookahead`
+    of travel, where steering at the goal lets a heading error carry it sideways over the whole
+    leg. nav_runtime_step (runtime_c/src/nav_runtime.c) computes the same."""
+    if not (lookahead >= 0.0 and math.isfinite(lookahead)):
+        raise ValueError(f"lookahead must be finite and >= 0, got {lookahead!r}")
+    ux, uy = goal[0] - start[0], goal[1] - start[1]
+    l2 = ux * ux + uy * uy
+    tx, ty = goal
+    if l2 > 0.0:
+        t = ((x[0] - start[0]) * ux + (x[1] - start[1]) * uy) / l2 + lookahead / math.sqrt(l2)
+        if t < 1.0:
+            tx, ty = start[0] + t * ux, start[1] + t * uy
+    dx, dy = tx - x[0], ty - x[1]
+    return wrap_angle(math.atan2(dy, dx) - x[2]), math.hypot(dx, dy)

@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from blurnav.runtime_py.controller import WheelCommand, steer
+from blurnav.runtime_py.controller import WheelCommand, steer, steer_target
 from blurnav.runtime_py.features import Features, check_goal_distance, compute_features
 from blurnav.runtime_py.params import ControllerParams, FilterParams, RobotGeometry
 from blurnav.runtime_py.policies import Policy
@@ -79,6 +79,7 @@ class Navigator:
         else:
             self.ukf = PoseUKF(filt, geo.wheel_base, x0, P0)
             self._steer = partial(steer, ctl=ctl, geo=geo)
+        self._start = (float(x0[0]), float(x0[1]))  # where the first leg begins
         self.waypoints = [tuple(map(float, w)) for w in waypoints]
         if not self.waypoints:
             raise ValueError("a navigator needs at least one waypoint")
@@ -151,9 +152,16 @@ class Navigator:
 
     def command(self, f: Features, v_target: float) -> WheelCommand:
         """Wheel command that drives toward the goal with the camera at v_target (m/s); the
-        distance it steers by is the current waypoint's (observe's), whatever d measures."""
+        distance it steers by is the current waypoint's (observe's), whatever d measures. With
+        controller.lookahead > 0 it steers at the leg's point that far ahead instead
+        (runtime_py.controller.steer_target)."""
         d = f.d if self.goal_distance == "waypoint" else self.d_goal
-        return self._steer(f.phi, d, v_target, self.final_goal)
+        phi = f.phi
+        if self.ctl.lookahead > 0.0:  # at the leg's point ahead (controller.lookahead)
+            i = self.goal_index
+            start = self.waypoints[i - 1] if i > 0 else self._start
+            phi, d = steer_target(self.ukf.x, start, self.goal, self.ctl.lookahead)
+        return self._steer(phi, d, v_target, self.final_goal)
 
     def decide(self, f: Features) -> float:
         """This tick's target velocity, m/s: the navigator's policy, queried every

@@ -49,6 +49,10 @@ class ControllerParams:
     """The next waypoint becomes the goal when the estimate is this close, m."""
     hold_radius: float = field(metadata={**NONNEG, "max": 10.0})
     """On the final waypoint the robot holds still when the estimate is this close, m."""
+    lookahead: float = field(metadata={**NONNEG, "max": 100.0})
+    """The robot steers at the point of its leg (the line from the last waypoint, or the start,
+    to the goal) this far ahead of its estimate's projection onto it, the goal once that point
+    passes it, m; 0 steers at the goal itself (sec. 3.1)."""
 
 
 @dataclass(frozen=True)

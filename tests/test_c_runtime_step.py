@@ -14,6 +14,7 @@ from blurnav.runtime_py.navigator import Navigator
 from blurnav.runtime_py.policies.clusters import ClusterPolicy
 from blurnav.sim.generator import generate, load_family
 from blurnav.sim.scenario import leg_rooms, load_scenario
+from blurnav.trainer.config import load_config
 from blurnav.trainer.loop import make_navigator, make_world
 from tools.parity import TRACES
 
@@ -49,18 +50,25 @@ def _c_runtime(mod, cfg, scenario, trace, policy_data):
 _KEEP = []  # what the runtimes point at outlives them
 
 
+@pytest.mark.parametrize("lookahead", [0.0, 1.0])
 @pytest.mark.parametrize("name", TRACES)
-def test_c_runtime_step_equals_the_python_navigator(mod, cfg, name, policy_data):
+def test_c_runtime_step_equals_the_python_navigator(mod, cfg, name, policy_data, lookahead):
+    """With controller.lookahead the C runtime steers at the leg's point ahead as
+    runtime_py.controller.steer_target does (the replay's estimate leaves the leg's line)."""
+    if lookahead:
+        cfg = load_config(overrides=[f"controller.lookahead={lookahead}"])
     trace = json.loads((DATA / name).read_text())
     scenario = load_scenario("hallway")
     policy = ClusterPolicy.load(DATA / "clusters_fixture.json")
     nav = make_navigator(cfg, scenario, policy)
+    at_goal = make_navigator(load_config(), scenario, policy)  # lookahead 0
     rt = _c_runtime(mod, cfg, scenario, trace, policy_data)
     cmd = mod.ffi.new("nav_wheel_cmd_t *")
-    speeds = set()
+    speeds, steered_apart = set(), 0
     for tick in trace["ticks"]:
         rows = np.array(tick["rows"]).reshape(-1, 4)
         out = nav.step(*tick["odometry"], rows)
+        steered_apart += at_goal.step(*tick["odometry"], rows).command != out.command
         obs = mod.ffi.new("nav_obs_t[]", [tuple(r) for r in rows] or 1)
         assert mod.lib.nav_runtime_step(rt, *tick["odometry"], obs, len(rows), cmd) == 0
         assert rt.goal_index == nav.goal_index
@@ -71,6 +79,7 @@ def test_c_runtime_step_equals_the_python_navigator(mod, cfg, name, policy_data)
         assert np.allclose((rt.d, rt.phi, rt.h), out.features.as_array(), rtol=1e-9, atol=1e-12)
         speeds.add(round(out.v_target, 3))
     assert len(speeds) >= 2, "the replay exercises more than one cluster"
+    assert (steered_apart > 0) == (lookahead > 0)
 
 
 def test_c_runtime_refuses_bad_setup_and_input(mod, cfg, policy_data):

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from blurnav.runtime_py.controller import steer
+from blurnav.runtime_py.controller import steer, steer_target
 
 
 def _steer(cfg, phi, d=5.0, v=0.4, final=False):
@@ -52,3 +52,22 @@ def test_rejects_non_finite(cfg, bad):
     args = dict(phi=0.1, d=1.0, v=0.2) | bad
     with pytest.raises(ValueError, match="finite"):
         _steer(cfg, args["phi"], d=args["d"], v=args["v"])
+
+
+def test_the_steering_target_lies_on_the_leg_lookahead_ahead_of_the_projection():
+    # leg from (0, 0) to (10, 0); the robot 0.4 m beside it at x = 3, heading along it
+    phi, d = steer_target((3.0, 0.4, 0.0), (0.0, 0.0), (10.0, 0.0), 1.0)
+    assert (d, phi) == pytest.approx((math.hypot(1.0, 0.4), math.atan2(-0.4, 1.0)))
+    # within lookahead of the goal, and past it: the goal itself
+    phi, d = steer_target((9.5, 0.2, 0.0), (0.0, 0.0), (10.0, 0.0), 1.0)
+    assert (d, phi) == pytest.approx((math.hypot(0.5, 0.2), math.atan2(-0.2, 0.5)))
+    # a leg of no length: the goal
+    assert steer_target((1.0, 1.0, 0.0), (5.0, 5.0), (5.0, 5.0), 1.0) == pytest.approx(
+        (math.pi / 4, math.hypot(4.0, 4.0))
+    )
+
+
+@pytest.mark.parametrize("bad", [-0.1, math.nan, math.inf])
+def test_the_steering_target_refuses_a_bad_lookahead(bad):
+    with pytest.raises(ValueError, match="lookahead"):
+        steer_target((0.0, 0.0, 0.0), (0.0, 0.0), (1.0, 0.0), bad)

@@ -245,3 +245,54 @@ def test_the_stop_fires_for_a_side_wall_once_the_corner_is_within_stop_distance(
     assert not blocked(-edge + 0.01, -0.5)  # short of it
     assert not blocked(-edge - 0.005, 0.5)  # past it, turned away: drives on
     assert blocked(edge + 0.005, 0.5)  # the same at the other wall
+
+
+def test_the_stop_keeps_a_dual_mode_rule_off_the_walls_of_the_building_family():
+    # docs/choices.md: "in danger of running into an obstacle, it is immediately stopped"; the
+    # stop reaches 0.15 m around the front edge, so a robot that drifts toward a wall at a
+    # shallow angle stops before it touches. A stop that looks only straight ahead (a box of
+    # the robot's width) lets it grind along the wall: this test fails for it (about 10 % of
+    # the ticks in contact on these five worlds).
+    from blurnav.runtime_py.policies import parse_policy
+    from blurnav.sim.generator import generate, load_family
+    from blurnav.trainer.loop import Episode, InProcess, make_navigator
+
+    cfg = load_config("configs/building.toml")
+    family = load_family("building")
+    policy = parse_policy("dual:-7.6", cfg.policy)
+    touching, ticks, stops = 0, 0, 0
+    for seed in range(3001, 3006):
+        scenario = generate(family, seed)
+        world = make_world(cfg, scenario, seed)
+        robot = next(iter(world.body.shapes))
+
+        def count(_tick, _episode, world=world, robot=robot):
+            nonlocal touching, ticks
+            ticks += 1
+            touching += bool(world.space.shape_query(robot))
+
+        nav = make_navigator(cfg, scenario, policy, "py")
+        result = Episode(cfg, scenario, seed, InProcess(nav), world=world, on_tick=count).run()
+        assert result.success
+        stops += result.stops
+    assert stops > 0  # the worlds bring the robot near their walls
+    assert ticks > 1000 and touching == 0
+
+
+def test_steering_along_the_leg_takes_a_localized_robot_through_a_1_m_corridor():
+    # docs/choices.md: steering at the goal, the 5 deg/m yaw error carries a localized robot
+    # sideways over a long leg until the stop jams it against a side wall; steering at the
+    # leg's point a metre ahead (controller.lookahead, the main job's config) keeps it on the
+    # line. The long family's world 5042 is a 1.0 m corridor of 30.8 m.
+    from blurnav.runtime_py.policies import parse_policy
+    from blurnav.sim.generator import generate, load_family
+    from blurnav.trainer.loop import run_episode
+
+    scenario = generate(load_family("long"), 5042)
+    runs = {}
+    for lookahead in (0.0, 1.0):
+        cfg = load_config("configs/building.toml", [f"controller.lookahead={lookahead}"])
+        policy = parse_policy("dual:-11", cfg.policy)
+        runs[lookahead] = run_episode(cfg, scenario, policy, 5042, runtime="c")
+    assert runs[0.0].stops >= 100 and not runs[0.0].success
+    assert runs[1.0].stops == 0 and runs[1.0].success

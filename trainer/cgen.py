@@ -298,6 +298,7 @@ def params_header(cfg, drives=None, cmd: str | None = None) -> str:
                 wheel_base=g.wheel_base,
                 camera_offset=g.camera_offset,
                 max_wheel_speed=g.max_wheel_speed,
+                lookahead=c.lookahead,
             ),
             "  },",
             *_fields(

@@ -17,6 +17,7 @@ typedef struct nav_controller_params {
     nav_real_t wheel_base;      ///< m
     nav_real_t camera_offset;   ///< m, camera footprint centre ahead of the wheel axis
     nav_real_t max_wheel_speed; ///< m/s at the rim
+    nav_real_t lookahead;       ///< m, steer at the leg's point this far ahead; 0: at the goal
 } nav_controller_params_t;
 
 /// Output of one controller step.

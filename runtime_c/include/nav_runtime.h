@@ -38,6 +38,7 @@ typedef struct nav_runtime {
     nav_runtime_params_t p;
     nav_real_t waypoints[NAV_MAX_WAYPOINTS][2]; ///< world frame, m; the last is the destination
     nav_real_t h_shift[NAV_MAX_WAYPOINTS]; ///< ln(room / 1 m) of the leg to each waypoint, or 0
+    nav_real_t start[2];   ///< x0's position: where the first leg begins (controller.lookahead)
     uint32_t n_waypoints;
     uint32_t goal_index;
     uint32_t ticks;

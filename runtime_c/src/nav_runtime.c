@@ -2,6 +2,14 @@
 
 #include <stddef.h>
 
+/* bearing (eq. 8, wrapped) and distance of the point (gx, gy) from the pose x */
+static void toward(const nav_real_t *x, nav_real_t gx, nav_real_t gy, nav_real_t *phi,
+                   nav_real_t *d)
+{
+    *d = nav_hypot(gx - x[0], gy - x[1]);
+    *phi = nav_wrap(nav_atan2(gy - x[1], gx - x[0]) - x[2]);
+}
+
 nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *params,
                               const nav_real_t (*waypoints)[2], const nav_real_t *rooms,
                               uint32_t n_waypoints, const nav_real_t x0[3],
@@ -13,7 +21,7 @@ nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *p
     int by_room;
     if (self == NULL || params == NULL || waypoints == NULL || n_waypoints < 1u ||
         n_waypoints > (uint32_t)NAV_MAX_WAYPOINTS || params->decision_ticks < 1u ||
-        !(params->waypoint_reach > NAV_R(0.0))) {
+        !(params->waypoint_reach > NAV_R(0.0)) || !(params->controller.lookahead >= NAV_R(0.0))) {
         return NAV_E_ARG;
     }
     for (i = 0; i < n_waypoints; ++i) {
@@ -51,6 +59,8 @@ nav_status_t nav_runtime_init(nav_runtime_t *self, const nav_runtime_params_t *p
         self->h_shift[i] = by_room ? nav_log(rooms[i]) : NAV_R(0.0);
     }
     self->p = *params;
+    self->start[0] = x0[0];
+    self->start[1] = x0[1];
     self->n_waypoints = n_waypoints;
     self->goal_index = 0u;
     self->ticks = 0u;
@@ -65,7 +75,7 @@ nav_status_t nav_runtime_step(nav_runtime_t *self, nav_real_t d_left, nav_real_t
                               const nav_obs_t *obs, uint32_t n_obs, nav_wheel_cmd_t *cmd)
 {
     nav_status_t st;
-    nav_real_t gx, gy;
+    nav_real_t gx, gy, phi, d;
     const nav_real_t *x;
     int final_goal;
     if (self == NULL || cmd == NULL) {
@@ -99,8 +109,7 @@ nav_status_t nav_runtime_step(nav_runtime_t *self, nav_real_t d_left, nav_real_t
     gx = self->waypoints[self->goal_index][0];
     gy = self->waypoints[self->goal_index][1];
     /* features, eqs. 7-9 */
-    self->d = nav_hypot(gx - x[0], gy - x[1]);
-    self->phi = nav_wrap(nav_atan2(gy - x[1], gx - x[0]) - x[2]);
+    toward(x, gx, gy, &self->phi, &self->d);
     st = nav_ukf_entropy(&self->ukf, &self->h);
     if (st != NAV_OK) {
         return st;
@@ -117,6 +126,23 @@ nav_status_t nav_runtime_step(nav_runtime_t *self, nav_real_t d_left, nav_real_t
         self->v_target = v;
     }
     self->ticks++;
-    return nav_steer(&self->p.controller, self->phi, self->d, (nav_real_t)self->v_target,
-                     final_goal, cmd);
+    phi = self->phi;
+    d = self->d;
+    if (self->p.controller.lookahead > NAV_R(0.0)) {
+        /* steer at the leg's point lookahead ahead of the estimate's projection onto it, the
+           goal once that point passes it (runtime_py.controller.steer_target) */
+        const nav_real_t *a =
+            self->goal_index > 0u ? self->waypoints[self->goal_index - 1u] : self->start;
+        const nav_real_t ux = gx - a[0], uy = gy - a[1], l2 = ux * ux + uy * uy;
+        if (l2 > NAV_R(0.0)) {
+            const nav_real_t t = ((x[0] - a[0]) * ux + (x[1] - a[1]) * uy) / l2 +
+                                 self->p.controller.lookahead / nav_sqrt(l2);
+            if (t < NAV_R(1.0)) {
+                gx = a[0] + t * ux;
+                gy = a[1] + t * uy;
+            }
+        }
+        toward(x, gx, gy, &phi, &d);
+    }
+    return nav_steer(&self->p.controller, phi, d, (nav_real_t)self->v_target, final_goal, cmd);
 }

@@ -38,6 +38,7 @@ static void fuzz_node_params(nav_node_params_t *p)
     p->runtime.controller.wheel_base = 0.33f;
     p->runtime.controller.camera_offset = 0.35f;
     p->runtime.controller.max_wheel_speed = 1.2f;
+    p->runtime.controller.lookahead = 1.0f;
     p->runtime.waypoint_reach = 0.3f;
     p->runtime.decision_ticks = 5u;
     p->runtime.policy = &nav_policy_data;

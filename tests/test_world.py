@@ -252,12 +252,13 @@ def test_the_stop_keeps_a_dual_mode_rule_off_the_walls_of_the_building_family():
     # stop reaches 0.15 m around the front edge, so a robot that drifts toward a wall at a
     # shallow angle stops before it touches. A stop that looks only straight ahead (a box of
     # the robot's width) lets it grind along the wall: this test fails for it (about 10 % of
-    # the ticks in contact on these five worlds).
+    # the ticks in contact on these five worlds). Steering at the goal (lookahead 0) lets the
+    # robot drift to the walls, so the stop is what keeps it off them.
     from blurnav.runtime_py.policies import parse_policy
     from blurnav.sim.generator import generate, load_family
     from blurnav.trainer.loop import Episode, InProcess, make_navigator
 
-    cfg = load_config("configs/building.toml")
+    cfg = load_config("configs/building.toml", ["controller.lookahead=0"])
     family = load_family("building")
     policy = parse_policy("dual:-7.6", cfg.policy)
     touching, ticks, stops = 0, 0, 0

@@ -59,7 +59,7 @@ def test_one_oracle_per_side_is_chosen_over_that_sides_sets_only():
     other = check_of(cfg, open_, 5001, 2)
     rows += other["groups"][0]["verdicts"]["clusters:p.clusters.json"]["rows"]
     check["groups"][0]["sets"] += other["groups"][0]["sets"]
-    specs = ["oracle:0.06,0.1", "oracle:0.2,0.2"]  # on these episodes the first wins walled
+    specs = ["oracle:0.06,0.1", "oracle:0.25,0.2"]  # on these episodes the first wins walled
     doc = oracle_sets(cfg, check, [(walled.name, walled), (open_.name, open_)], specs, 1)
     by_set = {r["set"]: r for r in doc["rows"]}
     assert set(doc["side_oracles"]) == {"walled", "open"}

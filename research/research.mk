@@ -194,19 +194,21 @@ iterates-grid: $(STAMP)  ## trace kinds x entropy ranges of the RBF grid
 	  --out results/iterates/h13_5c5
 	$(IT) $(H12) --set policy.decision_period=1.0 --out results/iterates/decision1
 
-# the main job with the shipped entropy range named explicitly; its policy and its cluster
-# policies at h weight 1 and 3, evaluated on worlds 1..100 and 101..200 (policies are caches)
+# the hallway job (configs/blurnav.toml) with the shipped entropy range named explicitly; its
+# policy and its cluster policies at h weight 1 and 3, evaluated on worlds 1..100 and 101..200
+# (policies are caches)
 MID := build/cache/midpoint
-midpoint: $(STAMP)  ## the main job's policy and its compression on two sets of worlds; make compression's policies at h weight 1
+HALLWAY_CONFIG := configs/blurnav.toml
+midpoint: $(STAMP)  ## the hallway job's policy and its compression on two sets of worlds; make compression's policies at h weight 1
 	@mkdir -p $(MID) results/midpoint
-	$(BIN)/blurnav train --config $(CONFIG) $(H135) --episodes $(EPISODES) --seed $(SEED) \
+	$(BIN)/blurnav train --config $(HALLWAY_CONFIG) $(H135) --episodes $(EPISODES) --seed $(SEED) \
 	  --out $(MID)/policy_hallway.json
-	for s in 1 101; do $(BIN)/blurnav eval --config $(CONFIG) $(H135) --policy learned:$(MID)/policy_hallway.json \
+	for s in 1 101; do $(BIN)/blurnav eval --config $(HALLWAY_CONFIG) $(H135) --policy learned:$(MID)/policy_hallway.json \
 	  --episodes 100 --seed $$s --workers 2 --json > results/midpoint/eval_learned_$$s.json || exit 1; done
 	for w in 1 3; do \
-	  $(BIN)/blurnav compress --config $(CONFIG) $(H135) --policy $(MID)/policy_hallway.json --episodes 100 \
+	  $(BIN)/blurnav compress --config $(HALLWAY_CONFIG) $(H135) --policy $(MID)/policy_hallway.json --episodes 100 \
 	    --seed $(SEED) --h-weight $$w --clusters 12 --out $(MID)/clusters_h$$w.json || exit 1; \
-	  for s in 1 101; do $(BIN)/blurnav eval --config $(CONFIG) $(H135) --policy clusters:$(MID)/clusters_h$$w.json \
+	  for s in 1 101; do $(BIN)/blurnav eval --config $(HALLWAY_CONFIG) $(H135) --policy clusters:$(MID)/clusters_h$$w.json \
 	    --episodes 100 --seed $$s --workers 2 --json > results/midpoint/eval_clusters_h$${w}_$$s.json || exit 1; done; \
 	done
 	$(BIN)/python -m tools.compression --seeds 1-16 --h-weight 1 --compare --out results/midpoint/compression_h1.md

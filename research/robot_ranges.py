@@ -92,7 +92,7 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=positive_int, default=500, help="learning episodes")
     ap.add_argument("--worlds", type=positive_int, default=100, help="evaluation worlds")
     ap.add_argument("--first-world", type=positive_int, default=5001, help="their first seed")
-    ap.add_argument("--rule", default="dual:-6.4", help="the one-rule reference")
+    ap.add_argument("--rule", default="dual:-5.2", help="the one-rule reference")
     ap.add_argument("--workers", type=workers_int, default=2)
     ap.add_argument("--out", default="results/robot_ranges")
     add_cache_argument(ap)

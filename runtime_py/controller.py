@@ -3,7 +3,7 @@
 import math
 from typing import NamedTuple
 
-from blurnav.runtime_py.features import wrap_angle
+from blurnav.runtime_py.features import bearing_distance
 from blurnav.runtime_py.params import ControllerParams, RobotGeometry
 
 __all__ = ["WheelCommand", "steer", "steer_target"]
@@ -85,5 +85,4 @@ def steer_target(
         t = ((x[0] - start[0]) * ux + (x[1] - start[1]) * uy) / l2 + lookahead / math.sqrt(l2)
         if t < 1.0:
             tx, ty = start[0] + t * ux, start[1] + t * uy
-    dx, dy = tx - x[0], ty - x[1]
-    return wrap_angle(math.atan2(dy, dx) - x[2]), math.hypot(dx, dy)
+    return bearing_distance(x, (tx, ty))

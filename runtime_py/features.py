@@ -8,6 +8,7 @@ import numpy as np
 __all__ = [
     "GOAL_DISTANCES",
     "Features",
+    "bearing_distance",
     "check_goal_distance",
     "compute_features",
     "pose_entropy",
@@ -78,15 +79,17 @@ class Features(NamedTuple):
         return np.array([self.d, self.phi, self.h])
 
 
+def bearing_distance(x, point: tuple[float, float]) -> tuple[float, float]:
+    """Bearing (rad, eq. 8, wrapped) and distance (m, eq. 7) of `point` from the pose x =
+    (x, y, theta)."""
+    dx, dy = point[0] - x[0], point[1] - x[1]
+    return wrap_angle(math.atan2(dy, dx) - x[2]), math.hypot(dx, dy)
+
+
 def compute_features(
     x: np.ndarray, P: np.ndarray, goal: tuple[float, float], last: bool = True
 ) -> Features:
     """Features from the most-likely pose x = (x, y, theta) and its covariance P, heading for
     `goal` (`last`: the destination)."""
-    dx, dy = goal[0] - x[0], goal[1] - x[1]
-    return Features(
-        d=math.hypot(dx, dy),
-        phi=wrap_angle(math.atan2(dy, dx) - x[2]),
-        h=pose_entropy(P),
-        last=last,
-    )
+    phi, d = bearing_distance(x, goal)
+    return Features(d=d, phi=phi, h=pose_entropy(P), last=last)
